@@ -1,0 +1,175 @@
+"""Evaluate a plan: propagate it to release and measure what it asks of the winch."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from .free_arc import free_arc_max_separation
+from .hill_model import integrate_plan
+from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity, released_orbit
+from .problem import MODELS, RANGES, check_choice, check_range
+from .solution import PlanEvaluation
+from .tension_arc import tension_arc_extremes
+from .trajectory import arc_start_states, arc_schedule, cable_rate, separation
+
+_SAMPLES_PER_NUMERIC_ARC = 2001
+
+
+def check_switch_times(switch_times, t_final: float) -> tuple:
+    """Validate switching times: finite, strictly increasing, in (0, t_final] (s)."""
+    try:
+        values = tuple(float(v) for v in switch_times)
+    except (TypeError, ValueError):
+        raise ValueError(f"switch_times must be a sequence of numbers in (0, {t_final:g}] s, got {switch_times!r}")
+    for i, v in enumerate(values):
+        if not (math.isfinite(v) and 0.0 < v <= t_final):
+            raise ValueError(f"switch_times[{i}] must be in (0, {t_final:g}] s (0 < t <= t_final), got {v!r}")
+    for i in range(1, len(values)):
+        if values[i] <= values[i - 1]:
+            raise ValueError(f"switch_times must be strictly increasing, got {values[i - 1]!r} then {values[i]!r}")
+    return values
+
+
+def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit):
+    """Release state and winch demands of a batch of plans under the paper's model.
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (n,)
+        Ejection angles (rad).
+    switch_times : array_like, shape (n, k)
+        Sorted switching times (s).
+    v0, tau, t_final : float
+        Ejection speed (m/s), tether acceleration (m/s^2), release time (s).
+    orbit : ReferenceOrbit
+
+    Returns
+    -------
+    dict of ndarray, shape (n,) unless stated
+        ``release_state`` (n, 4); ``delta_e`` (J/kg, Eq. 25); ``max_tether_length`` (m);
+        ``max_reel_in_speed`` (m/s), ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m);
+        ``min_separation_under_tension`` (m); ``release_cable_rate`` (m/s);
+        ``release_separation`` (m).
+    """
+    omega = orbit.omega
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    sw = np.asarray(switch_times, dtype=float).reshape(th.size, -1)
+    starts = arc_start_states(th, sw, v0, tau, t_final, omega)
+    bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
+    n = th.size
+    r_max = np.zeros(n)
+    reel = np.full(n, -np.inf)
+    reel_time = np.zeros(n)
+    reel_radius = np.zeros(n)
+    r_min_tension = np.full(n, np.inf)
+    for i in range(bounds.shape[1] - 1):
+        dt = np.maximum(bounds[:, i + 1] - bounds[:, i], 0.0)
+        if i % 2:
+            ext = tension_arc_extremes(starts[i], dt, tau, omega)
+            r_max = np.maximum(r_max, ext["r_max"])
+            r_min_tension = np.minimum(r_min_tension, ext["r_min"])
+            better = ext["reel_max"] > reel
+            reel = np.where(better, ext["reel_max"], reel)
+            reel_time = np.where(better, bounds[:, i] + ext["reel_time"], reel_time)
+            reel_radius = np.where(better, ext["reel_radius"], reel_radius)
+        else:
+            r_max = np.maximum(r_max, free_arc_max_separation(starts[i], dt, omega))
+    release = starts[-1]
+    return {
+        "release_state": release,
+        "delta_e": delta_e(release, orbit),
+        "max_tether_length": r_max,
+        "max_reel_in_speed": np.maximum(reel, 0.0),
+        "peak_reel_in_time": reel_time,
+        "peak_reel_in_radius": reel_radius,
+        "min_separation_under_tension": r_min_tension,
+        "release_cable_rate": cable_rate(release),
+        "release_separation": separation(release),
+    }
+
+
+def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
+    arcs, starts, solutions = integrate_plan(theta0, switch_times, v0, tau, t_final, orbit.omega, model=model)
+    r_max, reel, reel_time, reel_radius, r_min_tension = 0.0, 0.0, 0.0, 0.0, math.inf
+    for arc, sol in zip(arcs, solutions):
+        t = np.linspace(arc.t_start, arc.t_end, _SAMPLES_PER_NUMERIC_ARC)
+        y = np.asarray(sol(t)).T
+        r = separation(y)
+        r_max = max(r_max, float(r.max()))
+        if arc.tension:
+            r_min_tension = min(r_min_tension, float(r.min()))
+            speed = -cable_rate(y)
+            j = int(np.argmax(speed))
+            if speed[j] > reel:
+                reel, reel_time, reel_radius = float(speed[j]), float(t[j]), float(r[j])
+    release = starts[-1]
+    return {
+        "release_state": release, "delta_e": float(delta_e(release, orbit)), "max_tether_length": r_max,
+        "max_reel_in_speed": reel, "peak_reel_in_time": reel_time, "peak_reel_in_radius": reel_radius,
+        "min_separation_under_tension": r_min_tension, "release_cable_rate": float(cable_rate(release)),
+        "release_separation": float(separation(release)),
+    }
+
+
+def evaluate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,
+             orbit_period: float = 5400.0, model: str = "paper") -> PlanEvaluation:
+    """Propagate one plan to release and measure it.
+
+    Parameters
+    ----------
+    theta0 : float
+        Ejection angle (rad), Eq. 23.
+    switch_times : sequence of float
+        Switching times (s), strictly increasing in (0, t_final].
+    v0 : float
+        Ejection speed (m/s).
+    tau_max : float
+        Tether acceleration on tension arcs (m/s^2).
+    t_final : float
+        Release time (s).
+    orbit_period : float
+        Reference orbit period (s).
+    model : {'paper', 'hill'}
+        Analytic arcs of the paper, or Eq. 3 integrated numerically.
+
+    Raises
+    ------
+    ValueError
+        Naming the parameter, its value and the valid range.
+    """
+    v0 = check_range("v0", v0, *RANGES["v0"])
+    tau_max = check_range("tau_max", tau_max, *RANGES["tau_max"])
+    t_final = check_range("t_final", t_final, *RANGES["t_final"])
+    orbit_period = check_range("orbit_period", orbit_period, *RANGES["orbit_period"])
+    theta0 = check_range("theta0", theta0, -100.0, 100.0)
+    check_choice("model", model, MODELS)
+    switch_times = check_switch_times(switch_times, t_final)
+    orbit = ReferenceOrbit.from_period(orbit_period)
+    if model == "paper":
+        m = {k: v[0] for k, v in plan_metrics([theta0], [list(switch_times)], v0, tau_max, t_final, orbit).items()}
+    else:
+        m = _numeric_metrics(theta0, switch_times, v0, tau_max, t_final, orbit, model)
+    return build_evaluation(theta0, switch_times, v0, tau_max, t_final, orbit, model, m)
+
+
+def build_evaluation(theta0, switch_times, v0, tau_max, t_final, orbit: ReferenceOrbit, model, m) -> PlanEvaluation:
+    """Assemble a PlanEvaluation from the metrics of one plan."""
+    release = np.asarray(m["release_state"], dtype=float)
+    released = released_orbit(release, orbit)
+    tension_time = sum(a.t_end - a.t_start for a in arc_schedule(switch_times, t_final) if a.tension)
+    w = inertial_relative_velocity(release, orbit.omega)
+    return PlanEvaluation(
+        theta0=float(theta0), switch_times=tuple(float(s) for s in switch_times), t_final=float(t_final),
+        tau_max=float(tau_max), v0=float(v0), model=model, orbit_period=float(orbit.period),
+        release_state=tuple(float(v) for v in release),
+        delta_e=float(m["delta_e"]), delta_e_exact=float(delta_e_exact(release, orbit)),
+        release_speed=float(np.hypot(w[0], w[1])), max_reel_in_speed=float(m["max_reel_in_speed"]),
+        peak_reel_in_time=float(m["peak_reel_in_time"]), peak_reel_in_radius=float(m["peak_reel_in_radius"]),
+        release_cable_rate=float(m["release_cable_rate"]), max_tether_length=float(m["max_tether_length"]),
+        release_separation=float(m["release_separation"]),
+        min_separation_under_tension=float(m["min_separation_under_tension"]),
+        time_under_tension=float(tension_time), apogee_radius=released.apogee_radius,
+        perigee_radius=released.perigee_radius,
+    )

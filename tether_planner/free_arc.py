@@ -1,0 +1,89 @@
+"""Zero-tension (free) arcs: Clohessy-Wiltshire motion, Eq. 7-9."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def cw_transition_matrix(omega: float, dt):
+    """State transition matrix Phi(t0 + dt, t0) of Eq. 9.
+
+    Parameters
+    ----------
+    omega : float
+        Orbital rate Omega (rad/s).
+    dt : float or array_like, shape (n,)
+        Propagation time t - t0 (s).
+
+    Returns
+    -------
+    ndarray, shape (4, 4) or (n, 4, 4)
+        Maps [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s) at t0 to t.
+    """
+    psi = omega * np.asarray(dt, dtype=float)
+    s, c = np.sin(psi), np.cos(psi)
+    zero, one = np.zeros_like(psi), np.ones_like(psi)
+    phi = np.array([
+        [4.0 - 3.0 * c, zero, s / omega, 2.0 * (1.0 - c) / omega],
+        [6.0 * (s - psi), one, 2.0 * (c - 1.0) / omega, (4.0 * s - 3.0 * psi) / omega],
+        [3.0 * omega * s, zero, c, 2.0 * s],
+        [6.0 * omega * (c - 1.0), zero, -2.0 * s, 4.0 * c - 3.0],
+    ])
+    return np.moveaxis(phi, (0, 1), (-2, -1))
+
+
+def propagate_free(state, dt, omega: float):
+    """Propagate states over free arcs of duration ``dt`` (Eq. 8).
+
+    Parameters
+    ----------
+    state : array_like, shape (4,) or (n, 4)
+        [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s).
+    dt : float or array_like, shape (n,)
+        Arc duration (s).
+    omega : float
+        Orbital rate (rad/s).
+
+    Returns
+    -------
+    ndarray, same shape as the broadcast of ``state``.
+    """
+    x = np.asarray(state, dtype=float)
+    phi = cw_transition_matrix(omega, dt)
+    return np.einsum("...ij,...j->...i", phi, x)
+
+
+def free_arc_rhs(state, omega: float):
+    """Right-hand side of Eq. 7 as a first-order system, shape like ``state``."""
+    x = np.asarray(state, dtype=float)
+    return np.stack([
+        x[..., 2],
+        x[..., 3],
+        2.0 * omega * x[..., 3] + 3.0 * omega**2 * x[..., 0],
+        -2.0 * omega * x[..., 2],
+    ], axis=-1)
+
+
+def free_arc_max_separation(state, dt, omega: float, samples: int = 48):
+    """Largest separation r over free arcs (m), shape (n,).
+
+    Coarse samples of r along the arc, then Newton steps on d(r^2/2)/dt =
+    rho rho_dot + eta eta_dot from the best sample; the end points count too.
+    """
+    x = np.atleast_2d(np.asarray(state, dtype=float))
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1])
+    u = dt[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
+    traj = np.einsum("nsij,nj->nsi", cw_transition_matrix(omega, u), x)
+    r2 = traj[..., 0] ** 2 + traj[..., 1] ** 2
+    best = np.argmax(r2, axis=1)
+    t = u[np.arange(x.shape[0]), best]
+    for _ in range(6):
+        y = propagate_free(x, t, omega)
+        acc = free_arc_rhs(y, omega)
+        g = y[:, 0] * y[:, 2] + y[:, 1] * y[:, 3]
+        gp = y[:, 2] ** 2 + y[:, 3] ** 2 + y[:, 0] * acc[:, 2] + y[:, 1] * acc[:, 3]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            step = np.where(gp < 0.0, g / gp, 0.0)
+        t = np.clip(t - step, 0.0, dt)
+    y = propagate_free(x, t, omega)
+    return np.sqrt(np.maximum(y[:, 0] ** 2 + y[:, 1] ** 2, r2.max(axis=1)))

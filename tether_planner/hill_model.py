@@ -1,0 +1,76 @@
+"""Numerical models: the full Hill equations (Eq. 3) and the paper's arc models.
+
+Used as the truth model for error estimates and the winch simulator, and as the
+independent reference the analytic arcs are tested against.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .free_arc import free_arc_rhs
+from .tension_arc import tension_arc_rhs
+from .trajectory import arc_schedule, ejection_state
+
+RTOL = 1e-12
+ATOL_POSITION = 1e-9
+"""Default integration tolerances (relative; absolute in m and m/s)."""
+
+
+def hill_rhs(state, tau: float, omega: float):
+    """Eq. 3: Hill's equations with the tether tension tau (m/s^2) along -r/|r|."""
+    x = np.asarray(state, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        ux = np.where(r > 0, x[..., 0] / r, 0.0)
+        uy = np.where(r > 0, x[..., 1] / r, 0.0)
+    return np.stack([
+        x[..., 2],
+        x[..., 3],
+        2.0 * omega * x[..., 3] + 3.0 * omega**2 * x[..., 0] - tau * ux,
+        -2.0 * omega * x[..., 2] - tau * uy,
+    ], axis=-1)
+
+
+def arc_rhs(model: str, tension: bool, tau: float, omega: float):
+    """Right-hand side f(t, x) of one arc under 'hill' (Eq. 3) or 'paper' (Eq. 7 / rotating Eq. 11)."""
+    if model == "hill":
+        level = tau if tension else 0.0
+        return lambda t, x: hill_rhs(x, level, omega)
+    if tension:
+        return lambda t, x: tension_arc_rhs(x, tau, omega)
+    return lambda t, x: free_arc_rhs(x, omega)
+
+
+def integrate_arc(state, t_start: float, t_end: float, model: str, tension: bool, tau: float, omega: float,
+                  rtol: float = RTOL, atol: float = ATOL_POSITION, dense: bool = False):
+    """Integrate one arc with DOP853; returns scipy's OdeResult (``sol`` when dense)."""
+    return solve_ivp(arc_rhs(model, tension, tau, omega), (t_start, t_end), np.asarray(state, dtype=float),
+                     method="DOP853", rtol=rtol, atol=atol, dense_output=dense)
+
+
+def integrate_plan(theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float,
+                   model: str = "hill", rtol: float = RTOL, atol: float = ATOL_POSITION):
+    """Integrate a whole plan numerically.
+
+    Returns
+    -------
+    arcs : tuple of Arc
+    starts : ndarray, shape (len(arcs) + 1, 4)
+        States at each arc start and at release.
+    solutions : list of callables
+        Dense output of each arc, ``sol(t)`` -> state (4,) or (4, len(t)).
+    """
+    arcs = arc_schedule(switch_times, t_final)
+    state = ejection_state(v0, float(theta0))
+    starts, solutions = [state], []
+    for arc in arcs:
+        if arc.t_end > arc.t_start:
+            res = integrate_arc(state, arc.t_start, arc.t_end, model, arc.tension, tau, omega, rtol, atol, dense=True)
+            state = res.y[:, -1]
+            solutions.append(res.sol)
+        else:
+            solutions.append(lambda t, s=state.copy(): np.multiply.outer(s, np.ones_like(np.asarray(t, float))))
+        starts.append(state)
+    return arcs, np.array(starts), solutions

@@ -1,0 +1,210 @@
+"""Results: the evaluation of one plan and the optimizer's solution, with their JSON form.
+
+JSON keys carry their SI unit as a suffix (``_s``, ``_m``, ``_m_s``, ``_rad``,
+``_j_kg``). Non-finite numbers (an escaping payload's apogee) become ``null``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field, fields
+
+
+def _json_number(value):
+    if isinstance(value, bool) or value is None:
+        return value
+    if isinstance(value, (int,)):
+        return value
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+def _json_value(value):
+    if isinstance(value, (tuple, list)):
+        return [_json_value(v) for v in value]
+    if isinstance(value, str):
+        return value
+    return _json_number(value)
+
+
+@dataclass(frozen=True)
+class PlanEvaluation:
+    """A plan (ejection angle and switching times) propagated to release.
+
+    Attributes
+    ----------
+    theta0 : float
+        Ejection angle theta_o of Eq. 23 (rad).
+    switch_times : tuple of float
+        Switching times, tension on at the 1st, off at the 2nd, ... (s after ejection).
+    t_final : float
+        Release time T_f (s).
+    tau_max : float
+        Tether acceleration on the tension arcs (m/s^2).
+    v0 : float
+        Ejection speed (m/s).
+    model : str
+        'paper' or 'hill'.
+    orbit_period : float
+        Reference orbit period (s).
+    release_state : tuple of float
+        [rho, eta, rho_dot, eta_dot] at T_f (m, m, m/s, m/s).
+    delta_e : float
+        Energy gain, Eq. 25 (J/kg).
+    delta_e_exact : float
+        Eq. 24 minus the circular orbit's energy (J/kg).
+    release_speed : float
+        Payload speed relative to the orbiter in nonrotating axes at release (m/s).
+    max_reel_in_speed : float
+        Largest -r_dot over the tension arcs (m/s); 0 when it never reels in.
+    peak_reel_in_time : float
+        When that peak occurs (s after ejection).
+    peak_reel_in_radius : float
+        Separation at that peak (m); Eq. 30's (h^2/tau)^(1/3) when it is interior.
+    release_cable_rate : float
+        r_dot at release (m/s), negative = reeling in.
+    max_tether_length : float
+        Largest separation r over the plan (m).
+    release_separation : float
+        Separation r at release (m).
+    min_separation_under_tension : float
+        Smallest r on the tension arcs (m).
+    time_under_tension : float
+        Total duration of the tension arcs (s).
+    apogee_radius, perigee_radius : float
+        Two-body apsis radii of the released payload (m); apogee inf when it escapes.
+    """
+
+    theta0: float
+    switch_times: tuple
+    t_final: float
+    tau_max: float
+    v0: float
+    model: str
+    orbit_period: float
+    release_state: tuple
+    delta_e: float
+    delta_e_exact: float
+    release_speed: float
+    max_reel_in_speed: float
+    peak_reel_in_time: float
+    peak_reel_in_radius: float
+    release_cable_rate: float
+    max_tether_length: float
+    release_separation: float
+    min_separation_under_tension: float
+    time_under_tension: float
+    apogee_radius: float
+    perigee_radius: float
+
+    _JSON_KEYS = {
+        "theta0": "theta0_rad", "switch_times": "switch_times_s", "t_final": "t_final_s",
+        "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model", "release_state": "release_state",
+        "delta_e": "delta_e_j_kg", "delta_e_exact": "delta_e_exact_j_kg",
+        "release_speed": "release_speed_m_s", "max_reel_in_speed": "max_reel_in_speed_m_s",
+        "release_cable_rate": "release_cable_rate_m_s", "max_tether_length": "max_tether_length_m",
+        "time_under_tension": "time_under_tension_s", "apogee_radius": "apogee_radius_m",
+        "perigee_radius": "perigee_radius_m",
+    }
+    _EXTRA_KEYS = {
+        "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
+        "peak_reel_in_radius": "peak_reel_in_radius_m", "release_separation": "release_separation_m",
+        "min_separation_under_tension": "min_separation_under_tension_m",
+    }
+
+    def to_json_dict(self, extras: bool = False) -> dict:
+        """The ``tether-plan evaluate --json`` object; ``extras`` adds the report-only keys."""
+        keys = dict(self._JSON_KEYS, **(self._EXTRA_KEYS if extras else {}))
+        return {key: _json_value(getattr(self, attr)) for attr, key in keys.items()}
+
+
+@dataclass(frozen=True)
+class PlanSolution:
+    """An optimized plan.
+
+    Attributes
+    ----------
+    evaluation : PlanEvaluation
+        The plan and its metrics.
+    objective : str
+        'loft' or 'deorbit'.
+    success : bool
+        The optimizer converged (gradient of the Lagrangian small, steps small).
+    feasible : bool
+        Every imposed side condition holds within tolerance.
+    status : str
+        'OK', 'INFEASIBLE' or 'NOT_CONVERGED'.
+    message : str
+        Human-readable outcome, naming the violated condition when infeasible.
+    violated : tuple of str
+        Names of the violated side conditions.
+    nit, nfev : int
+        Optimizer iterations and state evaluations (one per propagated plan).
+    gradient_norm : float
+        Norm of the (projected) gradient of Delta E at the result (J/kg per unit parameter).
+    hessian_eigenvalues : tuple of float
+        Eigenvalues of the (reduced) Hessian of Delta E at the result.
+    local_optimum : bool
+        The eigenvalues confirm a local maximum (loft) or minimum (deorbit).
+    solve_time : float
+        Wall time of the optimization alone (s).
+    tension_arcs : int
+        Number of tension arcs N of the returned plan.
+    structures_tried : tuple of dict
+        The arc structures the search evaluated, with their Delta E and feasibility.
+    certificate : dict
+        Pontryagin check results (``pmp_*`` keys), empty when not computed.
+    extra : dict
+        Further report fields (model-validity check, fidelity comparison).
+    """
+
+    evaluation: PlanEvaluation
+    objective: str
+    success: bool
+    feasible: bool
+    status: str
+    message: str
+    violated: tuple = ()
+    nit: int = 0
+    nfev: int = 0
+    gradient_norm: float = math.nan
+    hessian_eigenvalues: tuple = ()
+    local_optimum: bool = False
+    solve_time: float = 0.0
+    tension_arcs: int = 1
+    structures_tried: tuple = ()
+    certificate: dict = field(default_factory=dict)
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def converged(self) -> bool:
+        """Alias of ``success`` under the CLI's name."""
+        return self.success
+
+    def to_json_dict(self) -> dict:
+        """The ``tether-plan optimize --json`` object (also the service's message)."""
+        out = self.evaluation.to_json_dict(extras=True)
+        out.update({
+            "objective": self.objective,
+            "converged": bool(self.success),
+            "feasible": bool(self.feasible),
+            "status": self.status,
+            "iterations": int(self.nit),
+            "evaluations": int(self.nfev),
+            "gradient_norm": _json_number(self.gradient_norm),
+            "hessian_eigenvalues": [_json_number(v) for v in self.hessian_eigenvalues],
+            "local_optimum": bool(self.local_optimum),
+            "solve_time_s": float(self.solve_time),
+            "message": self.message,
+            "violated": list(self.violated),
+            "tension_arcs": int(self.tension_arcs),
+            "structures_tried": [dict((k, _json_value(v)) for k, v in s.items()) for s in self.structures_tried],
+        })
+        out.update({k: _json_value(v) for k, v in self.certificate.items()})
+        out.update({k: _json_value(v) for k, v in self.extra.items()})
+        return out
+
+
+def field_names(cls) -> tuple:
+    """Names of a dataclass's fields (used by adapters and tests)."""
+    return tuple(f.name for f in fields(cls))

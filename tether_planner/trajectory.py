@@ -1,0 +1,114 @@
+"""Arc sequences: ejection (Eq. 23), free and full-tension arcs in turn, up to release.
+
+The first switching time turns tension on, the next turns it off, and so on; a
+plan with N tension arcs ending at release has 2N - 1 switching times. Every
+function is vectorised over a batch of plans (leading axis n) that share the
+arc structure, so a finite-difference stencil is one call.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .free_arc import propagate_free
+from .tension_arc import propagate_tension
+
+
+@dataclass(frozen=True)
+class Arc:
+    """One arc of a plan: [t_start, t_end] (s) with the tether slack or at full tension."""
+
+    t_start: float
+    t_end: float
+    tension: bool
+
+
+def ejection_state(v0: float, theta0):
+    """Initial state [0, 0, -v0 sin(theta0), -v0 cos(theta0)], Eq. 23; shape (..., 4).
+
+    theta0 = 0 ejects rearward (-eta); theta0 = -pi/2 ejects upward (+rho).
+    """
+    th = np.asarray(theta0, dtype=float)
+    zero = np.zeros_like(th)
+    return np.stack([zero, zero, -v0 * np.sin(th), -v0 * np.cos(th)], axis=-1)
+
+
+def arc_schedule(switch_times, t_final: float) -> tuple:
+    """The arcs of one plan, starting with a free arc at t = 0 (s)."""
+    bounds = [0.0, *map(float, switch_times), float(t_final)]
+    return tuple(Arc(bounds[i], bounds[i + 1], tension=bool(i % 2)) for i in range(len(bounds) - 1))
+
+
+def propagate_arc(state, dt, tension: bool, tau: float, omega: float):
+    """Propagate states (n, 4) over arcs of duration dt (n,) (s) of one kind."""
+    if tension:
+        return propagate_tension(state, dt, tau, omega)
+    return propagate_free(state, dt, omega)
+
+
+def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+    """States at the start of every arc and at release.
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (n,)
+        Ejection angles (rad).
+    switch_times : array_like, shape (n, k)
+        Switching times (s), sorted in each row, within [0, t_final].
+    v0, tau, t_final, omega : float
+        Ejection speed (m/s), tether acceleration (m/s^2), release time (s), orbit rate (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (k + 2, n, 4)
+        Entry i is the state at the start of arc i; the last entry is the release state.
+    """
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    sw = np.asarray(switch_times, dtype=float).reshape(th.size, -1)
+    bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
+    states = [ejection_state(v0, th)]
+    for i in range(bounds.shape[1] - 1):
+        dt = np.maximum(bounds[:, i + 1] - bounds[:, i], 0.0)
+        states.append(propagate_arc(states[-1], dt, bool(i % 2), tau, omega))
+    return np.stack(states)
+
+
+def release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+    """Release states x(T_f), shape (n, 4); see :func:`arc_start_states`."""
+    return arc_start_states(theta0, switch_times, v0, tau, t_final, omega)[-1]
+
+
+def sample_states(theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float, times):
+    """States of one plan at the given times (s), shape (len(times), 4).
+
+    Each sample is propagated from the start of its own arc, so the error does
+    not accumulate along the samples. A time equal to a switching instant
+    belongs to the arc that starts there.
+    """
+    t = np.asarray(times, dtype=float)
+    starts = arc_start_states([theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
+    arcs = arc_schedule(switch_times, t_final)
+    edges = np.array([a.t_start for a in arcs])
+    index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
+    out = np.empty((t.size, 4))
+    for i, arc in enumerate(arcs):
+        sel = index == i
+        if np.any(sel):
+            out[sel] = propagate_arc(starts[i], t[sel] - arc.t_start, arc.tension, tau, omega)
+    return out
+
+
+def cable_rate(state):
+    """r_dot = (rho rho_dot + eta eta_dot)/r (m/s); the frame rotation does not change it."""
+    x = np.asarray(state, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.where(r > 0.0, (x[..., 0] * x[..., 2] + x[..., 1] * x[..., 3]) / r, 0.0)
+
+
+def separation(state):
+    """Payload-orbiter distance r (m)."""
+    x = np.asarray(state, dtype=float)
+    return np.hypot(x[..., 0], x[..., 1])
