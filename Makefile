@@ -1,0 +1,75 @@
+# tether_planner developer entry points.  Everything runs from a project-local
+# virtualenv that this Makefile creates and keeps up to date by itself.
+#
+#   make run     end-to-end demo with the default configuration
+#   make test    the whole test suite   (extra pytest args: PYTEST_ARGS="-k foo")
+#   make bench   benchmarks
+#   make colcon  check that `colcon build` installs the package the ROS way
+#   make clean   remove build products (keeps the venv; `make distclean` drops it)
+
+VENV ?= .venv
+PYTHON ?= python3
+PYTEST_ARGS ?=
+DEMO_ARGS ?=
+
+ROS_PIP_PACKAGES := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
+	numpy scipy matplotlib pytest hypothesis
+PIP := $(VENV)/bin/python -m pip --disable-pip-version-check
+
+# DDS discovery must stay on loopback for every process any recipe starts.
+# (The per-session ROS_DOMAIN_ID is chosen in test/conftest.py.)
+export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
+
+DEPS_STAMP := $(VENV)/.tether_planner-deps.stamp
+PROJECT_STAMP := $(VENV)/.tether_planner-project.stamp
+
+.PHONY: all venv test run bench colcon clean distclean
+.DEFAULT_GOAL := test
+
+all: test
+
+venv: $(PROJECT_STAMP)
+
+$(VENV)/bin/python:
+	$(PYTHON) -m venv $(VENV)
+
+# Third-party dependencies: installed once per venv (pip is idempotent, so a
+# venv made by hand is simply completed).  Delete the stamp to force a re-run.
+$(DEPS_STAMP): | $(VENV)/bin/python
+	$(PIP) install -q $(ROS_PIP_PACKAGES)
+	touch $@
+
+# The project itself, editable; re-run when its packaging metadata changes or
+# a new top-level package appears (setuptools' editable finder maps the
+# top-level packages it saw at install time).  setup.cfg's [install]
+# install_scripts (for `ros2 run`) does not apply here: pip builds a PEP 660
+# wheel, and a wheel's console scripts go to $(VENV)/bin.
+$(PROJECT_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml \
+		$(wildcard */__init__.py)
+	$(PIP) install -q -e .
+	touch $@
+
+test: $(PROJECT_STAMP)
+	@$(VENV)/bin/python -m pytest -q test $(PYTEST_ARGS); rc=$$?; \
+	if [ $$rc -eq 5 ]; then \
+		echo "make test: ERROR: pytest collected no tests (exit 5)" >&2; \
+	fi; \
+	exit $$rc
+
+run: $(PROJECT_STAMP)
+	$(VENV)/bin/tether-demo $(DEMO_ARGS)
+
+bench: $(PROJECT_STAMP)
+	$(VENV)/bin/python bench/run_all.py
+
+colcon:
+	PYTHON=$(PYTHON) bash scripts/colcon_check.sh
+
+clean:
+	rm -rf build install log out .pytest_cache .hypothesis *.egg-info
+	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune \
+		-exec rm -rf {} + 2>/dev/null || true
+	rm -f $(PROJECT_STAMP)
+
+distclean: clean
+	rm -rf $(VENV)
