@@ -1,0 +1,108 @@
+"""WinchProfile <-> trajectory_msgs/JointTrajectory; setpoints as sensor_msgs/JointState.
+
+One prismatic joint, SI units (docs/interfaces.md): positions = [tether paid out r
+(m)], velocities = [cable rate r_dot (m/s), positive paying out], accelerations =
+[r_ddot (m/s^2)], effort = [commanded tension (N)]. ``time_from_start`` is the
+plan time after ejection, rounded to the nanosecond (the profile's samples are at
+least 1 us apart, so it stays strictly increasing). ``header.stamp`` is the
+planned ejection time; a zero stamp means "start at the first sample". The last
+point (release) has a nonzero velocity: the follower must accept a nonzero final
+velocity (ros2_control's ``allow_nonzero_velocity_at_trajectory_end``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Header
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from tether_planner.winch_profile import WinchProfile
+
+from .time import duration_from_seconds, duration_to_seconds, time_from_ns, time_from_seconds, time_to_seconds
+
+
+def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -> JointTrajectory:
+    """The profile as a one-joint JointTrajectory (see the module docstring).
+
+    Parameters
+    ----------
+    profile : WinchProfile
+    joint_name : str
+        Name of the winch joint.
+    frame_id : str
+        ``header.frame_id`` (the frame of the companion payload path).
+    """
+    msg = JointTrajectory()
+    msg.header = Header(stamp=time_from_seconds(profile.ejection_time), frame_id=frame_id)
+    msg.joint_names = [joint_name]
+    columns = zip(profile.times.tolist(), profile.tether_length.tolist(), profile.cable_rate.tolist(),
+                  profile.cable_accel.tolist(), profile.tension.tolist())
+    msg.points = [JointTrajectoryPoint(positions=[r], velocities=[v], accelerations=[a], effort=[f],
+                                       time_from_start=duration_from_seconds(t))
+                  for t, r, v, a, f in columns]
+    return msg
+
+
+def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float, joint_name: str = "") -> WinchProfile:
+    """A WinchProfile from a JointTrajectory, validated.
+
+    Parameters
+    ----------
+    msg : JointTrajectory
+        With positions, velocities, accelerations and effort for every point.
+    reduced_mass : float
+        Reduced mass (kg) relating tension to tau (from the plan report's
+        ``reduced_mass_kg``).
+    joint_name : str
+        Joint to read; '' takes the only joint of a one-joint message.
+
+    Raises
+    ------
+    ValueError
+        Unknown or ambiguous joint, no points, a point missing a field or with
+        mismatched array lengths, non-increasing times, or non-finite values.
+        (``rate_hz`` and ``requested_rate_hz`` are not carried by the message
+        and come back as NaN.)
+    """
+    names = list(msg.joint_names)
+    if joint_name:
+        if joint_name not in names:
+            raise ValueError(f"joint {joint_name!r} is not in joint_names {names}")
+        j = names.index(joint_name)
+    elif len(names) == 1:
+        j = 0
+    else:
+        raise ValueError(f"joint_names must hold exactly one joint when none is named, got {names}")
+    if not msg.points:
+        raise ValueError("points must not be empty")
+    rows = []
+    for i, p in enumerate(msg.points):
+        fields = (p.positions, p.velocities, p.accelerations, p.effort)
+        if any(len(f) != len(names) for f in fields):
+            raise ValueError(f"points[{i}] must have positions, velocities, accelerations and effort of "
+                             f"length {len(names)} (one per joint), got "
+                             f"{[len(f) for f in fields]}")
+        rows.append((duration_to_seconds(p.time_from_start), *(float(f[j]) for f in fields)))
+    t, r, v, a, f = np.array(rows).T
+    return WinchProfile(times=t, tether_length=r, cable_rate=v, cable_accel=a, tension=f,
+                        reduced_mass=float(reduced_mass), ejection_time=time_to_seconds(msg.header.stamp),
+                        rate_hz=math.nan, requested_rate_hz=math.nan, decimated=False)
+
+
+def setpoint_to_joint_state(joint_name: str, stamp_ns: int, position: float, velocity: float,
+                            effort: float) -> JointState:
+    """One streamed setpoint as a JointState.
+
+    Parameters
+    ----------
+    joint_name : str
+    stamp_ns : int
+        ``header.stamp`` (ns since the epoch).
+    position, velocity, effort : float
+        Tether length (m), predicted cable rate (m/s), commanded tension (N).
+    """
+    return JointState(header=Header(stamp=time_from_ns(stamp_ns)), name=[joint_name],
+                      position=[float(position)], velocity=[float(velocity)], effort=[float(effort)])

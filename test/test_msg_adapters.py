@@ -1,0 +1,155 @@
+"""msg_adapters round trips, without a ROS graph (message classes only)."""
+
+import json
+import math
+from decimal import ROUND_HALF_EVEN, Decimal
+
+import numpy as np
+import pytest
+
+from builtin_interfaces.msg import Duration, Time
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
+
+from msg_adapters import time as mt
+from msg_adapters.winch_profile import from_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
+from tether_planner.evaluation import evaluate
+from tether_planner.winch_profile import WinchProfile, build_winch_profile, reduced_mass
+
+pytestmark = pytest.mark.ros
+
+
+def _exact_ns(seconds: float) -> int:
+    """Independent reference: the float's exact decimal value times 1e9, rounded half-even."""
+    return int((Decimal(seconds) * 10**9).to_integral_value(rounding=ROUND_HALF_EVEN))
+
+
+# ---- time -------------------------------------------------------------------
+
+STAMPS_NS = [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
+
+
+@pytest.mark.parametrize("ns", STAMPS_NS)
+def test_time_ns_round_trip_is_exact(ns):
+    msg = mt.time_from_ns(ns)
+    assert (msg.sec, msg.nanosec) == (ns // 10**9, ns % 10**9)
+    assert mt.time_to_ns(msg) == ns
+    assert mt.time_to_ns(Time(sec=msg.sec, nanosec=msg.nanosec)) == ns
+
+
+@pytest.mark.parametrize("ns", [-1, -250_000_000, -(2**31) * 10**9, *STAMPS_NS])
+def test_duration_ns_round_trip_is_exact(ns):
+    msg = mt.duration_from_ns(ns)
+    assert 0 <= msg.nanosec < 10**9
+    assert msg.sec * 10**9 + msg.nanosec == ns
+    assert mt.duration_to_ns(msg) == ns
+
+
+def test_negative_duration_convention():
+    msg = mt.duration_from_seconds(-0.25)
+    assert (msg.sec, msg.nanosec) == (-1, 750_000_000)
+    assert mt.duration_to_seconds(msg) == -0.25
+
+
+@pytest.mark.parametrize("seconds", [1e9 + 0.123456789, 1_700_000_000.5, 0.1, 2.0 / 3.0, 3599.999999999,
+                                     123456.000000001, 2**31 - 1 + 0.999999999])
+def test_seconds_to_ns_rounds_exactly(seconds):
+    assert mt.seconds_to_ns(seconds) == _exact_ns(seconds)
+    # Back to float: the float nearest to the exact ns value.
+    assert mt.ns_to_seconds(mt.seconds_to_ns(seconds)) == float(Decimal(_exact_ns(seconds)) / Decimal(10**9))
+
+
+@pytest.mark.parametrize("seconds", [1e9 + 0.123456789, 1_700_000_000.5, 4.6e6 + 1e-3, 2**31 - 1.5])
+def test_float_seconds_round_trip_where_float_is_coarser_than_ns(seconds):
+    # Above ~4.5e6 s a float's spacing exceeds 1 ns, so no information is lost.
+    assert mt.time_to_seconds(mt.time_from_seconds(seconds)) == seconds
+    assert mt.duration_to_seconds(mt.duration_from_seconds(seconds)) == seconds
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, "1.0", True])
+def test_seconds_to_ns_rejects_non_numbers(bad):
+    with pytest.raises(ValueError, match="seconds must be a finite number"):
+        mt.seconds_to_ns(bad)
+
+
+def test_out_of_range_stamps_are_rejected():
+    with pytest.raises(ValueError, match=r"outside the message's int32 seconds range"):
+        mt.time_from_ns(2**31 * 10**9)
+    with pytest.raises(ValueError, match=r"a Time stamp must be >= 0 ns"):
+        mt.time_from_ns(-1)
+
+
+# ---- winch profile <-> JointTrajectory --------------------------------------
+
+@pytest.fixture(scope="module")
+def profile():
+    tf, v0, tau = 3600.0, 10.0, 2.0
+    ev = evaluate(0.0, [tf - math.sqrt(2 * v0 * tf / tau)], v0=v0, tau_max=tau, t_final=tf)
+    return build_winch_profile(ev, 0.7, reduced_mass(100.0, 1.0e5), ejection_time=1.7e9 + 0.25)
+
+
+def test_profile_to_joint_trajectory_fields(profile):
+    msg = to_joint_trajectory(profile, "tether_winch", "orbiter_lvlh")
+    assert list(msg.joint_names) == ["tether_winch"]
+    assert msg.header.frame_id == "orbiter_lvlh"
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 250_000_000)
+    assert len(msg.points) == profile.times.size
+    ns = [mt.duration_to_ns(p.time_from_start) for p in msg.points]
+    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns == [_exact_ns(t) for t in profile.times.tolist()]
+    k = len(msg.points) // 2
+    p = msg.points[k]
+    assert list(p.positions) == [profile.tether_length[k]]
+    assert list(p.velocities) == [profile.cable_rate[k]]
+    assert list(p.accelerations) == [profile.cable_accel[k]]
+    assert list(p.effort) == [profile.tension[k]]
+    assert msg.points[-1].velocities[0] != 0.0
+
+
+def test_profile_joint_trajectory_round_trip(profile):
+    back = from_joint_trajectory(to_joint_trajectory(profile, "tether_winch", "f"), profile.reduced_mass)
+    np.testing.assert_allclose(back.times, profile.times, rtol=0, atol=5e-10)
+    for name in ("tether_length", "cable_rate", "cable_accel", "tension", "tau"):
+        np.testing.assert_array_equal(getattr(back, name), getattr(profile, name), err_msg=name)
+    assert back.ejection_time == profile.ejection_time
+    assert back.reduced_mass == profile.reduced_mass
+    assert math.isnan(back.rate_hz)
+
+
+def test_zero_stamp_round_trip():
+    t = np.array([0.0, 0.5, 1.0])
+    p = WinchProfile(times=t, tether_length=t, cable_rate=t + 1, cable_accel=-t, tension=2 * t, reduced_mass=3.0)
+    msg = to_joint_trajectory(p, "j", "f")
+    assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
+    assert from_joint_trajectory(msg, 3.0, "j").ejection_time == 0.0
+
+
+def _point(t, n=1):
+    return JointTrajectoryPoint(positions=[1.0] * n, velocities=[1.0] * n, accelerations=[0.0] * n,
+                                effort=[1.0] * n, time_from_start=mt.duration_from_seconds(t))
+
+
+@pytest.mark.parametrize("names, points, joint, match", [
+    (["a"], [], "", "points must not be empty"),
+    (["a", "b"], [_point(0.0, 2)], "", "exactly one joint"),
+    (["a"], [_point(0.0)], "b", "joint 'b' is not in joint_names"),
+    (["a"], [JointTrajectoryPoint(positions=[1.0])], "", r"points\[0\] must have positions"),
+    (["a"], [_point(0.0), _point(0.0)], "", "strictly increasing"),
+])
+def test_bad_joint_trajectories_are_rejected(names, points, joint, match):
+    msg = JointTrajectory(joint_names=names, points=points)
+    with pytest.raises(ValueError, match=match):
+        from_joint_trajectory(msg, 1.0, joint)
+
+
+def test_two_joint_message_reads_the_named_joint():
+    p = JointTrajectoryPoint(positions=[1.0, 2.0], velocities=[3.0, 4.0], accelerations=[5.0, 6.0],
+                             effort=[7.0, 8.0], time_from_start=Duration(sec=0))
+    back = from_joint_trajectory(JointTrajectory(joint_names=["x", "w"], points=[p]), 2.0, "w")
+    assert (back.tether_length[0], back.cable_rate[0], back.cable_accel[0], back.tension[0]) == (2, 4, 6, 8)
+
+
+def test_setpoint_joint_state():
+    msg = setpoint_to_joint_state("tether_winch", 1_700_000_000_123_456_789, 12.5, -3.0, 199.8)
+    assert list(msg.name) == ["tether_winch"]
+    assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([12.5], [-3.0], [199.8])
+    assert mt.time_to_ns(msg.header.stamp) == 1_700_000_000_123_456_789
