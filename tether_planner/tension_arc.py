@@ -150,18 +150,44 @@ def shuttle_elements(radius, radial_speed, h, tau: float) -> ShuttleElements:
     return ShuttleElements(tau, epsilon, h, alpha, beta, delta, m, mc, c1, c2, c3, period)
 
 
+def _time_integral(phi, el: ShuttleElements):
+    """t - T_o for phi in [0, pi/2] in a cancellation-free form of Eq. 16 (s).
+
+    Eq. 16's terms c1 E and c2 sin(2 phi)/Delta nearly cancel when 1 - m is small
+    (small h), which costs a relative precision alpha/beta in t and in the
+    velocities near perishuttle. Integrating dt/dphi = sqrt(2) r / (sqrt(tau (alpha
+    - delta)) Delta) with r/Delta = beta/Delta + m (beta - delta) sin^2/Delta^3 gives
+    the same function as a sum of positive terms,
+    sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1, Delta^2)/3].
+    """
+    s = np.sin(phi)
+    c2 = np.cos(phi) ** 2
+    d2 = c2 + el.m_complement * s * s
+    f = s * elliprf(c2, d2, 1.0)
+    j3 = s**3 * elliprd(c2, 1.0, d2) / 3.0
+    return math.sqrt(2.0) * (el.beta * f + el.m * (el.beta - el.delta) * j3) / np.sqrt(el.tau * (el.alpha - el.delta))
+
+
 def time_since_perishuttle(phi, el: ShuttleElements):
-    """t - T_o as a function of the auxiliary angle phi in [0, pi], Eq. 16 (s)."""
-    f, e, _ = _half_period_integrals(phi, el.m, el.m_complement)
-    delta_phi = np.sqrt(np.cos(phi) ** 2 + el.m_complement * np.sin(phi) ** 2)
-    return el.c1 * e + el.c2 * np.sin(2.0 * phi) / delta_phi + el.c3 * f
+    """t - T_o as a function of the auxiliary angle phi in [0, pi], Eq. 16 (s).
+
+    Evaluated as :func:`_time_integral` on [0, pi/2] and by the symmetry
+    t(pi - phi) = T - t(phi) beyond, with T the period of Eq. 19.
+    """
+    phi = np.asarray(phi, dtype=float)
+    upper = phi > 0.5 * np.pi
+    t = _time_integral(np.where(upper, np.pi - phi, phi), el)
+    return np.where(upper, el.period - t, t)
 
 
 def dt_dphi(phi, el: ShuttleElements):
-    """Derivative of Eq. 16 with respect to phi, Eq. 22 (s/rad)."""
+    """Derivative of Eq. 16 with respect to phi, Eq. 22 (s/rad).
+
+    Eq. 22 simplifies to sqrt(2) r(phi) / (sqrt(tau (alpha - delta)) Delta(phi)); this
+    form has no cancellation near perishuttle when 1 - m is small.
+    """
     d = np.sqrt(np.cos(phi) ** 2 + el.m_complement * np.sin(phi) ** 2)
-    s2p = np.sin(2.0 * phi)
-    return el.c1 * d + el.c2 * (2.0 * np.cos(2.0 * phi) / d + el.m * s2p**2 / (2.0 * d**3)) + el.c3 / d
+    return math.sqrt(2.0) * radius_of_phi(phi, el) / (np.sqrt(el.tau * (el.alpha - el.delta)) * d)
 
 
 def radius_of_phi(phi, el: ShuttleElements):
@@ -204,27 +230,44 @@ def phase_of_state(radius, radial_speed, el: ShuttleElements):
     return np.where(rdot < 0.0, np.pi - phi, phi)
 
 
+_PHASE_TABLE = np.linspace(0.0, np.pi, 17)
+
+
+def _column(el: ShuttleElements) -> ShuttleElements:
+    """The same elements as (n, 1) arrays, to broadcast against a table of phases."""
+    return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[:, None] for f in (
+        "epsilon", "h", "alpha", "beta", "delta", "m", "m_complement", "c1", "c2", "c3", "period")))
+
+
 def solve_phase(t_reduced, el: ShuttleElements):
     """Solve Eq. 16 for phi in [0, pi] given t - T_o in [0, period) (s).
 
-    Safeguarded Newton with the derivative of Eq. 22 inside the bracket [0, pi];
-    t(phi) is strictly increasing, so the bracket always holds the root.
+    t(phi) is strictly increasing. A 17-point table of t(phi) per element brackets
+    the root (eccentric arcs make t(phi) far from linear, which would cost a
+    plain Newton start many bisections); safeguarded Newton with Eq. 22 then
+    converges in a few steps inside that bracket.
     """
     target = np.asarray(t_reduced, dtype=float)
-    lo = np.zeros_like(target)
-    hi = np.full_like(target, np.pi)
-    phi = np.pi * target / el.period
+    table = time_since_perishuttle(_PHASE_TABLE[None, :], _column(el))
+    j = np.clip(np.sum(table <= target[:, None], axis=1) - 1, 0, _PHASE_TABLE.size - 2)
+    rows = np.arange(target.size)
+    t_lo, t_hi = table[rows, j], table[rows, j + 1]
+    lo, hi = _PHASE_TABLE[j], _PHASE_TABLE[j + 1]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        frac = np.clip(np.where(t_hi > t_lo, (target - t_lo) / (t_hi - t_lo), 0.5), 0.0, 1.0)
+    phi = lo + frac * (hi - lo)
     for _ in range(_NEWTON_MAX_ITER):
         residual = time_since_perishuttle(phi, el) - target
         lo = np.where(residual <= 0.0, phi, lo)
         hi = np.where(residual >= 0.0, phi, hi)
         step = residual / dt_dphi(phi, el)
         trial = phi - step
-        outside = ~((trial > lo) & (trial < hi))
+        outside = ~((trial >= lo) & (trial <= hi))
         new_phi = np.where(outside, 0.5 * (lo + hi), trial)
-        converged = np.abs(new_phi - phi) <= 4e-16 * np.pi
+        # Rounding makes the last Newton steps dither by an ulp or two: stop there.
+        converged = (np.abs(new_phi - phi) <= 4e-15) | (np.abs(residual) <= 1e-15 * el.period)
         phi = new_phi
-        if np.all(converged | (hi - lo <= 4e-16 * np.pi)):
+        if np.all(converged | (hi - lo <= 4e-15)):
             break
     return phi
 
@@ -358,6 +401,8 @@ def propagate_tension(state, dt, tau: float, omega: float):
     pos, vel = rotating_to_inertial(x2, omega)
     pos, vel = propagate_tension_inertial(pos, vel, dt_b, tau)
     out = inertial_to_rotating(pos, vel, dt_b, omega)
+    # The frame round trip is not exact in floating point; a zero-length arc must be.
+    out = np.where((dt_b == 0.0)[:, None], x2, out)
     return out[0] if (x.ndim == 1 and dt_arr.ndim == 0) else out
 
 
@@ -436,7 +481,9 @@ def tension_arc_extremes(state, dt, tau: float, omega: float):
         rad_to_apex = np.minimum(_first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce))
     to_peri = np.where(radial, rad_to_origin, to_peri)
     to_apo = np.where(radial, rad_to_apex, to_apo)
-    to_peak = np.where(radial, rad_to_origin, to_peak)
+    # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next arrival.
+    rad_to_arrival = np.where(rad_to_origin > 0.0, rad_to_origin, 0.5 * bounce)
+    to_peak = np.where(radial, rad_to_arrival, to_peak)
     r_star = np.where(radial, 0.0, r_star)
     v_star = np.where(radial, v_c, v_star)
     apo = np.where(radial, el.epsilon / tau, el.alpha)
