@@ -1,0 +1,84 @@
+"""The ``~/plan`` service (std_srvs/srv/Trigger) message: JSON <-> plan result or error.
+
+Success: ``success=True``, ``message`` = compact JSON of the plan (the keys of
+``tether-plan optimize --json``) plus ``plan_id``. Failure: ``success=False``,
+``message`` = ``{"error": CODE, "message": "..."}`` with CODE one of
+:data:`ERROR_CODES`. Only strict JSON is written (non-finite numbers are already
+``null`` in the plan JSON; a stray one is refused rather than sent as ``NaN``).
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+
+INVALID_PARAMETERS = "INVALID_PARAMETERS"
+INFEASIBLE = "INFEASIBLE"
+NOT_CONVERGED = "NOT_CONVERGED"
+ERROR_CODES = (INVALID_PARAMETERS, INFEASIBLE, NOT_CONVERGED)
+
+_STATUS_ERRORS = {"INFEASIBLE": INFEASIBLE, "NOT_CONVERGED": NOT_CONVERGED}
+
+
+def compact_json(value) -> str:
+    """Strict, compact JSON text (no spaces, no NaN/Infinity)."""
+    return json.dumps(value, separators=(",", ":"), allow_nan=False)
+
+
+def error_for_status(status: str):
+    """Error code of a PlanSolution status ('OK' -> None; unknown -> NOT_CONVERGED)."""
+    return None if status == "OK" else _STATUS_ERRORS.get(status, NOT_CONVERGED)
+
+
+def success_message(plan_json: dict, plan_id: str) -> str:
+    """The response message of a successful plan: its JSON plus ``plan_id``."""
+    return compact_json(dict(plan_json, plan_id=plan_id))
+
+
+def error_message(code: str, message: str) -> str:
+    """The response message of a failure."""
+    if code not in ERROR_CODES:
+        raise ValueError(f"error code must be one of {', '.join(ERROR_CODES)}, got {code!r}")
+    return compact_json({"error": code, "message": str(message)})
+
+
+@dataclass(frozen=True)
+class PlanResponse:
+    """A decoded ``~/plan`` response.
+
+    Attributes
+    ----------
+    success : bool
+    plan : dict or None
+        The plan JSON (with ``plan_id``) on success.
+    error : str or None
+        One of :data:`ERROR_CODES` on failure.
+    message : str
+        The plan's message on success, the failure's reason otherwise.
+    """
+
+    success: bool
+    plan: dict = None
+    error: str = None
+    message: str = ""
+
+
+def parse_response(success: bool, message: str) -> PlanResponse:
+    """Decode a Trigger response's (success, message).
+
+    Raises
+    ------
+    ValueError
+        When the message is not the JSON object this service writes.
+    """
+    try:
+        body = json.loads(message)
+    except ValueError as exc:
+        raise ValueError(f"plan response message is not JSON: {exc}") from None
+    if not isinstance(body, dict):
+        raise ValueError(f"plan response message must be a JSON object, got {type(body).__name__}")
+    if success:
+        return PlanResponse(success=True, plan=body, message=str(body.get("message", "")))
+    if body.get("error") not in ERROR_CODES:
+        raise ValueError(f"failed plan response must carry error in {ERROR_CODES}, got {body.get('error')!r}")
+    return PlanResponse(success=False, error=body["error"], message=str(body.get("message", "")))
