@@ -1,0 +1,80 @@
+"""Free arcs: the Clohessy-Wiltshire transition matrix (Eq. 9) against Eq. 7 integrated numerically.
+
+Errors are relative to the state's scale: position errors over the largest
+separation reached on the reference trajectory, velocity errors over the largest
+rotating-frame speed reached on it (both from the numerical solution).
+"""
+
+import math
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from scipy.integrate import solve_ivp
+
+from tether_planner.free_arc import cw_transition_matrix, free_arc_max_separation, free_arc_rhs, propagate_free
+from tether_planner.orbit import ReferenceOrbit
+
+OMEGA = ReferenceOrbit.from_period(5400.0).omega
+
+
+def eq7(t, x, omega):
+    """Eq. 7 written out here, independently of free_arc_rhs."""
+    return [x[2], x[3], 2.0 * omega * x[3] + 3.0 * omega**2 * x[0], -2.0 * omega * x[2]]
+
+
+states = st.tuples(*[st.floats(-1e5, 1e5)] * 2, *[st.floats(-100.0, 100.0)] * 2).map(np.array)
+periods = st.floats(3000.0, 20000.0)
+
+
+@settings(max_examples=25, deadline=None)
+@given(x0=states, period=periods)
+def test_matches_eq7_over_several_periods(x0, period):
+    omega = 2.0 * math.pi / period
+    t = np.linspace(0.0, 3.7 * period, 15)
+    ref = solve_ivp(eq7, (0.0, t[-1]), x0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t, args=(omega,)).y.T
+    got = propagate_free(np.broadcast_to(x0, (t.size, 4)), t, omega)
+    length = max(np.hypot(ref[:, 0], ref[:, 1]).max(), 1e-3)
+    speed = max(np.hypot(ref[:, 2], ref[:, 3]).max(), 1e-6)
+    assert np.abs(got[:, :2] - ref[:, :2]).max() <= 1e-9 * length
+    assert np.abs(got[:, 2:] - ref[:, 2:]).max() <= 1e-9 * speed
+
+
+def test_rhs_is_eq7():
+    x = np.array([1.0, -2.0, 0.3, 0.7])
+    np.testing.assert_allclose(free_arc_rhs(x, OMEGA), eq7(0.0, x, OMEGA), rtol=1e-15)
+
+
+def test_identity_at_zero():
+    assert np.array_equal(cw_transition_matrix(OMEGA, 0.0), np.eye(4))
+
+
+@settings(max_examples=50, deadline=None)
+@given(t1=st.floats(-2e4, 2e4), t2=st.floats(-2e4, 2e4))
+def test_semigroup(t1, t2):
+    lhs = cw_transition_matrix(OMEGA, t2) @ cw_transition_matrix(OMEGA, t1)
+    rhs = cw_transition_matrix(OMEGA, t1 + t2)
+    # Entries grow like Omega (t1 + t2) (the secular along-track drift), so compare per scale.
+    scale = np.abs(cw_transition_matrix(OMEGA, abs(t1) + abs(t2))).max() + 1.0
+    np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-13 * scale)
+
+
+def test_batched_matrices_equal_single():
+    dts = np.array([0.0, 10.0, 5400.0, -300.0])
+    batch = cw_transition_matrix(OMEGA, dts)
+    assert batch.shape == (4, 4, 4)
+    for k, dt in enumerate(dts):
+        assert np.array_equal(batch[k], cw_transition_matrix(OMEGA, dt))
+
+
+def test_max_separation_vs_dense_sampling():
+    rng = np.random.default_rng(3)
+    x0 = np.column_stack([rng.normal(0, 1e3, (20, 2)), rng.normal(0, 5.0, (20, 2))])
+    dts = rng.uniform(10.0, 2.0 * 5400.0, 20)
+    got = free_arc_max_separation(x0, dts, OMEGA)
+    for k in range(20):
+        t = np.linspace(0.0, dts[k], 200001)
+        y = propagate_free(np.broadcast_to(x0[k], (t.size, 4)), t, OMEGA)
+        dense = np.hypot(y[:, 0], y[:, 1]).max()
+        # The dense grid can only under-estimate; its miss is <= |r_dot|max * step ~ 1e-6 relative.
+        assert dense * (1 - 1e-12) <= got[k] <= dense * (1 + 1e-6)
