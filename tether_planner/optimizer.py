@@ -1,0 +1,724 @@
+"""The lofting optimizer: ejection angle and switching times that maximise Delta E (Eq. 25-26).
+
+The decision vector is z = [theta0 (rad), t_1/T_f, ..., t_k/T_f] with k = 2N - 1
+switching times for N tension arcs. Derivatives are central finite differences
+of the analytic state solutions, evaluated as one vectorised batch per stencil
+(the paper also differentiates numerically; the batch makes it cheap).
+Unconstrained problems use a modified Newton method with a backtracking line
+search; side conditions use SLSQP with the same finite-difference Jacobians, and
+the reduced Hessian of the Lagrangian certifies the result.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+from scipy.optimize import minimize
+from scipy.stats import qmc
+
+from .evaluation import _numeric_metrics, build_evaluation, plan_metrics
+from .orbit import ReferenceOrbit, delta_e
+from .problem import LoftingProblem
+from .solution import PlanSolution
+from .trajectory import cable_rate, release_states, separation
+
+STEP_THETA = 1e-4
+"""Finite-difference step in theta0 (rad)."""
+STEP_TIME = 1e-5
+"""Finite-difference step in t/T_f (dimensionless)."""
+MIN_ARC_FRACTION = 1e-4
+"""Shortest arc allowed while optimizing, as a fraction of T_f."""
+GRADIENT_TOLERANCE = 1e-8
+"""Convergence: |grad_z Delta E| <= tol * (|Delta E| + 1 J/kg)."""
+CONSTRAINT_TOLERANCE = 1e-6
+"""Side conditions hold when violated by at most tol x their scale (m, m/s)."""
+MAX_NEWTON_ITERATIONS = 60
+LINE_SEARCH_HALVINGS = 12
+SLSQP_MAX_ITERATIONS = 100
+MIN_STEP_SCALE = 1e-3
+PRUNE_AFTER = 3
+PRUNE_GAP = 0.05
+PRUNE_KEEP = 3
+"""Multi-start Newton drops, after PRUNE_AFTER iterations, starts whose Delta E trails the
+best start's by more than PRUNE_GAP (relative), always keeping the PRUNE_KEEP best."""
+CONTINUATION_START = 900.0
+"""T_f (s) at which automatic continuation starts (short enough for the Eq. 29 start)."""
+CONTINUATION_STEP = 600.0
+"""Largest T_f increment (s) of one continuation step."""
+
+
+def gravity_free_start(problem: LoftingProblem) -> np.ndarray:
+    """Eq. 29: T_sw = T_f - sqrt(2 v0 T_f / tau); theta0 = 0 (loft) or pi (deorbit). Returns z."""
+    t_f = problem.t_final
+    t_sw = t_f - math.sqrt(2.0 * problem.v0 * t_f / problem.tau_max)
+    u = min(max(t_sw / t_f, 0.05), 0.98)
+    return np.array([0.0 if problem.objective == "loft" else math.pi, u])
+
+
+def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 4) -> np.ndarray:
+    """Single-arc start vectors: the Eq. 29 start and the best points of a coarse grid.
+
+    The Eq. 29 start ignores gravity; for T_f beyond a few minutes the optimum's
+    theta0 is far from 0 and Delta E has several local maxima. One vectorised
+    evaluation of a (theta0, T_f - T_sw) grid, the tension time log-spaced around
+    Eq. 29's, gives the best point of each of ``count`` theta0 basins.
+    """
+    base = gravity_free_start(problem)
+    theta = np.linspace(-math.pi, math.pi, 24, endpoint=False)
+    duration = np.clip((1.0 - base[1]) * np.geomspace(0.3, 4.0, 9), 2 * MIN_ARC_FRACTION, 0.95)
+    tt, dd = np.meshgrid(theta, duration, indexing="ij")
+    z = np.column_stack([tt.ravel(), 1.0 - dd.ravel()])
+    values = (problem.sign * model.metrics(z, need_all=False)["delta_e"]).reshape(tt.shape)
+    best_per_theta = np.nanmax(values, axis=1)
+    peaks = [i for i in range(theta.size)
+             if best_per_theta[i] >= best_per_theta[i - 1] and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
+    peaks = sorted(peaks, key=lambda i: -best_per_theta[i])[:count]
+    starts = [base] + [np.array([theta[i], 1.0 - duration[int(np.nanargmax(values[i]))]]) for i in peaks]
+    return np.array(starts)
+
+
+def _split(z):
+    z = np.atleast_2d(z)
+    return z[:, 0], z[:, 1:]
+
+
+class _Model:
+    """Batched evaluation of Delta E and the side-condition quantities for decision vectors z."""
+
+    def __init__(self, problem: LoftingProblem):
+        self.problem = problem
+        self.orbit = problem.orbit
+        self.nfev = 0
+
+    def metrics(self, z, need_all: bool):
+        theta0, u = _split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self.nfev += theta0.size
+        if p.model == "hill":
+            rows = [_numeric_metrics(th, tuple(uu * t_f), p.v0, p.tau_max, t_f, self.orbit, "hill")
+                    for th, uu in zip(theta0, u)]
+            return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        if need_all:
+            return plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+        release = release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        return {"release_state": release, "delta_e": delta_e(release, self.orbit),
+                "release_cable_rate": cable_rate(release), "release_separation": separation(release)}
+
+
+@dataclass(frozen=True)
+class _Condition:
+    """One side condition c(metrics) with c >= 0 (or == 0) and its scale for tolerances."""
+
+    name: str
+    kind: str
+    value: Callable
+    scale: float
+
+    @property
+    def needs_extremes(self) -> bool:
+        """True when the condition depends on more than the release state."""
+        return self.name in ("max_tether_length", "max_reel_speed", "min_tension_separation")
+
+
+def side_conditions(problem: LoftingProblem) -> tuple:
+    """The imposed side conditions as functions of the batched metrics."""
+    s = problem.side
+    out = []
+    if s.zero_release_cable_rate:
+        out.append(_Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0))
+    if s.release_tangent:
+        out.append(_Condition("release_tangent", "eq", lambda m: m["release_state"][:, 2], 1.0))
+    if s.min_release_separation > 0:
+        out.append(_Condition("min_release_separation", "ineq",
+                              lambda m: m["release_separation"] - s.min_release_separation, s.min_release_separation))
+    if s.max_tether_length > 0:
+        out.append(_Condition("max_tether_length", "ineq",
+                              lambda m: s.max_tether_length - m["max_tether_length"], s.max_tether_length))
+    if s.max_reel_speed > 0:
+        out.append(_Condition("max_reel_speed", "ineq",
+                              lambda m: s.max_reel_speed - m["max_reel_in_speed"], s.max_reel_speed))
+    if s.min_tension_separation > 0:
+        out.append(_Condition("min_tension_separation", "ineq",
+                              lambda m: m["min_separation_under_tension"] - s.min_tension_separation,
+                              s.min_tension_separation))
+    return tuple(out)
+
+
+def _steps(n: int, scale: float = 1.0) -> np.ndarray:
+    return scale * np.r_[STEP_THETA, np.full(n - 1, STEP_TIME)]
+
+
+def _gradient_stencil(z, scale: float = 1.0):
+    n = z.size
+    h = _steps(n, scale)
+    eye = np.eye(n) * h
+    return np.vstack([z, z + eye, z - eye]), h
+
+
+def _hessian_stencil(z, scale: float = 1.0):
+    n = z.size
+    h = _steps(n, scale)
+    eye = np.eye(n) * h
+    pts = [z, *(z + eye), *(z - eye)]
+    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
+    for i, j in pairs:
+        pts += [z + eye[i] + eye[j], z + eye[i] - eye[j], z - eye[i] + eye[j], z - eye[i] - eye[j]]
+    return np.array(pts), h, pairs
+
+
+def _derivatives(values, n, h, pairs):
+    """Gradient and Hessian from function values on the Hessian stencil."""
+    f0, fp, fm = values[0], values[1:n + 1], values[n + 1:2 * n + 1]
+    grad = (fp - fm) / (2.0 * h)
+    hess = np.diag((fp - 2.0 * f0 + fm) / h**2)
+    rest = values[2 * n + 1:].reshape(-1, 4)
+    for (i, j), (pp, pm, mp, mm) in zip(pairs, rest):
+        hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4.0 * h[i] * h[j])
+    return grad, hess
+
+
+def _ordering_ok(z) -> bool:
+    u = z[1:]
+    return bool(np.all(np.diff(np.r_[0.0, u, 1.0]) >= MIN_ARC_FRACTION))
+
+
+def _project_order(z):
+    """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
+    z = z.copy()
+    k = z.size - 1
+    lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
+    hi = 1.0 - MIN_ARC_FRACTION * np.arange(k, 0, -1)
+    u = np.clip(z[1:], lo, hi)
+    for i in range(1, k):
+        u[i] = max(u[i], u[i - 1] + MIN_ARC_FRACTION)
+    z[1:] = np.minimum(u, hi)
+    return z
+
+
+@dataclass(frozen=True)
+class _Result:
+    """Optimizer outcome in z; ``grad``/``hess`` are of the maximised sign * Delta E (Lagrangian)."""
+
+    z: np.ndarray
+    value: float
+    grad: np.ndarray
+    hess: np.ndarray
+    nit: int
+    success: bool
+    message: str
+    violation: dict
+    active_jacobian: np.ndarray = None
+    step_scale: float = 1.0
+
+
+def _newton_step(grad, hess):
+    """Ascent step -H^-1 g with H's eigenvalues forced negative (modified Newton), capped."""
+    w, v = np.linalg.eigh(hess)
+    w_mod = -np.maximum(np.abs(w), 1e-6 * max(np.abs(w).max(), 1e-12))
+    step = -v @ ((v.T @ grad) / w_mod)
+    limit = np.r_[0.5, np.full(grad.size - 1, 0.1)]
+    return step * min(1.0, float(np.min(limit / np.maximum(np.abs(step), 1e-300))))
+
+
+def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None):
+    """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation."""
+    scales = np.ones(len(z_batch)) if scales is None else scales
+    stencils = [_hessian_stencil(z, sc) for z, sc in zip(z_batch, scales)]
+    pts = np.vstack([st[0] for st in stencils])
+    f = (sign * model.metrics(pts, need_all=False)["delta_e"]).reshape(len(z_batch), -1)
+    n = z_batch.shape[1]
+    out = [_derivatives(fk, n, st[1], st[2]) for fk, st in zip(f, stencils)]
+    return f[:, 0], [o[0] for o in out], [o[1] for o in out]
+
+
+def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
+    """Maximise sign * Delta E from each start (rows of z0) by modified Newton steps.
+
+    The starts are iterated together so every finite-difference stencil and
+    line-search trial of all of them is one batched evaluation. The full Newton
+    step is tried with its whole stencil, so an accepted step (the usual case)
+    costs one evaluation; only a rejected one backtracks point by point.
+    Returns one _Result per start.
+    """
+    z = np.array([_project_order(row) for row in np.atleast_2d(np.asarray(z0, dtype=float))])
+    k, n = z.shape
+    active = np.ones(k, dtype=bool)
+    success = np.zeros(k, dtype=bool)
+    nit = np.zeros(k, dtype=int)
+    message = ["maximum iterations reached"] * k
+    # A rejected Newton step means the finite differences do not resolve the
+    # curvature (typically a pass within metres of the orbiter): shrink that
+    # start's steps, down to MIN_STEP_SCALE of the defaults.
+    scales = np.ones(k)
+    f0, grads, hessians = _stencil_derivatives(model, sign, z)
+    f0, grads, hessians = np.array(f0), list(grads), list(hessians)
+    for iteration in range(max_iter):
+        if iteration >= PRUNE_AFTER and k > PRUNE_KEEP:
+            behind = active & (f0 < f0.max() - PRUNE_GAP * abs(f0.max()))
+            behind[np.argsort(-f0)[:PRUNE_KEEP]] = False
+            for i in np.flatnonzero(behind):
+                active[i], message[i] = False, "abandoned: behind another start"
+        for i in np.flatnonzero(active):
+            g, h = grads[i], hessians[i]
+            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
+                active[i], message[i] = False, "non-finite derivatives"
+            elif np.linalg.norm(g) <= GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0):
+                active[i], success[i], message[i] = False, True, "gradient below tolerance"
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        nit[idx] += 1
+        steps = {i: _newton_step(grads[i], hessians[i]) for i in idx}
+        trials = np.array([_project_order(z[i] + steps[i]) for i in idx])
+        ft, gt, ht = _stencil_derivatives(model, sign, trials, scales[idx])
+        pending = []
+        for j, i in enumerate(idx):
+            if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
+                _accept(z, i, trials[j], active, success, message)
+                f0[i], grads[i], hessians[i] = ft[j], gt[j], ht[j]
+            else:
+                steps[i] = 0.5 * steps[i]
+                scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
+                pending.append(i)
+        moved = []
+        for _ in range(LINE_SEARCH_HALVINGS):
+            if not pending:
+                break
+            trials = np.array([_project_order(z[i] + steps[i]) for i in pending])
+            ft = sign * model.metrics(trials, need_all=False)["delta_e"]
+            still = []
+            for i, trial, f_trial in zip(pending, trials, ft):
+                if _armijo(f_trial, f0[i], grads[i], trial - z[i]):
+                    _accept(z, i, trial, active, success, message)
+                    moved.append(i)
+                else:
+                    steps[i] = 0.5 * steps[i]
+                    still.append(i)
+            pending = still
+        for i in pending:
+            active[i], message[i] = False, "line search failed"
+            success[i] = np.linalg.norm(grads[i]) <= 1e3 * GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0)
+        if moved:
+            fm, gm, hm = _stencil_derivatives(model, sign, z[moved], scales[moved])
+            for j, i in enumerate(moved):
+                f0[i], grads[i], hessians[i] = fm[j], gm[j], hm[j]
+    return [_Result(z[i], sign * f0[i], grads[i], hessians[i], int(nit[i]), bool(success[i]), message[i], {},
+                    np.zeros((0, n)), float(scales[i])) for i in range(k)]
+
+
+def _armijo(f_trial, f_old, grad, step) -> bool:
+    """Sufficient ascent, with an allowance for rounding in Delta E."""
+    return bool(np.isfinite(f_trial) and f_trial >= f_old + 1e-4 * float(grad @ step) - 1e-12 * (abs(f_old) + 1.0))
+
+
+def _accept(z, i, trial, active, success, message):
+    moved = np.abs(trial - z[i]).max()
+    z[i] = trial
+    if moved <= 1e-13:
+        active[i], success[i], message[i] = False, True, "step below tolerance"
+
+
+def _slsqp(model: _Model, sign: float, z0, conditions) -> _Result:
+    """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
+    n = len(z0)
+    cache = {}
+    extremes = any(c.needs_extremes for c in conditions)
+
+    def evaluate_at(z):
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in cache:
+            pts, h = _gradient_stencil(np.asarray(z, dtype=float))
+            m = model.metrics(pts, need_all=extremes)
+            f = -sign * m["delta_e"]
+            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(len(conditions), pts.shape[0])
+            cache.clear()
+            cache[key] = (f[0], _central(f, n, h), cons[:, 0], np.array([_central(c, n, h) for c in cons]))
+        return cache[key]
+
+    constraints = [{"type": "ineq", "fun": _order_values, "jac": lambda z: _order_jac(n)}]
+    for i, c in enumerate(conditions):
+        constraints.append({"type": c.kind, "fun": lambda z, i=i: evaluate_at(z)[2][i],
+                            "jac": lambda z, i=i: evaluate_at(z)[3][i]})
+    scale = abs(evaluate_at(z0)[0]) + 1.0
+    res = minimize(lambda z: evaluate_at(z)[0] / scale, np.asarray(z0, dtype=float),
+                   jac=lambda z: evaluate_at(z)[1] / scale, method="SLSQP", constraints=constraints,
+                   options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-13})
+    z = np.asarray(res.x, dtype=float)
+    f0, grad, cons, cjac = evaluate_at(z)
+    violation = {c.name: max(0.0, float(-cons[i] if c.kind == "ineq" else abs(cons[i])))
+                 for i, c in enumerate(conditions)}
+    active = [i for i, c in enumerate(conditions) if c.kind == "eq" or cons[i] <= 1e-6]
+    order = _order_values(z)
+    order_active = np.flatnonzero(order <= 1e-9)
+    jac_active = np.vstack([cjac[active].reshape(-1, n), _order_jac(n)[order_active]])
+    hess, grad_l = _lagrangian_hessian(model, sign, z, conditions, active, -grad, jac_active)
+    return _Result(z, -sign * f0, grad_l, hess, int(res.nit), bool(res.success), str(res.message), violation,
+                   jac_active)
+
+
+def _central(values, n, h):
+    return (values[1:n + 1] - values[n + 1:2 * n + 1]) / (2.0 * h)
+
+
+def _order_values(z):
+    """Arc lengths minus the minimum, as fractions of T_f (>= 0 keeps the arc order)."""
+    return np.diff(np.r_[0.0, z[1:], 1.0]) - MIN_ARC_FRACTION
+
+
+def _order_jac(n):
+    k = n - 1
+    jac = np.zeros((k + 1, n))
+    for i in range(k + 1):
+        if i < k:
+            jac[i, 1 + i] = 1.0
+        if i > 0:
+            jac[i, i] = -1.0
+    return jac
+
+
+def _lagrangian_hessian(model: _Model, sign: float, z, conditions, active, grad_obj, jac_active):
+    """Gradient and Hessian of the Lagrangian of sign * Delta E (multipliers by least squares).
+
+    Returns the Lagrangian's gradient and its full Hessian in z; the certificate
+    projects the Hessian on the null space of ``jac_active``.
+    """
+    pts, h, pairs = _hessian_stencil(z)
+    m = model.metrics(pts, need_all=any(c.needs_extremes for c in conditions))
+    lag = sign * m["delta_e"]
+    n = z.size
+    if jac_active.size:
+        mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)
+        grad_obj = grad_obj - jac_active.T @ mu
+        for mu_i, i in zip(mu, active):
+            lag = lag - mu_i * conditions[i].value(m) / conditions[i].scale
+    return _derivatives(lag, n, h, pairs)[1], grad_obj
+
+
+def _physical_derivatives(result: _Result, t_final: float):
+    """Gradient norm and reduced-Hessian eigenvalues in (rad, s) units of [theta0, t_i].
+
+    The Hessian is projected on the null space of the active constraints, so its
+    eigenvalues decide the type of extremum (the congruence with the unit scaling
+    keeps their signs).
+    """
+    n = result.z.size
+    d = np.r_[1.0, np.full(n - 1, 1.0 / t_final)]
+    grad = result.grad * d
+    hess = result.hess * np.outer(d, d)
+    jac = result.active_jacobian / d if result.active_jacobian is not None and result.active_jacobian.size else None
+    if jac is not None:
+        _, sv, vt = np.linalg.svd(jac)
+        rank = int(np.sum(sv > 1e-10 * sv.max()))
+        null = vt[rank:].T
+        hess = null.T @ hess @ null
+    eig = np.linalg.eigvalsh(hess) if hess.size else np.zeros(0)
+    return float(np.linalg.norm(grad)), eig
+
+
+def _is_local_max(eig, value) -> bool:
+    """All reduced-Hessian eigenvalues of sign*Delta E negative beyond FD noise."""
+    return bool(eig.size == 0 or np.all(eig < -1e-9 * (abs(value) + 1.0)))
+
+
+def _solve(model: _Model, problem: LoftingProblem, z0) -> _Result:
+    """Best result from the start(s) z0 (one row per start).
+
+    Without side conditions: batched Newton from every start. With them: SLSQP
+    from the best unconstrained optimum and from the first raw start.
+    """
+    starts = np.atleast_2d(np.asarray(z0, dtype=float))
+    free = _newton(model, problem.sign, starts)
+    conditions = side_conditions(problem)
+    ranked = sorted(free, key=lambda r: _rank(problem, r), reverse=True)
+    if not conditions:
+        if _rank(problem, ranked[0])[:3] == (True, True, True):
+            return ranked[0]
+        # Newton stalls where an arc wants to vanish (the order bounds become
+        # active): SLSQP handles those bounds as constraints.
+        return _best(problem, free + [_slsqp(model, problem.sign, r.z, ()) for r in ranked[:2]])
+    seeds = [ranked[0].z, starts[0]]
+    return _best(problem, [_slsqp(model, problem.sign, z, conditions) for z in seeds])
+
+
+def _rank(problem: LoftingProblem, result: _Result) -> tuple:
+    verified = _is_local_max(_physical_derivatives(result, problem.t_final)[1], result.value)
+    return (_feasible(result), _acceptable(result), verified, problem.sign * result.value)
+
+
+def _best(problem: LoftingProblem, results) -> _Result:
+    """Prefer feasible, converged, verified local optima, then the larger sign * Delta E."""
+    return max(results, key=lambda r: _rank(problem, r))
+
+
+def _degenerate(z) -> bool:
+    """Some arc has shrunk to the minimum length: the structure wants fewer arcs."""
+    return bool(np.any(np.diff(np.r_[0.0, z[1:], 1.0]) <= 1.5 * MIN_ARC_FRACTION))
+
+
+def _acceptable(result: _Result) -> bool:
+    return result.success and _ordering_ok(result.z) and not _degenerate(result.z)
+
+
+def _feasible(result: _Result) -> bool:
+    return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and _ordering_ok(result.z)
+
+
+def _continuation_schedule(t_final: float) -> np.ndarray:
+    start = min(CONTINUATION_START, 0.5 * t_final)
+    steps = max(1, int(math.ceil((t_final - start) / CONTINUATION_STEP)))
+    return np.linspace(start, t_final, steps + 1)
+
+
+def _warm_start(z, t_old: float, t_new: float) -> np.ndarray:
+    """Move a plan from T_f = t_old to t_new keeping the time from each switch to release."""
+    z = np.asarray(z, dtype=float).copy()
+    z[1:] = 1.0 - (1.0 - z[1:]) * t_old / t_new
+    return _project_order(z)
+
+
+def _continue(problem: LoftingProblem, z, t_from: float, schedule, counter: _Model) -> _Result:
+    """Follow the family from T_f = t_from along ``schedule``; returns the last result."""
+    result, t_prev = None, t_from
+    for t_f in schedule:
+        sub = replace(problem, t_final=float(t_f))
+        model = _Model(sub)
+        result = _solve(model, sub, _warm_start(z, t_prev, t_f))
+        counter.nfev += model.nfev
+        z, t_prev = result.z, t_f
+    return result
+
+
+def _one_arc_result(problem: LoftingProblem, model: _Model):
+    """Single tension arc: Eq. 29 and grid starts, then continuation in T_f if that fails."""
+    direct = _solve(model, problem, grid_starts(problem, model))
+    if _acceptable(direct) and _is_local_max(_physical_derivatives(direct, problem.t_final)[1], direct.value):
+        return direct, "best of Eq. 29 and grid starts"
+    schedule = _continuation_schedule(problem.t_final)
+    first = replace(problem, t_final=float(schedule[0]))
+    first_model = _Model(first)
+    seed = _solve(first_model, first, grid_starts(first, first_model))
+    model.nfev += first_model.nfev
+    cont = _continue(problem, seed.z, float(schedule[0]), schedule[1:], model) if schedule.size > 1 else seed
+    best = _best(problem, [direct, cont])
+    note = "best of Eq. 29 and grid starts" if best is direct else \
+        f"continuation in T_f from {schedule[0]:.0f} s in {schedule.size - 1} steps"
+    return best, note
+
+
+def insert_tension_arc(z, at: float, width: float) -> np.ndarray:
+    """Open a tension arc [at, at + width] (fractions of T_f) inside a free arc of plan z."""
+    return _insert_pair(z, at, width)
+
+
+def insert_coast(z, at: float, width: float) -> np.ndarray:
+    """Open a free arc [at, at + width] (fractions of T_f) inside a tension arc of plan z."""
+    return _insert_pair(z, at, width)
+
+
+def _insert_pair(z, at, width):
+    z = np.asarray(z, dtype=float)
+    u = np.sort(np.r_[z[1:], at, at + width])
+    return _project_order(np.r_[z[0], u])
+
+
+def refinement_starts(z) -> list:
+    """Plans with one more tension arc: a short tension arc opened in each coast, a coast in each tension arc.
+
+    These are the structure changes the Pontryagin switching function suggests
+    where its sign disagrees with the arc; without costates every place is tried.
+    """
+    bounds = np.r_[0.0, z[1:], 1.0]
+    out = []
+    for i in range(bounds.size - 1):
+        start, length = bounds[i], bounds[i + 1] - bounds[i]
+        width = max(min(0.02, 0.1 * length), 4 * MIN_ARC_FRACTION)
+        if length <= 2 * width:
+            continue
+        fractions = (0.25, 0.5, 0.75) if i % 2 == 0 else (0.33, 0.67)
+        make = insert_tension_arc if i % 2 == 0 else insert_coast
+        out += [make(z, start + f * length - 0.5 * width, width) for f in fractions]
+    return out
+
+
+def sampled_starts(problem: LoftingProblem, model: _Model, n_arcs: int, count: int = 6,
+                   samples: int = 2048) -> np.ndarray:
+    """Start vectors for N tension arcs: the best of a scrambled Sobol sample, one batch.
+
+    theta0 is uniform in [-pi, pi) and the 2N arc durations uniform on the simplex
+    (sorted uniforms), so no arc structure is favoured. The ``count`` best samples
+    that are mutually apart by more than 0.05 (in z) are returned.
+    """
+    sobol = qmc.Sobol(d=2 * n_arcs, scramble=True, seed=n_arcs)
+    x = sobol.random(samples)
+    z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], np.sort(x[:, 1:], axis=1)])
+    z = np.array([_project_order(row) for row in z])
+    values = problem.sign * model.metrics(z, need_all=False)["delta_e"]
+    chosen = []
+    for i in np.argsort(-values):
+        if not np.isfinite(values[i]):
+            continue
+        if all(np.abs(z[i] - z[j]).max() > 0.05 for j in chosen):
+            chosen.append(i)
+        if len(chosen) == count:
+            break
+    return z[chosen]
+
+
+def _multi_arc_result(problem: LoftingProblem, model: _Model, n_arcs: int, z_fewer) -> tuple:
+    """N >= 2 tension arcs: sampled starts plus refinements of the (N-1)-arc plan z_fewer."""
+    starts = [sampled_starts(problem, model, n_arcs)]
+    if z_fewer is not None:
+        starts.append(refinement_starts(z_fewer))
+    return _solve(model, problem, np.vstack(starts)), f"best of sampled and refined starts for {n_arcs} tension arcs"
+
+
+def _structure_record(n_arcs: int, result: _Result) -> dict:
+    return {"tension_arcs": n_arcs, "delta_e_j_kg": float(result.value), "feasible": _feasible(result),
+            "converged": _acceptable(result)}
+
+
+def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: int, note: str,
+              tried, t0: float) -> PlanSolution:
+    t_f = problem.t_final
+    theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
+    switch = tuple(float(u * t_f) for u in result.z[1:])
+    metrics = model.metrics(result.z[None], need_all=True)
+    m = {k: v[0] for k, v in metrics.items()}
+    evaluation = build_evaluation(theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m)
+    grad_norm, eig = _physical_derivatives(result, t_f)
+    violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
+    feasible = not violated and _ordering_ok(result.z)
+    local = _is_local_max(eig, result.value)
+    kind = "maximum" if problem.objective == "loft" else "minimum"
+    if not feasible:
+        status = "INFEASIBLE"
+        message = "infeasible: " + ", ".join(
+            f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
+            else "infeasible: switching times out of order"
+    elif _degenerate(result.z):
+        status = "NOT_CONVERGED"
+        message = f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero (fewer arcs do better)"
+    elif not result.success:
+        status, message = "NOT_CONVERGED", f"not converged: {result.message}"
+    else:
+        status = "OK"
+        message = f"converged ({note}); " + (f"verified local {kind}" if local else f"not a verified local {kind}")
+    return PlanSolution(
+        evaluation=evaluation, objective=problem.objective, success=bool(result.success), feasible=feasible,
+        status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
+        gradient_norm=grad_norm, hessian_eigenvalues=tuple(float(e) for e in eig), local_optimum=local,
+        solve_time=time.perf_counter() - t0, tension_arcs=n_arcs, structures_tried=tuple(tried),
+    )
+
+
+def plan(problem: LoftingProblem) -> PlanSolution:
+    """Optimal plan for ``problem``: theta0 and the switching times maximising Delta E.
+
+    Parameters
+    ----------
+    problem : LoftingProblem
+        Mission, objective, number of tension arcs (or 'auto') and side conditions.
+
+    Returns
+    -------
+    PlanSolution
+        Never raises for a valid problem: failures come back with ``success=False``
+        or ``feasible=False`` and a message naming the cause.
+    """
+    t0 = time.perf_counter()
+    model = _Model(problem)
+    try:
+        return _plan(problem, model, t0)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
+
+
+def _failure(problem: LoftingProblem, model: _Model, t0: float, message: str) -> PlanSolution:
+    z = gravity_free_start(problem)
+    t_f = problem.t_final
+    m = {k: v[0] for k, v in plan_metrics(z[:1], z[None, 1:] * t_f, problem.v0, problem.tau_max, t_f,
+                                          problem.orbit).items()}
+    evaluation = build_evaluation(z[0], (z[1] * t_f,), problem.v0, problem.tau_max, t_f, problem.orbit,
+                                  problem.model, m)
+    return PlanSolution(evaluation=evaluation, objective=problem.objective, success=False, feasible=False,
+                        status="NOT_CONVERGED", message=message, nfev=model.nfev,
+                        solve_time=time.perf_counter() - t0)
+
+
+AUTO_TENSION_ARCS = 3
+"""Largest N that ``tension_arcs='auto'`` tries."""
+
+
+def _plan(problem: LoftingProblem, model: _Model, t0: float) -> PlanSolution:
+    paper_problem = replace(problem, model="paper")
+    paper_model = _Model(paper_problem) if problem.model == "hill" else model
+    auto = problem.tension_arcs == "auto"
+    counts = range(1, (AUTO_TENSION_ARCS if auto else problem.tension_arcs) + 1)
+    best = best_n = note = None
+    tried, z_fewer = [], None
+    for n_arcs in counts:
+        if n_arcs == 1:
+            result, why = _one_arc_result(paper_problem, paper_model)
+        else:
+            result, why = _multi_arc_result(paper_problem, paper_model, n_arcs, z_fewer)
+        tried.append(_structure_record(n_arcs, result))
+        z_fewer = result.z if _acceptable(result) else None
+        wanted = auto or n_arcs == problem.tension_arcs
+        if wanted and (best is None or not auto or _rank(paper_problem, result) > _rank(paper_problem, best)):
+            best, best_n, note = result, n_arcs, why
+    if problem.model == "hill":
+        model.nfev += paper_model.nfev
+        best = _solve(model, problem, best.z)
+        note += "; refined under the full Hill model"
+    return _assemble(problem, best, model, best_n, note, tried, t0)
+
+
+def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
+    """Solutions along T_f by continuation: each plan warm-starts the next.
+
+    Parameters
+    ----------
+    problem : LoftingProblem
+        Template problem; its ``t_final`` is replaced by each entry of ``t_finals``.
+    t_finals : sequence of float
+        Release times (s), visited in the given order.
+    progress : callable, optional
+        Called as ``progress(index, count, solution)`` after each plan.
+
+    Returns
+    -------
+    list of PlanSolution
+    """
+    out, previous = [], None
+    t_finals = [float(t) for t in t_finals]
+    for i, t_f in enumerate(t_finals):
+        sub = replace(problem, t_final=t_f)
+        sol = plan(sub) if previous is None else _plan_from(sub, previous)
+        if not sol.success:
+            fresh = plan(sub)
+            sol = fresh if fresh.success else sol
+        out.append(sol)
+        if sol.success:
+            previous = sol
+        if progress is not None:
+            progress(i, len(t_finals), sol)
+    return out
+
+
+def _plan_from(problem: LoftingProblem, previous: PlanSolution) -> PlanSolution:
+    """Warm-started plan from a neighbouring family member with the same arc structure."""
+    t0 = time.perf_counter()
+    model = _Model(problem)
+    ev = previous.evaluation
+    z_prev = np.r_[ev.theta0, np.asarray(ev.switch_times) / ev.t_final]
+    try:
+        result = _solve(model, problem, _warm_start(z_prev, ev.t_final, problem.t_final))
+        if not _acceptable(result):
+            return plan(problem)
+        return _assemble(problem, result, model, previous.tension_arcs, "continuation in T_f", (), t0)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
