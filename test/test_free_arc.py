@@ -1,8 +1,9 @@
 """Free arcs: the Clohessy-Wiltshire transition matrix (Eq. 9) against Eq. 7 integrated numerically.
 
-Errors are relative to the state's scale: position errors over the largest
-separation reached on the reference trajectory, velocity errors over the largest
-rotating-frame speed reached on it (both from the numerical solution).
+Errors are relative to the state's scale L = max(largest separation, largest speed /
+Omega) on the numerical reference: position errors over L, velocity errors over
+Omega L (Omega converts the CW motion's lengths and speeds into each other, so a state
+that is nearly at rest, e.g. a pure along-track offset, is still measured sensibly).
 """
 
 import math
@@ -32,12 +33,13 @@ periods = st.floats(3000.0, 20000.0)
 def test_matches_eq7_over_several_periods(x0, period):
     omega = 2.0 * math.pi / period
     t = np.linspace(0.0, 3.7 * period, 15)
-    ref = solve_ivp(eq7, (0.0, t[-1]), x0, method="DOP853", rtol=1e-12, atol=1e-12, t_eval=t, args=(omega,)).y.T
+    size = max(np.abs(x0[:2]).max(), np.abs(x0[2:]).max() / omega, 1e-300)
+    atol = 1e-15 * size * np.array([1.0, 1.0, omega, omega])
+    ref = solve_ivp(eq7, (0.0, t[-1]), x0, method="DOP853", rtol=1e-12, atol=atol, t_eval=t, args=(omega,)).y.T
     got = propagate_free(np.broadcast_to(x0, (t.size, 4)), t, omega)
-    length = max(np.hypot(ref[:, 0], ref[:, 1]).max(), 1e-3)
-    speed = max(np.hypot(ref[:, 2], ref[:, 3]).max(), 1e-6)
+    length = max(np.hypot(ref[:, 0], ref[:, 1]).max(), np.hypot(ref[:, 2], ref[:, 3]).max() / omega)
     assert np.abs(got[:, :2] - ref[:, :2]).max() <= 1e-9 * length
-    assert np.abs(got[:, 2:] - ref[:, 2:]).max() <= 1e-9 * speed
+    assert np.abs(got[:, 2:] - ref[:, 2:]).max() <= 1e-9 * omega * length
 
 
 def test_rhs_is_eq7():
@@ -52,11 +54,14 @@ def test_identity_at_zero():
 @settings(max_examples=50, deadline=None)
 @given(t1=st.floats(-2e4, 2e4), t2=st.floats(-2e4, 2e4))
 def test_semigroup(t1, t2):
-    lhs = cw_transition_matrix(OMEGA, t2) @ cw_transition_matrix(OMEGA, t1)
-    rhs = cw_transition_matrix(OMEGA, t1 + t2)
-    # Entries grow like Omega (t1 + t2) (the secular along-track drift), so compare per scale.
-    scale = np.abs(cw_transition_matrix(OMEGA, abs(t1) + abs(t2))).max() + 1.0
-    np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-13 * scale)
+    # Compare the dimensionless D Phi D^-1, D = diag(1, 1, 1/Omega, 1/Omega): entries then have
+    # a common scale, which grows like Omega |t| (the secular along-track drift).
+    d = np.diag([1.0, 1.0, 1.0 / OMEGA, 1.0 / OMEGA])
+    d_inv = np.linalg.inv(d)
+    lhs = d @ cw_transition_matrix(OMEGA, t2) @ cw_transition_matrix(OMEGA, t1) @ d_inv
+    rhs = d @ cw_transition_matrix(OMEGA, t1 + t2) @ d_inv
+    scale = 10.0 + 6.0 * OMEGA * (abs(t1) + abs(t2))
+    np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-14 * scale)
 
 
 def test_batched_matrices_equal_single():
