@@ -37,14 +37,17 @@ GRADIENT_TOLERANCE = 1e-8
 CONSTRAINT_TOLERANCE = 1e-6
 """Side conditions hold when violated by at most tol x their scale (m, m/s)."""
 MAX_NEWTON_ITERATIONS = 60
-LINE_SEARCH_HALVINGS = 12
+LINE_SEARCH_BATCH = 6
+LINE_SEARCH_ROUNDS = 2
+"""Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six."""
 SLSQP_MAX_ITERATIONS = 100
 MIN_STEP_SCALE = 1e-3
 PRUNE_AFTER = 3
 PRUNE_GAP = 0.05
 PRUNE_KEEP = 3
 """Multi-start Newton drops, after PRUNE_AFTER iterations, starts whose Delta E trails the
-best start's by more than PRUNE_GAP (relative), always keeping the PRUNE_KEEP best."""
+best start's by more than PRUNE_GAP (relative), always keeping the PRUNE_KEEP best, and
+every start still below one that has already converged."""
 CONTINUATION_START = 900.0
 """T_f (s) at which automatic continuation starts (short enough for the Eq. 29 start)."""
 CONTINUATION_STEP = 600.0
@@ -257,10 +260,13 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
     f0, grads, hessians = _stencil_derivatives(model, sign, z)
     f0, grads, hessians = np.array(f0), list(grads), list(hessians)
     for iteration in range(max_iter):
-        if iteration >= PRUNE_AFTER and k > PRUNE_KEEP:
-            behind = active & (f0 < f0.max() - PRUNE_GAP * abs(f0.max()))
+        if iteration >= PRUNE_AFTER and k > 1:
+            behind = f0 < f0.max() - PRUNE_GAP * abs(f0.max())
             behind[np.argsort(-f0)[:PRUNE_KEEP]] = False
-            for i in np.flatnonzero(behind):
+            if np.any(success):
+                done = f0[success].max()
+                behind |= f0 < done - 1e-9 * abs(done)
+            for i in np.flatnonzero(active & behind):
                 active[i], message[i] = False, "abandoned: behind another start"
         for i in np.flatnonzero(active):
             g, h = grads[i], hessians[i]
@@ -285,18 +291,22 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
                 scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
                 pending.append(i)
         moved = []
-        for _ in range(LINE_SEARCH_HALVINGS):
+        for round_ in range(LINE_SEARCH_ROUNDS):
             if not pending:
                 break
-            trials = np.array([_project_order(z[i] + steps[i]) for i in pending])
-            ft = sign * model.metrics(trials, need_all=False)["delta_e"]
+            # All backtracking lengths of all pending starts in one batch; the
+            # longest step with sufficient ascent wins.
+            lengths = 0.5 ** (np.arange(LINE_SEARCH_BATCH) + round_ * LINE_SEARCH_BATCH)
+            trials = np.array([_project_order(z[i] + a * steps[i]) for i in pending for a in lengths])
+            ft = (sign * model.metrics(trials, need_all=False)["delta_e"]).reshape(len(pending), -1)
+            trials = trials.reshape(len(pending), lengths.size, n)
             still = []
-            for i, trial, f_trial in zip(pending, trials, ft):
-                if _armijo(f_trial, f0[i], grads[i], trial - z[i]):
-                    _accept(z, i, trial, active, success, message)
+            for j, i in enumerate(pending):
+                ok = [q for q in range(lengths.size) if _armijo(ft[j, q], f0[i], grads[i], trials[j, q] - z[i])]
+                if ok:
+                    _accept(z, i, trials[j, ok[0]], active, success, message)
                     moved.append(i)
                 else:
-                    steps[i] = 0.5 * steps[i]
                     still.append(i)
             pending = still
         for i in pending:
