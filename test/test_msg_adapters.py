@@ -8,12 +8,18 @@ import numpy as np
 import pytest
 
 from builtin_interfaces.msg import Duration, Time
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from msg_adapters import time as mt
+from msg_adapters.payload_path import from_path, to_path
+from msg_adapters.plan_report import STATUS_NAME, from_diagnostic_array, to_diagnostic_array
+from msg_adapters.plan_response import compact_json, error_for_status, error_message, parse_response, success_message
 from msg_adapters.winch_profile import from_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
 from tether_planner.evaluation import evaluate
-from tether_planner.winch_profile import WinchProfile, build_winch_profile, reduced_mass
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+from tether_planner.winch_profile import PayloadPath, WinchProfile, build_winch_profile, reduced_mass
 
 pytestmark = pytest.mark.ros
 
@@ -153,3 +159,88 @@ def test_setpoint_joint_state():
     assert list(msg.name) == ["tether_winch"]
     assert (list(msg.position), list(msg.velocity), list(msg.effort)) == ([12.5], [-3.0], [199.8])
     assert mt.time_to_ns(msg.header.stamp) == 1_700_000_000_123_456_789
+
+
+# ---- payload path <-> nav_msgs/Path -------------------------------------------
+
+def test_payload_path_round_trip_and_stamps():
+    t = np.array([0.0, 0.1, 1800.000000001, 3600.0])
+    path = PayloadPath(times=t, rho=[0.0, 1.5, -2.0, 3.25], eta=[0.0, -0.5, 7.0, 1e5], ejection_time=1.7e9 + 0.5)
+    msg = to_path(path, "orbiter_lvlh")
+    assert msg.header.frame_id == "orbiter_lvlh"
+    start = mt.time_to_ns(msg.header.stamp)
+    assert start == 1_700_000_000_500_000_000
+    assert [mt.time_to_ns(p.header.stamp) - start for p in msg.poses] == [_exact_ns(x) for x in t.tolist()]
+    assert [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in msg.poses] == list(
+        zip(path.rho.tolist(), path.eta.tolist(), [0.0] * 4))
+    assert all(p.pose.orientation.w == 1.0 for p in msg.poses)
+    back = from_path(msg)
+    np.testing.assert_allclose(back.times, t, rtol=0, atol=5e-10)
+    np.testing.assert_array_equal(back.rho, path.rho)
+    np.testing.assert_array_equal(back.eta, path.eta)
+    assert back.ejection_time == path.ejection_time
+
+
+# ---- plan report <-> DiagnosticArray -----------------------------------------
+
+@pytest.fixture(scope="module")
+def plan_json():
+    return plan(LoftingProblem(t_final=1800.0)).to_json_dict()
+
+
+def test_plan_report_round_trip(plan_json):
+    values = dict(plan_json, plan_id="abc", reduced_mass_kg=99.9, apogee_radius_m=None)
+    msg = to_diagnostic_array(values, "tether_winch", 1.7e9)
+    assert len(msg.status) == 1
+    status = msg.status[0]
+    assert (status.name, status.hardware_id, status.message) == (STATUS_NAME, "tether_winch", plan_json["message"])
+    assert status.level == DiagnosticStatus.OK
+    raw = {kv.key: kv.value for kv in status.values}
+    assert raw["model"] == "paper" and raw["apogee_radius_m"] == "null"
+    assert json.loads(raw["switch_times_s"]) == plan_json["switch_times_s"]
+    assert mt.time_to_ns(msg.header.stamp) == 1_700_000_000 * 10**9
+    back = from_diagnostic_array(msg)
+    assert back == values  # floats survive json.dumps/loads exactly (repr round trip)
+
+
+@pytest.mark.parametrize("change", [{"local_optimum": False}, {"status": "INFEASIBLE"}, {"model_valid": False},
+                                    {"pmp_certified": False}])
+def test_plan_report_warns_when_not_certified(plan_json, change):
+    assert to_diagnostic_array(dict(plan_json, **change), "j", 0.0).status[0].level == DiagnosticStatus.WARN
+
+
+def test_plan_report_needs_its_status():
+    with pytest.raises(ValueError, match="no DiagnosticStatus named 'tether_planner: plan'"):
+        from_diagnostic_array(DiagnosticArray(status=[DiagnosticStatus(name="other")]))
+
+
+# ---- service response ----------------------------------------------------------
+
+def test_success_response_round_trip(plan_json):
+    text = success_message(plan_json, "id-1")
+    assert " " not in text.replace(plan_json["message"], "")
+    assert json.loads(text) == dict(plan_json, plan_id="id-1")
+    parsed = parse_response(True, text)
+    assert parsed.success and parsed.plan == dict(plan_json, plan_id="id-1") and parsed.error is None
+    assert parsed.message == plan_json["message"]
+
+
+@pytest.mark.parametrize("code", ["INVALID_PARAMETERS", "INFEASIBLE", "NOT_CONVERGED"])
+def test_error_response_round_trip(code):
+    text = error_message(code, "v0 must be in [0.01, 1000], got 5000.0")
+    assert json.loads(text) == {"error": code, "message": "v0 must be in [0.01, 1000], got 5000.0"}
+    parsed = parse_response(False, text)
+    assert (parsed.success, parsed.error, parsed.plan) == (False, code, None)
+
+
+def test_response_errors():
+    with pytest.raises(ValueError, match="error code must be one of"):
+        error_message("BOOM", "x")
+    with pytest.raises(ValueError, match="not JSON"):
+        parse_response(True, "not json")
+    with pytest.raises(ValueError, match="must carry error"):
+        parse_response(False, '{"error": "BOOM"}')
+    with pytest.raises(ValueError):
+        compact_json({"x": math.nan})
+    assert [error_for_status(s) for s in ("OK", "INFEASIBLE", "NOT_CONVERGED", "??")] == [
+        None, "INFEASIBLE", "NOT_CONVERGED", "NOT_CONVERGED"]
