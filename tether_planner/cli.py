@@ -14,7 +14,9 @@ import math
 import sys
 
 from .evaluation import evaluate
-from .problem import MODELS, RANGES, check_range
+from .optimizer import family, plan
+from .problem import (MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions, check_range,
+                      check_tension_arcs)
 
 THETA0_RANGE = (-100.0, 100.0)
 """Accepted ejection angles (rad), as in :func:`tether_planner.evaluation.evaluate`."""
@@ -56,14 +58,15 @@ def finite_float(name: str, what: str):
     return parse
 
 
-def add_mission_arguments(parser: argparse.ArgumentParser) -> None:
-    """--v0, --tau-max, --t-final, --orbit-period and --model (shared by the subcommands)."""
+def add_mission_arguments(parser: argparse.ArgumentParser, t_final: bool = True) -> None:
+    """--v0, --tau-max, --t-final (unless ``t_final`` is False), --orbit-period and --model."""
     parser.add_argument("--v0", required=True, type=ranged_float("v0", *RANGES["v0"]),
                         help="ejection speed v0 (m/s), in [%g, %g]" % RANGES["v0"])
     parser.add_argument("--tau-max", required=True, type=ranged_float("tau_max", *RANGES["tau_max"]),
                         help="tether acceleration tau_max (m/s^2), in [%g, %g]" % RANGES["tau_max"])
-    parser.add_argument("--t-final", required=True, type=ranged_float("t_final", *RANGES["t_final"]),
-                        help="release time T_f (s), in [%g, %g]" % RANGES["t_final"])
+    if t_final:
+        parser.add_argument("--t-final", required=True, type=ranged_float("t_final", *RANGES["t_final"]),
+                            help="release time T_f (s), in [%g, %g]" % RANGES["t_final"])
     parser.add_argument("--orbit-period", default=5400.0,
                         type=ranged_float("orbit_period", *RANGES["orbit_period"]),
                         help="reference orbit period (s), in [%g, %g] (default 5400)" % RANGES["orbit_period"])
@@ -144,7 +147,180 @@ def evaluation_table(ev) -> str:
     return "\n".join(f"{name:<{width}}  {value:>{value_width}}  {unit}".rstrip() for name, value, unit in rows)
 
 
-SUBCOMMANDS = (register_evaluate,)
+def tension_arcs_type(text: str):
+    """argparse type: an integer N in [1, MAX_TENSION_ARCS] or 'auto'."""
+    try:
+        return check_tension_arcs("auto" if text == "auto" else int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {text!r}")
+
+
+def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
+    """--objective, --tension-arcs and the side conditions (``optimize`` and ``family``)."""
+    parser.add_argument("--objective", default="loft", choices=OBJECTIVES,
+                        help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
+    parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
+                        help=f"number N of tension arcs in [1, {MAX_TENSION_ARCS}], or 'auto' to search "
+                             "N = 1, 2, 3 and keep the best feasible plan (default 1)")
+    parser.add_argument("--zero-release-cable-rate", action="store_true",
+                        help="impose r_dot(T_f) = 0 (no incoming cable after release)")
+    parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")
+    limits = (("min_release_separation", "m", "minimum payload-orbiter distance at release"),
+              ("max_tether_length", "m", "maximum tether length over the plan; 0 = unlimited"),
+              ("max_reel_speed", "m/s", "maximum reel-in speed at the winch; 0 = unlimited"),
+              ("min_tension_separation", "m", "minimum separation while under tension"))
+    for name, unit, what in limits:
+        parser.add_argument("--" + name.replace("_", "-"), default=0.0, type=ranged_float(name, *RANGES[name]),
+                            help=f"{what} ({unit}), in [%g, %g] (default 0)" % RANGES[name])
+
+
+def problem_from_args(args, t_final: float) -> LoftingProblem:
+    """The LoftingProblem described by parsed ``optimize``/``family`` arguments at release time t_final (s)."""
+    side = SideConditions(
+        zero_release_cable_rate=args.zero_release_cable_rate, release_tangent=args.release_tangent,
+        min_release_separation=args.min_release_separation, max_tether_length=args.max_tether_length,
+        max_reel_speed=args.max_reel_speed, min_tension_separation=args.min_tension_separation)
+    return LoftingProblem(v0=args.v0, tau_max=args.tau_max, t_final=t_final, orbit_period=args.orbit_period,
+                          objective=args.objective, tension_arcs=args.tension_arcs, model=args.model, side=side)
+
+
+def register_optimize(subparsers) -> None:
+    """``tether-plan optimize``: the optimal plan for one mission."""
+    p = subparsers.add_parser("optimize", help="optimal ejection angle and switching times for one mission",
+                              description="Optimize the plan (Delta E, Eq. 25) and print it with its metrics. "
+                                          "Exit status 0 when converged and feasible, 1 otherwise.")
+    add_mission_arguments(p)
+    add_planning_arguments(p)
+    p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of a table")
+    p.set_defaults(handler=run_optimize, prog=p.prog)
+
+
+def run_optimize(args) -> int:
+    """Handler of ``optimize``: 0 for an OK plan, 1 for an infeasible or unconverged one."""
+    solution = plan(problem_from_args(args, args.t_final))
+    if args.json:
+        print(json.dumps(solution.to_json_dict(), allow_nan=False))
+    else:
+        print(solution_table(solution))
+    return 0 if solution.status == "OK" else 1
+
+
+def solution_table(solution) -> str:
+    """The plan's metrics (:func:`evaluation_table`) followed by the optimizer's report."""
+    eig = ", ".join(f"{v:.4g}" for v in solution.hessian_eigenvalues) or "none"
+    rows = [
+        ("objective", solution.objective), ("status", solution.status),
+        ("converged", str(solution.converged).lower()), ("feasible", str(solution.feasible).lower()),
+        ("verified local optimum", str(solution.local_optimum).lower()),
+        ("tension arcs", str(solution.tension_arcs)), ("iterations", str(solution.nit)),
+        ("state evaluations", str(solution.nfev)),
+        ("gradient norm", f"{solution.gradient_norm:.3g} (J/kg; parameters in rad and s)"),
+        ("Hessian eigenvalues", eig + " (J/kg; parameters in rad and s)"),
+        ("solve time", f"{solution.solve_time:.4f} s"), ("message", solution.message),
+    ]
+    width = max(len(name) for name, _ in rows)
+    return evaluation_table(solution.evaluation) + "\n" + "\n".join(f"{n:<{width}}  {v}" for n, v in rows)
+
+
+T_FINAL_MIN_RANGE = tuple(t / 60.0 for t in RANGES["t_final"])
+"""Accepted release times of ``family`` (min)."""
+PROGRESS_WIDTH = 30
+"""Characters of the progress bar."""
+
+
+def progress_bar(done: int, total: int, label: str, stream=None) -> None:
+    """Redraw a one-line progress bar ``[####   ] done/total label`` on stderr (newline when done)."""
+    stream = sys.stderr if stream is None else stream
+    filled = int(round(PROGRESS_WIDTH * done / max(total, 1)))
+    end = "\n" if done >= total else ""
+    stream.write(f"\r[{'#' * filled}{' ' * (PROGRESS_WIDTH - filled)}] {done}/{total} {label}{end}")
+    stream.flush()
+
+
+def register_family(subparsers) -> None:
+    """``tether-plan family``: optimal plans along T_f by continuation."""
+    p = subparsers.add_parser("family", help="optimal plans for several release times (continuation in T_f)",
+                              description="One optimal plan per T_f, each warm-started from the previous "
+                                          "(the paper's continuation). Progress bar on stderr. Exit status 0 "
+                                          "when every plan is converged and feasible, 1 otherwise.")
+    add_mission_arguments(p, t_final=False)
+    p.add_argument("--t-final-min", required=True, nargs="+", type=ranged_float("t_final_min", *T_FINAL_MIN_RANGE),
+                   help="release times T_f (min), in [%g, %g], visited in the given order" % T_FINAL_MIN_RANGE)
+    add_planning_arguments(p)
+    p.add_argument("--json", action="store_true",
+                   help="JSON Lines: one `optimize --json` object per T_f, one per line, in order")
+    p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
+    p.set_defaults(handler=run_family, prog=p.prog)
+
+
+def run_family(args) -> int:
+    """Handler of ``family``: a table (or JSON Lines) with one row per T_f."""
+    t_finals = [60.0 * t for t in args.t_final_min]
+    problem = problem_from_args(args, t_finals[0])
+
+    def report(i, n, sol):
+        if not args.no_progress:
+            progress_bar(i + 1, n, f"T_f = {sol.evaluation.t_final / 60:g} min")
+
+    solutions = family(problem, t_finals, progress=report)
+    if args.json:
+        for sol in solutions:
+            print(json.dumps(sol.to_json_dict(), allow_nan=False))
+    else:
+        print(family_table(solutions))
+    return 0 if all(s.status == "OK" for s in solutions) else 1
+
+
+FAMILY_COLUMNS = (
+    ("T_f(min)", lambda s: f"{s.evaluation.t_final / 60:g}"), ("status", lambda s: s.status),
+    ("theta0(deg)", lambda s: f"{math.degrees(s.evaluation.theta0):.2f}"),
+    ("switch_times(s)", lambda s: " ".join(f"{t:.1f}" for t in s.evaluation.switch_times)),
+    ("DeltaE(J/kg)", lambda s: f"{s.evaluation.delta_e:.5g}"),
+    ("V_f(m/s)", lambda s: f"{s.evaluation.release_speed:.1f}"),
+    ("reel_max(m/s)", lambda s: f"{s.evaluation.max_reel_in_speed:.1f}"),
+    ("r_dot_f(m/s)", lambda s: f"{s.evaluation.release_cable_rate:.1f}"),
+    ("tether(m)", lambda s: f"{s.evaluation.max_tether_length:.0f}"),
+    ("apogee(m)", lambda s: _number(s.evaluation.apogee_radius, 0)),
+)
+"""Columns of the ``family`` table: header (unit) and formatter of a PlanSolution."""
+
+
+def family_table(solutions) -> str:
+    """One aligned row per solution with the FAMILY_COLUMNS."""
+    cells = [[name for name, _ in FAMILY_COLUMNS]] + [[fmt(s) for _, fmt in FAMILY_COLUMNS] for s in solutions]
+    widths = [max(len(row[j]) for row in cells) for j in range(len(FAMILY_COLUMNS))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells)
+
+
+def register_figures(subparsers) -> None:
+    """``tether-plan figures``: the paper's Figures 3-6 as PNGs with their CSVs."""
+    p = subparsers.add_parser("figures", help="reproduce the paper's Figures 3-6 (PNG) and their numbers (CSV)",
+                              description="v0 = 10 m/s, tau_max = 2 (and 5, 10 for Figs. 5, 6) m/s^2, 90-min "
+                                          "orbit, T_f = 15, 30, ..., 105 min; also each plan's Delta E under "
+                                          "the full Hill model. Progress bar on stderr.")
+    p.add_argument("--out", required=True, help="output directory (created if missing)")
+    p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
+    p.set_defaults(handler=run_figures, prog=p.prog)
+
+
+def run_figures(args) -> int:
+    """Handler of ``figures``: writes the files and prints their paths, one per line."""
+    from .figures import write_figures  # matplotlib is only needed here
+
+    def report(done, total):
+        if not args.no_progress:
+            progress_bar(done, total, "plans")
+
+    try:
+        paths = write_figures(args.out, progress=report)
+    except OSError as exc:
+        return usage_error(args, f"argument --out: cannot write to {args.out!r}: {exc.strerror}")
+    print("\n".join(paths))
+    return 0
+
+
+SUBCOMMANDS = (register_evaluate, register_optimize, register_family, register_figures)
 """Registration functions, one per subcommand, called in order by :func:`build_parser`."""
 
 
