@@ -7,7 +7,6 @@ and consistency between profile, path, report and service response.
 """
 
 import json
-import math
 import subprocess
 
 import pytest
