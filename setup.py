@@ -29,7 +29,7 @@ setup(
             'tether-plan = tether_planner.cli:main',
             'planner_node = tether_planner.nodes.planner_node:main',
             'winch_sim_node = tether_planner.nodes.winch_sim_node:main',
-            'tether-demo = tether_planner.demo:main',
+            'tether-demo = tether_planner.nodes.demo:main',
         ],
     },
 )

@@ -1,7 +1,7 @@
 """Layering contract: the numeric core never imports ROS.
 
 Every module under ``tether_planner/`` -- except the ROS-facing
-``tether_planner.nodes`` subpackage and ``tether_planner.demo`` -- is imported
+``tether_planner.nodes`` subpackage (nodes and the demo) -- is imported
 in a fresh interpreter in which rclpy, the ROS message packages and the rosidl
 runtime are blocked by a ``sys.meta_path`` finder.  Any attempt to import one of
 them (even inside ``try/except ImportError``) fails the test.  ``msg_adapters``
@@ -25,7 +25,7 @@ REPO_ROOT = Path(__file__).resolve().parent.parent
 
 CORE_PACKAGE = 'tether_planner'
 #: Modules (and everything below them) allowed to import ROS.
-EXCLUDED = ('tether_planner.nodes', 'tether_planner.demo')
+EXCLUDED = ('tether_planner.nodes',)
 
 #: Top-level module names that count as ROS.  Names ending in '*' are prefixes.
 BLOCKED = (
