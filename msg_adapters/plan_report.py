@@ -65,19 +65,23 @@ def to_diagnostic_array(values: dict, hardware_id: str, stamp_seconds: float) ->
     return DiagnosticArray(header=Header(stamp=time_from_seconds(stamp_seconds)), status=[status])
 
 
-def from_diagnostic_array(msg: DiagnosticArray) -> dict:
-    """The key/values of the plan status, json-decoded (see :func:`decode_value`).
+def status_values(msg: DiagnosticArray, name: str) -> dict:
+    """The json-decoded key/values of the status called ``name`` (see :func:`decode_value`).
 
     Raises
     ------
     ValueError
-        When the array holds no status named :data:`STATUS_NAME`.
+        When the array holds no status called ``name``.
     """
     for status in msg.status:
-        if status.name == STATUS_NAME:
+        if status.name == name:
             return {kv.key: decode_value(kv.value) for kv in status.values}
-    raise ValueError(f"no DiagnosticStatus named {STATUS_NAME!r} in the array "
-                     f"(got {[s.name for s in msg.status]})")
+    raise ValueError(f"no DiagnosticStatus named {name!r} in the array (got {[s.name for s in msg.status]})")
+
+
+def from_diagnostic_array(msg: DiagnosticArray) -> dict:
+    """The plan report's key/values, json-decoded (status :data:`STATUS_NAME`)."""
+    return status_values(msg, STATUS_NAME)
 
 
 def report_stamp_seconds(msg: DiagnosticArray) -> float:
