@@ -1,0 +1,328 @@
+"""Pontryagin check of a plan: costates, the switching quantity and the optimality certificate.
+
+Costates
+--------
+For a plan with arcs of dynamics x_dot = f_k(x), the adjoint equations are
+lambda_dot = -(df_k/dx)^T lambda, integrated backward from the transversality
+condition lambda(T_f) = sign * dDeltaE/dx (Eq. 25, ``orbit.delta_e_gradient``;
+sign = +1 loft, -1 deorbit, so the maximised quantity is always sign * DeltaE).
+The state is continuous at a switch and the switch map is the identity, so the
+costate is continuous too. Units: lambda_1, lambda_2 in J/kg/m; lambda_3,
+lambda_4 in J/kg/(m/s) = m/s.
+
+- Free arcs (both models: Eq. 7, the Clohessy-Wiltshire system) are linear with
+  constant coefficients, so lambda(t) = Phi(t_end - t)^T lambda(t_end) with the
+  transition matrix of Eq. 9: exact and vectorised.
+- Tension arcs have no closed-form adjoint. The augmented system [x, lambda] is
+  integrated backward with DOP853 (tight tolerances) from the arc's end state,
+  which comes from the plan's own propagation (analytic for the paper model).
+  Integrating x with lambda avoids re-evaluating the elliptic solution at every
+  solver stage; the backward state must land on the arc's known start state,
+  and that closure error (``state_closure``) is reported as an accuracy check.
+
+Switching quantity
+------------------
+Full Hill model (Eq. 3): x_dot = f(x) + g(x) tau with g = [0, 0, -rho/r, -eta/r],
+H = lambda^T (f + g tau) and the switching function of Eq. 6 divided by r,
+S = -(rho lambda_3 + eta lambda_4)/r (m/s): full tension maximises H when S > 0.
+
+Paper model: free arcs follow Eq. 7 but tension arcs drop the gravity gradient,
+so the two arcs differ in their drift as well as in the tension. The choice
+between them is a choice between two vector fields, and the maximum principle
+for such switched systems compares their Hamiltonians with the same costate:
+
+    H_tension - H_free = lambda^T (f_tension_drift - f_free) + tau S
+                       = Omega^2 (eta lambda_4 - 2 rho lambda_3) + tau S,
+
+because f_tension_drift - f_free = [0, 0, -2 Omega^2 rho, Omega^2 eta]. The
+switching quantity used here is D = (H_tension - H_free)/tau (m/s), which is S
+for the Hill model and S plus the drift term for the paper model. D > 0 means a
+tension arc does better than a free arc at that instant *within the model the
+plan was computed in*; it says nothing about the modelling error of dropping
+the gravity gradient (``two_body`` and the Hill re-evaluation assess that).
+At an optimal switching time t_i, dDeltaE/dt_i = -/+ tau D(t_i) = 0, so D's
+zero crossings must coincide with the switches.
+
+Certificate
+-----------
+``pmp_consistent_fraction``: share of the horizon, sampled on CERTIFICATE_SAMPLES
+midpoints and leaving out windows of total width SWITCH_WINDOW x T_f centred on
+each switch, where sign(D) agrees with the arc (D > 0 on tension arcs, D < 0 on
+free arcs). ``pmp_switch_offsets_s``: for each switch, the nearest zero crossing
+of D minus the switching time (s), None when D never crosses zero.
+``theta0_transversality_residual``: dDeltaE/dtheta0 = lambda(0)^T dx0/dtheta0
+with dx0/dtheta0 = [0, 0, -v0 cos theta0, v0 sin theta0] (Eq. 23), divided by
+its largest possible magnitude over theta0, v0 |(lambda_3, lambda_4)(0)|: the
+sine of the angle between the ejection velocity and the velocity costate.
+``pmp_certified``: agreement complete (fraction 1), |residual| at most
+THETA0_TOLERANCE, every switch offset at most SWITCH_OFFSET_TOLERANCE x T_f,
+and no side condition active (with an active one the unconstrained adjoint used
+here lacks the constraint multipliers, so the check does not apply;
+``pmp_side_conditions_active`` says so).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.integrate import solve_ivp
+
+from .free_arc import cw_transition_matrix
+from .hill_model import integrate_plan
+from .orbit import ReferenceOrbit, delta_e_gradient
+from .trajectory import arc_schedule, arc_start_states
+
+RTOL = 1e-11
+ATOL = 1e-9
+"""DOP853 tolerances for the backward [x, lambda] integration (relative; absolute in SI units)."""
+CERTIFICATE_SAMPLES = 400
+"""Midpoint samples of the horizon on which the sign of D is checked."""
+SWITCH_WINDOW = 0.01
+"""Total width, as a fraction of T_f, of the window around each switch left out of the sign check."""
+THETA0_TOLERANCE = 1e-4
+"""Largest |theta0_transversality_residual| (dimensionless, sine of an angle) a certified plan may have."""
+SWITCH_OFFSET_TOLERANCE = 2e-3
+"""Largest |zero crossing of D - switching time| of a certified plan, as a fraction of T_f."""
+ACTIVE_TOLERANCE = 1e-6
+"""A side condition is active when its slack is at most this fraction of its scale."""
+
+
+@dataclass(frozen=True)
+class Costates:
+    """States, costates and the switching quantity of one plan on a time grid.
+
+    Attributes
+    ----------
+    times : ndarray, shape (m,)
+        Sample times (s after ejection).
+    states : ndarray, shape (m, 4)
+        [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s).
+    costates : ndarray, shape (m, 4)
+        lambda (J/kg/m, J/kg/m, m/s, m/s) of sign * Delta E.
+    tension : ndarray of bool, shape (m,)
+        The plan's tether is at full tension at the sample.
+    switching : ndarray, shape (m,)
+        D = (H_tension - H_free)/tau (m/s); positive means full tension pays.
+    initial_costate : ndarray, shape (4,)
+        lambda(0).
+    state_closure : float
+        Largest mismatch between a tension arc's backward-integrated start state
+        and its forward start state, relative to that state's norm (dimensionless).
+    """
+
+    times: np.ndarray
+    states: np.ndarray
+    costates: np.ndarray
+    tension: np.ndarray
+    switching: np.ndarray
+    initial_costate: np.ndarray
+    state_closure: float
+
+
+def _tension_jacobian(x, tau: float, omega: float, model: str) -> np.ndarray:
+    """df/dx of a tension arc: Eq. 3 ('hill') or Eq. 3 without gravity gradient ('paper')."""
+    rho, eta = x[0], x[1]
+    r = math.hypot(rho, eta)
+    k = tau / r**3
+    grad_rho = (3.0 if model == "hill" else 1.0) * omega**2
+    grad_eta = 0.0 if model == "hill" else omega**2
+    return np.array([
+        [0.0, 0.0, 1.0, 0.0],
+        [0.0, 0.0, 0.0, 1.0],
+        [grad_rho - k * eta * eta, k * rho * eta, 0.0, 2.0 * omega],
+        [k * rho * eta, grad_eta - k * rho * rho, -2.0 * omega, 0.0],
+    ])
+
+
+def _augmented_rhs(tau: float, omega: float, model: str):
+    """[x, lambda]_dot on a tension arc, with plain floats (the solver calls it hundreds of times)."""
+    grad_rho = (3.0 if model == "hill" else 1.0) * omega**2
+    grad_eta = 0.0 if model == "hill" else omega**2
+    two_omega = 2.0 * omega
+
+    def rhs(t, y):
+        rho, eta, vr, ve, l1, l2, l3, l4 = y
+        r = math.hypot(rho, eta)
+        ur, ue = rho / r, eta / r
+        k = tau / r**3
+        a_rr, a_re, a_ee = grad_rho - k * eta * eta, k * rho * eta, grad_eta - k * rho * rho
+        return [vr, ve, two_omega * ve + grad_rho * rho - tau * ur, -two_omega * vr + grad_eta * eta - tau * ue,
+                -(a_rr * l3 + a_re * l4), -(a_re * l3 + a_ee * l4),
+                -(l1 - two_omega * l4), -(l2 + two_omega * l3)]
+
+    return rhs
+
+
+def switching_quantity(states, costates, tau: float, omega: float, model: str = "paper"):
+    """D = (H_tension - H_free)/tau (m/s); S of Eq. 6 divided by r, plus the drift term for 'paper'.
+
+    Parameters
+    ----------
+    states, costates : array_like, shape (..., 4)
+        x (m, m, m/s, m/s) and lambda (J/kg/m, J/kg/m, m/s, m/s).
+    tau : float
+        Tether acceleration (m/s^2).
+    omega : float
+        Orbit rate (rad/s).
+    model : {'paper', 'hill'}
+
+    Returns
+    -------
+    ndarray, shape (...)
+        D (m/s); NaN where r = 0 (at ejection), where the tether direction is undefined.
+    """
+    x, lam = np.asarray(states, dtype=float), np.asarray(costates, dtype=float)
+    r = np.hypot(x[..., 0], x[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        s = -(x[..., 0] * lam[..., 2] + x[..., 1] * lam[..., 3]) / r
+    if model == "hill":
+        return s
+    return s + omega**2 * (x[..., 1] * lam[..., 3] - 2.0 * x[..., 0] * lam[..., 2]) / tau
+
+
+def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
+    if model == "paper":
+        return arc_start_states([theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
+    return integrate_plan(theta0, switch_times, v0, tau, t_final, omega, model="hill")[1]
+
+
+def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
+             model: str = "paper", sign: float = 1.0, times=None) -> Costates:
+    """Integrate the adjoint equations of a plan backward from release, arc by arc.
+
+    Parameters
+    ----------
+    theta0 : float
+        Ejection angle (rad), Eq. 23.
+    switch_times : sequence of float
+        Switching times (s), tension on at the first.
+    v0, tau_max, t_final : float
+        Ejection speed (m/s), tether acceleration (m/s^2), release time (s).
+    orbit : ReferenceOrbit
+    model : {'paper', 'hill'}
+        The model the plan is propagated in; the adjoint is that model's.
+    sign : float
+        +1 for sign * Delta E = Delta E (loft), -1 for deorbit.
+    times : array_like, optional
+        Sample times (s) in [0, t_final]; default CERTIFICATE_SAMPLES midpoints.
+
+    Returns
+    -------
+    Costates
+    """
+    omega = orbit.omega
+    t = (np.arange(CERTIFICATE_SAMPLES) + 0.5) * t_final / CERTIFICATE_SAMPLES if times is None \
+        else np.asarray(times, dtype=float)
+    arcs = arc_schedule(switch_times, t_final)
+    starts = _arc_starts(theta0, switch_times, v0, tau_max, t_final, omega, model)
+    edges = np.array([a.t_start for a in arcs])
+    index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
+    x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
+    lam_end = sign * delta_e_gradient(starts[-1], orbit)
+    closure = 0.0
+    for i in range(len(arcs) - 1, -1, -1):
+        arc = arcs[i]
+        sel = index == i
+        if not arc.tension:
+            if np.any(sel):
+                x_out[sel] = np.einsum("nij,j->ni", cw_transition_matrix(omega, t[sel] - arc.t_start), starts[i])
+                lam_out[sel] = np.einsum("nji,j->ni", cw_transition_matrix(omega, arc.t_end - t[sel]), lam_end)
+            lam_end = cw_transition_matrix(omega, arc.t_end - arc.t_start).T @ lam_end
+            continue
+        if arc.t_end <= arc.t_start:
+            continue
+        res = solve_ivp(_augmented_rhs(tau_max, omega, model), (arc.t_end, arc.t_start),
+                        np.r_[starts[i + 1], lam_end], method="DOP853", rtol=RTOL, atol=ATOL,
+                        dense_output=bool(np.any(sel)))
+        if not res.success:
+            raise ArithmeticError(f"adjoint integration failed on tension arc {i}: {res.message}")
+        if np.any(sel):
+            y = res.sol(t[sel]).T
+            x_out[sel], lam_out[sel] = y[:, :4], y[:, 4:]
+        closure = max(closure, float(np.linalg.norm(res.y[:4, -1] - starts[i]) / max(np.linalg.norm(starts[i]), 1.0)))
+        lam_end = res.y[4:, -1]
+    tension = np.array([arcs[j].tension for j in index], dtype=bool)
+    return Costates(times=t, states=x_out, costates=lam_out, tension=tension,
+                    switching=switching_quantity(x_out, lam_out, tau_max, omega, model),
+                    initial_costate=lam_end, state_closure=closure)
+
+
+def _zero_crossings(t, d) -> np.ndarray:
+    """Times (s) where the sampled D changes sign, by linear interpolation."""
+    k = np.flatnonzero(np.signbit(d[:-1]) != np.signbit(d[1:]))
+    return t[k] - d[k] * (t[k + 1] - t[k]) / (d[k + 1] - d[k])
+
+
+def _near_switch(times, switch_times, t_final: float):
+    """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around the switches."""
+    if switch_times.size == 0:
+        return np.zeros(times.size, dtype=bool)
+    return np.any(np.abs(times[:, None] - switch_times[None, :]) < 0.5 * SWITCH_WINDOW * t_final, axis=1)
+
+
+def theta0_residual(theta0: float, v0: float, initial_costate) -> float:
+    """lambda(0)^T dx0/dtheta0 / (v0 |lambda_v(0)|): the sine of the ejection-vs-costate angle."""
+    lam = np.asarray(initial_costate, dtype=float)
+    dx0 = np.array([0.0, 0.0, -v0 * math.cos(theta0), v0 * math.sin(theta0)])
+    scale = v0 * math.hypot(lam[2], lam[3])
+    return float(lam @ dx0 / scale) if scale > 0.0 else 0.0
+
+
+def certificate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,
+                orbit: ReferenceOrbit, model: str = "paper", sign: float = 1.0,
+                side_conditions_active: bool = False) -> dict:
+    """The Pontryagin certificate of one plan (keys as in the JSON; see the module docstring).
+
+    Returns
+    -------
+    dict
+        ``pmp_consistent_fraction`` (dimensionless, 0-1), ``pmp_switch_offsets_s`` (list of
+        float or None, s), ``theta0_transversality_residual`` (dimensionless),
+        ``pmp_side_conditions_active`` (bool), ``pmp_certified`` (bool).
+    """
+    c = costates(theta0, switch_times, v0=v0, tau_max=tau_max, t_final=t_final, orbit=orbit,
+                 model=model, sign=sign)
+    sw = np.asarray(switch_times, dtype=float)
+    excluded = _near_switch(c.times, sw, t_final)
+    agree = (c.switching > 0.0) == c.tension
+    kept = ~excluded
+    fraction = float(np.mean(agree[kept])) if np.any(kept) else 1.0
+    crossings = _zero_crossings(c.times, c.switching)
+    offsets = [float(crossings[np.argmin(np.abs(crossings - s))] - s) if crossings.size else None for s in sw]
+    residual = theta0_residual(theta0, v0, c.initial_costate)
+    certified = (fraction == 1.0 and abs(residual) <= THETA0_TOLERANCE and not side_conditions_active
+                 and all(o is not None and abs(o) <= SWITCH_OFFSET_TOLERANCE * t_final for o in offsets))
+    return {
+        "pmp_consistent_fraction": fraction,
+        "pmp_switch_offsets_s": offsets,
+        "theta0_transversality_residual": residual,
+        "pmp_side_conditions_active": bool(side_conditions_active),
+        "pmp_certified": bool(certified),
+    }
+
+
+def disagreements(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,
+                  orbit: ReferenceOrbit, model: str = "paper", sign: float = 1.0) -> list:
+    """Intervals where sign(D) disagrees with the arc, outside the switch windows.
+
+    Returns
+    -------
+    list of (float, float, bool)
+        (start, end, inside_tension_arc) in seconds; a tension arc inside a free
+        arc pays where ``inside_tension_arc`` is False, a coast inside a tension
+        arc where it is True.
+    """
+    c = costates(theta0, switch_times, v0=v0, tau_max=tau_max, t_final=t_final, orbit=orbit,
+                 model=model, sign=sign)
+    sw = np.asarray(switch_times, dtype=float)
+    excluded = _near_switch(c.times, sw, t_final)
+    bad = ((c.switching > 0.0) != c.tension) & ~excluded
+    half = 0.5 * t_final / c.times.size
+    # Runs of consecutive disagreeing samples on the same kind of arc.
+    key = np.where(bad, 1 + c.tension.astype(int), 0)
+    edges = np.flatnonzero(np.diff(np.r_[0, key, 0]) != 0)
+    return [(float(c.times[a] - half), float(c.times[b - 1] + half), bool(c.tension[a]))
+            for a, b in zip(edges[:-1], edges[1:]) if key[a]]
+
