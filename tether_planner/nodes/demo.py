@@ -349,7 +349,7 @@ class ProgressBar:
         frac = min(max(t / self.total, 0.0), 1.0)
         filled = int(round(frac * self.WIDTH))
         sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.WIDTH - filled)}] {100 * frac:5.1f}%  "
-                         f"t={t:7.1f}/{self.total:.0f} s  tether {length:9.1f} m  tension {tension:6.1f} N ")
+                         f"t={min(t, self.total):7.1f}/{self.total:.0f} s  tether {length:9.1f} m  tension {tension:6.1f} N ")
         sys.stderr.flush()
 
     def done(self, t: float) -> None:

@@ -304,10 +304,12 @@ class WinchSimNode(Node):
                 self._publish_joint_state(self._now_ns())
                 return
             status = self._follower.status
-            self._follower.advance_to(clock.sim_time(self._now_ns()))
-            stamp_ns = clock.clock_time_ns(self._follower.sim.t)
+            chunks = self._follower.advance_to(clock.sim_time(self._now_ns()))
             changed = self._follower.status != status
-        self._publish_joint_state(stamp_ns)
+        # One joint state per simulated update, so a lagging update still yields every sample.
+        for chunk in chunks:
+            self._joint_pub.publish(to_joint_state(self._joint, clock.clock_time_ns(float(chunk.times[-1])),
+                                                   chunk.length[-1], chunk.length_rate[-1], chunk.tension[-1]))
         if changed:
             report = self._follower.report()
             log = self.get_logger().info if report.release_executed else self.get_logger().warning
