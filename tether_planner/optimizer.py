@@ -40,7 +40,11 @@ MAX_NEWTON_ITERATIONS = 60
 LINE_SEARCH_BATCH = 6
 LINE_SEARCH_ROUNDS = 2
 """Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six."""
-SLSQP_MAX_ITERATIONS = 100
+SLSQP_MAX_ITERATIONS = 40
+SQP_MAX_ITERATIONS = 60
+ACTIVE_TOLERANCE = 1e-9
+"""A constraint (scaled to its limit) within this of its bound joins the working set."""
+SLSQP_RESTARTS = 4
 MIN_STEP_SCALE = 1e-3
 PRUNE_AFTER = 3
 PRUNE_GAP = 0.05
@@ -62,25 +66,34 @@ def gravity_free_start(problem: LoftingProblem) -> np.ndarray:
     return np.array([0.0 if problem.objective == "loft" else math.pi, u])
 
 
-def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 4) -> np.ndarray:
-    """Single-arc start vectors: the Eq. 29 start and the best points of a coarse grid.
+def single_arc_grid(problem: LoftingProblem) -> tuple:
+    """Coarse single-arc grid: 24 theta0 values x 9 tension times log-spaced around Eq. 29's.
 
-    The Eq. 29 start ignores gravity; for T_f beyond a few minutes the optimum's
-    theta0 is far from 0 and Delta E has several local maxima. One vectorised
-    evaluation of a (theta0, T_f - T_sw) grid, the tension time log-spaced around
-    Eq. 29's, gives the best point of each of ``count`` theta0 basins.
+    Returns the theta0 values (rad), the tension durations (fractions of T_f) and
+    the grid as z vectors, shape (24 * 9, 2), theta0-major.
     """
     base = gravity_free_start(problem)
     theta = np.linspace(-math.pi, math.pi, 24, endpoint=False)
     duration = np.clip((1.0 - base[1]) * np.geomspace(0.3, 4.0, 9), 2 * MIN_ARC_FRACTION, 0.95)
     tt, dd = np.meshgrid(theta, duration, indexing="ij")
-    z = np.column_stack([tt.ravel(), 1.0 - dd.ravel()])
-    values = (problem.sign * model.metrics(z, need_all=False)["delta_e"]).reshape(tt.shape)
+    return theta, duration, np.column_stack([tt.ravel(), 1.0 - dd.ravel()])
+
+
+def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 4) -> np.ndarray:
+    """Single-arc start vectors: the Eq. 29 start and the best points of a coarse grid.
+
+    The Eq. 29 start ignores gravity; for T_f beyond a few minutes the optimum's
+    theta0 is far from 0 and Delta E has several local maxima. One vectorised
+    evaluation of the grid gives the best point of each of ``count`` theta0 basins.
+    """
+    theta, duration, z = single_arc_grid(problem)
+    values = (problem.sign * model.metrics(z, need_all=False)["delta_e"]).reshape(theta.size, duration.size)
     best_per_theta = np.nanmax(values, axis=1)
     peaks = [i for i in range(theta.size)
              if best_per_theta[i] >= best_per_theta[i - 1] and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
     peaks = sorted(peaks, key=lambda i: -best_per_theta[i])[:count]
-    starts = [base] + [np.array([theta[i], 1.0 - duration[int(np.nanargmax(values[i]))]]) for i in peaks]
+    starts = [gravity_free_start(problem)]
+    starts += [np.array([theta[i], 1.0 - duration[int(np.nanargmax(values[i]))]]) for i in peaks]
     return np.array(starts)
 
 
@@ -185,8 +198,8 @@ def _derivatives(values, n, h, pairs):
 
 
 def _ordering_ok(z) -> bool:
-    u = z[1:]
-    return bool(np.all(np.diff(np.r_[0.0, u, 1.0]) >= MIN_ARC_FRACTION))
+    """Arcs in order and no shorter than the minimum (with SLSQP's rounding allowance)."""
+    return bool(np.all(np.diff(np.r_[0.0, z[1:], 1.0]) >= MIN_ARC_FRACTION * (1.0 - 1e-6)))
 
 
 def _project_order(z):
@@ -349,14 +362,28 @@ def _slsqp(model: _Model, sign: float, z0, conditions) -> _Result:
             cache[key] = (f[0], _central(f, n, h), cons[:, 0], np.array([_central(c, n, h) for c in cons]))
         return cache[key]
 
-    constraints = [{"type": "ineq", "fun": _order_values, "jac": lambda z: _order_jac(n)}]
-    for i, c in enumerate(conditions):
-        constraints.append({"type": c.kind, "fun": lambda z, i=i: evaluate_at(z)[2][i],
-                            "jac": lambda z, i=i: evaluate_at(z)[3][i]})
-    scale = abs(evaluate_at(z0)[0]) + 1.0
-    res = minimize(lambda z: evaluate_at(z)[0] / scale, np.asarray(z0, dtype=float),
-                   jac=lambda z: evaluate_at(z)[1] / scale, method="SLSQP", constraints=constraints,
-                   options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-13})
+    # SLSQP starts its quasi-Newton model from the identity: work in y = d * z
+    # with d from the objective's curvature so all directions have comparable
+    # curvature (theta0 and the switching fractions differ by orders), and
+    # restart with a fresh scaling when the curvature has moved on.
+    z = np.asarray(z0, dtype=float)
+    nit = 0
+    for _ in range(SLSQP_RESTARTS):
+        _, _, hess = _stencil_derivatives(model, sign, z[None])
+        scale = abs(evaluate_at(z)[0]) + 1.0
+        d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
+        constraints = [{"type": "ineq", "fun": lambda y: _order_values(y / d), "jac": lambda y: _order_jac(n) / d}]
+        for i, c in enumerate(conditions):
+            constraints.append({"type": c.kind, "fun": lambda y, i=i: evaluate_at(y / d)[2][i],
+                                "jac": lambda y, i=i: evaluate_at(y / d)[3][i] / d})
+        res = minimize(lambda y: evaluate_at(y / d)[0] / scale, z * d,
+                       jac=lambda y: evaluate_at(y / d)[1] / scale / d, method="SLSQP", constraints=constraints,
+                       options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14})
+        moved = np.abs(res.x / d - z).max()
+        z, nit = res.x / d, nit + int(res.nit)
+        if res.success and moved < 1e-9:
+            break
+    res.x, res.nit = z, nit
     z = np.asarray(res.x, dtype=float)
     f0, grad, cons, cjac = evaluate_at(z)
     violation = {c.name: max(0.0, float(-cons[i] if c.kind == "ineq" else abs(cons[i])))
@@ -368,6 +395,120 @@ def _slsqp(model: _Model, sign: float, z0, conditions) -> _Result:
     hess, grad_l = _lagrangian_hessian(model, sign, z, conditions, active, -grad, jac_active)
     return _Result(z, -sign * f0, grad_l, hess, int(res.nit), bool(res.success), str(res.message), violation,
                    jac_active)
+
+
+def _constraint_derivatives(model: _Model, sign: float, z, conditions, scale: float = 1.0):
+    """F = sign * Delta E and every constraint (side conditions, then arc order) with
+    gradients and Hessians, from one batched evaluation of the Hessian stencil."""
+    n = z.size
+    pts, h, pairs = _hessian_stencil(z, scale)
+    m = model.metrics(pts, need_all=any(c.needs_extremes for c in conditions))
+    f, g, hess = sign * m["delta_e"][0], *_derivatives(sign * m["delta_e"], n, h, pairs)
+    values, grads, hessians = [], [], []
+    for c in conditions:
+        v = c.value(m) / c.scale
+        gc, hc = _derivatives(v, n, h, pairs)
+        values.append(v[0]), grads.append(gc), hessians.append(hc)
+    order = _order_values(z)
+    values += list(order)
+    grads += list(_order_jac(n))
+    hessians += [np.zeros((n, n))] * order.size
+    return f, g, hess, np.array(values), np.array(grads), np.array(hessians)
+
+
+def _sqp(model: _Model, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITERATIONS) -> _Result:
+    """Maximise sign * Delta E under the side conditions by active-set Lagrange-Newton steps.
+
+    Exact (finite-difference) Hessians of the objective and of every constraint
+    give Newton convergence on the constraint manifold; the reduced Hessian is
+    made negative definite where it is not, and an l1 merit function with
+    batched backtracking globalises the steps.
+    """
+    n = len(z0)
+    kinds = [c.kind for c in conditions] + ["ineq"] * n
+    is_eq = np.array([k == "eq" for k in kinds])
+    z = _project_order(np.asarray(z0, dtype=float))
+    f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+    lam = np.zeros(len(kinds))
+    working = is_eq | (c <= ACTIVE_TOLERANCE)
+    success, message, nit = False, "maximum iterations reached", 0
+    for nit in range(1, max_iter + 1):
+        lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
+        for _ in range(len(kinds)):
+            step, lam_w = _kkt_step(g, lagrangian_hess, a[working], c[working])
+            multipliers = np.zeros(len(kinds))
+            multipliers[working] = lam_w
+            drop = working & ~is_eq & (multipliers < 0.0)
+            if not np.any(drop):
+                break
+            working[np.argmin(np.where(drop, multipliers, np.inf))] = False
+        lam = multipliers
+        residual = np.linalg.norm(g + a[working].T @ lam[working])
+        violation = _violation(c, is_eq)
+        if residual <= GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-10:
+            success, message = True, "KKT conditions satisfied"
+            break
+        blocking = ~working & (a @ step < 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where(blocking, -np.maximum(c, 0.0) / (a @ step), np.inf)
+        alpha_max = min(1.0, float(np.min(ratios))) if np.any(blocking) else 1.0
+        mu = 2.0 * max(np.abs(lam).max(), 1.0)
+        merit = f - mu * violation
+        lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
+        trials = np.array([_project_order(z + t * step) for t in lengths])
+        mt = model.metrics(trials, need_all=any(cd.needs_extremes for cd in conditions))
+        ct = np.array([[cd.value(mt)[j] / cd.scale for cd in conditions] + list(_order_values(trials[j]))
+                       for j in range(len(trials))])
+        merits = sign * mt["delta_e"] - mu * np.array([_violation(row, is_eq) for row in ct])
+        ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
+        if ok.size == 0:
+            message = "line search failed"
+            success = residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-8
+            break
+        moved = np.abs(trials[ok[0]] - z).max()
+        z = trials[ok[0]]
+        f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+        working = working | (is_eq | (c <= ACTIVE_TOLERANCE))
+        if moved <= 1e-14:
+            success, message = violation <= 1e-8, "step below tolerance"
+            break
+    names = [cd.name for cd in conditions]
+    violation = {name: max(0.0, float(-c[i] if conditions[i].kind == "ineq" else abs(c[i])))
+                 for i, name in enumerate(names)}
+    lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
+    grad_l = g + a[working].T @ lam[working]
+    return _Result(z, sign * f, grad_l, lagrangian_hess, nit, success, message, violation, a[working])
+
+
+def _violation(c, is_eq) -> float:
+    return float(np.sum(np.abs(c[is_eq])) + np.sum(np.maximum(-c[~is_eq], 0.0)))
+
+
+def _kkt_step(g, hess, a, c):
+    """Newton step of max F s.t. a p = -c, by the null-space method.
+
+    The range part restores the linearised constraints (minimum norm), the
+    null-space part is a Newton step on the constraint manifold with the reduced
+    Hessian made negative definite. Returns the step and the multipliers lambda
+    of grad F + H p + a^T lambda = 0 (least squares).
+    """
+    n = g.size
+    if a.shape[0]:
+        _, sv, vt = np.linalg.svd(a)
+        rank = int(np.sum(sv > 1e-12 * max(sv.max(), 1e-300)))
+        null = vt[rank:].T
+        p_range = np.linalg.lstsq(a, -c, rcond=None)[0]
+    else:
+        null, p_range = np.eye(n), np.zeros(n)
+    step = p_range
+    if null.size:
+        reduced = null.T @ hess @ null
+        w, v = np.linalg.eigh(reduced)
+        w_mod = -np.maximum(np.abs(w), 1e-8 * max(np.abs(w).max(), 1e-12))
+        rhs = null.T @ (g + hess @ p_range)
+        step = p_range - null @ (v @ ((v.T @ rhs) / w_mod))
+    lam = np.linalg.lstsq(a.T, -(g + hess @ step), rcond=None)[0] if a.shape[0] else np.zeros(0)
+    return step, lam
 
 
 def _central(values, n, h):
@@ -437,8 +578,9 @@ def _is_local_max(eig, value) -> bool:
 def _solve(model: _Model, problem: LoftingProblem, z0) -> _Result:
     """Best result from the start(s) z0 (one row per start).
 
-    Without side conditions: batched Newton from every start. With them: SLSQP
-    from the best unconstrained optimum and from the first raw start.
+    Without side conditions: batched Newton from every start. With them:
+    Lagrange-Newton (SQP) from the two best unconstrained optima and from the
+    best penalised sample points, SLSQP as a fallback when none succeeds.
     """
     starts = np.atleast_2d(np.asarray(z0, dtype=float))
     free = _newton(model, problem.sign, starts)
@@ -448,10 +590,15 @@ def _solve(model: _Model, problem: LoftingProblem, z0) -> _Result:
         if _rank(problem, ranked[0])[:3] == (True, True, True):
             return ranked[0]
         # Newton stalls where an arc wants to vanish (the order bounds become
-        # active): SLSQP handles those bounds as constraints.
-        return _best(problem, free + [_slsqp(model, problem.sign, r.z, ()) for r in ranked[:2]])
-    seeds = [ranked[0].z, starts[0]]
-    return _best(problem, [_slsqp(model, problem.sign, z, conditions) for z in seeds])
+        # active): the constrained solver handles those bounds.
+        return _best(problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:2]])
+    n_arcs = starts.shape[1] // 2
+    seeds = [r.z for r in ranked[:2]] + list(constrained_seeds(problem, model, n_arcs))
+    results = [_sqp(model, problem.sign, z, conditions) for z in seeds]
+    best = _best(problem, results)
+    if not (_feasible(best) and best.success):
+        results.append(_slsqp(model, problem.sign, best.z, conditions))
+    return _best(problem, results)
 
 
 def _rank(problem: LoftingProblem, result: _Result) -> tuple:
@@ -507,6 +654,9 @@ def _one_arc_result(problem: LoftingProblem, model: _Model):
     direct = _solve(model, problem, grid_starts(problem, model))
     if _acceptable(direct) and _is_local_max(_physical_derivatives(direct, problem.t_final)[1], direct.value):
         return direct, "best of Eq. 29 and grid starts"
+    if not _feasible(direct):
+        # Continuation helps convergence, not feasibility.
+        return direct, "best of Eq. 29 and grid starts"
     schedule = _continuation_schedule(problem.t_final)
     first = replace(problem, t_final=float(schedule[0]))
     first_model = _Model(first)
@@ -554,28 +704,50 @@ def refinement_starts(z) -> list:
     return out
 
 
-def sampled_starts(problem: LoftingProblem, model: _Model, n_arcs: int, count: int = 6,
-                   samples: int = 2048) -> np.ndarray:
-    """Start vectors for N tension arcs: the best of a scrambled Sobol sample, one batch.
-
-    theta0 is uniform in [-pi, pi) and the 2N arc durations uniform on the simplex
-    (sorted uniforms), so no arc structure is favoured. The ``count`` best samples
-    that are mutually apart by more than 0.05 (in z) are returned.
-    """
-    sobol = qmc.Sobol(d=2 * n_arcs, scramble=True, seed=n_arcs)
-    x = sobol.random(samples)
+def sobol_plans(n_arcs: int, samples: int = 2048) -> np.ndarray:
+    """Scrambled Sobol sample of N-arc plans z: theta0 uniform, arc durations uniform on the simplex."""
+    x = qmc.Sobol(d=2 * n_arcs, scramble=True, seed=n_arcs).random(samples)
     z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], np.sort(x[:, 1:], axis=1)])
-    z = np.array([_project_order(row) for row in z])
-    values = problem.sign * model.metrics(z, need_all=False)["delta_e"]
+    return np.array([_project_order(row) for row in z])
+
+
+def _distinct_best(z, scores, count: int, separation: float = 0.05) -> np.ndarray:
+    """The ``count`` best-scoring rows of z that are mutually apart by more than ``separation``."""
     chosen = []
-    for i in np.argsort(-values):
-        if not np.isfinite(values[i]):
+    for i in np.argsort(-scores):
+        if not np.isfinite(scores[i]):
             continue
-        if all(np.abs(z[i] - z[j]).max() > 0.05 for j in chosen):
+        if all(np.abs(z[i] - z[j]).max() > separation for j in chosen):
             chosen.append(i)
         if len(chosen) == count:
             break
     return z[chosen]
+
+
+def sampled_starts(problem: LoftingProblem, model: _Model, n_arcs: int, count: int = 6) -> np.ndarray:
+    """Start vectors for N tension arcs: the best distinct points of a Sobol sample, one batch.
+
+    No arc structure is favoured by the sample (see :func:`sobol_plans`).
+    """
+    z = sobol_plans(n_arcs)
+    return _distinct_best(z, problem.sign * model.metrics(z, need_all=False)["delta_e"], count)
+
+
+def constrained_seeds(problem: LoftingProblem, model: _Model, n_arcs: int, count: int = 2) -> np.ndarray:
+    """Seeds for the constrained solver: best points of the sample scored by Delta E minus a penalty.
+
+    The penalty (the scaled violation times the sample's Delta E spread) ranks
+    feasible points first, so at least one seed starts inside or near the
+    feasible set even when the unconstrained optimum is far outside it.
+    """
+    z = single_arc_grid(problem)[2] if n_arcs == 1 else sobol_plans(n_arcs)
+    conditions = side_conditions(problem)
+    m = model.metrics(z, need_all=any(c.needs_extremes for c in conditions))
+    value = problem.sign * m["delta_e"]
+    violation = sum(np.abs(c.value(m)) / c.scale if c.kind == "eq" else np.maximum(-c.value(m) / c.scale, 0.0)
+                    for c in conditions)
+    spread = np.nanmax(value) - np.nanmin(value) + 1.0
+    return _distinct_best(z, value - 10.0 * spread * violation, count)
 
 
 def _multi_arc_result(problem: LoftingProblem, model: _Model, n_arcs: int, z_fewer) -> tuple:
@@ -617,11 +789,14 @@ def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: i
     else:
         status = "OK"
         message = f"converged ({note}); " + (f"verified local {kind}" if local else f"not a verified local {kind}")
+    from .structure_search import certify  # imported here: structure_search builds on this module
+    from .two_body import model_validity
     return PlanSolution(
         evaluation=evaluation, objective=problem.objective, success=bool(result.success), feasible=feasible,
         status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
         gradient_norm=grad_norm, hessian_eigenvalues=tuple(float(e) for e in eig), local_optimum=local,
         solve_time=time.perf_counter() - t0, tension_arcs=n_arcs, structures_tried=tuple(tried),
+        certificate=certify(problem, result.z, metrics), extra=model_validity(evaluation),
     )
 
 
