@@ -74,12 +74,8 @@ def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final
 
     Parameters
     ----------
-    theta0 : float
-        Ejection angle (rad), Eq. 23.
-    switch_times : sequence of float
-        Switching times (s), tension on at the first.
-    v0, tau_max, t_final : float
-        Ejection speed (m/s), tether acceleration T/M (m/s^2), release time (s).
+    theta0, switch_times, v0, tau_max, t_final
+        The plan, as in ``evaluation.evaluate`` (rad, s, m/s, m/s^2 = T/M, s).
     orbit : ReferenceOrbit
         Circular orbit of the centre of mass at t = 0 (radius m, mu m^3/s^2).
     mass_ratio : float
