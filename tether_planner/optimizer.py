@@ -845,6 +845,10 @@ def _plan(problem: LoftingProblem, model: _Model, t0: float) -> PlanSolution:
     counts = range(1, (AUTO_TENSION_ARCS if auto else problem.tension_arcs) + 1)
     best = best_n = note = None
     tried, z_fewer = [], None
+    if auto:
+        from .structure_search import search  # imported here: structure_search builds on this module
+        best, best_n, note, tried = search(paper_problem, paper_model)
+        counts = ()
     for n_arcs in counts:
         if n_arcs == 1:
             result, why = _one_arc_result(paper_problem, paper_model)
