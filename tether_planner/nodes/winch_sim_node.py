@@ -7,7 +7,7 @@ Interface (docs/interfaces.md is the contract; docs/winch_sim.md the user's guid
   (diagnostic_msgs/DiagnosticArray); the ejection's v0 and theta0 come from the
   report (keys ``v0_m_s``, ``theta0_rad``), matched to the profile by equal
   header.stamp, joint name (hardware_id) and the profile's duration, ejection
-  rate and release length;
+  rate and release length; each report starts at most one flight;
 * follows the profile on the truth model of tether_planner.winch_dynamics in
   simulated time, ``time_scale`` simulated seconds per clock second,
   integrating one chunk of ``time_scale / update_rate`` simulated seconds per
@@ -161,7 +161,7 @@ class WinchSimNode(Node):
                                   tolerances(values, self._joint))
         self._sim_clock = None
         self._pending = None
-        self._planned = None        # (stamp_ns, PlannedValues) of the latest plan report
+        self._planned = None        # (stamp_ns, PlannedValues) of the latest unused plan report
         self._scheduled = None      # (_Pending, PlannedValues) accepted, start time in the future
         self._last_rejection = ""
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -264,7 +264,9 @@ class WinchSimNode(Node):
         if planned is None or planned[0] != pending.stamp_ns or not planned[1].matches(pending.profile):
             self.get_logger().info("winch profile accepted; waiting for its plan report")
             return
-        self._pending = None
+        # Each report starts one flight: a re-plan's profile may arrive before its
+        # report and must not start with the previous (possibly identical) plan's.
+        self._pending = self._planned = None
         profile = replace(pending.profile, reduced_mass=planned[1].reduced_mass)
         self._scheduled = (_Pending(profile, pending.stamp_ns), planned[1])
         self._start_if_due()
