@@ -1,0 +1,50 @@
+"""Smoke test of the end-to-end demo (``tether-demo``): a short plan at a high time scale."""
+
+import os
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from ros_helpers import console_command, ros_environment
+
+pytestmark = pytest.mark.ros
+
+T_FINAL = 900.0
+
+
+def _processes_in_domain(domain: str, names=("planner_node", "winch_sim_node")):
+    """Pids of our node processes still running in ROS domain ``domain``."""
+    found = []
+    for entry in Path("/proc").iterdir():
+        if not entry.name.isdigit():
+            continue
+        try:
+            cmdline = (entry / "cmdline").read_bytes().decode(errors="replace")
+            environ = (entry / "environ").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if any(n in cmdline for n in names) and f"ROS_DOMAIN_ID={domain}".encode() in environ:
+            found.append(int(entry.name))
+    return found
+
+
+def test_demo_plans_flies_reports_and_cleans_up(tmp_path):
+    env = ros_environment()
+    domain = env["ROS_DOMAIN_ID"]
+    out = tmp_path / "demo"
+    cmd = console_command("tether-demo", "tether_planner.nodes.demo") + [
+        "--t-final", str(T_FINAL), "--time-scale", "300", "--output", str(out), "--no-progress",
+        "--domain-id", domain, "--timeout", "90"]
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    text = proc.stdout
+    for row in ("Delta E, Eq. 25", "Delta E, exact", "release speed", "peak reel-in speed", "tension error",
+                "reel-speed error", "time at a motor limit", "release executed: True"):
+        assert row in text, text
+    for name in ("winch_profile.png", "payload_path.png"):
+        png = out / name
+        assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and png.stat().st_size > 20_000
+    assert (out / "summary.txt").read_text().strip() in text
+    assert _processes_in_domain(domain) == [], "the demo left node processes running"
+    assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
