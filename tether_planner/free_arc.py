@@ -22,14 +22,21 @@ def cw_transition_matrix(omega: float, dt):
     """
     psi = omega * np.asarray(dt, dtype=float)
     s, c = np.sin(psi), np.cos(psi)
-    zero, one = np.zeros_like(psi), np.ones_like(psi)
-    phi = np.array([
-        [4.0 - 3.0 * c, zero, s / omega, 2.0 * (1.0 - c) / omega],
-        [6.0 * (s - psi), one, 2.0 * (c - 1.0) / omega, (4.0 * s - 3.0 * psi) / omega],
-        [3.0 * omega * s, zero, c, 2.0 * s],
-        [6.0 * omega * (c - 1.0), zero, -2.0 * s, 4.0 * c - 3.0],
-    ])
-    return np.moveaxis(phi, (0, 1), (-2, -1))
+    phi = np.zeros(psi.shape + (4, 4))
+    phi[..., 0, 0] = 4.0 - 3.0 * c
+    phi[..., 0, 2] = s / omega
+    phi[..., 0, 3] = 2.0 * (1.0 - c) / omega
+    phi[..., 1, 0] = 6.0 * (s - psi)
+    phi[..., 1, 1] = 1.0
+    phi[..., 1, 2] = 2.0 * (c - 1.0) / omega
+    phi[..., 1, 3] = (4.0 * s - 3.0 * psi) / omega
+    phi[..., 2, 0] = 3.0 * omega * s
+    phi[..., 2, 2] = c
+    phi[..., 2, 3] = 2.0 * s
+    phi[..., 3, 0] = 6.0 * omega * (c - 1.0)
+    phi[..., 3, 2] = -2.0 * s
+    phi[..., 3, 3] = 4.0 * c - 3.0
+    return phi
 
 
 def propagate_free(state, dt, omega: float):

@@ -230,19 +230,21 @@ def phase_of_state(radius, radial_speed, el: ShuttleElements):
     return np.where(rdot < 0.0, np.pi - phi, phi)
 
 
-_PHASE_TABLE = np.linspace(0.0, np.pi, 17)
+_PHASE_TABLE = np.linspace(0.0, np.pi, 9)
+
+
+_ELEMENT_ARRAYS = ("epsilon", "h", "alpha", "beta", "delta", "m", "m_complement", "c1", "c2", "c3", "period")
 
 
 def _column(el: ShuttleElements) -> ShuttleElements:
     """The same elements as (n, 1) arrays, to broadcast against a table of phases."""
-    return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[:, None] for f in (
-        "epsilon", "h", "alpha", "beta", "delta", "m", "m_complement", "c1", "c2", "c3", "period")))
+    return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[:, None] for f in _ELEMENT_ARRAYS))
 
 
 def solve_phase(t_reduced, el: ShuttleElements):
     """Solve Eq. 16 for phi in [0, pi] given t - T_o in [0, period) (s).
 
-    t(phi) is strictly increasing. A 17-point table of t(phi) per element brackets
+    t(phi) is strictly increasing. A 9-point table of t(phi) per element brackets
     the root (eccentric arcs make t(phi) far from linear, which would cost a
     plain Newton start many bisections); safeguarded Newton with Eq. 22 then
     converges in a few steps inside that bracket.
@@ -281,19 +283,23 @@ def _polar(position, velocity):
     return r, rdot, h
 
 
-def _propagate_elliptic(position, velocity, dt, tau):
+def _take(el: ShuttleElements, mask) -> ShuttleElements:
+    """The elements of the arcs selected by a boolean mask."""
+    return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[mask] for f in _ELEMENT_ARRAYS))
+
+
+def _propagate_elliptic(position, velocity, dt, el: ShuttleElements):
     r, rdot, h = _polar(position, velocity)
-    el = shuttle_elements(r, rdot, h, tau)
     phi0 = phase_of_state(r, rdot, el)
     t0 = time_since_perishuttle(phi0, el)
-    theta_start = np.arctan2(position[..., 1], position[..., 0])
-    theta_peri = theta_start - angle_since_perishuttle(phi0, el)
     elapsed = t0 + dt
     revolutions = np.floor(elapsed / el.period)
     t_reduced = np.clip(elapsed - revolutions * el.period, 0.0, el.period)
     phi = solve_phase(t_reduced, el)
-    full_turn = angle_since_perishuttle(np.full_like(phi, np.pi), el)
-    theta = theta_peri + revolutions * full_turn + angle_since_perishuttle(phi, el)
+    # One evaluation of Eq. 20 for the start phase, the end phase and a whole turn.
+    angles = angle_since_perishuttle(np.stack([phi0, phi, np.full_like(phi, np.pi)]), el)
+    theta_start = np.arctan2(position[..., 1], position[..., 0])
+    theta = theta_start - angles[0] + revolutions * angles[2] + angles[1]
     radius = radius_of_phi(phi, el)
     d2 = np.cos(phi) ** 2 + el.m_complement * np.sin(phi) ** 2
     radial_speed = el.m * (el.beta - el.delta) * np.sin(2.0 * phi) / d2**2 / dt_dphi(phi, el)
@@ -344,15 +350,16 @@ def propagate_tension_inertial(position, velocity, dt, tau: float):
     vel = np.atleast_2d(np.asarray(velocity, dtype=float))
     dt = np.broadcast_to(np.asarray(dt, dtype=float), pos.shape[:1]).copy()
     r, rdot, h = _polar(pos, vel)
-    alpha, beta, _ = cubic_roots(0.5 * (rdot**2 + np.divide(h, r, out=np.zeros_like(h), where=r > 0) ** 2) + tau * r, h, tau)
-    radial = beta <= RADIAL_BETA_RATIO * alpha
+    el = shuttle_elements(r, rdot, h, tau)
+    radial = el.beta <= RADIAL_BETA_RATIO * el.alpha
+    if not np.any(radial):
+        return _propagate_elliptic(pos, vel, dt, el)
     out_pos = np.empty_like(pos)
     out_vel = np.empty_like(vel)
-    if np.any(radial):
-        out_pos[radial], out_vel[radial] = _propagate_radial(pos[radial], vel[radial], dt[radial], tau)
+    out_pos[radial], out_vel[radial] = _propagate_radial(pos[radial], vel[radial], dt[radial], tau)
     if np.any(~radial):
         ell = ~radial
-        out_pos[ell], out_vel[ell] = _propagate_elliptic(pos[ell], vel[ell], dt[ell], tau)
+        out_pos[ell], out_vel[ell] = _propagate_elliptic(pos[ell], vel[ell], dt[ell], _take(el, ell))
     return out_pos, out_vel
 
 
