@@ -59,7 +59,14 @@ test: $(PROJECT_STAMP)
 run: $(PROJECT_STAMP)
 	$(VENV)/bin/tether-demo $(DEMO_ARGS)
 
-bench: $(PROJECT_STAMP)
+# casadi (the collocation peer) is a benchmark-only dependency: installed here,
+# not by `venv`, so the planner and its tests never need it.
+BENCH_STAMP := $(VENV)/.tether_planner-bench.stamp
+$(BENCH_STAMP): | $(VENV)/bin/python
+	$(PIP) install -q casadi
+	touch $@
+
+bench: $(PROJECT_STAMP) $(BENCH_STAMP)
 	$(VENV)/bin/python bench/run_all.py
 
 colcon:

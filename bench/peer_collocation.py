@@ -244,16 +244,27 @@ class CollocationPeer:
             structure=structure, intermediate_fraction=inter / self.t_final)
 
 
-def resimulate(peer: CollocationPeer, result: PeerResult) -> float:
-    """Delta E (J/kg) of the peer's control, tau(t) linear between its samples, integrated under Eq. 3.
+def hs_control(times: np.ndarray, tau: np.ndarray, t: float) -> float:
+    """The Hermite-Simpson control at time t (s): the quadratic through node, midpoint, node of its interval."""
+    k = min(int(np.searchsorted(times[0::2], t, side="right")) - 1, (times.size - 1) // 2 - 1)
+    k = max(k, 0)
+    t0, t1 = times[2 * k], times[2 * k + 2]
+    s = (t - t0) / (t1 - t0)
+    a, m, b = tau[2 * k], tau[2 * k + 1], tau[2 * k + 2]
+    return float(a * (2 * s - 1) * (s - 1) + 4 * m * s * (1 - s) + b * s * (2 * s - 1))
 
-    The gap to ``result.delta_e`` is the transcription's discretization error as
-    seen by an exact simulation of the control it returns.
+
+def resimulate(peer: CollocationPeer, result: PeerResult) -> float:
+    """Delta E (J/kg) of the peer's control, integrated exactly (DOP853, rtol 1e-10) under Eq. 3.
+
+    The control between samples is the quadratic Hermite-Simpson assumes. The gap
+    to ``result.delta_e`` is the transcription's discretization error as seen by
+    an exact simulation of the control it returns (no smoothing: Eq. 3 as is).
     """
     omega = peer.orbit.omega
-    times, tau = result.times, result.tau
+    times, tau = result.times, np.clip(result.tau, 0.0, peer.tau_max)
     x0 = ejection_state(peer.v0, result.theta0)
-    sol = solve_ivp(lambda t, x: hill_rhs(x, float(np.interp(t, times, tau)), omega), (0.0, peer.t_final), x0,
+    sol = solve_ivp(lambda t, x: hill_rhs(x, hs_control(times, tau, t), omega), (0.0, peer.t_final), x0,
                     method="DOP853", rtol=1e-10, atol=1e-8, max_step=float(times[1] - times[0]))
     return float(delta_e(sol.y[:, -1], peer.orbit))
 

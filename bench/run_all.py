@@ -1,0 +1,428 @@
+"""All benchmarks in one run (``make bench``): writes BENCHMARKS.md and bench/results.csv.
+
+Sections:
+
+1. the CasADi + IPOPT collocation peer (bench/peer_collocation.py): grid convergence
+   and the control structure it finds;
+2. same-run comparison of our planner and the peer on the paper's grid and two
+   off-paper cases: Delta E, tether length, reel speed, median wall time, ratio;
+3. growth of our planner's cost (bench/bench_growth.py);
+4. a cProfile of one plan;
+5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py) when present.
+
+Usage:  .venv/bin/python bench/run_all.py [--quick]
+(--quick: fewer cases and repeats, for checking the script; it does not write BENCHMARKS.md.)
+"""
+
+from __future__ import annotations
+
+import argparse
+import cProfile
+import csv
+import datetime
+import io
+import math
+import os
+import platform
+import pstats
+import statistics
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import casadi
+import numpy as np
+import scipy
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from bench_growth import growth_rows, median_time  # noqa: E402
+from bench_growth import markdown as growth_markdown  # noqa: E402
+from peer_collocation import EPS_SMOOTH, HIGH, IPOPT_TOL, LOW, CollocationPeer, cold_guess, resimulate  # noqa: E402
+
+from tether_planner.evaluation import evaluate  # noqa: E402
+from tether_planner.optimizer import plan  # noqa: E402
+from tether_planner.problem import LoftingProblem  # noqa: E402
+
+ROOT = Path(__file__).resolve().parent.parent
+PAPER_CASES = tuple((10.0, tau, 60.0 * minutes) for minutes in (30, 60, 90) for tau in (2.0, 5.0, 10.0))
+"""(v0 m/s, tau_max m/s^2, T_f s): the paper's grid, 90-min orbit."""
+OFF_PAPER_CASES = ((3.0, 1.0, 2700.0), (30.0, 20.0, 1200.0))
+OURS_REPEAT = 20
+AUTO_REPEAT = 3
+PEER_REPEAT = 3
+PEER_N = 100
+"""Collocation intervals of the peer in the comparison (section 2)."""
+GRID_N = (50, 100, 200, 400)
+GRID_CASE = (10.0, 2.0, 3600.0)
+OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py")
+OTHER_TIMEOUT = 240.0
+"""Seconds each of the other bench scripts may run."""
+
+
+def cpu_model() -> str:
+    """The CPU's model name from /proc/cpuinfo."""
+    try:
+        with open("/proc/cpuinfo") as f:
+            for line in f:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or "unknown"
+
+
+def git_commit() -> str:
+    """HEAD's short hash, with '+local changes' when the tree differs from it."""
+    try:
+        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return head + (" + local changes" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine() -> dict:
+    """The facts printed at the top of BENCHMARKS.md."""
+    load = os.getloadavg()
+    return {
+        "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
+        "cpu": cpu_model(), "cores": os.cpu_count(),
+        "load": f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1/5/15 min)",
+        "versions": (f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+                     f"casadi {casadi.__version__} (IPOPT, MUMPS)"),
+        "commit": git_commit(),
+    }
+
+
+def ours(v0: float, tau: float, t_f: float, arcs, repeat: int) -> dict:
+    """Our plan: median time, Delta E under the paper model and re-evaluated under Eq. 3."""
+    problem = LoftingProblem(v0=v0, tau_max=tau, t_final=t_f, tension_arcs=arcs)
+    elapsed, sol = median_time(lambda: plan(problem), repeat)
+    ev = sol.evaluation
+    hill = evaluate(ev.theta0, ev.switch_times, v0=v0, tau_max=tau, t_final=t_f, model="hill")
+    return {"method": f"ours, tension_arcs={arcs}", "n_intervals": "", "tension_arcs": sol.tension_arcs,
+            "delta_e_j_kg": ev.delta_e, "delta_e_eq3_j_kg": hill.delta_e, "time_median_s": elapsed,
+            "repeats": repeat, "evaluations_or_iterations": sol.nfev, "theta0_rad": ev.theta0,
+            "max_tether_length_m": hill.max_tether_length, "max_reel_in_speed_m_s": hill.max_reel_in_speed,
+            "structure": "F" + "TF" * (sol.tension_arcs - 1) + "T", "status": sol.status,
+            "_solution": sol, "_hill": hill}
+
+
+def peer_row(peer: CollocationPeer, w0, label: str, repeat: int) -> dict:
+    """Median of ``repeat`` IPOPT solves from ``w0``; the last solve's solution is reported."""
+    times, res = [], None
+    for _ in range(max(1, repeat)):
+        res = peer.solve(w0)
+        times.append(res.solve_time)
+    return {"method": label, "n_intervals": peer.n, "tension_arcs": res.tension_arcs,
+            "delta_e_j_kg": res.delta_e, "delta_e_eq3_j_kg": resimulate(peer, res),
+            "time_median_s": statistics.median(times), "build_time_s": peer.build_time, "repeats": repeat,
+            "evaluations_or_iterations": res.iterations, "theta0_rad": res.theta0,
+            "max_tether_length_m": res.max_tether_length, "max_reel_in_speed_m_s": res.max_reel_in_speed,
+            "structure": res.structure, "intermediate_fraction": res.intermediate_fraction,
+            "status": res.status}
+
+
+def peers(v0, tau, t_f, n, our: dict, repeat: int) -> list:
+    """The three peer variants: cold unbounded; tether bounded by ours, warm from ours and cold."""
+    free = CollocationPeer(v0, tau, t_f, n)
+    bounded = CollocationPeer(v0, tau, t_f, n, max_tether_length=our["max_tether_length_m"])
+    ev = our["_solution"].evaluation
+    warm = bounded.guess(ev.theta0, ev.switch_times)
+    return [peer_row(free, cold_guess(free), "peer cold, r free", repeat),
+            peer_row(bounded, warm, "peer warm, r <= ours", repeat),
+            peer_row(bounded, cold_guess(bounded), "peer cold, r <= ours", repeat)]
+
+
+def case_label(v0, tau, t_f) -> str:
+    return f"v0={v0:g} tau={tau:g} T_f={t_f / 60:g}min"
+
+
+def comparison(cases, repeat_ours, repeat_auto, repeat_peer, n, with_auto=True) -> list:
+    """Section 2 rows: ours (1 arc, auto) and the three peer variants per case, with ratios."""
+    rows = []
+    for v0, tau, t_f in cases:
+        base = {"section": "comparison", "case": case_label(v0, tau, t_f), "v0_m_s": v0, "tau_max_m_s2": tau,
+                "t_final_s": t_f}
+        one = ours(v0, tau, t_f, 1, repeat_ours)
+        group = [one] + ([ours(v0, tau, t_f, "auto", repeat_auto)] if with_auto else []) \
+            + peers(v0, tau, t_f, n, one, repeat_peer)
+        for row in group:
+            row.update(base)
+            row["ratio_to_ours"] = row["time_median_s"] / one["time_median_s"]
+            row["vs_ours_eq3_percent"] = 100.0 * (row["delta_e_j_kg"] / one["delta_e_eq3_j_kg"] - 1.0)
+            rows.append(row)
+        print(f"  {base['case']}: done", flush=True)
+    return rows
+
+
+def grid_convergence(repeat: int, ns=GRID_N) -> list:
+    """Section 1 rows: the peer on GRID_CASE for each N, cold (r free) and warm (r <= ours)."""
+    v0, tau, t_f = GRID_CASE
+    one = ours(v0, tau, t_f, 1, 1)
+    rows = []
+    for n in ns:
+        for row in peers(v0, tau, t_f, n, one, repeat):
+            row.update({"section": "grid", "case": case_label(v0, tau, t_f), "v0_m_s": v0, "tau_max_m_s2": tau,
+                        "t_final_s": t_f})
+            rows.append(row)
+        print(f"  N = {n}: done", flush=True)
+    return rows, one
+
+
+def profile_text(problem: LoftingProblem, top: int = 15) -> str:
+    """cProfile of one plan after a warm-up call: the top entries by cumulative time."""
+    plan(problem)
+    prof = cProfile.Profile()
+    prof.enable()
+    plan(problem)
+    prof.disable()
+    out = io.StringIO()
+    pstats.Stats(prof, stream=out).strip_dirs().sort_stats("cumulative").print_stats(top)
+    text = out.getvalue().strip().splitlines()
+    start = next((i for i, line in enumerate(text) if "function calls" in line), 0)
+    return "\n".join(line.rstrip() for line in text[start:])
+
+
+def other_scripts() -> list:
+    """(name, command, output) of each other bench script; a note when absent or failing."""
+    out = []
+    env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+    for name in OTHER_SCRIPTS:
+        path = ROOT / "bench" / name
+        command = f".venv/bin/python bench/{name}"
+        if not path.exists():
+            out.append((name, command, f"(skipped: bench/{name} is not in the tree yet)"))
+            continue
+        print(f"  {name} ...", flush=True)
+        try:
+            proc = subprocess.run([sys.executable, str(path)], cwd=ROOT, env=env, capture_output=True, text=True,
+                                  timeout=OTHER_TIMEOUT)
+            text = proc.stdout.strip() + (f"\n(exit {proc.returncode}: {proc.stderr.strip()[-800:]})"
+                                          if proc.returncode else "")
+        except subprocess.TimeoutExpired:
+            text = f"(stopped after {OTHER_TIMEOUT:g} s)"
+        out.append((name, command, text))
+    return out
+
+
+def _fmt(value, spec: str) -> str:
+    if value == "" or value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return ""
+    return str(value) if spec == "s" else format(value, spec)
+
+
+def table(rows, columns) -> str:
+    """Markdown table of ``rows`` with (header, key, format) ``columns``."""
+    lines = ["| " + " | ".join(h for h, _, _ in columns) + " |",
+             "|" + "|".join("---" if f == "s" else "---:" for _, _, f in columns) + "|"]
+    for r in rows:
+        lines.append("| " + " | ".join(_fmt(r.get(k, ""), f) for _, k, f in columns) + " |")
+    return "\n".join(lines)
+
+
+COMPARISON_COLUMNS = [
+    ("case", "case", "s"), ("method", "method", "s"), ("N", "n_intervals", "s"),
+    ("Delta E (J/kg)", "delta_e_j_kg", ".5e"), ("Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"),
+    ("vs ours Eq. 3 (%)", "vs_ours_eq3_percent", "+.2f"), ("structure", "structure", "s"),
+    ("max r (km)", "max_tether_length_km", ".1f"), ("max reel-in (m/s)", "max_reel_in_speed_m_s", ".0f"),
+    ("median time (s)", "time_median_s", ".4f"), ("repeats", "repeats", "d"),
+    ("evals / IPOPT it", "evaluations_or_iterations", "d"), ("time ratio to ours", "ratio_to_ours", ".0f"),
+    ("status", "status", "s"),
+]
+GRID_COLUMNS = [c for c in COMPARISON_COLUMNS if c[1] not in ("case", "ratio_to_ours", "vs_ours_eq3_percent")] \
+    + [("intermediate tau (% of T_f)", "intermediate_percent", ".1f"), ("build time (s)", "build_time_s", ".3f")]
+
+
+def summary(rows, growth) -> str:
+    """The targets of issue 6 against the measured numbers (reported, not asserted)."""
+    ours1 = [r for r in rows if r["method"] == "ours, tension_arcs=1"]
+    warm = [r for r in rows if r["method"] == "peer warm, r <= ours"]
+    cold = [r for r in rows if r["method"] == "peer cold, r <= ours"]
+    median_plan = statistics.median(r["time_median_s"] for r in ours1)
+    paper_family = next((g for g in growth if g["case"].startswith("paper family")), None)
+
+    def ratios(group):
+        values = [r["ratio_to_ours"] for r in group]
+        return f"min {min(values):.0f}x, median {statistics.median(values):.0f}x, max {max(values):.0f}x"
+
+    def equal(group, key):
+        hits = [r for r in group if r[key] >= r["_ours_eq3"] * (1 - 1e-3)]
+        return f"{len(hits)}/{len(group)}"
+
+    for r in warm + cold:
+        r["_ours_eq3"] = next(o["delta_e_eq3_j_kg"] for o in ours1 if o["case"] == r["case"])
+    lines = [
+        "| target | measured | met |", "|---|---|---|",
+        f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} cases of each "
+        f"case's median of {OURS_REPEAT}) | {'yes' if median_plan <= 5e-3 else 'no'} |",
+        f"| >= 100x faster than the peer at equal Delta E | peer warm-started from our plan, r <= ours: "
+        f"{ratios(warm)}; peer cold, r <= ours: {ratios(cold)} | "
+        f"{'yes' if min(r['ratio_to_ours'] for r in warm + cold) >= 100 else 'no'} |",
+    ]
+    if paper_family is not None:
+        lines.append(f"| 21-case paper family <= 0.2 s | {paper_family['time_median_s']:.3f} s "
+                     f"({paper_family['status']}) | {'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |")
+    lines += ["", "Equal Delta E: the peer's collocated Delta E is at least ours under Eq. 3 (-0.1 %) in "
+              f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded cases; its "
+              "control, re-simulated exactly under Eq. 3, in "
+              f"{equal(warm, 'delta_e_eq3_j_kg')} warm and {equal(cold, 'delta_e_eq3_j_kg')}. "
+              "The peer's 'Delta E' minus its 'Delta E, Eq. 3' is its discretization error."]
+    return "\n".join(lines)
+
+
+def write_csv(path: Path, rows) -> None:
+    keys = []
+    for r in rows:
+        keys += [k for k in r if not k.startswith("_") and k not in keys]
+    with open(path, "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=keys, restval="", extrasaction="ignore")
+        writer.writeheader()
+        writer.writerows(rows)
+
+
+def _prepare(rows) -> None:
+    for r in rows:
+        r["max_tether_length_km"] = r["max_tether_length_m"] / 1e3
+        if "intermediate_fraction" in r:
+            r["intermediate_percent"] = 100.0 * r["intermediate_fraction"]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="few cases and repeats; does not write BENCHMARKS.md")
+    args = parser.parse_args()
+    start = time.perf_counter()
+    facts = machine()
+    print(f"machine: {facts}", flush=True)
+    quick = args.quick
+    print("1. peer grid convergence", flush=True)
+    grid, grid_ours = grid_convergence(1, GRID_N[:2] if quick else GRID_N)
+    print("2. comparison", flush=True)
+    cases = (PAPER_CASES[:1] + OFF_PAPER_CASES[:1]) if quick else PAPER_CASES + OFF_PAPER_CASES
+    rows = comparison(cases, 3 if quick else OURS_REPEAT, 1 if quick else AUTO_REPEAT,
+                      1 if quick else PEER_REPEAT, PEER_N)
+    print("3. growth", flush=True)
+    growth = growth_rows(1 if quick else 3, quick)
+    print("4. profile", flush=True)
+    profile = profile_text(LoftingProblem(v0=GRID_CASE[0], tau_max=GRID_CASE[1], t_final=GRID_CASE[2]))
+    print("5. other bench scripts", flush=True)
+    others = [] if quick else other_scripts()
+    facts["load_end"] = " / ".join(f"{x:.2f}" for x in os.getloadavg())
+    facts["elapsed"] = time.perf_counter() - start
+    _prepare(grid + rows)
+    for r in growth:
+        r["section"] = "growth"
+    write_csv(ROOT / "bench" / ("results_quick.csv" if quick else "results.csv"), grid + rows + growth)
+    text = document(facts, grid, grid_ours, rows, growth, profile, others)
+    if quick:
+        print(text)
+    else:
+        (ROOT / "BENCHMARKS.md").write_text(text)
+        print(f"wrote BENCHMARKS.md and bench/results.csv in {facts['elapsed']:.0f} s")
+
+
+def document(facts, grid, grid_ours, rows, growth, profile, others) -> str:
+    """BENCHMARKS.md."""
+    v0, tau, t_f = GRID_CASE
+    out = [
+        "# Benchmarks",
+        "",
+        "Generated by `make bench` (= `.venv/bin/python bench/run_all.py`, which first installs the optional "
+        "dependency casadi into the venv); do not edit by hand. Every number below comes from that one run; "
+        "the raw rows are in `bench/results.csv`.",
+        "",
+        "## Machine",
+        "",
+        f"- date: {facts['date']}; tree: {facts['commit']}",
+        f"- CPU: {facts['cpu']}, {facts['cores']} logical CPUs",
+        f"- {facts['versions']}",
+        f"- load average at start: {facts['load']}; at end: {facts['load_end']}. Other sessions may share "
+        "this machine: a load above the core count inflates every time below.",
+        f"- whole run: {facts['elapsed']:.0f} s",
+        "",
+        "## Targets (reported, not asserted)",
+        "",
+        summary(rows, growth),
+        "",
+        "## The peer",
+        "",
+        "`bench/peer_collocation.py`: CasADi + IPOPT direct collocation of the same problem with no assumed arc "
+        "structure: tau(t) in [0, tau_max] free at every node and interval midpoint, theta0 free with the "
+        "ejection speed fixed (rho_dot(0) = -v0 sin theta0, eta_dot(0) = -v0 cos theta0), fixed T_f, maximise "
+        "Delta E of Eq. 25.",
+        "",
+        "- **Model: Eq. 3 (full Hill equations, gravity gradient kept on every arc).** The paper's model switches "
+        "the drift between the free arc (Eq. 7) and the tension arc (Eq. 11, gravity gradient dropped), which has "
+        "no single meaning for a continuous tau. So the peer solves Eq. 3, and our plans (optimized under the "
+        "paper's model, as shipped) are compared after re-evaluation under Eq. 3 with "
+        "`evaluate(..., model='hill')` (column 'Delta E, Eq. 3' of our rows).",
+        f"- Tether direction smoothed: r = sqrt(rho^2 + eta^2 + eps^2), eps = {EPS_SMOOTH:g} m (the payload "
+        "starts at the orbiter, r = 0).",
+        f"- Transcription: separated Hermite-Simpson on N uniform intervals; IPOPT (tol {IPOPT_TOL:g}, exact "
+        "Hessian by CasADi AD, MUMPS). States scaled by v0 T_f and sqrt(tau_max v0 T_f). Times are IPOPT's solve "
+        "call only; building the NLP ('build time') is excluded.",
+        "- Starts: *cold* = the Eq. 29 guess (theta0 = 0, one switch at T_f - sqrt(2 v0 T_f / tau_max)), "
+        "simulated under Eq. 3 for the states; *warm* = our single-arc plan simulated under Eq. 3.",
+        "- Variants: *r free* (the problem as posed) and *r <= ours* (path constraint r <= our plan's largest "
+        "separation under Eq. 3, at every node and midpoint) so that plans needing the same tether are compared.",
+        f"- Control structure: each sample labelled F (tau <= {LOW:g} tau_max), T (>= {HIGH:g} tau_max) or I "
+        "(between); the string lists the runs. A run of at most two I samples between an F and a T run is the "
+        "switch falling inside an interval and is not listed; the t = 0 sample is ignored (no effect at r = 0).",
+        "- 'Delta E, Eq. 3' of a peer row: the peer's control integrated under Eq. 3 "
+        "by DOP853 (rtol 1e-10), the control between samples being the quadratic Hermite-Simpson assumes; its gap to "
+        "the collocated 'Delta E' is the transcription's discretization error. The gap is large because the "
+        "single-arc optimum ends with the payload passing (nearly) through the orbiter, where the direction of "
+        "tau r/|r| flips within a fraction of one interval: a state error there is amplified, and the NLP can "
+        "exploit the coarse grid near r = 0 (e.g. 'FTF': stop pulling just before the passage).",
+        "",
+        f"### Grid convergence (v0 = {v0:g} m/s, tau_max = {tau:g} m/s^2, T_f = {t_f / 60:g} min, one solve per row)",
+        "",
+        f"Ours (tension_arcs=1): Delta E {grid_ours['delta_e_j_kg']:.5e} J/kg (paper model), "
+        f"{grid_ours['delta_e_eq3_j_kg']:.5e} J/kg under Eq. 3, max r {grid_ours['max_tether_length_m'] / 1e3:.1f} km, "
+        f"max reel-in {grid_ours['max_reel_in_speed_m_s']:.0f} m/s.",
+        "",
+        table(grid, GRID_COLUMNS),
+        "",
+        "## Same-run comparison",
+        "",
+        f"Paper grid (v0 = 10 m/s, 90-min orbit) and two off-paper cases. Ours: median of {OURS_REPEAT} plans "
+        f"(tension_arcs=1) and of {AUTO_REPEAT} (tension_arcs='auto'); peer: median of {PEER_REPEAT} IPOPT solves "
+        f"with N = {PEER_N}. 'vs ours Eq. 3' compares the row's Delta E with our single-arc plan's Delta E under "
+        "Eq. 3. 'time ratio to ours' = the row's median time / our single-arc median time.",
+        "",
+        table(rows, COMPARISON_COLUMNS),
+        "",
+        "## Growth of our planner's cost",
+        "",
+        "`bench/bench_growth.py` (median of 3 runs per row; evaluations = `solution.nfev`, one per propagated "
+        "plan, summed over a family).",
+        "",
+        growth_markdown(growth),
+        "",
+        f"## Profile of one plan (v0 = {v0:g}, tau_max = {tau:g}, T_f = {t_f / 60:g} min, tension_arcs=1; "
+        "cProfile, top 15 by cumulative time)",
+        "",
+        "```",
+        profile,
+        "```",
+        "",
+        "## Other bench scripts (same run)",
+        "",
+    ]
+    for name, command, text in others:
+        out += [f"### `{command}`", "", "```", text, "```", ""]
+    out += ["## Commands", "", "```", "make bench                       # everything below, then this file",
+            ".venv/bin/python bench/run_all.py",
+            ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 [--max-length M]",
+            ".venv/bin/python bench/bench_growth.py --repeat 3"]
+    out += [command for _, command, _ in others] + ["```", ""]
+    return "\n".join(out)
+
+
+if __name__ == "__main__":
+    main()
