@@ -37,6 +37,7 @@ import scipy
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bench_arcs import cpu_model  # noqa: E402
 from bench_growth import growth_rows, median_time  # noqa: E402
 from bench_growth import markdown as growth_markdown  # noqa: E402
 from peer_collocation import EPS_SMOOTH, HIGH, IPOPT_TOL, LOW, CollocationPeer, cold_guess, resimulate  # noqa: E402
@@ -59,18 +60,6 @@ GRID_CASE = (10.0, 2.0, 3600.0)
 OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py")
 OTHER_TIMEOUT = 240.0
 """Seconds each of the other bench scripts may run."""
-
-
-def cpu_model() -> str:
-    """The CPU's model name from /proc/cpuinfo."""
-    try:
-        with open("/proc/cpuinfo") as f:
-            for line in f:
-                if line.startswith("model name"):
-                    return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or "unknown"
 
 
 def git_commit() -> str:
