@@ -36,6 +36,7 @@ import rclpy  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
@@ -132,6 +133,10 @@ def parse_args(argv):
     return parser.parse_args(argv)
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main(argv=None) -> int:
     """Run the demo; returns the exit code (0 when the release was executed)."""
     args = parse_args(sys.argv[1:] if argv is None else argv)
@@ -141,6 +146,10 @@ def main(argv=None) -> int:
     os.environ.setdefault("ROS_DOMAIN_ID", str(1 + os.getpid() % 101))
     output = Path(args.output)
     output.mkdir(parents=True, exist_ok=True)
+    # A terminated demo stops its children too; SIGINT is set explicitly because a
+    # shell starts background jobs with it ignored.
+    signal.signal(signal.SIGTERM, _interrupt)
+    signal.signal(signal.SIGINT, _interrupt)
     children = Children(Path(tempfile.mkdtemp(prefix="tether-demo-")))
     try:
         return _run(args, output, children)
@@ -215,7 +224,8 @@ class DemoSession:
 
     def __init__(self, domain_id: int):
         self.context = Context()
-        rclpy.init(context=self.context, domain_id=domain_id)
+        # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt so the demo stops its children.
+        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
         self.node = rclpy.create_node("tether_demo", context=self.context)
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
