@@ -1,0 +1,273 @@
+"""The optimizer against independent checks: perturbations, Hessians, Eq. 29, side conditions, ranges.
+
+Every reference here is computed independently of the optimizer: Delta E comes
+from the public ``evaluate`` (or the batched ``plan_metrics``), Hessians and
+gradients from our own Richardson-extrapolated central differences in physical
+units (rad, s), tether length and reel speed from densely sampled trajectories.
+"""
+
+import functools
+import itertools
+import math
+
+import numpy as np
+import pytest
+from scipy.optimize import brentq
+
+from tether_planner.evaluation import evaluate
+from tether_planner.optimizer import plan
+from tether_planner.orbit import ReferenceOrbit
+from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.trajectory import arc_schedule, cable_rate, sample_states, separation
+
+OMEGA = ReferenceOrbit.from_period(5400.0).omega
+ROUNDING = 1e-12
+"""Relative allowance for rounding in Delta E (the analytic arcs are accurate to ~1e-14)."""
+
+
+@functools.lru_cache(maxsize=None)
+def solve(v0, tau, t_final, objective="loft", **side):
+    return plan(LoftingProblem(v0=v0, tau_max=tau, t_final=t_final, objective=objective,
+                               side=SideConditions(**side)))
+
+
+def delta_e_at(sol, params):
+    """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] under the paper's model, via evaluate()."""
+    e = sol.evaluation
+    return evaluate(params[0], params[1:], v0=e.v0, tau_max=e.tau_max, t_final=e.t_final).delta_e
+
+
+def optimum_params(sol):
+    return np.r_[sol.evaluation.theta0, sol.evaluation.switch_times]
+
+
+def steps(sol):
+    """Independent perturbation sizes: 1 mrad in theta0, 1 % of the time under tension in each t_i."""
+    return np.r_[1e-3, np.full(len(sol.evaluation.switch_times), 1e-2 * sol.evaluation.time_under_tension)]
+
+
+def fd_steps(sol):
+    """Difference steps, a tenth of the perturbations: near the perishuttle pass Delta E's
+    curvature changes within a second of T_sw, so larger steps bias the cross derivative."""
+    return 0.1 * steps(sol)
+
+
+def central_hessian(f, x, h):
+    n = x.size
+    hess = np.empty((n, n))
+    eye = np.diag(h)
+    f0 = f(x)
+    for i in range(n):
+        hess[i, i] = (f(x + eye[i]) - 2 * f0 + f(x - eye[i])) / h[i] ** 2
+        for j in range(i + 1, n):
+            hess[i, j] = hess[j, i] = (f(x + eye[i] + eye[j]) - f(x + eye[i] - eye[j]) - f(x - eye[i] + eye[j])
+                                       + f(x - eye[i] - eye[j])) / (4 * h[i] * h[j])
+    return hess
+
+
+def richardson_hessian(f, x, h):
+    """Central-difference Hessian at steps h and h/2, Richardson-extrapolated (error O(h^4))."""
+    return (4.0 * central_hessian(f, x, 0.5 * h) - central_hessian(f, x, h)) / 3.0
+
+
+def richardson_gradient(f, x, h):
+    def central(step):
+        return np.array([(f(x + e) - f(x - e)) / (2 * e[i]) for i, e in enumerate(np.diag(step))])
+    return (4.0 * central(0.5 * h) - central(h)) / 3.0
+
+
+OPTIMA = [(10.0, 2.0, 900.0, "loft"), (10.0, 2.0, 3600.0, "loft"), (10.0, 5.0, 5400.0, "loft"),
+          (10.0, 2.0, 3600.0, "deorbit"), (10.0, 10.0, 2700.0, "deorbit"), (1.0, 20.0, 60.0, "loft")]
+
+
+@pytest.mark.parametrize("case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}")
+def test_no_small_perturbation_improves_the_optimum(case):
+    sol = solve(*case)
+    assert sol.status == "OK", sol.message
+    sign = 1.0 if case[3] == "loft" else -1.0
+    x, h = optimum_params(sol), steps(sol)
+    best = sign * delta_e_at(sol, x)
+    directions = [np.eye(x.size)[i] * s for i in range(x.size) for s in (1, -1)]
+    directions += [np.array(d) for d in itertools.product((1, -1), repeat=x.size)]
+    for d in directions:
+        value = sign * delta_e_at(sol, x + d * h)
+        assert value <= best + ROUNDING * abs(best), f"direction {d}: {value - best:+.3e} J/kg"
+
+
+@pytest.mark.parametrize("case", [c for c in OPTIMA if c[3] == "loft"],
+                         ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}")
+def test_reported_hessian_matches_an_independent_richardson_hessian(case):
+    sol = solve(*case)
+    x = optimum_params(sol)
+    hess = richardson_hessian(functools.partial(delta_e_at, sol), x, fd_steps(sol))
+    ours = np.linalg.eigvalsh(hess)
+    reported = np.sort(sol.hessian_eigenvalues)
+    assert np.all(ours < 0) and np.all(reported < 0)
+    # Eigenvalues differ by orders of magnitude (rad vs s units): compare each relatively; the
+    # optimizer's own stencil is coarser than ours, hence 5 %.
+    np.testing.assert_allclose(reported, ours, rtol=5e-2)
+    assert sol.local_optimum
+
+
+@pytest.mark.parametrize("case", [c for c in OPTIMA if c[3] == "deorbit"],
+                         ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}")
+def test_deorbit_optimum_is_an_independently_verified_local_minimum(case):
+    sol = solve(*case)
+    hess = richardson_hessian(functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol))
+    assert np.all(np.linalg.eigvalsh(hess) > 0)
+    assert sol.local_optimum
+
+
+@pytest.mark.xfail(strict=True, reason="PlanSolution documents hessian_eigenvalues as those of Delta E, but for "
+                                       "deorbit the optimizer reports those of -Delta E (all negative at a minimum)")
+def test_deorbit_reported_eigenvalues_are_those_of_delta_e():
+    sol = solve(10.0, 2.0, 3600.0, "deorbit")
+    hess = richardson_hessian(functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol))
+    np.testing.assert_allclose(np.sort(sol.hessian_eigenvalues), np.linalg.eigvalsh(hess), rtol=5e-2)
+
+
+@pytest.mark.parametrize("case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}")
+def test_result_is_stationary_by_an_independent_newton_step(case):
+    """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f, and would
+    gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E| per rad or s."""
+    sol = solve(*case)
+    e = sol.evaluation
+    f, x = functools.partial(delta_e_at, sol), optimum_params(sol)
+    grad = richardson_gradient(f, x, fd_steps(sol))
+    hess = richardson_hessian(f, x, fd_steps(sol))
+    step = -np.linalg.solve(hess, grad)
+    assert abs(step[0]) <= 1e-5 and np.all(np.abs(step[1:]) <= 1e-6 * e.t_final), step
+    assert abs(0.5 * grad @ step) <= 1e-10 * abs(e.delta_e)
+    assert sol.gradient_norm <= 1e-6 * abs(e.delta_e)
+
+
+def test_short_stiff_limit_matches_the_gravity_free_eq_29():
+    """T_f = 60 s, tau = 20 m/s^2, v0 = 1 m/s: Omega T_f = 0.07, so gravity barely acts.
+
+    Tolerance: the neglected terms (Coriolis, gravity gradient) change the along-track
+    motion at second order in Omega T_f, so T_f - T_sw moves by at most
+    (Omega T_f)^2 (T_f - T_sw); theta0 absorbs the frame rotation at first order, so
+    |theta0| <= 2 Omega T_f.
+    """
+    v0, tau, t_f = 1.0, 20.0, 60.0
+    sol = solve(v0, tau, t_f)
+    t_under = math.sqrt(2 * v0 * t_f / tau)
+    t_sw = t_f - t_under  # Eq. 29
+    assert sol.status == "OK" and len(sol.evaluation.switch_times) == 1
+    assert sol.evaluation.switch_times[0] == pytest.approx(t_sw, abs=(OMEGA * t_f) ** 2 * t_under)
+    assert abs(sol.evaluation.theta0) <= 2 * OMEGA * t_f
+    # The payload is released as it comes back through the orbiter (r = 0 in Eq. 28).
+    assert sol.evaluation.release_separation <= (OMEGA * t_f) * v0 * t_f
+
+
+def sampled_extremes(ev, samples=20001):
+    """Max separation (m), max reel-in speed (m/s) and min separation under tension (m), by dense sampling."""
+    times = np.linspace(0.0, ev.t_final, samples)
+    states = sample_states(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, OMEGA, times)
+    tension = np.zeros(times.size, dtype=bool)
+    for arc in arc_schedule(ev.switch_times, ev.t_final):
+        if arc.tension:
+            tension |= (times >= arc.t_start) & (times <= arc.t_end)
+    r = separation(states)
+    return r.max(), max(0.0, float((-cable_rate(states[tension])).max())), r[tension].min()
+
+
+SIDE_CASES = [
+    (900.0, {"zero_release_cable_rate": True}),
+    (900.0, {"release_tangent": True}),
+    (5400.0, {"zero_release_cable_rate": True}),
+    (3600.0, {"min_release_separation": 40000.0}),
+    (3600.0, {"max_tether_length": 80000.0}),
+    (3600.0, {"max_reel_speed": 400.0}),
+    (3600.0, {"min_tension_separation": 5000.0}),
+]
+
+
+@pytest.mark.parametrize("t_final, side", SIDE_CASES, ids=lambda v: str(v))
+def test_side_conditions_hold_at_the_result(t_final, side):
+    sol = solve(10.0, 2.0, t_final, **side)
+    assert sol.status == "OK" and sol.feasible, sol.message
+    ev = sol.evaluation
+    again = evaluate(ev.theta0, ev.switch_times, v0=10.0, tau_max=2.0, t_final=t_final)
+    rho, eta, rho_dot, eta_dot = again.release_state
+    r_max, reel_max, r_min_tension = sampled_extremes(again)
+    slack = 1e-6  # the optimizer's constraint tolerance, relative to each limit (m or m/s scale 1)
+    checks = {
+        "zero_release_cable_rate": lambda v: abs((rho * rho_dot + eta * eta_dot) / math.hypot(rho, eta)) <= slack,
+        "release_tangent": lambda v: abs(rho_dot) <= slack,
+        "min_release_separation": lambda v: math.hypot(rho, eta) >= v * (1 - slack),
+        "max_tether_length": lambda v: r_max <= v * (1 + slack),
+        "max_reel_speed": lambda v: reel_max <= v * (1 + slack),
+        "min_tension_separation": lambda v: r_min_tension >= v * (1 - slack),
+    }
+    for name, value in side.items():
+        assert checks[name](value), (name, value, again)
+    free = solve(10.0, 2.0, t_final)
+    assert ev.delta_e <= free.evaluation.delta_e * (1 + ROUNDING)
+
+
+def _tangent_witness():
+    """A single-arc plan with rho_dot(T_f) = 0 found by a grid search: theta0 = 98.5 deg, T_sw root near 5230 s."""
+    theta0 = math.radians(98.5)
+    rho_dot = lambda t: evaluate(theta0, [t], v0=10.0, tau_max=2.0, t_final=5400.0).release_state[2]
+    return evaluate(theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0)
+
+
+INFERIOR_TANGENT = pytest.mark.xfail(strict=True, reason="the tangent-release plan at T_f = 90 min stops at an "
+                                     "inferior local maximum: 1.45e6 J/kg vs the witness's 2.24e6 J/kg")
+WITNESSES = [
+    # (T_f, side, feasible witness plan found by a 721 x 1000 grid search over (theta0, T_sw))
+    pytest.param(3600.0, {"max_tether_length": 80000.0},
+                 lambda: evaluate(math.radians(141.0), [3291.5935], v0=10.0, tau_max=2.0, t_final=3600.0),
+                 id="tether80km"),
+    pytest.param(3600.0, {"max_reel_speed": 400.0},
+                 lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
+                 id="reel400"),
+    pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min", marks=INFERIOR_TANGENT),
+]
+
+
+@pytest.mark.parametrize("t_final, side, witness", WITNESSES)
+def test_constrained_plan_is_no_worse_than_a_feasible_grid_witness(t_final, side, witness):
+    ref = witness()
+    r_max, reel_max, _ = sampled_extremes(ref)
+    assert r_max <= side.get("max_tether_length", math.inf) and reel_max <= side.get("max_reel_speed", math.inf)
+    assert abs(ref.release_state[2]) <= 1e-6 or not side.get("release_tangent")
+    sol = solve(10.0, 2.0, t_final, **side)
+    assert sol.evaluation.delta_e >= ref.delta_e * (1 - 1e-6)
+
+
+def test_infeasible_request_is_flagged_not_raised():
+    """A 1000 km release separation cannot be reached in 15 min at 10 m/s plus 2 m/s^2 reel-in."""
+    sol = solve(10.0, 2.0, 900.0, min_release_separation=1.0e6)
+    assert not sol.feasible and sol.status == "INFEASIBLE"
+    assert sol.violated == ("min_release_separation",)
+    assert "min_release_separation" in sol.message
+    assert sol.to_json_dict()["feasible"] is False
+
+
+GRID = list(itertools.product((300.0, 3600.0, 7200.0), (0.5, 3.0, 20.0), (1.0, 7.0, 50.0)))
+"""T_f 5-120 min, tau_max 0.5-20 m/s^2, v0 1-50 m/s: the corners and midpoints of the stated ranges."""
+
+
+@pytest.mark.parametrize("t_final, tau, v0", GRID, ids=lambda v: f"{v:g}")
+def test_converges_to_a_verified_local_maximum_over_the_stated_ranges(t_final, tau, v0):
+    sol = solve(v0, tau, t_final)
+    assert sol.status == "OK" and sol.success and sol.local_optimum, sol.message
+    x, h = optimum_params(sol), steps(sol)
+    best = delta_e_at(sol, x)
+    for i, s in itertools.product(range(x.size), (1, -1)):
+        assert delta_e_at(sol, x + s * h * np.eye(x.size)[i]) <= best + ROUNDING * abs(best)
+
+
+# State evaluations at the time of writing, with a 30 % allowance (scipy-style pins):
+# exceeding them is a performance regression to look at, not noise.
+NFEV_LIMITS = [((10.0, 2.0, 3600.0, "loft"), 750), ((10.0, 2.0, 900.0, "loft"), 1250),
+               ((10.0, 2.0, 3600.0, "deorbit"), 720), ((1.0, 20.0, 60.0, "loft"), 11400)]
+
+
+@pytest.mark.parametrize("case, limit", NFEV_LIMITS, ids=lambda v: str(v))
+def test_evaluation_counts_are_pinned(case, limit):
+    sol = solve(*case)
+    assert 0 < sol.nfev <= limit
+    assert 0 < sol.nit <= 60
