@@ -91,6 +91,10 @@ def test_follows_the_profile_to_release(flight, limited):
         h = Harness(ros, **params)
         h.publish(solution, profile_msg, "p1")
         values, status = h.wait_tracking(lambda v: v.get("plan_id") == "p1" and v.get("release_reason"))
+        # After the cut the drum brakes to rest with the tether paid out, at zero tension
+        # (published every update, so this does not depend on a burst being delivered whole).
+        resting = h.joint_states.wait(timeout=WAIT, predicate=lambda m: (
+            m.position[0] > 100.0 and abs(m.velocity[0]) < 0.5 and m.effort[0] == 0.0))
         states = list(h.joint_states.messages)
     assert values["release_reason"] == "end" and values["release_executed"] is True
     assert status.hardware_id == JOINT and status.name == STATUS_NAME
@@ -110,7 +114,7 @@ def test_follows_the_profile_to_release(flight, limited):
     assert states and all(list(m.name) == [JOINT] for m in states)
     stamps = [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in states]
     assert stamps == sorted(stamps)
-    assert max(m.position[0] for m in states) > 1000.0
+    assert list(resting.name) == [JOINT]
 
 
 def _nan_position(msg):

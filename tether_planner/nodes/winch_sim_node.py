@@ -306,7 +306,12 @@ class WinchSimNode(Node):
                 self._publish_joint_state(self._now_ns())
                 return
             status = self._follower.status
-            chunks = self._follower.advance_to(clock.sim_time(self._now_ns()))
+            try:
+                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()))
+            except RuntimeError as exc:  # the integrator failed: stop rather than take the node down
+                self.get_logger().error(f"simulation failed, stopping: {exc}")
+                self._follower.stop()
+                chunks = []
             changed = self._follower.status != status
         # One joint state per simulated update, so a lagging update still yields every sample.
         for chunk in chunks:
