@@ -11,7 +11,7 @@ Sections:
 5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py) when present.
 
 Usage:  .venv/bin/python bench/run_all.py [--quick]
-(--quick: fewer cases and repeats, for checking the script; it does not write BENCHMARKS.md.)
+(--quick: fewer cases and repeats, for checking the script; prints instead of writing BENCHMARKS.md and the CSV.)
 """
 
 from __future__ import annotations
@@ -283,7 +283,7 @@ def _prepare(rows) -> None:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="few cases and repeats; does not write BENCHMARKS.md")
+    parser.add_argument("--quick", action="store_true", help="few cases and repeats; print, write no files")
     args = parser.parse_args()
     start = time.perf_counter()
     facts = machine()
@@ -306,11 +306,11 @@ def main():
     _prepare(grid + rows)
     for r in growth:
         r["section"] = "growth"
-    write_csv(ROOT / "bench" / ("results_quick.csv" if quick else "results.csv"), grid + rows + growth)
     text = document(facts, grid, grid_ours, rows, growth, profile, others)
     if quick:
         print(text)
     else:
+        write_csv(ROOT / "bench" / "results.csv", grid + rows + growth)
         (ROOT / "BENCHMARKS.md").write_text(text)
         print(f"wrote BENCHMARKS.md and bench/results.csv in {facts['elapsed']:.0f} s")
 
