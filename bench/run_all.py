@@ -264,8 +264,25 @@ def summary(rows, growth) -> str:
     return "\n".join(lines)
 
 
+def structures(rows) -> str:
+    """What control structure the peer found, per variant (counted from the comparison rows)."""
+    lines = ["| peer variant | full-tension arcs (min..max) | cases with > 5 % of T_f at intermediate tau | "
+             "max r (km, min..max) | max reel-in (m/s, min..max) |", "|---|---|---|---|---|"]
+    for label in ("peer cold, r free", "peer warm, r <= ours", "peer cold, r <= ours"):
+        group = [r for r in rows if r["method"] == label]
+        if not group:
+            continue
+        arcs = [r["tension_arcs"] for r in group]
+        inter = sum(r["intermediate_fraction"] > 0.05 for r in group)
+        length = [r["max_tether_length_m"] / 1e3 for r in group]
+        reel = [r["max_reel_in_speed_m_s"] for r in group]
+        lines.append(f"| {label} | {min(arcs)}..{max(arcs)} | {inter}/{len(group)} | "
+                     f"{min(length):.0f}..{max(length):.0f} | {min(reel):.0f}..{max(reel):.0f} |")
+    return "\n".join(lines)
+
+
 def write_csv(path: Path, rows) -> None:
-    keys = []
+    keys = ["section", "case", "method"]
     for r in rows:
         keys += [k for k in r if not k.startswith("_") and k not in keys]
     with open(path, "w", newline="") as f:
@@ -385,6 +402,10 @@ def document(facts, grid, grid_ours, rows, growth, profile, others) -> str:
         "Eq. 3. 'time ratio to ours' = the row's median time / our single-arc median time.",
         "",
         table(rows, COMPARISON_COLUMNS),
+        "",
+        "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan is F then T):".format(PEER_N),
+        "",
+        structures(rows),
         "",
         "## Growth of our planner's cost",
         "",
