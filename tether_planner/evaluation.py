@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import numbers
 
 import numpy as np
 
@@ -19,10 +20,15 @@ _SAMPLES_PER_NUMERIC_ARC = 2001
 
 def check_switch_times(switch_times, t_final: float) -> tuple:
     """Validate switching times: finite, strictly increasing, in (0, t_final] (s)."""
+    # A string or bytes is iterable and float() accepts its characters ("12" -> 1, 2; b"1" -> 49):
+    # only a sequence of real numbers (not bools) is a list of times.
     try:
-        values = tuple(float(v) for v in switch_times)
-    except (TypeError, ValueError):
+        items = None if isinstance(switch_times, (str, bytes, bytearray, dict)) else tuple(switch_times)
+    except TypeError:
+        items = None
+    if items is None or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in items):
         raise ValueError(f"switch_times must be a sequence of numbers in (0, {t_final:g}] s, got {switch_times!r}")
+    values = tuple(float(v) for v in items)
     for i, v in enumerate(values):
         if not (math.isfinite(v) and 0.0 < v <= t_final):
             raise ValueError(f"switch_times[{i}] must be in (0, {t_final:g}] s (0 < t <= t_final), got {v!r}")
