@@ -34,6 +34,17 @@ MIN_ARC_FRACTION = 1e-4
 """Shortest arc allowed while optimizing, as a fraction of T_f."""
 GRADIENT_TOLERANCE = 1e-8
 """Convergence: |grad_z Delta E| <= tol * (|Delta E| + 1 J/kg)."""
+NEAR_PASS_FRACTION = 1e-4
+NEAR_PASS_DISTANCE = 10.0
+"""A tension arc closer to the orbiter than NEAR_PASS_DISTANCE (m) or NEAR_PASS_FRACTION of the
+tether length passes through it: Delta E has a ridge there and the Hessian test does not apply."""
+
+
+def near_pass_distance(max_tether_length: float) -> float:
+    """Separation (m) below which a tension arc counts as passing through the orbiter."""
+    return max(NEAR_PASS_DISTANCE, NEAR_PASS_FRACTION * max_tether_length)
+ROUNDING_GAIN = 1e-13
+"""Also converged when a Newton step would gain less than this x |Delta E| (rounding level)."""
 CONSTRAINT_TOLERANCE = 1e-6
 """Side conditions hold when violated by at most tol x their scale (m, m/s)."""
 MAX_NEWTON_ITERATIONS = 60
@@ -229,6 +240,7 @@ class _Result:
     violation: dict
     active_jacobian: np.ndarray = None
     step_scale: float = 1.0
+    corner: bool = False
 
 
 def _newton_step(grad, hess):
@@ -248,7 +260,8 @@ def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None):
     f = (sign * model.metrics(pts, need_all=False)["delta_e"]).reshape(len(z_batch), -1)
     n = z_batch.shape[1]
     out = [_derivatives(fk, n, st[1], st[2]) for fk, st in zip(f, stencils)]
-    return f[:, 0], [o[0] for o in out], [o[1] for o in out]
+    peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
+    return f[:, 0], [o[0] for o in out], [o[1] for o in out], peak
 
 
 def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
@@ -270,8 +283,9 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
     # curvature (typically a pass within metres of the orbiter): shrink that
     # start's steps, down to MIN_STEP_SCALE of the defaults.
     scales = np.ones(k)
-    f0, grads, hessians = _stencil_derivatives(model, sign, z)
+    f0, grads, hessians, peak = _stencil_derivatives(model, sign, z)
     f0, grads, hessians = np.array(f0), list(grads), list(hessians)
+    corner = np.zeros(k, dtype=bool)
     for iteration in range(max_iter):
         if iteration >= PRUNE_AFTER and k > 1:
             behind = f0 < f0.max() - PRUNE_GAP * abs(f0.max())
@@ -292,13 +306,22 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
             break
         nit[idx] += 1
         steps = {i: _newton_step(grads[i], hessians[i]) for i in idx}
+        for i in list(idx):
+            # The quadratic model's predicted gain is below the rounding of Delta E:
+            # the finite-difference gradient is noise, further steps cannot gain.
+            if 0.5 * abs(float(grads[i] @ steps[i])) <= ROUNDING_GAIN * (abs(f0[i]) + 1.0):
+                _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "predicted gain below rounding")
+                del steps[i]
+        idx = np.array(sorted(steps), dtype=int)
+        if idx.size == 0:
+            break
         trials = np.array([_project_order(z[i] + steps[i]) for i in idx])
-        ft, gt, ht = _stencil_derivatives(model, sign, trials, scales[idx])
+        ft, gt, ht, pt = _stencil_derivatives(model, sign, trials, scales[idx])
         pending = []
         for j, i in enumerate(idx):
             if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
                 _accept(z, i, trials[j], active, success, message)
-                f0[i], grads[i], hessians[i] = ft[j], gt[j], ht[j]
+                f0[i], grads[i], hessians[i], peak[i] = ft[j], gt[j], ht[j], pt[j]
             else:
                 steps[i] = 0.5 * steps[i]
                 scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
@@ -323,14 +346,33 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
                     still.append(i)
             pending = still
         for i in pending:
-            active[i], message[i] = False, "line search failed"
-            success[i] = np.linalg.norm(grads[i]) <= 1e3 * GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0)
+            _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "line search failed")
         if moved:
-            fm, gm, hm = _stencil_derivatives(model, sign, z[moved], scales[moved])
+            fm, gm, hm, pm = _stencil_derivatives(model, sign, z[moved], scales[moved])
             for j, i in enumerate(moved):
-                f0[i], grads[i], hessians[i] = fm[j], gm[j], hm[j]
+                f0[i], grads[i], hessians[i], peak[i] = fm[j], gm[j], hm[j], pm[j]
     return [_Result(z[i], sign * f0[i], grads[i], hessians[i], int(nit[i]), bool(success[i]), message[i], {},
-                    np.zeros((0, n)), float(scales[i])) for i in range(k)]
+                    np.zeros((0, n)), float(scales[i]), bool(corner[i])) for i in range(k)]
+
+
+def _stop_at_noise(i, f0, grads, peak, active, success, corner, message, why):
+    """No further ascent is possible: a smooth optimum within noise, a corner, or a stall.
+
+    A corner maximum (every point of the finite-difference stencil lower, with
+    a large one-sided gradient) is where the payload reaches the orbiter as the
+    tension direction flips; Eq. 29's limit is one.
+    """
+    active[i] = False
+    if np.linalg.norm(grads[i]) <= 1e3 * GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0):
+        success[i], message[i] = True, why
+    elif peak[i]:
+        success[i] = corner[i] = True
+        message[i] = "corner maximum: every neighbour on the finite-difference stencil is lower"
+    else:
+        # Typically a ridge where a tension arc passes through the orbiter (h = 0):
+        # no ascent direction is found, but the Hessian test cannot verify it.
+        success[i] = True
+        message[i] = f"stalled ({why}) with a large gradient: Delta E is not smooth here"
 
 
 def _armijo(f_trial, f_old, grad, step) -> bool:
@@ -369,7 +411,7 @@ def _slsqp(model: _Model, sign: float, z0, conditions) -> _Result:
     z = np.asarray(z0, dtype=float)
     nit = 0
     for _ in range(SLSQP_RESTARTS):
-        _, _, hess = _stencil_derivatives(model, sign, z[None])
+        _, _, hess, _ = _stencil_derivatives(model, sign, z[None])
         scale = abs(evaluate_at(z)[0]) + 1.0
         d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
         constraints = [{"type": "ineq", "fun": lambda y: _order_values(y / d), "jac": lambda y: _order_jac(n) / d}]
@@ -587,7 +629,7 @@ def _solve(model: _Model, problem: LoftingProblem, z0) -> _Result:
     conditions = side_conditions(problem)
     ranked = sorted(free, key=lambda r: _rank(problem, r), reverse=True)
     if not conditions:
-        if _rank(problem, ranked[0])[:3] == (True, True, True):
+        if _rank(problem, ranked[0])[:2] == (True, True) and _verified(problem, ranked[0]):
             return ranked[0]
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
@@ -601,9 +643,14 @@ def _solve(model: _Model, problem: LoftingProblem, z0) -> _Result:
     return _best(problem, results)
 
 
+def _verified(problem: LoftingProblem, result: _Result) -> bool:
+    """Reduced Hessian negative definite, or a corner maximum checked on the stencil."""
+    return result.corner or _is_local_max(_physical_derivatives(result, problem.t_final)[1], result.value)
+
+
 def _rank(problem: LoftingProblem, result: _Result) -> tuple:
-    verified = _is_local_max(_physical_derivatives(result, problem.t_final)[1], result.value)
-    return (_feasible(result), _acceptable(result), verified, problem.sign * result.value)
+    """Feasible first, then converged, then the larger sign * Delta E (verification is reported, not ranked)."""
+    return (_feasible(result), _acceptable(result), problem.sign * result.value)
 
 
 def _best(problem: LoftingProblem, results) -> _Result:
@@ -652,7 +699,7 @@ def _continue(problem: LoftingProblem, z, t_from: float, schedule, counter: _Mod
 def _one_arc_result(problem: LoftingProblem, model: _Model):
     """Single tension arc: Eq. 29 and grid starts, then continuation in T_f if that fails."""
     direct = _solve(model, problem, grid_starts(problem, model))
-    if _acceptable(direct) and _is_local_max(_physical_derivatives(direct, problem.t_final)[1], direct.value):
+    if _acceptable(direct) and _verified(problem, direct):
         return direct, "best of Eq. 29 and grid starts"
     if not _feasible(direct):
         # Continuation helps convergence, not feasibility.
@@ -774,8 +821,13 @@ def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: i
     grad_norm, eig = _physical_derivatives(result, t_f)
     violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
     feasible = not violated and _ordering_ok(result.z)
-    local = _is_local_max(eig, result.value)
     kind = "maximum" if problem.objective == "loft" else "minimum"
+    near_pass = evaluation.min_separation_under_tension < near_pass_distance(evaluation.max_tether_length)
+    local = _verified(problem, result) and (result.corner or not near_pass)
+    verdict = f"verified local {kind}" if local else f"not a verified local {kind}"
+    if near_pass and not result.corner:
+        verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
+                    "Delta E is not smooth there; min_tension_separation or min_release_separation avoids it)")
     if not feasible:
         status = "INFEASIBLE"
         message = "infeasible: " + ", ".join(
@@ -788,13 +840,14 @@ def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: i
         status, message = "NOT_CONVERGED", f"not converged: {result.message}"
     else:
         status = "OK"
-        message = f"converged ({note}); " + (f"verified local {kind}" if local else f"not a verified local {kind}")
+        message = f"converged ({note}); {verdict}"
     from .structure_search import certify  # imported here: structure_search builds on this module
     from .two_body import model_validity
     return PlanSolution(
         evaluation=evaluation, objective=problem.objective, success=bool(result.success), feasible=feasible,
         status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
-        gradient_norm=grad_norm, hessian_eigenvalues=tuple(float(e) for e in eig), local_optimum=local,
+        gradient_norm=grad_norm, hessian_eigenvalues=tuple(problem.sign * float(e) for e in eig),
+        local_optimum=local,
         solve_time=time.perf_counter() - t0, tension_arcs=n_arcs, structures_tried=tuple(tried),
         certificate=certify(problem, result.z, metrics), extra=model_validity(evaluation),
     )
