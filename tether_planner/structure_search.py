@@ -37,9 +37,13 @@ def certify(problem: LoftingProblem, z, metrics) -> dict:
     """
     active = any(float(np.ravel(c.value(metrics))[0]) <= pmp.ACTIVE_TOLERANCE * c.scale
                  for c in opt.side_conditions(problem))
-    return pmp.certificate(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]), v0=problem.v0,
-                           tau_max=problem.tau_max, t_final=problem.t_final, orbit=problem.orbit,
-                           model=problem.model, sign=problem.sign, side_conditions_active=active)
+    try:
+        return pmp.certificate(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]), v0=problem.v0,
+                               tau_max=problem.tau_max, t_final=problem.t_final, orbit=problem.orbit,
+                               model=problem.model, sign=problem.sign, side_conditions_active=active)
+    except ArithmeticError as exc:
+        # A failed check must not turn a plan into a failure: it is reported as uncertified.
+        return {"pmp_certified": False, "pmp_error": str(exc)}
 
 
 def insertion_starts(problem: LoftingProblem, z) -> list:

@@ -125,11 +125,16 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
     dict
         ``two_body_delta_e_j_kg`` (J/kg), ``two_body_release_separation_m`` (m),
         ``linear_model_error`` (dimensionless, relative to |Eq. 25|),
-        ``linear_model_valid`` (bool, error <= LINEAR_MODEL_TOLERANCE).
+        ``linear_model_valid`` (bool, error <= LINEAR_MODEL_TOLERANCE); when the
+        integration fails, only ``linear_model_valid`` = False and ``two_body_error``.
     """
     orbit = ReferenceOrbit.from_period(evaluation.orbit_period)
-    out = propagate(evaluation.theta0, evaluation.switch_times, v0=evaluation.v0, tau_max=evaluation.tau_max,
-                    t_final=evaluation.t_final, orbit=orbit, mass_ratio=mass_ratio)
+    try:
+        out = propagate(evaluation.theta0, evaluation.switch_times, v0=evaluation.v0, tau_max=evaluation.tau_max,
+                        t_final=evaluation.t_final, orbit=orbit, mass_ratio=mass_ratio)
+    except ArithmeticError as exc:
+        # A failed check must not turn a plan into a failure: it is reported as unchecked.
+        return {"linear_model_valid": False, "two_body_error": str(exc)}
     error = abs(out["delta_e"] - evaluation.delta_e) / max(abs(evaluation.delta_e), 1e-12)
     return {
         "two_body_delta_e_j_kg": float(out["delta_e"]),
