@@ -30,10 +30,12 @@ from dataclasses import dataclass
 
 import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
+from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
+from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
@@ -144,6 +146,56 @@ def check_parameters(values: dict) -> LoftingProblem:
     return problem
 
 
+_PARAMETER_TYPES = frozenset(t.value for t in Parameter.Type)
+
+
+def _type_error(msg):
+    """Reason to refuse an rcl_interfaces/Parameter message whose type code is unknown, else None.
+
+    rclpy's parameter service converts the message with ``Parameter.Type(code)``, which
+    raises ValueError inside the executor for an unknown code: one malformed request
+    would take the whole node down.
+    """
+    if msg.value.type in _PARAMETER_TYPES:
+        return None
+    return f"{msg.name}: unknown parameter type code {msg.value.type} (rcl_interfaces/msg/ParameterType)"
+
+
+def guard_parameter_services(node: Node) -> None:
+    """Make the node's set_parameters services answer malformed requests instead of raising.
+
+    Wraps the callbacks of rclpy's ``~/set_parameters`` and ``~/set_parameters_atomically``
+    services: a parameter with an unknown type code is refused with a reason naming it
+    (per parameter for set_parameters; the whole request for the atomic service).
+    """
+    def per_parameter(callback):
+        def guarded(request, response):
+            reasons = [_type_error(p) for p in request.parameters]
+            if not any(reasons):
+                return callback(request, response)
+            valid = SetParameters.Request(parameters=[p for p, r in zip(request.parameters, reasons) if r is None])
+            results = iter(callback(valid, SetParameters.Response()).results)
+            response.results = [SetParametersResult(successful=False, reason=r) if r else next(results)
+                                 for r in reasons]
+            return response
+        return guarded
+
+    def atomic(callback):
+        def guarded(request, response):
+            reason = next(filter(None, map(_type_error, request.parameters)), None)
+            if reason is None:
+                return callback(request, response)
+            response.result = SetParametersResult(successful=False, reason=reason)
+            return response
+        return guarded
+
+    for service in node.services:
+        if service.srv_type is SetParameters:
+            service.callback = per_parameter(service.callback)
+        elif service.srv_type is SetParametersAtomically:
+            service.callback = atomic(service.callback)
+
+
 @dataclass(frozen=True)
 class _Stream:
     """What the setpoint timer streams: the last good plan's profile and its clock."""
@@ -174,6 +226,7 @@ class PlannerNode(Node):
         self._frame_id = values["frame_id"]
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
+        guard_parameter_services(self)
 
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -212,6 +265,32 @@ class PlannerNode(Node):
                 return SetParametersResult(successful=False, reason=str(exc))
             self._values = candidate
         return SetParametersResult(successful=True)
+
+    def set_parameters(self, parameter_list):
+        """Node.set_parameters, with every rejection reason naming its parameter."""
+        self._check_declared(parameter_list)
+        return [self._name_in_reason([p], r) for p, r in zip(parameter_list, super().set_parameters(parameter_list))]
+
+    def set_parameters_atomically(self, parameter_list):
+        """Node.set_parameters_atomically (also behind the services), the reason naming the parameter."""
+        self._check_declared(parameter_list)
+        return self._name_in_reason(parameter_list, super().set_parameters_atomically(parameter_list))
+
+    def _check_declared(self, parameter_list) -> None:
+        # rclpy's own check consumes its generator before raising, so its message lists no names.
+        undeclared = [p.name for p in parameter_list if not self.has_parameter(p.name)]
+        if undeclared:
+            raise ParameterNotDeclaredException(undeclared)
+
+    def _name_in_reason(self, parameter_list, result: SetParametersResult) -> SetParametersResult:
+        """rclpy's type-check reasons ("Wrong parameter type, ...") do not say which parameter: prefix it."""
+        if result.successful or any(p.name in result.reason for p in parameter_list):
+            return result
+        for p in parameter_list:
+            if p.type_ != self.get_parameter(p.name).type_:
+                result.reason = f"{p.name}: {result.reason} (value {p.value!r})"
+                break
+        return result
 
     def _after_set_parameters(self, parameters) -> None:
         changed = [f"{p.name}={p.value!r}" for p in parameters if p.name in PARAMETER_NAMES]
