@@ -10,8 +10,9 @@ Outputs of :func:`write_figures` (all numbers in the units named in the headers)
 ``fig3_trajectories.png``, ``fig4_speeds.png``, ``fig5_apogee.png``, ``fig6_time_under_tension.png``
     The four figures (matplotlib, Agg backend: no display needed).
 ``figures.csv``
-    One row per (tau_max, T_f): every number of Figs. 4-6 plus the plan and the
-    Hill-model Delta E difference.
+    One row per (tau_max, T_f): every number of Figs. 4-6 plus the plan, the
+    Hill-model Delta E difference, the Pontryagin certificate (``pmp_*``) and the
+    two-body model-validity check (``linear_model_*``).
 ``fig3_trajectories.csv``
     The sampled trajectories of Fig. 3 (rho, eta per sample, switching points flagged).
 """
@@ -120,7 +121,8 @@ SUMMARY_COLUMNS = (
     "time_under_tension_s", "delta_e_j_kg", "delta_e_hill_j_kg", "delta_e_hill_minus_paper_j_kg",
     "delta_e_hill_relative_difference", "release_speed_m_s", "max_reel_in_speed_m_s",
     "release_cable_rate_m_s", "apogee_radius_m", "apogee_radius_earth_radii", "perigee_radius_m",
-    "max_tether_length_m",
+    "max_tether_length_m", "pmp_consistent_fraction", "pmp_switch_offset_s", "theta0_transversality_residual",
+    "pmp_certified", "linear_model_error", "linear_model_valid",
 )
 
 
@@ -141,8 +143,19 @@ def summary_rows(families: dict) -> list:
                 "release_cable_rate_m_s": e.release_cable_rate, "apogee_radius_m": e.apogee_radius,
                 "apogee_radius_earth_radii": e.apogee_radius / EARTH_RADIUS,
                 "perigee_radius_m": e.perigee_radius, "max_tether_length_m": e.max_tether_length,
+                "pmp_consistent_fraction": s.certificate.get("pmp_consistent_fraction"),
+                "pmp_switch_offset_s": _first(s.certificate.get("pmp_switch_offsets_s")),
+                "theta0_transversality_residual": s.certificate.get("theta0_transversality_residual"),
+                "pmp_certified": s.certificate.get("pmp_certified"),
+                "linear_model_error": s.extra.get("linear_model_error"),
+                "linear_model_valid": s.extra.get("linear_model_valid"),
             })
     return rows
+
+
+def _first(values):
+    """The single switch's offset of a one-arc plan (None when the check found no crossing)."""
+    return values[0] if values else None
 
 
 def _write_csv(path: str, columns, rows) -> None:
