@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.special import elliprd, elliprf, elliprj
@@ -70,6 +71,9 @@ class ShuttleElements:
     period: np.ndarray
 
 
+_SQRT2 = math.sqrt(2.0)
+
+
 def cubic_roots(epsilon, h, tau: float):
     """Roots alpha >= beta >= 0 >= delta of -2 tau r^3 + 2 epsilon r^2 - h^2 (m).
 
@@ -80,16 +84,25 @@ def cubic_roots(epsilon, h, tau: float):
     p = np.asarray(epsilon, dtype=float) / tau
     q = np.asarray(h, dtype=float) ** 2 / (2.0 * tau)
     with np.errstate(divide="ignore", invalid="ignore"):
-        x = 27.0 * q / (2.0 * p**3)
-        angle = 2.0 * np.arcsin(np.sqrt(np.clip(0.5 * x, 0.0, 1.0)))
-        sum_rest = (4.0 * p / 3.0) * np.sin(angle / 6.0) ** 2
-        alpha = p - sum_rest
-        disc = np.sqrt(sum_rest**2 + 4.0 * q / alpha)
-        big = 0.5 * (sum_rest + disc)
-        beta = big
-        delta = np.where(big > 0.0, -q / (alpha * big), 0.0)
-    zero = p <= 0.0
-    return (np.where(zero, 0.0, alpha), np.where(zero, 0.0, beta), np.where(zero, 0.0, delta))
+        return _cubic_roots(p, q)
+
+
+def _cubic_roots(p, q):
+    """:func:`cubic_roots` from p = epsilon/tau (m) and q = h^2/(2 tau) (m^3).
+
+    The caller silences floating-point warnings (p = 0 divides by zero).
+    """
+    x = 27.0 * q / (2.0 * p**3)
+    # np.clip costs several times np.minimum(np.maximum()) on small arrays.
+    angle = 2.0 * np.arcsin(np.sqrt(np.minimum(np.maximum(0.5 * x, 0.0), 1.0)))
+    sum_rest = (4.0 * p / 3.0) * np.sin(angle / 6.0) ** 2
+    alpha = p - sum_rest
+    beta = 0.5 * (sum_rest + np.sqrt(sum_rest**2 + 4.0 * q / alpha))
+    delta = np.where(beta > 0.0, -q / (alpha * beta), 0.0)
+    at_rest = p <= 0.0
+    if np.any(at_rest):
+        alpha, beta, delta = (np.where(at_rest, 0.0, v) for v in (alpha, beta, delta))
+    return alpha, beta, delta
 
 
 def _carlson_parts(phi, m, m_complement, n=None):
@@ -107,51 +120,50 @@ def _carlson_parts(phi, m, m_complement, n=None):
     return f, e, pi3
 
 
-def _complete(m, m_complement, n=None):
-    """K(m), E(m) and, if n is given, Pi(n|m)."""
+def _complete(m, m_complement):
+    """Complete integrals K(m) and E(m)."""
     k = elliprf(0.0, m_complement, 1.0)
-    e = k - (m / 3.0) * elliprd(0.0, m_complement, 1.0)
-    if n is None:
-        return k, e, None
-    return k, e, k + (n / 3.0) * elliprj(0.0, m_complement, 1.0, 1.0 - n)
-
-
-def _half_period_integrals(phi, m, m_complement, n=None):
-    """Incomplete integrals for phi in [0, pi], using F(pi - x) = 2K - F(x) etc."""
-    upper = phi > 0.5 * np.pi
-    x = np.where(upper, np.pi - phi, phi)
-    f, e, p = _carlson_parts(x, m, m_complement, n)
-    k, ek, pk = _complete(m, m_complement, n)
-    f = np.where(upper, 2.0 * k - f, f)
-    e = np.where(upper, 2.0 * ek - e, e)
-    if n is not None:
-        p = np.where(upper, 2.0 * pk - p, p)
-    return f, e, p
+    return k, k - (m / 3.0) * elliprd(0.0, m_complement, 1.0)
 
 
 def shuttle_elements(radius, radial_speed, h, tau: float) -> ShuttleElements:
     """Elements of full-tension arcs from r (m), r_dot (m/s) and h (m^2/s), Eq. 12-19."""
+    return _elements(radius, radial_speed, h, tau)[0]
+
+
+def _elements(radius, radial_speed, h, tau: float):
+    """:func:`shuttle_elements` and K(m) (dimensionless), which Eq. 20 needs again."""
     r = np.asarray(radius, dtype=float)
     rdot = np.asarray(radial_speed, dtype=float)
     h = np.asarray(h, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        epsilon = 0.5 * (rdot**2 + (h / r) ** 2) + tau * r
-        epsilon = np.where(r > 0.0, epsilon, 0.5 * rdot**2)
-    alpha, beta, delta = cubic_roots(epsilon, h, tau)
-    with np.errstate(divide="ignore", invalid="ignore"):
+        rdot2 = rdot**2
+        epsilon = np.where(r > 0.0, 0.5 * (rdot2 + (h / r) ** 2) + tau * r, 0.5 * rdot2)
+        alpha, beta, delta = _cubic_roots(epsilon / tau, h**2 / (2.0 * tau))
         span = alpha - delta
         m = (alpha - beta) / span
         mc = (beta - delta) / span
-        c1 = math.sqrt(2.0) * np.sqrt(span / tau)
+        c1 = _SQRT2 * np.sqrt(span / tau)
         c2 = -0.5 * m * c1
-        c3 = math.sqrt(2.0) * delta / np.sqrt(tau * span)
-        k, e, _ = _complete(m, mc)
+        c3 = _SQRT2 * delta / np.sqrt(tau * span)
+        k, e = _complete(m, mc)
         period = 2.0 * c1 * e + 2.0 * c3 * k
-    return ShuttleElements(tau, epsilon, h, alpha, beta, delta, m, mc, c1, c2, c3, period)
+    return ShuttleElements(tau, epsilon, h, alpha, beta, delta, m, mc, c1, c2, c3, period), k
 
 
-def _time_integral(phi, el: ShuttleElements):
-    """t - T_o for phi in [0, pi/2] in a cancellation-free form of Eq. 16 (s).
+def _time_scale(el: ShuttleElements):
+    """sqrt(2) / sqrt(tau (alpha - delta)) (s/m), the factor shared by Eq. 16, 20 and 22."""
+    return _SQRT2 / np.sqrt(el.tau * (el.alpha - el.delta))
+
+
+def _reduce(phi):
+    """(x, upper): x = min(phi, pi - phi) in [0, pi/2] (rad) and whether phi > pi/2."""
+    upper = phi > 0.5 * np.pi
+    return np.where(upper, np.pi - phi, phi), upper
+
+
+def _time_integral(s, c2, beta, delta, m, mc, scale):
+    """t - T_o for phi in [0, pi/2] from s = sin(phi), c2 = cos(phi)^2, in a cancellation-free form of Eq. 16 (s).
 
     Eq. 16's terms c1 E and c2 sin(2 phi)/Delta nearly cancel when 1 - m is small
     (small h), which costs a relative precision alpha/beta in t and in the
@@ -160,12 +172,16 @@ def _time_integral(phi, el: ShuttleElements):
     the same function as a sum of positive terms,
     sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1, Delta^2)/3].
     """
-    s = np.sin(phi)
-    c2 = np.cos(phi) ** 2
-    d2 = c2 + el.m_complement * s * s
+    d2 = c2 + mc * (s * s)
     f = s * elliprf(c2, d2, 1.0)
     j3 = s**3 * elliprd(c2, 1.0, d2) / 3.0
-    return math.sqrt(2.0) * (el.beta * f + el.m * (el.beta - el.delta) * j3) / np.sqrt(el.tau * (el.alpha - el.delta))
+    return scale * (beta * f + m * (beta - delta) * j3)
+
+
+def _time_of_reduced(x, upper, el: ShuttleElements, scale):
+    """t - T_o (s) at phi = x (upper False) or pi - x (upper True), x in [0, pi/2]."""
+    t = _time_integral(np.sin(x), np.cos(x) ** 2, el.beta, el.delta, el.m, el.m_complement, scale)
+    return np.where(upper, el.period - t, t)
 
 
 def time_since_perishuttle(phi, el: ShuttleElements):
@@ -174,10 +190,8 @@ def time_since_perishuttle(phi, el: ShuttleElements):
     Evaluated as :func:`_time_integral` on [0, pi/2] and by the symmetry
     t(pi - phi) = T - t(phi) beyond, with T the period of Eq. 19.
     """
-    phi = np.asarray(phi, dtype=float)
-    upper = phi > 0.5 * np.pi
-    t = _time_integral(np.where(upper, np.pi - phi, phi), el)
-    return np.where(upper, el.period - t, t)
+    x, upper = _reduce(np.asarray(phi, dtype=float))
+    return _time_of_reduced(x, upper, el, _time_scale(el))
 
 
 def dt_dphi(phi, el: ShuttleElements):
@@ -187,7 +201,7 @@ def dt_dphi(phi, el: ShuttleElements):
     form has no cancellation near perishuttle when 1 - m is small.
     """
     d = np.sqrt(np.cos(phi) ** 2 + el.m_complement * np.sin(phi) ** 2)
-    return math.sqrt(2.0) * radius_of_phi(phi, el) / (np.sqrt(el.tau * (el.alpha - el.delta)) * d)
+    return _time_scale(el) * radius_of_phi(phi, el) / d
 
 
 def radius_of_phi(phi, el: ShuttleElements):
@@ -196,17 +210,35 @@ def radius_of_phi(phi, el: ShuttleElements):
     return (el.beta - el.m * el.delta * s2) / (np.cos(phi) ** 2 + el.m_complement * s2)
 
 
+def _angle_per_h(x, el: ShuttleElements, scale, k):
+    """(theta - theta_o)/h of Eq. 20 at phi = x in [0, pi/2] and at phi = pi/2 (rad s/m^2).
+
+    Only F and Pi enter Eq. 20, so E is not computed; K comes from the elements.
+    Beyond pi/2 the angle follows by symmetry: A(pi - x) = 2 A(pi/2) - A(x).
+    """
+    n = el.delta * el.m / el.beta
+    s = np.sin(x)
+    s2 = s * s
+    c2 = np.cos(x) ** 2
+    d2 = c2 + el.m_complement * s2
+    f = s * elliprf(c2, d2, 1.0)
+    p = f + (n / 3.0) * s * s2 * elliprj(c2, d2, 1.0, 1.0 - n * s2)
+    p_complete = k + (n / 3.0) * elliprj(0.0, el.m_complement, 1.0, 1.0 - n)
+    coef = scale / (el.beta * el.delta)
+    return (coef * (el.beta * f + (el.delta - el.beta) * p),
+            coef * (el.beta * k + (el.delta - el.beta) * p_complete))
+
+
 def angle_since_perishuttle(phi, el: ShuttleElements):
     """theta - theta_o for phi in [0, pi], Eq. 20 (rad).
 
     Eq. 20 as printed omits the factor h that comes from theta_dot = h/r^2; with it
     the angle is signed like h (counterclockwise positive).
     """
+    x, upper = _reduce(np.asarray(phi, dtype=float))
     with np.errstate(divide="ignore", invalid="ignore"):
-        n = el.delta * el.m / el.beta
-        f, _, p = _half_period_integrals(phi, el.m, el.m_complement, n)
-        coef = math.sqrt(2.0) / (np.sqrt(el.tau * (el.alpha - el.delta)) * el.beta * el.delta)
-        return el.h * coef * (el.beta * f + (el.delta - el.beta) * p)
+        a, a_half = _angle_per_h(x, el, _time_scale(el), _complete(el.m, el.m_complement)[0])
+        return el.h * np.where(upper, 2.0 * a_half - a, a)
 
 
 def phase_of_state(radius, radial_speed, el: ShuttleElements):
@@ -220,7 +252,7 @@ def phase_of_state(radius, radial_speed, el: ShuttleElements):
     rdot = np.asarray(radial_speed, dtype=float)
     width = el.alpha - el.beta
     with np.errstate(divide="ignore", invalid="ignore"):
-        product = np.clip(rdot**2 * r**2 / (2.0 * el.tau * (r - el.delta)), 0.0, 0.25 * width**2)
+        product = np.minimum(np.maximum(rdot**2 * r**2 / (2.0 * el.tau * (r - el.delta)), 0.0), 0.25 * width**2)
         small = 2.0 * product / (width + np.sqrt(np.maximum(width**2 - 4.0 * product, 0.0)))
         small = np.where(width > 0.0, small, 0.0)
         near_peri = r <= 0.5 * (el.alpha + el.beta)
@@ -230,48 +262,84 @@ def phase_of_state(radius, radial_speed, el: ShuttleElements):
     return np.where(rdot < 0.0, np.pi - phi, phi)
 
 
-_PHASE_TABLE = np.linspace(0.0, np.pi, 9)
-
-
-_ELEMENT_ARRAYS = ("epsilon", "h", "alpha", "beta", "delta", "m", "m_complement", "c1", "c2", "c3", "period")
-
-
-def _column(el: ShuttleElements) -> ShuttleElements:
-    """The same elements as (n, 1) arrays, to broadcast against a table of phases."""
-    return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[:, None] for f in _ELEMENT_ARRAYS))
+_TABLE_NODES = np.linspace(0.0, 0.5 * np.pi, 5)
+"""Phases (rad) of the starter table of :func:`_solve_reduced`; t is known at both ends."""
 
 
 def solve_phase(t_reduced, el: ShuttleElements):
     """Solve Eq. 16 for phi in [0, pi] given t - T_o in [0, period) (s).
 
-    t(phi) is strictly increasing. A 9-point table of t(phi) per element brackets
-    the root (eccentric arcs make t(phi) far from linear, which would cost a
-    plain Newton start many bisections); safeguarded Newton with Eq. 22 then
-    converges in a few steps inside that bracket.
+    By the symmetry t(pi - phi) = T - t(phi) the root is found on [0, pi/2]
+    (:func:`_solve_reduced`) and reflected.
     """
     target = np.asarray(t_reduced, dtype=float)
-    table = time_since_perishuttle(_PHASE_TABLE[None, :], _column(el))
-    j = np.clip(np.sum(table <= target[:, None], axis=1) - 1, 0, _PHASE_TABLE.size - 2)
-    rows = np.arange(target.size)
-    t_lo, t_hi = table[rows, j], table[rows, j + 1]
-    lo, hi = _PHASE_TABLE[j], _PHASE_TABLE[j + 1]
+    upper = target > 0.5 * el.period
     with np.errstate(divide="ignore", invalid="ignore"):
-        frac = np.clip(np.where(t_hi > t_lo, (target - t_lo) / (t_hi - t_lo), 0.5), 0.0, 1.0)
-    phi = lo + frac * (hi - lo)
+        x = _solve_reduced(np.where(upper, el.period - target, target), el, _time_scale(el))
+    return np.where(upper, np.pi - x, x)
+
+
+def _solve_reduced(target, el: ShuttleElements, scale):
+    """phi in [0, pi/2] (rad) with t(phi) = target in [0, period/2] (s), Eq. 16.
+
+    t(phi) is strictly increasing. A 5-point table of t(phi) per element brackets
+    the root (eccentric arcs make t(phi) far from linear, which would cost a
+    plain Newton start many bisections); safeguarded Halley steps, whose first and
+    second derivatives come without further elliptic integrals, then converge
+    in two or three steps inside that bracket.
+    """
+    beta, delta, m, mc = el.beta, el.delta, el.m, el.m_complement
+    inner = _TABLE_NODES[1:-1]
+    col = (slice(None), None)
+    table = _time_integral(np.sin(inner), np.cos(inner) ** 2, beta[col], delta[col], m[col], mc[col], scale[col])
+    j = np.count_nonzero(table <= target[:, None], axis=1)
+    table = np.concatenate([np.zeros_like(target)[:, None], table, 0.5 * el.period[:, None]], axis=1)
+    rows = np.arange(target.size)
+    t_lo, t_hi = table[rows, j], table[rows, np.minimum(j + 1, 4)]
+    lo, hi = _TABLE_NODES[j], _TABLE_NODES[np.minimum(j + 1, 4)]
+    frac = np.where(t_hi > t_lo, (target - t_lo) / (t_hi - t_lo), 0.5)
+    x = lo + np.minimum(np.maximum(frac, 0.0), 1.0) * (hi - lo)
+    tolerance = 1e-15 * el.period
     for _ in range(_NEWTON_MAX_ITER):
-        residual = time_since_perishuttle(phi, el) - target
-        lo = np.where(residual <= 0.0, phi, lo)
-        hi = np.where(residual >= 0.0, phi, hi)
-        step = residual / dt_dphi(phi, el)
-        trial = phi - step
-        outside = ~((trial >= lo) & (trial <= hi))
-        new_phi = np.where(outside, 0.5 * (lo + hi), trial)
-        # Rounding makes the last Newton steps dither by an ulp or two: stop there.
-        converged = (np.abs(new_phi - phi) <= 4e-15) | (np.abs(residual) <= 1e-15 * el.period)
-        phi = new_phi
-        if np.all(converged | (hi - lo <= 4e-15)):
+        s, c = np.sin(x), np.cos(x)
+        s2, c2 = s * s, c * c
+        residual = _time_integral(s, c2, beta, delta, m, mc, scale) - target
+        lo = np.where(residual <= 0.0, x, lo)
+        hi = np.where(residual >= 0.0, x, hi)
+        # dt/dphi = scale r/Delta (Eq. 22) with r Delta^2 = beta - m delta s^2 (Eq. 15), and its derivative.
+        d2 = c2 + mc * s2
+        d = np.sqrt(d2)
+        numerator = beta - m * delta * s2
+        rate = scale * numerator / (d2 * d)
+        curvature = scale * m * s * c * (3.0 * numerator - 2.0 * delta * d2) / (d2 * d2 * d)
+        newton = residual / rate
+        # Halley's correction, bounded so that a poor start degrades to a damped Newton step.
+        trial = x - newton / np.minimum(np.maximum(1.0 - 0.5 * newton * curvature / rate, 0.5), 2.0)
+        new_x = np.where((trial >= lo) & (trial <= hi), trial, 0.5 * (lo + hi))
+        # Rounding makes the last steps dither by an ulp or two: stop there.
+        done = (np.abs(new_x - x) <= 4e-15) | (np.abs(residual) <= tolerance) | (hi - lo <= 4e-15)
+        x = new_x
+        if np.all(done):
             break
-    return phi
+    return x
+
+
+class _ArcRun(NamedTuple):
+    """One batch of full-tension arcs: end states and what the start determines."""
+
+    end: np.ndarray
+    """Rotating-frame states at the arc ends, shape (n, 4)."""
+    el: ShuttleElements
+    r0: np.ndarray
+    """Start separation (m)."""
+    rdot0: np.ndarray
+    """Start radial speed (m/s)."""
+    phi0: np.ndarray
+    """Start phase of Eq. 15 (rad); meaningless where ``radial``."""
+    t0: np.ndarray
+    """Start time since perishuttle, Eq. 16 (s); meaningless where ``radial``."""
+    radial: np.ndarray
+    """Arcs treated as straight lines through the orbiter (bool)."""
 
 
 def _polar(position, velocity):
@@ -283,31 +351,86 @@ def _polar(position, velocity):
     return r, rdot, h
 
 
+def _elliptic_end(theta, dt, el: ShuttleElements, k, phi0, t0, omega: float):
+    """Rotating-frame end states (n, 4) of elliptic arcs started at polar angle theta (rad).
+
+    Works in polar form throughout: the end's r, r_dot and r theta_dot are
+    turned into rotating-frame components in one step, without the Cartesian
+    nonrotating state in between.
+    """
+    scale = _time_scale(el)
+    elapsed = t0 + dt
+    revolutions = np.floor(elapsed / el.period)
+    t_reduced = np.minimum(np.maximum(elapsed - revolutions * el.period, 0.0), el.period)
+    upper = t_reduced > 0.5 * el.period
+    x = _solve_reduced(np.where(upper, el.period - t_reduced, t_reduced), el, scale)
+    x0, upper0 = _reduce(phi0)
+    # One evaluation of Eq. 20 for the start and end phases; the half turn comes with it.
+    a, a_half = _angle_per_h(np.stack([x0, x]), el, scale, k)
+    a0 = np.where(upper0, 2.0 * a_half - a[0], a[0])
+    a1 = np.where(upper, 2.0 * a_half - a[1], a[1])
+    theta_rot = theta + el.h * (a1 - a0 + revolutions * (2.0 * a_half)) - omega * dt
+    s = np.sin(x)
+    c = np.where(upper, -1.0, 1.0) * np.cos(x)  # cos(phi), phi = pi - x on the upper half
+    s2 = s * s
+    d2 = c * c + el.m_complement * s2
+    numerator = el.beta - el.m * el.delta * s2
+    radius = numerator / d2
+    # r_dot = (dr/dphi) / (dt/dphi) with Eq. 15 and Eq. 22.
+    radial_speed = 2.0 * el.m * (el.beta - el.delta) * s * c / (scale * numerator * np.sqrt(d2))
+    # The frame turns at omega: the rotating-frame transverse speed is h/r - omega r.
+    transverse = el.h / radius - omega * radius
+    ct, st = np.cos(theta_rot), np.sin(theta_rot)
+    return np.stack([radius * ct, radius * st, radial_speed * ct - transverse * st,
+                     radial_speed * st + transverse * ct], axis=-1)
+
+
+def _radial_end(x, dt, tau: float, omega: float):
+    """Rotating-frame end states of radial (h = 0) arcs, via the nonrotating axes."""
+    pos, vel = rotating_to_inertial(x, omega)
+    pos, vel = _propagate_radial(pos, vel, dt, tau)
+    return inertial_to_rotating(pos, vel, dt, omega)
+
+
+def _tension_arc(x, dt, tau: float, omega: float) -> _ArcRun:
+    """Full-tension arcs from rotating-frame states x (n, 4) over dt (n,) (s).
+
+    Nonrotating axes are taken to coincide with the rotating ones at the start,
+    so position is shared and only the velocity gains omega x r.
+    """
+    rho, eta = x[:, 0], x[:, 1]
+    vx, vy = x[:, 2] - omega * eta, x[:, 3] + omega * rho
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = np.hypot(rho, eta)
+        h = rho * vy - eta * vx
+        rdot = (rho * vx + eta * vy) / r
+        if not np.all(r > 0.0):
+            rdot = np.where(r > 0.0, rdot, np.hypot(vx, vy))
+        el, k = _elements(r, rdot, h, tau)
+        radial = el.beta <= RADIAL_BETA_RATIO * el.alpha
+        phi0 = phase_of_state(r, rdot, el)
+        x0, upper0 = _reduce(phi0)
+        t0 = _time_of_reduced(x0, upper0, el, _time_scale(el))
+        theta = np.arctan2(eta, rho)
+        if not np.any(radial):
+            end = _elliptic_end(theta, dt, el, k, phi0, t0, omega)
+        else:
+            end = np.empty_like(x)
+            end[radial] = _radial_end(x[radial], dt[radial], tau, omega)
+            ell = ~radial
+            if np.any(ell):
+                end[ell] = _elliptic_end(theta[ell], dt[ell], _take(el, ell), k[ell], phi0[ell], t0[ell], omega)
+    # The frame round trip is not exact in floating point; a zero-length arc must be.
+    end = np.where((dt == 0.0)[:, None], x, end)
+    return _ArcRun(end, el, r, rdot, phi0, t0, radial)
+
+
+_ELEMENT_ARRAYS = ("epsilon", "h", "alpha", "beta", "delta", "m", "m_complement", "c1", "c2", "c3", "period")
+
+
 def _take(el: ShuttleElements, mask) -> ShuttleElements:
     """The elements of the arcs selected by a boolean mask."""
     return ShuttleElements(el.tau, *(np.asarray(getattr(el, f))[mask] for f in _ELEMENT_ARRAYS))
-
-
-def _propagate_elliptic(position, velocity, dt, el: ShuttleElements):
-    r, rdot, h = _polar(position, velocity)
-    phi0 = phase_of_state(r, rdot, el)
-    t0 = time_since_perishuttle(phi0, el)
-    elapsed = t0 + dt
-    revolutions = np.floor(elapsed / el.period)
-    t_reduced = np.clip(elapsed - revolutions * el.period, 0.0, el.period)
-    phi = solve_phase(t_reduced, el)
-    # One evaluation of Eq. 20 for the start phase, the end phase and a whole turn.
-    angles = angle_since_perishuttle(np.stack([phi0, phi, np.full_like(phi, np.pi)]), el)
-    theta_start = np.arctan2(position[..., 1], position[..., 0])
-    theta = theta_start - angles[0] + revolutions * angles[2] + angles[1]
-    radius = radius_of_phi(phi, el)
-    d2 = np.cos(phi) ** 2 + el.m_complement * np.sin(phi) ** 2
-    radial_speed = el.m * (el.beta - el.delta) * np.sin(2.0 * phi) / d2**2 / dt_dphi(phi, el)
-    tangential_speed = h / radius
-    ct, st = np.cos(theta), np.sin(theta)
-    pos = np.stack([radius * ct, radius * st], axis=-1)
-    vel = np.stack([radial_speed * ct - tangential_speed * st, radial_speed * st + tangential_speed * ct], axis=-1)
-    return pos, vel
 
 
 def _propagate_radial(position, velocity, dt, tau):
@@ -348,19 +471,10 @@ def propagate_tension_inertial(position, velocity, dt, tau: float):
     """
     pos = np.atleast_2d(np.asarray(position, dtype=float))
     vel = np.atleast_2d(np.asarray(velocity, dtype=float))
-    dt = np.broadcast_to(np.asarray(dt, dtype=float), pos.shape[:1]).copy()
-    r, rdot, h = _polar(pos, vel)
-    el = shuttle_elements(r, rdot, h, tau)
-    radial = el.beta <= RADIAL_BETA_RATIO * el.alpha
-    if not np.any(radial):
-        return _propagate_elliptic(pos, vel, dt, el)
-    out_pos = np.empty_like(pos)
-    out_vel = np.empty_like(vel)
-    out_pos[radial], out_vel[radial] = _propagate_radial(pos[radial], vel[radial], dt[radial], tau)
-    if np.any(~radial):
-        ell = ~radial
-        out_pos[ell], out_vel[ell] = _propagate_elliptic(pos[ell], vel[ell], dt[ell], _take(el, ell))
-    return out_pos, out_vel
+    dt = np.broadcast_to(np.asarray(dt, dtype=float), pos.shape[:1])
+    # Axes that do not rotate are the rotating frame with omega = 0.
+    end = _tension_arc(np.concatenate([pos, vel], axis=1), dt, tau, 0.0).end
+    return end[:, :2], end[:, 2:]
 
 
 def rotating_to_inertial(state, omega: float):
@@ -402,14 +516,12 @@ def propagate_tension(state, dt, tau: float, omega: float):
     """
     x = np.asarray(state, dtype=float)
     dt_arr = np.asarray(dt, dtype=float)
+    if x.ndim == 2 and dt_arr.shape == x.shape[:1]:
+        return _tension_arc(x, dt_arr, tau, omega).end
     n = max(np.atleast_2d(x).shape[0], dt_arr.size)
     x2 = np.broadcast_to(np.atleast_2d(x), (n, 4))
     dt_b = np.broadcast_to(dt_arr.reshape(-1), (n,))
-    pos, vel = rotating_to_inertial(x2, omega)
-    pos, vel = propagate_tension_inertial(pos, vel, dt_b, tau)
-    out = inertial_to_rotating(pos, vel, dt_b, omega)
-    # The frame round trip is not exact in floating point; a zero-length arc must be.
-    out = np.where((dt_b == 0.0)[:, None], x2, out)
+    out = _tension_arc(x2, dt_b, tau, omega).end
     return out[0] if (x.ndim == 1 and dt_arr.ndim == 0) else out
 
 
@@ -464,16 +576,37 @@ def tension_arc_extremes(state, dt, tau: float, omega: float):
     """
     x = np.atleast_2d(np.asarray(state, dtype=float))
     dt = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1])
-    pos, vel = rotating_to_inertial(x, omega)
-    end_pos, end_vel = propagate_tension_inertial(pos, vel, dt, tau)
-    r0, rdot0, h = _polar(pos, vel)
-    r1, rdot1, _ = _polar(end_pos, end_vel)
-    el = shuttle_elements(r0, rdot0, h, tau)
-    radial = el.beta <= RADIAL_BETA_RATIO * el.alpha
+    return tension_arc_end_and_extremes(x, dt, tau, omega)[1]
+
+
+def tension_arc_end_and_extremes(state, dt, tau: float, omega: float):
+    """End states and extremes of full-tension arcs from one propagation.
+
+    Parameters
+    ----------
+    state : ndarray, shape (n, 4)
+        Rotating-frame states at the start of the arcs (m, m, m/s, m/s).
+    dt : ndarray, shape (n,)
+        Arc durations (s), >= 0.
+    tau, omega : float
+        Tether acceleration (m/s^2) and orbit rate (rad/s).
+
+    Returns
+    -------
+    end : ndarray, shape (n, 4)
+        As :func:`propagate_tension`.
+    extremes : dict of ndarray, shape (n,)
+        As :func:`tension_arc_extremes`.
+    """
+    run = _tension_arc(state, dt, tau, omega)
+    end, el, r0, rdot0, _, t0, radial = run
+    h = el.h
+    r1 = np.hypot(end[:, 0], end[:, 1])
     with np.errstate(divide="ignore", invalid="ignore"):
+        # r_dot is the same in rotating and nonrotating axes (at r = 0 it is the speed).
+        rdot1 = np.where(r1 > 0.0, (end[:, 0] * end[:, 2] + end[:, 1] * end[:, 3]) / r1,
+                         np.hypot(end[:, 2], end[:, 3]))
         # Elliptic arcs: perishuttle at reduced time 0, aposhuttle at T/2, peak inward at t(phi*).
-        phi0 = phase_of_state(r0, rdot0, el)
-        t0 = time_since_perishuttle(phi0, el)
         r_star = peak_reel_in_radius(h, tau)
         v_star = np.sqrt(np.maximum(2.0 * el.epsilon - 2.0 * tau * r_star - (h / r_star) ** 2, 0.0))
         t_star = time_since_perishuttle(phase_of_state(r_star, -v_star, el), el)
@@ -502,5 +635,5 @@ def tension_arc_extremes(state, dt, tau: float, omega: float):
     reel_max = np.where(interior, v_star, np.maximum(-rdot0, -rdot1))
     reel_time = np.where(interior, to_peak, np.where(end_is_faster, dt, 0.0))
     reel_radius = np.where(interior, r_star, np.where(end_is_faster, r1, r0))
-    return {"r_max": r_max, "r_min": r_min, "reel_max": reel_max, "reel_time": reel_time,
-            "reel_radius": reel_radius}
+    return end, {"r_max": r_max, "r_min": r_min, "reel_max": reel_max, "reel_time": reel_time,
+                 "reel_radius": reel_radius}
