@@ -7,13 +7,13 @@ import numbers
 
 import numpy as np
 
-from .free_arc import free_arc_max_separation
+from .free_arc import free_arc_max_separation, propagate_free
 from .hill_model import integrate_plan
 from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity, released_orbit
 from .problem import MODELS, RANGES, check_choice, check_range
 from .solution import PlanEvaluation
-from .tension_arc import tension_arc_extremes
-from .trajectory import arc_start_states, arc_schedule, cable_rate, separation
+from .tension_arc import tension_arc_end_and_extremes
+from .trajectory import arc_durations, arc_schedule, cable_rate, ejection_state, separation
 
 _SAMPLES_PER_NUMERIC_ARC = 2001
 
@@ -60,29 +60,31 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
         ``release_separation`` (m).
     """
     omega = orbit.omega
-    th = np.atleast_1d(np.asarray(theta0, dtype=float))
-    sw = np.asarray(switch_times, dtype=float).reshape(th.size, -1)
-    starts = arc_start_states(th, sw, v0, tau, t_final, omega)
-    bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
+    th, durations = arc_durations(theta0, switch_times, t_final)
     n = th.size
     r_max = np.zeros(n)
     reel = np.full(n, -np.inf)
     reel_time = np.zeros(n)
     reel_radius = np.zeros(n)
     r_min_tension = np.full(n, np.inf)
-    for i in range(bounds.shape[1] - 1):
-        dt = np.maximum(bounds[:, i + 1] - bounds[:, i], 0.0)
+    switches = np.asarray(switch_times, dtype=float).reshape(n, -1)
+    state = ejection_state(v0, th)
+    for i, dt in enumerate(durations):
         if i % 2:
-            ext = tension_arc_extremes(starts[i], dt, tau, omega)
+            # One propagation gives both the next state and the arc's extremes.
+            end, ext = tension_arc_end_and_extremes(state, dt, tau, omega)
             r_max = np.maximum(r_max, ext["r_max"])
             r_min_tension = np.minimum(r_min_tension, ext["r_min"])
             better = ext["reel_max"] > reel
             reel = np.where(better, ext["reel_max"], reel)
-            reel_time = np.where(better, bounds[:, i] + ext["reel_time"], reel_time)
+            # Tension arc i starts at switching time i - 1.
+            reel_time = np.where(better, switches[:, i - 1] + ext["reel_time"], reel_time)
             reel_radius = np.where(better, ext["reel_radius"], reel_radius)
         else:
-            r_max = np.maximum(r_max, free_arc_max_separation(starts[i], dt, omega))
-    release = starts[-1]
+            r_max = np.maximum(r_max, free_arc_max_separation(state, dt, omega))
+            end = propagate_free(state, dt, omega)
+        state = end
+    release = state
     return {
         "release_state": release,
         "delta_e": delta_e(release, orbit),

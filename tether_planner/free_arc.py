@@ -4,6 +4,10 @@ from __future__ import annotations
 
 import numpy as np
 
+_MAX_SEPARATION_NEWTON_STEPS = 6
+_NEGLIGIBLE_STEP = 1e-6
+"""Newton time step (s) below which :func:`free_arc_max_separation` stops refining."""
+
 
 def cw_transition_matrix(omega: float, dt):
     """State transition matrix Phi(t0 + dt, t0) of Eq. 9.
@@ -56,8 +60,16 @@ def propagate_free(state, dt, omega: float):
     ndarray, same shape as the broadcast of ``state``.
     """
     x = np.asarray(state, dtype=float)
-    phi = cw_transition_matrix(omega, dt)
-    return np.einsum("...ij,...j->...i", phi, x)
+    psi = omega * np.asarray(dt, dtype=float)
+    s, c = np.sin(psi), np.cos(psi)
+    # The rows of Eq. 9 written out: cheaper than building the (n, 4, 4) matrices.
+    rho, eta, rho_dot, eta_dot = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
+    return np.stack([
+        (4.0 - 3.0 * c) * rho + s / omega * rho_dot + 2.0 * (1.0 - c) / omega * eta_dot,
+        6.0 * (s - psi) * rho + eta + 2.0 * (c - 1.0) / omega * rho_dot + (4.0 * s - 3.0 * psi) / omega * eta_dot,
+        3.0 * omega * s * rho + c * rho_dot + 2.0 * s * eta_dot,
+        6.0 * omega * (c - 1.0) * rho - 2.0 * s * rho_dot + (4.0 * c - 3.0) * eta_dot,
+    ], axis=-1)
 
 
 def free_arc_rhs(state, omega: float):
@@ -80,17 +92,22 @@ def free_arc_max_separation(state, dt, omega: float, samples: int = 48):
     x = np.atleast_2d(np.asarray(state, dtype=float))
     dt = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1])
     u = dt[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
-    traj = np.einsum("nsij,nj->nsi", cw_transition_matrix(omega, u), x)
+    traj = propagate_free(x[:, None, :], u, omega)
     r2 = traj[..., 0] ** 2 + traj[..., 1] ** 2
     best = np.argmax(r2, axis=1)
     t = u[np.arange(x.shape[0]), best]
-    for _ in range(6):
+    for _ in range(_MAX_SEPARATION_NEWTON_STEPS):
         y = propagate_free(x, t, omega)
-        acc = free_arc_rhs(y, omega)
         g = y[:, 0] * y[:, 2] + y[:, 1] * y[:, 3]
-        gp = y[:, 2] ** 2 + y[:, 3] ** 2 + y[:, 0] * acc[:, 2] + y[:, 1] * acc[:, 3]
+        # d g/dt = |v|^2 + r . a with the accelerations of Eq. 7.
+        gp = (y[:, 2] ** 2 + y[:, 3] ** 2 + y[:, 0] * (2.0 * omega * y[:, 3] + 3.0 * omega**2 * y[:, 0])
+              + y[:, 1] * (-2.0 * omega * y[:, 2]))
         with np.errstate(divide="ignore", invalid="ignore"):
             step = np.where(gp < 0.0, g / gp, 0.0)
-        t = np.clip(t - step, 0.0, dt)
+        t = np.minimum(np.maximum(t - step, 0.0), dt)
+        # Newton converges quadratically at a maximum: once the steps are below a microsecond
+        # the remaining change of r is far below rounding.
+        if np.all(np.abs(step) <= _NEGLIGIBLE_STEP):
+            break
     y = propagate_free(x, t, omega)
     return np.sqrt(np.maximum(y[:, 0] ** 2 + y[:, 1] ** 2, r2.max(axis=1)))

@@ -31,8 +31,10 @@ def ejection_state(v0: float, theta0):
     theta0 = 0 ejects rearward (-eta); theta0 = -pi/2 ejects upward (+rho).
     """
     th = np.asarray(theta0, dtype=float)
-    zero = np.zeros_like(th)
-    return np.stack([zero, zero, -v0 * np.sin(th), -v0 * np.cos(th)], axis=-1)
+    state = np.zeros(th.shape + (4,))
+    state[..., 2] = -v0 * np.sin(th)
+    state[..., 3] = -v0 * np.cos(th)
+    return state
 
 
 def arc_schedule(switch_times, t_final: float) -> tuple:
@@ -65,14 +67,25 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
     ndarray, shape (k + 2, n, 4)
         Entry i is the state at the start of arc i; the last entry is the release state.
     """
+    th, durations = arc_durations(theta0, switch_times, t_final)
+    states = np.empty((durations.shape[0] + 1, th.size, 4))
+    states[0] = ejection_state(v0, th)
+    for i, dt in enumerate(durations):
+        states[i + 1] = propagate_arc(states[i], dt, bool(i % 2), tau, omega)
+    return states
+
+
+def arc_durations(theta0, switch_times, t_final: float):
+    """Ejection angles as an array (n,) (rad) and the arc durations, shape (k + 1, n) (s).
+
+    Arc i lasts from switching time i - 1 (0 for the first) to switching time i
+    (t_final for the last); unsorted times give zero-length arcs, not negative ones.
+    """
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     sw = np.asarray(switch_times, dtype=float).reshape(th.size, -1)
     bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
-    states = [ejection_state(v0, th)]
-    for i in range(bounds.shape[1] - 1):
-        dt = np.maximum(bounds[:, i + 1] - bounds[:, i], 0.0)
-        states.append(propagate_arc(states[-1], dt, bool(i % 2), tau, omega))
-    return np.stack(states)
+    # Rows are contiguous per arc, as the propagators take them.
+    return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
 
 
 def release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
