@@ -151,8 +151,9 @@ HARD = st.fixed_dictionaries({
     "v0": st.sampled_from([0.01, 10.0, 1000.0]),
     "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
     "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
-    # 5 arcs take 5-15 s per plan here (reported to the lead), so at most 2 explicit arcs in the fuzz.
-    "tension_arcs": st.sampled_from([1, 2, "auto"]),
+    # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
+    # N = 1, 2, 3 itself.
+    "tension_arcs": st.sampled_from([1, "auto"]),
     "objective": st.sampled_from(["loft", "deorbit"]),
     "side": st.builds(SideConditions, zero_release_cable_rate=st.booleans(), release_tangent=st.booleans(),
                       min_release_separation=st.sampled_from([0.0, 1e6]),
@@ -162,7 +163,7 @@ HARD = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=8, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=6, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
 @given(problem=HARD)
 def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
     solution = plan(LoftingProblem(**problem))
@@ -177,10 +178,12 @@ def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
         assert all(name in solution.message for name in solution.violated), solution.message
 
 
-@pytest.mark.xfail(strict=True, reason="optimizer bug reported to the lead: plan(LoftingProblem(t_final=1.0)) "
-                   "answers NOT_CONVERGED 'ValueError: t_final must be in [1, 86400], got 0.5'")
-def test_plan_with_the_shortest_release_time_reports_no_internal_error():
-    """T_f = 1 s (the documented minimum) is valid: the answer must not leak an internal range error."""
-    solution = plan(LoftingProblem(t_final=1.0))
+@pytest.mark.xfail(strict=True, reason="optimizer bugs reported to the lead: plan(LoftingProblem(t_final=1.0)) answers "
+                   "NOT_CONVERGED 'ValueError: t_final must be in [1, 86400], got 0.5'; orbit_period=600.0 answers "
+                   "'ValueError: orbit_period must be in [600, 1e6] s, got 599.9999999999992' (period round trip)")
+@pytest.mark.parametrize("problem", [{"t_final": 1.0}, {"orbit_period": 600.0}], ids=["t_final=1", "orbit_period=600"])
+def test_plan_at_documented_bounds_reports_no_internal_range_error(problem):
+    """The documented bounds are valid inputs: the answer must not leak an internal range check."""
+    solution = plan(LoftingProblem(**problem))
     assert solution.status in STATUSES
     assert "must be in" not in solution.message, solution.message

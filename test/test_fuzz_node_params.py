@@ -69,7 +69,10 @@ def documented_verdict(name, value, current: dict) -> bool:
         return False
     values = dict(current, **{name: value})
     limit = values["max_tether_length"]   # documented cross-field rule: separations within the tether limit
-    return not (limit > 0 and max(values["min_release_separation"], values["min_tension_separation"]) > limit)
+    if limit > 0 and max(values["min_release_separation"], values["min_tension_separation"]) > limit:
+        return False
+    # The release stamp must fit builtin_interfaces/Time (int32 seconds).
+    return values["ejection_time"] + values["t_final"] <= 2**31 - 1
 
 
 @pytest.fixture(scope="module")
@@ -154,7 +157,7 @@ EXTREMES = [("v0", 1000.0), ("v0", 0.01), ("tau_max", 1e-4), ("tau_max", 1000.0)
             ("t_final", 86400.0), ("orbit_period", 600.0), ("orbit_period", 1e6), ("objective", "deorbit"),
             ("min_release_separation", 1e8), ("max_tether_length", 1.0), ("max_reel_speed", 1e-3),
             ("zero_release_cable_rate", True), ("payload_mass", 1e7), ("orbiter_mass", 1e-3),
-            ("ejection_time", 1e10), ("profile_rate", 100.0), ("tension_arcs", 0)]
+            ("ejection_time", 2.0e9), ("profile_rate", 100.0), ("tension_arcs", 0)]
 
 
 @pytest.mark.parametrize("name,value", EXTREMES)
@@ -171,3 +174,14 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
         assert body["status"] == "OK" and body["plan_id"]
     else:
         assert body["error"] in ERROR_CODES and body["message"].strip()
+        assert "sampling the plan failed" not in body["message"], "an accepted parameter set failed to publish"
+
+
+def test_ejection_time_beyond_the_stamp_range_is_rejected_when_set(planner):
+    """builtin_interfaces/Time holds int32 seconds (until 2038-01-19): a later release stamp cannot be sent."""
+    _, node = planner
+    t_final = node.get_parameter("t_final").value
+    result = node.set_parameters([Parameter("ejection_time", value=2.0**31 - t_final + 1.0)])[0]
+    assert not result.successful and "ejection_time" in result.reason
+    assert node.set_parameters([Parameter("ejection_time", value=2.0**31 - 1.0 - t_final)])[0].successful
+    node.set_parameters([Parameter("ejection_time", value=0.0)])

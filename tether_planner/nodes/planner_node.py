@@ -139,10 +139,20 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
                           tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side)
 
 
+STAMP_MAX_S = 2**31 - 1
+"""Latest header stamp (s since the epoch): builtin_interfaces/Time.sec is an int32."""
+
+
 def check_parameters(values: dict) -> LoftingProblem:
-    """Validate a full parameter set (problem and masses); returns its problem."""
+    """Validate a full parameter set (problem, masses, stamps); returns its problem."""
     problem = problem_from_parameters(values)
     reduced_mass(values["payload_mass"], values["orbiter_mass"])
+    # The release is stamped ejection_time + t_final: it must fit the message's int32 seconds,
+    # or the plan would be computed and then fail to publish.
+    latest = STAMP_MAX_S - values["t_final"]
+    if values["ejection_time"] > latest:
+        raise ValueError(f"ejection_time must be in [0, {latest:.0f}] s (the release stamp ejection_time + t_final "
+                         f"must fit builtin_interfaces/Time, at most {STAMP_MAX_S} s), got {values['ejection_time']!r}")
     return problem
 
 
