@@ -107,7 +107,7 @@ def free_arc_max_separation(state, dt, omega: float, samples: int = 48):
         t = np.minimum(np.maximum(t - step, 0.0), dt)
         # Newton converges quadratically at a maximum: once the steps are below a microsecond
         # the remaining change of r is far below rounding.
-        if np.all(np.abs(step) <= _NEGLIGIBLE_STEP):
+        if (np.abs(step) <= _NEGLIGIBLE_STEP).all():
             break
     y = propagate_free(x, t, omega)
     return np.sqrt(np.maximum(y[:, 0] ** 2 + y[:, 1] ** 2, r2.max(axis=1)))

@@ -100,7 +100,7 @@ def _cubic_roots(p, q):
     beta = 0.5 * (sum_rest + np.sqrt(sum_rest**2 + 4.0 * q / alpha))
     delta = np.where(beta > 0.0, -q / (alpha * beta), 0.0)
     at_rest = p <= 0.0
-    if np.any(at_rest):
+    if at_rest.any():  # ndarray methods skip np.any's dispatch, which costs as much as the test
         alpha, beta, delta = (np.where(at_rest, 0.0, v) for v in (alpha, beta, delta))
     return alpha, beta, delta
 
@@ -128,26 +128,27 @@ def _complete(m, m_complement):
 
 def shuttle_elements(radius, radial_speed, h, tau: float) -> ShuttleElements:
     """Elements of full-tension arcs from r (m), r_dot (m/s) and h (m^2/s), Eq. 12-19."""
-    return _elements(radius, radial_speed, h, tau)[0]
-
-
-def _elements(radius, radial_speed, h, tau: float):
-    """:func:`shuttle_elements` and K(m) (dimensionless), which Eq. 20 needs again."""
-    r = np.asarray(radius, dtype=float)
-    rdot = np.asarray(radial_speed, dtype=float)
-    h = np.asarray(h, dtype=float)
     with np.errstate(divide="ignore", invalid="ignore"):
-        rdot2 = rdot**2
-        epsilon = np.where(r > 0.0, 0.5 * (rdot2 + (h / r) ** 2) + tau * r, 0.5 * rdot2)
-        alpha, beta, delta = _cubic_roots(epsilon / tau, h**2 / (2.0 * tau))
-        span = alpha - delta
-        m = (alpha - beta) / span
-        mc = (beta - delta) / span
-        c1 = _SQRT2 * np.sqrt(span / tau)
-        c2 = -0.5 * m * c1
-        c3 = _SQRT2 * delta / np.sqrt(tau * span)
-        k, e = _complete(m, mc)
-        period = 2.0 * c1 * e + 2.0 * c3 * k
+        return _elements(np.asarray(radius, dtype=float), np.asarray(radial_speed, dtype=float),
+                         np.asarray(h, dtype=float), tau)[0]
+
+
+def _elements(r, rdot, h, tau: float):
+    """:func:`shuttle_elements` and K(m) (dimensionless), which Eq. 20 needs again.
+
+    Takes float arrays; the caller silences floating-point warnings (r = 0, h = 0).
+    """
+    rdot2 = rdot**2
+    epsilon = np.where(r > 0.0, 0.5 * (rdot2 + (h / r) ** 2) + tau * r, 0.5 * rdot2)
+    alpha, beta, delta = _cubic_roots(epsilon / tau, h**2 / (2.0 * tau))
+    span = alpha - delta
+    m = (alpha - beta) / span
+    mc = (beta - delta) / span
+    c1 = _SQRT2 * np.sqrt(span / tau)
+    c2 = -0.5 * m * c1
+    c3 = _SQRT2 * delta / np.sqrt(tau * span)
+    k, e = _complete(m, mc)
+    period = 2.0 * c1 * e + 2.0 * c3 * k
     return ShuttleElements(tau, epsilon, h, alpha, beta, delta, m, mc, c1, c2, c3, period), k
 
 
@@ -162,8 +163,11 @@ def _reduce(phi):
     return np.where(upper, np.pi - phi, phi), upper
 
 
-def _time_integral(s, c2, beta, delta, m, mc, scale):
-    """t - T_o for phi in [0, pi/2] from s = sin(phi), c2 = cos(phi)^2, in a cancellation-free form of Eq. 16 (s).
+def _time_integral(s, s2, c2, d2, beta, rd_coef, scale):
+    """t - T_o for phi in [0, pi/2] in a cancellation-free form of Eq. 16 (s).
+
+    Takes s = sin(phi), s2 = s^2, c2 = cos(phi)^2, d2 = Delta^2 = c2 + (1 - m) s2,
+    rd_coef = m (beta - delta)/3 (m) and scale = sqrt(2)/sqrt(tau (alpha - delta)) (s/m).
 
     Eq. 16's terms c1 E and c2 sin(2 phi)/Delta nearly cancel when 1 - m is small
     (small h), which costs a relative precision alpha/beta in t and in the
@@ -172,15 +176,14 @@ def _time_integral(s, c2, beta, delta, m, mc, scale):
     the same function as a sum of positive terms,
     sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1, Delta^2)/3].
     """
-    d2 = c2 + mc * (s * s)
-    f = s * elliprf(c2, d2, 1.0)
-    j3 = s**3 * elliprd(c2, 1.0, d2) / 3.0
-    return scale * (beta * f + m * (beta - delta) * j3)
+    return scale * (beta * s * elliprf(c2, d2, 1.0) + rd_coef * (s * s2) * elliprd(c2, 1.0, d2))
 
 
 def _time_of_reduced(x, upper, el: ShuttleElements, scale):
     """t - T_o (s) at phi = x (upper False) or pi - x (upper True), x in [0, pi/2]."""
-    t = _time_integral(np.sin(x), np.cos(x) ** 2, el.beta, el.delta, el.m, el.m_complement, scale)
+    s = np.sin(x)
+    s2, c2 = s * s, np.cos(x) ** 2
+    t = _time_integral(s, s2, c2, c2 + el.m_complement * s2, el.beta, el.m * (el.beta - el.delta) / 3.0, scale)
     return np.where(upper, el.period - t, t)
 
 
@@ -248,17 +251,20 @@ def phase_of_state(radius, radial_speed, el: ShuttleElements):
     the smaller one obtained from r_dot^2 r^2 = 2 tau (alpha - r)(r - beta)(r - delta)
     rather than by subtraction.
     """
-    r = np.asarray(radius, dtype=float)
-    rdot = np.asarray(radial_speed, dtype=float)
-    width = el.alpha - el.beta
     with np.errstate(divide="ignore", invalid="ignore"):
-        product = np.minimum(np.maximum(rdot**2 * r**2 / (2.0 * el.tau * (r - el.delta)), 0.0), 0.25 * width**2)
-        small = 2.0 * product / (width + np.sqrt(np.maximum(width**2 - 4.0 * product, 0.0)))
-        small = np.where(width > 0.0, small, 0.0)
-        near_peri = r <= 0.5 * (el.alpha + el.beta)
-        d_peri = np.where(near_peri, small, width - small)
-        d_apo = np.where(near_peri, width - small, small)
-        phi = np.arctan2(np.sqrt(d_peri * (el.alpha - el.delta)), np.sqrt(d_apo * (el.beta - el.delta)))
+        return _phase(np.asarray(radius, dtype=float), np.asarray(radial_speed, dtype=float), el)
+
+
+def _phase(r, rdot, el: ShuttleElements):
+    """:func:`phase_of_state` for float arrays; the caller silences floating-point warnings."""
+    width = el.alpha - el.beta
+    product = np.minimum(np.maximum(rdot**2 * r**2 / (2.0 * el.tau * (r - el.delta)), 0.0), 0.25 * width**2)
+    small = 2.0 * product / (width + np.sqrt(np.maximum(width**2 - 4.0 * product, 0.0)))
+    small = np.where(width > 0.0, small, 0.0)
+    near_peri = r <= 0.5 * (el.alpha + el.beta)
+    d_peri = np.where(near_peri, small, width - small)
+    d_apo = np.where(near_peri, width - small, small)
+    phi = np.arctan2(np.sqrt(d_peri * (el.alpha - el.delta)), np.sqrt(d_apo * (el.beta - el.delta)))
     return np.where(rdot < 0.0, np.pi - phi, phi)
 
 
@@ -289,9 +295,12 @@ def _solve_reduced(target, el: ShuttleElements, scale):
     in two or three steps inside that bracket.
     """
     beta, delta, m, mc = el.beta, el.delta, el.m, el.m_complement
+    rd_coef = m * (beta - delta) / 3.0
     inner = _TABLE_NODES[1:-1]
+    s_in, c2_in = np.sin(inner), np.cos(inner) ** 2
     col = (slice(None), None)
-    table = _time_integral(np.sin(inner), np.cos(inner) ** 2, beta[col], delta[col], m[col], mc[col], scale[col])
+    table = _time_integral(s_in, s_in * s_in, c2_in, c2_in + mc[col] * (s_in * s_in), beta[col], rd_coef[col],
+                           scale[col])
     j = np.count_nonzero(table <= target[:, None], axis=1)
     table = np.concatenate([np.zeros_like(target)[:, None], table, 0.5 * el.period[:, None]], axis=1)
     rows = np.arange(target.size)
@@ -300,26 +309,27 @@ def _solve_reduced(target, el: ShuttleElements, scale):
     frac = np.where(t_hi > t_lo, (target - t_lo) / (t_hi - t_lo), 0.5)
     x = lo + np.minimum(np.maximum(frac, 0.0), 1.0) * (hi - lo)
     tolerance = 1e-15 * el.period
+    m_delta, two_delta = m * delta, 2.0 * delta
     for _ in range(_NEWTON_MAX_ITER):
         s, c = np.sin(x), np.cos(x)
         s2, c2 = s * s, c * c
-        residual = _time_integral(s, c2, beta, delta, m, mc, scale) - target
+        d2 = c2 + mc * s2
+        residual = _time_integral(s, s2, c2, d2, beta, rd_coef, scale) - target
         lo = np.where(residual <= 0.0, x, lo)
         hi = np.where(residual >= 0.0, x, hi)
-        # dt/dphi = scale r/Delta (Eq. 22) with r Delta^2 = beta - m delta s^2 (Eq. 15), and its derivative.
-        d2 = c2 + mc * s2
-        d = np.sqrt(d2)
-        numerator = beta - m * delta * s2
-        rate = scale * numerator / (d2 * d)
-        curvature = scale * m * s * c * (3.0 * numerator - 2.0 * delta * d2) / (d2 * d2 * d)
+        # dt/dphi = scale N / Delta^3 with N = r Delta^2 = beta - m delta s^2 (Eq. 15 and 22);
+        # ratio = (d2t/dphi2) / (dt/dphi) = m s c (3 N - 2 delta Delta^2) / (Delta^2 N).
+        numerator = beta - m_delta * s2
+        rate = scale * numerator / (d2 * np.sqrt(d2))
+        ratio = m * s * c * (3.0 * numerator - two_delta * d2) / (d2 * numerator)
         newton = residual / rate
         # Halley's correction, bounded so that a poor start degrades to a damped Newton step.
-        trial = x - newton / np.minimum(np.maximum(1.0 - 0.5 * newton * curvature / rate, 0.5), 2.0)
+        trial = x - newton / np.minimum(np.maximum(1.0 - 0.5 * newton * ratio, 0.5), 2.0)
         new_x = np.where((trial >= lo) & (trial <= hi), trial, 0.5 * (lo + hi))
         # Rounding makes the last steps dither by an ulp or two: stop there.
         done = (np.abs(new_x - x) <= 4e-15) | (np.abs(residual) <= tolerance) | (hi - lo <= 4e-15)
         x = new_x
-        if np.all(done):
+        if done.all():
             break
     return x
 
@@ -404,15 +414,15 @@ def _tension_arc(x, dt, tau: float, omega: float) -> _ArcRun:
         r = np.hypot(rho, eta)
         h = rho * vy - eta * vx
         rdot = (rho * vx + eta * vy) / r
-        if not np.all(r > 0.0):
+        if not (r > 0.0).all():
             rdot = np.where(r > 0.0, rdot, np.hypot(vx, vy))
         el, k = _elements(r, rdot, h, tau)
         radial = el.beta <= RADIAL_BETA_RATIO * el.alpha
-        phi0 = phase_of_state(r, rdot, el)
+        phi0 = _phase(r, rdot, el)
         x0, upper0 = _reduce(phi0)
         t0 = _time_of_reduced(x0, upper0, el, _time_scale(el))
         theta = np.arctan2(eta, rho)
-        if not np.any(radial):
+        if not radial.any():
             end = _elliptic_end(theta, dt, el, k, phi0, t0, omega)
         else:
             end = np.empty_like(x)
