@@ -144,3 +144,10 @@ def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
     assert status == 1, (out, err)
     body = json.loads(out)
     assert body["status"] in ("INFEASIBLE", "NOT_CONVERGED") and body["message"]
+
+
+@pytest.mark.parametrize("command,option", [(c, o) for c, options in sorted(COMMANDS.items()) for o in options])
+def test_a_double_dash_value_exits_2(capsys, command, option):
+    """argparse hands ``--opt=--`` to the program as an unchecked empty list: it must still be a usage error."""
+    status = main(argv(command, option, "--"))
+    assert_one_line_usage_error(capsys, status, option)

@@ -336,6 +336,12 @@ def build_parser() -> ArgumentParser:
 def main(argv=None) -> int:
     """Entry point of the ``tether-plan`` console script; returns the exit status."""
     parser = build_parser()
+    argv = sys.argv[1:] if argv is None else list(argv)
+    for arg in argv:
+        # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [], unchecked.
+        if arg.startswith("--") and arg.endswith("=--"):
+            print(f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'", file=sys.stderr)
+            return 2
     try:
         args = parser.parse_args(argv)
     except SystemExit as exc:  # argparse's own exits: --help (0) and usage errors (2)
