@@ -258,18 +258,22 @@ def test_converges_to_a_verified_local_maximum_over_the_stated_ranges(t_final, t
     """Converged everywhere; verified by the Hessian unless the optimum is the gravity-free corner.
 
     For short T_f with a slow ejection the optimum releases the payload as it reaches
-    the orbiter (Eq. 28-29), where Delta E has a ridge: the plan must then say so
-    instead of claiming a verification, and the optimizer may stop on the ridge short
+    the orbiter (Eq. 28-29), where Delta E has a ridge or a corner: the plan must then
+    say so, verified only when every stencil neighbour is lower (a corner), and the
+    optimizer may stop on a ridge short
     of its top (v0 = 1, tau = 20, T_f = 300 s stops 0.2 % below a point Newton reaches
     in 60 more iterations), so the perturbation check applies to verified plans only.
     """
     sol = solve(v0, tau, t_final)
     assert sol.status == "OK" and sol.success, sol.message
     at_orbiter = sol.evaluation.min_separation_under_tension < near_pass_distance(sol.evaluation.max_tether_length)
-    assert sol.local_optimum != at_orbiter, sol.message
     if at_orbiter:
-        assert "passes" in sol.message
-        return
+        # Either verified as a corner by its stencil neighbours, or honestly not verified.
+        assert "passes" in sol.message and (sol.local_optimum == ("corner" in sol.message)), sol.message
+        if not sol.local_optimum:
+            return
+    else:
+        assert sol.local_optimum, sol.message
     x, h = optimum_params(sol), steps(sol)
     best = delta_e_at(sol, x)
     for i, s in itertools.product(range(x.size), (1, -1)):

@@ -322,6 +322,9 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
             if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
                 _accept(z, i, trials[j], active, success, message)
                 f0[i], grads[i], hessians[i], peak[i] = ft[j], gt[j], ht[j], pt[j]
+                # A full step succeeded: the model resolves the curvature again, and the
+                # default steps keep rounding noise out of the reported Hessian.
+                scales[i] = min(1.0, 10.0 * scales[i])
             else:
                 steps[i] = 0.5 * steps[i]
                 scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
@@ -351,6 +354,8 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
             fm, gm, hm, pm = _stencil_derivatives(model, sign, z[moved], scales[moved])
             for j, i in enumerate(moved):
                 f0[i], grads[i], hessians[i], peak[i] = fm[j], gm[j], hm[j], pm[j]
+    for i in np.flatnonzero(active):
+        _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "maximum iterations reached")
     return [_Result(z[i], sign * f0[i], grads[i], hessians[i], int(nit[i]), bool(success[i]), message[i], {},
                     np.zeros((0, n)), float(scales[i]), bool(corner[i])) for i in range(k)]
 
@@ -825,7 +830,10 @@ def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: i
     near_pass = evaluation.min_separation_under_tension < near_pass_distance(evaluation.max_tether_length)
     local = _verified(problem, result) and (result.corner or not near_pass)
     verdict = f"verified local {kind}" if local else f"not a verified local {kind}"
-    if near_pass and not result.corner:
+    if near_pass and result.corner:
+        verdict += (f" by its neighbours: a corner where the payload passes "
+                    f"{evaluation.min_separation_under_tension:.3g} m from the orbiter")
+    elif near_pass:
         verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
                     "Delta E is not smooth there; min_tension_separation or min_release_separation avoids it)")
     if not feasible:
