@@ -50,13 +50,15 @@ CONSTRAINT_TOLERANCE = 1e-6
 MAX_NEWTON_ITERATIONS = 60
 LINE_SEARCH_BATCH = 6
 LINE_SEARCH_ROUNDS = 2
-"""Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six."""
+"""Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six (the first
+round evaluated together with the full step)."""
 SLSQP_MAX_ITERATIONS = 40
 SQP_MAX_ITERATIONS = 60
 ACTIVE_TOLERANCE = 1e-9
 """A constraint (scaled to its limit) within this of its bound joins the working set."""
 SLSQP_RESTARTS = 4
 MIN_STEP_SCALE = 1e-3
+INITIAL_RADIUS = 0.2
 PRUNE_AFTER = 3
 PRUNE_GAP = 0.05
 PRUNE_KEEP = 3
@@ -243,25 +245,35 @@ class _Result:
     corner: bool = False
 
 
-def _newton_step(grad, hess):
-    """Ascent step -H^-1 g with H's eigenvalues forced negative (modified Newton), capped."""
+def _newton_step(grad, hess, radius: float = 1.0):
+    """Ascent step -H^-1 g with H's eigenvalues forced negative (modified Newton).
+
+    Capped at ``radius`` x (0.5 rad in theta0, 0.1 T_f in each switching time).
+    """
     w, v = np.linalg.eigh(hess)
     w_mod = -np.maximum(np.abs(w), 1e-6 * max(np.abs(w).max(), 1e-12))
     step = -v @ ((v.T @ grad) / w_mod)
-    limit = np.r_[0.5, np.full(grad.size - 1, 0.1)]
+    limit = radius * np.r_[0.5, np.full(grad.size - 1, 0.1)]
     return step * min(1.0, float(np.min(limit / np.maximum(np.abs(step), 1e-300))))
 
 
-def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None):
-    """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation."""
+def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None, points=None):
+    """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation.
+
+    ``points`` (m, n), optional, are evaluated in the same batch; their values of
+    sign * Delta E come back as a fifth output.
+    """
     scales = np.ones(len(z_batch)) if scales is None else scales
     stencils = [_hessian_stencil(z, sc) for z, sc in zip(z_batch, scales)]
-    pts = np.vstack([st[0] for st in stencils])
-    f = (sign * model.metrics(pts, need_all=False)["delta_e"]).reshape(len(z_batch), -1)
+    pts = [st[0] for st in stencils]
+    extra = np.zeros((0, z_batch.shape[1])) if points is None else np.asarray(points).reshape(-1, z_batch.shape[1])
+    values = sign * model.metrics(np.vstack(pts + [extra]), need_all=False)["delta_e"]
+    f = values[:values.size - len(extra)].reshape(len(z_batch), -1)
     n = z_batch.shape[1]
     out = [_derivatives(fk, n, st[1], st[2]) for fk, st in zip(f, stencils)]
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
-    return f[:, 0], [o[0] for o in out], [o[1] for o in out], peak
+    result = (f[:, 0], [o[0] for o in out], [o[1] for o in out], peak)
+    return result if points is None else result + (values[values.size - len(extra):],)
 
 
 def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
@@ -283,6 +295,9 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
     # curvature (typically a pass within metres of the orbiter): shrink that
     # start's steps, down to MIN_STEP_SCALE of the defaults.
     scales = np.ones(k)
+    # Step-cap radius per start, trust-region style: the grid starts lie within a grid
+    # spacing of their peak, and Delta E is sharply curved in the switching times.
+    radius = np.full(k, INITIAL_RADIUS)
     f0, grads, hessians, peak = _stencil_derivatives(model, sign, z)
     f0, grads, hessians = np.array(f0), list(grads), list(hessians)
     corner = np.zeros(k, dtype=bool)
@@ -305,7 +320,7 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
         if idx.size == 0:
             break
         nit[idx] += 1
-        steps = {i: _newton_step(grads[i], hessians[i]) for i in idx}
+        steps = {i: _newton_step(grads[i], hessians[i], radius[i]) for i in idx}
         for i in list(idx):
             # The quadratic model's predicted gain is below the rounding of Delta E:
             # the finite-difference gradient is noise, further steps cannot gain.
@@ -316,8 +331,14 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
         if idx.size == 0:
             break
         trials = np.array([_project_order(z[i] + steps[i]) for i in idx])
-        ft, gt, ht, pt = _stencil_derivatives(model, sign, trials, scales[idx])
-        pending = []
+        # The first backtracking lengths ride along with the full step's stencil, so a
+        # rejected step needs no extra evaluation unless all of them fail too.
+        lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
+        shorter = np.array([_project_order(z[i] + a * steps[i]) for i in idx for a in lengths])
+        ft, gt, ht, pt, f_short = _stencil_derivatives(model, sign, trials, scales[idx], shorter)
+        f_short = f_short.reshape(len(idx), lengths.size)
+        shorter = shorter.reshape(len(idx), lengths.size, n)
+        pending, moved = [], []
         for j, i in enumerate(idx):
             if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
                 _accept(z, i, trials[j], active, success, message)
@@ -325,17 +346,23 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
                 # A full step succeeded: the model resolves the curvature again, and the
                 # default steps keep rounding noise out of the reported Hessian.
                 scales[i] = min(1.0, 10.0 * scales[i])
+                radius[i] = min(1.0, 2.0 * radius[i])
             else:
-                steps[i] = 0.5 * steps[i]
                 scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
-                pending.append(i)
-        moved = []
-        for round_ in range(LINE_SEARCH_ROUNDS):
+                radius[i] = max(0.25 * radius[i], 1e-6)
+                ok = [q for q in range(lengths.size) if _armijo(f_short[j, q], f0[i], grads[i], shorter[j, q] - z[i])]
+                if ok:
+                    _accept(z, i, shorter[j, ok[0]], active, success, message)
+                    moved.append(i)
+                else:
+                    steps[i] = lengths[-1] * steps[i]
+                    pending.append(i)
+        for round_ in range(1, LINE_SEARCH_ROUNDS):
             if not pending:
                 break
-            # All backtracking lengths of all pending starts in one batch; the
-            # longest step with sufficient ascent wins.
-            lengths = 0.5 ** (np.arange(LINE_SEARCH_BATCH) + round_ * LINE_SEARCH_BATCH)
+            # All further backtracking lengths of all pending starts in one batch;
+            # the longest step with sufficient ascent wins.
+            lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
             trials = np.array([_project_order(z[i] + a * steps[i]) for i in pending for a in lengths])
             ft = (sign * model.metrics(trials, need_all=False)["delta_e"]).reshape(len(pending), -1)
             trials = trials.reshape(len(pending), lengths.size, n)
