@@ -216,8 +216,6 @@ def _tangent_witness():
     return evaluate(theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0)
 
 
-INFERIOR_TANGENT = pytest.mark.xfail(strict=True, reason="the tangent-release plan at T_f = 90 min stops at an "
-                                     "inferior local maximum: 1.45e6 J/kg vs the witness's 2.24e6 J/kg")
 WITNESSES = [
     # (T_f, side, feasible witness plan found by a 721 x 1000 grid search over (theta0, T_sw))
     pytest.param(3600.0, {"max_tether_length": 80000.0},
@@ -226,7 +224,7 @@ WITNESSES = [
     pytest.param(3600.0, {"max_reel_speed": 400.0},
                  lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
                  id="reel400"),
-    pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min", marks=INFERIOR_TANGENT),
+    pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min"),
 ]
 
 

@@ -59,6 +59,8 @@ ACTIVE_TOLERANCE = 1e-9
 SLSQP_RESTARTS = 4
 MIN_STEP_SCALE = 1e-3
 INITIAL_RADIUS = 0.2
+GRID_THETA = 16
+"""theta0 values of the single-arc start grid (22.5 degree spacing)."""
 PRUNE_AFTER = 3
 PRUNE_GAP = 0.05
 PRUNE_KEEP = 3
@@ -80,13 +82,13 @@ def gravity_free_start(problem: LoftingProblem) -> np.ndarray:
 
 
 def single_arc_grid(problem: LoftingProblem) -> tuple:
-    """Coarse single-arc grid: 24 theta0 values x 9 tension times log-spaced around Eq. 29's.
+    """Coarse single-arc grid: GRID_THETA theta0 values x 9 tension times log-spaced around Eq. 29's.
 
     Returns the theta0 values (rad), the tension durations (fractions of T_f) and
-    the grid as z vectors, shape (24 * 9, 2), theta0-major.
+    the grid as z vectors, shape (GRID_THETA * 9, 2), theta0-major.
     """
     base = gravity_free_start(problem)
-    theta = np.linspace(-math.pi, math.pi, 24, endpoint=False)
+    theta = np.linspace(-math.pi, math.pi, GRID_THETA, endpoint=False)
     duration = np.clip((1.0 - base[1]) * np.geomspace(0.3, 4.0, 9), 2 * MIN_ARC_FRACTION, 0.95)
     tt, dd = np.meshgrid(theta, duration, indexing="ij")
     return theta, duration, np.column_stack([tt.ravel(), 1.0 - dd.ravel()])
@@ -217,7 +219,10 @@ def _ordering_ok(z) -> bool:
 
 def _project_order(z):
     """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
-    z = z.copy()
+    z = np.array(z, dtype=float)
+    bounds = [0.0, *z[1:].tolist(), 1.0]
+    if all(b - a >= MIN_ARC_FRACTION for a, b in zip(bounds, bounds[1:])):
+        return z
     k = z.size - 1
     lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
     hi = 1.0 - MIN_ARC_FRACTION * np.arange(k, 0, -1)
