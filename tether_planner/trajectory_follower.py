@@ -90,6 +90,33 @@ def check_not_ended(start_time: float, duration: float, now: float, time_scale: 
                               f"now is {now:.9f} s")
 
 
+LATE_START_GRACE = 1.0
+"""A profile whose ejection (header.stamp) is more than this many clock seconds in the
+past when it arrives is refused: this winch was not following at ejection."""
+
+
+def check_not_started_late(start_time: float, now: float, grace: float = LATE_START_GRACE) -> None:
+    """Reject a profile whose ejection is already past by more than ``grace`` (s).
+
+    A winch that was not running at ejection (for instance restarted mid-profile) did
+    not eject the payload; catching the profile up in simulation would report a flight,
+    and a release, that never happened.
+
+    Parameters
+    ----------
+    start_time : float
+        Wall (node clock) time of the ejection (s since the epoch).
+    now : float
+        Current node clock time (s since the epoch).
+    grace : float
+        Accepted delivery delay (s).
+    """
+    if now - start_time > grace:
+        raise ProfileRejected(f"the profile's ejection at header.stamp {start_time:.9f} s was {now - start_time:.3f} s "
+                              f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not fly "
+                              "this profile and its release is not executed; plan again with a future ejection_time")
+
+
 @dataclass(frozen=True)
 class Sample:
     """Desired winch state at one instant.

@@ -46,7 +46,8 @@ from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import from_joint_trajectory
 from tether_planner.nodes.planner_node import ParameterSpec
 from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
-                                                Tolerances, check_not_ended, validate_profile)
+                                                Tolerances, check_not_ended, check_not_started_late,
+                                                validate_profile)
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import WinchProfile
 
@@ -239,6 +240,7 @@ class WinchSimNode(Node):
             if stamp_ns:
                 check_not_ended(stamp_ns / NS_PER_S, profile.duration, self._now_ns() / NS_PER_S,
                                 self._values["time_scale"])
+                check_not_started_late(stamp_ns / NS_PER_S, self._now_ns() / NS_PER_S)
         except ValueError as exc:  # ProfileRejected included
             self._reject(str(exc))
             return
