@@ -8,7 +8,8 @@ import pytest
 from tether_planner.trajectory_follower import (REASON_END, REASON_REPLACED, REASON_STOPPED, REASON_TOLERANCE,
                                                 STATUS_FLYING, STATUS_IDLE, STATUS_STOPPED, Follower,
                                                 PlannedValues, ProfileRejected, Tolerances, TrackingStats,
-                                                check_not_ended, sample, validate_profile)
+                                                check_not_ended, check_not_started_late, sample,
+                                                validate_profile, LATE_START_GRACE)
 from tether_planner.winch_dynamics import MODE_FOLLOW, MODE_HOLD, MODE_TENSION, Chunk, WinchParameters
 from tether_planner.trajectory_follower import reference
 from tether_planner.winch_profile import WinchProfile
@@ -93,6 +94,13 @@ def test_a_profile_that_ended_in_the_past_is_rejected():
     check_not_ended(100.0, 600.0, 105.0, 60.0)          # ends at 110 s: fine
     with pytest.raises(ProfileRejected, match="ended in the past"):
         check_not_ended(100.0, 600.0, 111.0, 60.0)
+
+
+def test_a_profile_whose_ejection_is_already_past_is_refused():
+    """A winch restarted mid-profile did not eject the payload: it must not fly (or release) it."""
+    check_not_started_late(100.0, 100.0 + LATE_START_GRACE)           # delivery delay within the grace
+    with pytest.raises(ProfileRejected, match="did not eject the payload"):
+        check_not_started_late(100.0, 100.0 + LATE_START_GRACE + 1e-3)
 
 
 def test_planned_values_need_every_key_and_match_their_profile():
