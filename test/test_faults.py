@@ -29,6 +29,7 @@ from std_srvs.srv import Trigger
 from msg_adapters.plan_report import from_diagnostic_array as report_values
 from msg_adapters.tracking import from_diagnostic_array as tracking_values
 from ros_helpers import LatchedCollector, RosSession, call_service, console_process
+from tether_planner import trajectory_follower
 
 pytestmark = pytest.mark.ros
 
@@ -49,6 +50,10 @@ JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliabi
                              durability=DurabilityPolicy.VOLATILE)
 HOLD_SAMPLES = 10       # joint states checked once the winch holds after release
 REST_SPEED = 1e-3       # m/s: the drum is at rest
+#: The winch refuses a profile whose ejection it missed (being written by the winch-sim engineer).
+LATE_START_REFUSED = hasattr(trajectory_follower, "check_not_started_late")
+EJECTION_LEAD_S = 2.0   # s between setting ejection_time and the ejection
+HOLD_DRIFT = 1e-6       # m: the brake settles asymptotically; a held drum creeps by less than this
 
 
 def tracking_of(collector, predicate, timeout=WAIT):
@@ -87,7 +92,8 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
             held.wait(count=HOLD_SAMPLES, predicate=lambda m: abs(m.velocity[0]) < REST_SPEED, timeout=WAIT)
             resting = [m for m in held.messages if abs(m.velocity[0]) < REST_SPEED][-HOLD_SAMPLES:]
             assert all(m.effort[0] == 0.0 for m in resting), [m.effort[0] for m in resting]
-            assert len({m.position[0] for m in resting}) == 1, "the drum moved while holding"
+            positions = [m.position[0] for m in resting]
+            assert max(positions) - min(positions) < HOLD_DRIFT, f"the drum moved while holding: {positions}"
             latest = tracking_values(tracking.messages[-1])
             assert latest["plan_id"] == first and latest["status"] == "released"  # no flight without a planner
 
@@ -99,18 +105,20 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
                 tracking_of(tracking, lambda v: v["plan_id"] == second and v["status"] == "flying")
 
 
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="winch_sim gap reported to the lead: a restarted winch_sim catches up a "
-                   "latched profile that started in the past (docs/winch_sim.md) and reports release_executed=true "
-                   "for a flight it did not fly; expected: a report that the release was not executed")
+@pytest.mark.xfail(not LATE_START_REFUSED, strict=True, raises=AssertionError,
+                   reason="winch_sim gap reported to the lead: a restarted winch_sim catches up a latched profile that "
+                   "started in the past and reports release_executed=true for a flight it did not fly")
 def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute():
-    ejection = time.time() + 5.0   # s since the epoch: planned ejection, a few seconds after startup
-    planner_args = PLANNER_ARGS + ["-p", f"ejection_time:={ejection}"]
     restart_args = ["--ros-args", "-p", f"time_scale:={RESTART_TIME_SCALE}"]
     with RosSession() as ros:
         probe = ros.node("fault_probe")
         tracking = LatchedCollector(probe, DiagnosticArray, "/winch_sim/tracking", TRACKING_QOS)
-        with console_process(*PLANNER, args=planner_args):
+        with console_process(*PLANNER, args=PLANNER_ARGS):
             with console_process(*WINCH, args=restart_args) as winch:
+                # A planned ejection (s since the epoch) just ahead, so the profile arrives before it.
+                soon = SetParameters.Request(parameters=[
+                    Parameter("ejection_time", value=time.time() + EJECTION_LEAD_S).to_parameter_msg()])
+                assert call_service(probe, SetParameters, "/tether_planner/set_parameters", soon).results[0].successful
                 first = plan_now(probe)
                 tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] == "flying"
                             and v["plan_time_s"] > 0.3 * T_FINAL)
@@ -124,4 +132,4 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
                 end = tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] not in ("idle", "flying")
                                   or bool(v["last_rejection"]))
                 # ... and must not claim it executed the release of a flight it was not running.
-                assert end["release_executed"] is False, end
+                assert end["release_executed"] is False and end["status"] != "released", end
