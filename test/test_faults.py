@@ -29,7 +29,6 @@ from std_srvs.srv import Trigger
 from msg_adapters.plan_report import from_diagnostic_array as report_values
 from msg_adapters.tracking import from_diagnostic_array as tracking_values
 from ros_helpers import LatchedCollector, RosSession, call_service, console_process
-from tether_planner import trajectory_follower
 
 pytestmark = pytest.mark.ros
 
@@ -50,8 +49,6 @@ JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliabi
                              durability=DurabilityPolicy.VOLATILE)
 HOLD_SAMPLES = 10       # joint states checked once the winch holds after release
 REST_SPEED = 1e-3       # m/s: the drum is at rest
-#: The winch refuses a profile whose ejection it missed (being written by the winch-sim engineer).
-LATE_START_REFUSED = hasattr(trajectory_follower, "check_not_started_late")
 EJECTION_LEAD_S = 2.0   # s between setting ejection_time and the ejection
 HOLD_DRIFT = 1e-6       # m: the brake settles asymptotically; a held drum creeps by less than this
 
@@ -105,9 +102,6 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
                 tracking_of(tracking, lambda v: v["plan_id"] == second and v["status"] == "flying")
 
 
-@pytest.mark.xfail(not LATE_START_REFUSED, strict=True, raises=AssertionError,
-                   reason="winch_sim gap reported to the lead: a restarted winch_sim catches up a latched profile that "
-                   "started in the past and reports release_executed=true for a flight it did not fly")
 def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute():
     restart_args = ["--ros-args", "-p", f"time_scale:={RESTART_TIME_SCALE}"]
     with RosSession() as ros:
