@@ -178,9 +178,6 @@ def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
         assert all(name in solution.message for name in solution.violated), solution.message
 
 
-@pytest.mark.xfail(strict=True, reason="optimizer bugs reported to the lead: plan(LoftingProblem(t_final=1.0)) answers "
-                   "NOT_CONVERGED 'ValueError: t_final must be in [1, 86400], got 0.5'; orbit_period=600.0 answers "
-                   "'ValueError: orbit_period must be in [600, 1e6] s, got 599.9999999999992' (period round trip)")
 @pytest.mark.parametrize("problem", [{"t_final": 1.0}, {"orbit_period": 600.0}], ids=["t_final=1", "orbit_period=600"])
 def test_plan_at_documented_bounds_reports_no_internal_range_error(problem):
     """The documented bounds are valid inputs: the answer must not leak an internal range check."""

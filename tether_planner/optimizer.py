@@ -22,7 +22,7 @@ from scipy.stats import qmc
 
 from .evaluation import _numeric_metrics, build_evaluation, plan_metrics
 from .orbit import ReferenceOrbit, delta_e
-from .problem import LoftingProblem
+from .problem import RANGES, LoftingProblem
 from .solution import PlanSolution
 from .trajectory import cable_rate, release_states, separation
 
@@ -709,7 +709,8 @@ def _feasible(result: _Result) -> bool:
 
 
 def _continuation_schedule(t_final: float) -> np.ndarray:
-    start = min(CONTINUATION_START, 0.5 * t_final)
+    """Release times (s) from a short T_f (Eq. 29 works there) up to t_final."""
+    start = max(min(CONTINUATION_START, 0.5 * t_final), min(RANGES["t_final"][0], t_final))
     steps = max(1, int(math.ceil((t_final - start) / CONTINUATION_STEP)))
     return np.linspace(start, t_final, steps + 1)
 
@@ -875,7 +876,8 @@ def _assemble(problem: LoftingProblem, result: _Result, model: _Model, n_arcs: i
             else "infeasible: switching times out of order"
     elif _degenerate(result.z):
         status = "NOT_CONVERGED"
-        message = f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero (fewer arcs do better)"
+        message = (f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero length "
+                   "(a structure with fewer arcs does at least as well)")
     elif not result.success:
         status, message = "NOT_CONVERGED", f"not converged: {result.message}"
     else:

@@ -45,8 +45,12 @@ class ReferenceOrbit:
 
     @classmethod
     def from_period(cls, period: float = 5400.0, mu: float = MU_EARTH) -> "ReferenceOrbit":
-        """Circular orbit with the given period (s)."""
-        if not (math.isfinite(period) and 600.0 <= period <= 1.0e6):
+        """Circular orbit with the given period (s), in [600, 1e6] s.
+
+        The bounds admit a relative 1e-12 of rounding, so ``from_period(orbit.period)``
+        of an orbit built at a bound round-trips.
+        """
+        if not (math.isfinite(period) and 600.0 * (1 - 1e-12) <= period <= 1.0e6 * (1 + 1e-12)):
             raise ValueError(f"orbit_period must be in [600, 1e6] s, got {period!r}")
         return cls(radius=(mu * (period / (2.0 * math.pi)) ** 2) ** (1.0 / 3.0), mu=mu)
 

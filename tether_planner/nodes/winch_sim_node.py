@@ -44,7 +44,7 @@ from msg_adapters.plan_report import from_diagnostic_array as plan_report_values
 from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import from_joint_trajectory
-from tether_planner.nodes.planner_node import ParameterSpec
+from tether_planner.nodes.planner_node import ParameterSpec, guard_parameter_services
 from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
                                                 Tolerances, check_not_ended, check_not_started_late,
                                                 validate_profile)
@@ -166,6 +166,7 @@ class WinchSimNode(Node):
         self._scheduled = None      # (_Pending, PlannedValues) accepted, start time in the future
         self._last_rejection = ""
         self.add_on_set_parameters_callback(self._on_set_parameters)
+        guard_parameter_services(self)
         self.add_post_set_parameters_callback(self._after_set_parameters)
 
         latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
