@@ -33,7 +33,7 @@ T_FINAL = 1800.0           # s: shorter than the paper's case, so plans are quic
 TOPICS = {"winch_profile": JointTrajectory, "payload_path": Path, "plan_report": DiagnosticArray}
 WALL_CLOCK_KEYS = ("solve_time_s", "plan_id")
 REPORT_KEYS = {"reduced_mass_kg", "payload_mass_kg", "orbiter_mass_kg", "profile_rate_hz", "profile_decimated",
-               "profile_points"}
+               "profile_points", "published_time_ns"}
 
 
 def core_json(**problem):

@@ -8,7 +8,7 @@ import pytest
 from tether_planner.trajectory_follower import (REASON_END, REASON_REPLACED, REASON_STOPPED, REASON_TOLERANCE,
                                                 STATUS_FLYING, STATUS_IDLE, STATUS_STOPPED, Follower,
                                                 PlannedValues, ProfileRejected, Tolerances, TrackingStats,
-                                                check_not_ended, check_not_started_late, sample,
+                                                check_not_ended, check_not_published_before_start, check_not_started_late, sample,
                                                 validate_profile, LATE_START_GRACE)
 from tether_planner.winch_dynamics import MODE_FOLLOW, MODE_HOLD, MODE_TENSION, Chunk, WinchParameters
 from tether_planner.trajectory_follower import reference
@@ -101,6 +101,15 @@ def test_a_profile_whose_ejection_is_already_past_is_refused():
     check_not_started_late(100.0, 100.0 + LATE_START_GRACE)           # delivery delay within the grace
     with pytest.raises(ProfileRejected, match="did not eject the payload"):
         check_not_started_late(100.0, 100.0 + LATE_START_GRACE + 1e-3)
+
+
+def test_a_start_on_receipt_plan_published_before_the_winch_started_is_refused():
+    """header.stamp 0 plans latched from before a restart were flown (ejected) by the winch running then."""
+    started = 1_000_000_000_000
+    check_not_published_before_start(0, started)                           # unknown: accepted
+    check_not_published_before_start(started - int(0.5e9), started)        # within the grace
+    with pytest.raises(ProfileRejected, match="before this winch started"):
+        check_not_published_before_start(started - int(2e9), started)
 
 
 def test_planned_values_need_every_key_and_match_their_profile():

@@ -95,6 +95,28 @@ LATE_START_GRACE = 1.0
 past when it arrives is refused: this winch was not following at ejection."""
 
 
+def check_not_published_before_start(published_ns: int, started_ns: int, grace: float = LATE_START_GRACE) -> None:
+    """Reject a start-on-receipt plan (header.stamp 0) published before this winch started.
+
+    Such a plan is a latched one from before a restart: its payload was ejected (by
+    the winch that was running then) and flying it again would report a flight and a
+    release that never happened.
+
+    Parameters
+    ----------
+    published_ns : int
+        When the planner published the plan (ns since the epoch); 0 = unknown, accepted.
+    started_ns : int
+        When this winch started (ns since the epoch).
+    grace : float
+        Accepted clock difference (s).
+    """
+    if published_ns and published_ns < started_ns - int(grace * 1e9):
+        raise ProfileRejected(f"the plan was published {(started_ns - published_ns) / 1e9:.3f} s before this winch "
+                              "started: its payload was ejected by the winch running then, so this one does not fly "
+                              "it and its release is not executed; plan again to fly")
+
+
 def check_not_started_late(start_time: float, now: float, grace: float = LATE_START_GRACE) -> None:
     """Reject a profile whose ejection is already past by more than ``grace`` (s).
 
@@ -204,6 +226,9 @@ class PlannedValues:
         Planned peak reel-in speed (m/s).
     release_separation : float
         Planned separation at release (m).
+    published_time_ns : int
+        When the planner published the plan (node clock, ns since the epoch), key
+        ``published_time_ns``; 0 when the report does not say.
     """
 
     plan_id: str
@@ -217,6 +242,7 @@ class PlannedValues:
     release_speed: float
     max_reel_in_speed: float
     release_separation: float
+    published_time_ns: int = 0
 
     _KEYS = {"v0": "v0_m_s", "theta0": "theta0_rad", "reduced_mass": "reduced_mass_kg",
              "orbit_period": "orbit_period_s", "t_final": "t_final_s", "delta_e": "delta_e_j_kg",
@@ -238,6 +264,8 @@ class PlannedValues:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"plan report key {key!r} must be a finite number, got {value!r}")
             out[attr] = float(value)
+        published = values.get("published_time_ns", 0)
+        out["published_time_ns"] = published if isinstance(published, int) and not isinstance(published, bool) else 0
         return cls(**out)
 
     def matches(self, profile: WinchProfile) -> bool:

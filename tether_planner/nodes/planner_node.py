@@ -358,7 +358,8 @@ class PlannerNode(Node):
         response = success_message(plan_json, plan_id)
         report = dict(plan_json, plan_id=plan_id, reduced_mass_kg=mass, payload_mass_kg=values["payload_mass"],
                       orbiter_mass_kg=values["orbiter_mass"], profile_rate_hz=profile.rate_hz,
-                      profile_decimated=profile.decimated, profile_points=int(profile.times.size))
+                      profile_decimated=profile.decimated, profile_points=int(profile.times.size),
+                      published_time_ns=self.get_clock().now().nanoseconds)
         messages = (to_joint_trajectory(profile, self._joint_name, self._frame_id),
                     to_path(path, self._frame_id),
                     to_diagnostic_array(report, self._joint_name, ejection_time))

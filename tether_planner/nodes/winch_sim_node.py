@@ -46,7 +46,8 @@ from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import from_joint_trajectory
 from tether_planner.nodes.planner_node import ParameterSpec, guard_parameter_services
 from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
-                                                Tolerances, check_not_ended, check_not_started_late,
+                                                Tolerances, check_not_ended, check_not_published_before_start,
+                                                check_not_started_late,
                                                 validate_profile)
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import WinchProfile
@@ -147,6 +148,7 @@ class WinchSimNode(Node):
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
+        self._started_ns = self.get_clock().now().nanoseconds
         # The joint name first: the tolerance parameters are named after it.
         self.declare_parameter(JOINT_SPEC.name, JOINT_SPEC.default, JOINT_SPEC.descriptor())
         self._joint = self.get_parameter(JOINT_SPEC.name).value
@@ -270,6 +272,12 @@ class WinchSimNode(Node):
         # Each report starts one flight: a re-plan's profile may arrive before its
         # report and must not start with the previous (possibly identical) plan's.
         self._pending = self._planned = None
+        if not pending.stamp_ns:
+            try:
+                check_not_published_before_start(planned[1].published_time_ns, self._started_ns)
+            except ProfileRejected as exc:
+                self._reject(str(exc))
+                return
         profile = replace(pending.profile, reduced_mass=planned[1].reduced_mass)
         self._scheduled = (_Pending(profile, pending.stamp_ns), planned[1])
         self._start_if_due()
