@@ -102,17 +102,21 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
                 tracking_of(tracking, lambda v: v["plan_id"] == second and v["status"] == "flying")
 
 
-def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute():
+@pytest.mark.parametrize("planned_ejection", [True, False], ids=["ejection_time", "start_on_receipt"])
+def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute(planned_ejection):
+    """Both stamps: a planned ejection time, and header.stamp 0 (start when received)."""
     restart_args = ["--ros-args", "-p", f"time_scale:={RESTART_TIME_SCALE}"]
     with RosSession() as ros:
         probe = ros.node("fault_probe")
         tracking = LatchedCollector(probe, DiagnosticArray, "/winch_sim/tracking", TRACKING_QOS)
         with console_process(*PLANNER, args=PLANNER_ARGS):
             with console_process(*WINCH, args=restart_args) as winch:
-                # A planned ejection (s since the epoch) just ahead, so the profile arrives before it.
-                soon = SetParameters.Request(parameters=[
-                    Parameter("ejection_time", value=time.time() + EJECTION_LEAD_S).to_parameter_msg()])
-                assert call_service(probe, SetParameters, "/tether_planner/set_parameters", soon).results[0].successful
+                if planned_ejection:
+                    # A planned ejection (s since the epoch) just ahead, so the profile arrives before it.
+                    soon = SetParameters.Request(parameters=[
+                        Parameter("ejection_time", value=time.time() + EJECTION_LEAD_S).to_parameter_msg()])
+                    assert call_service(probe, SetParameters, "/tether_planner/set_parameters",
+                                        soon).results[0].successful
                 first = plan_now(probe)
                 tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] == "flying"
                             and v["plan_time_s"] > 0.3 * T_FINAL)
