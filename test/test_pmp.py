@@ -9,8 +9,10 @@ from scipy.integrate import solve_ivp
 from tether_planner import pmp
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
-from tether_planner.orbit import ReferenceOrbit, delta_e
+from tether_planner.free_arc import free_arc_rhs
+from tether_planner.orbit import ReferenceOrbit, delta_e, delta_e_gradient
 from tether_planner.problem import LoftingProblem
+from tether_planner.tension_arc import tension_arc_rhs
 from tether_planner.trajectory import arc_schedule, propagate_arc, release_states, sample_states
 
 ORBIT = ReferenceOrbit.from_period(5400.0)
@@ -146,3 +148,54 @@ def test_certificate_fails_for_single_arc_at_90_min(tau):
     bad = pmp.disagreements(sol.evaluation.theta0, sol.evaluation.switch_times, v0=V0, tau_max=tau,
                             t_final=sol.evaluation.t_final, orbit=ORBIT)
     assert bad and all(not inside_tension and end <= sol.evaluation.switch_times[0] for _, end, inside_tension in bad)
+
+
+def _reference_costates(theta0, switches, tau, t_final, times):
+    """Paper-model costates by backward DOP853 integration of [x, lambda], written independently of pmp.
+
+    The Jacobians are built from the vector fields' geometry: the free arc is Eq. 7; on a tension
+    arc d(-tau r_hat)/dr = -tau (I - r_hat r_hat^T)/r, plus the centrifugal Omega^2 I.
+    """
+    coriolis = np.array([[0.0, 2 * OMEGA], [-2 * OMEGA, 0.0]])
+
+    def jacobian(x, tension):
+        if tension:
+            r = math.hypot(x[0], x[1])
+            u = x[:2] / r
+            stiffness = OMEGA**2 * np.eye(2) - tau * (np.eye(2) - np.outer(u, u)) / r
+        else:
+            stiffness = np.diag([3 * OMEGA**2, 0.0])
+        return np.block([[np.zeros((2, 2)), np.eye(2)], [stiffness, coriolis]])
+
+    def rhs(_, y, tension):
+        x, lam = y[:4], y[4:]
+        x_dot = tension_arc_rhs(x, tau, OMEGA) if tension else free_arc_rhs(x, OMEGA)
+        return np.r_[x_dot, -jacobian(x, tension).T @ lam]
+
+    y = np.r_[release_states([theta0], [list(switches)], V0, tau, t_final, OMEGA)[0], 0.0, 0.0, 0.0, 0.0]
+    y[4:] = delta_e_gradient(y[:4], ORBIT)
+    out = np.full((len(times), 4), np.nan)
+    for arc in reversed(arc_schedule(switches, t_final)):
+        sol = solve_ivp(rhs, (arc.t_end, arc.t_start), y, method="DOP853", rtol=1e-12, atol=1e-12,
+                        dense_output=True, args=(arc.tension,))
+        inside = (times >= arc.t_start) & (times < arc.t_end)
+        out[inside] = sol.sol(times[inside]).T[:, 4:]
+        y = sol.y[:, -1]
+    return out, y[4:]
+
+
+@pytest.mark.parametrize("case", PLANS + ["optimum"])
+def test_analytic_tension_arc_costates_match_adjoint_integration(case):
+    if case == "optimum":
+        problem = LoftingProblem()
+        e = plan(problem).evaluation
+        case = (e.theta0, tuple(e.switch_times), problem.tau_max, e.t_final)
+    theta0, switches, tau, t_final = case
+    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT)
+    ref, ref_initial = _reference_costates(theta0, switches, tau, t_final, c.times)
+    # Relative to each component's largest magnitude: lambda_1, 2 and lambda_3, 4 differ in units.
+    scale = np.abs(ref).max(axis=0)
+    for j in range(4):
+        np.testing.assert_allclose(c.costates[:, j], ref[:, j], rtol=0.0, atol=1e-6 * scale[j])
+        assert abs(c.initial_costate[j] - ref_initial[j]) <= 1e-6 * scale[j]
+    assert c.state_closure < 1e-9

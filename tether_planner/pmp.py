@@ -13,12 +13,19 @@ lambda_4 in J/kg/(m/s) = m/s.
 - Free arcs (both models: Eq. 7, the Clohessy-Wiltshire system) are linear with
   constant coefficients, so lambda(t) = Phi(t_end - t)^T lambda(t_end) with the
   transition matrix of Eq. 9: exact and vectorised.
-- Tension arcs have no closed-form adjoint. The augmented system [x, lambda] is
-  integrated backward with DOP853 (tight tolerances) from the arc's end state,
-  which comes from the plan's own propagation (analytic for the paper model).
-  Integrating x with lambda avoids re-evaluating the elliptic solution at every
-  solver stage; the backward state must land on the arc's known start state,
-  and that closure error (``state_closure``) is reported as an accuracy check.
+- Paper-model tension arcs have an analytic flow (``tension_arc.propagate_tension``)
+  but no closed-form adjoint. The adjoint of a flow is its transposed
+  state-transition matrix, lambda(t)^T = lambda(t_end)^T Phi(t_end, t), and
+  Phi(t_end, t) = dx(t_end)/dx(t) is taken by central differences of the analytic
+  propagation from x(t) to t_end, with relative steps FD_RELATIVE_STEP (see there).
+  All samples of all tension arcs and all 8 perturbed states go through one
+  vectorised call, which is far cheaper than an ODE solve. ``state_closure`` is
+  then the mismatch between each sample state propagated to the arc's end and
+  the arc's known end state: it checks that the analytic solution composes.
+- Hill-model tension arcs (Eq. 3) have no analytic solution. The augmented
+  system [x, lambda] is integrated backward with DOP853 (tight tolerances) from
+  the arc's end state; the backward state must land on the arc's known start
+  state, and that closure error (``state_closure``) is the accuracy check.
 
 Switching quantity
 ------------------
@@ -72,11 +79,25 @@ from scipy.integrate import solve_ivp
 from .free_arc import cw_transition_matrix
 from .hill_model import integrate_plan
 from .orbit import ReferenceOrbit, delta_e_gradient
+from .tension_arc import propagate_tension
 from .trajectory import arc_schedule, arc_start_states
 
 RTOL = 1e-11
 ATOL = 1e-9
-"""DOP853 tolerances for the backward [x, lambda] integration (relative; absolute in SI units)."""
+"""DOP853 tolerances for the backward [x, lambda] integration of Hill-model tension arcs (relative; SI units)."""
+FD_RELATIVE_STEP = 1e-5
+"""Central-difference step for Phi on paper-model tension arcs, relative to |position| (m) and |velocity| (m/s).
+
+A central difference errs by ~ C h^2 (truncation) plus ~ e/h (rounding), with
+e ~ 3e-14 the relative noise of the analytic propagation (elliptic integrals and
+a phase solved to an ulp or two) and C between ~2 (short arcs) and ~60 (a long
+3-arc plan), both measured against an adjoint integration at RTOL 1e-12 by
+varying h. The error is least near h = (e / (2 C))^(1/3), 2e-5 to 6e-6; h = 1e-5
+keeps it at most ~5e-9 relative to the largest costate component on all those
+plans (2e-5 gives 2.4e-8 on the long one, 5e-6 turns noisy), inside the 1e-8 wanted.
+"""
+FD_MIN_SCALE = (1.0, 1.0)
+"""Smallest position (m) and velocity (m/s) magnitudes the relative step is taken of (for states near rest)."""
 CERTIFICATE_SAMPLES = 400
 """Midpoint samples of the horizon on which the sign of D is checked."""
 SWITCH_WINDOW = 0.01
@@ -108,8 +129,10 @@ class Costates:
     initial_costate : ndarray, shape (4,)
         lambda(0).
     state_closure : float
-        Largest mismatch between a tension arc's backward-integrated start state
-        and its forward start state, relative to that state's norm (dimensionless).
+        Accuracy check of the tension arcs, relative to the state's norm (dimensionless):
+        'hill', largest mismatch between a backward-integrated arc start state and the
+        forward one; 'paper', largest mismatch between a sample state propagated to its
+        arc's end and the known end state.
     """
 
     times: np.ndarray
@@ -121,25 +144,9 @@ class Costates:
     state_closure: float
 
 
-def _tension_jacobian(x, tau: float, omega: float, model: str) -> np.ndarray:
-    """df/dx of a tension arc: Eq. 3 ('hill') or Eq. 3 without gravity gradient ('paper')."""
-    rho, eta = x[0], x[1]
-    r = math.hypot(rho, eta)
-    k = tau / r**3
-    grad_rho = (3.0 if model == "hill" else 1.0) * omega**2
-    grad_eta = 0.0 if model == "hill" else omega**2
-    return np.array([
-        [0.0, 0.0, 1.0, 0.0],
-        [0.0, 0.0, 0.0, 1.0],
-        [grad_rho - k * eta * eta, k * rho * eta, 0.0, 2.0 * omega],
-        [k * rho * eta, grad_eta - k * rho * rho, -2.0 * omega, 0.0],
-    ])
-
-
-def _augmented_rhs(tau: float, omega: float, model: str):
-    """[x, lambda]_dot on a tension arc, with plain floats (the solver calls it hundreds of times)."""
-    grad_rho = (3.0 if model == "hill" else 1.0) * omega**2
-    grad_eta = 0.0 if model == "hill" else omega**2
+def _hill_augmented_rhs(tau: float, omega: float):
+    """[x, lambda]_dot on a Hill-model tension arc (Eq. 3), with plain floats (the solver calls it often)."""
+    grad_rho = 3.0 * omega**2
     two_omega = 2.0 * omega
 
     def rhs(t, y):
@@ -147,8 +154,8 @@ def _augmented_rhs(tau: float, omega: float, model: str):
         r = math.hypot(rho, eta)
         ur, ue = rho / r, eta / r
         k = tau / r**3
-        a_rr, a_re, a_ee = grad_rho - k * eta * eta, k * rho * eta, grad_eta - k * rho * rho
-        return [vr, ve, two_omega * ve + grad_rho * rho - tau * ur, -two_omega * vr + grad_eta * eta - tau * ue,
+        a_rr, a_re, a_ee = grad_rho - k * eta * eta, k * rho * eta, -k * rho * rho
+        return [vr, ve, two_omega * ve + grad_rho * rho - tau * ur, -two_omega * vr - tau * ue,
                 -(a_rr * l3 + a_re * l4), -(a_re * l3 + a_ee * l4),
                 -(l1 - two_omega * l4), -(l2 + two_omega * l3)]
 
@@ -182,6 +189,53 @@ def switching_quantity(states, costates, tau: float, omega: float, model: str = 
     return s + omega**2 * (x[..., 1] * lam[..., 3] - 2.0 * x[..., 0] * lam[..., 2]) / tau
 
 
+def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
+    """Sample states and transition matrices of all paper-model tension arcs, in two vectorised calls.
+
+    Returns
+    -------
+    states : dict
+        Arc index -> states (m, m, m/s, m/s) at that arc's samples, shape (n_i, 4).
+    maps : dict
+        Arc index -> Phi(t_end, t) at that arc's samples followed by the arc start
+        (last entry), shape (n_i + 1, 4, 4) (dimensionless blocks, s, 1/s).
+    closure : float
+        Largest |x(t) propagated to t_end - x(t_end)| / max(|x(t_end)|, 1) (dimensionless).
+    """
+    arcs_in = [i for i, a in enumerate(arcs) if a.tension and a.t_end > a.t_start]
+    if not arcs_in:
+        return {}, {}, 0.0
+    sels = [index == i for i in arcs_in]
+    # First call: the states at the samples, each propagated from its arc's start.
+    first = propagate_tension(np.concatenate([np.broadcast_to(starts[i], (np.count_nonzero(q), 4))
+                                              for i, q in zip(arcs_in, sels)]),
+                              np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels)]), tau, omega)
+    counts = np.cumsum([0] + [np.count_nonzero(q) for q in sels])
+    states = {i: first[counts[k]:counts[k + 1]] for k, i in enumerate(arcs_in)}
+    # Second call: from every sample and every arc start, the point itself and its 8 perturbations to t_end.
+    base = np.concatenate([np.vstack([states[i], starts[i]]) for i in arcs_in])
+    to_end = np.concatenate([np.r_[arcs[i].t_end - t[q], arcs[i].t_end - arcs[i].t_start]
+                             for i, q in zip(arcs_in, sels)])
+    size = np.maximum(np.stack([np.linalg.norm(base[:, :2], axis=1), np.linalg.norm(base[:, 2:], axis=1)], axis=1),
+                      FD_MIN_SCALE)
+    step = FD_RELATIVE_STEP * np.repeat(size, 2, axis=1)
+    offsets = np.concatenate([np.zeros((1, 4)), np.eye(4), -np.eye(4)])
+    perturbed = base[:, None, :] + offsets[None, :, :] * step[:, None, :]
+    ends = propagate_tension(perturbed.reshape(-1, 4), np.repeat(to_end, 9), tau, omega).reshape(-1, 9, 4)
+    # phi[n, :, j] = dx(t_end)/dx_j(t).
+    phi = np.swapaxes((ends[:, 1:5] - ends[:, 5:]) / (2.0 * step[:, :, None]), 1, 2)
+    if not np.isfinite(phi).all():
+        # E.g. a tension arc starting at r = 0, where the tether direction is undefined.
+        raise ArithmeticError("transition matrix of a paper-model tension arc is not finite")
+    bounds = np.cumsum([0] + [np.count_nonzero(q) + 1 for q in sels])
+    maps, closure = {}, 0.0
+    for k, i in enumerate(arcs_in):
+        maps[i] = phi[bounds[k]:bounds[k + 1]]
+        miss = np.linalg.norm(ends[bounds[k]:bounds[k + 1], 0] - starts[i + 1], axis=1)
+        closure = max(closure, float(miss.max() / max(np.linalg.norm(starts[i + 1]), 1.0)))
+    return states, maps, closure
+
+
 def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
     if model == "paper":
         return arc_start_states([theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
@@ -190,7 +244,7 @@ def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
 
 def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
              model: str = "paper", sign: float = 1.0, times=None) -> Costates:
-    """Integrate the adjoint equations of a plan backward from release, arc by arc.
+    """Solve the adjoint equations of a plan backward from release, arc by arc.
 
     Parameters
     ----------
@@ -222,6 +276,8 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
     x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
     lam_end = sign * delta_e_gradient(starts[-1], orbit)
     closure = 0.0
+    if model == "paper":
+        tension_states, tension_maps, closure = _paper_tension_maps(arcs, starts, t, index, tau_max, omega)
     for i in range(len(arcs) - 1, -1, -1):
         arc = arcs[i]
         sel = index == i
@@ -233,7 +289,13 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
             continue
         if arc.t_end <= arc.t_start:
             continue
-        res = solve_ivp(_augmented_rhs(tau_max, omega, model), (arc.t_end, arc.t_start),
+        if model == "paper":
+            maps = tension_maps[i]
+            x_out[sel] = tension_states[i]
+            lam_out[sel] = np.einsum("nji,j->ni", maps[:-1], lam_end)
+            lam_end = maps[-1].T @ lam_end
+            continue
+        res = solve_ivp(_hill_augmented_rhs(tau_max, omega), (arc.t_end, arc.t_start),
                         np.r_[starts[i + 1], lam_end], method="DOP853", rtol=RTOL, atol=ATOL,
                         dense_output=bool(np.any(sel)))
         if not res.success:
