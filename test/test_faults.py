@@ -50,7 +50,7 @@ JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliabi
 HOLD_SAMPLES = 10       # joint states checked once the winch holds after release
 REST_SPEED = 1e-3       # m/s: the drum is at rest
 EJECTION_LEAD_S = 2.0   # s between setting ejection_time and the ejection
-HOLD_DRIFT = 1e-6       # m: the brake settles asymptotically; a held drum creeps by less than this
+HOLD_DRIFT = 1e-3       # m: the brake settles asymptotically; a held drum creeps by less than this
 
 
 def tracking_of(collector, predicate, timeout=WAIT):

@@ -46,10 +46,11 @@ def test_delta_e_of_the_origin_is_zero():
 @given(d=directions)
 def test_gradient_vs_central_differences(d):
     x = d * np.array([1e4, 1e4, 50.0, 50.0])
-    steps = np.array([1e-2, 1e-2, 1e-5, 1e-5])
+    # Eq. 25 is quadratic, so central differences are exact for any step; large steps keep
+    # the roundoff (~1e-16 |Delta E| / h) far below the tolerance.
+    steps = np.array([1.0, 1.0, 1e-2, 1e-2])
     fd = np.array([(delta_e(x + h * e, ORBIT) - delta_e(x - h * e, ORBIT)) / (2 * h)
                    for h, e in zip(steps, np.eye(4))])
-    # Eq. 25 is quadratic: central differences are exact up to roundoff ~ 1e-16 |dE| / h.
     np.testing.assert_allclose(delta_e_gradient(x, ORBIT), fd, rtol=1e-6, atol=1e-6)
 
 
