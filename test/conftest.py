@@ -10,14 +10,22 @@ sets up is in place before anything imports rclpy:
   environment is respected; otherwise one is derived from the pid.
 
 Both are written to ``os.environ`` so that subprocesses started by tests (console
-scripts under ``subprocess.Popen``) inherit them.
+scripts under ``subprocess.Popen``) inherit them. With ``CI`` set, hypothesis runs
+derandomized (profile ``ci``).
 """
 
 import os
 
 import pytest
+from hypothesis import settings
 
 os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+
+# CI runs on a fresh clone with no example database: the same examples every run
+# keeps a submission's result reproducible (local runs keep exploring new ones).
+settings.register_profile('ci', derandomize=True)
+if os.environ.get('CI'):
+    settings.load_profile('ci')
 
 #: Domain ids handed out here: 1..101 (0 is the default everyone else uses).
 _DOMAIN_ID_MIN = 1
