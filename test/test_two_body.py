@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.integrate import solve_ivp
 
 from tether_planner import two_body
 from tether_planner.evaluation import evaluate
@@ -62,3 +63,88 @@ def test_model_validity_flags_large_separation_plans():
 def test_mass_ratio_is_validated():
     with pytest.raises(ValueError, match="mass_ratio"):
         two_body.propagate(0.0, [10.0], v0=1.0, tau_max=1.0, t_final=20.0, orbit=ORBIT, mass_ratio=-1.0)
+
+
+# The tightest DOP853 scipy allows: at the module's RTOL = 1e-12 the integrator itself drifts by ~1e-9
+# (relative) over 2.4 revolutions of an eccentric orbit, 300 times the closed form's error.
+REF_RTOL, REF_ATOL = 100 * np.finfo(float).eps, 1e-9
+
+
+def _dop853(rhs, t_span, y0, rtol=REF_RTOL, atol=REF_ATOL):
+    res = solve_ivp(rhs, t_span, y0, method="DOP853", rtol=rtol, atol=atol)
+    assert res.success
+    return res.y[:, -1]
+
+
+def _dop853_kepler(r0, v0, dt, mu):
+    """Independent reference: one body under inverse-square gravity, integrated numerically."""
+    def rhs(t, y):
+        g = -mu / math.hypot(y[0], y[1]) ** 3
+        return [y[2], y[3], g * y[0], g * y[1]]
+    y = _dop853(rhs, (0.0, dt), [*r0, *v0])
+    return y[:2], y[2:]
+
+
+# (speed factor on the circular speed, flight-path angle (rad), duration in reference periods)
+KEPLER_CASES = [(1.0, 0.0, 0.3), (1.02, 0.3, 0.97), (0.9, -0.5, 2.4), (1.2, 1.0, 1.6), (1.5, 0.2, 0.4),
+                (1.0, 0.0, -0.6)]
+
+
+@pytest.mark.parametrize("speed, gamma, periods", KEPLER_CASES)
+def test_kepler_propagation_matches_dop853(speed, gamma, periods):
+    """Closed-form Kepler flight (circular, elliptic, hyperbolic; forward and back) against the integrator."""
+    r0 = np.array([ORBIT.radius, 0.0])
+    v0 = speed * ORBIT.speed * np.array([math.sin(gamma), math.cos(gamma)])
+    dt = periods * 2.0 * math.pi / ORBIT.omega
+    r, v = two_body.kepler_propagate(r0[None], v0[None], dt, ORBIT.mu)
+    r_ref, v_ref = _dop853_kepler(r0, v0, dt, ORBIT.mu)
+    assert np.linalg.norm(r[0] - r_ref) <= 1e-10 * np.linalg.norm(r_ref)
+    assert np.linalg.norm(v[0] - v_ref) <= 1e-10 * np.linalg.norm(v_ref)
+
+
+def test_kepler_propagation_is_vectorised_over_bodies():
+    """Several bodies in one call give what each gives alone."""
+    states = [(np.array([ORBIT.radius, 1e4]), s * ORBIT.speed * np.array([0.1, 1.0])) for s in (0.95, 1.0, 1.3)]
+    r, v = two_body.kepler_propagate([s[0] for s in states], [s[1] for s in states], 2500.0, ORBIT.mu)
+    for i, (r0, v0) in enumerate(states):
+        ri, vi = two_body.kepler_propagate(r0[None], v0[None], 2500.0, ORBIT.mu)
+        np.testing.assert_allclose(r[i], ri[0], rtol=1e-14)
+        np.testing.assert_allclose(v[i], vi[0], rtol=1e-14)
+
+
+@pytest.mark.parametrize("speed, gamma, periods", KEPLER_CASES)
+def test_kepler_flight_conserves_energy_and_angular_momentum(speed, gamma, periods):
+    r0 = np.array([ORBIT.radius, 0.0])
+    v0 = speed * ORBIT.speed * np.array([math.sin(gamma), math.cos(gamma)])
+    r, v = two_body.kepler_propagate(r0[None], v0[None], periods * 2.0 * math.pi / ORBIT.omega, ORBIT.mu)
+    energy0 = 0.5 * v0 @ v0 - ORBIT.mu / np.linalg.norm(r0)
+    energy = 0.5 * v[0] @ v[0] - ORBIT.mu / np.linalg.norm(r[0])
+    assert energy == pytest.approx(energy0, rel=1e-12)
+    assert r[0, 0] * v[0, 1] - r[0, 1] * v[0, 0] == pytest.approx(r0[0] * v0[1] - r0[1] * v0[0], rel=1e-12)
+
+
+@pytest.mark.parametrize("mass_ratio", [0.0, 0.5])
+def test_plan_propagation_is_at_least_as_accurate_as_dop853_everywhere(mass_ratio):
+    """Kepler free arcs + DOP853 tension arcs against a tight integration of every arc; no worse than the
+    former method (DOP853 at the module's tolerances on every arc)."""
+    theta0, switches, v0, tau, t_f = -2.9, (1500.0, 1700.0, 3300.0), 10.0, 2.0, 3600.0
+    out = two_body.propagate(theta0, switches, v0=v0, tau_max=tau, t_final=t_f, orbit=ORBIT, mass_ratio=mass_ratio)
+    got = np.concatenate([out["payload"], out["orbiter"]])
+    share = 1.0 / (1.0 + mass_ratio)
+    rel = np.array([-v0 * math.sin(theta0), -v0 * math.cos(theta0)])
+    y0 = np.array([ORBIT.radius, 0.0, share * rel[0], ORBIT.speed + share * rel[1],
+                   ORBIT.radius, 0.0, -(1 - share) * rel[0], ORBIT.speed - (1 - share) * rel[1]])
+    bounds = [0.0, *switches, t_f]
+
+    def fly(rtol, atol):
+        y = y0
+        for i in range(len(bounds) - 1):
+            rhs = two_body._rhs(ORBIT.mu, tau if i % 2 else 0.0, share, 1.0 - share)
+            y = _dop853(rhs, (bounds[i], bounds[i + 1]), y, rtol, atol)
+        return y
+
+    ref, former = fly(REF_RTOL, REF_ATOL), fly(two_body.RTOL, two_body.ATOL)
+    for k in range(0, 8, 2):   # payload r, v; orbiter r, v
+        error = np.linalg.norm(got[k:k + 2] - ref[k:k + 2]) / np.linalg.norm(ref[k:k + 2])
+        assert error <= 1e-9
+        assert error <= np.linalg.norm(former[k:k + 2] - ref[k:k + 2]) / np.linalg.norm(ref[k:k + 2])

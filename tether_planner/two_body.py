@@ -28,10 +28,17 @@ second-order energy of Eq. 25 and, for the paper's model, the gravity gradient
 dropped on tension arcs. ``linear_model_valid`` is that error at most
 LINEAR_MODEL_TOLERANCE.
 
-Cost: one DOP853 integration per arc, 3-7 ms for the single-arc optima of the
-paper's grid, so ``optimizer.plan`` runs it (small-payload limit) on every plan,
-after its ``solve_time`` is taken; :func:`with_model_validity` re-runs it for a
-finite mass ratio.
+Propagation. On free arcs the tether is slack and each body flies its own
+Kepler orbit, propagated in closed form (:func:`kepler_propagate`: universal
+variable, Lagrange f and g; Vallado, Fundamentals of Astrodynamics and
+Applications, Algorithm 8). Tension arcs are integrated with DOP853 (Hairer's
+compiled code through ``scipy.integrate.ode``, whose per-step overhead is a
+fraction of ``solve_ivp``'s) at RTOL, ATOL.
+
+Cost: about 0.6 ms for the single-arc optima of the paper's grid (the
+DOP853-everywhere version took 4 ms), so ``optimizer.plan`` runs it
+(small-payload limit) on every plan, after its ``solve_time`` is taken;
+:func:`with_model_validity` re-runs it for a finite mass ratio.
 """
 
 from __future__ import annotations
@@ -40,7 +47,7 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.integrate import solve_ivp
+from scipy.integrate import ode
 
 from .orbit import ReferenceOrbit
 from .trajectory import arc_schedule, ejection_state
@@ -50,12 +57,93 @@ LINEAR_MODEL_TOLERANCE = 0.05
 RTOL = 1e-12
 ATOL = 1e-6
 """DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m)."""
+KEPLER_MAX_ITERATIONS = 50
+"""Newton iterations allowed for the universal anomaly (from Vallado's guess it converges in < 10)."""
+_MAX_STEPS = 10**7
+"""DOP853 step limit on one tension arc: effectively none, as with ``solve_ivp``."""
+
+
+def _stumpff(psi):
+    """Stumpff functions c2(psi), c3(psi) (dimensionless), elementwise.
+
+    |psi| < 0.01 uses the Taylor series (truncation < 1e-20) where the closed forms cancel.
+    """
+    psi = np.asarray(psi, dtype=float)
+    small = np.abs(psi) < 1e-2
+    c2 = 0.5 + psi * (-1 / 24 + psi * (1 / 720 + psi * (-1 / 40320 + psi / 3628800)))
+    c3 = 1 / 6 + psi * (-1 / 120 + psi * (1 / 5040 + psi * (-1 / 362880 + psi / 39916800)))
+    if small.all():
+        return c2, c3
+    big = np.where(small, 1.0, psi)
+    s = np.sqrt(np.abs(big))
+    # Elliptic (psi > 0): 2 sin^2(s/2) is 1 - cos s without its cancellation; hyperbolic: cosh s - 1.
+    c2_big = np.where(big > 0, 2.0 * np.sin(0.5 * s) ** 2, -2.0 * np.sinh(0.5 * s) ** 2) / big
+    c3_big = np.where(big > 0, s - np.sin(s), np.sinh(s) - s) / (np.abs(big) * s)
+    return np.where(small, c2, c2_big), np.where(small, c3, c3_big)
+
+
+def kepler_propagate(r0, v0, dt: float, mu: float):
+    """Keplerian (two-body, point-mass Earth) propagation of one or more bodies over dt.
+
+    Universal-variable formulation: Newton on the universal anomaly chi, then the
+    Lagrange coefficients f, g, f_dot, g_dot (Vallado, Algorithm 8). Valid for
+    elliptic, parabolic and hyperbolic orbits and dt of either sign.
+
+    Parameters
+    ----------
+    r0, v0 : array_like, shape (n, 2)
+        Earth-centred positions (m) and velocities (m/s).
+    dt : float
+        Duration (s).
+    mu : float
+        Gravitational parameter (m^3/s^2), > 0.
+
+    Returns
+    -------
+    r, v : ndarray, shape (n, 2)
+        Positions (m) and velocities (m/s) after dt.
+
+    Raises
+    ------
+    ArithmeticError
+        When Newton does not converge in KEPLER_MAX_ITERATIONS iterations.
+    """
+    r0, v0 = np.asarray(r0, dtype=float), np.asarray(v0, dtype=float)
+    sqrt_mu = math.sqrt(mu)
+    r0n = np.hypot(r0[:, 0], r0[:, 1])
+    sigma0 = np.einsum("ij,ij->i", r0, v0) / sqrt_mu
+    alpha = 2.0 / r0n - np.einsum("ij,ij->i", v0, v0) / mu   # 1/a (1/m)
+    # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
+    chi = np.where(alpha * r0n > 1e-6, sqrt_mu * dt * alpha, sqrt_mu * dt / r0n)
+    for _ in range(KEPLER_MAX_ITERATIONS):
+        psi = chi * chi * alpha
+        c2, c3 = _stumpff(psi)
+        chi2 = chi * chi
+        r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)   # = |r(t)| (m)
+        t_chi = chi2 * chi * c3 + sigma0 * chi2 * c2 + r0n * chi * (1.0 - psi * c3)   # = sqrt(mu) t(chi)
+        step = (sqrt_mu * dt - t_chi) / r
+        chi = chi + step
+        if np.all(np.abs(step) <= 1e-13 * np.maximum(np.abs(chi), 1e-300)):
+            break
+    else:
+        raise ArithmeticError(f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
+                              f"iterations (alpha = {alpha} 1/m)")
+    psi = chi * chi * alpha
+    c2, c3 = _stumpff(psi)
+    chi2 = chi * chi
+    r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)
+    f = 1.0 - chi2 * c2 / r0n
+    g = dt - chi2 * chi * c3 / sqrt_mu
+    g_dot = 1.0 - chi2 * c2 / r
+    f_dot = sqrt_mu * chi * (psi * c3 - 1.0) / (r * r0n)
+    return f[:, None] * r0 + g[:, None] * v0, f_dot[:, None] * r0 + g_dot[:, None] * v0
 
 
 def _rhs(mu: float, tau: float, payload_share: float, orbiter_share: float):
     """[r_p, v_p, r_o, v_o]_dot: gravity on both bodies, tether tension tau M along their line."""
     def rhs(t, y):
-        xp, yp, vxp, vyp, xo, yo, vxo, vyo = y
+        # Python floats: unpacking and scalar arithmetic on numpy scalars would double the cost of a call.
+        xp, yp, vxp, vyp, xo, yo, vxo, vyo = y.tolist()
         gp = mu / math.hypot(xp, yp) ** 3
         go = mu / math.hypot(xo, yo) ** 3
         dx, dy = xp - xo, yp - yo
@@ -66,6 +154,18 @@ def _rhs(mu: float, tau: float, payload_share: float, orbiter_share: float):
         return [vxp, vyp, -gp * xp - ap * ux, -gp * yp - ap * uy,
                 vxo, vyo, -go * xo + ao * ux, -go * yo + ao * uy]
     return rhs
+
+
+def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
+    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start."""
+    solver = ode(_rhs(mu, tau, payload_share, orbiter_share)).set_integrator(
+        "dop853", rtol=RTOL, atol=ATOL, nsteps=_MAX_STEPS)
+    solver.set_initial_value(y, arc.t_start)
+    y_end = solver.integrate(arc.t_end)
+    if not solver.successful():
+        raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s: "
+                              f"DOP853 return code {solver.get_return_code()}")
+    return y_end
 
 
 def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
@@ -98,13 +198,12 @@ def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final
     for arc in arc_schedule(switch_times, t_final):
         if arc.t_end <= arc.t_start:
             continue
-        tau = tau_max if arc.tension else 0.0
-        res = solve_ivp(_rhs(orbit.mu, tau, payload_share, orbiter_share), (arc.t_start, arc.t_end), y,
-                        method="DOP853", rtol=RTOL, atol=ATOL)
-        if not res.success:
-            raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s: "
-                                  f"{res.message}")
-        y = res.y[:, -1]
+        if arc.tension:
+            y = _integrate_tension(y, arc, orbit.mu, tau_max, payload_share, orbiter_share)
+        else:
+            r, v = kepler_propagate(y.reshape(2, 2, 2)[:, 0], y.reshape(2, 2, 2)[:, 1], arc.t_end - arc.t_start,
+                                    orbit.mu)
+            y = np.stack([r, v], axis=1).ravel()
     payload, orbiter = y[:4], y[4:]
     omega = orbit.omega
     c, s = math.cos(omega * t_final), math.sin(omega * t_final)
