@@ -94,7 +94,7 @@ def single_arc_grid(problem: LoftingProblem) -> tuple:
     return theta, duration, np.column_stack([tt.ravel(), 1.0 - dd.ravel()])
 
 
-def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 4) -> np.ndarray:
+def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 2) -> np.ndarray:
     """Single-arc start vectors: the Eq. 29 start and the best points of a coarse grid.
 
     The Eq. 29 start ignores gravity; for T_f beyond a few minutes the optimum's
