@@ -57,10 +57,22 @@ def tracking_of(collector, predicate, timeout=WAIT):
     return tracking_values(collector.wait(predicate=lambda m: predicate(tracking_values(m)), timeout=timeout))
 
 
-def plan_now(client) -> str:
-    response = call_service(client, Trigger, "/tether_planner/plan", timeout=WAIT)
-    assert response.success, response.message
-    return json.loads(response.message)["plan_id"]
+def plan_now(client, attempts: int = 1) -> str:
+    """Call ~/plan; returns the plan id.
+
+    After a restart the killed server's endpoints linger in discovery until their
+    lease expires, so a request can leave before the new server is matched and be
+    lost: ``attempts`` retries with a shorter timeout, bounded by WAIT in total.
+    """
+    for attempt in range(attempts):
+        try:
+            response = call_service(client, Trigger, "/tether_planner/plan", timeout=WAIT / attempts)
+        except TimeoutError:
+            if attempt == attempts - 1:
+                raise
+            continue
+        assert response.success, response.message
+        return json.loads(response.message)["plan_id"]
 
 
 def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
@@ -96,7 +108,7 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
 
             # A restarted planner publishes after its next plan, and the winch takes it.
             with console_process(*PLANNER, args=PLANNER_ARGS):
-                second = plan_now(probe)
+                second = plan_now(probe, attempts=4)
                 assert second != first
                 reports.wait(predicate=lambda m: report_values(m).get("plan_id") == second, timeout=WAIT)
                 tracking_of(tracking, lambda v: v["plan_id"] == second and v["status"] == "flying")
