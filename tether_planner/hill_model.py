@@ -19,18 +19,17 @@ ATOL_POSITION = 1e-9
 
 
 def hill_rhs(state, tau: float, omega: float):
-    """Eq. 3: Hill's equations with the tether tension tau (m/s^2) along -r/|r|."""
+    """Eq. 3: Hill's equations with the tether tension tau (m/s^2) along -r/|r|.
+
+    Written as the paper's tension-arc model (Coriolis and centrifugal terms) plus the
+    gravity-gradient part of the Omega^2 terms, (2 Omega^2 rho, -Omega^2 eta), that the
+    paper drops on tension arcs; tau = 0 gives Eq. 7.
+    """
     x = np.asarray(state, dtype=float)
-    r = np.hypot(x[..., 0], x[..., 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        ux = np.where(r > 0, x[..., 0] / r, 0.0)
-        uy = np.where(r > 0, x[..., 1] / r, 0.0)
-    return np.stack([
-        x[..., 2],
-        x[..., 3],
-        2.0 * omega * x[..., 3] + 3.0 * omega**2 * x[..., 0] - tau * ux,
-        -2.0 * omega * x[..., 2] - tau * uy,
-    ], axis=-1)
+    gradient = np.zeros_like(x)
+    gradient[..., 2] = 2.0 * omega**2 * x[..., 0]
+    gradient[..., 3] = -omega**2 * x[..., 1]
+    return tension_arc_rhs(x, tau, omega) + gradient
 
 
 def arc_rhs(model: str, tension: bool, tau: float, omega: float):

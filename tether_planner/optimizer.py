@@ -21,7 +21,7 @@ from scipy.optimize import minimize
 from scipy.stats import qmc
 
 from .evaluation import _numeric_metrics, build_evaluation, plan_metrics
-from .orbit import ReferenceOrbit, delta_e
+from .orbit import delta_e
 from .problem import RANGES, LoftingProblem
 from .solution import PlanSolution
 from .trajectory import cable_rate, release_states, separation

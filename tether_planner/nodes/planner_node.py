@@ -28,12 +28,10 @@ import time
 import uuid
 from dataclasses import dataclass
 
-import rclpy
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException, ParameterNotDeclaredException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -49,6 +47,7 @@ from msg_adapters.plan_response import (INVALID_PARAMETERS, NOT_CONVERGED, error
                                         success_message)
 from msg_adapters.time import seconds_to_ns
 from msg_adapters.winch_profile import setpoint_to_joint_state, to_joint_trajectory
+from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
 from tether_planner.problem import MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions
 from tether_planner.winch_profile import MAX_PROFILE_POINTS, WinchProfile, reduced_mass, sample_plan
@@ -401,23 +400,7 @@ class PlannerNode(Node):
 
 def main(args=None):
     """Console script ``planner_node`` (``ros2 run tether_planner planner_node``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlannerNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(PlannerNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":

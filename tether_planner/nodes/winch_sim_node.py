@@ -27,11 +27,8 @@ import sys
 import threading
 from dataclasses import dataclass, replace
 
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.exceptions import ParameterException
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from diagnostic_msgs.msg import DiagnosticArray
@@ -44,6 +41,7 @@ from msg_adapters.plan_report import from_diagnostic_array as plan_report_values
 from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import from_joint_trajectory
+from tether_planner.nodes.spin import run_node
 from tether_planner.nodes.planner_node import ParameterSpec, guard_parameter_services
 from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
                                                 Tolerances, check_not_ended, check_not_published_before_start,
@@ -349,23 +347,7 @@ class WinchSimNode(Node):
 
 def main(args=None):
     """Console script ``winch_sim_node`` (``ros2 run tether_planner winch_sim_node``)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = WinchSimNode()
-        executor = MultiThreadedExecutor()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (ValueError, ParameterException) as exc:
-        rclpy.logging.get_logger(NODE_NAME).fatal(f"invalid parameters: {exc}")
-        return 1
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
-    return 0
+    return run_node(WinchSimNode, NODE_NAME, args)
 
 
 if __name__ == "__main__":

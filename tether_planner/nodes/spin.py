@@ -1,0 +1,32 @@
+"""The ``main()`` shared by the nodes: init, spin a MultiThreadedExecutor, shut down cleanly."""
+
+from __future__ import annotations
+
+import rclpy
+from rclpy.exceptions import ParameterException
+from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
+
+
+def run_node(node_class, node_name: str, args=None) -> int:
+    """Run one node until Ctrl-C or an external shutdown; returns the process exit status.
+
+    An invalid parameter set at startup (``--params-file``, ``-p``) is logged as fatal
+    with its reason and gives status 1.
+    """
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_class()
+        executor = MultiThreadedExecutor()
+        executor.add_node(node)
+        executor.spin()
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except (ValueError, ParameterException) as exc:
+        rclpy.logging.get_logger(node_name).fatal(f"invalid parameters: {exc}")
+        return 1
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return 0
