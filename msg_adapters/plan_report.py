@@ -20,7 +20,7 @@ import json
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from std_msgs.msg import Header
 
-from .time import time_from_seconds, time_to_seconds
+from .time import time_from_seconds
 
 STATUS_NAME = "tether_planner: plan"
 _CHECK_SUFFIXES = ("_valid", "_certified", "_ok")
@@ -82,8 +82,3 @@ def status_values(msg: DiagnosticArray, name: str) -> dict:
 def from_diagnostic_array(msg: DiagnosticArray) -> dict:
     """The plan report's key/values, json-decoded (status :data:`STATUS_NAME`)."""
     return status_values(msg, STATUS_NAME)
-
-
-def report_stamp_seconds(msg: DiagnosticArray) -> float:
-    """``header.stamp`` of a report (s since the epoch; 0 = start at the first sample)."""
-    return time_to_seconds(msg.header.stamp)

@@ -16,7 +16,7 @@ import math
 
 import numpy as np
 import pytest
-from hypothesis import given, settings
+from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
@@ -190,6 +190,10 @@ def test_peak_reel_in_radius_eq30_matches_numerical_peak(case):
     res = ode(x0, tau, omega, 1.5 * period, events=radial_acceleration_event(tau, omega))
     _, h = integrals(x0, tau, omega)
     expected = float(peak_reel_in_radius(h, tau))
+    # Near-radial arcs peak within a micro-fraction of the aposhuttle distance of the
+    # orbiter, where the DOP853 reference itself cannot place the event (a 1 m start at
+    # 316 m/s peaks 1.6 cm out); the tiny-h edge-case tests below cover those arcs.
+    assume(expected > 1e-5 * scales(x0, tau, omega)[0])
     assert res.t_events[0].size >= 1
     for t_event, y in zip(res.t_events[0], res.y_events[0]):
         # r is not stationary at the event, so the ODE's phase error (~ rtol * elapsed time)

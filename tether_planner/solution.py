@@ -7,7 +7,7 @@ JSON keys carry their SI unit as a suffix (``_s``, ``_m``, ``_m_s``, ``_rad``,
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field, fields
+from dataclasses import dataclass, field
 
 
 def _json_number(value):
@@ -204,7 +204,3 @@ class PlanSolution:
         out.update({k: _json_value(v) for k, v in self.extra.items()})
         return out
 
-
-def field_names(cls) -> tuple:
-    """Names of a dataclass's fields (used by adapters and tests)."""
-    return tuple(f.name for f in fields(cls))

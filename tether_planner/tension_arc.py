@@ -105,21 +105,6 @@ def _cubic_roots(p, q):
     return alpha, beta, delta
 
 
-def _carlson_parts(phi, m, m_complement, n=None):
-    """F(phi|m), E(phi|m) and, if n is given, Pi(n; phi|m) for phi in [0, pi/2]."""
-    s = np.sin(phi)
-    c2 = np.cos(phi) ** 2
-    s2 = s * s
-    d2 = c2 + m_complement * s2
-    rf = elliprf(c2, d2, 1.0)
-    f = s * rf
-    e = f - (m / 3.0) * s * s2 * elliprd(c2, d2, 1.0)
-    if n is None:
-        return f, e, None
-    pi3 = f + (n / 3.0) * s * s2 * elliprj(c2, d2, 1.0, 1.0 - n * s2)
-    return f, e, pi3
-
-
 def _complete(m, m_complement):
     """Complete integrals K(m) and E(m)."""
     k = elliprf(0.0, m_complement, 1.0)
