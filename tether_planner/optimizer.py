@@ -929,36 +929,37 @@ def _failure(problem: LoftingProblem, model: _Model, t0: float, message: str) ->
                         solve_time=time.perf_counter() - t0)
 
 
-AUTO_TENSION_ARCS = 3
-"""Largest N that ``tension_arcs='auto'`` tries."""
-
 
 def _plan(problem: LoftingProblem, model: _Model, t0: float) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = _Model(paper_problem) if problem.model == "hill" else model
-    auto = problem.tension_arcs == "auto"
-    counts = range(1, (AUTO_TENSION_ARCS if auto else problem.tension_arcs) + 1)
-    best = best_n = note = None
-    tried, z_fewer = [], None
-    if auto:
+    if problem.tension_arcs == "auto":
         from .structure_search import search  # imported here: structure_search builds on this module
         best, best_n, note, tried = search(paper_problem, paper_model)
-        counts = ()
-    for n_arcs in counts:
-        if n_arcs == 1:
-            result, why = _one_arc_result(paper_problem, paper_model)
-        else:
-            result, why = _multi_arc_result(paper_problem, paper_model, n_arcs, z_fewer)
-        tried.append(_structure_record(n_arcs, result))
-        z_fewer = result.z if _acceptable(result) else None
-        wanted = auto or n_arcs == problem.tension_arcs
-        if wanted and (best is None or not auto or _rank(paper_problem, result) > _rank(paper_problem, best)):
-            best, best_n, note = result, n_arcs, why
+    else:
+        best, note, tried = _fixed_structure(paper_problem, paper_model, problem.tension_arcs)
+        best_n = problem.tension_arcs
     if problem.model == "hill":
         model.nfev += paper_model.nfev
         best = _solve(model, problem, best.z)
         note += "; refined under the full Hill model"
     return _assemble(problem, best, model, best_n, note, tried, t0)
+
+
+def _fixed_structure(problem: LoftingProblem, model: _Model, n_arcs: int) -> tuple:
+    """The best plan with exactly n_arcs tension arcs; each (N-1)-arc optimum seeds the N-arc search.
+
+    Returns the result, how it was found, and one record per structure solved on the way.
+    """
+    tried, z_fewer = [], None
+    for n in range(1, n_arcs + 1):
+        if n == 1:
+            result, why = _one_arc_result(problem, model)
+        else:
+            result, why = _multi_arc_result(problem, model, n, z_fewer)
+        tried.append(_structure_record(n, result))
+        z_fewer = result.z if _acceptable(result) else None
+    return result, why, tried
 
 
 def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
