@@ -929,7 +929,6 @@ def _failure(problem: LoftingProblem, model: _Model, t0: float, message: str) ->
                         solve_time=time.perf_counter() - t0)
 
 
-
 def _plan(problem: LoftingProblem, model: _Model, t0: float) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = _Model(paper_problem) if problem.model == "hill" else model
