@@ -13,7 +13,7 @@ PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
 ROS_PIP_PACKAGES := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
-	numpy scipy matplotlib pytest hypothesis
+	numpy scipy numba matplotlib pytest hypothesis
 PIP := $(VENV)/bin/python -m pip --disable-pip-version-check
 
 # DDS discovery must stay on loopback for every process any recipe starts.

@@ -16,7 +16,7 @@ setup(
         ('share/' + package_name, ['package.xml']),
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
-    install_requires=['numpy', 'scipy'],
+    install_requires=['numpy', 'scipy', 'numba'],
     zip_safe=True,
     maintainer='tether_planner maintainers',
     maintainer_email='maintainer@example.com',

@@ -42,7 +42,7 @@ WINCH = ("winch_sim_node", "tether_planner.nodes.winch_sim_node", "/winch_sim/ge
 WINCH_ARGS = ["--ros-args", "-p", f"time_scale:={TIME_SCALE}"]
 PLANNER_ARGS = ["--ros-args", "-p", f"t_final:={T_FINAL}", "-p", "profile_rate:=0.1"]
 WAIT = 60.0
-MID_PLAN_S = 1.0        # wall s after the request: the 5-arc plan (about 4 s here) is still running
+MID_PLAN_S = 0.25       # wall s after the request: the 5-arc plan (about 0.8 s here) is still running
 TRACKING_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
 JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,

@@ -2,7 +2,11 @@
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+
+from .compiled import contiguous, jit
 
 _MAX_SEPARATION_NEWTON_STEPS = 6
 _NEGLIGIBLE_STEP = 1e-6
@@ -43,33 +47,51 @@ def cw_transition_matrix(omega: float, dt):
     return phi
 
 
+@jit
+def free_arc_step(x, dt, omega, out):
+    """One free arc: the rotating-frame state x (4,) after dt (s) into ``out`` (4,), Eq. 8.
+
+    The rows of Eq. 9 written out: cheaper than building the 4 x 4 matrix.
+    """
+    psi = omega * dt
+    s, c = math.sin(psi), math.cos(psi)
+    rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
+    out[0] = (4.0 - 3.0 * c) * rho + s / omega * rho_dot + 2.0 * (1.0 - c) / omega * eta_dot
+    out[1] = 6.0 * (s - psi) * rho + eta + 2.0 * (c - 1.0) / omega * rho_dot + (4.0 * s - 3.0 * psi) / omega * eta_dot
+    out[2] = 3.0 * omega * s * rho + c * rho_dot + 2.0 * s * eta_dot
+    out[3] = 6.0 * omega * (c - 1.0) * rho - 2.0 * s * rho_dot + (4.0 * c - 3.0) * eta_dot
+
+
+@jit
+def _free_arcs(states, dts, omega):
+    out = np.empty_like(states)
+    for i in range(states.shape[0]):
+        free_arc_step(states[i], dts[i], omega, out[i])
+    return out
+
+
 def propagate_free(state, dt, omega: float):
     """Propagate states over free arcs of duration ``dt`` (Eq. 8).
 
     Parameters
     ----------
-    state : array_like, shape (4,) or (n, 4)
+    state : array_like, shape (..., 4)
         [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s).
-    dt : float or array_like, shape (n,)
-        Arc duration (s).
+    dt : float or array_like
+        Arc duration (s), broadcast against ``state``'s leading axes.
     omega : float
         Orbital rate (rad/s).
 
     Returns
     -------
-    ndarray, same shape as the broadcast of ``state``.
+    ndarray, shape (broadcast of state's leading axes and dt) + (4,).
     """
     x = np.asarray(state, dtype=float)
-    psi = omega * np.asarray(dt, dtype=float)
-    s, c = np.sin(psi), np.cos(psi)
-    # The rows of Eq. 9 written out: cheaper than building the (n, 4, 4) matrices.
-    rho, eta, rho_dot, eta_dot = x[..., 0], x[..., 1], x[..., 2], x[..., 3]
-    return np.stack([
-        (4.0 - 3.0 * c) * rho + s / omega * rho_dot + 2.0 * (1.0 - c) / omega * eta_dot,
-        6.0 * (s - psi) * rho + eta + 2.0 * (c - 1.0) / omega * rho_dot + (4.0 * s - 3.0 * psi) / omega * eta_dot,
-        3.0 * omega * s * rho + c * rho_dot + 2.0 * s * eta_dot,
-        6.0 * omega * (c - 1.0) * rho - 2.0 * s * rho_dot + (4.0 * c - 3.0) * eta_dot,
-    ], axis=-1)
+    dt = np.asarray(dt, dtype=float)
+    shape = np.broadcast_shapes(x.shape[:-1], dt.shape)
+    flat_x = contiguous(np.broadcast_to(x, shape + (4,))).reshape(-1, 4)
+    flat_dt = contiguous(np.broadcast_to(dt, shape)).ravel()
+    return _free_arcs(flat_x, flat_dt, float(omega)).reshape(shape + (4,))
 
 
 def free_arc_rhs(state, omega: float):

@@ -11,6 +11,7 @@ the reduced Hessian of the Lagrangian certifies the result.
 
 from __future__ import annotations
 
+import functools
 import math
 import time
 from dataclasses import dataclass, replace
@@ -102,7 +103,7 @@ def grid_starts(problem: LoftingProblem, model: "_Model", count: int = 2) -> np.
     evaluation of the grid gives the best point of each of ``count`` theta0 basins.
     """
     theta, duration, z = single_arc_grid(problem)
-    values = (problem.sign * model.metrics(z, need_all=False)["delta_e"]).reshape(theta.size, duration.size)
+    values = (problem.sign * model.energy_gain(z)).reshape(theta.size, duration.size)
     best_per_theta = np.nanmax(values, axis=1)
     peaks = [i for i in range(theta.size)
              if best_per_theta[i] >= best_per_theta[i - 1] and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
@@ -138,6 +139,15 @@ class _Model:
         release = release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
         return {"release_state": release, "delta_e": delta_e(release, self.orbit),
                 "release_cable_rate": cable_rate(release), "release_separation": separation(release)}
+
+    def energy_gain(self, z):
+        """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
+        p, t_f = self.problem, self.problem.t_final
+        if p.model == "hill":
+            return self.metrics(z, need_all=False)["delta_e"]
+        theta0, u = _split(z)
+        self.nfev += theta0.size
+        return delta_e(release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit)
 
 
 @dataclass(frozen=True)
@@ -179,8 +189,20 @@ def side_conditions(problem: LoftingProblem) -> tuple:
     return tuple(out)
 
 
+@functools.lru_cache(maxsize=None)
+def _unit_steps(n: int) -> np.ndarray:
+    """Default finite-difference steps of [theta0, u_1..u_k] (rad, fractions of T_f)."""
+    return np.r_[STEP_THETA, np.full(n - 1, STEP_TIME)]
+
+
+@functools.lru_cache(maxsize=None)
+def _step_caps(n: int) -> np.ndarray:
+    """Largest Newton step at radius 1: 0.5 rad in theta0, 0.1 T_f in each switching time."""
+    return np.r_[0.5, np.full(n - 1, 0.1)]
+
+
 def _steps(n: int, scale: float = 1.0) -> np.ndarray:
-    return scale * np.r_[STEP_THETA, np.full(n - 1, STEP_TIME)]
+    return scale * _unit_steps(n)
 
 
 def _gradient_stencil(z, scale: float = 1.0):
@@ -190,15 +212,22 @@ def _gradient_stencil(z, scale: float = 1.0):
     return np.vstack([z, z + eye, z - eye]), h
 
 
+@functools.lru_cache(maxsize=None)
+def _hessian_pattern(n: int):
+    """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the four corners of each
+    pair i < j) as an (m, n) array, and the pairs as index arrays (i, j)."""
+    eye = np.eye(n)
+    i, j = np.triu_indices(n, 1)
+    corners = [eye[i] + eye[j], eye[i] - eye[j], -eye[i] + eye[j], -eye[i] - eye[j]]
+    rows = np.vstack([np.zeros((1, n)), eye, -eye, np.stack(corners, axis=1).reshape(-1, n)])
+    return rows, (i, j)
+
+
 def _hessian_stencil(z, scale: float = 1.0):
     n = z.size
     h = _steps(n, scale)
-    eye = np.eye(n) * h
-    pts = [z, *(z + eye), *(z - eye)]
-    pairs = [(i, j) for i in range(n) for j in range(i + 1, n)]
-    for i, j in pairs:
-        pts += [z + eye[i] + eye[j], z + eye[i] - eye[j], z - eye[i] + eye[j], z - eye[i] - eye[j]]
-    return np.array(pts), h, pairs
+    pattern, pairs = _hessian_pattern(n)
+    return z + pattern * h, h, pairs
 
 
 def _derivatives(values, n, h, pairs):
@@ -206,15 +235,25 @@ def _derivatives(values, n, h, pairs):
     f0, fp, fm = values[0], values[1:n + 1], values[n + 1:2 * n + 1]
     grad = (fp - fm) / (2.0 * h)
     hess = np.diag((fp - 2.0 * f0 + fm) / h**2)
-    rest = values[2 * n + 1:].reshape(-1, 4)
-    for (i, j), (pp, pm, mp, mm) in zip(pairs, rest):
-        hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4.0 * h[i] * h[j])
+    i, j = pairs
+    pp, pm, mp, mm = values[2 * n + 1:].reshape(-1, 4).T
+    hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4.0 * h[i] * h[j])
     return grad, hess
+
+
+def _arc_fractions(z) -> np.ndarray:
+    """Arc durations as fractions of T_f of a decision vector z (n,) or of each row of z (m, n)."""
+    u = np.asarray(z, dtype=float)[..., 1:]
+    arcs = np.empty(u.shape[:-1] + (u.shape[-1] + 1,))
+    arcs[..., 0] = u[..., 0]
+    arcs[..., 1:-1] = u[..., 1:] - u[..., :-1]
+    arcs[..., -1] = 1.0 - u[..., -1]
+    return arcs
 
 
 def _ordering_ok(z) -> bool:
     """Arcs in order and no shorter than the minimum (with SLSQP's rounding allowance)."""
-    return bool(np.all(np.diff(np.r_[0.0, z[1:], 1.0]) >= MIN_ARC_FRACTION * (1.0 - 1e-6)))
+    return bool((_arc_fractions(z) >= MIN_ARC_FRACTION * (1.0 - 1e-6)).all())
 
 
 def _project_order(z):
@@ -230,6 +269,14 @@ def _project_order(z):
     for i in range(1, k):
         u[i] = max(u[i], u[i - 1] + MIN_ARC_FRACTION)
     z[1:] = np.minimum(u, hi)
+    return z
+
+
+def _project_rows(z):
+    """:func:`_project_order` of every row of z (m, n); rows already in order are not copied one by one."""
+    z = np.array(z, dtype=float, ndmin=2)
+    for i in np.flatnonzero((_arc_fractions(z) < MIN_ARC_FRACTION).any(axis=1)):
+        z[i] = _project_order(z[i])
     return z
 
 
@@ -258,7 +305,7 @@ def _newton_step(grad, hess, radius: float = 1.0):
     w, v = np.linalg.eigh(hess)
     w_mod = -np.maximum(np.abs(w), 1e-6 * max(np.abs(w).max(), 1e-12))
     step = -v @ ((v.T @ grad) / w_mod)
-    limit = radius * np.r_[0.5, np.full(grad.size - 1, 0.1)]
+    limit = radius * _step_caps(grad.size)
     return step * min(1.0, float(np.min(limit / np.maximum(np.abs(step), 1e-300))))
 
 
@@ -272,7 +319,7 @@ def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None, point
     stencils = [_hessian_stencil(z, sc) for z, sc in zip(z_batch, scales)]
     pts = [st[0] for st in stencils]
     extra = np.zeros((0, z_batch.shape[1])) if points is None else np.asarray(points).reshape(-1, z_batch.shape[1])
-    values = sign * model.metrics(np.vstack(pts + [extra]), need_all=False)["delta_e"]
+    values = sign * model.energy_gain(np.vstack(pts + [extra]))
     f = values[:values.size - len(extra)].reshape(len(z_batch), -1)
     n = z_batch.shape[1]
     out = [_derivatives(fk, n, st[1], st[2]) for fk, st in zip(f, stencils)]
@@ -290,7 +337,7 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
     costs one evaluation; only a rejected one backtracks point by point.
     Returns one _Result per start.
     """
-    z = np.array([_project_order(row) for row in np.atleast_2d(np.asarray(z0, dtype=float))])
+    z = _project_rows(z0)
     k, n = z.shape
     active = np.ones(k, dtype=bool)
     success = np.zeros(k, dtype=bool)
@@ -335,11 +382,12 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
         idx = np.array(sorted(steps), dtype=int)
         if idx.size == 0:
             break
-        trials = np.array([_project_order(z[i] + steps[i]) for i in idx])
+        step_rows = np.array([steps[i] for i in idx])
+        trials = _project_rows(z[idx] + step_rows)
         # The first backtracking lengths ride along with the full step's stencil, so a
         # rejected step needs no extra evaluation unless all of them fail too.
         lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
-        shorter = np.array([_project_order(z[i] + a * steps[i]) for i in idx for a in lengths])
+        shorter = _project_rows((z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
         ft, gt, ht, pt, f_short = _stencil_derivatives(model, sign, trials, scales[idx], shorter)
         f_short = f_short.reshape(len(idx), lengths.size)
         shorter = shorter.reshape(len(idx), lengths.size, n)
@@ -368,8 +416,9 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
             # All further backtracking lengths of all pending starts in one batch;
             # the longest step with sufficient ascent wins.
             lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
-            trials = np.array([_project_order(z[i] + a * steps[i]) for i in pending for a in lengths])
-            ft = (sign * model.metrics(trials, need_all=False)["delta_e"]).reshape(len(pending), -1)
+            step_rows = np.array([steps[i] for i in pending])
+            trials = _project_rows((z[pending, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
+            ft = (sign * model.energy_gain(trials)).reshape(len(pending), -1)
             trials = trials.reshape(len(pending), lengths.size, n)
             still = []
             for j, i in enumerate(pending):
@@ -462,8 +511,9 @@ def _slsqp(model: _Model, sign: float, z0, conditions) -> _Result:
         z, nit = res.x / d, nit + int(res.nit)
         if res.success and moved < 1e-9:
             break
-    res.x, res.nit = z, nit
-    z = np.asarray(res.x, dtype=float)
+    # SLSQP can end outside the order constraints when it fails; the plan it reports must be ordered.
+    z = _project_order(z)
+    res.nit = nit
     f0, grad, cons, cjac = evaluate_at(z)
     violation = {c.name: max(0.0, float(-cons[i] if c.kind == "ineq" else abs(cons[i])))
                  for i, c in enumerate(conditions)}
@@ -534,7 +584,7 @@ def _sqp(model: _Model, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITE
         mu = 2.0 * max(np.abs(lam).max(), 1.0)
         merit = f - mu * violation
         lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
-        trials = np.array([_project_order(z + t * step) for t in lengths])
+        trials = _project_rows(z + lengths[:, None] * step)
         mt = model.metrics(trials, need_all=any(cd.needs_extremes for cd in conditions))
         ct = np.array([[cd.value(mt)[j] / cd.scale for cd in conditions] + list(_order_values(trials[j]))
                        for j in range(len(trials))])
@@ -596,7 +646,7 @@ def _central(values, n, h):
 
 def _order_values(z):
     """Arc lengths minus the minimum, as fractions of T_f (>= 0 keeps the arc order)."""
-    return np.diff(np.r_[0.0, z[1:], 1.0]) - MIN_ARC_FRACTION
+    return _arc_fractions(z) - MIN_ARC_FRACTION
 
 
 def _order_jac(n):
@@ -697,7 +747,7 @@ def _best(problem: LoftingProblem, results) -> _Result:
 
 def _degenerate(z) -> bool:
     """Some arc has shrunk to the minimum length: the structure wants fewer arcs."""
-    return bool(np.any(np.diff(np.r_[0.0, z[1:], 1.0]) <= 1.5 * MIN_ARC_FRACTION))
+    return bool((_arc_fractions(z) <= 1.5 * MIN_ARC_FRACTION).any())
 
 
 def _acceptable(result: _Result) -> bool:
@@ -793,7 +843,7 @@ def sobol_plans(n_arcs: int, samples: int = 2048) -> np.ndarray:
     """Scrambled Sobol sample of N-arc plans z: theta0 uniform, arc durations uniform on the simplex."""
     x = qmc.Sobol(d=2 * n_arcs, scramble=True, seed=n_arcs).random(samples)
     z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], np.sort(x[:, 1:], axis=1)])
-    return np.array([_project_order(row) for row in z])
+    return _project_rows(z)
 
 
 def _distinct_best(z, scores, count: int, separation: float = 0.05) -> np.ndarray:
@@ -815,7 +865,7 @@ def sampled_starts(problem: LoftingProblem, model: _Model, n_arcs: int, count: i
     No arc structure is favoured by the sample (see :func:`sobol_plans`).
     """
     z = sobol_plans(n_arcs)
-    return _distinct_best(z, problem.sign * model.metrics(z, need_all=False)["delta_e"], count)
+    return _distinct_best(z, problem.sign * model.energy_gain(z), count)
 
 
 def constrained_seeds(problem: LoftingProblem, model: _Model, n_arcs: int, count: int = 2) -> np.ndarray:

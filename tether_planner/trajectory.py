@@ -12,8 +12,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .free_arc import propagate_free
-from .tension_arc import propagate_tension
+from .compiled import contiguous, jit
+from .free_arc import free_arc_step, propagate_free
+from .tension_arc import ELEMENT_SCRATCH, propagate_tension, tension_arc_step
 
 
 @dataclass(frozen=True)
@@ -67,11 +68,28 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
     ndarray, shape (k + 2, n, 4)
         Entry i is the state at the start of arc i; the last entry is the release state.
     """
-    th, durations = arc_durations(theta0, switch_times, t_final)
-    states = np.empty((durations.shape[0] + 1, th.size, 4))
-    states[0] = ejection_state(v0, th)
-    for i, dt in enumerate(durations):
-        states[i + 1] = propagate_arc(states[i], dt, bool(i % 2), tau, omega)
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    return _arc_states(contiguous(ejection_state(v0, th)), switches, float(t_final), float(tau), float(omega))
+
+
+@jit
+def _arc_states(start, switch_times, t_final, tau, omega):
+    """:func:`arc_start_states` from the ejection states (n, 4); arc lengths as in :func:`arc_durations`."""
+    n, k = switch_times.shape
+    states = np.empty((k + 2, n, 4))
+    el, no_extremes = np.empty(ELEMENT_SCRATCH), np.empty(0)
+    for j in range(n):
+        states[0, j] = start[j]
+        arc_start = 0.0
+        for i in range(k + 1):
+            arc_end = switch_times[j, i] if i < k else t_final
+            dt = max(arc_end - arc_start, 0.0)
+            arc_start = arc_end
+            if i % 2:
+                tension_arc_step(states[i, j], dt, tau, omega, states[i + 1, j], el, no_extremes)
+            else:
+                free_arc_step(states[i, j], dt, omega, states[i + 1, j])
     return states
 
 
