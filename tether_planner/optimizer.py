@@ -231,13 +231,21 @@ def _hessian_stencil(z, scale: float = 1.0):
 
 
 def _derivatives(values, n, h, pairs):
-    """Gradient and Hessian from function values on the Hessian stencil."""
-    f0, fp, fm = values[0], values[1:n + 1], values[n + 1:2 * n + 1]
+    """Gradient and Hessian from function values on the Hessian stencil.
+
+    ``values`` (..., m) and the steps ``h`` (..., n) may carry leading batch axes
+    (one stencil per start); the outputs then have them too: (..., n) and (..., n, n).
+    """
+    f0, fp, fm = values[..., :1], values[..., 1:n + 1], values[..., n + 1:2 * n + 1]
     grad = (fp - fm) / (2.0 * h)
-    hess = np.diag((fp - 2.0 * f0 + fm) / h**2)
+    hess = np.zeros(values.shape[:-1] + (n, n))
+    diagonal = np.arange(n)
+    hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
     i, j = pairs
-    pp, pm, mp, mm = values[2 * n + 1:].reshape(-1, 4).T
-    hess[i, j] = hess[j, i] = (pp - pm - mp + mm) / (4.0 * h[i] * h[j])
+    corners = values[..., 2 * n + 1:].reshape(values.shape[:-1] + (-1, 4))
+    mixed = corners @ np.array([1.0, -1.0, -1.0, 1.0]) / (4.0 * h[..., i] * h[..., j])
+    hess[..., i, j] = mixed
+    hess[..., j, i] = mixed
     return grad, hess
 
 
@@ -297,16 +305,20 @@ class _Result:
     corner: bool = False
 
 
-def _newton_step(grad, hess, radius: float = 1.0):
-    """Ascent step -H^-1 g with H's eigenvalues forced negative (modified Newton).
+def _newton_steps(grads, hessians, radius):
+    """Ascent steps -H^-1 g with H's eigenvalues forced negative (modified Newton), one per row.
 
-    Capped at ``radius`` x (0.5 rad in theta0, 0.1 T_f in each switching time).
+    grads (k, n), hessians (k, n, n); step k is capped at radius[k] x (0.5 rad in
+    theta0, 0.1 T_f in each switching time).
     """
-    w, v = np.linalg.eigh(hess)
-    w_mod = -np.maximum(np.abs(w), 1e-6 * max(np.abs(w).max(), 1e-12))
-    step = -v @ ((v.T @ grad) / w_mod)
-    limit = radius * _step_caps(grad.size)
-    return step * min(1.0, float(np.min(limit / np.maximum(np.abs(step), 1e-300))))
+    w, v = np.linalg.eigh(hessians)
+    size = np.abs(w)
+    w_mod = -np.maximum(size, 1e-6 * np.maximum(size.max(axis=1, keepdims=True), 1e-12))
+    along = np.einsum("kji,kj->ki", v, grads) / w_mod
+    steps = -np.einsum("kij,kj->ki", v, along)
+    limit = radius[:, None] * _step_caps(grads.shape[1])
+    shrink = np.minimum(1.0, np.min(limit / np.maximum(np.abs(steps), 1e-300), axis=1))
+    return steps * shrink[:, None]
 
 
 def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None, points=None):
@@ -315,17 +327,17 @@ def _stencil_derivatives(model: _Model, sign: float, z_batch, scales=None, point
     ``points`` (m, n), optional, are evaluated in the same batch; their values of
     sign * Delta E come back as a fifth output.
     """
-    scales = np.ones(len(z_batch)) if scales is None else scales
-    stencils = [_hessian_stencil(z, sc) for z, sc in zip(z_batch, scales)]
-    pts = [st[0] for st in stencils]
-    extra = np.zeros((0, z_batch.shape[1])) if points is None else np.asarray(points).reshape(-1, z_batch.shape[1])
-    values = sign * model.energy_gain(np.vstack(pts + [extra]))
-    f = values[:values.size - len(extra)].reshape(len(z_batch), -1)
-    n = z_batch.shape[1]
-    out = [_derivatives(fk, n, st[1], st[2]) for fk, st in zip(f, stencils)]
+    k, n = z_batch.shape
+    h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(n)
+    pattern, pairs = _hessian_pattern(n)
+    pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
+    extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
+    values = sign * model.energy_gain(np.vstack([pts, extra]))
+    f = values[:pts.shape[0]].reshape(k, -1)
+    grads, hessians = _derivatives(f, n, h, pairs)
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
-    result = (f[:, 0], [o[0] for o in out], [o[1] for o in out], peak)
-    return result if points is None else result + (values[values.size - len(extra):],)
+    result = (f[:, 0], grads, hessians, peak)
+    return result if points is None else result + (values[pts.shape[0]:],)
 
 
 def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
@@ -351,7 +363,6 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
     # spacing of their peak, and Delta E is sharply curved in the switching times.
     radius = np.full(k, INITIAL_RADIUS)
     f0, grads, hessians, peak = _stencil_derivatives(model, sign, z)
-    f0, grads, hessians = np.array(f0), list(grads), list(hessians)
     corner = np.zeros(k, dtype=bool)
     for iteration in range(max_iter):
         if iteration >= PRUNE_AFTER and k > 1:
@@ -372,7 +383,7 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
         if idx.size == 0:
             break
         nit[idx] += 1
-        steps = {i: _newton_step(grads[i], hessians[i], radius[i]) for i in idx}
+        steps = dict(zip(idx, _newton_steps(grads[idx], hessians[idx], radius[idx])))
         for i in list(idx):
             # The quadratic model's predicted gain is below the rounding of Delta E:
             # the finite-difference gradient is noise, further steps cannot gain.
