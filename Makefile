@@ -49,7 +49,12 @@ $(PROJECT_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml \
 	$(PIP) install -q -e .
 	touch $@
 
+# Compiles the numba kernels when their cache is stale (after an install or an edit), so
+# no test or node is the first caller; a no-op in well under a second otherwise.
+WARM_UP := $(VENV)/bin/python -m tether_planner.warm_up
+
 test: $(PROJECT_STAMP)
+	@$(WARM_UP)
 	@$(VENV)/bin/python -m pytest -q test $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then \
 		echo "make test: ERROR: pytest collected no tests (exit 5)" >&2; \
@@ -57,6 +62,7 @@ test: $(PROJECT_STAMP)
 	exit $$rc
 
 run: $(PROJECT_STAMP)
+	@$(WARM_UP)
 	$(VENV)/bin/tether-demo $(DEMO_ARGS)
 
 # casadi (the collocation peer) is a benchmark-only dependency: installed here,
@@ -67,6 +73,7 @@ $(BENCH_STAMP): | $(VENV)/bin/python
 	touch $@
 
 bench: $(PROJECT_STAMP) $(BENCH_STAMP)
+	@$(WARM_UP)
 	$(VENV)/bin/python bench/run_all.py
 
 colcon:

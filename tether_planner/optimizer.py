@@ -373,12 +373,12 @@ def _newton(model: _Model, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATION
                 behind |= f0 < done - 1e-9 * abs(done)
             for i in np.flatnonzero(active & behind):
                 active[i], message[i] = False, "abandoned: behind another start"
-        for i in np.flatnonzero(active):
-            g, h = grads[i], hessians[i]
-            if not (np.all(np.isfinite(g)) and np.all(np.isfinite(h))):
-                active[i], message[i] = False, "non-finite derivatives"
-            elif np.linalg.norm(g) <= GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0):
-                active[i], success[i], message[i] = False, True, "gradient below tolerance"
+        finite = np.isfinite(grads).all(axis=1) & np.isfinite(hessians).all(axis=(1, 2))
+        flat = np.linalg.norm(grads, axis=1) <= GRADIENT_TOLERANCE * (np.abs(f0) + 1.0)
+        for i in np.flatnonzero(active & ~finite):
+            active[i], message[i] = False, "non-finite derivatives"
+        for i in np.flatnonzero(active & flat):
+            active[i], success[i], message[i] = False, True, "gradient below tolerance"
         idx = np.flatnonzero(active)
         if idx.size == 0:
             break

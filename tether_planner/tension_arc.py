@@ -448,8 +448,8 @@ def _per_arc_loop(kind, values, rdot, rows, tau):
 
 def _flat(*arrays):
     """Float arrays broadcast together and flattened, and their common shape."""
-    b = np.broadcast_arrays(*(np.asarray(a, dtype=float) for a in arrays))
-    return [contiguous(a).ravel() for a in b], b[0].shape
+    shape = np.broadcast_shapes(*(np.shape(a) for a in arrays))
+    return [contiguous(np.broadcast_to(np.asarray(a, dtype=float), shape)).ravel() for a in arrays], shape
 
 
 def shuttle_elements(radius, radial_speed, h, tau: float) -> ShuttleElements:

@@ -1,0 +1,50 @@
+"""Compile every numba kernel once and leave it in numba's on-disk cache.
+
+A kernel compiles on its first call in a process with no valid cache entry
+(after an install or an edit of its module): about 9 s on these machines. make
+runs this before the tests and the demo, so that a ROS node's first plan or a
+test with a timeout is never the call that compiles. With a valid cache it
+takes well under a second.
+
+Usage:  python -m tether_planner.warm_up
+"""
+
+from __future__ import annotations
+
+import time
+
+import numpy as np
+
+
+def warm_up() -> float:
+    """Call each compiled entry point once on a small input; returns the seconds it took."""
+    from .free_arc import propagate_free
+    from .orbit import ReferenceOrbit
+    from .tension_arc import (angle_since_perishuttle, phase_of_state, propagate_tension, shuttle_elements,
+                              solve_phase, tension_arc_end_and_extremes, time_since_perishuttle)
+    from .trajectory import release_states
+
+    start = time.perf_counter()
+    omega = ReferenceOrbit.from_period(5400.0).omega
+    state, dt = np.array([[100.0, 50.0, 3.0, -10.0]]), np.array([300.0])
+    propagate_free(state, dt, omega)
+    propagate_tension(state, dt, 2.0, omega)
+    tension_arc_end_and_extremes(state, dt, 2.0, omega)
+    release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    el = shuttle_elements(np.array([1000.0]), np.array([7.0]), np.array([-46000.0]), 2.0)
+    phi = np.array([0.5])
+    time_since_perishuttle(phi, el)
+    angle_since_perishuttle(phi, el)
+    phase_of_state(np.array([1000.0]), np.array([7.0]), el)
+    solve_phase(np.array([10.0]), el)
+    return time.perf_counter() - start
+
+
+def main() -> None:
+    seconds = warm_up()
+    if seconds > 1.0:
+        print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+
+
+if __name__ == "__main__":
+    main()
