@@ -10,6 +10,7 @@ from tether_planner import two_body
 from tether_planner.evaluation import evaluate
 from tether_planner.hill_model import integrate_plan
 from tether_planner.orbit import ReferenceOrbit
+from tether_planner.trajectory import Arc
 
 ORBIT = ReferenceOrbit.from_period(5400.0)
 
@@ -68,6 +69,19 @@ def test_mass_ratio_is_validated():
 # The tightest DOP853 scipy allows: at the module's RTOL = 1e-12 the integrator itself drifts by ~1e-9
 # (relative) over 2.4 revolutions of an eccentric orbit, 300 times the closed form's error.
 REF_RTOL, REF_ATOL = 100 * np.finfo(float).eps, 1e-9
+
+
+def _two_body_rhs(mu, payload_acc, orbiter_acc):
+    """[r_p, v_p, r_o, v_o]_dot written out independently of the module: inverse-square gravity on both
+    bodies, the tether pulling them together (payload by payload_acc, orbiter by orbiter_acc)."""
+    def rhs(t, y):
+        xp, yp, vxp, vyp, xo, yo, vxo, vyo = y
+        gp, go = mu / math.hypot(xp, yp) ** 3, mu / math.hypot(xo, yo) ** 3
+        d = np.array([xp - xo, yp - yo])
+        u = d / np.linalg.norm(d) if d.any() else d
+        return [vxp, vyp, -gp * xp - payload_acc * u[0], -gp * yp - payload_acc * u[1],
+                vxo, vyo, -go * xo + orbiter_acc * u[0], -go * yo + orbiter_acc * u[1]]
+    return rhs
 
 
 def _dop853(rhs, t_span, y0, rtol=REF_RTOL, atol=REF_ATOL):
@@ -139,12 +153,66 @@ def test_plan_propagation_is_at_least_as_accurate_as_dop853_everywhere(mass_rati
     def fly(rtol, atol):
         y = y0
         for i in range(len(bounds) - 1):
-            rhs = two_body._rhs(ORBIT.mu, tau if i % 2 else 0.0, share, 1.0 - share)
+            level = tau if i % 2 else 0.0
+            rhs = _two_body_rhs(ORBIT.mu, level * share, level * (1.0 - share))
             y = _dop853(rhs, (bounds[i], bounds[i + 1]), y, rtol, atol)
         return y
 
     ref, former = fly(REF_RTOL, REF_ATOL), fly(two_body.RTOL, two_body.ATOL)
+    ref_delta_e = 0.5 * ref[2:4] @ ref[2:4] - ORBIT.mu / math.hypot(ref[0], ref[1]) - ORBIT.energy
+    assert out["delta_e"] == pytest.approx(ref_delta_e, rel=1e-9)
     for k in range(0, 8, 2):   # payload r, v; orbiter r, v
         error = np.linalg.norm(got[k:k + 2] - ref[k:k + 2]) / np.linalg.norm(ref[k:k + 2])
         assert error <= 1e-9
         assert error <= np.linalg.norm(former[k:k + 2] - ref[k:k + 2]) / np.linalg.norm(ref[k:k + 2])
+
+
+R0, VC = ORBIT.radius, ORBIT.speed
+# (state [r_p, v_p, r_o, v_o] at the arc's start, duration (s), tau (m/s^2), mass ratio)
+TENSION_ARCS = {
+    "separating, 600 s": ([R0 - 3.0e3, 8.0e3, -5.0, VC + 9.0, R0, 0.0, 0.0, VC], 600.0, 2.0, 0.0),
+    "a third of an orbit, 30 km out": ([R0 + 2.0e4, -2.2e4, 12.0, VC + 25.0, R0, 0.0, 0.0, VC], 1800.0, 5.0, 0.0),
+    "finite mass ratio": ([R0 + 5.0e3, 1.0e3, -3.0, VC + 6.0, R0 - 2.5e3, -500.0, 1.5, VC - 3.0], 900.0, 2.0, 0.5),
+    # Falls through the orbiter, within 0.5 m of it after 27 s: the tether's pull turns round in ~0.1 s.
+    "passing within 0.5 m of the orbiter": ([R0 + 1.0e3, 3.0, -10.0, VC, R0, 0.0, 0.0, VC], 300.0, 2.0, 0.0),
+}
+
+
+@pytest.mark.parametrize("name", TENSION_ARCS)
+def test_tension_arc_integration_matches_solve_ivp(name):
+    """The compiled Dormand-Prince integration of a tension arc against scipy's DOP853 at its tightest."""
+    y0, duration, tau, mass_ratio = TENSION_ARCS[name]
+    share = 1.0 / (1.0 + mass_ratio)
+    y0 = np.array(y0)
+    got = two_body._integrate_tension(y0, Arc(100.0, 100.0 + duration, tension=True), ORBIT.mu, tau, share,
+                                      1.0 - share)
+    ref = _dop853(_two_body_rhs(ORBIT.mu, tau * share, tau * (1.0 - share)), (100.0, 100.0 + duration), y0,
+                  atol=1e-10)
+    for k in range(0, 8, 2):   # payload r, v; orbiter r, v
+        assert np.linalg.norm(got[k:k + 2] - ref[k:k + 2]) <= 1e-9 * np.linalg.norm(ref[k:k + 2])
+
+    def delta_e(y):
+        return 0.5 * y[2:4] @ y[2:4] - ORBIT.mu / math.hypot(y[0], y[1]) - ORBIT.energy
+
+    assert abs(delta_e(got) - delta_e(ref)) <= 1e-9 * abs(delta_e(ref))
+
+
+def test_tension_arc_integration_failure_raises():
+    """A payload at the Earth's centre (infinite gravity) stops the integration with a clear error."""
+    y0 = np.array([0.0, 0.0, 0.0, 0.0, R0, 0.0, 0.0, VC])
+    with pytest.raises(ArithmeticError, match=r"two-body integration failed on arc \[0, 10\] s.*step size"):
+        two_body._integrate_tension(y0, Arc(0.0, 10.0, tension=True), ORBIT.mu, 2.0, 1.0, 0.0)
+
+
+def test_failed_integration_leaves_the_plan_unchecked(monkeypatch):
+    """model_validity turns a failed two-body integration into linear_model_valid False, not an exception."""
+    monkeypatch.setattr(two_body, "_MAX_STEPS", 3)
+    out = two_body.model_validity(evaluate(-2.93, [3359.0], v0=10.0, tau_max=5.0, t_final=3600.0))
+    assert out["linear_model_valid"] is False
+    assert "more than 3 steps" in out["two_body_error"]
+    assert "two_body_delta_e_j_kg" not in out
+
+
+def test_kepler_failure_raises():
+    with pytest.raises(ArithmeticError, match="Kepler solve"):
+        two_body.kepler_propagate([[math.nan, 0.0]], [[0.0, VC]], 100.0, ORBIT.mu)

@@ -31,14 +31,18 @@ LINEAR_MODEL_TOLERANCE.
 Propagation. On free arcs the tether is slack and each body flies its own
 Kepler orbit, propagated in closed form (:func:`kepler_propagate`: universal
 variable, Lagrange f and g; Vallado, Fundamentals of Astrodynamics and
-Applications, Algorithm 8). Tension arcs are integrated with DOP853 (Hairer's
-compiled code through ``scipy.integrate.ode``, whose per-step overhead is a
-fraction of ``solve_ivp``'s) at RTOL, ATOL.
+Applications, Algorithm 8), compiled. Tension arcs are integrated by a
+compiled Dormand-Prince 8(5,3) (:func:`_dop853_arc`: the method and step-size
+control of scipy's ``solve_ivp(method='DOP853')``) at RTOL, ATOL, which keep
+Delta E within ~1e-10 (relative) of the tightest DOP853 scipy allows.
 
-Cost: about 0.6 ms for the single-arc optima of the paper's grid (the
-DOP853-everywhere version took 4 ms), so ``optimizer.plan`` runs it
+Cost: about 50 us for a single-arc optimum (v0 = 10 m/s, T_f = 1-1.5 h;
+scipy's ``ode('dop853')`` with a Python right-hand side took 0.6 ms, DOP853 on
+every arc 4 ms; tension arcs passing within ~40 m of the orbiter need many
+small steps: ~1 ms, formerly 12 ms), so ``optimizer.plan`` runs it
 (small-payload limit) on every plan, after its ``solve_time`` is taken;
-:func:`with_model_validity` re-runs it for a finite mass ratio.
+:func:`with_model_validity` re-runs it for a finite mass ratio. The kernels
+compile on first use (~1.5 s, then cached on disk).
 """
 
 from __future__ import annotations
@@ -47,39 +51,82 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.integrate import ode
+from scipy.integrate._ivp import dop853_coefficients
 
+from .carlson import jit
 from .orbit import ReferenceOrbit
 from .trajectory import arc_schedule, ejection_state
 
 LINEAR_MODEL_TOLERANCE = 0.05
 """Largest relative Delta E error (two-body vs Eq. 25) of a plan flagged as valid."""
-RTOL = 1e-12
-ATOL = 1e-6
-"""DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m)."""
+RTOL = 1e-13
+ATOL = 1e-10
+"""DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m, so ATOL
+bounds the velocities' error, RTOL the positions')."""
 KEPLER_MAX_ITERATIONS = 50
 """Newton iterations allowed for the universal anomaly (from Vallado's guess it converges in < 10)."""
 _MAX_STEPS = 10**7
 """DOP853 step limit on one tension arc: effectively none, as with ``solve_ivp``."""
+_SUCCESS, _STEP_TOO_SMALL, _TOO_MANY_STEPS = 0, 1, 2
+"""Status codes of :func:`_dop853_arc`."""
+_N_STAGES = dop853_coefficients.N_STAGES
+_A = np.ascontiguousarray(dop853_coefficients.A[:_N_STAGES, :_N_STAGES])
+_B, _E3, _E5 = dop853_coefficients.B, dop853_coefficients.E3, dop853_coefficients.E5
+"""The Dormand-Prince 8(5,3) tableau (the nodes C are not needed: the right-hand side is autonomous)."""
 
 
+@jit
 def _stumpff(psi):
-    """Stumpff functions c2(psi), c3(psi) (dimensionless), elementwise.
+    """Stumpff functions c2(psi), c3(psi) (dimensionless).
 
     |psi| < 0.01 uses the Taylor series (truncation < 1e-20) where the closed forms cancel.
     """
-    psi = np.asarray(psi, dtype=float)
-    small = np.abs(psi) < 1e-2
-    c2 = 0.5 + psi * (-1 / 24 + psi * (1 / 720 + psi * (-1 / 40320 + psi / 3628800)))
-    c3 = 1 / 6 + psi * (-1 / 120 + psi * (1 / 5040 + psi * (-1 / 362880 + psi / 39916800)))
-    if small.all():
-        return c2, c3
-    big = np.where(small, 1.0, psi)
-    s = np.sqrt(np.abs(big))
-    # Elliptic (psi > 0): 2 sin^2(s/2) is 1 - cos s without its cancellation; hyperbolic: cosh s - 1.
-    c2_big = np.where(big > 0, 2.0 * np.sin(0.5 * s) ** 2, -2.0 * np.sinh(0.5 * s) ** 2) / big
-    c3_big = np.where(big > 0, s - np.sin(s), np.sinh(s) - s) / (np.abs(big) * s)
-    return np.where(small, c2, c2_big), np.where(small, c3, c3_big)
+    if abs(psi) < 1e-2:
+        return (0.5 + psi * (-1 / 24 + psi * (1 / 720 + psi * (-1 / 40320 + psi / 3628800))),
+                1 / 6 + psi * (-1 / 120 + psi * (1 / 5040 + psi * (-1 / 362880 + psi / 39916800))))
+    s = math.sqrt(abs(psi))
+    if psi > 0.0:
+        # Elliptic: 2 sin^2(s/2) is 1 - cos s without its cancellation.
+        return 2.0 * math.sin(0.5 * s) ** 2 / psi, (s - math.sin(s)) / (psi * s)
+    # Hyperbolic: 2 sinh^2(s/2) = cosh s - 1.
+    return -2.0 * math.sinh(0.5 * s) ** 2 / psi, (math.sinh(s) - s) / (-psi * s)
+
+
+@jit
+def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
+    """:func:`kepler_propagate` into r_out, v_out (n, 2); the index of the first body whose Newton
+    solve did not converge in max_iterations, or -1."""
+    sqrt_mu = math.sqrt(mu)
+    for body in range(r0.shape[0]):
+        x, y, vx, vy = r0[body, 0], r0[body, 1], v0[body, 0], v0[body, 1]
+        r0n = math.hypot(x, y)
+        sigma0 = (x * vx + y * vy) / sqrt_mu
+        alpha = 2.0 / r0n - (vx * vx + vy * vy) / mu   # 1/a (1/m)
+        # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
+        chi = sqrt_mu * dt * alpha if alpha * r0n > 1e-6 else sqrt_mu * dt / r0n
+        for _ in range(max_iterations):
+            psi = chi * chi * alpha
+            c2, c3 = _stumpff(psi)
+            chi2 = chi * chi
+            r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)   # = |r(t)| (m)
+            t_chi = chi2 * chi * c3 + sigma0 * chi2 * c2 + r0n * chi * (1.0 - psi * c3)   # = sqrt(mu) t(chi)
+            step = (sqrt_mu * dt - t_chi) / r
+            chi += step
+            if abs(step) <= 1e-13 * max(abs(chi), 1e-300):   # False for NaN
+                break
+        else:
+            return body
+        psi = chi * chi * alpha
+        c2, c3 = _stumpff(psi)
+        chi2 = chi * chi
+        r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)
+        f = 1.0 - chi2 * c2 / r0n
+        g = dt - chi2 * chi * c3 / sqrt_mu
+        g_dot = 1.0 - chi2 * c2 / r
+        f_dot = sqrt_mu * chi * (psi * c3 - 1.0) / (r * r0n)
+        r_out[body, 0], r_out[body, 1] = f * x + g * vx, f * y + g * vy
+        v_out[body, 0], v_out[body, 1] = f_dot * x + g_dot * vx, f_dot * y + g_dot * vy
+    return -1
 
 
 def kepler_propagate(r0, v0, dt: float, mu: float):
@@ -108,63 +155,140 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
     ArithmeticError
         When Newton does not converge in KEPLER_MAX_ITERATIONS iterations.
     """
-    r0, v0 = np.asarray(r0, dtype=float), np.asarray(v0, dtype=float)
-    sqrt_mu = math.sqrt(mu)
-    r0n = np.hypot(r0[:, 0], r0[:, 1])
-    sigma0 = np.einsum("ij,ij->i", r0, v0) / sqrt_mu
-    alpha = 2.0 / r0n - np.einsum("ij,ij->i", v0, v0) / mu   # 1/a (1/m)
-    # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
-    chi = np.where(alpha * r0n > 1e-6, sqrt_mu * dt * alpha, sqrt_mu * dt / r0n)
-    for _ in range(KEPLER_MAX_ITERATIONS):
-        psi = chi * chi * alpha
-        c2, c3 = _stumpff(psi)
-        chi2 = chi * chi
-        r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)   # = |r(t)| (m)
-        t_chi = chi2 * chi * c3 + sigma0 * chi2 * c2 + r0n * chi * (1.0 - psi * c3)   # = sqrt(mu) t(chi)
-        step = (sqrt_mu * dt - t_chi) / r
-        chi = chi + step
-        if np.all(np.abs(step) <= 1e-13 * np.maximum(np.abs(chi), 1e-300)):
-            break
-    else:
+    r0, v0 = np.ascontiguousarray(r0, dtype=float), np.ascontiguousarray(v0, dtype=float)
+    r, v = np.empty_like(r0), np.empty_like(v0)
+    failed = _kepler_bodies(r0, v0, float(dt), float(mu), KEPLER_MAX_ITERATIONS, r, v)
+    if failed >= 0:
+        alpha = 2.0 / math.hypot(*r0[failed]) - float(v0[failed] @ v0[failed]) / mu
         raise ArithmeticError(f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
-                              f"iterations (alpha = {alpha} 1/m)")
-    psi = chi * chi * alpha
-    c2, c3 = _stumpff(psi)
-    chi2 = chi * chi
-    r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)
-    f = 1.0 - chi2 * c2 / r0n
-    g = dt - chi2 * chi * c3 / sqrt_mu
-    g_dot = 1.0 - chi2 * c2 / r
-    f_dot = sqrt_mu * chi * (psi * c3 - 1.0) / (r * r0n)
-    return f[:, None] * r0 + g[:, None] * v0, f_dot[:, None] * r0 + g_dot[:, None] * v0
+                              f"iterations (body {failed}, alpha = {alpha:g} 1/m)")
+    return r, v
 
 
-def _rhs(mu: float, tau: float, payload_share: float, orbiter_share: float):
-    """[r_p, v_p, r_o, v_o]_dot: gravity on both bodies, tether tension tau M along their line."""
-    def rhs(t, y):
-        # Python floats: unpacking and scalar arithmetic on numpy scalars would double the cost of a call.
-        xp, yp, vxp, vyp, xo, yo, vxo, vyo = y.tolist()
-        gp = mu / math.hypot(xp, yp) ** 3
-        go = mu / math.hypot(xo, yo) ** 3
-        dx, dy = xp - xo, yp - yo
-        r = math.hypot(dx, dy)
-        ux, uy = (dx / r, dy / r) if r > 0.0 else (0.0, 0.0)
-        # T/m1 = tau M/m1 = tau m2/(m1+m2); T/m2 = tau m1/(m1+m2).
-        ap, ao = tau * payload_share, tau * orbiter_share
-        return [vxp, vyp, -gp * xp - ap * ux, -gp * yp - ap * uy,
-                vxo, vyo, -go * xo + ao * ux, -go * yo + ao * uy]
-    return rhs
+@jit
+def _accelerations(y, mu, payload_acc, orbiter_acc, out):
+    """out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity on both bodies, and the tether pulling the
+    payload by payload_acc = T/m1 and the orbiter by orbiter_acc = T/m2 (m/s^2) towards each other
+    (no pull when they coincide)."""
+    xp, yp, xo, yo = y[0], y[1], y[4], y[5]
+    gp = mu / math.hypot(xp, yp) ** 3
+    go = mu / math.hypot(xo, yo) ** 3
+    dx, dy = xp - xo, yp - yo
+    r = math.hypot(dx, dy)
+    ux, uy = (dx / r, dy / r) if r > 0.0 else (0.0, 0.0)
+    out[0], out[1] = y[2], y[3]
+    out[2], out[3] = -gp * xp - payload_acc * ux, -gp * yp - payload_acc * uy
+    out[4], out[5] = y[6], y[7]
+    out[6], out[7] = -go * xo + orbiter_acc * ux, -go * yo + orbiter_acc * uy
+
+
+@jit
+def _rms(x, scale):
+    """Root mean square of x/scale."""
+    total = 0.0
+    for i in range(x.size):
+        total += (x[i] / scale[i]) ** 2
+    return math.sqrt(total / x.size)
+
+
+@jit
+def _dop853_arc(y0, t_start, t_end, mu, payload_acc, orbiter_acc, rtol, atol, max_steps, a, b, e3, e5):
+    """Integrate [r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s).
+
+    Dormand-Prince 8(5,3) with the step-size control of scipy's ``solve_ivp(method='DOP853')``
+    (Hairer's initial step, error norm of the 5th- and 3rd-order estimates, safety 0.9, step
+    factors in [0.2, 10]); a, b, e3, e5 are its tableau (scipy's ``dop853_coefficients``).
+    Returns (y at the end or at the failure, status, t reached): _SUCCESS, _STEP_TOO_SMALL
+    or _TOO_MANY_STEPS.
+    """
+    n_stages, n = b.size, y0.size
+    k = np.empty((n_stages + 1, n))
+    y, y_new, stage, scale = y0.copy(), np.empty(n), np.empty(n), np.empty(n)
+    direction = 1.0 if t_end >= t_start else -1.0
+    span = abs(t_end - t_start)
+    if span == 0.0:   # (the initial step would be 0/0)
+        return y, _SUCCESS, t_start
+    _accelerations(y, mu, payload_acc, orbiter_acc, k[0])
+    # Initial step: Hairer, Norsett and Wanner, Solving ODEs I, Sec. II.4 (scipy's select_initial_step).
+    for i in range(n):
+        scale[i] = atol + abs(y[i]) * rtol
+    d0, d1 = _rms(y, scale), _rms(k[0], scale)
+    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
+    h0 = min(h0, span)
+    for i in range(n):
+        stage[i] = y[i] + h0 * direction * k[0, i]
+    _accelerations(stage, mu, payload_acc, orbiter_acc, k[1])
+    for i in range(n):
+        stage[i] = k[1, i] - k[0, i]
+    d2 = _rms(stage, scale) / h0
+    h1 = max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    h_abs = min(100.0 * h0, h1, span)
+
+    t, steps = t_start, 0
+    while direction * (t - t_end) < 0.0:
+        if steps == max_steps:
+            return y, _TOO_MANY_STEPS, t
+        steps += 1
+        min_step = 10.0 * abs(np.nextafter(t, direction * np.inf) - t)
+        rejected = False
+        while True:
+            if not h_abs >= min_step:   # also for NaN (from a non-finite right-hand side)
+                return y, _STEP_TOO_SMALL, t
+            t_new = t + h_abs * direction
+            if direction * (t_new - t_end) > 0.0:
+                t_new = t_end
+            h = t_new - t
+            h_abs = abs(h)
+            for s in range(1, n_stages):
+                for i in range(n):
+                    acc = 0.0
+                    for j in range(s):
+                        acc += a[s, j] * k[j, i]
+                    stage[i] = y[i] + h * acc
+                _accelerations(stage, mu, payload_acc, orbiter_acc, k[s])
+            for i in range(n):
+                acc = 0.0
+                for j in range(n_stages):
+                    acc += b[j] * k[j, i]
+                y_new[i] = y[i] + h * acc
+            _accelerations(y_new, mu, payload_acc, orbiter_acc, k[n_stages])
+            err5, err3 = 0.0, 0.0
+            for i in range(n):
+                sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
+                acc5, acc3 = 0.0, 0.0
+                for j in range(n_stages + 1):
+                    acc5 += e5[j] * k[j, i]
+                    acc3 += e3[j] * k[j, i]
+                err5 += (acc5 / sc) ** 2
+                err3 += (acc3 / sc) ** 2
+            error = 0.0 if err5 == 0.0 and err3 == 0.0 else h_abs * err5 / math.sqrt((err5 + 0.01 * err3) * n)
+            if error < 1.0:   # accepted (never for NaN)
+                factor = 10.0 if error == 0.0 else min(10.0, 0.9 * error ** (-1.0 / 8.0))
+                h_abs *= min(1.0, factor) if rejected else factor
+                break
+            factor = 0.9 * error ** (-1.0 / 8.0)
+            h_abs *= factor if factor > 0.2 else 0.2   # 0.2 also for NaN
+            rejected = True
+        t = t_new
+        y[:] = y_new
+        k[0, :] = k[n_stages]   # first same as last
+    return y, _SUCCESS, t
 
 
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
-    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start."""
-    solver = ode(_rhs(mu, tau, payload_share, orbiter_share)).set_integrator(
-        "dop853", rtol=RTOL, atol=ATOL, nsteps=_MAX_STEPS)
-    solver.set_initial_value(y, arc.t_start)
-    y_end = solver.integrate(arc.t_end)
-    if not solver.successful():
-        raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s: "
-                              f"DOP853 return code {solver.get_return_code()}")
+    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start.
+
+    Raises ArithmeticError when the step size collapses (a singular or non-finite right-hand side)
+    or the arc needs more than _MAX_STEPS steps.
+    """
+    y_end, status, t_fail = _dop853_arc(np.ascontiguousarray(y, dtype=float), arc.t_start, arc.t_end, mu,
+                                        tau * payload_share, tau * orbiter_share, RTOL, ATOL, _MAX_STEPS,
+                                        _A, _B, _E3, _E5)
+    if status != _SUCCESS:
+        reason = ("the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
+                  if status == _STEP_TOO_SMALL else f"more than {_MAX_STEPS} steps needed")
+        raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
+                              f"at t = {t_fail:g} s: {reason}")
     return y_end
 
 
