@@ -13,12 +13,12 @@ microseconds per call:
 * baseline, measured in the same run: the same plan propagated numerically with
   scipy solve_ivp (DOP853, rtol 1e-12) of the same arc models (``integrate_plan(model='paper')``).
 
-The "before" column times the same rows on the package as it was at ``--before``
-(default: the last revision before the hot-path work), extracted with
-``git archive`` and run in a subprocess in the same run, so both columns share the
-machine's load. Each row is the mean over REPEAT calls after one warm-up call,
+The "before" columns time the same rows on the package as it was at each ``--before``
+revision (default: the last revision before the numpy hot-path work, 8c190df, and the
+last before the compiled kernels, ea9074d), extracted with ``git archive`` and run in a
+subprocess in the same run, so all columns share the machine's load. Each row is the mean over REPEAT calls after one warm-up call,
 with time.perf_counter.
-Usage:  .venv/bin/python bench/bench_arcs.py [--repeat 200] [--before REV]
+Usage:  .venv/bin/python bench/bench_arcs.py [--repeat 200] [--before REV [REV ...]]
 """
 
 import argparse
@@ -48,8 +48,9 @@ T_SW = T_F - math.sqrt(2.0 * V0 * T_F / TAU)
 ORBIT = ReferenceOrbit.from_period(5400.0)
 OMEGA = ORBIT.omega
 ROOT = Path(__file__).resolve().parent.parent
-BEFORE_REV = "8c190df"
-"""The last revision before the hot-path work (the default ``--before``)."""
+BEFORE_REVS = ("8c190df", "ea9074d")
+"""The default ``--before`` revisions: the last before the numpy hot-path work, and the last
+before the compiled (numba) kernels."""
 PAPER_TAUS = (2.0, 5.0, 10.0)
 PAPER_T_FINALS_MIN = (15, 30, 45, 60, 75, 90, 105)
 
@@ -118,7 +119,8 @@ def measure_before(rev: str, repeat: int):
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--repeat", type=int, default=200, help="timed calls per row (default 200)")
-    parser.add_argument("--before", default=BEFORE_REV, help=f"revision of the 'before' column (default {BEFORE_REV})")
+    parser.add_argument("--before", nargs="*", default=list(BEFORE_REVS),
+                        help=f"revisions of the 'before' columns (default {' '.join(BEFORE_REVS)})")
     parser.add_argument("--rows-json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     repeat = max(1, args.repeat)
@@ -132,17 +134,18 @@ def main():
     print(f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s (Eq. 29)")
     baseline_repeat = max(1, repeat // 20)
     baseline = mean_time(lambda: integrate_plan(0.0, [T_SW], V0, TAU, T_F, OMEGA, model="paper"), baseline_repeat)
-    before = measure_before(args.before, repeat)
+    befores = [(rev, measure_before(rev, repeat)) for rev in args.before]
     after = measure_rows(repeat)
-    print(f"\n{'case (us per call)':<34} {'repeat':>7} {'before ' + args.before:>15} {'now':>10} "
-          f"{'before/now':>11} {'baseline/now':>13}")
+    head = "".join(f" {rev:>10} {rev + '/now':>12}" for rev, _ in befores)
+    print(f"\n{'case (us per call)':<34} {'repeat':>7}{head} {'now':>10} {'baseline/now':>13}")
     for name, seconds in after.items():
-        old = before.get(name) if before else None
-        old_text = f"{old * 1e6:15.1f}" if old else f"{'n/a':>15}"
-        ratio_text = f"{old / seconds:11.2f}" if old else f"{'n/a':>11}"
-        print(f"{name:<34} {repeat:>7d} {old_text} {seconds * 1e6:10.1f} {ratio_text} {baseline / seconds:13.1f}")
-    print(f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d} {'':>15} {baseline * 1e6:10.1f} "
-          f"{'':>11} {1.0:13.1f}")
+        cells = ""
+        for _, before in befores:
+            old = before.get(name) if before else None
+            cells += f" {old * 1e6:10.1f} {old / seconds:12.2f}" if old else f" {'n/a':>10} {'n/a':>12}"
+        print(f"{name:<34} {repeat:>7d}{cells} {seconds * 1e6:10.1f} {baseline / seconds:13.1f}")
+    blank = " " * (24 * len(befores))
+    print(f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} {baseline * 1e6:10.1f} {1.0:13.1f}")
     print("(plan() row: repeat does not apply, best of 3 per case)")
 
 

@@ -53,7 +53,7 @@ import math
 import numpy as np
 from scipy.integrate._ivp import dop853_coefficients
 
-from .carlson import jit
+from .compiled import jit
 from .orbit import ReferenceOrbit
 from .trajectory import arc_schedule, ejection_state
 

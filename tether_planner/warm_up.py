@@ -23,6 +23,7 @@ def warm_up() -> float:
     from .tension_arc import (angle_since_perishuttle, phase_of_state, propagate_tension, shuttle_elements,
                               solve_phase, tension_arc_end_and_extremes, time_since_perishuttle)
     from .trajectory import release_states
+    from .two_body import propagate
 
     start = time.perf_counter()
     omega = ReferenceOrbit.from_period(5400.0).omega
@@ -37,6 +38,7 @@ def warm_up() -> float:
     angle_since_perishuttle(phi, el)
     phase_of_state(np.array([1000.0]), np.array([7.0]), el)
     solve_phase(np.array([10.0]), el)
+    propagate(0.0, [3000.0], v0=10.0, tau_max=2.0, t_final=3600.0, orbit=ReferenceOrbit.from_period(5400.0))
     return time.perf_counter() - start
 
 
