@@ -6,6 +6,8 @@ Sections:
    and the control structure it finds;
 2. same-run comparison of our planner and the peer on the paper's grid and two
    off-paper cases: Delta E, tether length, reel speed, median wall time, ratio;
+2b. equal Delta E: the bounded peer refined (N = 200, 400) until its control, re-simulated
+   under Eq. 3, reaches our plan's Delta E under Eq. 3; its solve time there against ours;
 3. growth of our planner's cost (bench/bench_growth.py);
 4. a cProfile of one plan;
 5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py) when present.
@@ -55,6 +57,10 @@ AUTO_REPEAT = 3
 PEER_REPEAT = 3
 PEER_N = 100
 """Collocation intervals of the peer in the comparison (section 2)."""
+EQUAL_N = (200, 400)
+"""Finer peer grids tried, after N = PEER_N, until the peer reaches our Delta E (section 2b)."""
+EQUAL_TOLERANCE = 1e-3
+"""'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
 OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py")
@@ -149,6 +155,40 @@ def comparison(cases, repeat_ours, repeat_auto, repeat_peer, n, with_auto=True) 
     return rows
 
 
+def reaches(row: dict, ours_eq3: float) -> bool:
+    """The peer row's control, re-simulated under Eq. 3, gains at least our Delta E under Eq. 3 (within tolerance)."""
+    return row["delta_e_eq3_j_kg"] >= ours_eq3 - EQUAL_TOLERANCE * abs(ours_eq3)
+
+
+def equal_delta_e(rows, ns=EQUAL_N) -> list:
+    """Section 2b: per case and bounded peer variant, the coarsest N whose re-simulated Delta E reaches ours.
+
+    Starts from the comparison's N = PEER_N row and refines through ``ns`` (one solve per N);
+    the row kept is the first that reaches, else the finest tried (the ratio is then a lower bound).
+    """
+    out = []
+    for one in (r for r in rows if r["method"] == "ours, tension_arcs=1"):
+        v0, tau, t_f = one["v0_m_s"], one["tau_max_m_s2"], one["t_final_s"]
+        target = one["delta_e_eq3_j_kg"]
+        for label in ("peer warm, r <= ours", "peer cold, r <= ours"):
+            row = next(r for r in rows if r["case"] == one["case"] and r["method"] == label)
+            for n in ns:
+                if reaches(row, target):
+                    break
+                peer = CollocationPeer(v0, tau, t_f, n, max_tether_length=one["max_tether_length_m"])
+                ev = one["_solution"].evaluation
+                start = peer.guess(ev.theta0, ev.switch_times) if label.startswith("peer warm") else cold_guess(peer)
+                row = peer_row(peer, start, label, 1)
+            reached = reaches(row, target)
+            out.append({**row, "section": "equal_delta_e", "case": one["case"], "v0_m_s": v0, "tau_max_m_s2": tau,
+                        "t_final_s": t_f, "ours_delta_e_eq3_j_kg": target, "ours_time_s": one["time_median_s"],
+                        "reached": reached, "ratio_to_ours": row["time_median_s"] / one["time_median_s"],
+                        "ratio_text": ("" if reached else "> ") + f"{row['time_median_s'] / one['time_median_s']:.0f}",
+                        "reached_text": "yes" if reached else f"no (N <= {max(ns)})"})
+        print(f"  {one['case']}: done", flush=True)
+    return out
+
+
 def grid_convergence(repeat: int, ns=GRID_N) -> list:
     """Section 1 rows: the peer on GRID_CASE for each N, cold (r free) and warm (r <= ours)."""
     v0, tau, t_f = GRID_CASE
@@ -227,7 +267,15 @@ GRID_COLUMNS = [c for c in COMPARISON_COLUMNS if c[1] not in ("case", "ratio_to_
     + [("intermediate tau (% of T_f)", "intermediate_percent", ".1f"), ("build time (s)", "build_time_s", ".3f")]
 
 
-def summary(rows, growth) -> str:
+EQUAL_COLUMNS = [
+    ("case", "case", "s"), ("peer variant", "method", "s"), ("N", "n_intervals", "s"),
+    ("peer Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"), ("ours, Eq. 3 (J/kg)", "ours_delta_e_eq3_j_kg", ".5e"),
+    ("reached", "reached_text", "s"), ("peer time (s)", "time_median_s", ".3f"), ("our time (s)", "ours_time_s", ".4f"),
+    ("time ratio", "ratio_text", "s"), ("IPOPT it", "evaluations_or_iterations", "d"), ("status", "status", "s"),
+]
+
+
+def summary(rows, growth, equal_rows) -> str:
     """The targets of issue 6 against the measured numbers (reported, not asserted)."""
     ours1 = [r for r in rows if r["method"] == "ours, tension_arcs=1"]
     warm = [r for r in rows if r["method"] == "peer warm, r <= ours"]
@@ -245,12 +293,24 @@ def summary(rows, growth) -> str:
 
     for r in warm + cold:
         r["_ours_eq3"] = next(o["delta_e_eq3_j_kg"] for o in ours1 if o["case"] == r["case"])
+    reached = [r for r in equal_rows if r["reached"]]
+    bounds = [r for r in equal_rows if not r["reached"]]
+    equal_text = (f"reached in {len(reached)}/{len(equal_rows)} (case, variant) pairs"
+                  + (f": {ratios(reached)}" if reached else "")
+                  + (f"; not reached at N <= {max(r['n_intervals'] for r in bounds)} in {len(bounds)} "
+                     f"(lower bounds: {ratios(bounds)})" if bounds else ""))
+    equal_met = bool(equal_rows) and min(r["ratio_to_ours"] for r in equal_rows) >= 100
+    equal_met_text = ("yes" + (" (partly lower bounds: the peer would need N > the finest tried)" if bounds else "")
+                      if equal_met else "no")
     lines = [
         "| target | measured | met |", "|---|---|---|",
         f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} cases of each "
         f"case's median of {OURS_REPEAT}) | {'yes' if median_plan <= 5e-3 else 'no'} |",
-        f"| >= 100x faster than the peer at equal Delta E | peer warm-started from our plan, r <= ours: "
-        f"{ratios(warm)}; peer cold, r <= ours: {ratios(cold)} | "
+        f"| >= 100x faster than the peer at equal Delta E (section 'Equal Delta E': the bounded peer refined "
+        f"until its control, re-simulated under Eq. 3, gains our Delta E under Eq. 3) | {equal_text} | "
+        f"{equal_met_text} |",
+        f"| (for reference) time ratio at the same grid, N = {PEER_N}, whatever Delta E the peer reaches | "
+        f"warm, r <= ours: {ratios(warm)}; cold, r <= ours: {ratios(cold)} | "
         f"{'yes' if min(r['ratio_to_ours'] for r in warm + cold) >= 100 else 'no'} |",
     ]
     if paper_family is not None:
@@ -312,6 +372,8 @@ def main():
     cases = (PAPER_CASES[:1] + OFF_PAPER_CASES[:1]) if quick else PAPER_CASES + OFF_PAPER_CASES
     rows = comparison(cases, 3 if quick else OURS_REPEAT, 1 if quick else AUTO_REPEAT,
                       1 if quick else PEER_REPEAT, PEER_N)
+    print("2b. equal Delta E", flush=True)
+    equal_rows = equal_delta_e(rows, EQUAL_N[:1] if quick else EQUAL_N)
     print("3. growth", flush=True)
     growth = growth_rows(1 if quick else 3, quick)
     print("4. profile", flush=True)
@@ -320,19 +382,19 @@ def main():
     others = [] if quick else other_scripts()
     facts["load_end"] = " / ".join(f"{x:.2f}" for x in os.getloadavg())
     facts["elapsed"] = time.perf_counter() - start
-    _prepare(grid + rows)
+    _prepare(grid + rows + equal_rows)
     for r in growth:
         r["section"] = "growth"
-    text = document(facts, grid, grid_ours, rows, growth, profile, others)
+    text = document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others)
     if quick:
         print(text)
     else:
-        write_csv(ROOT / "bench" / "results.csv", grid + rows + growth)
+        write_csv(ROOT / "bench" / "results.csv", grid + rows + equal_rows + growth)
         (ROOT / "BENCHMARKS.md").write_text(text)
         print(f"wrote BENCHMARKS.md and bench/results.csv in {facts['elapsed']:.0f} s")
 
 
-def document(facts, grid, grid_ours, rows, growth, profile, others) -> str:
+def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others) -> str:
     """BENCHMARKS.md."""
     v0, tau, t_f = GRID_CASE
     out = [
@@ -353,7 +415,7 @@ def document(facts, grid, grid_ours, rows, growth, profile, others) -> str:
         "",
         "## Targets (reported, not asserted)",
         "",
-        summary(rows, growth),
+        summary(rows, growth, equal_rows),
         "",
         "## The peer",
         "",
@@ -406,6 +468,18 @@ def document(facts, grid, grid_ours, rows, growth, profile, others) -> str:
         "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan is F then T):".format(PEER_N),
         "",
         structures(rows),
+        "",
+        "## Equal Delta E",
+        "",
+        f"The comparison above times the peer at N = {PEER_N}, where its control, re-simulated under Eq. 3, "
+        "mostly gains far less than ours. Here each bounded variant (r <= ours) is refined, one solve per N, "
+        f"through N = {', '.join(str(n) for n in EQUAL_N)} until that re-simulated Delta E reaches our plan's "
+        f"Delta E under Eq. 3 (within {100 * EQUAL_TOLERANCE:g} %); the row is the first N that reaches (its "
+        "single solve time, not the sum over the refinement), else the finest N tried, whose time is then a "
+        "lower bound ('> x'). Our time: the comparison's median of our single-arc plan, optimized under the "
+        "paper's model (our Delta E under Eq. 3 is that plan re-evaluated, not re-optimized).",
+        "",
+        table(equal_rows, EQUAL_COLUMNS),
         "",
         "## Growth of our planner's cost",
         "",
