@@ -7,14 +7,19 @@ sets up is in place before anything imports rclpy:
   loopback interface (never multicast to other interfaces).
 * ``ROS_DOMAIN_ID``: one domain per test session so parallel runs on the same
   machine do not see each other's nodes.  An id already set in the
-  environment is respected; otherwise one is derived from the pid.
+  environment is respected; otherwise the session takes the first id, from
+  one derived from the pid onwards, whose lock file it can lock
+  (``fcntl.flock`` on ``$TMPDIR/tether_planner_ros_domain_<id>.lock``, held
+  until the session ends), so concurrent sessions never share a domain.
 
 Both are written to ``os.environ`` so that subprocesses started by tests (console
 scripts under ``subprocess.Popen``) inherit them. With ``CI`` set, hypothesis runs
 derandomized (profile ``ci``).
 """
 
+import fcntl
 import os
+import tempfile
 
 import pytest
 from hypothesis import settings
@@ -46,9 +51,32 @@ def _session_domain_id():
                 f'ROS_DOMAIN_ID={value} is outside 0..232')
         return value
     span = _DOMAIN_ID_MAX - _DOMAIN_ID_MIN + 1
-    value = _DOMAIN_ID_MIN + os.getpid() % span
-    os.environ['ROS_DOMAIN_ID'] = str(value)
-    return value
+    first = os.getpid() % span
+    for k in range(span):
+        value = _DOMAIN_ID_MIN + (first + k) % span
+        if _lock_domain(value):
+            os.environ['ROS_DOMAIN_ID'] = str(value)
+            return value
+    raise pytest.UsageError(
+        f'every ROS domain id {_DOMAIN_ID_MIN}..{_DOMAIN_ID_MAX} is locked by '
+        'another test session; set ROS_DOMAIN_ID explicitly')
+
+
+_domain_locks = []
+"""Open lock files of this session (kept open: closing one releases its lock)."""
+
+
+def _lock_domain(value):
+    """Lock domain id ``value`` for this process; False if another session holds it."""
+    path = os.path.join(tempfile.gettempdir(), f'tether_planner_ros_domain_{value}.lock')
+    handle = open(path, 'a')
+    try:
+        fcntl.flock(handle, fcntl.LOCK_EX | fcntl.LOCK_NB)
+    except OSError:
+        handle.close()
+        return False
+    _domain_locks.append(handle)
+    return True
 
 
 ROS_DOMAIN_ID = _session_domain_id()
