@@ -17,10 +17,8 @@ from __future__ import annotations
 
 import contextlib
 import os
-import shutil
 import signal
 import subprocess
-import sys
 import threading
 import time
 from pathlib import Path
@@ -32,8 +30,9 @@ from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from tether_planner.nodes.processes import console_command, stop  # noqa: E402
+
 REPO_ROOT = Path(__file__).resolve().parent.parent
-VENV_BIN = REPO_ROOT / ".venv" / "bin"
 
 #: QoS of the latched topics: RELIABLE + TRANSIENT_LOCAL, depth 1.
 LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
@@ -164,15 +163,6 @@ class LatchedCollector:
             return matching()[count - 1]
 
 
-def console_command(script: str, module: str) -> list:
-    """``.venv/bin/<script>`` when installed, else ``python -m <module>``."""
-    exe = VENV_BIN / script
-    if exe.exists():
-        return [str(exe)]
-    found = shutil.which(script)
-    return [found] if found else [sys.executable, "-m", module]
-
-
 @contextlib.contextmanager
 def console_process(script: str, module: str, service: str, srv_type, args=(), wait_timeout: float = 30.0,
                     stop_timeout: float = 10.0):
@@ -216,13 +206,7 @@ def console_process(script: str, module: str, service: str, srv_type, args=(), w
             probe.destroy_client(client)
         yield proc
     finally:
-        if proc.poll() is None:
-            proc.send_signal(signal.SIGTERM)
-            try:
-                proc.wait(stop_timeout)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(stop_timeout)
+        stop(proc, signal.SIGTERM, stop_timeout)
         log.close()
 
 

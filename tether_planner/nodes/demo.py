@@ -16,7 +16,6 @@ import contextlib
 import json
 import math
 import os
-import shutil
 import signal
 import subprocess
 import sys
@@ -48,6 +47,7 @@ from msg_adapters.time import time_to_ns  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
+from tether_planner.nodes.processes import console_command, finish  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
 
@@ -63,15 +63,6 @@ def config_file(name: str):
         if (folder / name).is_file():
             return folder / name
     return None
-
-
-def console(script: str, module: str) -> list:
-    """Command of a console script: next to this Python, on PATH, or ``python -m module``."""
-    here = Path(sys.executable).parent / script
-    if here.exists():
-        return [str(here)]
-    found = shutil.which(script)
-    return [found] if found else [sys.executable, "-m", module]
 
 
 def ros_args(params_file, overrides: dict) -> list:
@@ -109,11 +100,7 @@ class Children:
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
         for _, proc, log in reversed(self.procs):
-            try:
-                proc.wait(STOP_TIMEOUT)
-            except subprocess.TimeoutExpired:
-                proc.kill()
-                proc.wait(STOP_TIMEOUT)
+            finish(proc, STOP_TIMEOUT)
             log.close()
         self.procs.clear()
 
@@ -166,9 +153,9 @@ def main(argv=None) -> int:
 def _run(args, output: Path, children: Children) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     planner_overrides = {} if args.t_final is None else {"t_final": float(args.t_final)}
-    children.start("planner_node", console("planner_node", "tether_planner.nodes.planner_node")
+    children.start("planner_node", console_command("planner_node", "tether_planner.nodes.planner_node")
                    + ros_args(config_file("planner.yaml"), planner_overrides), env)
-    children.start("winch_sim_node", console("winch_sim_node", "tether_planner.nodes.winch_sim_node")
+    children.start("winch_sim_node", console_command("winch_sim_node", "tether_planner.nodes.winch_sim_node")
                    + ros_args(config_file("winch_sim.yaml"), {"time_scale": float(args.time_scale)}), env)
     print(f"tether-demo: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (localhost only); "
           f"node logs in {children.log_dir}")
