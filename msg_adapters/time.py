@@ -15,6 +15,7 @@ from __future__ import annotations
 import math
 from fractions import Fraction
 
+import numpy as np
 from builtin_interfaces.msg import Duration, Time
 
 NS_PER_S = 1_000_000_000
@@ -26,6 +27,55 @@ def seconds_to_ns(seconds: float) -> int:
     if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not math.isfinite(seconds):
         raise ValueError(f"seconds must be a finite number, got {seconds!r}")
     return round(Fraction(seconds) * NS_PER_S)
+
+
+ARRAY_SECONDS_MAX = 2.0**32
+"""Largest magnitude (s) :func:`seconds_to_ns_array` takes (beyond any Time or Duration; int64 sums stay exact)."""
+
+
+def seconds_to_ns_array(seconds) -> np.ndarray:
+    """Float seconds (s) -> int64 nanoseconds, elementwise, equal to :func:`seconds_to_ns` of each.
+
+    The float product p = |s| * 1e9 is within half a spacing of the exact value,
+    so rounding p gives the exact rounding unless p's fraction is within a
+    spacing of 1/2; those elements (near ties, and |p| >= 2**52) go through
+    :func:`seconds_to_ns`.
+
+    Raises
+    ------
+    ValueError
+        For a non-finite value or one beyond :data:`ARRAY_SECONDS_MAX`.
+    """
+    s = np.asarray(seconds, dtype=float)
+    magnitude = np.abs(s)
+    if not np.all(magnitude <= ARRAY_SECONDS_MAX):  # also false for NaN
+        raise ValueError(f"seconds must be finite numbers within +-{ARRAY_SECONDS_MAX:g} s")
+    p = magnitude * NS_PER_S
+    ns = np.rint(p)
+    uncertain = np.abs(p - np.floor(p) - 0.5) <= np.spacing(p)
+    ns = np.copysign(ns, s).astype(np.int64)
+    for i in np.flatnonzero(uncertain):
+        ns.flat[i] = seconds_to_ns(float(s.flat[i]))
+    return ns
+
+
+def split_ns_array(ns, kind: str = "time"):
+    """int64 nanoseconds -> (sec, nanosec) arrays of a Time (``kind='time'``, ns >= 0) or Duration.
+
+    Raises
+    ------
+    ValueError
+        Like :func:`time_from_ns` and :func:`duration_from_ns` for out-of-range values.
+    """
+    ns = np.asarray(ns, dtype=np.int64)
+    if kind == "time" and ns.size and ns.min() < 0:
+        raise ValueError(f"a Time stamp must be >= 0 ns since the epoch, got {int(ns.min())}")
+    sec, nanosec = np.divmod(ns, NS_PER_S)
+    if sec.size and not (_INT32_MIN <= sec.min() and sec.max() <= _INT32_MAX):
+        bad = int(ns[(sec < _INT32_MIN) | (sec > _INT32_MAX)][0])
+        raise ValueError(f"{kind} of {bad} ns is outside the message's int32 seconds range "
+                         f"[{_INT32_MIN}, {_INT32_MAX}] s")
+    return sec.astype(np.int32), nanosec.astype(np.uint32)
 
 
 def ns_to_seconds(ns: int) -> float:

@@ -8,6 +8,10 @@ least 1 us apart, so it stays strictly increasing). ``header.stamp`` is the
 planned ejection time; a zero stamp means "start at the first sample". The last
 point (release) has a nonzero velocity: the follower must accept a nonzero final
 velocity (ros2_control's ``allow_nonzero_velocity_at_trajectory_end``).
+
+:func:`to_joint_trajectory` builds the message object; :func:`serialize_joint_trajectory`
+writes the same message's serialized bytes directly (msg_adapters.cdr), for
+``Publisher.publish``.
 """
 
 from __future__ import annotations
@@ -21,7 +25,21 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from tether_planner.winch_profile import WinchProfile
 
-from .time import duration_from_seconds, duration_to_seconds, time_from_ns, time_from_seconds, time_to_seconds
+from .cdr import CdrWriter, double_sequence_fields
+from .time import (duration_to_seconds, seconds_to_ns_array, split_ns_array, time_from_ns, time_from_seconds,
+                   time_to_seconds)
+
+_POINT_ARRAYS = ("positions", "velocities", "accelerations", "effort")
+_POINT_FIELDS = (*(f for name in _POINT_ARRAYS for f in double_sequence_fields(name)),
+                 ("sec", "<i4"), ("nanosec", "<u4"))
+"""CDR fields of a one-joint trajectory_msgs/JointTrajectoryPoint."""
+
+
+def _columns(profile: WinchProfile):
+    """(time_from_start sec, nanosec) and the four per-point values, as arrays."""
+    sec, nanosec = split_ns_array(seconds_to_ns_array(profile.times), "duration")
+    values = (profile.tether_length, profile.cable_rate, profile.cable_accel, profile.tension)
+    return sec, nanosec, dict(zip(_POINT_ARRAYS, values))
 
 
 def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -> JointTrajectory:
@@ -38,12 +56,31 @@ def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -
     msg = JointTrajectory()
     msg.header = Header(stamp=time_from_seconds(profile.ejection_time), frame_id=frame_id)
     msg.joint_names = [joint_name]
-    columns = zip(profile.times.tolist(), profile.tether_length.tolist(), profile.cable_rate.tolist(),
-                  profile.cable_accel.tolist(), profile.tension.tolist())
-    msg.points = [JointTrajectoryPoint(positions=[r], velocities=[v], accelerations=[a], effort=[f],
-                                       time_from_start=duration_from_seconds(t))
-                  for t, r, v, a, f in columns]
+    sec, nanosec, values = _columns(profile)
+    points = []
+    for s, ns, r, v, a, f in zip(sec.tolist(), nanosec.tolist(), *(x.tolist() for x in values.values())):
+        point = JointTrajectoryPoint(positions=(r,), velocities=(v,), accelerations=(a,), effort=(f,))
+        point.time_from_start.sec, point.time_from_start.nanosec = s, ns
+        points.append(point)
+    msg.points = points
     return msg
+
+
+def serialize_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -> bytes:
+    """The serialized form (CDR) of ``to_joint_trajectory(profile, joint_name, frame_id)``.
+
+    For ``Publisher.publish``; see msg_adapters.cdr (the planner node checks it
+    against the rmw's serialization at startup).
+    """
+    stamp = time_from_seconds(profile.ejection_time)
+    sec, nanosec, values = _columns(profile)
+    out = CdrWriter()
+    out.header(stamp.sec, stamp.nanosec, frame_id)
+    out.uint32(1)
+    out.string(joint_name)
+    lengths = {name + "_length": 1 for name in _POINT_ARRAYS}
+    out.sequence(_POINT_FIELDS, dict(values, sec=sec, nanosec=nanosec, **lengths), int(profile.times.size))
+    return out.getvalue()
 
 
 def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float, joint_name: str = "") -> WinchProfile:

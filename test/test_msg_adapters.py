@@ -9,17 +9,23 @@ import pytest
 
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
+from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message, serialize_message
+from std_msgs.msg import Header
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from msg_adapters import time as mt
-from msg_adapters.payload_path import from_path, to_path
+from msg_adapters.cdr import same_message
+from msg_adapters.payload_path import from_path, serialize_path, to_path
 from msg_adapters.plan_report import STATUS_NAME, from_diagnostic_array, to_diagnostic_array
 from msg_adapters.plan_response import compact_json, error_for_status, error_message, parse_response, success_message
-from msg_adapters.winch_profile import from_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
+from msg_adapters.winch_profile import (from_joint_trajectory, serialize_joint_trajectory, setpoint_to_joint_state,
+                                        to_joint_trajectory)
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
-from tether_planner.winch_profile import PayloadPath, WinchProfile, build_winch_profile, reduced_mass
+from tether_planner.winch_profile import PayloadPath, WinchProfile, build_winch_profile, reduced_mass, sample_plan
 
 pytestmark = pytest.mark.ros
 
@@ -75,6 +81,48 @@ def test_float_seconds_round_trip_where_float_is_coarser_than_ns(seconds):
 def test_seconds_to_ns_rejects_non_numbers(bad):
     with pytest.raises(ValueError, match="seconds must be a finite number"):
         mt.seconds_to_ns(bad)
+
+
+def _near_ties():
+    """Floats whose exact value times 1e9 is at or next to a half nanosecond, at several magnitudes."""
+    out = []
+    for whole_ns in (0, 1, 2, 7, 999_999_999, 3_599_999_999_999, 86_400 * 10**9, 4_500_000 * 10**9):
+        center = (whole_ns + 0.5) / 1e9
+        out += [center, np.nextafter(center, 0.0), np.nextafter(center, 1e30), whole_ns / 1e9]
+    return out
+
+
+def test_seconds_to_ns_array_equals_the_exact_rounding():
+    rng = np.random.default_rng(7)
+    values = np.concatenate([rng.uniform(0, 1, 200), rng.uniform(0, 86_400, 200), rng.uniform(-3e9, 3e9, 200),
+                             np.arange(0, 3600, 0.7), -np.asarray(_near_ties()), _near_ties(),
+                             [0.0, -0.0, 1e-12, 0.5e-9, 1.5e-9, 2.5e-9, 2.0**32, -(2.0**32), 2**31 - 1 + 0.999999999]])
+    got = mt.seconds_to_ns_array(values)
+    assert got.dtype == np.int64
+    assert got.tolist() == [_exact_ns(x) for x in values.tolist()]
+    assert mt.seconds_to_ns_array(values.reshape(2, -1)).tolist() == got.reshape(2, -1).tolist()
+
+
+@pytest.mark.parametrize("bad", [math.nan, math.inf, -math.inf, 2.0**32 * (1 + 2**-52)])
+def test_seconds_to_ns_array_rejects_non_finite_and_huge(bad):
+    with pytest.raises(ValueError, match="seconds must be finite numbers"):
+        mt.seconds_to_ns_array([0.0, bad])
+
+
+def test_split_ns_array_equals_the_scalar_messages():
+    ns = [0, 1, 999_999_999, 10**9, 1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
+    sec, nanosec = mt.split_ns_array(np.array(ns), "time")
+    assert list(zip(sec.tolist(), nanosec.tolist())) == [(m.sec, m.nanosec) for m in map(mt.time_from_ns, ns)]
+    durations = [-1, -250_000_000, -(2**31) * 10**9, *ns]
+    sec, nanosec = mt.split_ns_array(np.array(durations), "duration")
+    assert list(zip(sec.tolist(), nanosec.tolist())) == [(m.sec, m.nanosec)
+                                                         for m in map(mt.duration_from_ns, durations)]
+    with pytest.raises(ValueError, match="a Time stamp must be >= 0 ns"):
+        mt.split_ns_array(np.array([0, -1]), "time")
+    with pytest.raises(ValueError, match="outside the message's int32 seconds range"):
+        mt.split_ns_array(np.array([0, 2**31 * 10**9]), "time")
+    with pytest.raises(ValueError, match="outside the message's int32 seconds range"):
+        mt.split_ns_array(np.array([-(2**31) * 10**9 - 1]), "duration")
 
 
 def test_out_of_range_stamps_are_rejected():
@@ -179,6 +227,89 @@ def test_payload_path_round_trip_and_stamps():
     np.testing.assert_array_equal(back.rho, path.rho)
     np.testing.assert_array_equal(back.eta, path.eta)
     assert back.ejection_time == path.ejection_time
+
+
+# ---- serialized profile and path (msg_adapters.cdr) ---------------------------
+
+#: (joint, frame): the string lengths put the first trajectory point and the first pose
+#: at both alignments (0 and 4 bytes past an 8-byte boundary); one is not ASCII, one empty.
+NAMES = [("tether_winch", "orbiter_lvlh"), ("j", "f"), ("joint_7", "abc"), ("winch_\u00e9", ""), ("jt", "frame_4")]
+
+
+@pytest.fixture(scope="module")
+def real_plan_samples():
+    """The paper's case (60-min plan at 1 Hz, about 3600 samples), stamped off the epoch."""
+    return sample_plan(plan(LoftingProblem()), 1.0, reduced_mass(100.0, 1.0e5), ejection_time=1.7e9 + 0.25)
+
+
+def reference_joint_trajectory(profile, joint, frame):
+    """Independent reference: the message built field by field, one point at a time."""
+    points = [JointTrajectoryPoint(positions=[float(profile.tether_length[i])],
+                                   velocities=[float(profile.cable_rate[i])],
+                                   accelerations=[float(profile.cable_accel[i])], effort=[float(profile.tension[i])],
+                                   time_from_start=mt.duration_from_ns(_exact_ns(float(profile.times[i]))))
+              for i in range(profile.times.size)]
+    return JointTrajectory(header=Header(stamp=mt.time_from_ns(_exact_ns(profile.ejection_time)), frame_id=frame),
+                           joint_names=[joint], points=points)
+
+
+def reference_path(path, frame):
+    """Independent reference: the message built field by field, one pose at a time."""
+    start = _exact_ns(path.ejection_time)
+    poses = [PoseStamped(header=Header(stamp=mt.time_from_ns(start + _exact_ns(float(path.times[i]))), frame_id=frame),
+                         pose=Pose(position=Point(x=float(path.rho[i]), y=float(path.eta[i]), z=0.0),
+                                   orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
+             for i in range(path.times.size)]
+    return Path(header=Header(stamp=mt.time_from_ns(start), frame_id=frame), poses=poses)
+
+
+@pytest.mark.parametrize("joint, frame", NAMES)
+def test_serialized_joint_trajectory_is_the_message_built_field_by_field(real_plan_samples, joint, frame):
+    profile = real_plan_samples[0]
+    expected = reference_joint_trajectory(profile, joint, frame)
+    data = serialize_joint_trajectory(profile, joint, frame)
+    assert len(data) == len(serialize_message(expected))
+    assert deserialize_message(data, JointTrajectory) == expected
+    assert to_joint_trajectory(profile, joint, frame) == expected
+    assert same_message(expected, data)
+
+
+@pytest.mark.parametrize("joint, frame", NAMES)
+def test_serialized_path_is_the_message_built_field_by_field(real_plan_samples, joint, frame):
+    path = real_plan_samples[1]
+    expected = reference_path(path, frame)
+    data = serialize_path(path, frame)
+    assert len(data) == len(serialize_message(expected))
+    assert deserialize_message(data, Path) == expected
+    assert to_path(path, frame) == expected
+    assert same_message(expected, data)
+
+
+def test_serialized_messages_of_short_and_zero_stamped_samples():
+    for n in (1, 2, 3):
+        t = np.arange(n) * 0.25
+        p = WinchProfile(times=t, tether_length=t, cable_rate=t + 1, cable_accel=-t, tension=2 * t, reduced_mass=3.0)
+        q = PayloadPath(times=t, rho=t, eta=-t)
+        assert deserialize_message(serialize_joint_trajectory(p, "j", "f"), JointTrajectory) == \
+            reference_joint_trajectory(p, "j", "f")
+        assert deserialize_message(serialize_path(q, "frame_4"), Path) == reference_path(q, "frame_4")
+
+
+def test_same_message_tells_other_messages_apart(real_plan_samples):
+    profile, path = real_plan_samples
+    other = build_winch_profile(plan(LoftingProblem(t_final=1800.0)), 1.0, profile.reduced_mass)
+    assert not same_message(to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(other, "j", "f"))
+    assert not same_message(to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(profile, "k", "f"))
+    assert not same_message(to_path(path, "f"), serialize_path(path, "g"))
+
+
+def test_serialized_messages_refuse_out_of_range_stamps():
+    t = np.array([0.0, 1.0])
+    late = PayloadPath(times=t, rho=t, eta=t, ejection_time=2.0**31 - 0.5)
+    with pytest.raises(ValueError, match="outside the message's int32 seconds range"):
+        serialize_path(late, "f")
+    with pytest.raises(ValueError, match="outside the message's int32 seconds range"):
+        to_path(late, "f")
 
 
 # ---- plan report <-> DiagnosticArray -----------------------------------------

@@ -23,7 +23,7 @@ from trajectory_msgs.msg import JointTrajectory
 from msg_adapters.plan_report import from_diagnostic_array
 from msg_adapters.time import duration_to_ns, ns_to_seconds, time_to_ns
 from ros_helpers import REPO_ROOT, LatchedCollector, RosSession, call_service, console_command, console_process
-from tether_planner.nodes.planner_node import PlannerNode
+from tether_planner.nodes.planner_node import PlannerNode, serialized_messages_ok
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem, SideConditions
 
@@ -244,6 +244,28 @@ class TestInProcess:
         assert [time_to_ns(p.header.stamp) for p in path.poses] == [stamp_ns + o for o in offsets]
         # Streamed stamps are ejection_time + plan time: within [ejection, release].
         ros.setpoints.wait(predicate=lambda m: stamp_ns <= time_to_ns(m.header.stamp) <= stamp_ns + offsets[-1])
+
+    def test_serialized_and_object_messages_publish_the_same_plan(self, ros):
+        # The node publishes profile and path serialized when its startup check passes (it does with this
+        # rmw); with the check failed it publishes message objects. A subscriber gets equal messages.
+        node = ros.planner
+        assert serialized_messages_ok("tether_winch", "orbiter_lvlh")
+        assert node._serialized
+        received = {}
+        try:
+            for serialized in (True, False):
+                node._serialized = serialized
+                counts = {k: len(c.messages) for k, c in ros.early.items()}
+                ok, body = plan_via_service(ros.client)
+                assert ok, body
+                got = {k: c.wait(count=counts[k] + 1) for k, c in ros.early.items()}
+                assert report_of(got["plan_report"])["plan_id"] == body["plan_id"]
+                check_topics(got, body)
+                received[serialized] = got
+        finally:
+            node._serialized = True
+        for name in ("winch_profile", "payload_path"):
+            assert received[True][name] == received[False][name], name
 
 
 # ---- separate process ------------------------------------------------------------------

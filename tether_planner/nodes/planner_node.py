@@ -17,7 +17,11 @@ user's guide):
 
 The node is thin: problem validation, planning and sampling are the core's
 (tether_planner.problem, .optimizer, .winch_profile); messages are built by
-msg_adapters.
+msg_adapters. The two large messages (profile and path, one element per sample)
+are published in serialized form, written directly by msg_adapters (numpy) rather
+than as message objects rclpy would convert; the node checks at startup that these
+bytes deserialize, with the rmw in use, to the messages the object adapters build
+(:func:`serialized_messages_ok`), and publishes message objects otherwise.
 """
 
 from __future__ import annotations
@@ -28,6 +32,7 @@ import time
 import uuid
 from dataclasses import dataclass
 
+import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
@@ -41,16 +46,17 @@ from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
-from msg_adapters.payload_path import to_path
+from msg_adapters.cdr import same_message
+from msg_adapters.payload_path import serialize_path, to_path
 from msg_adapters.plan_report import to_diagnostic_array
 from msg_adapters.plan_response import (INVALID_PARAMETERS, NOT_CONVERGED, error_for_status, error_message,
                                         success_message)
 from msg_adapters.time import seconds_to_ns
-from msg_adapters.winch_profile import setpoint_to_joint_state, to_joint_trajectory
+from msg_adapters.winch_profile import serialize_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
 from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
 from tether_planner.problem import MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions
-from tether_planner.winch_profile import MAX_PROFILE_POINTS, WinchProfile, reduced_mass, sample_plan
+from tether_planner.winch_profile import MAX_PROFILE_POINTS, PayloadPath, WinchProfile, reduced_mass, sample_plan
 
 NODE_NAME = "tether_planner"
 
@@ -205,6 +211,25 @@ def guard_parameter_services(node: Node) -> None:
             service.callback = atomic(service.callback)
 
 
+def serialized_messages_ok(joint_name: str, frame_id: str) -> bool:
+    """Whether the serialized profile and path of msg_adapters are, with this rmw, the messages' own.
+
+    Checks a three-sample profile and path with the node's joint and frame names
+    (the strings fix the layout of every element) against the object adapters,
+    through the rmw's (de)serialization (msg_adapters.cdr.same_message).
+    """
+    t = np.array([0.0, 0.5, 1.25])
+    profile = WinchProfile(times=t, tether_length=1.5 * t, cable_rate=t - 0.75, cable_accel=-t, tension=t + 2.0,
+                           reduced_mass=1.0, ejection_time=1.25)
+    path = PayloadPath(times=t, rho=t - 1.0, eta=2.0 * t, ejection_time=1.25)
+    try:
+        return (same_message(to_joint_trajectory(profile, joint_name, frame_id),
+                             serialize_joint_trajectory(profile, joint_name, frame_id))
+                and same_message(to_path(path, frame_id), serialize_path(path, frame_id)))
+    except Exception:  # noqa: BLE001 -- any failure means: publish message objects
+        return False
+
+
 @dataclass(frozen=True)
 class _Stream:
     """What the setpoint timer streams: the last good plan's profile and its clock."""
@@ -233,6 +258,10 @@ class PlannerNode(Node):
         self._stream = None
         self._joint_name = values["joint_name"]
         self._frame_id = values["frame_id"]
+        self._serialized = serialized_messages_ok(self._joint_name, self._frame_id)
+        if not self._serialized:
+            self.get_logger().warning("serialized profile and path do not match this rmw's serialization: "
+                                      "publishing message objects (slower)")
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         guard_parameter_services(self)
@@ -359,9 +388,12 @@ class PlannerNode(Node):
                       orbiter_mass_kg=values["orbiter_mass"], profile_rate_hz=profile.rate_hz,
                       profile_decimated=profile.decimated, profile_points=int(profile.times.size),
                       published_time_ns=self.get_clock().now().nanoseconds)
-        messages = (to_joint_trajectory(profile, self._joint_name, self._frame_id),
-                    to_path(path, self._frame_id),
-                    to_diagnostic_array(report, self._joint_name, ejection_time))
+        if self._serialized:  # the same messages, as bytes for Publisher.publish
+            large = (serialize_joint_trajectory(profile, self._joint_name, self._frame_id),
+                     serialize_path(path, self._frame_id))
+        else:
+            large = (to_joint_trajectory(profile, self._joint_name, self._frame_id), to_path(path, self._frame_id))
+        messages = (*large, to_diagnostic_array(report, self._joint_name, ejection_time))
         if profile.decimated:
             self.get_logger().warning(f"winch profile decimated to {profile.rate_hz:.6g} Hz "
                                       f"({MAX_PROFILE_POINTS} points at most)")
