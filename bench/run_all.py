@@ -300,8 +300,13 @@ def summary(rows, growth, equal_rows) -> str:
                   + (f"; not reached at N <= {max(r['n_intervals'] for r in bounds)} in {len(bounds)} "
                      f"(lower bounds: {ratios(bounds)})" if bounds else ""))
     equal_met = bool(equal_rows) and min(r["ratio_to_ours"] for r in equal_rows) >= 100
-    equal_met_text = ("yes" + (" (partly lower bounds: the peer would need N > the finest tried)" if bounds else "")
-                      if equal_met else "no")
+    if not equal_met:
+        equal_met_text = "no"
+    elif not bounds:
+        equal_met_text = "yes"
+    else:
+        equal_met_text = (f"yes, {'all' if not reached else f'{len(bounds)} of {len(equal_rows)}'} as lower bounds: "
+                          "the peer's time to reach our Delta E exceeds its time at the finest N tried")
     lines = [
         "| target | measured | met |", "|---|---|---|",
         f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} cases of each "
