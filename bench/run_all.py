@@ -73,7 +73,9 @@ def git_commit() -> str:
     try:
         head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
                               text=True, timeout=10).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=ROOT,
+        # The files this script writes do not count as local changes.
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
+                                ":!BENCHMARKS.md", ":!bench/results.csv"], cwd=ROOT,
                                capture_output=True, text=True, timeout=10).stdout.strip()
         return head + (" + local changes" if dirty else "")
     except (OSError, subprocess.SubprocessError):
