@@ -56,6 +56,7 @@ from msg_adapters.winch_profile import serialize_joint_trajectory, setpoint_to_j
 from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
 from tether_planner.problem import MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions
+from tether_planner.warm_up import warm_up
 from tether_planner.winch_profile import MAX_PROFILE_POINTS, PayloadPath, WinchProfile, reduced_mass, sample_plan
 
 NODE_NAME = "tether_planner"
@@ -274,6 +275,11 @@ class PlannerNode(Node):
         stream_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                                 durability=DurabilityPolicy.VOLATILE)
         self._setpoint_pub = self.create_publisher(JointState, "~/setpoint", stream_qos)
+
+        # The first plan must not be the call that compiles the arc kernels (about 9 s without a cache).
+        seconds = warm_up()
+        if seconds > 1.0:
+            self.get_logger().info(f"compiled the arc kernels in {seconds:.1f} s (cached for later starts)")
 
         self._service_group = MutuallyExclusiveCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
