@@ -603,7 +603,10 @@ def _sqp(model: _Model, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITE
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0:
             message = "line search failed"
-            success = residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-8
+            success = violation <= 1e-8 and residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0)
+            if violation <= 1e-8 and not success and _passes_orbiter(model, z):
+                # As in the unconstrained Newton stall: a ridge, not a failure to converge.
+                success, message = True, "stalled (line search failed) with a large gradient: Delta E is not smooth here"
             break
         moved = np.abs(trials[ok[0]] - z).max()
         z = trials[ok[0]]
@@ -618,6 +621,12 @@ def _sqp(model: _Model, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITE
     lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
     grad_l = g + a[working].T @ lam[working]
     return _Result(z, sign * f, grad_l, lagrangian_hess, nit, success, message, violation, a[working])
+
+
+def _passes_orbiter(model: _Model, z) -> bool:
+    """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
+    m = model.metrics(np.asarray(z)[None], need_all=True)
+    return bool(m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0]))
 
 
 def _violation(c, is_eq) -> float:
