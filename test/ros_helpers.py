@@ -143,6 +143,15 @@ class LatchedCollector:
             self.messages.append(msg)
             self._new.notify_all()
 
+    def wait_for_publishers(self, count: int = 1, timeout: float = 20.0) -> None:
+        """Block until ``count`` publishers are matched: a VOLATILE topic loses what is sent before."""
+        deadline = time.monotonic() + timeout
+        while self.subscription.get_publisher_count() < count:
+            if time.monotonic() > deadline:
+                raise TimeoutError(f"{self.subscription.get_publisher_count()} of {count} publishers matched "
+                                   f"{self.subscription.topic_name} within {timeout} s")
+            time.sleep(0.01)
+
     def wait(self, count: int = 1, timeout: float = 20.0, predicate=None):
         """Wait until ``count`` messages (satisfying ``predicate``) arrived; return the last of them.
 

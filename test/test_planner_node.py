@@ -128,6 +128,8 @@ def ros():
                                      QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                                                 durability=DurabilityPolicy.VOLATILE))
         early = subscribe_all(client)
+        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it must not start before the match.
+        setpoints.wait_for_publishers()
         ok, body = plan_via_service(client)
         session.planner, session.client, session.early, session.first = node, client, early, (ok, body)
         session.setpoints = setpoints
