@@ -4,7 +4,9 @@ import numpy as np
 import pytest
 
 from tether_planner import pmp, structure_search
+from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
+from tether_planner.orbit import delta_e
 from tether_planner.problem import LoftingProblem, SideConditions
 
 V0 = 10.0
@@ -55,3 +57,24 @@ def test_auto_finds_a_certified_multi_arc_plan_at_90_min(tau):
     auto = plan(LoftingProblem(v0=V0, tau_max=tau, t_final=T_90, tension_arcs="auto"))
     assert auto.tension_arcs > 1 and auto.evaluation.delta_e > single.evaluation.delta_e
     assert auto.certificate["pmp_certified"] is True
+
+
+def test_constrained_ridge_stall_is_reported_as_an_unverified_optimum():
+    """tau 5, 90 min, tether <= 100 km: the 2-arc optimum sits on the ridge where a tension arc
+    passes through the orbiter. The SQP stalls there; like the unconstrained Newton it reports
+    a converged but unverified plan (naming the pass), and 'auto' keeps it since it gains."""
+    limit = 1.0e5
+    side = SideConditions(max_tether_length=limit)
+    single = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side))
+    two = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side, tension_arcs=2))
+    assert two.status == "OK" and two.feasible and two.local_optimum is False
+    assert "passes" in two.message and "from the orbiter" in two.message
+    assert two.evaluation.min_separation_under_tension < 100.0
+    assert two.evaluation.max_tether_length <= limit * (1 + 1e-6)
+    assert two.evaluation.delta_e > single.evaluation.delta_e
+    # Independent of the analytic arcs: the same plan integrated by DOP853 under the paper's model.
+    ev, orbit = two.evaluation, LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90).orbit
+    _, starts, _ = integrate_plan(ev.theta0, ev.switch_times, V0, 5.0, T_90, orbit.omega, model="paper")
+    assert delta_e(starts[-1], orbit) == pytest.approx(ev.delta_e, rel=1e-6)
+    auto = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side, tension_arcs="auto"))
+    assert auto.tension_arcs == 2 and auto.evaluation.delta_e >= two.evaluation.delta_e * (1 - 1e-9)
