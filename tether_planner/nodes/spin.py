@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import os
+
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor
@@ -13,6 +15,8 @@ def run_node(node_class, node_name: str, args=None) -> int:
     An invalid parameter set at startup (``--params-file``, ``-p``) is logged as fatal
     with its reason and gives status 1.
     """
+    # DDS stays on loopback unless the caller chose otherwise (rcl reads this at init).
+    os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     rclpy.init(args=args)
     node = None
     try:
