@@ -7,13 +7,11 @@ import numbers
 
 import numpy as np
 
-from .free_arc import free_arc_max_separation, propagate_free
 from .hill_model import integrate_plan
 from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity, released_orbit
 from .problem import MODELS, RANGES, check_choice, check_range
 from .solution import PlanEvaluation
-from .tension_arc import tension_arc_end_and_extremes
-from .trajectory import arc_durations, arc_schedule, cable_rate, ejection_state, separation
+from .trajectory import EXTREME_COLUMNS, arc_schedule, cable_rate, plan_extremes, separation
 
 _SAMPLES_PER_NUMERIC_ARC = 2001
 
@@ -56,56 +54,30 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
     dict of ndarray, shape (n,) unless stated
         ``release_state`` (n, 4); ``delta_e`` (J/kg, Eq. 25); ``max_tether_length`` (m);
         ``max_reel_in_speed`` (m/s), ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m);
-        ``min_separation_under_tension`` (m); ``release_cable_rate`` (m/s);
+        ``min_separation_under_tension`` (m); ``min_separation_after_exit`` (m, the smallest r
+        once the payload has left the orbiter, see :func:`trajectory.plan_extremes`);
+        ``release_cable_rate`` (m/s);
         ``release_separation`` (m).
     """
-    omega = orbit.omega
-    th, durations = arc_durations(theta0, switch_times, t_final)
-    n = th.size
-    r_max = np.zeros(n)
-    reel = np.full(n, -np.inf)
-    reel_time = np.zeros(n)
-    reel_radius = np.zeros(n)
-    r_min_tension = np.full(n, np.inf)
-    switches = np.asarray(switch_times, dtype=float).reshape(n, -1)
-    state = ejection_state(v0, th)
-    for i, dt in enumerate(durations):
-        if i % 2:
-            # One propagation gives both the next state and the arc's extremes.
-            end, ext = tension_arc_end_and_extremes(state, dt, tau, omega)
-            r_max = np.maximum(r_max, ext["r_max"])
-            r_min_tension = np.minimum(r_min_tension, ext["r_min"])
-            better = ext["reel_max"] > reel
-            reel = np.where(better, ext["reel_max"], reel)
-            # Tension arc i starts at switching time i - 1.
-            reel_time = np.where(better, switches[:, i - 1] + ext["reel_time"], reel_time)
-            reel_radius = np.where(better, ext["reel_radius"], reel_radius)
-        else:
-            r_max = np.maximum(r_max, free_arc_max_separation(state, dt, omega))
-            end = propagate_free(state, dt, omega)
-        state = end
-    release = state
-    return {
-        "release_state": release,
-        "delta_e": delta_e(release, orbit),
-        "max_tether_length": r_max,
-        "max_reel_in_speed": np.maximum(reel, 0.0),
-        "peak_reel_in_time": reel_time,
-        "peak_reel_in_radius": reel_radius,
-        "min_separation_under_tension": r_min_tension,
-        "release_cable_rate": cable_rate(release),
-        "release_separation": separation(release),
-    }
+    release, ext = plan_extremes(theta0, switch_times, v0, tau, t_final, orbit.omega)
+    m = {name: ext[:, j] for j, name in enumerate(EXTREME_COLUMNS)}
+    m["max_reel_in_speed"] = np.maximum(m["max_reel_in_speed"], 0.0)
+    m.update(release_state=release, delta_e=delta_e(release, orbit), release_cable_rate=cable_rate(release),
+             release_separation=separation(release))
+    return m
 
 
 def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
     arcs, starts, solutions = integrate_plan(theta0, switch_times, v0, tau, t_final, orbit.omega, model=model)
-    r_max, reel, reel_time, reel_radius, r_min_tension = 0.0, 0.0, 0.0, 0.0, math.inf
-    for arc, sol in zip(arcs, solutions):
+    r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, 0.0, 0.0, 0.0, math.inf, math.inf
+    for i, (arc, sol) in enumerate(zip(arcs, solutions)):
         t = np.linspace(arc.t_start, arc.t_end, _SAMPLES_PER_NUMERIC_ARC)
         y = np.asarray(sol(t)).T
         r = separation(y)
         r_max = max(r_max, float(r.max()))
+        # After the first exit: interior local minima and the arc's end (its start is the previous end).
+        dips = r[1:-1][(r[1:-1] <= r[:-2]) & (r[1:-1] <= r[2:])]
+        r_min = min(r_min, float(r[-1]), float(dips.min()) if dips.size else math.inf)
         if arc.tension:
             r_min_tension = min(r_min_tension, float(r.min()))
             speed = -cable_rate(y)
@@ -116,7 +88,8 @@ def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
     return {
         "release_state": release, "delta_e": float(delta_e(release, orbit)), "max_tether_length": r_max,
         "max_reel_in_speed": reel, "peak_reel_in_time": reel_time, "peak_reel_in_radius": reel_radius,
-        "min_separation_under_tension": r_min_tension, "release_cable_rate": float(cable_rate(release)),
+        "min_separation_under_tension": r_min_tension, "min_separation_after_exit": r_min,
+        "release_cable_rate": float(cable_rate(release)),
         "release_separation": float(separation(release)),
     }
 
@@ -178,6 +151,7 @@ def build_evaluation(theta0, switch_times, v0, tau_max, t_final, orbit: Referenc
         release_cable_rate=float(m["release_cable_rate"]), max_tether_length=float(m["max_tether_length"]),
         release_separation=float(m["release_separation"]),
         min_separation_under_tension=float(m["min_separation_under_tension"]),
+        min_separation_after_exit=float(m["min_separation_after_exit"]),
         time_under_tension=float(tension_time), apogee_radius=released.apogee_radius,
         perigee_radius=released.perigee_radius,
     )

@@ -10,7 +10,7 @@ from .compiled import contiguous, jit
 
 _MAX_SEPARATION_NEWTON_STEPS = 6
 _NEGLIGIBLE_STEP = 1e-6
-"""Newton time step (s) below which :func:`free_arc_max_separation` stops refining."""
+"""Newton time step (s) below which :func:`free_arc_extremes_step` stops refining."""
 
 
 def cw_transition_matrix(omega: float, dt):
@@ -105,31 +105,100 @@ def free_arc_rhs(state, omega: float):
     ], axis=-1)
 
 
-def free_arc_max_separation(state, dt, omega: float, samples: int = 48):
-    """Largest separation r over free arcs (m), shape (n,).
+def free_arc_extremes(state, dt, omega: float, from_ejection: bool = False):
+    """Largest and smallest separation r over free arcs (m), each shape (n,).
 
-    Coarse samples of r along the arc, then Newton steps on d(r^2/2)/dt =
-    rho rho_dot + eta eta_dot from the best sample; the end points count too.
+    Samples of r along the arc bracket the extremes, Newton steps on d(r^2/2)/dt =
+    rho rho_dot + eta eta_dot refine them (:func:`free_arc_extremes_step`); the end
+    points count too, the start point only when not ``from_ejection``.
     """
-    x = np.atleast_2d(np.asarray(state, dtype=float))
-    dt = np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1])
-    u = dt[:, None] * np.linspace(0.0, 1.0, samples)[None, :]
-    traj = propagate_free(x[:, None, :], u, omega)
-    r2 = traj[..., 0] ** 2 + traj[..., 1] ** 2
-    best = np.argmax(r2, axis=1)
-    t = u[np.arange(x.shape[0]), best]
-    for _ in range(_MAX_SEPARATION_NEWTON_STEPS):
-        y = propagate_free(x, t, omega)
-        g = y[:, 0] * y[:, 2] + y[:, 1] * y[:, 3]
-        # d g/dt = |v|^2 + r . a with the accelerations of Eq. 7.
-        gp = (y[:, 2] ** 2 + y[:, 3] ** 2 + y[:, 0] * (2.0 * omega * y[:, 3] + 3.0 * omega**2 * y[:, 0])
-              + y[:, 1] * (-2.0 * omega * y[:, 2]))
-        with np.errstate(divide="ignore", invalid="ignore"):
-            step = np.where(gp < 0.0, g / gp, 0.0)
-        t = np.minimum(np.maximum(t - step, 0.0), dt)
-        # Newton converges quadratically at a maximum: once the steps are below a microsecond
-        # the remaining change of r is far below rounding.
-        if (np.abs(step) <= _NEGLIGIBLE_STEP).all():
+    x = contiguous(np.atleast_2d(np.asarray(state, dtype=float)))
+    dt = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1]))
+    out = _free_arc_extremes(x, dt, float(omega), bool(from_ejection))
+    return out[:, 0], out[:, 1]
+
+
+def free_arc_max_separation(state, dt, omega: float):
+    """Largest separation r over free arcs (m), shape (n,); see :func:`free_arc_extremes`."""
+    return free_arc_extremes(state, dt, omega)[0]
+
+
+@jit
+def _free_arc_extremes(states, dts, omega, from_ejection):
+    out = np.empty((states.shape[0], 2))
+    for i in range(states.shape[0]):
+        free_arc_extremes_step(states[i], dts[i], omega, from_ejection, out[i])
+    return out
+
+
+_SAMPLES_PER_ORBIT = 24
+"""Samples of g = d(r^2/2)/dt per orbit period (at least _MIN_EXTREME_SAMPLES per arc) that bracket
+the extremes of a free arc. Along a Clohessy-Wiltshire arc g changes sign at most a few times per
+orbit (r^2 is a trigonometric polynomial of degree 2 plus secular terms), and a close pass, however
+brief, is one sign change of g from - to +, which the samples see."""
+_MIN_EXTREME_SAMPLES = 48
+
+
+@jit
+def _radial_rate(x, t, omega, y):
+    """g = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x; state into y."""
+    free_arc_step(x, t, omega, y)
+    return y[0] * y[2] + y[1] * y[3]
+
+
+@jit
+def _bracketed_extremum(x, a, b, omega, y):
+    """r^2 (m^2) where g = d(r^2/2)/dt changes sign in [a, b] (s): safeguarded Newton on g.
+
+    Newton steps use dg/dt = |v|^2 + r . a with the accelerations of Eq. 7; a step that
+    leaves the bracket is replaced by bisection, so the root is never lost.
+    """
+    g_a = _radial_rate(x, a, omega, y)
+    t = 0.5 * (a + b)
+    for _ in range(4 * _MAX_SEPARATION_NEWTON_STEPS):
+        g = _radial_rate(x, t, omega, y)
+        if (g < 0.0) == (g_a < 0.0):
+            a, g_a = t, g
+        else:
+            b = t
+        gp = y[2] * y[2] + y[3] * y[3] + y[0] * (2.0 * omega * y[3] + 3.0 * omega * omega * y[0]) \
+            - 2.0 * omega * y[1] * y[2]
+        t_new = t - g / gp if gp != 0.0 else 0.5 * (a + b)
+        if not (a < t_new < b):
+            t_new = 0.5 * (a + b)
+        step = abs(t_new - t)
+        t = t_new
+        if step <= _NEGLIGIBLE_STEP:
             break
-    y = propagate_free(x, t, omega)
-    return np.sqrt(np.maximum(y[:, 0] ** 2 + y[:, 1] ** 2, r2.max(axis=1)))
+    free_arc_step(x, t, omega, y)
+    return y[0] * y[0] + y[1] * y[1]
+
+
+@jit
+def free_arc_extremes_step(x, dt, omega, from_ejection, out):
+    """Largest r and smallest r of one free arc from state x (4,) over dt (s) into ``out`` (2,) (m).
+
+    Samples of g = d(r^2/2)/dt bracket every interior extremum (a sign change of g between
+    two samples), refined by :func:`_bracketed_extremum`; the end points count too, the
+    start point only unless ``from_ejection`` (the first arc starts at the orbiter, r = 0,
+    and the keep-out sphere counts from the payload's first exit of it).
+    """
+    samples = max(_MIN_EXTREME_SAMPLES, int(math.ceil(_SAMPLES_PER_ORBIT * omega * dt / (2.0 * math.pi))) + 1)
+    y = np.empty(4)
+    free_arc_step(x, dt, omega, y)
+    r2_end = y[0] * y[0] + y[1] * y[1]
+    r2_start = x[0] * x[0] + x[1] * x[1]
+    r2_max = max(r2_start, r2_end)
+    r2_min = r2_end if from_ejection else min(r2_start, r2_end)
+    t_prev = 0.0
+    g_prev = x[0] * x[2] + x[1] * x[3]
+    for j in range(1, samples):
+        t = dt * j / (samples - 1)
+        g = _radial_rate(x, t, omega, y)
+        if g_prev > 0.0 and g <= 0.0:
+            r2_max = max(r2_max, _bracketed_extremum(x, t_prev, t, omega, y))
+        elif g_prev < 0.0 and g >= 0.0:
+            r2_min = min(r2_min, _bracketed_extremum(x, t_prev, t, omega, y))
+        t_prev, g_prev = t, g
+    out[0] = math.sqrt(r2_max)
+    out[1] = math.sqrt(r2_min)

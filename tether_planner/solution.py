@@ -69,6 +69,9 @@ class PlanEvaluation:
         Separation r at release (m).
     min_separation_under_tension : float
         Smallest r on the tension arcs (m).
+    min_separation_after_exit : float
+        Smallest r after ejection, the ejection instant itself excluded (m): the keep-out
+        sphere of radius ``keep_out_radius`` holds when this is at least that radius.
     time_under_tension : float
         Total duration of the tension arcs (s).
     apogee_radius, perigee_radius : float
@@ -93,6 +96,7 @@ class PlanEvaluation:
     max_tether_length: float
     release_separation: float
     min_separation_under_tension: float
+    min_separation_after_exit: float
     time_under_tension: float
     apogee_radius: float
     perigee_radius: float
@@ -110,6 +114,7 @@ class PlanEvaluation:
         "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
         "peak_reel_in_radius": "peak_reel_in_radius_m", "release_separation": "release_separation_m",
         "min_separation_under_tension": "min_separation_under_tension_m",
+        "min_separation_after_exit": "min_separation_after_exit_m",
     }
 
     def to_json_dict(self, extras: bool = False) -> dict:

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .compiled import contiguous, jit
-from .free_arc import free_arc_step, propagate_free
+from .free_arc import free_arc_extremes_step, free_arc_step, propagate_free
 from .tension_arc import ELEMENT_SCRATCH, propagate_tension, tension_arc_step
 
 
@@ -91,6 +91,67 @@ def _arc_states(start, switch_times, t_final, tau, omega):
             else:
                 free_arc_step(states[i, j], dt, omega, states[i + 1, j])
     return states
+
+
+# Columns of the rows that :func:`plan_extremes` returns.
+EXTREME_COLUMNS = ("max_tether_length", "max_reel_in_speed", "peak_reel_in_time", "peak_reel_in_radius",
+                   "min_separation_under_tension", "min_separation_after_exit")
+
+
+def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+    """Release states and what each plan asks of the winch and of the keep-out sphere, in one pass.
+
+    Parameters and arc lengths as in :func:`arc_start_states`.
+
+    Returns
+    -------
+    release : ndarray, shape (n, 4)
+        x(T_f).
+    extremes : ndarray, shape (n, 6)
+        Columns :data:`EXTREME_COLUMNS`: largest r over the plan (m); largest -r_dot on the
+        tension arcs (m/s, -inf with none), its time (s after ejection) and radius (m);
+        smallest r on the tension arcs (m, inf with none); smallest r after the payload
+        first leaves the orbiter (m: every point of the plan but the ejection instant; the
+        interior local minima and ends of each arc).
+    """
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    return _plan_extremes(contiguous(ejection_state(v0, th)), switches, float(t_final), float(tau), float(omega))
+
+
+@jit
+def _plan_extremes(start, switch_times, t_final, tau, omega):
+    n, k = switch_times.shape
+    release = np.empty((n, 4))
+    out = np.empty((n, 6))
+    el, tension_ext, free_ext = np.empty(ELEMENT_SCRATCH), np.empty(5), np.empty(2)
+    state, end = np.empty(4), np.empty(4)
+    for j in range(n):
+        state[:] = start[j]
+        r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, -np.inf, 0.0, 0.0, np.inf, np.inf
+        arc_start = 0.0
+        for i in range(k + 1):
+            arc_end = switch_times[j, i] if i < k else t_final
+            dt = max(arc_end - arc_start, 0.0)
+            if i % 2:
+                tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
+                r_max = max(r_max, tension_ext[0])
+                r_min_tension = min(r_min_tension, tension_ext[1])
+                r_min = min(r_min, tension_ext[1])
+                if tension_ext[2] > reel:
+                    # Tension arc i starts at switching time i - 1.
+                    reel, reel_time, reel_radius = tension_ext[2], arc_start + tension_ext[3], tension_ext[4]
+            else:
+                free_arc_step(state, dt, omega, end)
+                free_arc_extremes_step(state, dt, omega, i == 0, free_ext)
+                r_max = max(r_max, free_ext[0])
+                r_min = min(r_min, free_ext[1])
+            state[:] = end
+            arc_start = arc_end
+        release[j] = state
+        out[j, 0], out[j, 1], out[j, 2], out[j, 3] = r_max, reel, reel_time, reel_radius
+        out[j, 4], out[j, 5] = r_min_tension, r_min
+    return release, out
 
 
 def arc_durations(theta0, switch_times, t_final: float):
