@@ -1,80 +1,139 @@
-"""Switching-function-guided structure search, tension_arcs='auto' (issue 8, items 3 and 5)."""
+"""Global arc-structure search, keep-out sphere and constrained optimality evidence (issue 12).
+
+Independent references: the keep-out is checked on a DOP853 integration of each plan
+(hill_model.integrate_plan with the paper's model), densely sampled; constrained optima
+against random feasible perturbations; auto against every fixed structure.
+"""
 
 import numpy as np
 import pytest
 
-from tether_planner import pmp, structure_search
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import delta_e
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import DEFAULT_KEEP_OUT_RADIUS, LoftingProblem, SideConditions
+from tether_planner.trajectory import separation
 
 V0 = 10.0
-T_90 = 5400.0
+CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
+    (2.0, 1800.0, 1.0e5), (2.0, 1800.0, 0.0), (5.0, 3600.0, 1.0e5), (10.0, 5400.0, 2.0e4),
+]
 
 
-def test_insertion_opens_a_tension_arc_where_the_coast_disagrees():
-    """Single arc at 90 min, tau 5: S > 0 on the coast, so every start opens a tension arc there."""
-    problem = LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90)
-    sol = plan(problem)
+def _problem(tau, t_f, limit, arcs="auto", **side):
+    return LoftingProblem(v0=V0, tau_max=tau, t_final=t_f, tension_arcs=arcs,
+                          side=SideConditions(max_tether_length=limit, **side))
+
+
+@pytest.fixture(scope="module")
+def auto_plans():
+    return {case: plan(_problem(*case)) for case in CASES}
+
+
+def _dense_separation(sol, problem):
+    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan (paper model), and r at release."""
     ev = sol.evaluation
-    z = np.r_[ev.theta0, np.asarray(ev.switch_times) / T_90]
-    bad = pmp.disagreements(ev.theta0, ev.switch_times, v0=V0, tau_max=5.0, t_final=T_90, orbit=problem.orbit)
-    starts = structure_search.insertion_starts(problem, z)
-    assert len(starts) == len(bad) * len(structure_search.NARROW_FRACTIONS)
-    for start in starts:
-        assert start.size == z.size + 2 and start[0] == z[0]
-        new = np.setdiff1d(start[1:], z[1:])
-        # The new tension arc [on, off] lies in a disagreement interval of the first coast.
-        assert new.size == 2 and any(a / T_90 - 1e-9 <= new[0] and new[1] <= b / T_90 + 1e-9 for a, b, _ in bad)
-        assert new[1] < z[1]
+    arcs, starts, solutions = integrate_plan(ev.theta0, ev.switch_times, V0, problem.tau_max, problem.t_final,
+                                             problem.orbit.omega, model="paper")
+    r = np.concatenate([separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
+                        for a, s in zip(arcs, solutions)])
+    return r, starts[-1]
 
 
-def test_auto_keeps_a_certified_single_arc():
-    sol = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs="auto"))
-    assert sol.tension_arcs == 1 and sol.certificate["pmp_certified"] is True
-    assert [s["tension_arcs"] for s in sol.structures_tried] == [1]
-    assert sol.structures_tried[0]["certified"] is True
+@pytest.mark.parametrize("case", CASES)
+def test_keep_out_holds_on_every_returned_plan(auto_plans, case):
+    sol = auto_plans[case]
+    problem = _problem(*case)
+    r, release = _dense_separation(sol, problem)
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+    assert sol.evaluation.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+    # The same plan integrated independently has the reported energy gain and tether length.
+    assert delta_e(release, problem.orbit) == pytest.approx(sol.evaluation.delta_e, rel=1e-6)
+    assert r.max() == pytest.approx(sol.evaluation.max_tether_length, rel=1e-5)
+    if case[2] > 0:
+        assert r.max() <= case[2] * (1 + 1e-6)
 
 
-def test_auto_respects_a_tether_length_limit():
-    limit = 1.0e5
-    side = SideConditions(max_tether_length=limit)
-    single = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=T_90, side=side))
-    auto = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=T_90, side=side, tension_arcs="auto"))
-    assert auto.feasible and auto.evaluation.max_tether_length <= limit * (1 + 1e-6)
-    assert auto.evaluation.delta_e >= single.evaluation.delta_e * (1 - 1e-9)
-    assert all({"tension_arcs", "delta_e_j_kg", "feasible", "certified"} <= set(s) for s in auto.structures_tried)
-    # The limit is active, so the unconstrained adjoint does not certify (see pmp).
-    assert auto.certificate["pmp_side_conditions_active"] is True and auto.certificate["pmp_certified"] is False
+@pytest.mark.parametrize("case", CASES)
+def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
+    auto = auto_plans[case]
+    assert auto.feasible
+    for n in (1, 2, 3):
+        fixed = plan(_problem(*case, arcs=n))
+        assert fixed.tension_arcs <= n
+        assert auto.evaluation.delta_e >= fixed.evaluation.delta_e * (1 - 1e-9)
+    assert [s["tension_arcs"] for s in auto.structures_tried] == [1, 2, 3, 4, 5]
+    for s in auto.structures_tried:
+        assert {"delta_e_j_kg", "feasible", "converged", "certified", "max_tether_length_m",
+                "max_reel_in_speed_m_s", "solve_time_s"} <= set(s)
+        assert isinstance(s["feasible"], bool) and isinstance(s["certified"], bool)
 
 
-@pytest.mark.xfail(strict=True, reason="issue 8 claim not reproduced: the re-optimized 2-arc plans at T_f = 90 min "
-                                       "do not converge (payload passes within ~50 m of the orbiter under tension)")
-@pytest.mark.parametrize("tau", [10.0])
-def test_auto_finds_a_certified_multi_arc_plan_at_90_min(tau):
-    single = plan(LoftingProblem(v0=V0, tau_max=tau, t_final=T_90))
-    auto = plan(LoftingProblem(v0=V0, tau_max=tau, t_final=T_90, tension_arcs="auto"))
-    assert auto.tension_arcs > 1 and auto.evaluation.delta_e > single.evaluation.delta_e
-    assert auto.certificate["pmp_certified"] is True
+def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):
+    """tau 2, 30 min, tether <= 100 km: the single arc is Pontryagin-certified, yet two arcs are worth 2x."""
+    sol = auto_plans[(2.0, 1800.0, 1.0e5)]
+    single = sol.structures_tried[0]
+    assert single["certified"] is True
+    assert sol.tension_arcs >= 2 and sol.evaluation.delta_e > 1.9 * single["delta_e_j_kg"]
 
 
-def test_constrained_ridge_stall_is_reported_as_an_unverified_optimum():
-    """tau 5, 90 min, tether <= 100 km: the 2-arc optimum sits on the ridge where a tension arc
-    passes through the orbiter. The SQP stalls there; like the unconstrained Newton it reports
-    a converged but unverified plan (naming the pass), and 'auto' keeps it since it gains."""
-    limit = 1.0e5
-    side = SideConditions(max_tether_length=limit)
-    single = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side))
-    two = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side, tension_arcs=2))
-    assert two.status == "OK" and two.feasible and two.local_optimum is False
-    assert "passes" in two.message and "from the orbiter" in two.message
-    assert two.evaluation.min_separation_under_tension < 100.0
-    assert two.evaluation.max_tether_length <= limit * (1 + 1e-6)
-    assert two.evaluation.delta_e > single.evaluation.delta_e
-    # Independent of the analytic arcs: the same plan integrated by DOP853 under the paper's model.
-    ev, orbit = two.evaluation, LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90).orbit
-    _, starts, _ = integrate_plan(ev.theta0, ev.switch_times, V0, 5.0, T_90, orbit.omega, model="paper")
-    assert delta_e(starts[-1], orbit) == pytest.approx(ev.delta_e, rel=1e-6)
-    auto = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=T_90, side=side, tension_arcs="auto"))
-    assert auto.tension_arcs == 2 and auto.evaluation.delta_e >= two.evaluation.delta_e * (1 - 1e-9)
+def test_default_keep_out_leaves_the_paper_single_arc_unchanged():
+    for t_f in (1800.0, 3600.0, 5400.0):
+        with_sphere = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=t_f))
+        without = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=t_f, side=SideConditions(keep_out_radius=0.0)))
+        assert with_sphere.status == "OK" and with_sphere.certificate["kkt_active_conditions"] == []
+        assert with_sphere.evaluation.delta_e == pytest.approx(without.evaluation.delta_e, rel=1e-12)
+
+
+def test_an_active_keep_out_moves_a_close_pass_onto_the_sphere():
+    """tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter; with the sphere it touches it."""
+    free = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=900.0, side=SideConditions(keep_out_radius=0.0)))
+    kept = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=900.0))
+    assert free.evaluation.min_separation_after_exit < DEFAULT_KEEP_OUT_RADIUS
+    assert kept.feasible and kept.evaluation.min_separation_after_exit == pytest.approx(DEFAULT_KEEP_OUT_RADIUS,
+                                                                                         rel=1e-5)
+    assert "keep_out_radius" in kept.certificate["kkt_active_conditions"]
+    assert kept.evaluation.delta_e <= free.evaluation.delta_e
+
+
+def test_constrained_optimum_passes_the_feasible_direction_perturbation_test():
+    """No random small feasible perturbation of a KKT point gains Delta E (beyond rounding)."""
+    problem = _problem(2.0, 3600.0, 1.0e5, arcs=1)
+    sol = plan(problem)
+    assert sol.status == "OK" and "max_tether_length" in sol.certificate["kkt_active_conditions"]
+    assert sol.certificate["kkt_satisfied"] is True
+    assert all(mu >= 0.0 for mu in sol.certificate["kkt_multipliers"].values())
+    from tether_planner.evaluation import plan_metrics
+    ev, orbit = sol.evaluation, problem.orbit
+    rng = np.random.default_rng(12)
+    base = np.r_[ev.theta0, ev.switch_times]
+    steps = rng.normal(size=(4000, base.size)) * np.r_[1e-4, 0.5][None, :] * rng.uniform(0.1, 3, (4000, 1))
+    trial = base + steps
+    m = plan_metrics(trial[:, 0], trial[:, 1:], V0, 2.0, 3600.0, orbit)
+    ok = (m["max_tether_length"] <= 1.0e5) & (m["min_separation_after_exit"] >= DEFAULT_KEEP_OUT_RADIUS)
+    assert ok.sum() > 100
+    assert m["delta_e"][ok].max() <= ev.delta_e * (1 + 1e-9)
+
+
+def test_time_budget_ends_the_search_with_the_best_plan_so_far():
+    sol = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=3600.0, tension_arcs="auto", max_solve_time=0.01,
+                              side=SideConditions(max_tether_length=1.0e5)))
+    assert sol.feasible and len(sol.structures_tried) < 5
+    assert "time budget" in sol.message
+
+
+def test_stop_request_ends_the_search():
+    sol = plan(_problem(2.0, 1800.0, 0.0), should_stop=lambda: True)
+    assert len(sol.structures_tried) == 1 and "stop requested" in sol.message
+
+
+@pytest.mark.parametrize("name, value", [("keep_out_radius", -1.0), ("keep_out_radius", 2e6)])
+def test_bad_keep_out_is_refused_naming_it(name, value):
+    with pytest.raises(ValueError, match=name):
+        SideConditions(**{name: value})
+
+
+def test_bad_time_budget_is_refused_naming_it():
+    with pytest.raises(ValueError, match="max_solve_time"):
+        LoftingProblem(max_solve_time=0.0)

@@ -15,7 +15,8 @@ import sys
 
 from .evaluation import evaluate
 from .optimizer import family, plan
-from .problem import (MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions, check_range,
+from .problem import (DEFAULT_KEEP_OUT_RADIUS, DEFAULT_MAX_SOLVE_TIME, MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES,
+                      LoftingProblem, SideConditions, check_range,
                       check_tension_arcs)
 
 THETA0_RANGE = (-100.0, 100.0)
@@ -161,8 +162,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", default="loft", choices=OBJECTIVES,
                         help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
     parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
-                        help=f"number N of tension arcs in [1, {MAX_TENSION_ARCS}], or 'auto' to search "
-                             "N = 1, 2, 3 and keep the best feasible plan (default 1)")
+                        help=f"the best plan with at most N tension arcs, N in [1, {MAX_TENSION_ARCS}], or 'auto' "
+                             f"for N = {MAX_TENSION_ARCS} (default 1)")
     parser.add_argument("--zero-release-cable-rate", action="store_true",
                         help="impose r_dot(T_f) = 0 (no incoming cable after release)")
     parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")
@@ -173,6 +174,16 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     for name, unit, what in limits:
         parser.add_argument("--" + name.replace("_", "-"), default=0.0, type=ranged_float(name, *RANGES[name]),
                             help=f"{what} ({unit}), in [%g, %g] (default 0)" % RANGES[name])
+    parser.add_argument("--keep-out-radius", default=DEFAULT_KEEP_OUT_RADIUS,
+                        type=ranged_float("keep_out_radius", *RANGES["keep_out_radius"]),
+                        help="radius of the sphere around the orbiter the payload never re-enters once it has left "
+                             "it (m), in [%g, %g]; 0 = none (default %g)" % (*RANGES["keep_out_radius"],
+                                                                              DEFAULT_KEEP_OUT_RADIUS))
+    parser.add_argument("--max-solve-time", default=DEFAULT_MAX_SOLVE_TIME,
+                        type=ranged_float("max_solve_time", *RANGES["max_solve_time"]),
+                        help="planning time budget per plan (s), in [%g, %g]: the structure search returns the best "
+                             "feasible plan found within it (default %g)" % (*RANGES["max_solve_time"],
+                                                                              DEFAULT_MAX_SOLVE_TIME))
 
 
 def problem_from_args(args, t_final: float) -> LoftingProblem:
@@ -180,9 +191,11 @@ def problem_from_args(args, t_final: float) -> LoftingProblem:
     side = SideConditions(
         zero_release_cable_rate=args.zero_release_cable_rate, release_tangent=args.release_tangent,
         min_release_separation=args.min_release_separation, max_tether_length=args.max_tether_length,
-        max_reel_speed=args.max_reel_speed, min_tension_separation=args.min_tension_separation)
+        max_reel_speed=args.max_reel_speed, min_tension_separation=args.min_tension_separation,
+        keep_out_radius=args.keep_out_radius)
     return LoftingProblem(v0=args.v0, tau_max=args.tau_max, t_final=t_final, orbit_period=args.orbit_period,
-                          objective=args.objective, tension_arcs=args.tension_arcs, model=args.model, side=side)
+                          objective=args.objective, tension_arcs=args.tension_arcs, model=args.model, side=side,
+                          max_solve_time=args.max_solve_time)
 
 
 def register_optimize(subparsers) -> None:

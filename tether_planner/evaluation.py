@@ -56,11 +56,14 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
         ``max_reel_in_speed`` (m/s), ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m);
         ``min_separation_under_tension`` (m); ``min_separation_after_exit`` (m, the smallest r
         once the payload has left the orbiter, see :func:`trajectory.plan_extremes`);
-        ``release_cable_rate`` (m/s);
-        ``release_separation`` (m).
+        ``release_cable_rate`` (m/s); ``release_separation`` (m);
+        per arc, shape (n, k + 1): ``arc_max_separation``, ``arc_min_separation`` (m) and
+        ``arc_max_reel_in_speed`` (m/s, -inf on free arcs), see :func:`trajectory.plan_extremes`.
     """
-    release, ext = plan_extremes(theta0, switch_times, v0, tau, t_final, orbit.omega)
+    release, ext, per_arc = plan_extremes(theta0, switch_times, v0, tau, t_final, orbit.omega)
     m = {name: ext[:, j] for j, name in enumerate(EXTREME_COLUMNS)}
+    m.update(arc_max_separation=per_arc[..., 0], arc_min_separation=per_arc[..., 1],
+             arc_max_reel_in_speed=per_arc[..., 2])
     m["max_reel_in_speed"] = np.maximum(m["max_reel_in_speed"], 0.0)
     m.update(release_state=release, delta_e=delta_e(release, orbit), release_cable_rate=cable_rate(release),
              release_separation=separation(release))
@@ -70,6 +73,7 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
 def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
     arcs, starts, solutions = integrate_plan(theta0, switch_times, v0, tau, t_final, orbit.omega, model=model)
     r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, 0.0, 0.0, 0.0, math.inf, math.inf
+    per_arc = np.full((len(arcs), 3), -np.inf)
     for i, (arc, sol) in enumerate(zip(arcs, solutions)):
         t = np.linspace(arc.t_start, arc.t_end, _SAMPLES_PER_NUMERIC_ARC)
         y = np.asarray(sol(t)).T
@@ -77,10 +81,13 @@ def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
         r_max = max(r_max, float(r.max()))
         # After the first exit: interior local minima and the arc's end (its start is the previous end).
         dips = r[1:-1][(r[1:-1] <= r[:-2]) & (r[1:-1] <= r[2:])]
-        r_min = min(r_min, float(r[-1]), float(dips.min()) if dips.size else math.inf)
+        per_arc[i, :2] = r.max(), min(float(r[-1]), float(dips.min()) if dips.size else math.inf,
+                                      math.inf if i == 0 else float(r[0]))
+        r_min = min(r_min, per_arc[i, 1])
         if arc.tension:
             r_min_tension = min(r_min_tension, float(r.min()))
             speed = -cable_rate(y)
+            per_arc[i, 2] = speed.max()
             j = int(np.argmax(speed))
             if speed[j] > reel:
                 reel, reel_time, reel_radius = float(speed[j]), float(t[j]), float(r[j])
@@ -89,6 +96,8 @@ def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
         "release_state": release, "delta_e": float(delta_e(release, orbit)), "max_tether_length": r_max,
         "max_reel_in_speed": reel, "peak_reel_in_time": reel_time, "peak_reel_in_radius": reel_radius,
         "min_separation_under_tension": r_min_tension, "min_separation_after_exit": r_min,
+        "arc_max_separation": per_arc[:, 0], "arc_min_separation": per_arc[:, 1],
+        "arc_max_reel_in_speed": per_arc[:, 2],
         "release_cable_rate": float(cable_rate(release)),
         "release_separation": float(separation(release)),
     }

@@ -22,7 +22,13 @@ RANGES = {
     "max_tether_length": (0.0, 1.0e9),        # (m); 0 = unlimited
     "max_reel_speed": (0.0, 1.0e5),           # (m/s); 0 = unlimited
     "min_tension_separation": (0.0, 1.0e8),   # (m)
+    "keep_out_radius": (0.0, 1.0e6),          # (m); 0 = no keep-out sphere
+    "max_solve_time": (0.01, 86400.0),        # planning time budget (s)
 }
+DEFAULT_KEEP_OUT_RADIUS = 100.0
+"""Default radius (m) of the sphere around the orbiter the payload never re-enters once it has left it."""
+DEFAULT_MAX_SOLVE_TIME = 10.0
+"""Default planning time budget (s)."""
 
 
 def check_range(name: str, value, low: float, high: float) -> float:
@@ -68,8 +74,13 @@ class SideConditions:
     max_reel_speed : float
         Maximum reel-in speed -r_dot on the tension arcs (m/s); 0 = unlimited.
     min_tension_separation : float
-        Minimum separation while under tension (m), so the payload does not pass
-        through the orbiter before release.
+        Minimum separation while under tension (m): a stricter limit than the keep-out sphere
+        for the tension arcs only (say, to keep the taut tether clear of the orbiter's
+        structure); 0 = only the keep-out sphere.
+    keep_out_radius : float
+        Radius of the sphere around the orbiter (m) that the payload, once it has first left
+        it after ejection, never re-enters, on free and tension arcs alike (and so not at
+        release either). Default 100 m; 0 turns it off (the paper's problem).
     """
 
     zero_release_cable_rate: bool = False
@@ -78,19 +89,15 @@ class SideConditions:
     max_tether_length: float = 0.0
     max_reel_speed: float = 0.0
     min_tension_separation: float = 0.0
+    keep_out_radius: float = DEFAULT_KEEP_OUT_RADIUS
 
     def __post_init__(self):
-        for name in ("min_release_separation", "max_tether_length", "max_reel_speed", "min_tension_separation"):
+        for name in ("min_release_separation", "max_tether_length", "max_reel_speed", "min_tension_separation",
+                     "keep_out_radius"):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         for name in ("zero_release_cable_rate", "release_tangent"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
-
-    @property
-    def any(self) -> bool:
-        """True when at least one condition is imposed."""
-        return (self.zero_release_cable_rate or self.release_tangent or self.min_release_separation > 0
-                or self.max_tether_length > 0 or self.max_reel_speed > 0 or self.min_tension_separation > 0)
 
 
 @dataclass(frozen=True)
@@ -115,6 +122,9 @@ class LoftingProblem:
         'paper' (analytic arcs, Eq. 9 and 11-22) or 'hill' (Eq. 3 integrated numerically).
     side : SideConditions
         Side conditions and limits.
+    max_solve_time : float
+        Planning time budget (s): the structure search returns the best feasible plan found
+        within it, and says so when the budget ended the search.
     """
 
     v0: float = 10.0
@@ -125,9 +135,10 @@ class LoftingProblem:
     tension_arcs: object = 1
     model: str = "paper"
     side: SideConditions = field(default_factory=SideConditions)
+    max_solve_time: float = DEFAULT_MAX_SOLVE_TIME
 
     def __post_init__(self):
-        for name in ("v0", "tau_max", "t_final", "orbit_period"):
+        for name in ("v0", "tau_max", "t_final", "orbit_period", "max_solve_time"):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         check_choice("objective", self.objective, OBJECTIVES)
         check_choice("model", self.model, MODELS)

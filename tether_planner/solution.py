@@ -13,6 +13,8 @@ from dataclasses import dataclass, field
 def _json_number(value):
     if isinstance(value, bool) or value is None:
         return value
+    if type(value).__name__ == "bool_":
+        return bool(value)  # a numpy bool is not a number in JSON
     if isinstance(value, (int,)):
         return value
     value = float(value)
@@ -22,6 +24,8 @@ def _json_number(value):
 def _json_value(value):
     if isinstance(value, (tuple, list)):
         return [_json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
     if isinstance(value, str):
         return value
     return _json_number(value)

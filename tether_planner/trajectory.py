@@ -113,6 +113,11 @@ def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, o
         smallest r on the tension arcs (m, inf with none); smallest r after the payload
         first leaves the orbiter (m: every point of the plan but the ejection instant; the
         interior local minima and ends of each arc).
+    per_arc : ndarray, shape (n, k + 1, 3)
+        For each arc: its largest r (m), its smallest r (m; the first arc's without the
+        ejection instant) and its largest -r_dot (m/s; -inf on free arcs). Each is a smooth
+        function of the plan where the whole-plan extremes (their maxima and minima over the
+        arcs) have kinks, so the optimizer constrains the arcs one by one.
     """
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
@@ -124,6 +129,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
     n, k = switch_times.shape
     release = np.empty((n, 4))
     out = np.empty((n, 6))
+    per_arc = np.empty((n, k + 1, 3))
     el, tension_ext, free_ext = np.empty(ELEMENT_SCRATCH), np.empty(5), np.empty(2)
     state, end = np.empty(4), np.empty(4)
     for j in range(n):
@@ -135,6 +141,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
             dt = max(arc_end - arc_start, 0.0)
             if i % 2:
                 tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
+                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = tension_ext[0], tension_ext[1], tension_ext[2]
                 r_max = max(r_max, tension_ext[0])
                 r_min_tension = min(r_min_tension, tension_ext[1])
                 r_min = min(r_min, tension_ext[1])
@@ -144,6 +151,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
             else:
                 free_arc_step(state, dt, omega, end)
                 free_arc_extremes_step(state, dt, omega, i == 0, free_ext)
+                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = free_ext[0], free_ext[1], -np.inf
                 r_max = max(r_max, free_ext[0])
                 r_min = min(r_min, free_ext[1])
             state[:] = end
@@ -151,7 +159,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
         release[j] = state
         out[j, 0], out[j, 1], out[j, 2], out[j, 3] = r_max, reel, reel_time, reel_radius
         out[j, 4], out[j, 5] = r_min_tension, r_min
-    return release, out
+    return release, out, per_arc
 
 
 def arc_durations(theta0, switch_times, t_final: float):

@@ -55,7 +55,8 @@ from msg_adapters.time import seconds_to_ns
 from msg_adapters.winch_profile import serialize_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
 from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
-from tether_planner.problem import MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions
+from tether_planner.problem import (DEFAULT_KEEP_OUT_RADIUS, DEFAULT_MAX_SOLVE_TIME, MAX_TENSION_ARCS, MODELS,
+                                    OBJECTIVES, RANGES, LoftingProblem, SideConditions)
 from tether_planner.warm_up import warm_up
 from tether_planner.winch_profile import MAX_PROFILE_POINTS, PayloadPath, WinchProfile, reduced_mass, sample_plan
 
@@ -105,6 +106,10 @@ PARAMETERS = (
                   RANGES["max_reel_speed"]),
     ParameterSpec("min_tension_separation", 0.0, "minimum separation while under tension [m]",
                   RANGES["min_tension_separation"]),
+    ParameterSpec("keep_out_radius", DEFAULT_KEEP_OUT_RADIUS, "radius of the sphere around the orbiter the payload "
+                  "never re-enters once it has left it [m]; 0 = none", RANGES["keep_out_radius"]),
+    ParameterSpec("max_solve_time", DEFAULT_MAX_SOLVE_TIME, "planning time budget [s]: the best feasible plan "
+                  "found within it is returned", RANGES["max_solve_time"]),
     ParameterSpec("payload_mass", 100.0, "payload mass [kg]", (1e-3, 1e7)),
     ParameterSpec("orbiter_mass", 100000.0, "orbiter mass [kg]", (1e-3, 1e9)),
     ParameterSpec("profile_rate", 1.0, "winch-profile points per second of plan time [Hz] "
@@ -133,7 +138,8 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
     side = SideConditions(
         zero_release_cable_rate=values["zero_release_cable_rate"], release_tangent=values["release_tangent"],
         min_release_separation=values["min_release_separation"], max_tether_length=values["max_tether_length"],
-        max_reel_speed=values["max_reel_speed"], min_tension_separation=values["min_tension_separation"])
+        max_reel_speed=values["max_reel_speed"], min_tension_separation=values["min_tension_separation"],
+        keep_out_radius=values["keep_out_radius"])
     limit = side.max_tether_length
     for name in ("min_release_separation", "min_tension_separation"):
         if limit > 0.0 and getattr(side, name) > limit:
@@ -142,7 +148,8 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
     arcs = values["tension_arcs"]
     return LoftingProblem(v0=values["v0"], tau_max=values["tau_max"], t_final=values["t_final"],
                           orbit_period=values["orbit_period"], objective=values["objective"],
-                          tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side)
+                          tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side,
+                          max_solve_time=values["max_solve_time"])
 
 
 STAMP_MAX_S = 2**31 - 1

@@ -1,0 +1,121 @@
+"""The decision vector of a plan and the operations on it that keep it a plan.
+
+z = [theta0 (rad), t_1/T_f, ..., t_k/T_f]: the ejection angle of Eq. 23 and the
+k = 2N - 1 switching times of N tension arcs as fractions of T_f (tension on at
+t_1, off at t_2, ...). Every arc is kept at least MIN_ARC_FRACTION of T_f long,
+so the arc order never flips while optimizing.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+MIN_ARC_FRACTION = 1e-4
+"""Shortest arc allowed while optimizing, as a fraction of T_f."""
+
+
+def split(z):
+    """Ejection angles (m,) (rad) and switching fractions (m, k) of the rows of z."""
+    z = np.atleast_2d(z)
+    return z[:, 0], z[:, 1:]
+
+
+def to_z(theta0: float, switch_times, t_final: float) -> np.ndarray:
+    """z of a plan given in physical units: theta0 (rad), switching times (s), T_f (s)."""
+    return np.r_[float(theta0), np.asarray(switch_times, dtype=float) / float(t_final)]
+
+
+def arc_fractions(z) -> np.ndarray:
+    """Arc durations as fractions of T_f of a decision vector z (n,) or of each row of z (m, n)."""
+    u = np.asarray(z, dtype=float)[..., 1:]
+    arcs = np.empty(u.shape[:-1] + (u.shape[-1] + 1,))
+    arcs[..., 0] = u[..., 0]
+    arcs[..., 1:-1] = u[..., 1:] - u[..., :-1]
+    arcs[..., -1] = 1.0 - u[..., -1]
+    return arcs
+
+
+def ordering_ok(z) -> bool:
+    """Arcs in order and no shorter than the minimum (with SLSQP's rounding allowance)."""
+    return bool((arc_fractions(z) >= MIN_ARC_FRACTION * (1.0 - 1e-6)).all())
+
+
+def project_order(z):
+    """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
+    z = np.array(z, dtype=float)
+    bounds = [0.0, *z[1:].tolist(), 1.0]
+    if all(b - a >= MIN_ARC_FRACTION for a, b in zip(bounds, bounds[1:])):
+        return z
+    k = z.size - 1
+    lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
+    hi = 1.0 - MIN_ARC_FRACTION * np.arange(k, 0, -1)
+    u = np.clip(z[1:], lo, hi)
+    for i in range(1, k):
+        u[i] = max(u[i], u[i - 1] + MIN_ARC_FRACTION)
+    z[1:] = np.minimum(u, hi)
+    return z
+
+
+def project_rows(z):
+    """:func:`project_order` of every row of z (m, n); rows already in order are not copied one by one."""
+    z = np.array(z, dtype=float, ndmin=2)
+    for i in np.flatnonzero((arc_fractions(z) < MIN_ARC_FRACTION).any(axis=1)):
+        z[i] = project_order(z[i])
+    return z
+
+
+def degenerate(z) -> bool:
+    """Some arc has shrunk to the minimum length: the structure wants fewer arcs."""
+    return bool((arc_fractions(z) <= 1.5 * MIN_ARC_FRACTION).any())
+
+
+def warm_start(z, t_old: float, t_new: float) -> np.ndarray:
+    """Move a plan from T_f = t_old to t_new (s) keeping the time from each switch to release."""
+    z = np.asarray(z, dtype=float).copy()
+    z[1:] = 1.0 - (1.0 - z[1:]) * t_old / t_new
+    return project_order(z)
+
+
+def insert_arc_pair(z, at: float, width: float) -> np.ndarray:
+    """Open an arc [at, at + width] (fractions of T_f) of the other kind inside plan z.
+
+    Inside a free arc the new arc is a tension arc, inside a tension arc a coast: either
+    way the plan gains one tension arc (two switching times).
+    """
+    z = np.asarray(z, dtype=float)
+    u = np.sort(np.r_[z[1:], at, at + width])
+    return project_order(np.r_[z[0], u])
+
+
+_PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31)
+
+
+@functools.lru_cache(maxsize=None)
+def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
+    """Quasi-random N-arc plans z, shape (samples, 2N): theta0 uniform, arc durations uniform on the simplex.
+
+    A Halton sequence with a fixed random shift per dimension (seeded by N, so the sample
+    and every plan found from it are reproducible) is low-discrepancy in the 2N dimensions;
+    sorting the last 2N - 1 coordinates maps the unit cube onto ordered switching fractions.
+    Cached: the sample depends on nothing else. Written here rather than taken from
+    scipy.stats.qmc because importing scipy.stats costs more than half a second.
+    """
+    dim = 2 * n_arcs
+    index = np.arange(1, samples + 1)
+    shift = np.random.default_rng(n_arcs).random(dim)
+    x = np.empty((samples, dim))
+    for j, base in enumerate(_PRIMES[:dim]):
+        digits = int(math.ceil(math.log(samples + 1) / math.log(base))) + 1
+        value, i, scale = np.zeros(samples), index.copy(), 1.0
+        for _ in range(digits):
+            scale /= base
+            value += (i % base) * scale
+            i //= base
+        x[:, j] = (value + shift[j]) % 1.0
+    z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], np.sort(x[:, 1:], axis=1)])
+    out = project_rows(z)
+    out.flags.writeable = False
+    return out

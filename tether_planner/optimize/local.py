@@ -1,0 +1,637 @@
+"""Local solvers: from a start, the nearest local optimum of sign * Delta E under the side conditions.
+
+Derivatives are central finite differences of the analytic state solutions,
+evaluated as one vectorised batch per stencil (the paper also differentiates
+numerically, Eq. 26; the batch makes it cheap). Unconstrained problems use a
+modified Newton method with a backtracking line search, all starts iterated
+together; side conditions use active-set Lagrange-Newton steps (SQP) with
+exact finite-difference Hessians, SLSQP as a fallback. The reduced Hessian of
+the Lagrangian and the signs of the multipliers certify the result (KKT).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass, replace
+
+import numpy as np
+from scipy.optimize import minimize
+
+from ..problem import LoftingProblem
+from .decision import MIN_ARC_FRACTION, arc_fractions, degenerate, ordering_ok, project_order, project_rows
+from .model import PlanModel, needs_extremes, side_conditions, violations
+
+STEP_THETA = 1e-4
+"""Finite-difference step in theta0 (rad)."""
+STEP_TIME = 1e-5
+"""Finite-difference step in t/T_f (dimensionless)."""
+GRADIENT_TOLERANCE = 1e-8
+"""Convergence: |grad_z Delta E| <= tol * (|Delta E| + 1 J/kg)."""
+NEAR_PASS_FRACTION = 1e-4
+NEAR_PASS_DISTANCE = 10.0
+"""A tension arc closer to the orbiter than NEAR_PASS_DISTANCE (m) or NEAR_PASS_FRACTION of the
+tether length passes through it: Delta E has a ridge there and the Hessian test does not apply."""
+
+
+def near_pass_distance(max_tether_length: float) -> float:
+    """Separation (m) below which a tension arc counts as passing through the orbiter."""
+    return max(NEAR_PASS_DISTANCE, NEAR_PASS_FRACTION * max_tether_length)
+
+
+ROUNDING_GAIN = 1e-13
+"""Also converged when a Newton step would gain less than this x |Delta E| (rounding level)."""
+KKT_GRADIENT_TOLERANCE = 1e-6
+"""KKT evidence: the projected gradient is ~0 when |grad L| <= tol * (|Delta E| + 1 J/kg) (looser than the
+solver's GRADIENT_TOLERANCE, which a stall on a constraint boundary need not reach)."""
+CONSTRAINT_TOLERANCE = 1e-6
+"""Side conditions hold when violated by at most tol x their scale (m, m/s)."""
+MAX_NEWTON_ITERATIONS = 60
+LINE_SEARCH_BATCH = 6
+LINE_SEARCH_ROUNDS = 2
+"""Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six (the first
+round evaluated together with the full step)."""
+SLSQP_MAX_ITERATIONS = 40
+SQP_MAX_ITERATIONS = 60
+ACTIVE_TOLERANCE = 1e-9
+"""A constraint (scaled to its limit) within this of its bound joins the working set."""
+SLSQP_RESTARTS = 4
+MIN_STEP_SCALE = 1e-3
+INITIAL_RADIUS = 0.2
+PRUNE_AFTER = 3
+PRUNE_GAP = 0.05
+PRUNE_KEEP = 3
+"""Multi-start Newton drops, after PRUNE_AFTER iterations, starts whose Delta E trails the
+best start's by more than PRUNE_GAP (relative), always keeping the PRUNE_KEEP best, and
+every start still below one that has already converged."""
+
+
+@functools.lru_cache(maxsize=None)
+def _unit_steps(n: int) -> np.ndarray:
+    """Default finite-difference steps of [theta0, u_1..u_k] (rad, fractions of T_f)."""
+    return np.r_[STEP_THETA, np.full(n - 1, STEP_TIME)]
+
+
+@functools.lru_cache(maxsize=None)
+def _step_caps(n: int) -> np.ndarray:
+    """Largest Newton step at radius 1: 0.5 rad in theta0, 0.1 T_f in each switching time."""
+    return np.r_[0.5, np.full(n - 1, 0.1)]
+
+
+def _steps(n: int, scale: float = 1.0) -> np.ndarray:
+    return scale * _unit_steps(n)
+
+
+def _gradient_stencil(z, scale: float = 1.0):
+    n = z.size
+    h = _steps(n, scale)
+    eye = np.eye(n) * h
+    return np.vstack([z, z + eye, z - eye]), h
+
+
+@functools.lru_cache(maxsize=None)
+def _hessian_pattern(n: int):
+    """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the four corners of each
+    pair i < j) as an (m, n) array, and the pairs as index arrays (i, j)."""
+    eye = np.eye(n)
+    i, j = np.triu_indices(n, 1)
+    corners = [eye[i] + eye[j], eye[i] - eye[j], -eye[i] + eye[j], -eye[i] - eye[j]]
+    rows = np.vstack([np.zeros((1, n)), eye, -eye, np.stack(corners, axis=1).reshape(-1, n)])
+    return rows, (i, j)
+
+
+def _hessian_stencil(z, scale: float = 1.0):
+    n = z.size
+    h = _steps(n, scale)
+    pattern, pairs = _hessian_pattern(n)
+    return z + pattern * h, h, pairs
+
+
+def _derivatives(values, n, h, pairs):
+    """Gradient and Hessian from function values on the Hessian stencil.
+
+    ``values`` (..., m) and the steps ``h`` (..., n) may carry leading batch axes
+    (one stencil per start); the outputs then have them too: (..., n) and (..., n, n).
+    """
+    f0, fp, fm = values[..., :1], values[..., 1:n + 1], values[..., n + 1:2 * n + 1]
+    grad = (fp - fm) / (2.0 * h)
+    hess = np.zeros(values.shape[:-1] + (n, n))
+    diagonal = np.arange(n)
+    hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
+    i, j = pairs
+    corners = values[..., 2 * n + 1:].reshape(values.shape[:-1] + (-1, 4))
+    mixed = corners @ np.array([1.0, -1.0, -1.0, 1.0]) / (4.0 * h[..., i] * h[..., j])
+    hess[..., i, j] = mixed
+    hess[..., j, i] = mixed
+    return grad, hess
+
+
+@dataclass(frozen=True)
+class LocalResult:
+    """Optimizer outcome in z; ``grad``/``hess`` are of the maximised sign * Delta E (Lagrangian)."""
+
+    z: np.ndarray
+    value: float
+    grad: np.ndarray
+    hess: np.ndarray
+    nit: int
+    success: bool
+    message: str
+    violation: dict
+    active_jacobian: np.ndarray = None
+    step_scale: float = 1.0
+    corner: bool = False
+    multipliers: dict = None
+    """KKT multipliers of the active constraints by name (side conditions, and ``arc i`` for an arc
+    at its minimum length): grad F + sum(mu grad c) = 0 with mu >= 0 for an inequality c >= 0."""
+
+
+def _newton_steps(grads, hessians, radius):
+    """Ascent steps -H^-1 g with H's eigenvalues forced negative (modified Newton), one per row.
+
+    grads (k, n), hessians (k, n, n); step k is capped at radius[k] x (0.5 rad in
+    theta0, 0.1 T_f in each switching time).
+    """
+    w, v = np.linalg.eigh(hessians)
+    size = np.abs(w)
+    w_mod = -np.maximum(size, 1e-6 * np.maximum(size.max(axis=1, keepdims=True), 1e-12))
+    along = np.einsum("kji,kj->ki", v, grads) / w_mod
+    steps = -np.einsum("kij,kj->ki", v, along)
+    limit = radius[:, None] * _step_caps(grads.shape[1])
+    shrink = np.minimum(1.0, np.min(limit / np.maximum(np.abs(steps), 1e-300), axis=1))
+    return steps * shrink[:, None]
+
+
+def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, points=None):
+    """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation.
+
+    ``points`` (m, n), optional, are evaluated in the same batch; their values of
+    sign * Delta E come back as a fifth output.
+    """
+    k, n = z_batch.shape
+    h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(n)
+    pattern, pairs = _hessian_pattern(n)
+    pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
+    extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
+    values = sign * model.energy_gain(np.vstack([pts, extra]))
+    f = values[:pts.shape[0]].reshape(k, -1)
+    grads, hessians = _derivatives(f, n, h, pairs)
+    peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
+    result = (f[:, 0], grads, hessians, peak)
+    return result if points is None else result + (values[pts.shape[0]:],)
+
+
+def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
+    """Maximise sign * Delta E from each start (rows of z0) by modified Newton steps.
+
+    The starts are iterated together so every finite-difference stencil and
+    line-search trial of all of them is one batched evaluation. The full Newton
+    step is tried with its whole stencil, so an accepted step (the usual case)
+    costs one evaluation; only a rejected one backtracks point by point.
+    Returns one LocalResult per start.
+    """
+    z = project_rows(z0)
+    k, n = z.shape
+    active = np.ones(k, dtype=bool)
+    success = np.zeros(k, dtype=bool)
+    nit = np.zeros(k, dtype=int)
+    message = ["maximum iterations reached"] * k
+    # A rejected Newton step means the finite differences do not resolve the
+    # curvature (typically a pass within metres of the orbiter): shrink that
+    # start's steps, down to MIN_STEP_SCALE of the defaults.
+    scales = np.ones(k)
+    # Step-cap radius per start, trust-region style: the grid starts lie within a grid
+    # spacing of their peak, and Delta E is sharply curved in the switching times.
+    radius = np.full(k, INITIAL_RADIUS)
+    f0, grads, hessians, peak = stencil_derivatives(model, sign, z)
+    corner = np.zeros(k, dtype=bool)
+    for iteration in range(max_iter):
+        if iteration >= PRUNE_AFTER and k > 1:
+            behind = f0 < f0.max() - PRUNE_GAP * abs(f0.max())
+            behind[np.argsort(-f0)[:PRUNE_KEEP]] = False
+            if np.any(success):
+                done = f0[success].max()
+                behind |= f0 < done - 1e-9 * abs(done)
+            for i in np.flatnonzero(active & behind):
+                active[i], message[i] = False, "abandoned: behind another start"
+        finite = np.isfinite(grads).all(axis=1) & np.isfinite(hessians).all(axis=(1, 2))
+        flat = np.linalg.norm(grads, axis=1) <= GRADIENT_TOLERANCE * (np.abs(f0) + 1.0)
+        for i in np.flatnonzero(active & ~finite):
+            active[i], message[i] = False, "non-finite derivatives"
+        for i in np.flatnonzero(active & flat):
+            active[i], success[i], message[i] = False, True, "gradient below tolerance"
+        idx = np.flatnonzero(active)
+        if idx.size == 0:
+            break
+        nit[idx] += 1
+        steps = dict(zip(idx, _newton_steps(grads[idx], hessians[idx], radius[idx])))
+        for i in list(idx):
+            # The quadratic model's predicted gain is below the rounding of Delta E:
+            # the finite-difference gradient is noise, further steps cannot gain.
+            if 0.5 * abs(float(grads[i] @ steps[i])) <= ROUNDING_GAIN * (abs(f0[i]) + 1.0):
+                _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "predicted gain below rounding")
+                del steps[i]
+        idx = np.array(sorted(steps), dtype=int)
+        if idx.size == 0:
+            break
+        step_rows = np.array([steps[i] for i in idx])
+        trials = project_rows(z[idx] + step_rows)
+        # The first backtracking lengths ride along with the full step's stencil, so a
+        # rejected step needs no extra evaluation unless all of them fail too.
+        lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
+        shorter = project_rows((z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
+        ft, gt, ht, pt, f_short = stencil_derivatives(model, sign, trials, scales[idx], shorter)
+        f_short = f_short.reshape(len(idx), lengths.size)
+        shorter = shorter.reshape(len(idx), lengths.size, n)
+        pending, moved = [], []
+        for j, i in enumerate(idx):
+            if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
+                _accept(z, i, trials[j], active, success, message)
+                f0[i], grads[i], hessians[i], peak[i] = ft[j], gt[j], ht[j], pt[j]
+                # A full step succeeded: the model resolves the curvature again, and the
+                # default steps keep rounding noise out of the reported Hessian.
+                scales[i] = min(1.0, 10.0 * scales[i])
+                radius[i] = min(1.0, 2.0 * radius[i])
+            else:
+                scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
+                radius[i] = max(0.25 * radius[i], 1e-6)
+                ok = [q for q in range(lengths.size) if _armijo(f_short[j, q], f0[i], grads[i], shorter[j, q] - z[i])]
+                if ok:
+                    _accept(z, i, shorter[j, ok[0]], active, success, message)
+                    moved.append(i)
+                else:
+                    steps[i] = lengths[-1] * steps[i]
+                    pending.append(i)
+        for round_ in range(1, LINE_SEARCH_ROUNDS):
+            if not pending:
+                break
+            # All further backtracking lengths of all pending starts in one batch;
+            # the longest step with sufficient ascent wins.
+            lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
+            step_rows = np.array([steps[i] for i in pending])
+            trials = project_rows((z[pending, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
+            ft = (sign * model.energy_gain(trials)).reshape(len(pending), -1)
+            trials = trials.reshape(len(pending), lengths.size, n)
+            still = []
+            for j, i in enumerate(pending):
+                ok = [q for q in range(lengths.size) if _armijo(ft[j, q], f0[i], grads[i], trials[j, q] - z[i])]
+                if ok:
+                    _accept(z, i, trials[j, ok[0]], active, success, message)
+                    moved.append(i)
+                else:
+                    still.append(i)
+            pending = still
+        for i in pending:
+            _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "line search failed")
+        if moved:
+            fm, gm, hm, pm = stencil_derivatives(model, sign, z[moved], scales[moved])
+            for j, i in enumerate(moved):
+                f0[i], grads[i], hessians[i], peak[i] = fm[j], gm[j], hm[j], pm[j]
+    for i in np.flatnonzero(active):
+        _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "maximum iterations reached")
+    return [LocalResult(z[i], sign * f0[i], grads[i], hessians[i], int(nit[i]), bool(success[i]), message[i], {},
+                    np.zeros((0, n)), float(scales[i]), bool(corner[i])) for i in range(k)]
+
+
+def _stop_at_noise(i, f0, grads, peak, active, success, corner, message, why):
+    """No further ascent is possible: a smooth optimum within noise, a corner, or a stall.
+
+    A corner maximum (every point of the finite-difference stencil lower, with
+    a large one-sided gradient) is where the payload reaches the orbiter as the
+    tension direction flips; Eq. 29's limit is one.
+    """
+    active[i] = False
+    if np.linalg.norm(grads[i]) <= 1e3 * GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0):
+        success[i], message[i] = True, why
+    elif peak[i]:
+        success[i] = corner[i] = True
+        message[i] = "corner maximum: every neighbour on the finite-difference stencil is lower"
+    else:
+        # Typically a ridge where a tension arc passes through the orbiter (h = 0):
+        # no ascent direction is found, but the Hessian test cannot verify it.
+        success[i] = True
+        message[i] = f"stalled ({why}) with a large gradient: Delta E is not smooth here"
+
+
+def _armijo(f_trial, f_old, grad, step) -> bool:
+    """Sufficient ascent, with an allowance for rounding in Delta E."""
+    return bool(np.isfinite(f_trial) and f_trial >= f_old + 1e-4 * float(grad @ step) - 1e-12 * (abs(f_old) + 1.0))
+
+
+def _accept(z, i, trial, active, success, message):
+    moved = np.abs(trial - z[i]).max()
+    z[i] = trial
+    if moved <= 1e-13:
+        active[i], success[i], message[i] = False, True, "step below tolerance"
+
+
+def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
+    """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
+    n = len(z0)
+    cache = {}
+    extremes = any(c.needs_extremes for c in conditions)
+
+    def evaluate_at(z):
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in cache:
+            pts, h = _gradient_stencil(np.asarray(z, dtype=float))
+            m = model.metrics(pts, need_all=extremes)
+            f = -sign * m["delta_e"]
+            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(len(conditions), pts.shape[0])
+            cache.clear()
+            cache[key] = (f[0], _central(f, n, h), cons[:, 0], np.array([_central(c, n, h) for c in cons]))
+        return cache[key]
+
+    # SLSQP starts its quasi-Newton model from the identity: work in y = d * z
+    # with d from the objective's curvature so all directions have comparable
+    # curvature (theta0 and the switching fractions differ by orders), and
+    # restart with a fresh scaling when the curvature has moved on.
+    z = np.asarray(z0, dtype=float)
+    nit = 0
+    for _ in range(SLSQP_RESTARTS):
+        _, _, hess, _ = stencil_derivatives(model, sign, z[None])
+        scale = abs(evaluate_at(z)[0]) + 1.0
+        d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
+        constraints = [{"type": "ineq", "fun": lambda y: _order_values(y / d), "jac": lambda y: _order_jac(n) / d}]
+        for i, c in enumerate(conditions):
+            constraints.append({"type": c.kind, "fun": lambda y, i=i: evaluate_at(y / d)[2][i],
+                                "jac": lambda y, i=i: evaluate_at(y / d)[3][i] / d})
+        res = minimize(lambda y: evaluate_at(y / d)[0] / scale, z * d,
+                       jac=lambda y: evaluate_at(y / d)[1] / scale / d, method="SLSQP", constraints=constraints,
+                       options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14})
+        moved = np.abs(res.x / d - z).max()
+        z, nit = res.x / d, nit + int(res.nit)
+        if res.success and moved < 1e-9:
+            break
+    # SLSQP can end outside the order constraints when it fails; the plan it reports must be ordered.
+    z = project_order(z)
+    res.nit = nit
+    f0, grad, cons, cjac = evaluate_at(z)
+    violation = violations(conditions, cons)
+    active = [i for i, c in enumerate(conditions) if c.kind == "eq" or cons[i] <= 1e-6]
+    order = _order_values(z)
+    order_active = np.flatnonzero(order <= 1e-9)
+    jac_active = np.vstack([cjac[active].reshape(-1, n), _order_jac(n)[order_active]])
+    hess, grad_l = _lagrangian_hessian(model, sign, z, conditions, active, -grad, jac_active)
+    return LocalResult(z, -sign * f0, grad_l, hess, int(res.nit), bool(res.success), str(res.message), violation,
+                   jac_active)
+
+
+def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
+    """F = sign * Delta E and every constraint (side conditions, then arc order) with
+    gradients and Hessians, from one batched evaluation of the Hessian stencil."""
+    n = z.size
+    pts, h, pairs = _hessian_stencil(z, scale)
+    m = model.metrics(pts, need_all=needs_extremes(conditions))
+    f, g, hess = sign * m["delta_e"][0], *_derivatives(sign * m["delta_e"], n, h, pairs)
+    values, grads, hessians = [], [], []
+    for c in conditions:
+        v = c.value(m) / c.scale
+        gc, hc = _derivatives(v, n, h, pairs)
+        values.append(v[0]), grads.append(gc), hessians.append(hc)
+    order = _order_values(z)
+    values += list(order)
+    grads += list(_order_jac(n))
+    hessians += [np.zeros((n, n))] * order.size
+    return f, g, hess, np.array(values), np.array(grads), np.array(hessians)
+
+
+def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITERATIONS) -> LocalResult:
+    """Maximise sign * Delta E under the side conditions by active-set Lagrange-Newton steps.
+
+    Exact (finite-difference) Hessians of the objective and of every constraint
+    give Newton convergence on the constraint manifold; the reduced Hessian is
+    made negative definite where it is not, and an l1 merit function with
+    batched backtracking globalises the steps.
+    """
+    n = len(z0)
+    kinds = [c.kind for c in conditions] + ["ineq"] * n
+    is_eq = np.array([k == "eq" for k in kinds])
+    z = project_order(np.asarray(z0, dtype=float))
+    f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+    lam = np.zeros(len(kinds))
+    working = is_eq | (c <= ACTIVE_TOLERANCE)
+    success, message, nit = False, "maximum iterations reached", 0
+    for nit in range(1, max_iter + 1):
+        lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
+        for _ in range(len(kinds)):
+            step, lam_w = _kkt_step(g, lagrangian_hess, a[working], c[working])
+            multipliers = np.zeros(len(kinds))
+            multipliers[working] = lam_w
+            drop = working & ~is_eq & (multipliers < 0.0)
+            if not np.any(drop):
+                break
+            working[np.argmin(np.where(drop, multipliers, np.inf))] = False
+        lam = multipliers
+        residual = np.linalg.norm(g + a[working].T @ lam[working])
+        violation = _violation(c, is_eq)
+        if residual <= GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-10:
+            success, message = True, "KKT conditions satisfied"
+            break
+        blocking = ~working & (a @ step < 0.0)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratios = np.where(blocking, -np.maximum(c, 0.0) / (a @ step), np.inf)
+        alpha_max = min(1.0, float(np.min(ratios))) if np.any(blocking) else 1.0
+        mu = 2.0 * max(np.abs(lam).max(), 1.0)
+        merit = f - mu * violation
+        lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
+        trials = project_rows(z + lengths[:, None] * step)
+        mt = model.metrics(trials, need_all=needs_extremes(conditions))
+        ct = np.array([[cd.value(mt)[j] / cd.scale for cd in conditions] + list(_order_values(trials[j]))
+                       for j in range(len(trials))])
+        merits = sign * mt["delta_e"] - mu * np.array([_violation(row, is_eq) for row in ct])
+        ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
+        if ok.size == 0:
+            message = "line search failed"
+            success = violation <= 1e-8 and residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0)
+            if violation <= 1e-8 and not success and _passes_orbiter(model, z):
+                # As in the unconstrained Newton stall: a ridge, not a failure to converge.
+                success, message = True, "stalled (line search failed) with a large gradient: Delta E is not smooth here"
+            break
+        moved = np.abs(trials[ok[0]] - z).max()
+        z = trials[ok[0]]
+        f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+        working = working | (is_eq | (c <= ACTIVE_TOLERANCE))
+        if moved <= 1e-14:
+            success, message = violation <= 1e-8, "step below tolerance"
+            break
+    names = [cd.label for cd in conditions] + [f"arc {i} length" for i in range(n)]
+    violation = violations(conditions, c[:len(conditions)])
+    lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
+    grad_l = g + a[working].T @ lam[working]
+    multipliers = {names[i]: float(lam[i]) for i in np.flatnonzero(working)}
+    return LocalResult(z, sign * f, grad_l, lagrangian_hess, nit, success, message, violation, a[working],
+                       multipliers=multipliers)
+
+
+def _passes_orbiter(model: PlanModel, z) -> bool:
+    """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
+    m = model.metrics(np.asarray(z)[None], need_all=True)
+    return bool(m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0]))
+
+
+def _violation(c, is_eq) -> float:
+    return float(np.sum(np.abs(c[is_eq])) + np.sum(np.maximum(-c[~is_eq], 0.0)))
+
+
+def _kkt_step(g, hess, a, c):
+    """Newton step of max F s.t. a p = -c, by the null-space method.
+
+    The range part restores the linearised constraints (minimum norm), the
+    null-space part is a Newton step on the constraint manifold with the reduced
+    Hessian made negative definite. Returns the step and the multipliers lambda
+    of grad F + H p + a^T lambda = 0 (least squares).
+    """
+    n = g.size
+    if a.shape[0]:
+        _, sv, vt = np.linalg.svd(a)
+        rank = int(np.sum(sv > 1e-12 * max(sv.max(), 1e-300)))
+        null = vt[rank:].T
+        p_range = np.linalg.lstsq(a, -c, rcond=None)[0]
+    else:
+        null, p_range = np.eye(n), np.zeros(n)
+    step = p_range
+    if null.size:
+        reduced = null.T @ hess @ null
+        w, v = np.linalg.eigh(reduced)
+        w_mod = -np.maximum(np.abs(w), 1e-8 * max(np.abs(w).max(), 1e-12))
+        rhs = null.T @ (g + hess @ p_range)
+        step = p_range - null @ (v @ ((v.T @ rhs) / w_mod))
+    lam = np.linalg.lstsq(a.T, -(g + hess @ step), rcond=None)[0] if a.shape[0] else np.zeros(0)
+    return step, lam
+
+
+def _central(values, n, h):
+    return (values[1:n + 1] - values[n + 1:2 * n + 1]) / (2.0 * h)
+
+
+def _order_values(z):
+    """Arc lengths minus the minimum, as fractions of T_f (>= 0 keeps the arc order)."""
+    return arc_fractions(z) - MIN_ARC_FRACTION
+
+
+def _order_jac(n):
+    k = n - 1
+    jac = np.zeros((k + 1, n))
+    for i in range(k + 1):
+        if i < k:
+            jac[i, 1 + i] = 1.0
+        if i > 0:
+            jac[i, i] = -1.0
+    return jac
+
+
+def _lagrangian_hessian(model: PlanModel, sign: float, z, conditions, active, grad_obj, jac_active):
+    """Gradient and Hessian of the Lagrangian of sign * Delta E (multipliers by least squares).
+
+    Returns the Lagrangian's gradient and its full Hessian in z; the certificate
+    projects the Hessian on the null space of ``jac_active``.
+    """
+    pts, h, pairs = _hessian_stencil(z)
+    m = model.metrics(pts, need_all=needs_extremes(conditions))
+    lag = sign * m["delta_e"]
+    n = z.size
+    if jac_active.size:
+        mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)
+        grad_obj = grad_obj - jac_active.T @ mu
+        for mu_i, i in zip(mu, active):
+            lag = lag - mu_i * conditions[i].value(m) / conditions[i].scale
+    return _derivatives(lag, n, h, pairs)[1], grad_obj
+
+
+def physical_derivatives(result: LocalResult, t_final: float):
+    """Gradient norm and reduced-Hessian eigenvalues in (rad, s) units of [theta0, t_i].
+
+    The Hessian is projected on the null space of the active constraints, so its
+    eigenvalues decide the type of extremum (the congruence with the unit scaling
+    keeps their signs).
+    """
+    n = result.z.size
+    d = np.r_[1.0, np.full(n - 1, 1.0 / t_final)]
+    grad = result.grad * d
+    hess = result.hess * np.outer(d, d)
+    jac = result.active_jacobian / d if result.active_jacobian is not None and result.active_jacobian.size else None
+    if jac is not None:
+        _, sv, vt = np.linalg.svd(jac)
+        rank = int(np.sum(sv > 1e-10 * sv.max()))
+        null = vt[rank:].T
+        hess = null.T @ hess @ null
+    eig = np.linalg.eigvalsh(hess) if hess.size else np.zeros(0)
+    return float(np.linalg.norm(grad)), eig
+
+
+def _is_local_max(eig, value) -> bool:
+    """All reduced-Hessian eigenvalues of sign*Delta E negative beyond FD noise."""
+    return bool(eig.size == 0 or np.all(eig < -1e-9 * (abs(value) + 1.0)))
+
+
+def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -> LocalResult:
+    """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
+
+    Batched Newton from every start first. Without side conditions that is the answer
+    (SQP only where Newton stalls at the arc-order bounds). With them, a Newton optimum
+    that satisfies every condition is a constrained local optimum too (the conditions are
+    inactive there); otherwise Lagrange-Newton (SQP) runs from the best ``sqp_starts``
+    infeasible Newton optima and from the first ``sqp_starts`` starts themselves (the
+    caller ranks them feasible-first), with SLSQP as a fallback when none succeeds.
+    """
+    starts = np.atleast_2d(np.asarray(z0, dtype=float))
+    free = _newton(model, problem.sign, starts)
+    conditions = side_conditions(problem, starts.shape[1] // 2)
+    if not conditions:
+        ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
+        if _settled(problem, ranked[0]):
+            return ranked[0]
+        # Newton stalls where an arc wants to vanish (the order bounds become
+        # active): the constrained solver handles those bounds.
+        return best_of(problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]])
+    free = _with_violations(model, conditions, free)
+    ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
+    if _settled(problem, ranked[0]):
+        return ranked[0]
+    outside = [r.z for r in ranked if not feasible(r)][:sqp_starts]
+    results = free + [_sqp(model, problem.sign, z, conditions) for z in outside + list(starts[:sqp_starts])]
+    best = best_of(problem, results)
+    if not (feasible(best) and best.success):
+        results.append(_slsqp(model, problem.sign, best.z, conditions))
+    return best_of(problem, results)
+
+
+def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
+    """Feasible, converged and a verified local optimum: no other solver needs to run."""
+    return feasible(result) and acceptable(result) and verified(problem, result)
+
+
+def _with_violations(model: PlanModel, conditions, results) -> list:
+    """The results with the side conditions' violations at their plans (one batched evaluation)."""
+    m = model.metrics(np.array([r.z for r in results]), need_all=needs_extremes(conditions))
+    values = [c.value(m) / c.scale for c in conditions]
+    out = []
+    for j, r in enumerate(results):
+        violation = violations(conditions, [v[j] for v in values])
+        out.append(replace(r, violation=violation))
+    return out
+
+
+def verified(problem: LoftingProblem, result: LocalResult) -> bool:
+    """Reduced Hessian negative definite, or a corner maximum checked on the stencil."""
+    return result.corner or _is_local_max(physical_derivatives(result, problem.t_final)[1], result.value)
+
+
+def rank(problem: LoftingProblem, result: LocalResult) -> tuple:
+    """Feasible first, then the larger sign * Delta E, then converged: a feasible plan worth more is a
+    better plan whatever the optimality evidence says (that is reported, not ranked)."""
+    return (feasible(result), problem.sign * result.value, acceptable(result))
+
+
+def best_of(problem: LoftingProblem, results) -> LocalResult:
+    """The best result by :func:`rank`."""
+    return max(results, key=lambda r: rank(problem, r))
+
+
+def acceptable(result: LocalResult) -> bool:
+    return result.success and ordering_ok(result.z) and not degenerate(result.z)
+
+
+def feasible(result: LocalResult) -> bool:
+    return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(result.z)
+

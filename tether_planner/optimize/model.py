@@ -1,0 +1,136 @@
+"""Batched evaluation of plans for the optimizer: Delta E and the side-condition quantities.
+
+One ``PlanModel`` per problem evaluates any batch of decision vectors z (see
+``decision``) in one call of the compiled arc kernels, and counts the plans it
+evaluated (``nfev``). ``side_conditions`` turns the problem's limits into
+constraint functions c(metrics) >= 0 (or == 0) on those batched metrics.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from ..evaluation import _numeric_metrics, plan_metrics
+from ..orbit import delta_e
+from ..problem import LoftingProblem
+from ..trajectory import cable_rate, release_states, separation
+from .decision import split
+
+
+class PlanModel:
+    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of decision vectors z."""
+
+    def __init__(self, problem: LoftingProblem):
+        self.problem = problem
+        self.orbit = problem.orbit
+        self.nfev = 0
+
+    def metrics(self, z, need_all: bool):
+        """``evaluation.plan_metrics`` of the rows of z; only the release quantities unless ``need_all``."""
+        theta0, u = split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self.nfev += theta0.size
+        if p.model == "hill":
+            rows = [_numeric_metrics(th, tuple(uu * t_f), p.v0, p.tau_max, t_f, self.orbit, "hill")
+                    for th, uu in zip(theta0, u)]
+            return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        if need_all:
+            return plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+        release = release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        return {"release_state": release, "delta_e": delta_e(release, self.orbit),
+                "release_cable_rate": cable_rate(release), "release_separation": separation(release)}
+
+    def energy_gain(self, z):
+        """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
+        p, t_f = self.problem, self.problem.t_final
+        if p.model == "hill":
+            return self.metrics(z, need_all=False)["delta_e"]
+        theta0, u = split(z)
+        self.nfev += theta0.size
+        return delta_e(release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit)
+
+
+@dataclass(frozen=True)
+class Condition:
+    """One side condition c(metrics) >= 0 ('ineq') or == 0 ('eq'), in units of ``scale``.
+
+    A limit on the path is imposed arc by arc (``arc`` is the arc's index), since each arc's
+    extreme is smooth in the plan where the whole plan's extreme, their maximum, has kinks.
+    """
+
+    name: str
+    kind: str
+    value: Callable
+    scale: float
+    arc: int = None
+
+    @property
+    def needs_extremes(self) -> bool:
+        """True when the condition depends on more than the release state."""
+        return self.arc is not None
+
+    @property
+    def label(self) -> str:
+        """The name, with the arc for a per-arc condition."""
+        return self.name if self.arc is None else f"{self.name} (arc {self.arc})"
+
+
+def _per_arc(name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False) -> list:
+    """One condition per arc (per tension arc when ``tension_only``): value(m, i) >= 0 for arc i."""
+    return [Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
+            for i in range(2 * n_arcs) if i % 2 or not tension_only]
+
+
+def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
+    """The imposed side conditions of an N-tension-arc plan as functions of the batched metrics."""
+    s = problem.side
+    out = []
+    if s.zero_release_cable_rate:
+        out.append(Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0))
+    if s.release_tangent:
+        out.append(Condition("release_tangent", "eq", lambda m: m["release_state"][:, 2], 1.0))
+    if s.min_release_separation > 0:
+        out.append(Condition("min_release_separation", "ineq",
+                             lambda m: m["release_separation"] - s.min_release_separation, s.min_release_separation))
+    if s.max_tether_length > 0:
+        out += _per_arc("max_tether_length", n_arcs, lambda m, i: s.max_tether_length - m["arc_max_separation"][:, i],
+                        s.max_tether_length)
+    if s.max_reel_speed > 0:
+        out += _per_arc("max_reel_speed", n_arcs, lambda m, i: s.max_reel_speed - m["arc_max_reel_in_speed"][:, i],
+                        s.max_reel_speed, tension_only=True)
+    if s.min_tension_separation > 0:
+        out += _per_arc("min_tension_separation", n_arcs,
+                        lambda m, i: m["arc_min_separation"][:, i] - s.min_tension_separation,
+                        s.min_tension_separation, tension_only=True)
+    if s.keep_out_radius > 0:
+        out += _per_arc("keep_out_radius", n_arcs, lambda m, i: m["arc_min_separation"][:, i] - s.keep_out_radius,
+                        s.keep_out_radius)
+    return tuple(out)
+
+
+def violations(conditions, values) -> dict:
+    """Violation (>= 0, in units of the scale) of each side condition by name, the worst over its arcs.
+
+    ``values`` holds c / scale of each condition at one plan.
+    """
+    out = {}
+    for c, v in zip(conditions, values):
+        out[c.name] = max(out.get(c.name, 0.0), float(-v if c.kind == "ineq" else abs(v)), 0.0)
+    return out
+
+
+def needs_extremes(conditions) -> bool:
+    """True when any of the conditions needs the arcs' extremes (``PlanModel.metrics(need_all=True)``)."""
+    return any(c.needs_extremes for c in conditions)
+
+
+def total_violation(conditions, metrics) -> np.ndarray:
+    """Sum over the conditions of each row's violation in units of the condition's scale (>= 0)."""
+    out = 0.0
+    for c in conditions:
+        v = c.value(metrics) / c.scale
+        out = out + (np.abs(v) if c.kind == "eq" else np.maximum(-v, 0.0))
+    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics["delta_e"]))

@@ -1,0 +1,249 @@
+"""``plan`` and ``family``: the public entry points, and the PlanSolution they return.
+
+``plan`` runs the structure search (``search``) in the paper's model, refines
+the winner under the full Hill model when asked, and assembles the report: the
+plan's evaluation, the local-optimality evidence (reduced Hessian, and for
+constrained optima the active conditions with their KKT multipliers), the
+Pontryagin certificate, and one record per arc structure tried.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import replace
+from typing import Callable
+
+import numpy as np
+
+from .. import pmp
+from ..evaluation import build_evaluation, plan_metrics
+from ..problem import MAX_TENSION_ARCS, LoftingProblem
+from ..solution import PlanSolution
+from ..two_body import model_validity
+from .decision import degenerate, ordering_ok, to_z, warm_start
+from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
+                    best_of, feasible, near_pass_distance, physical_derivatives, refine, verified)
+from .model import PlanModel, side_conditions
+from .search import Budget, StructureOutcome, search
+from .starts import gravity_free_start
+
+
+def certify(problem: LoftingProblem, z, metrics) -> dict:
+    """Pontryagin certificate of the plan z (see ``pmp``), with the side conditions' activity.
+
+    ``metrics`` are the batched metrics of z (``plan_metrics`` keys, leading axis of length 1).
+    """
+    active = any(float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
+                 for c in side_conditions(problem, len(z) // 2))
+    try:
+        return pmp.certificate(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]), v0=problem.v0,
+                               tau_max=problem.tau_max, t_final=problem.t_final, orbit=problem.orbit,
+                               model=problem.model, sign=problem.sign, side_conditions_active=active)
+    except ArithmeticError as exc:
+        # A failed check must not turn a plan into a failure: it is reported as uncertified.
+        return {"pmp_certified": False, "pmp_error": str(exc)}
+
+
+def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
+    """First-order evidence with the active constraints.
+
+    Which side conditions are active at the plan (by name; a path limit is active when it is
+    at its bound on some arc), the KKT multiplier of each active constraint (>= 0 for a limit
+    c >= 0 that holds the plan back; per arc for path limits, and ``arc i length`` for an arc
+    at its minimum length), and the norm of the projected gradient (the Lagrangian's, J/kg per
+    unit of z), which vanishes at a constrained optimum.
+    """
+    conditions = side_conditions(problem, result.z.size // 2)
+    active = [c for c in conditions
+              if c.kind == "eq" or float(np.ravel(c.value(metrics))[0]) <= 1e3 * ACTIVE_TOLERANCE * c.scale]
+    multipliers = result.multipliers or {}
+    kinds = {c.label: c.kind for c in conditions}
+    signs = all(mu >= -1e-6 * (abs(result.value) + 1.0) for label, mu in multipliers.items()
+                if kinds.get(label, "ineq") == "ineq")
+    grad = float(np.linalg.norm(result.grad))
+    return {"kkt_active_conditions": sorted({c.name for c in active}),
+            "kkt_multipliers": {label: float(mu) for label, mu in multipliers.items()},
+            "kkt_projected_gradient": grad,
+            "kkt_satisfied": bool(signs and grad <= KKT_GRADIENT_TOLERANCE * (abs(result.value) + 1.0))}
+
+
+def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome) -> dict:
+    """What ``structures_tried`` reports of one structure: value, feasibility, convergence, certificate
+    and what the winch must do for it."""
+    r = outcome.result
+    m = model.metrics(r.z[None], need_all=True)
+    return {"tension_arcs": outcome.tension_arcs, "delta_e_j_kg": float(r.value),
+            "feasible": feasible(r), "converged": acceptable(r),
+            "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
+            "max_tether_length_m": float(m["max_tether_length"][0]),
+            "max_reel_in_speed_m_s": float(np.maximum(m["max_reel_in_speed"][0], 0.0)),
+            "solve_time_s": float(outcome.solve_time)}
+
+
+def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_arcs: int, note: str,
+              tried, t0: float) -> PlanSolution:
+    t_f = problem.t_final
+    theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
+    switch = tuple(float(u * t_f) for u in result.z[1:])
+    metrics = model.metrics(result.z[None], need_all=True)
+    m = {k: v[0] for k, v in metrics.items()}
+    evaluation = build_evaluation(theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m)
+    grad_norm, eig = physical_derivatives(result, t_f)
+    violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
+    is_feasible = not violated and ordering_ok(result.z)
+    kind = "maximum" if problem.objective == "loft" else "minimum"
+    near_pass = evaluation.min_separation_under_tension < near_pass_distance(evaluation.max_tether_length)
+    local = verified(problem, result) and (result.corner or not near_pass)
+    kkt = kkt_evidence(problem, result, metrics)
+    verdict = f"verified local {kind}" if local else f"not a verified local {kind}"
+    if kkt["kkt_active_conditions"]:
+        verdict += (f" under the active {', '.join(kkt['kkt_active_conditions'])} "
+                    f"(KKT {'satisfied' if kkt['kkt_satisfied'] else 'not satisfied'})")
+    if near_pass and result.corner:
+        verdict += (f" by its neighbours: a corner where the payload passes "
+                    f"{evaluation.min_separation_under_tension:.3g} m from the orbiter")
+    elif near_pass:
+        verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
+                    "Delta E is not smooth there; keep_out_radius avoids it)")
+    if not is_feasible:
+        status = "INFEASIBLE"
+        message = "infeasible: " + ", ".join(
+            f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
+            else "infeasible: switching times out of order"
+    elif degenerate(result.z):
+        status = "NOT_CONVERGED"
+        message = (f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero length "
+                   "(a structure with fewer arcs does at least as well)")
+    elif not result.success:
+        status, message = "NOT_CONVERGED", f"not converged: {result.message}"
+    else:
+        status = "OK"
+        message = f"converged ({note}); {verdict}"
+    certificate = dict(certify(problem, result.z, metrics), **kkt)
+    return PlanSolution(
+        evaluation=evaluation, objective=problem.objective, success=bool(result.success), feasible=is_feasible,
+        status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
+        gradient_norm=grad_norm, hessian_eigenvalues=tuple(problem.sign * float(e) for e in eig),
+        local_optimum=local,
+        solve_time=time.perf_counter() - t0, tension_arcs=n_arcs, structures_tried=tuple(tried),
+        certificate=certificate, extra=model_validity(evaluation),
+    )
+
+
+def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> PlanSolution:
+    """Optimal plan for ``problem``: theta0 and the switching times maximising Delta E (Eq. 25-26).
+
+    Parameters
+    ----------
+    problem : LoftingProblem
+        Mission, objective, number of tension arcs (N: the best plan with at most N; 'auto':
+        at most MAX_TENSION_ARCS), side conditions and the time budget ``max_solve_time`` (s).
+    should_stop : callable, optional
+        Polled between stages of the search; when it returns True the search ends as if the
+        budget were spent (a node shutting down uses it).
+
+    Returns
+    -------
+    PlanSolution
+        Never raises for a valid problem: failures come back with ``success=False``
+        or ``feasible=False`` and a message naming the cause.
+    """
+    t0 = time.perf_counter()
+    model = PlanModel(problem)
+    try:
+        return _plan(problem, model, t0, Budget(problem.max_solve_time, should_stop))
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
+
+
+def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str) -> PlanSolution:
+    z = gravity_free_start(problem)
+    t_f = problem.t_final
+    m = {k: v[0] for k, v in plan_metrics(z[:1], z[None, 1:] * t_f, problem.v0, problem.tau_max, t_f,
+                                          problem.orbit).items()}
+    evaluation = build_evaluation(z[0], (z[1] * t_f,), problem.v0, problem.tau_max, t_f, problem.orbit,
+                                  problem.model, m)
+    return PlanSolution(evaluation=evaluation, objective=problem.objective, success=False, feasible=False,
+                        status="NOT_CONVERGED", message=message, nfev=model.nfev,
+                        solve_time=time.perf_counter() - t0)
+
+
+STRUCTURE_TIE = 1e-6
+"""Relative Delta E within which a structure with fewer tension arcs is preferred (an N-arc plan with
+an arc shrunk to nothing is the (N-1)-arc plan, and the simpler plan is the one to fly)."""
+
+
+def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutcome:
+    """The outcome with the fewest tension arcs among those as good as the best (feasible first)."""
+    best = best_of(problem, [o.result for o in outcomes])
+    floor = problem.sign * best.value - STRUCTURE_TIE * (abs(best.value) + 1.0)
+    return next(o for o in outcomes
+                if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
+
+
+def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
+    paper_problem = replace(problem, model="paper")
+    paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
+    max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
+    outcomes = search(paper_problem, paper_model, max_arcs, budget)
+    chosen = _fewest_arcs_among_best(paper_problem, outcomes)
+    best = chosen.result
+    tried = [_record(paper_problem, paper_model, o) for o in outcomes]
+    note = chosen.note
+    if len(outcomes) > 1:
+        note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
+    if len(outcomes) < max_arcs:
+        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {budget.reason}"
+    if problem.model == "hill":
+        model.nfev += paper_model.nfev
+        best = refine(model, problem, best.z)
+        note += "; refined under the full Hill model"
+    return _assemble(problem, best, model, chosen.tension_arcs, note, tried, t0)
+
+
+def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
+    """Solutions along T_f by continuation: each plan warm-starts the next.
+
+    Parameters
+    ----------
+    problem : LoftingProblem
+        Template problem; its ``t_final`` is replaced by each entry of ``t_finals``.
+    t_finals : sequence of float
+        Release times (s), visited in the given order.
+    progress : callable, optional
+        Called as ``progress(index, count, solution)`` after each plan.
+
+    Returns
+    -------
+    list of PlanSolution
+    """
+    out, previous = [], None
+    t_finals = [float(t) for t in t_finals]
+    for i, t_f in enumerate(t_finals):
+        sub = replace(problem, t_final=t_f)
+        sol = plan(sub) if previous is None else _plan_from(sub, previous)
+        if not sol.success:
+            fresh = plan(sub)
+            sol = fresh if fresh.success else sol
+        out.append(sol)
+        if sol.success:
+            previous = sol
+        if progress is not None:
+            progress(i, len(t_finals), sol)
+    return out
+
+
+def _plan_from(problem: LoftingProblem, previous: PlanSolution) -> PlanSolution:
+    """Warm-started plan from a neighbouring family member with the same arc structure."""
+    t0 = time.perf_counter()
+    model = PlanModel(problem)
+    ev = previous.evaluation
+    try:
+        result = refine(model, problem, warm_start(to_z(ev.theta0, ev.switch_times, ev.t_final), ev.t_final,
+                                                   problem.t_final))
+        if not acceptable(result):
+            return plan(problem)
+        return _assemble(problem, result, model, previous.tension_arcs, "continuation in T_f", (), t0)
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")

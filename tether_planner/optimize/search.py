@@ -1,0 +1,127 @@
+"""Global search over arc structures: the best plan with 1, 2, ... N tension arcs, within a time budget.
+
+For each number of tension arcs N the search screens a quasi-random sample of
+N-arc plans together with the best (N-1)-arc plan with one more arc opened at
+several places (``starts``), refines the best distinct candidates with the local
+solvers under every side condition (``local.refine``), and keeps the best. Since
+an (N-1)-arc plan is an N-arc plan with an empty arc, and the insertion starts
+begin there, the best N-arc value never falls below the best (N-1)-arc value.
+
+The Pontryagin certificate of a single arc is a local, necessary condition, so
+the search never stops because a plan is certified: ``auto`` tries every N up to
+MAX_TENSION_ARCS, and stops early only when the time budget is spent (or the
+caller asks it to stop), returning the best plan found so far.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, replace
+from typing import Callable
+
+import numpy as np
+
+from ..problem import RANGES, LoftingProblem
+from .decision import warm_start
+from .local import LocalResult, acceptable, best_of, feasible, refine, verified
+from .model import PlanModel, side_conditions
+from .starts import grid_starts, insertion_starts, screened_starts
+
+CONTINUATION_START = 900.0
+"""T_f (s) at which automatic continuation starts (short enough for the Eq. 29 start)."""
+CONTINUATION_STEP = 600.0
+"""Largest T_f increment (s) of one continuation step."""
+
+
+class Budget:
+    """The planning time budget (s, wall clock from creation) and an optional external stop request."""
+
+    def __init__(self, seconds: float, should_stop: Callable[[], bool] = None):
+        self.start = time.perf_counter()
+        self.deadline = self.start + seconds
+        self.should_stop = should_stop
+        self.reason = ""
+
+    def spent(self) -> bool:
+        """True (and ``reason`` set) once the budget is used up or a stop was requested."""
+        if not self.reason:
+            if self.should_stop is not None and self.should_stop():
+                self.reason = "stop requested"
+            elif time.perf_counter() >= self.deadline:
+                self.reason = f"time budget of {self.deadline - self.start:.3g} s used up"
+        return bool(self.reason)
+
+
+@dataclass(frozen=True)
+class StructureOutcome:
+    """The best plan found with exactly ``tension_arcs`` tension arcs, and what finding it cost."""
+
+    tension_arcs: int
+    result: LocalResult
+    note: str
+    solve_time: float
+    """Wall time of this structure's search (s)."""
+
+
+def _continuation_schedule(t_final: float) -> np.ndarray:
+    """Release times (s) from a short T_f (Eq. 29 works there) up to t_final."""
+    start = max(min(CONTINUATION_START, 0.5 * t_final), min(RANGES["t_final"][0], t_final))
+    steps = max(1, int(math.ceil((t_final - start) / CONTINUATION_STEP)))
+    return np.linspace(start, t_final, steps + 1)
+
+
+def continue_family(problem: LoftingProblem, z, t_from: float, schedule, counter: PlanModel) -> LocalResult:
+    """Follow the family from T_f = t_from (s) along ``schedule`` (s); returns the last result."""
+    result, t_prev = None, t_from
+    for t_f in schedule:
+        sub = replace(problem, t_final=float(t_f))
+        model = PlanModel(sub)
+        result = refine(model, sub, warm_start(z, t_prev, t_f))
+        counter.nfev += model.nfev
+        z, t_prev = result.z, t_f
+    return result
+
+
+def _one_arc(problem: LoftingProblem, model: PlanModel) -> tuple:
+    """Single tension arc: Eq. 29, grid and sampled starts, then continuation in T_f if that fails."""
+    starts = screened_starts(problem, model, 1, extra=grid_starts(problem, model)) if side_conditions(problem, 1) \
+        else grid_starts(problem, model)
+    direct = refine(model, problem, starts)
+    why = "best of Eq. 29, grid and sampled starts"
+    if (acceptable(direct) and verified(problem, direct)) or not feasible(direct):
+        # Continuation helps convergence, not feasibility.
+        return direct, why
+    schedule = _continuation_schedule(problem.t_final)
+    first = replace(problem, t_final=float(schedule[0]))
+    first_model = PlanModel(first)
+    seed = refine(first_model, first, grid_starts(first, first_model))
+    model.nfev += first_model.nfev
+    cont = continue_family(problem, seed.z, float(schedule[0]), schedule[1:], model) if schedule.size > 1 else seed
+    best = best_of(problem, [direct, cont])
+    note = why if best is direct else f"continuation in T_f from {schedule[0]:.0f} s in {schedule.size - 1} steps"
+    return best, note
+
+
+def _more_arcs(problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult) -> tuple:
+    """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened in it."""
+    extra = insertion_starts(fewer.z) if fewer is not None else ()
+    starts = screened_starts(problem, model, n_arcs, extra=extra)
+    return refine(model, problem, starts), f"best of sampled and inserted starts for {n_arcs} tension arcs"
+
+
+def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Budget) -> list:
+    """Best plan for each number of tension arcs 1..max_arcs, in order, until the budget is spent.
+
+    The single arc is always solved; each later structure starts from the best plan with
+    one arc fewer found so far (feasible first). Returns one StructureOutcome per N tried.
+    """
+    outcomes, fewer = [], None
+    for n in range(1, max_arcs + 1):
+        if n > 1 and budget.spent():
+            break
+        t0 = time.perf_counter()
+        result, note = _one_arc(problem, model) if n == 1 else _more_arcs(problem, model, n, fewer)
+        outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
+        fewer = result
+    return outcomes
