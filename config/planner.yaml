@@ -16,7 +16,9 @@ tether_planner:
     min_release_separation: 0.0     # (m)
     max_tether_length: 0.0          # (m), 0 = unlimited
     max_reel_speed: 0.0             # (m/s), 0 = unlimited
-    min_tension_separation: 0.0     # (m)
+    min_tension_separation: 0.0     # (m), stricter limit on the tension arcs only
+    keep_out_radius: 100.0          # (m), sphere never re-entered after the first exit; 0 = none
+    max_solve_time: 10.0            # (s), planning time budget
     payload_mass: 100.0             # (kg)
     orbiter_mass: 100000.0          # (kg)
     profile_rate: 1.0               # winch-profile points per second of plan time (Hz)

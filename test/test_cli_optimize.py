@@ -28,8 +28,11 @@ def run_main(capsys, args):
 
 
 def comparable(d):
-    """A JSON object without its wall-clock fields."""
-    return {k: v for k, v in d.items() if k not in TIMING}
+    """A JSON object without its wall-clock fields (also those of each structure tried)."""
+    out = {k: v for k, v in d.items() if k not in TIMING}
+    if "structures_tried" in out:
+        out["structures_tried"] = [comparable(s) for s in out["structures_tried"]]
+    return out
 
 
 def test_optimize_json_is_the_plan_solution(capsys):

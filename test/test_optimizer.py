@@ -27,6 +27,8 @@ ROUNDING = 1e-12
 
 @functools.lru_cache(maxsize=None)
 def solve(v0, tau, t_final, objective="loft", **side):
+    """The plan of the paper's problem (no keep-out sphere unless asked) with the given side conditions."""
+    side.setdefault("keep_out_radius", 0.0)
     return plan(LoftingProblem(v0=v0, tau_max=tau, t_final=t_final, objective=objective,
                                side=SideConditions(**side)))
 

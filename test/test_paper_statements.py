@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from tether_planner.figures import PAPER_T_FINALS, PAPER_V0, paper_families
+from tether_planner.figures import PAPER_SIDE, PAPER_T_FINALS, PAPER_V0, paper_families
 from tether_planner.optimizer import family, plan
 from tether_planner.orbit import EARTH_RADIUS, ReferenceOrbit
 from tether_planner.problem import LoftingProblem
@@ -32,7 +32,8 @@ def loft():
 @pytest.fixture(scope="module")
 def deorbit():
     """The deorbit family for tau_max = 2 m/s^2 (list of PlanSolution)."""
-    return family(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=PAPER_T_FINALS[0], objective="deorbit"),
+    return family(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=PAPER_T_FINALS[0], objective="deorbit",
+                                 side=PAPER_SIDE),
                   PAPER_T_FINALS)
 
 
@@ -101,10 +102,10 @@ def ejection_direction(theta0):
 def test_ejection_is_rearward_for_short_t_final():
     """Eq. 29's theta0 = 0 is rearward; gravity tilts it upward but it stays rearward up to 15 min."""
     for t_final in (300.0, 900.0):
-        sol = plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=t_final))
+        sol = plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=t_final, side=PAPER_SIDE))
         up, forward = ejection_direction(sol.evaluation.theta0)
         assert forward < 0.0 and up > 0.0, (t_final, up, forward)
-    up, forward = ejection_direction(plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=300.0)).evaluation.theta0)
+    up, forward = ejection_direction(plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=300.0, side=PAPER_SIDE)).evaluation.theta0)
     assert forward < -0.9
 
 

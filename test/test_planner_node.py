@@ -42,8 +42,18 @@ def core_json(**problem):
     return plan(LoftingProblem(side=SideConditions(**side), **problem)).to_json_dict()
 
 
+def without_wall_clock(value):
+    """A JSON value with the wall-clock keys removed at every depth (structures_tried has solve times)."""
+    if isinstance(value, dict):
+        return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
+    if isinstance(value, list):
+        return [without_wall_clock(v) for v in value]
+    return value
+
+
 def assert_same_plan(got: dict, expected: dict):
-    assert set(got) - set(WALL_CLOCK_KEYS) == set(expected) - set(WALL_CLOCK_KEYS)
+    got, expected = without_wall_clock(got), without_wall_clock(expected)
+    assert set(got) == set(expected)
     for key, value in expected.items():
         if key in WALL_CLOCK_KEYS:
             continue

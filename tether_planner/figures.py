@@ -29,10 +29,12 @@ import numpy as np
 from .evaluation import evaluate
 from .optimizer import family
 from .orbit import EARTH_RADIUS
-from .problem import LoftingProblem
+from .problem import LoftingProblem, SideConditions
 from .trajectory import sample_states
 
 PAPER_V0 = 10.0
+PAPER_SIDE = SideConditions(keep_out_radius=0.0)
+"""The paper's problem has no keep-out sphere: its short-T_f optima pass within 100 m of the orbiter."""
 """Ejection speed of all the paper's results (m/s)."""
 PAPER_TAUS = (2.0, 5.0, 10.0)
 """Tether accelerations of Figs. 5 and 6 (m/s^2); Figs. 3 and 4 use the first."""
@@ -93,7 +95,7 @@ def paper_families(taus=PAPER_TAUS, t_finals=PAPER_T_FINALS, v0: float = PAPER_V
     total, out = len(taus) * len(t_finals), {}
     for k, tau in enumerate(taus):
         problem = LoftingProblem(v0=v0, tau_max=float(tau), t_final=t_finals[0], orbit_period=orbit_period,
-                                 objective=objective)
+                                 objective=objective, side=PAPER_SIDE)
         step = None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
         solutions = family(problem, t_finals, progress=step)
         out[float(tau)] = [FamilyCase(s, hill_delta_e(s)) for s in solutions]

@@ -140,6 +140,8 @@ class LocalResult:
     active_jacobian: np.ndarray = None
     step_scale: float = 1.0
     corner: bool = False
+    solver: str = "newton"
+    """Which solver produced it: 'newton' (unconstrained), 'sqp' or 'slsqp' (under the side conditions)."""
     multipliers: dict = None
     """KKT multipliers of the active constraints by name (side conditions, and ``arc i`` for an arc
     at its minimum length): grad F + sum(mu grad c) = 0 with mu >= 0 for an inequality c >= 0."""
@@ -373,7 +375,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     jac_active = np.vstack([cjac[active].reshape(-1, n), _order_jac(n)[order_active]])
     hess, grad_l = _lagrangian_hessian(model, sign, z, conditions, active, -grad, jac_active)
     return LocalResult(z, -sign * f0, grad_l, hess, int(res.nit), bool(res.success), str(res.message), violation,
-                   jac_active)
+                       jac_active, solver="slsqp")
 
 
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
@@ -460,7 +462,7 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
     grad_l = g + a[working].T @ lam[working]
     multipliers = {names[i]: float(lam[i]) for i in np.flatnonzero(working)}
     return LocalResult(z, sign * f, grad_l, lagrangian_hess, nit, success, message, violation, a[working],
-                       multipliers=multipliers)
+                       solver="sqp", multipliers=multipliers)
 
 
 def _passes_orbiter(model: PlanModel, z) -> bool:
@@ -570,9 +572,10 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
     Batched Newton from every start first. Without side conditions that is the answer
     (SQP only where Newton stalls at the arc-order bounds). With them, a Newton optimum
     that satisfies every condition is a constrained local optimum too (the conditions are
-    inactive there); otherwise Lagrange-Newton (SQP) runs from the best ``sqp_starts``
-    infeasible Newton optima and from the first ``sqp_starts`` starts themselves (the
-    caller ranks them feasible-first), with SLSQP as a fallback when none succeeds.
+    inactive there) and, when no infeasible Newton optimum is worth more, the answer; otherwise
+    Lagrange-Newton (SQP) runs from the best ``sqp_starts`` infeasible Newton optima worth more
+    and from the first ``sqp_starts`` starts themselves (the caller ranks them feasible-first),
+    with SLSQP as a fallback when none succeeds.
     """
     starts = np.atleast_2d(np.asarray(z0, dtype=float))
     free = _newton(model, problem.sign, starts)
@@ -586,9 +589,12 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
         return best_of(problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]])
     free = _with_violations(model, conditions, free)
     ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
-    if _settled(problem, ranked[0]):
+    # A feasible Newton optimum settles it only when no infeasible one is worth more: otherwise the
+    # best feasible plan may lie on the boundary next to that better one.
+    outside = [r.z for r in sorted(free, key=lambda r: problem.sign * r.value, reverse=True)
+               if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value][:sqp_starts]
+    if _settled(problem, ranked[0]) and not outside:
         return ranked[0]
-    outside = [r.z for r in ranked if not feasible(r)][:sqp_starts]
     results = free + [_sqp(model, problem.sign, z, conditions) for z in outside + list(starts[:sqp_starts])]
     best = best_of(problem, results)
     if not (feasible(best) and best.success):

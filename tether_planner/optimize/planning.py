@@ -55,9 +55,9 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
     unit of z), which vanishes at a constrained optimum.
     """
     conditions = side_conditions(problem, result.z.size // 2)
-    active = [c for c in conditions
-              if c.kind == "eq" or float(np.ravel(c.value(metrics))[0]) <= 1e3 * ACTIVE_TOLERANCE * c.scale]
     multipliers = result.multipliers or {}
+    active = [c for c in conditions if c.kind == "eq" or c.label in multipliers
+              or float(np.ravel(c.value(metrics))[0]) <= CONSTRAINT_TOLERANCE * c.scale]
     kinds = {c.label: c.kind for c in conditions}
     signs = all(mu >= -1e-6 * (abs(result.value) + 1.0) for label, mu in multipliers.items()
                 if kinds.get(label, "ineq") == "ineq")

@@ -26,12 +26,18 @@ from ..problem import RANGES, LoftingProblem
 from .decision import warm_start
 from .local import LocalResult, acceptable, best_of, feasible, refine, verified
 from .model import PlanModel, side_conditions
-from .starts import grid_starts, insertion_starts, screened_starts
+from .starts import grid_starts, insertion_starts, screened_starts, single_arc_grid
 
 CONTINUATION_START = 900.0
 """T_f (s) at which automatic continuation starts (short enough for the Eq. 29 start)."""
 CONTINUATION_STEP = 600.0
 """Largest T_f increment (s) of one continuation step."""
+
+
+SCREENED_SQP_STARTS = {1: 6, 2: 4, 3: 4, 4: 4, 5: 4}
+"""Screened starts (of six) from which the constrained solver runs, per number of tension arcs: the
+penalty ranks feasible points first but not always the best basin first (an equality such as
+release_tangent is met by few samples), so a single arc tries them all."""
 
 
 class Budget:
@@ -83,13 +89,27 @@ def continue_family(problem: LoftingProblem, z, t_from: float, schedule, counter
     return result
 
 
+def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
+    return feasible(result) and acceptable(result) and verified(problem, result)
+
+
 def _one_arc(problem: LoftingProblem, model: PlanModel) -> tuple:
-    """Single tension arc: Eq. 29, grid and sampled starts, then continuation in T_f if that fails."""
-    starts = screened_starts(problem, model, 1, extra=grid_starts(problem, model)) if side_conditions(problem, 1) \
-        else grid_starts(problem, model)
-    direct = refine(model, problem, starts)
-    why = "best of Eq. 29, grid and sampled starts"
-    if (acceptable(direct) and verified(problem, direct)) or not feasible(direct):
+    """Single tension arc: Eq. 29 and grid starts; under side conditions that the best of those
+    violates, also the whole grid and a quasi-random sample screened for feasibility; then
+    continuation in T_f if that fails.
+
+    An unconstrained optimum that satisfies every side condition is the constrained optimum
+    too (no feasible plan can beat it), so the screening only runs when it does not.
+    """
+    direct = refine(model, problem, grid_starts(problem, model))
+    why = "best of Eq. 29 and grid starts"
+    unconstrained_optimum = _settled(problem, direct) and direct.solver == "newton"
+    if not unconstrained_optimum and side_conditions(problem, 1):
+        screened = refine(model, problem, screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
+                          sqp_starts=SCREENED_SQP_STARTS[1])
+        if best_of(problem, [direct, screened]) is screened:
+            direct, why = screened, "best of Eq. 29, grid and sampled starts screened for the side conditions"
+    if _settled(problem, direct) or not feasible(direct):
         # Continuation helps convergence, not feasibility.
         return direct, why
     schedule = _continuation_schedule(problem.t_final)
@@ -107,7 +127,8 @@ def _more_arcs(problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: Lo
     """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened in it."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
-    return refine(model, problem, starts), f"best of sampled and inserted starts for {n_arcs} tension arcs"
+    return (refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs]),
+            f"best of sampled and inserted starts for {n_arcs} tension arcs")
 
 
 def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Budget) -> list:
