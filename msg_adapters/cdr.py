@@ -146,6 +146,79 @@ def double_sequence_fields(name: str):
     return (name + "_length", "<u4"), (name, "<f8")
 
 
+class CdrReader:
+    """Sequential CDR decoder, the inverse of :class:`CdrWriter` (see the module docstring).
+
+    Every read is bounds-checked: truncated or malformed data raises ValueError
+    naming what was being read, never an IndexError or struct.error.
+    """
+
+    def __init__(self, data):
+        self._data = memoryview(data).cast("B")
+        if bytes(self._data[:4]) != ENCAPSULATION:
+            raise ValueError(f"serialized message must start with the plain little-endian CDR header "
+                             f"{ENCAPSULATION.hex()}, got {bytes(self._data[:4]).hex()}")
+        self.offset = 0  # bytes read after the encapsulation header
+
+    @property
+    def remaining(self) -> int:
+        """Bytes left after the read position."""
+        return len(self._data) - 4 - self.offset
+
+    def _aligned(self, fmt: str, what: str):
+        size = struct.calcsize(fmt)
+        self.align(min(size, _MAX_ALIGN))
+        if self.remaining < size:
+            raise ValueError(f"serialized message truncated reading {what} at byte {4 + self.offset}")
+        value = struct.unpack_from(fmt, self._data, 4 + self.offset)[0]
+        self.offset += size
+        return value
+
+    def align(self, size: int) -> None:
+        self.offset += -self.offset % size
+
+    def uint32(self, what: str = "a uint32") -> int:
+        return self._aligned("<I", what)
+
+    def int32(self, what: str = "an int32") -> int:
+        return self._aligned("<i", what)
+
+    def float64(self, what: str = "a float64") -> float:
+        return self._aligned("<d", what)
+
+    def string(self, what: str = "a string") -> str:
+        size = self.uint32(what)
+        if size == 0 or size > self.remaining:
+            raise ValueError(f"serialized message: bad length {size} of {what} at byte {4 + self.offset}")
+        start = 4 + self.offset
+        data = bytes(self._data[start:start + size])
+        self.offset += size
+        if data[-1:] != b"\0":
+            raise ValueError(f"serialized message: {what} is not NUL-terminated")
+        return data[:-1].decode("utf-8", errors="replace")
+
+    def records(self, fields, count: int, what: str = "records"):
+        """``count`` structs of ``fields`` as a list of record arrays (the blocks :meth:`CdrWriter.records`
+        writes; one block unless the struct's size is not a multiple of 8).
+
+        Raises
+        ------
+        ValueError
+            When the data holds fewer than ``count`` structs.
+        """
+        blocks, start = [], 0
+        while start < count:
+            dtype = record_dtype(fields, self.offset)
+            take = count - start if dtype.itemsize % _MAX_ALIGN == 0 else 1
+            if self.remaining < take * dtype.itemsize:
+                raise ValueError(f"serialized message truncated: {count} {what} do not fit in {self.remaining} "
+                                 f"bytes at byte {4 + self.offset}")
+            blocks.append(np.frombuffer(self._data, dtype=dtype, count=take, offset=4 + self.offset))
+            self.offset += take * dtype.itemsize
+            start += take
+        return blocks
+
+
 def same_message(msg, data: bytes) -> bool:
     """True when ``data`` serializes the message object ``msg`` (by the rmw's own (de)serialization).
 

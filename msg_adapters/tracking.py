@@ -6,8 +6,9 @@ FlightReport.to_dict, plus the node's), encoded like the plan report: strings as
 they are, everything else compact JSON (``null`` for unknown numbers).
 
 Level: OK while tracking normally; WARN when the motor hit a limit, the goal
-tolerance was violated, or the flight ended other than by its planned release
-(replaced, stopped, trajectory tolerance).
+tolerance was violated, the flight ended other than by its planned release
+(replaced, stopped, trajectory tolerance), or an input was refused or did not
+match (``last_rejection`` set, until the next accepted profile).
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ def tracking_level(values: dict) -> bytes:
     """DiagnosticStatus level of a report (see the module docstring)."""
     limited = (values.get("time_at_motor_limit_s") or 0.0) > 0.0
     abnormal = values.get("release_reason", "") not in _NORMAL_ENDINGS or values.get("goal_violated") is True
-    return DiagnosticStatus.WARN if limited or abnormal else DiagnosticStatus.OK
+    refused = bool(values.get("last_rejection"))
+    return DiagnosticStatus.WARN if limited or abnormal or refused else DiagnosticStatus.OK
 
 
 def to_diagnostic_array(values: dict, hardware_id: str, stamp_ns: int, message: str) -> DiagnosticArray:

@@ -16,7 +16,9 @@ writes the same message's serialized bytes directly (msg_adapters.cdr), for
 
 from __future__ import annotations
 
+import copy
 import math
+from dataclasses import dataclass
 
 import numpy as np
 from sensor_msgs.msg import JointState
@@ -25,9 +27,9 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from tether_planner.winch_profile import WinchProfile
 
-from .cdr import CdrWriter, double_sequence_fields
-from .time import (duration_to_seconds, seconds_to_ns_array, split_ns_array, time_from_ns, time_from_seconds,
-                   time_to_seconds)
+from .cdr import CdrReader, CdrWriter, double_sequence_fields
+from .time import (NS_PER_S, duration_to_seconds, ns_to_seconds, seconds_to_ns_array, split_ns_array, time_from_ns,
+                   time_from_seconds, time_to_seconds)
 
 _POINT_ARRAYS = ("positions", "velocities", "accelerations", "effort")
 _POINT_FIELDS = (*(f for name in _POINT_ARRAYS for f in double_sequence_fields(name)),
@@ -105,28 +107,138 @@ def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float, joint_name:
         and come back as NaN.)
     """
     names = list(msg.joint_names)
-    if joint_name:
-        if joint_name not in names:
-            raise ValueError(f"joint {joint_name!r} is not in joint_names {names}")
-        j = names.index(joint_name)
-    elif len(names) == 1:
-        j = 0
-    else:
-        raise ValueError(f"joint_names must hold exactly one joint when none is named, got {names}")
+    j = _joint_index(names, joint_name)
     if not msg.points:
         raise ValueError("points must not be empty")
     rows = []
     for i, p in enumerate(msg.points):
         fields = (p.positions, p.velocities, p.accelerations, p.effort)
         if any(len(f) != len(names) for f in fields):
-            raise ValueError(f"points[{i}] must have positions, velocities, accelerations and effort of "
-                             f"length {len(names)} (one per joint), got "
-                             f"{[len(f) for f in fields]}")
+            raise ValueError(_lengths_error(i, len(names), [len(f) for f in fields]))
         rows.append((duration_to_seconds(p.time_from_start), *(float(f[j]) for f in fields)))
     t, r, v, a, f = np.array(rows).T
+    return _profile(t, r, v, a, f, reduced_mass, time_to_seconds(msg.header.stamp))
+
+
+def _joint_index(names: list, joint_name: str) -> int:
+    if joint_name:
+        if joint_name not in names:
+            raise ValueError(f"joint {joint_name!r} is not in joint_names {names}")
+        return names.index(joint_name)
+    if len(names) == 1:
+        return 0
+    raise ValueError(f"joint_names must hold exactly one joint when none is named, got {names}")
+
+
+def _lengths_error(i: int, joints: int, lengths) -> str:
+    return (f"points[{i}] must have positions, velocities, accelerations and effort of "
+            f"length {joints} (one per joint), got {list(lengths)}")
+
+
+def _profile(t, r, v, a, f, reduced_mass: float, stamp_seconds: float) -> WinchProfile:
     return WinchProfile(times=t, tether_length=r, cable_rate=v, cable_accel=a, tension=f,
-                        reduced_mass=float(reduced_mass), ejection_time=time_to_seconds(msg.header.stamp),
+                        reduced_mass=float(reduced_mass), ejection_time=stamp_seconds,
                         rate_hz=math.nan, requested_rate_hz=math.nan, decimated=False)
+
+
+@dataclass(frozen=True)
+class TrajectoryHead:
+    """What precedes the points of a serialized JointTrajectory (read in microseconds, whatever its size).
+
+    Attributes
+    ----------
+    stamp_ns : int
+        header.stamp (ns since the epoch).
+    joint_names : list of str
+    points : int
+        Number of points.
+    """
+
+    stamp_ns: int
+    joint_names: list
+    points: int
+    _reader: CdrReader = None
+
+
+def read_joint_trajectory_head(data) -> TrajectoryHead:
+    """The header, joint names and point count of a serialized JointTrajectory.
+
+    Raises
+    ------
+    ValueError
+        For data that is not a JointTrajectory's CDR (truncated, bad lengths), or a
+        point count that cannot fit in the data.
+    """
+    reader = CdrReader(data)
+    sec = reader.int32("header.stamp.sec")
+    nanosec = reader.uint32("header.stamp.nanosec")
+    reader.string("header.frame_id")
+    count = reader.uint32("joint_names length")
+    if count > reader.remaining // 4:
+        raise ValueError(f"serialized JointTrajectory: {count} joint names do not fit in the message")
+    names = [reader.string(f"joint_names[{i}]") for i in range(count)]
+    points = reader.uint32("points length")
+    # A point is at least four sequence lengths and a Duration (24 bytes).
+    if points > reader.remaining // 24:
+        raise ValueError(f"serialized JointTrajectory truncated: {points} points do not fit in "
+                         f"{reader.remaining} bytes")
+    return TrajectoryHead(stamp_ns=sec * NS_PER_S + nanosec, joint_names=names, points=points, _reader=reader)
+
+
+def profile_from_serialized(head: TrajectoryHead, reduced_mass: float, joint_name: str = "") -> WinchProfile:
+    """The WinchProfile of a serialized JointTrajectory whose head was read by :func:`read_joint_trajectory_head`.
+
+    One-joint messages (what the planner sends) are decoded as numpy record arrays,
+    in about a millisecond per 100000 points; other layouts point by point. Same
+    validation and messages as :func:`from_joint_trajectory`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`from_joint_trajectory`, or for truncated data.
+    """
+    j = _joint_index(head.joint_names, joint_name)
+    if head.points == 0:
+        raise ValueError("points must not be empty")
+    reader = copy.copy(head._reader)
+    columns = _uniform_points(copy.copy(reader), head.points) if len(head.joint_names) == 1 else None
+    if columns is None:
+        columns = _points_one_by_one(reader, head.points, len(head.joint_names), j)
+    ns, r, v, a, f = columns
+    return _profile(ns / NS_PER_S, r, v, a, f, reduced_mass, ns_to_seconds(head.stamp_ns))
+
+
+def _uniform_points(reader: CdrReader, count: int):
+    """(time ns, positions, velocities, accelerations, effort) of one-joint points; None for another layout."""
+    try:
+        blocks = reader.records(_POINT_FIELDS, count, "points")
+    except ValueError:
+        return None  # other lengths make other sizes: read point by point, which names the point
+    if any(np.any(b[name + "_length"] != 1) for b in blocks for name in _POINT_ARRAYS):
+        return None
+    cat = np.concatenate if len(blocks) > 1 else (lambda parts: parts[0])
+    ns = cat([b["sec"].astype(np.int64) * NS_PER_S + b["nanosec"] for b in blocks])
+    return (ns, *(cat([b[name] for b in blocks]).astype(float) for name in _POINT_ARRAYS))
+
+
+def _points_one_by_one(reader: CdrReader, count: int, joints: int, j: int):
+    out = np.empty((5, count))
+    for i in range(count):
+        lengths = []
+        for k, name in enumerate(_POINT_ARRAYS):
+            n = reader.uint32(f"points[{i}].{name} length")
+            if n > reader.remaining // 8:
+                raise ValueError(f"serialized JointTrajectory truncated: points[{i}].{name} has length {n}")
+            lengths.append(n)
+            if n:
+                reader.align(8)
+            values = [reader.float64(f"points[{i}].{name}") for _ in range(n)]
+            out[k + 1, i] = values[j] if j < n else math.nan
+        if any(n != joints for n in lengths):
+            raise ValueError(_lengths_error(i, joints, lengths))
+        out[0, i] = reader.int32(f"points[{i}].time_from_start.sec") * NS_PER_S + reader.uint32(
+            f"points[{i}].time_from_start.nanosec")
+    return out[0].astype(np.int64), out[1], out[2], out[3], out[4]
 
 
 def setpoint_to_joint_state(joint_name: str, stamp_ns: int, position: float, velocity: float,

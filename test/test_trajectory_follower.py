@@ -116,7 +116,7 @@ def test_planned_values_need_every_key_and_match_their_profile():
     profile = free_profile()
     values = {"plan_id": "a", "v0_m_s": 2.0, "theta0_rad": 0.1, "reduced_mass_kg": MASS, "orbit_period_s": 5400.0,
               "t_final_s": 60.0, "delta_e_j_kg": 1.0, "delta_e_exact_j_kg": 1.0, "release_speed_m_s": 2.0,
-              "max_reel_in_speed_m_s": 0.0, "release_separation_m": 120.0}
+              "max_reel_in_speed_m_s": 0.0, "release_separation_m": 120.0, "tau_max_m_s2": 2.0}
     planned = PlannedValues.from_report(values)
     assert planned.matches(profile)
     assert not PlannedValues.from_report(dict(values, t_final_s=61.0)).matches(profile)

@@ -9,19 +9,29 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numpy as np
+
 
 def _json_number(value):
-    if isinstance(value, bool) or value is None:
-        return value
-    if isinstance(value, (int,)):
-        return value
+    # numpy scalars are not bool/int subclasses: np.bool_ would become 0.0/1.0 and
+    # np.int64 a float; they keep their JSON kind here.
+    if value is None:
+        return None
+    if isinstance(value, (bool, np.bool_)):
+        return bool(value)
+    if isinstance(value, (int, np.integer)):
+        return int(value)
     value = float(value)
     return value if math.isfinite(value) else None
 
 
 def _json_value(value):
+    if isinstance(value, np.ndarray):
+        value = value.tolist()
     if isinstance(value, (tuple, list)):
         return [_json_value(v) for v in value]
+    if isinstance(value, dict):
+        return {str(k): _json_value(v) for k, v in value.items()}
     if isinstance(value, str):
         return value
     return _json_number(value)

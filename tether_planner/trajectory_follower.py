@@ -27,13 +27,14 @@ This module is part of the numeric core: numpy/scipy only, no ROS.
 from __future__ import annotations
 
 import math
+import time
 from dataclasses import dataclass
 
 import numpy as np
 
 from .orbit import ReferenceOrbit
 from .winch_dynamics import HOLD, MODE_FOLLOW, MODE_TENSION, Reference, ReleaseState, WinchParameters, WinchSimulation
-from .winch_profile import WinchProfile
+from .winch_profile import MAX_PROFILE_POINTS, WinchProfile
 
 EJECTION_LENGTH_TOLERANCE = 1e-3
 """Largest tether length (m) accepted at the first sample (the ejection, length 0)."""
@@ -43,30 +44,147 @@ class ProfileRejected(ValueError):
     """A winch profile the follower refuses; the message is the logged reason."""
 
 
-def validate_profile(profile: WinchProfile) -> WinchProfile:
+MAX_FOLLOWED_POINTS = 5 * MAX_PROFILE_POINTS
+"""Largest profile the follower takes (points): five times the planner's own cap
+(:data:`tether_planner.winch_profile.MAX_PROFILE_POINTS`, 20000), so any planner profile
+fits with room for a finer one made by hand, while intake and validation stay in the
+tens of milliseconds."""
+
+FD_ACCEL_FACTOR = 2.0
+"""Velocity check (dimensionless): over each interval the mean velocity implied by the
+positions, (p[i+1] - p[i]) / h, may differ from the trapezoid mean of the velocities by
+at most ``FD_ACCEL_FACTOR * h * max(|a[i]|, |a[i+1]|)`` plus :data:`FD_RTOL` and
+:data:`FD_ATOL`. A C^2 motion with |p''| <= A has an error of at most A h / 4; measured on
+planner profiles (T_f 10 s to 24 h, 0.001 to 100 Hz, 1 to 4 tension arcs, both models) at
+most 0.81 h A, in an under-sampled plan whose payload circles the orbiter within one sample."""
+FD_RTOL = 1e-6
+"""Relative part of the velocity check's tolerance, of max(|v[i]|, |v[i+1]|) (dimensionless)."""
+FD_ATOL = 1e-6
+"""Absolute part of the velocity check's tolerance (m/s)."""
+KINEMATIC_FACTOR = 2.0
+"""Safety factor on the kinematic bounds of :func:`check_kinematics` (dimensionless); the
+largest ratio measured on planner profiles is 0.98 (accelerations) and 1.0 (speed, a
+plan that never reels in)."""
+
+
+def validate_profile(profile: WinchProfile, params: WinchParameters = None) -> WinchProfile:
     """Check what the follower needs beyond :class:`WinchProfile`'s own checks.
 
     WinchProfile already guarantees finite samples of equal length and strictly
-    increasing times. The follower further needs at least two samples, the first
-    at t = 0 s with tether length 0 m (the ejection), and tension >= 0 N.
+    increasing times. The follower further needs at least two samples and at most
+    :data:`MAX_FOLLOWED_POINTS`, the first at t = 0 s with tether length 0 m (the
+    ejection), and tension >= 0 N. With ``params`` (the winch's), also: tension at
+    most ``params.max_tension``, tether lengths in [0, ``params.tether_capacity``],
+    and velocities consistent with the positions (:data:`FD_ACCEL_FACTOR`).
 
     Raises
     ------
     ProfileRejected
-        Naming the offending sample and value.
+        Naming the offending point (``points[i]``), the value and the valid range.
     """
-    if profile.times.size < 2:
-        raise ProfileRejected(f"a profile to follow needs at least 2 points, got {profile.times.size}")
+    n = profile.times.size
+    if n < 2:
+        raise ProfileRejected(f"a profile to follow needs at least 2 points, got {n}")
+    check_profile_size(n)
     if profile.times[0] != 0.0:
         raise ProfileRejected(f"points[0].time_from_start must be 0 s (the ejection), got {profile.times[0]!r}")
     if abs(profile.tether_length[0]) > EJECTION_LENGTH_TOLERANCE:
         raise ProfileRejected(f"points[0].positions must be the tether length at ejection, 0 m "
                               f"(within {EJECTION_LENGTH_TOLERANCE} m), got {profile.tether_length[0]!r}")
-    negative = np.flatnonzero(profile.tension < 0.0)
+    negative = np.flatnonzero(~(profile.tension >= 0.0))
     if negative.size:
         i = int(negative[0])
-        raise ProfileRejected(f"points[{i}].effort (tension) must be >= 0 N, got {profile.tension[i]!r}")
+        raise ProfileRejected(f"points[{i}].effort (tension) must be >= 0 N, got {float(profile.tension[i])!r}")
+    if params is not None:
+        _check_within("effort (tension)", profile.tension, 0.0, params.max_tension, "N",
+                      " (motor_torque_limit / drum_radius)")
+        _check_within("positions (tether length)", profile.tether_length, -EJECTION_LENGTH_TOLERANCE,
+                      params.tether_capacity, "m", " (tether_capacity)")
+        _check_velocities(profile)
     return profile
+
+
+def check_profile_size(points: int) -> None:
+    """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it whole)."""
+    if points > MAX_FOLLOWED_POINTS:
+        raise ProfileRejected(f"the profile has {points} points, more than the {MAX_FOLLOWED_POINTS} this winch "
+                              f"follows (5 x the planner's cap of {MAX_PROFILE_POINTS})")
+
+
+def _check_within(what: str, values: np.ndarray, low: float, high: float, unit: str, why: str = "") -> None:
+    bad = np.flatnonzero((values < low) | (values > high))
+    if bad.size:
+        i = int(bad[0])
+        raise ProfileRejected(f"points[{i}].{what} must be in [{low:g}, {high:g}] {unit}{why}, "
+                              f"got {float(values[i])!r}")
+
+
+def _check_velocities(profile: WinchProfile) -> None:
+    """Finite-difference check of the velocities against the positions (see :data:`FD_ACCEL_FACTOR`)."""
+    t, p, v, a = profile.times, profile.tether_length, profile.cable_rate, profile.cable_accel
+    h = np.diff(t)
+    implied = np.diff(p) / h
+    mean = 0.5 * (v[1:] + v[:-1])
+    speed = np.maximum(np.abs(v[1:]), np.abs(v[:-1]))
+    tolerance = (FD_ACCEL_FACTOR * h * np.maximum(np.abs(a[1:]), np.abs(a[:-1])) + FD_RTOL * speed + FD_ATOL)
+    error = np.abs(implied - mean)
+    bad = np.flatnonzero(~(error <= tolerance))   # also catches an overflow to inf or NaN
+    if bad.size:
+        i = int(bad[0])
+        raise ProfileRejected(
+            f"points[{i}] and points[{i + 1}]: velocities {float(v[i])!r}, {float(v[i + 1])!r} m/s are "
+            f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over {float(h[i])!r} s "
+            f"(mean rate {float(implied[i])!r} m/s, error "
+            f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| + "
+            f"{FD_RTOL:g} max|v| + {FD_ATOL:g})")
+
+
+def speed_bound(profile: WinchProfile, v0: float, omega: float, reduced_mass: float) -> float:
+    """Upper bound V (m/s) on the payload's speed relative to the orbiter over the profile.
+
+    Hill's frame (Eq. 3): the Coriolis force does no work and the gravity gradient's
+    potential is -3/2 Omega^2 rho^2, so |v|^2 <= v0^2 + 3 Omega^2 r_max^2 + 2 W, W the
+    work of the tether per unit mass, at most the sum of (T / M) h max(|r_dot|) over the
+    intervals.
+    """
+    h = np.diff(profile.times)
+    rate = np.maximum(np.abs(profile.cable_rate[1:]), np.abs(profile.cable_rate[:-1]))
+    work = float(np.sum(profile.tension[:-1] / reduced_mass * h * rate))
+    r_max = float(np.max(profile.tether_length))
+    return math.sqrt(v0**2 + 3.0 * omega**2 * r_max**2 + 2.0 * work)
+
+
+def check_kinematics(profile: WinchProfile, v0: float, omega: float, reduced_mass: float) -> None:
+    """Reject velocities and accelerations no payload on this tether could have.
+
+    With V = :func:`speed_bound`, at each point |r_dot| <= V and, from
+    r_ddot = (|v|^2 - r_dot^2) / r + r_hat . a (a = tension / M + gravity gradient +
+    Coriolis), -T / M - 4 Omega^2 r <= r_ddot <= V^2 / r + T / M + 3 Omega^2 r + 2 Omega V,
+    the upper bounds widened by :data:`KINEMATIC_FACTOR`. (The accelerations cannot be
+    checked against finite differences of the velocities: near a close pass r_ddot
+    legitimately spikes between samples.)
+
+    Raises
+    ------
+    ProfileRejected
+        Naming the point, the value and the bound.
+    """
+    bound = speed_bound(profile, v0, omega, reduced_mass)
+    r, v, a = profile.tether_length, profile.cable_rate, profile.cable_accel
+    tau = profile.tension / reduced_mass
+    _check_within("velocities", np.abs(v), 0.0, KINEMATIC_FACTOR * bound, "m/s (absolute value)",
+                  f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and the "
+                  "gravity gradient)")
+    r_pos = np.maximum(r, 0.0)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        centripetal = np.where(r_pos > 0.0, bound**2 / r_pos, 0.0)
+    upper = KINEMATIC_FACTOR * (centripetal + tau + 3.0 * omega**2 * r_pos + 2.0 * omega * bound)
+    lower = -(1.0 + FD_RTOL) * (tau + 4.0 * omega**2 * r_pos) - FD_ATOL
+    bad = np.flatnonzero(~((a >= lower) & (a <= upper)))
+    if bad.size:
+        i = int(bad[0])
+        raise ProfileRejected(f"points[{i}].accelerations must be in [{lower[i]:.6g}, {upper[i]:.6g}] m/s^2 "
+                              f"at tether length {float(r[i])!r} m (kinematic bound), got {float(a[i])!r}")
 
 
 def check_not_ended(start_time: float, duration: float, now: float, time_scale: float) -> None:
@@ -200,6 +318,25 @@ REASON_TOLERANCE = "trajectory_tolerance"
 MATCH_RTOL = 1e-9
 """Relative tolerance of the profile/report fingerprint comparison (dimensionless)."""
 
+#: Documented ranges of the plan report's keys the winch uses (docs/winch_sim.md): the
+#: planner's parameter ranges where a key is one (docs/interfaces.md), physical bounds
+#: otherwise. A report outside them is rejected, naming the key.
+REPORT_RANGES = {
+    "v0_m_s": (0.01, 1000.0),                  # the planner's v0
+    "theta0_rad": (-2.0 * math.pi, 2.0 * math.pi),   # an angle: at most one turn either way
+    "reduced_mass_kg": (5e-4, 1e7),            # M of masses in the planner's ranges
+    "orbit_period_s": (600.0, 1e6),            # the planner's orbit_period
+    "t_final_s": (1.0, 86400.0),               # the planner's t_final
+    "tau_max_m_s2": (1e-4, 1000.0),            # the planner's tau_max
+    "delta_e_j_kg": (-1e12, 1e12),             # |Delta E| <= 1e12 J/kg: a 1.4e6 m/s speed change
+    "delta_e_exact_j_kg": (-1e12, 1e12),
+    "release_speed_m_s": (0.0, 1e7),
+    "max_reel_in_speed_m_s": (0.0, 1e7),
+    "release_separation_m": (0.0, 1e10),       # the largest tether_capacity
+}
+PUBLISHED_TIME_MAX_NS = (2**31 - 1) * 1_000_000_000
+"""Latest ``published_time_ns`` (the int32 seconds of builtin_interfaces/Time)."""
+
 
 @dataclass(frozen=True)
 class PlannedValues:
@@ -229,6 +366,9 @@ class PlannedValues:
     published_time_ns : int
         When the planner published the plan (node clock, ns since the epoch), key
         ``published_time_ns``; 0 when the report does not say.
+    tau_max : float
+        Tether acceleration on the tension arcs (m/s^2), key ``tau_max_m_s2``; NaN
+        (not checked) only for values built by hand.
     """
 
     plan_id: str
@@ -243,11 +383,13 @@ class PlannedValues:
     max_reel_in_speed: float
     release_separation: float
     published_time_ns: int = 0
+    tau_max: float = math.nan
 
     _KEYS = {"v0": "v0_m_s", "theta0": "theta0_rad", "reduced_mass": "reduced_mass_kg",
              "orbit_period": "orbit_period_s", "t_final": "t_final_s", "delta_e": "delta_e_j_kg",
              "delta_e_exact": "delta_e_exact_j_kg", "release_speed": "release_speed_m_s",
-             "max_reel_in_speed": "max_reel_in_speed_m_s", "release_separation": "release_separation_m"}
+             "max_reel_in_speed": "max_reel_in_speed_m_s", "release_separation": "release_separation_m",
+             "tau_max": "tau_max_m_s2"}
 
     @classmethod
     def from_report(cls, values: dict) -> "PlannedValues":
@@ -256,24 +398,74 @@ class PlannedValues:
         Raises
         ------
         ValueError
-            Naming a missing or non-finite key.
+            Naming a missing, non-numeric, non-finite or out-of-range key
+            (:data:`REPORT_RANGES`), with its value and range.
         """
-        out = {"plan_id": str(values.get("plan_id", ""))}
+        plan_id = values.get("plan_id", "")
+        if not isinstance(plan_id, str):
+            raise ValueError(f"plan report key 'plan_id' must be a string, got {plan_id!r}")
+        out = {"plan_id": plan_id}
         for attr, key in cls._KEYS.items():
+            low, high = REPORT_RANGES[key]
             value = values.get(key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"plan report key {key!r} must be a finite number, got {value!r}")
+                raise ValueError(f"plan report key {key!r} must be a finite number in [{low:g}, {high:g}], "
+                                 f"got {value!r}")
+            if not low <= value <= high:
+                raise ValueError(f"plan report key {key!r} must be in [{low:g}, {high:g}], got {value!r}")
             out[attr] = float(value)
         published = values.get("published_time_ns", 0)
-        out["published_time_ns"] = published if isinstance(published, int) and not isinstance(published, bool) else 0
+        if isinstance(published, bool) or not isinstance(published, int) or not (
+                0 <= published <= PUBLISHED_TIME_MAX_NS):
+            raise ValueError(f"plan report key 'published_time_ns' must be an integer in [0, "
+                             f"{PUBLISHED_TIME_MAX_NS}] ns since the epoch, got {published!r}")
+        out["published_time_ns"] = published
         return cls(**out)
 
-    def matches(self, profile: WinchProfile) -> bool:
-        """Whether ``profile`` is this plan's: same duration, ejection rate v0 and release length."""
+    def mismatch(self, profile: WinchProfile) -> str:
+        """Why ``profile`` is not this plan's ('' when it is).
+
+        The fingerprint (duration = ``t_final_s``, first velocity = ``v0_m_s``, last
+        position = ``release_separation_m``, within :data:`MATCH_RTOL`), every nonzero
+        effort = ``reduced_mass_kg`` x ``tau_max_m_s2``, and the profile's velocities and
+        accelerations within the kinematic bounds of the report's v0, orbit and mass
+        (:func:`check_kinematics`); the planned peak reel-in and release speeds within
+        those bounds too.
+        """
         def close(a, b):
             return abs(a - b) <= MATCH_RTOL * max(1.0, abs(a), abs(b))
-        return (close(profile.duration, self.t_final) and close(float(profile.cable_rate[0]), self.v0)
-                and close(float(profile.tether_length[-1]), self.release_separation))
+        for key, planned, actual, what in (
+                ("t_final_s", self.t_final, profile.duration, "the profile's duration (last time_from_start)"),
+                ("v0_m_s", self.v0, float(profile.cable_rate[0]), "the profile's ejection rate points[0].velocities"),
+                ("release_separation_m", self.release_separation, float(profile.tether_length[-1]),
+                 "the profile's release length (last positions)")):
+            if not close(planned, actual):
+                return f"plan report {key} {planned!r} does not match {what} {actual!r}"
+        if math.isfinite(self.tau_max):
+            tension = self.reduced_mass * self.tau_max
+            off = np.flatnonzero((profile.tension != 0.0) & ~(np.abs(profile.tension - tension)
+                                                               <= MATCH_RTOL * tension))
+            if off.size:
+                i = int(off[0])
+                return (f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the plan report's tension "
+                        f"reduced_mass_kg x tau_max_m_s2 = {tension!r} N")
+        omega = 2.0 * math.pi / self.orbit_period
+        try:
+            check_kinematics(profile, self.v0, omega, self.reduced_mass)
+        except ProfileRejected as exc:
+            return str(exc)
+        bound = KINEMATIC_FACTOR * speed_bound(profile, self.v0, omega, self.reduced_mass)
+        r_max = float(np.max(profile.tether_length))
+        for key, value, limit in (("max_reel_in_speed_m_s", self.max_reel_in_speed, bound),
+                                  ("release_speed_m_s", self.release_speed, bound + omega * r_max)):
+            if value > limit:
+                return (f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile allows "
+                        f"({KINEMATIC_FACTOR:g} x its speed bound)")
+        return ""
+
+    def matches(self, profile: WinchProfile) -> bool:
+        """Whether ``profile`` is this plan's (:meth:`mismatch` is empty)."""
+        return not self.mismatch(profile)
 
 
 @dataclass(frozen=True)
@@ -506,17 +698,21 @@ class Follower:
 
     # -- simulation --
 
-    def advance_to(self, t: float) -> list:
+    def advance_to(self, t: float, budget: float = math.inf) -> list:
         """Integrate up to simulation time t (s) in chunks of at most ``chunk``.
 
         Returns the chunks integrated (for joint states and plots); releases the
         payload at the profile's end, and stops the flight on a trajectory
         tolerance violation (checked at each chunk's end, like a controller update).
+        ``budget`` (s of wall time) ends a catch-up early, after the chunk that
+        exceeds it, so a caller holding a lock hands it over between updates (the
+        rest is integrated on the next call).
         """
         chunks = []
         if self.sim is None:
             return chunks
-        while self.sim.t < t - 1e-12:
+        deadline = time.monotonic() + budget
+        while self.sim.t < t - 1e-12 and (not chunks or time.monotonic() < deadline):
             end = min(self.sim.t + self.chunk, t)
             flying = self.status == STATUS_FLYING
             if flying:
@@ -545,8 +741,14 @@ class Follower:
 
     def report(self) -> FlightReport:
         """The current :class:`FlightReport`."""
+        # After the cut the drum keeps being simulated (braking, holding): the flight's
+        # plan time is the cut's, not the simulation's.
+        if self._release is not None:
+            plan_time = self._release.time
+        else:
+            plan_time = self.sim.t if self.sim else 0.0
         return FlightReport(status=self.status, plan_id=self.planned.plan_id if self.planned else "",
-                            plan_time=self.sim.t if self.sim else 0.0,
+                            plan_time=plan_time,
                             duration=self.profile.duration if self.profile is not None else 0.0,
                             planned=self.planned, tracking=self.stats.summary, release=self._release,
                             release_reason=self._reason, goal_violated=self._goal_violated)

@@ -78,6 +78,7 @@ PARAMETER_RANGES = {
     "tension_kp": (0.0, 1e3),
     "tension_ki": (0.0, 1e3),
     "follow_bandwidth": (1e-3, 1e3),
+    "tether_capacity": (1.0, 1e10),
 }
 
 # Controller modes, chosen by the reference at each instant.
@@ -110,6 +111,10 @@ class WinchParameters:
         Integral gain of the tension loop (1/s).
     follow_bandwidth : float
         Bandwidth w of the free-arc follow loop and of the hold brake (rad/s).
+    tether_capacity : float
+        Tether on the drum (m): the longest length a profile may ask for. The
+        default, 1e8 m, is beyond any real tether, so out of the box only
+        nonsense is refused; set the drum's real capacity.
     """
 
     stiffness: float = 100.0
@@ -121,6 +126,7 @@ class WinchParameters:
     tension_kp: float = 5.0
     tension_ki: float = 2.0
     follow_bandwidth: float = 2.0
+    tether_capacity: float = 1e8
 
     def __post_init__(self):
         for name, (low, high) in PARAMETER_RANGES.items():
@@ -130,6 +136,11 @@ class WinchParameters:
     def drum_mass(self) -> float:
         """Equivalent mass of the drum at its rim, J / R_d^2 (kg)."""
         return self.drum_inertia / self.drum_radius**2
+
+    @property
+    def max_tension(self) -> float:
+        """Largest tension the motor can hold at the rim, tau_max / R_d (N): the profile's effort limit."""
+        return self.torque_limit / self.drum_radius
 
     @property
     def reel_speed_limit(self) -> float:

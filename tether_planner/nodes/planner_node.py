@@ -26,6 +26,7 @@ bytes deserialize, with the rmw in use, to the messages the object adapters buil
 
 from __future__ import annotations
 
+import inspect
 import sys
 import threading
 import time
@@ -60,6 +61,8 @@ from tether_planner.warm_up import warm_up
 from tether_planner.winch_profile import MAX_PROFILE_POINTS, PayloadPath, WinchProfile, reduced_mass, sample_plan
 
 NODE_NAME = "tether_planner"
+STOP_POLL = 0.05
+"""How often (s) a waiting plan request checks whether the node is stopping."""
 
 
 @dataclass(frozen=True)
@@ -145,12 +148,24 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
                           tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side)
 
 
+NONEMPTY_STRINGS = ("joint_name", "frame_id")
+"""String parameters that name something (a joint, a frame) and so must not be empty."""
+
+
+def check_nonempty_strings(values: dict, names) -> None:
+    """Raise ValueError naming the first of ``names`` whose value is empty or only whitespace."""
+    for name in names:
+        if not str(values[name]).strip():
+            raise ValueError(f"{name} must be a non-empty string, got {values[name]!r}")
+
+
 STAMP_MAX_S = 2**31 - 1
 """Latest header stamp (s since the epoch): builtin_interfaces/Time.sec is an int32."""
 
 
 def check_parameters(values: dict) -> LoftingProblem:
     """Validate a full parameter set (problem, masses, stamps); returns its problem."""
+    check_nonempty_strings(values, NONEMPTY_STRINGS)
     problem = problem_from_parameters(values)
     reduced_mass(values["payload_mass"], values["orbiter_mass"])
     # The release is stamped ejection_time + t_final: it must fit the message's int32 seconds,
@@ -257,6 +272,11 @@ class PlannerNode(Node):
         self._values = values
         self._output_lock = threading.Lock()
         self._stream = None
+        self._stopping = threading.Event()
+        # The core's cooperative stop (an optional should_stop callable), once plan() has it.
+        self._stop_hook = ({"should_stop": self._stopping.is_set}
+                           if "should_stop" in inspect.signature(plan).parameters else {})
+        self.context.on_shutdown(self.request_stop)
         self._joint_name = values["joint_name"]
         self._frame_id = values["frame_id"]
         self._serialized = serialized_messages_ok(self._joint_name, self._frame_id)
@@ -348,9 +368,36 @@ class PlannerNode(Node):
 
     # ---- planning -------------------------------------------------------------------
 
+    def request_stop(self) -> None:
+        """Ask a plan in progress to be abandoned (shutdown: SIGINT, SIGTERM, context shutdown)."""
+        self._stopping.set()
+
     def _on_plan(self, request, response):
-        response.success, response.message = self.plan_and_publish(self.parameter_snapshot())
+        response.success, response.message = self._abandonable(self.plan_and_publish, self.parameter_snapshot())
         return response
+
+    def _abandonable(self, work, values: dict):
+        """``work(values)`` in a daemon thread; its result, or an error answer once the node is stopping.
+
+        The executor's worker threads are joined at interpreter exit, so a plan computed
+        in one would keep a stopped node alive until the plan ends (minutes for a hard
+        problem). This callback only waits, checking the stop flag every
+        :data:`STOP_POLL` s; an abandoned plan dies with the process and publishes nothing.
+        """
+        result = []
+        done = threading.Event()
+
+        def target():
+            try:
+                result.append(work(values))
+            finally:
+                done.set()
+
+        threading.Thread(target=target, name="plan", daemon=True).start()
+        while not done.wait(STOP_POLL):
+            if self._stopping.is_set():
+                return False, error_message(NOT_CONVERGED, "plan abandoned: the node is shutting down")
+        return result[0]
 
     def plan_and_publish(self, values: dict):
         """Plan with ``values``; on success publish the latched topics.
@@ -367,11 +414,13 @@ class PlannerNode(Node):
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         try:
-            solution = plan(problem)
+            solution = plan(problem, **self._stop_hook)
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         except Exception as exc:  # noqa: BLE001 -- any optimizer failure is a failed plan, not a crash
             return False, error_message(NOT_CONVERGED, f"planner failed: {type(exc).__name__}: {exc}")
+        if self._stopping.is_set():  # abandoned: the node is going away, publish nothing
+            return False, error_message(NOT_CONVERGED, "plan abandoned: the node is shutting down")
         code = error_for_status(solution.status)
         if code is not None:
             self.get_logger().warning(f"plan failed ({code}): {solution.message}")

@@ -23,6 +23,7 @@ are built by msg_adapters.
 
 from __future__ import annotations
 
+import functools
 import sys
 import threading
 from dataclasses import dataclass, replace
@@ -31,6 +32,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -40,12 +42,12 @@ from msg_adapters.plan_report import STATUS_NAME as PLAN_STATUS_NAME
 from msg_adapters.plan_report import from_diagnostic_array as plan_report_values
 from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
-from msg_adapters.winch_profile import from_joint_trajectory
+from msg_adapters.winch_profile import profile_from_serialized, read_joint_trajectory_head
 from tether_planner.nodes.spin import run_node
-from tether_planner.nodes.planner_node import ParameterSpec, guard_parameter_services
+from tether_planner.nodes.planner_node import ParameterSpec, check_nonempty_strings, guard_parameter_services
 from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
                                                 Tolerances, check_not_ended, check_not_published_before_start,
-                                                check_not_started_late,
+                                                check_not_started_late, check_profile_size,
                                                 validate_profile)
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import WinchProfile
@@ -53,6 +55,17 @@ from tether_planner.winch_profile import WinchProfile
 NODE_NAME = "winch_sim"
 DEFAULT_JOINT = "tether_winch"
 NS_PER_S = 1_000_000_000
+MAX_REPORT_BYTES = 1 << 20
+"""Largest serialized plan report taken (bytes); the planner's is about 5 kB."""
+NONEMPTY_STRINGS = ("joint_name", "profile_topic", "plan_report_topic")
+UPDATE_BUDGET = 0.5
+"""Wall time an update may spend catching the simulation up, as a fraction of the update
+period: it then hands the lock over, so a stop waits at most one integration chunk."""
+
+#: ``input_status`` of ~/tracking: the last input was taken, refused, or does not match its partner.
+INPUT_OK = "ok"
+INPUT_REJECTED = "rejected"
+INPUT_MISMATCH = "mismatch"
 
 #: Node parameter -> WinchParameters field.
 PHYSICS = {
@@ -65,6 +78,7 @@ PHYSICS = {
     "tension_kp": ("tension_kp", "tension loop proportional gain [N/N]"),
     "tension_ki": ("tension_ki", "tension loop integral gain [1/s]"),
     "follow_bandwidth": ("follow_bandwidth", "free-arc follow loop and hold brake bandwidth [rad/s]"),
+    "tether_capacity": ("tether_capacity", "tether on the drum: the longest tether length a profile may ask for [m]"),
 }
 
 
@@ -141,6 +155,31 @@ def summary_message(report) -> str:
     return report.status
 
 
+def guarded(what: str):
+    """Outermost guard of a callback: no exception from a message (or a bug) ends the node.
+
+    rclpy's executor re-raises a callback's exception out of ``spin()``, which ends the
+    process (and the flight). The guard logs it with its type and keeps the node alive;
+    for an input callback (``what`` names the input) the reason also goes to
+    ``last_rejection`` on ~/tracking.
+    """
+    def decorate(callback):
+        @functools.wraps(callback)
+        def wrapper(self, *args):
+            try:
+                return callback(self, *args)
+            except Exception as exc:  # noqa: BLE001 -- the node must outlive any one message
+                reason = f"internal error handling the {what}: {type(exc).__name__}: {exc}"
+                self.get_logger().error(reason, throttle_duration_sec=5.0)
+                if what != "update":
+                    try:
+                        self._reject(reason)
+                    except Exception:  # noqa: BLE001 -- already logged; never re-raise from the guard
+                        pass
+        return wrapper
+    return decorate
+
+
 class WinchSimNode(Node):
     """The ``winch_sim`` node (see the module docstring)."""
 
@@ -155,16 +194,23 @@ class WinchSimNode(Node):
             if spec is not JOINT_SPEC:
                 self.declare_parameter(spec.name, spec.default, spec.descriptor())
         values = {spec.name: self.get_parameter(spec.name).value for spec in self._specs}
-        winch_parameters(values)  # an invalid --params-file stops the node here, with the reason
+        # An invalid --params-file stops the node here, with the reason.
+        check_nonempty_strings(values, NONEMPTY_STRINGS)
+        winch_parameters(values)
         self._values = values
-        self._lock = threading.Lock()
+        # One lock for the follower and the input state: the inputs and the control loop run
+        # in separate callback groups (a big profile is parsed while the loop keeps running).
+        self._lock = threading.RLock()
         self._follower = Follower(winch_parameters(values), values["time_scale"] / values["update_rate"],
                                   tolerances(values, self._joint))
+        self._period = 1.0 / values["update_rate"]
         self._sim_clock = None
         self._pending = None
         self._planned = None        # (stamp_ns, PlannedValues) of the latest unused plan report
         self._scheduled = None      # (_Pending, PlannedValues) accepted, start time in the future
         self._last_rejection = ""
+        self._input_status = INPUT_OK
+        self._reported_mismatch = None   # the (profile, report) pair whose mismatch was reported
         self.add_on_set_parameters_callback(self._on_set_parameters)
         guard_parameter_services(self)
         self.add_post_set_parameters_callback(self._after_set_parameters)
@@ -173,15 +219,18 @@ class WinchSimNode(Node):
                              durability=DurabilityPolicy.TRANSIENT_LOCAL)
         stream = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
                             durability=DurabilityPolicy.VOLATILE)
-        group = MutuallyExclusiveCallbackGroup()  # the follower is single-threaded
+        control = MutuallyExclusiveCallbackGroup()
+        inputs = MutuallyExclusiveCallbackGroup()
         self._joint_pub = self.create_publisher(JointState, "~/joint_states", stream)
         self._tracking_pub = self.create_publisher(DiagnosticArray, "~/tracking", latched)
+        # raw=True: the serialized bytes. rclpy's conversion to message objects of a 200000-point
+        # trajectory takes seconds, holding the GIL, before any callback could look at its size.
         self.create_subscription(JointTrajectory, values["profile_topic"], self._on_profile, latched,
-                                 callback_group=group)
+                                 callback_group=inputs, raw=True)
         self.create_subscription(DiagnosticArray, values["plan_report_topic"], self._on_report, latched,
-                                 callback_group=group)
-        self.create_timer(1.0 / values["update_rate"], self._on_update, callback_group=group)
-        self.create_timer(1.0 / values["tracking_rate"], self._publish_tracking, callback_group=group)
+                                 callback_group=inputs, raw=True)
+        self.create_timer(self._period, self._on_update, callback_group=control)
+        self.create_timer(1.0 / values["tracking_rate"], self._on_tracking_timer, callback_group=control)
         self._publish_tracking()
         self.get_logger().info(f"ready: following {values['profile_topic']} at time scale {values['time_scale']:g}")
 
@@ -221,75 +270,117 @@ class WinchSimNode(Node):
     def _now_ns(self) -> int:
         return self.get_clock().now().nanoseconds
 
-    def _reject(self, reason: str) -> None:
-        self._last_rejection = reason
-        self.get_logger().error(f"winch profile rejected: {reason}; the current profile continues")
+    def _reject(self, reason: str, status: str = INPUT_REJECTED) -> None:
+        with self._lock:
+            self._last_rejection = reason
+            self._input_status = status
+        self.get_logger().error(f"{reason}; the current profile continues")
         self._publish_tracking()
 
-    def _on_profile(self, msg: JointTrajectory) -> None:
-        names = list(msg.joint_names)
-        if names and self._joint not in names:
-            self._reject(f"unknown joint: joint_names {names} do not contain {self._joint!r}")
+    @guarded("winch profile")
+    def _on_profile(self, data: bytes) -> None:
+        try:
+            head = read_joint_trajectory_head(data)
+        except ValueError as exc:
+            self._reject(f"winch profile rejected: {exc}")
             return
-        if len(msg.points) <= 1:
-            self._stop(f"{'an empty' if not msg.points else 'a one-point (hold)'} profile")
+        names = head.joint_names
+        if names and self._joint not in names:
+            self._reject(f"winch profile rejected: unknown joint: joint_names {names} do not contain "
+                         f"{self._joint!r}")
+            return
+        if head.points <= 1:
+            self._stop(f"{'an empty' if not head.points else 'a one-point (hold)'} profile")
             return
         try:
+            check_profile_size(head.points)
             # The reduced mass is the plan report's; 1 kg only serves the validation here.
-            profile = validate_profile(from_joint_trajectory(msg, 1.0, self._joint))
-            stamp_ns = time_to_ns(msg.header.stamp)
-            if stamp_ns:
-                check_not_ended(stamp_ns / NS_PER_S, profile.duration, self._now_ns() / NS_PER_S,
-                                self._values["time_scale"])
-                check_not_started_late(stamp_ns / NS_PER_S, self._now_ns() / NS_PER_S)
+            profile = validate_profile(profile_from_serialized(head, 1.0, self._joint), self._follower.params)
+            if head.stamp_ns:
+                now = self._now_ns() / NS_PER_S
+                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now, self._values["time_scale"])
+                check_not_started_late(head.stamp_ns / NS_PER_S, now)
         except ValueError as exc:  # ProfileRejected included
-            self._reject(str(exc))
+            self._reject(f"winch profile rejected: {exc}")
             return
-        self._pending = _Pending(profile, stamp_ns)
-        self._try_start()
+        with self._lock:
+            self._pending = _Pending(profile, head.stamp_ns)
+            self._try_start()
 
-    def _on_report(self, msg: DiagnosticArray) -> None:
-        ours = [s for s in msg.status if s.name == PLAN_STATUS_NAME and s.hardware_id == self._joint]
+    @guarded("plan report")
+    def _on_report(self, data: bytes) -> None:
+        if len(data) > MAX_REPORT_BYTES:
+            self._reject(f"plan report rejected: {len(data)} bytes, more than the {MAX_REPORT_BYTES} taken")
+            return
+        msg = deserialize_message(data, DiagnosticArray)
+        ours = [s for s in msg.status if s.name == PLAN_STATUS_NAME]
         if not ours:
+            self._reject(f"plan report rejected: no DiagnosticStatus named {PLAN_STATUS_NAME!r} "
+                         f"(got {[s.name for s in msg.status]})")
+            return
+        if ours[0].hardware_id != self._joint:
+            self._reject(f"plan report rejected: hardware_id {ours[0].hardware_id!r} is not this winch's joint "
+                         f"{self._joint!r}")
             return
         try:
             planned = PlannedValues.from_report(plan_report_values(msg))
         except ValueError as exc:
-            self.get_logger().error(f"plan report ignored: {exc}")
+            self._reject(f"plan report rejected: {exc}")
             return
-        self._planned = (time_to_ns(msg.header.stamp), planned)
-        self._try_start()
+        with self._lock:
+            self._planned = (time_to_ns(msg.header.stamp), planned)
+            self._try_start()
 
     def _try_start(self) -> None:
+        """Start the pending profile when the latest report is its own (called under the lock)."""
         pending, planned = self._pending, self._planned
-        if pending is None:
+        if pending is None or planned is None:
+            self.get_logger().info(f"{'plan report' if pending is None else 'winch profile'} accepted; "
+                                   f"waiting for its {'winch profile' if pending is None else 'plan report'}")
             return
-        if planned is None or planned[0] != pending.stamp_ns or not planned[1].matches(pending.profile):
-            self.get_logger().info("winch profile accepted; waiting for its plan report")
+        stamp_ns, values = planned
+        if stamp_ns != pending.stamp_ns:
+            reason = (f"plan report header.stamp {stamp_ns} ns does not match the winch profile's "
+                      f"{pending.stamp_ns} ns")
+        else:
+            reason = values.mismatch(replace(pending.profile, reduced_mass=values.reduced_mass))
+        if reason:
+            # Both wait: the partner of either may still be on its way (a re-plan's profile and
+            # report arrive separately). Reported once per pair, not at every later message.
+            if self._reported_mismatch != (pending, planned):
+                self._reported_mismatch = (pending, planned)
+                self._reject(f"plan report {values.plan_id!r} and winch profile do not match: {reason}",
+                             INPUT_MISMATCH)
             return
         # Each report starts one flight: a re-plan's profile may arrive before its
         # report and must not start with the previous (possibly identical) plan's.
         self._pending = self._planned = None
         if not pending.stamp_ns:
             try:
-                check_not_published_before_start(planned[1].published_time_ns, self._started_ns)
+                check_not_published_before_start(values.published_time_ns, self._started_ns)
             except ProfileRejected as exc:
-                self._reject(str(exc))
+                self._reject(f"winch profile rejected: {exc}")
                 return
-        profile = replace(pending.profile, reduced_mass=planned[1].reduced_mass)
-        self._scheduled = (_Pending(profile, pending.stamp_ns), planned[1])
+        profile = replace(pending.profile, reduced_mass=values.reduced_mass)
+        self._scheduled = (_Pending(profile, pending.stamp_ns), values)
         self._start_if_due()
 
     def _start_if_due(self) -> None:
-        if self._scheduled is None:
-            return
-        (pending, planned), now = self._scheduled, self._now_ns()
-        start_ns = pending.stamp_ns or now
-        if start_ns > now:
-            return
-        self._scheduled = None
         with self._lock:
-            replaced = self._follower.start(pending.profile, planned)
+            if self._scheduled is None:
+                return
+            (pending, planned), now = self._scheduled, self._now_ns()
+            start_ns = pending.stamp_ns or now
+            if start_ns > now:
+                return
+            self._scheduled = None
+            try:
+                replaced = self._follower.start(pending.profile, planned)
+            except ValueError as exc:  # the truth model refused the plan: nothing changes
+                self._reject(f"plan {planned.plan_id!r} rejected at ejection: {exc}")
+                return
+            # An accepted profile clears the previous rejection (it is still in the log).
+            self._last_rejection, self._input_status = "", INPUT_OK
             if replaced is not None:
                 self.get_logger().warning(f"plan {replaced.plan_id} replaced in flight: "
                                           f"{summary_message(replaced)}")
@@ -300,13 +391,15 @@ class WinchSimNode(Node):
         self._publish_tracking()
 
     def _stop(self, what: str) -> None:
-        self._pending = self._scheduled = None
-        report = self._follower.stop()
+        with self._lock:
+            self._pending = self._scheduled = None
+            report = self._follower.stop()
         self.get_logger().warning(f"{what} stops the winch: {summary_message(report)}")
         self._publish_tracking()
 
     # ---- updates --------------------------------------------------------------------
 
+    @guarded("update")
     def _on_update(self) -> None:
         self._start_if_due()
         with self._lock:
@@ -316,7 +409,7 @@ class WinchSimNode(Node):
                 return
             status = self._follower.status
             try:
-                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()))
+                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()), UPDATE_BUDGET * self._period)
             except RuntimeError as exc:  # the integrator failed: stop rather than take the node down
                 self.get_logger().error(f"simulation failed, stopping: {exc}")
                 self._follower.stop()
@@ -332,17 +425,25 @@ class WinchSimNode(Node):
             log(f"plan {report.plan_id}: {summary_message(report)}")
             self._publish_tracking()
 
+    @guarded("tracking timer")
+    def _on_tracking_timer(self) -> None:
+        self._publish_tracking()
+
     def _publish_joint_state(self, stamp_ns: int) -> None:
         position, velocity, effort = self._follower.measured()
         self._joint_pub.publish(to_joint_state(self._joint, stamp_ns, position, velocity, effort))
 
     def _publish_tracking(self, report=None) -> None:
-        report = self._follower.report() if report is None else report
-        values = dict(report.to_dict(), time_scale=self._values["time_scale"],
-                      last_rejection=self._last_rejection)
-        if self._sim_clock is not None:
-            values["ejection_stamp_ns"] = self._sim_clock.clock_ns
-        self._tracking_pub.publish(to_diagnostic_array(values, self._joint, self._now_ns(), summary_message(report)))
+        with self._lock:
+            report = self._follower.report() if report is None else report
+            values = dict(report.to_dict(), time_scale=self._values["time_scale"],
+                          last_rejection=self._last_rejection, input_status=self._input_status)
+            if self._sim_clock is not None:
+                values["ejection_stamp_ns"] = self._sim_clock.clock_ns
+        message = summary_message(report)
+        if values["last_rejection"]:
+            message = f"{message}; last input {values['input_status']}: {values['last_rejection']}"
+        self._tracking_pub.publish(to_diagnostic_array(values, self._joint, self._now_ns(), message))
 
 
 def main(args=None):
