@@ -28,8 +28,16 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from tether_planner.winch_profile import WinchProfile
 
 from .cdr import CdrReader, CdrWriter, double_sequence_fields
-from .time import (NS_PER_S, duration_to_seconds, ns_to_seconds, seconds_to_ns_array, split_ns_array, time_from_ns,
-                   time_from_seconds, time_to_seconds)
+from .time import (
+    NS_PER_S,
+    duration_to_seconds,
+    ns_to_seconds,
+    seconds_to_ns_array,
+    split_ns_array,
+    time_from_ns,
+    time_from_seconds,
+    time_to_seconds,
+)
 
 _POINT_ARRAYS = ("positions", "velocities", "accelerations", "effort")
 _POINT_FIELDS = (*(f for name in _POINT_ARRAYS for f in double_sequence_fields(name)),

@@ -15,27 +15,29 @@ import threading
 
 import numpy as np
 import pytest
-
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rclpy.parameter import Parameter
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import serialize_message
 from ros_helpers import LatchedCollector, RosSession, console_process, ros_environment  # noqa: I100
+from std_srvs.srv import Trigger
+from test_winch_sim_node import JOINT, MASS, Harness, report_msg
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue  # noqa: E402
-from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.serialization import serialize_message  # noqa: E402
-from std_srvs.srv import Trigger  # noqa: E402
-from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
-
-from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
-from msg_adapters.winch_profile import (from_joint_trajectory, profile_from_serialized,  # noqa: E402
-                                        read_joint_trajectory_head, serialize_joint_trajectory)
-from tether_planner.nodes.planner_node import PlannerNode  # noqa: E402
-from tether_planner.nodes.processes import console_command  # noqa: E402
-from tether_planner.nodes.winch_sim_node import WinchSimNode  # noqa: E402
-from tether_planner.optimizer import plan  # noqa: E402
-from tether_planner.problem import LoftingProblem  # noqa: E402
-from tether_planner.trajectory_follower import MAX_FOLLOWED_POINTS  # noqa: E402
-from tether_planner.winch_profile import WinchProfile, plan_kinematics, sample_plan  # noqa: E402
-from test_winch_sim_node import JOINT, MASS, Harness, report_msg  # noqa: E402
+from msg_adapters.tracking import from_diagnostic_array as tracking_values
+from msg_adapters.winch_profile import (
+    from_joint_trajectory,
+    profile_from_serialized,
+    read_joint_trajectory_head,
+    serialize_joint_trajectory,
+)
+from tether_planner.nodes.planner_node import PlannerNode
+from tether_planner.nodes.processes import console_command
+from tether_planner.nodes.winch_sim_node import WinchSimNode
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+from tether_planner.trajectory_follower import MAX_FOLLOWED_POINTS
+from tether_planner.winch_profile import WinchProfile, plan_kinematics, sample_plan
 
 pytestmark = pytest.mark.ros
 
@@ -97,24 +99,24 @@ class Winch(Harness):
 # ---- deliverable 1: the plan report is validated; no message ends the node -------------------------------
 
 BAD_REPORTS = [  # (change to a valid report, the key the reason must name)
-    (dict(theta0_rad=1e15), "theta0_rad"),
-    (dict(theta0_rad=math.nan), "theta0_rad"),
-    (dict(reduced_mass_kg=0.0), "reduced_mass_kg"),
-    (dict(reduced_mass_kg=1e300), "reduced_mass_kg"),
-    (dict(orbit_period_s=-5400.0), "orbit_period_s"),
-    (dict(v0_m_s=1e6), "v0_m_s"),
-    (dict(v0_m_s=None), "v0_m_s"),
-    (dict(t_final_s="nine hundred"), "t_final_s"),
-    (dict(tau_max_m_s2=True), "tau_max_m_s2"),
-    (dict(delta_e_j_kg=1.87e24), "delta_e_j_kg"),
-    (dict(release_separation_m=1e300), "release_separation_m"),
-    (dict(published_time_ns=-1), "published_time_ns"),
-    (dict(published_time_ns=1.5), "published_time_ns"),
-    (dict(plan_id=5), "plan_id"),
+    ({"theta0_rad": 1e15}, "theta0_rad"),
+    ({"theta0_rad": math.nan}, "theta0_rad"),
+    ({"reduced_mass_kg": 0.0}, "reduced_mass_kg"),
+    ({"reduced_mass_kg": 1e300}, "reduced_mass_kg"),
+    ({"orbit_period_s": -5400.0}, "orbit_period_s"),
+    ({"v0_m_s": 1e6}, "v0_m_s"),
+    ({"v0_m_s": None}, "v0_m_s"),
+    ({"t_final_s": "nine hundred"}, "t_final_s"),
+    ({"tau_max_m_s2": True}, "tau_max_m_s2"),
+    ({"delta_e_j_kg": 1.87e24}, "delta_e_j_kg"),
+    ({"release_separation_m": 1e300}, "release_separation_m"),
+    ({"published_time_ns": -1}, "published_time_ns"),
+    ({"published_time_ns": 1.5}, "published_time_ns"),
+    ({"plan_id": 5}, "plan_id"),
 ]
 
 
-@pytest.mark.parametrize("change, key", BAD_REPORTS, ids=[f"{k}={list(c.values())[0]!r}" for c, k in BAD_REPORTS])
+@pytest.mark.parametrize("change, key", BAD_REPORTS, ids=[f"{k}={next(iter(c.values()))!r}" for c, k in BAD_REPORTS])
 def test_a_bad_plan_report_field_is_rejected_naming_it_and_the_flight_goes_on(flight, change, key):
     solution, profile = flight
     with RosSession() as ros:
@@ -180,12 +182,12 @@ def _get_parameters():
 # ---- deliverable 2: plausibility of the profile ---------------------------------------------------------
 
 BAD_PROFILES = [  # (columns to spoil, words the reason must contain)
-    (dict(tension=(100, 1e12)), "points[100].effort (tension) must be in [0, 2000] N"),
-    (dict(tether_length=(300, 1e300)), "points[300].positions (tether length) must be in"),
-    (dict(tether_length=(300, 2e8)), "points[300].positions (tether length) must be in [-0.001, 1e+08] m"),
-    (dict(cable_rate=(200, 1e6)), "points[199] and points[200]: velocities"),
-    (dict(cable_accel=(400, 1e9)), "points[400].accelerations must be in"),
-    (dict(tension=(50, 150.0)), "points[50].effort 150.0 N is neither 0 nor"),
+    ({"tension": (100, 1e12)}, "points[100].effort (tension) must be in [0, 2000] N"),
+    ({"tether_length": (300, 1e300)}, "points[300].positions (tether length) must be in"),
+    ({"tether_length": (300, 2e8)}, "points[300].positions (tether length) must be in [-0.001, 1e+08] m"),
+    ({"cable_rate": (200, 1e6)}, "points[199] and points[200]: velocities"),
+    ({"cable_accel": (400, 1e9)}, "points[400].accelerations must be in"),
+    ({"tension": (50, 150.0)}, "points[50].effort 150.0 N is neither 0 nor"),
 ]
 
 
@@ -258,10 +260,10 @@ def test_serialized_intake_equals_the_message_objects_for_any_layout():
         data = serialize_message(msg)
         joint = names[int(rng.integers(0, joints))]
         outcomes = []
-        for read in (lambda: from_joint_trajectory(msg, 1.0, joint),
-                     lambda: profile_from_serialized(read_joint_trajectory_head(data), 1.0, joint)):
+        for read, source in ((lambda m, j: from_joint_trajectory(m, 1.0, j), msg),
+                             (lambda d, j: profile_from_serialized(read_joint_trajectory_head(d), 1.0, j), data)):
             try:
-                outcomes.append(read())
+                outcomes.append(read(source, joint))
             except ValueError as exc:
                 outcomes.append(str(exc))
         want, got = outcomes
@@ -283,23 +285,21 @@ def test_serialized_intake_equals_the_message_objects_for_any_layout():
 @pytest.mark.parametrize("name", ["joint_name", "frame_id"])
 @pytest.mark.parametrize("value", ["", "  "], ids=["empty", "blank"])
 def test_planner_refuses_empty_name_parameters(name, value):
-    with RosSession() as ros:
-        with pytest.raises(ValueError, match=f"{name} must be a non-empty string"):
-            PlannerNode(context=ros.context, parameter_overrides=[Parameter(name, value=value)])
+    with RosSession() as ros, pytest.raises(ValueError, match=f"{name} must be a non-empty string"):
+        PlannerNode(context=ros.context, parameter_overrides=[Parameter(name, value=value)])
 
 
 @pytest.mark.parametrize("name", ["joint_name", "profile_topic", "plan_report_topic"])
 def test_winch_refuses_empty_name_parameters(name):
-    with RosSession() as ros:
-        with pytest.raises(ValueError, match=f"{name} must be a non-empty string"):
-            WinchSimNode(context=ros.context, parameter_overrides=[Parameter(name, value="")])
+    with RosSession() as ros, pytest.raises(ValueError, match=f"{name} must be a non-empty string"):
+        WinchSimNode(context=ros.context, parameter_overrides=[Parameter(name, value="")])
 
 
 def test_planner_exits_on_empty_joint_name_from_the_command_line():
     env = ros_environment()
     proc = subprocess.run([*console_command("planner_node", "tether_planner.nodes.planner_node"),
                            "--ros-args", "-p", "joint_name:=''"], env=env, capture_output=True, text=True,
-                          timeout=WAIT)
+                          timeout=WAIT, check=False)
     assert proc.returncode == 1 and "joint_name must be a non-empty string" in proc.stdout + proc.stderr
 
 

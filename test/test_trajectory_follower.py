@@ -5,13 +5,28 @@ import math
 import numpy as np
 import pytest
 
-from tether_planner.trajectory_follower import (REASON_END, REASON_REPLACED, REASON_STOPPED, REASON_TOLERANCE,
-                                                STATUS_FLYING, STATUS_IDLE, STATUS_STOPPED, Follower,
-                                                PlannedValues, ProfileRejected, Tolerances, TrackingStats,
-                                                check_not_ended, check_not_published_before_start, check_not_started_late, sample,
-                                                validate_profile, LATE_START_GRACE)
+from tether_planner.trajectory_follower import (
+    LATE_START_GRACE,
+    REASON_END,
+    REASON_REPLACED,
+    REASON_STOPPED,
+    REASON_TOLERANCE,
+    STATUS_FLYING,
+    STATUS_IDLE,
+    STATUS_STOPPED,
+    Follower,
+    PlannedValues,
+    ProfileRejected,
+    Tolerances,
+    TrackingStats,
+    check_not_ended,
+    check_not_published_before_start,
+    check_not_started_late,
+    reference,
+    sample,
+    validate_profile,
+)
 from tether_planner.winch_dynamics import MODE_FOLLOW, MODE_HOLD, MODE_TENSION, Chunk, WinchParameters
-from tether_planner.trajectory_follower import reference
 from tether_planner.winch_profile import WinchProfile
 
 MASS = 99.9
@@ -70,10 +85,10 @@ def test_after_the_end_the_winch_holds_the_last_position():
 # ---- validation -------------------------------------------------------------------------------------
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(times=[0.0]), "at least 2 points"),
-    (dict(times=[0.5, 1.0]), r"points\[0\].time_from_start must be 0 s"),
-    (dict(times=[0.0, 1.0], length=[2.0, 3.0]), r"points\[0\].positions"),
-    (dict(times=[0.0, 1.0, 2.0], tension=[0.0, -1.0, 0.0]), r"points\[1\].effort \(tension\) must be >= 0 N"),
+    ({"times": [0.0]}, "at least 2 points"),
+    ({"times": [0.5, 1.0]}, r"points\[0\].time_from_start must be 0 s"),
+    ({"times": [0.0, 1.0], "length": [2.0, 3.0]}, r"points\[0\].positions"),
+    ({"times": [0.0, 1.0, 2.0], "tension": [0.0, -1.0, 0.0]}, r"points\[1\].effort \(tension\) must be >= 0 N"),
 ])
 def test_validate_profile_rejects_with_a_reason(kwargs, match):
     with pytest.raises(ProfileRejected, match=match):
@@ -81,9 +96,9 @@ def test_validate_profile_rejects_with_a_reason(kwargs, match):
 
 
 @pytest.mark.parametrize("kwargs, match", [
-    (dict(times=[0.0, 2.0, 1.0]), "strictly increasing"),
-    (dict(times=[0.0, 1.0], rate=[0.0, math.nan]), "finite"),
-    (dict(times=[0.0, 1.0], tension=[0.0, 1.0, 2.0]), "samples like times"),
+    ({"times": [0.0, 2.0, 1.0]}, "strictly increasing"),
+    ({"times": [0.0, 1.0], "rate": [0.0, math.nan]}, "finite"),
+    ({"times": [0.0, 1.0], "tension": [0.0, 1.0, 2.0]}, "samples like times"),
 ])
 def test_bad_arrays_never_make_a_profile(kwargs, match):
     with pytest.raises(ValueError, match=match):
@@ -175,7 +190,7 @@ def test_stop_releases_where_it_is_and_the_drum_brakes_to_rest():
     assert stopped.status == STATUS_STOPPED and stopped.release_reason == REASON_STOPPED
     assert stopped.release.time == 10.0
     follower.advance_to(40.0)
-    length, rate, tension = follower.measured()
+    _, rate, tension = follower.measured()
     assert tension == 0.0
     assert abs(rate) < 1e-3 * 2.0               # braked from 2 m/s to rest
     assert follower.report().status == STATUS_STOPPED

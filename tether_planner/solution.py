@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import ClassVar
 
 import numpy as np
 
@@ -107,7 +108,7 @@ class PlanEvaluation:
     apogee_radius: float
     perigee_radius: float
 
-    _JSON_KEYS = {
+    _JSON_KEYS: ClassVar[dict] = {
         "theta0": "theta0_rad", "switch_times": "switch_times_s", "t_final": "t_final_s",
         "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model", "release_state": "release_state",
         "delta_e": "delta_e_j_kg", "delta_e_exact": "delta_e_exact_j_kg",
@@ -116,7 +117,7 @@ class PlanEvaluation:
         "time_under_tension": "time_under_tension_s", "apogee_radius": "apogee_radius_m",
         "perigee_radius": "perigee_radius_m",
     }
-    _EXTRA_KEYS = {
+    _EXTRA_KEYS: ClassVar[dict] = {
         "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
         "peak_reel_in_radius": "peak_reel_in_radius_m", "release_separation": "release_separation_m",
         "min_separation_under_tension": "min_separation_under_tension_m",
@@ -208,7 +209,7 @@ class PlanSolution:
             "message": self.message,
             "violated": list(self.violated),
             "tension_arcs": int(self.tension_arcs),
-            "structures_tried": [dict((k, _json_value(v)) for k, v in s.items()) for s in self.structures_tried],
+            "structures_tried": [{k: _json_value(v) for k, v in s.items()} for s in self.structures_tried],
         })
         out.update({k: _json_value(v) for k, v in self.certificate.items()})
         out.update({k: _json_value(v) for k, v in self.extra.items()})

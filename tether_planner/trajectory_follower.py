@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import time
 from dataclasses import dataclass
+from typing import ClassVar
 
 import numpy as np
 
@@ -385,14 +386,14 @@ class PlannedValues:
     published_time_ns: int = 0
     tau_max: float = math.nan
 
-    _KEYS = {"v0": "v0_m_s", "theta0": "theta0_rad", "reduced_mass": "reduced_mass_kg",
+    _KEYS: ClassVar[dict] = {"v0": "v0_m_s", "theta0": "theta0_rad", "reduced_mass": "reduced_mass_kg",
              "orbit_period": "orbit_period_s", "t_final": "t_final_s", "delta_e": "delta_e_j_kg",
              "delta_e_exact": "delta_e_exact_j_kg", "release_speed": "release_speed_m_s",
              "max_reel_in_speed": "max_reel_in_speed_m_s", "release_separation": "release_separation_m",
              "tau_max": "tau_max_m_s2"}
 
     @classmethod
-    def from_report(cls, values: dict) -> "PlannedValues":
+    def from_report(cls, values: dict) -> PlannedValues:
         """From the decoded plan report key/values.
 
         Raises
@@ -402,8 +403,9 @@ class PlannedValues:
             (:data:`REPORT_RANGES`), with its value and range.
         """
         plan_id = values.get("plan_id", "")
+        # A bad report is a ValueError like every other invalid input (not a TypeError).
         if not isinstance(plan_id, str):
-            raise ValueError(f"plan report key 'plan_id' must be a string, got {plan_id!r}")
+            raise ValueError(f"plan report key 'plan_id' must be a string, got {plan_id!r}")  # noqa: TRY004
         out = {"plan_id": plan_id}
         for attr, key in cls._KEYS.items():
             low, high = REPORT_RANGES[key]
@@ -718,7 +720,7 @@ class Follower:
             if flying:
                 end = min(end, self.profile.duration)
             profile = self.profile
-            chunk = self.sim.advance(end, lambda s: reference(profile, s))
+            chunk = self.sim.advance(end, lambda s, profile=profile: reference(profile, s))
             chunks.append(chunk)
             if not flying:
                 continue

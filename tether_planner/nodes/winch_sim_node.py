@@ -28,12 +28,12 @@ import sys
 import threading
 from dataclasses import dataclass, replace
 
+from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
-from diagnostic_msgs.msg import DiagnosticArray
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
 
@@ -43,12 +43,20 @@ from msg_adapters.plan_report import from_diagnostic_array as plan_report_values
 from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import profile_from_serialized, read_joint_trajectory_head
-from tether_planner.nodes.spin import run_node
 from tether_planner.nodes.planner_node import ParameterSpec, check_nonempty_strings, guard_parameter_services
-from tether_planner.trajectory_follower import (STATUS_FLYING, Follower, PlannedValues, ProfileRejected,
-                                                Tolerances, check_not_ended, check_not_published_before_start,
-                                                check_not_started_late, check_profile_size,
-                                                validate_profile)
+from tether_planner.nodes.spin import run_node
+from tether_planner.trajectory_follower import (
+    STATUS_FLYING,
+    Follower,
+    PlannedValues,
+    ProfileRejected,
+    Tolerances,
+    check_not_ended,
+    check_not_published_before_start,
+    check_not_started_late,
+    check_profile_size,
+    validate_profile,
+)
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import WinchProfile
 
@@ -174,8 +182,8 @@ def guarded(what: str):
                 if what != "update":
                     try:
                         self._reject(reason)
-                    except Exception:  # noqa: BLE001 -- already logged; never re-raise from the guard
-                        pass
+                    except Exception as inner:  # noqa: BLE001 -- never re-raise from the guard
+                        self.get_logger().error(f"could not report it on ~/tracking: {inner!r}")
         return wrapper
     return decorate
 
