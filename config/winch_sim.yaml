@@ -12,6 +12,7 @@ winch_sim:
     tension_kp: 5.0                 # tension loop proportional gain (N/N)
     tension_ki: 2.0                 # tension loop integral gain (1/s)
     follow_bandwidth: 2.0           # free-arc follow loop / hold brake bandwidth (rad/s)
+    tether_capacity: 1.0e8          # tether on the drum: longest length a profile may ask for (m)
     time_scale: 1.0                 # simulated s per clock s; 1 = real time
     update_rate: 20.0               # simulation update and joint_states rate (Hz), read-only
     tracking_rate: 1.0              # ~/tracking rate (Hz), read-only
