@@ -26,7 +26,6 @@ bytes deserialize, with the rmw in use, to the messages the object adapters buil
 
 from __future__ import annotations
 
-import inspect
 import sys
 import threading
 import time
@@ -280,9 +279,6 @@ class PlannerNode(Node):
         self._output_lock = threading.Lock()
         self._stream = None
         self._stopping = threading.Event()
-        # The core's cooperative stop (an optional should_stop callable), once plan() has it.
-        self._stop_hook = ({"should_stop": self._stopping.is_set}
-                           if "should_stop" in inspect.signature(plan).parameters else {})
         self.context.on_shutdown(self.request_stop)
         self._joint_name = values["joint_name"]
         self._frame_id = values["frame_id"]
@@ -421,7 +417,7 @@ class PlannerNode(Node):
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         try:
-            solution = plan(problem, **self._stop_hook)
+            solution = plan(problem, should_stop=self._stopping.is_set)
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         except Exception as exc:  # noqa: BLE001 -- any optimizer failure is a failed plan, not a crash
