@@ -31,8 +31,8 @@ LINEAR_MODEL_TOLERANCE.
 Propagation. On free arcs the tether is slack and each body flies its own
 Kepler orbit, propagated in closed form (:func:`kepler_propagate`: universal
 variable, Lagrange f and g; Vallado, Fundamentals of Astrodynamics and
-Applications, Algorithm 8), compiled. Tension arcs are integrated by a
-compiled Dormand-Prince 8(5,3) (:func:`_dop853_arc`: the method and step-size
+Applications, Algorithm 8), compiled. Tension arcs are integrated by the
+compiled Dormand-Prince 8(5,3) of ``dop853.py`` (the method and step-size
 control of scipy's ``solve_ivp(method='DOP853')``) at RTOL, ATOL, which keep
 Delta E within ~1e-10 (relative) of the tightest DOP853 scipy allows.
 
@@ -51,8 +51,8 @@ import dataclasses
 import math
 
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients
 
+from . import dop853
 from .compiled import jit
 from .orbit import ReferenceOrbit
 from .trajectory import arc_schedule, ejection_state
@@ -63,16 +63,10 @@ RTOL = 1e-13
 ATOL = 1e-10
 """DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m, so ATOL
 bounds the velocities' error, RTOL the positions')."""
+_MAX_STEPS = dop853.MAX_STEPS
+"""DOP853 step limit on one tension arc."""
 KEPLER_MAX_ITERATIONS = 50
 """Newton iterations allowed for the universal anomaly (from Vallado's guess it converges in < 10)."""
-_MAX_STEPS = 10**7
-"""DOP853 step limit on one tension arc: effectively none, as with ``solve_ivp``."""
-_SUCCESS, _STEP_TOO_SMALL, _TOO_MANY_STEPS = 0, 1, 2
-"""Status codes of :func:`_dop853_arc`."""
-_N_STAGES = dop853_coefficients.N_STAGES
-_A = np.ascontiguousarray(dop853_coefficients.A[:_N_STAGES, :_N_STAGES])
-_B, _E3, _E5 = dop853_coefficients.B, dop853_coefficients.E3, dop853_coefficients.E5
-"""The Dormand-Prince 8(5,3) tableau (the nodes C are not needed: the right-hand side is autonomous)."""
 
 
 @jit
@@ -166,10 +160,11 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 
 
 @jit
-def _accelerations(y, mu, payload_acc, orbiter_acc, out):
-    """out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity on both bodies, and the tether pulling the
-    payload by payload_acc = T/m1 and the orbiter by orbiter_acc = T/m2 (m/s^2) towards each other
-    (no pull when they coincide)."""
+def _accelerations(y, params, out):
+    """out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
+    and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2)
+    towards each other (no pull when they coincide)."""
+    mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]
     gp = mu / math.hypot(xp, yp) ** 3
     go = mu / math.hypot(xo, yo) ** 3
@@ -183,96 +178,12 @@ def _accelerations(y, mu, payload_acc, orbiter_acc, out):
 
 
 @jit
-def _rms(x, scale):
-    """Root mean square of x/scale."""
-    total = 0.0
-    for i in range(x.size):
-        total += (x[i] / scale[i]) ** 2
-    return math.sqrt(total / x.size)
-
-
-@jit
-def _dop853_arc(y0, t_start, t_end, mu, payload_acc, orbiter_acc, rtol, atol, max_steps, a, b, e3, e5):
-    """Integrate [r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s).
-
-    Dormand-Prince 8(5,3) with the step-size control of scipy's ``solve_ivp(method='DOP853')``
-    (Hairer's initial step, error norm of the 5th- and 3rd-order estimates, safety 0.9, step
-    factors in [0.2, 10]); a, b, e3, e5 are its tableau (scipy's ``dop853_coefficients``).
-    Returns (y at the end or at the failure, status, t reached): _SUCCESS, _STEP_TOO_SMALL
-    or _TOO_MANY_STEPS.
-    """
-    n_stages, n = b.size, y0.size
-    k = np.empty((n_stages + 1, n))
-    y, y_new, stage, scale = y0.copy(), np.empty(n), np.empty(n), np.empty(n)
-    direction = 1.0 if t_end >= t_start else -1.0
-    span = abs(t_end - t_start)
-    if span == 0.0:   # (the initial step would be 0/0)
-        return y, _SUCCESS, t_start
-    _accelerations(y, mu, payload_acc, orbiter_acc, k[0])
-    # Initial step: Hairer, Norsett and Wanner, Solving ODEs I, Sec. II.4 (scipy's select_initial_step).
-    for i in range(n):
-        scale[i] = atol + abs(y[i]) * rtol
-    d0, d1 = _rms(y, scale), _rms(k[0], scale)
-    h0 = 1e-6 if d0 < 1e-5 or d1 < 1e-5 else 0.01 * d0 / d1
-    h0 = min(h0, span)
-    for i in range(n):
-        stage[i] = y[i] + h0 * direction * k[0, i]
-    _accelerations(stage, mu, payload_acc, orbiter_acc, k[1])
-    for i in range(n):
-        stage[i] = k[1, i] - k[0, i]
-    d2 = _rms(stage, scale) / h0
-    h1 = max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
-    h_abs = min(100.0 * h0, h1, span)
-
-    t, steps = t_start, 0
-    while direction * (t - t_end) < 0.0:
-        if steps == max_steps:
-            return y, _TOO_MANY_STEPS, t
-        steps += 1
-        min_step = 10.0 * abs(np.nextafter(t, direction * np.inf) - t)
-        rejected = False
-        while True:
-            if not h_abs >= min_step:   # also for NaN (from a non-finite right-hand side)
-                return y, _STEP_TOO_SMALL, t
-            t_new = t + h_abs * direction
-            if direction * (t_new - t_end) > 0.0:
-                t_new = t_end
-            h = t_new - t
-            h_abs = abs(h)
-            for s in range(1, n_stages):
-                for i in range(n):
-                    acc = 0.0
-                    for j in range(s):
-                        acc += a[s, j] * k[j, i]
-                    stage[i] = y[i] + h * acc
-                _accelerations(stage, mu, payload_acc, orbiter_acc, k[s])
-            for i in range(n):
-                acc = 0.0
-                for j in range(n_stages):
-                    acc += b[j] * k[j, i]
-                y_new[i] = y[i] + h * acc
-            _accelerations(y_new, mu, payload_acc, orbiter_acc, k[n_stages])
-            err5, err3 = 0.0, 0.0
-            for i in range(n):
-                sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
-                acc5, acc3 = 0.0, 0.0
-                for j in range(n_stages + 1):
-                    acc5 += e5[j] * k[j, i]
-                    acc3 += e3[j] * k[j, i]
-                err5 += (acc5 / sc) ** 2
-                err3 += (acc3 / sc) ** 2
-            error = 0.0 if err5 == 0.0 and err3 == 0.0 else h_abs * err5 / math.sqrt((err5 + 0.01 * err3) * n)
-            if error < 1.0:   # accepted (never for NaN)
-                factor = 10.0 if error == 0.0 else min(10.0, 0.9 * error ** (-1.0 / 8.0))
-                h_abs *= min(1.0, factor) if rejected else factor
-                break
-            factor = 0.9 * error ** (-1.0 / 8.0)
-            h_abs *= factor if factor > 0.2 else 0.2   # 0.2 also for NaN
-            rejected = True
-        t = t_new
-        y[:] = y_new
-        k[0, :] = k[n_stages]   # first same as last
-    return y, _SUCCESS, t
+def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
+    """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s), by the shared DOP853
+    (error norm over all 8 components, as ``solve_ivp``); returns (y, status, t reached) of
+    ``dop853.integrate``."""
+    return dop853.integrate(_accelerations, dop853.no_monitor, params, 0.0, y0, t_start, t_end, rtol, atol,
+                            y0.size, max_steps, tableau)
 
 
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
@@ -281,12 +192,12 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
     Raises ArithmeticError when the step size collapses (a singular or non-finite right-hand side)
     or the arc needs more than _MAX_STEPS steps.
     """
-    y_end, status, t_fail = _dop853_arc(np.ascontiguousarray(y, dtype=float), arc.t_start, arc.t_end, mu,
-                                        tau * payload_share, tau * orbiter_share, RTOL, ATOL, _MAX_STEPS,
-                                        _A, _B, _E3, _E5)
-    if status != _SUCCESS:
+    params = np.array([mu, tau * payload_share, tau * orbiter_share])
+    y_end, status, t_fail = _dop853_arc(np.ascontiguousarray(y, dtype=float), arc.t_start, arc.t_end, params,
+                                        RTOL, ATOL, _MAX_STEPS, dop853.tableau())
+    if status != dop853.SUCCESS:
         reason = ("the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
-                  if status == _STEP_TOO_SMALL else f"more than {_MAX_STEPS} steps needed")
+                  if status == dop853.STEP_TOO_SMALL else f"more than {_MAX_STEPS} steps needed")
         raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
                               f"at t = {t_fail:g} s: {reason}")
     return y_end
