@@ -10,7 +10,7 @@ Sections:
    under Eq. 3, reaches our plan's Delta E under Eq. 3; its solve time there against ours;
 3. growth of our planner's cost (bench/bench_growth.py);
 4. a cProfile of one plan;
-5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py) when present.
+5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py) when present.
 
 Usage:  .venv/bin/python bench/run_all.py [--quick]
 (--quick: fewer cases and repeats, for checking the script; prints instead of writing BENCHMARKS.md and the CSV.)
@@ -63,7 +63,7 @@ EQUAL_TOLERANCE = 1e-3
 """'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
-OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py")
+OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py")
 OTHER_TIMEOUT = 240.0
 """Seconds each of the other bench scripts may run."""
 

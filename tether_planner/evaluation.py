@@ -8,14 +8,12 @@ import numbers
 import numpy as np
 
 from .free_arc import free_arc_max_separation, propagate_free
-from .hill_model import integrate_plan
+from .hill_arc import hill_plan_metrics
 from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity, released_orbit
 from .problem import MODELS, RANGES, check_choice, check_range
 from .solution import PlanEvaluation
 from .tension_arc import tension_arc_end_and_extremes
 from .trajectory import arc_durations, arc_schedule, cable_rate, ejection_state, separation
-
-_SAMPLES_PER_NUMERIC_ARC = 2001
 
 
 def check_switch_times(switch_times, t_final: float) -> tuple:
@@ -99,26 +97,12 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
 
 
 def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
-    arcs, starts, solutions = integrate_plan(theta0, switch_times, v0, tau, t_final, orbit.omega, model=model)
-    r_max, reel, reel_time, reel_radius, r_min_tension = 0.0, 0.0, 0.0, 0.0, math.inf
-    for arc, sol in zip(arcs, solutions):
-        t = np.linspace(arc.t_start, arc.t_end, _SAMPLES_PER_NUMERIC_ARC)
-        y = np.asarray(sol(t)).T
-        r = separation(y)
-        r_max = max(r_max, float(r.max()))
-        if arc.tension:
-            r_min_tension = min(r_min_tension, float(r.min()))
-            speed = -cable_rate(y)
-            j = int(np.argmax(speed))
-            if speed[j] > reel:
-                reel, reel_time, reel_radius = float(speed[j]), float(t[j]), float(r[j])
-    release = starts[-1]
-    return {
-        "release_state": release, "delta_e": float(delta_e(release, orbit)), "max_tether_length": r_max,
-        "max_reel_in_speed": reel, "peak_reel_in_time": reel_time, "peak_reel_in_radius": reel_radius,
-        "min_separation_under_tension": r_min_tension, "release_cable_rate": float(cable_rate(release)),
-        "release_separation": float(separation(release)),
-    }
+    """:func:`plan_metrics` of one plan under the Hill model (Eq. 3; model must be 'hill'), compiled
+    (``hill_arc.hill_plan_metrics``): a dict of floats, the release state an array (4,)."""
+    if model != "hill":
+        raise ValueError(f"numerical metrics are for model 'hill', got {model!r}")
+    batch = hill_plan_metrics([theta0], [list(switch_times)], v0, tau, t_final, orbit)
+    return {k: v[0] if k == "release_state" else float(v[0]) for k, v in batch.items()}
 
 
 def evaluate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,

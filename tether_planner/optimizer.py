@@ -21,7 +21,8 @@ import numpy as np
 from scipy.optimize import minimize
 from scipy.stats import qmc
 
-from .evaluation import _numeric_metrics, build_evaluation, plan_metrics
+from .evaluation import build_evaluation, plan_metrics
+from .hill_arc import hill_plan_metrics, hill_release_states
 from .orbit import delta_e
 from .problem import RANGES, LoftingProblem
 from .solution import PlanSolution
@@ -130,13 +131,11 @@ class _Model:
         theta0, u = _split(z)
         p, t_f = self.problem, self.problem.t_final
         self.nfev += theta0.size
-        if p.model == "hill":
-            rows = [_numeric_metrics(th, tuple(uu * t_f), p.v0, p.tau_max, t_f, self.orbit, "hill")
-                    for th, uu in zip(theta0, u)]
-            return {k: np.array([r[k] for r in rows]) for k in rows[0]}
+        hill = p.model == "hill"
         if need_all:
-            return plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
-        release = release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+            return (hill_plan_metrics if hill else plan_metrics)(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+        release = (hill_release_states if hill else release_states)(theta0, u * t_f, p.v0, p.tau_max, t_f,
+                                                                     self.orbit.omega)
         return {"release_state": release, "delta_e": delta_e(release, self.orbit),
                 "release_cable_rate": cable_rate(release), "release_separation": separation(release)}
 

@@ -19,6 +19,8 @@ import numpy as np
 def warm_up() -> float:
     """Call each compiled entry point once on a small input; returns the seconds it took."""
     from .free_arc import propagate_free
+    from .hill_arc import (hill_plan_metrics, hill_release_sensitivity, hill_release_states,
+                           hill_tension_arc_extremes, hill_tension_transition, propagate_hill_tension)
     from .orbit import ReferenceOrbit
     from .tension_arc import (angle_since_perishuttle, phase_of_state, propagate_tension, shuttle_elements,
                               solve_phase, tension_arc_end_and_extremes, time_since_perishuttle)
@@ -39,6 +41,12 @@ def warm_up() -> float:
     phase_of_state(np.array([1000.0]), np.array([7.0]), el)
     solve_phase(np.array([10.0]), el)
     propagate(0.0, [3000.0], v0=10.0, tau_max=2.0, t_final=3600.0, orbit=ReferenceOrbit.from_period(5400.0))
+    propagate_hill_tension(state, dt, 2.0, omega)
+    hill_tension_transition(state, dt, 2.0, omega)
+    hill_tension_arc_extremes(state, dt, 2.0, omega)
+    hill_release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    hill_release_sensitivity([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    hill_plan_metrics([0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0))
     return time.perf_counter() - start
 
 

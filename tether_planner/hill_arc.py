@@ -1,0 +1,447 @@
+"""Plans under the full Hill model (Eq. 3), compiled: what ``evaluation.plan_metrics`` is for the paper's model.
+
+Free arcs are Clohessy-Wiltshire motion (Eq. 8), exact in the Hill model, so they
+stay closed form (``free_arc.free_arc_step``). Full-tension arcs follow Eq. 3 with
+the tension tau along -r/|r|,
+
+    rho''  =  2 Omega eta_dot + 3 Omega^2 rho - tau rho/r,
+    eta''  = -2 Omega rho_dot             - tau eta/r,
+
+which has no closed form (the gravity gradient breaks the central-force integrals
+that Eq. 11-22 rest on). They are integrated by the shared compiled DOP853
+(``dop853.py``, scipy's method and step control) at RTOL, ATOL, optionally with the
+variational equations appended: the 4 x 4 transition matrix Phi' = A(x) Phi,
+Phi(t_start) = I, and the tension sensitivity s' = A(x) s + df/dtau, s(t_start) = 0
+(A = df/dx of Eq. 3). The error norm runs over the state only, so the state takes
+the same steps with or without them and the sensitivities are the derivatives of
+that step sequence.
+
+Extremes on tension arcs come from root-finding on DOP853's 7th-order dense
+output of each accepted step (Illinois regula falsi on the step's interpolant):
+r extremes where d(r^2/2)/dt = rho rho_dot + eta eta_dot = 0, the reel-in peak
+(the Hill-model counterpart of Eq. 30) where d(r_dot)/dt = 0, i.e.
+|v|^2 + r.a - r_dot^2 = 0 with the accelerations a of Eq. 3. A sign change of
+these functions is looked for between the two ends of each step (as scipy's event
+location does): two roots inside one step would be missed, which the steps that
+RTOL imposes (a small fraction of an orbit and of the arc's own oscillation)
+exclude in practice. The ends of each arc count as candidates too.
+
+Release Jacobian with respect to z = [theta0, t_1..t_k]: the arc transition
+matrices chained from dx(0)/dtheta0 (Eq. 23); a switching time t_i adds the jump
+of the vector field, f_before(x(t_i)) - f_after(x(t_i)) = +/- tau (0, 0, rho/r,
+eta/r) (tension on / off), propagated to release by the later arcs (the
+derivative of an autonomous flow with respect to a switching instant).
+
+Cost (``bench/bench_hill.py``, the tension arcs of the 21 paper-model optima, 42-441 s):
+about 25 us per arc in a batch, 45 us as a single-arc call, 76 us with the variational
+equations, against 13 ms for scipy's solve_ivp DOP853 with a Python right-hand side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import dop853
+from .compiled import contiguous, jit
+from .free_arc import free_arc_max_separation, free_arc_step
+from .orbit import ReferenceOrbit, delta_e
+from .trajectory import arc_durations, cable_rate, ejection_state, separation
+
+RTOL = 1e-13
+ATOL = 1e-10
+"""DOP853 tolerances on tension arcs: relative, and absolute in m and m/s. With them Delta E agrees with
+``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative (``test/test_hill_arc.py``)."""
+_STATE = 4
+_AUGMENTED = _STATE + 4 * _STATE + _STATE
+"""State, then the transition matrix column by column (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
+_TAU_COLUMN = _STATE + 4 * _STATE
+_R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
+_EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
+_R_EXTREME, _REEL_PEAK = 0, 1
+"""Kinds of :func:`_residual`."""
+_ROOT_MAX_ITERATIONS = 100
+_ROOT_TOLERANCE = 1e-14
+"""Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
+_FAILED = "DOP853 failed on a tension arc (the step size fell below the spacing of t: a plan through the orbiter)"
+
+
+@jit
+def _hill_rhs(y, params, out):
+    """Eq. 3 under full tension tau = params[0] (m/s^2), Omega = params[1] (rad/s), into ``out``.
+
+    For y of _AUGMENTED components also the variational equations: each transition-matrix column
+    p obeys p' = A p, the tau sensitivity s' = A s - (0, 0, rho/r, eta/r). At r = 0 the tension has no
+    direction and is taken as zero, as in ``hill_model.hill_rhs``.
+    """
+    tau, omega = params[0], params[1]
+    rho, eta, rho_dot, eta_dot = y[0], y[1], y[2], y[3]
+    r = math.hypot(rho, eta)
+    inv_r = 1.0 / r if r > 0.0 else 0.0
+    ur, ue = rho * inv_r, eta * inv_r
+    out[0], out[1] = rho_dot, eta_dot
+    out[2] = 2.0 * omega * eta_dot + 3.0 * omega * omega * rho - tau * ur
+    out[3] = -2.0 * omega * rho_dot - tau * ue
+    if y.size > _STATE:
+        # A = df/dx: the tension's gradient is -tau (I - u u^T)/r.
+        a20 = 3.0 * omega * omega - tau * ue * ue * inv_r
+        a21 = tau * ur * ue * inv_r
+        a31 = -tau * ur * ur * inv_r
+        for b in range(_STATE, _AUGMENTED, _STATE):
+            p0, p1, p2, p3 = y[b], y[b + 1], y[b + 2], y[b + 3]
+            out[b], out[b + 1] = p2, p3
+            out[b + 2] = a20 * p0 + a21 * p1 + 2.0 * omega * p3
+            out[b + 3] = a21 * p0 + a31 * p1 - 2.0 * omega * p2
+        out[_TAU_COLUMN + 2] -= ur
+        out[_TAU_COLUMN + 3] -= ue
+
+
+@jit
+def _residual(kind, x, tau, omega):
+    """The function whose zeros are the extremes: r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak."""
+    rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
+    radial = rho * rho_dot + eta * eta_dot
+    if kind == _R_EXTREME:
+        return radial
+    r2 = rho * rho + eta * eta
+    # r r_ddot = |v|^2 + r.a - r_dot^2, with r.a from Eq. 3.
+    r_dot_a = 2.0 * omega * (rho * eta_dot - eta * rho_dot) + 3.0 * omega * omega * rho * rho - tau * math.sqrt(r2)
+    return rho_dot * rho_dot + eta_dot * eta_dot + r_dot_a - (radial * radial / r2 if r2 > 0.0 else 0.0)
+
+
+@jit
+def _record(kind, t, x, ext):
+    """Take the state x at time t (s) as a candidate extreme of its kind."""
+    r = math.hypot(x[0], x[1])
+    if kind == _R_EXTREME:
+        ext[_R_MAX] = max(ext[_R_MAX], r)
+        ext[_R_MIN] = min(ext[_R_MIN], r)
+        return
+    # At r = 0 the cable rate is the speed (the payload leaves the orbiter).
+    speed = -(x[0] * x[2] + x[1] * x[3]) / r if r > 0.0 else -math.hypot(x[2], x[3])
+    if speed > ext[_REEL]:
+        ext[_REEL], ext[_REEL_TIME], ext[_REEL_RADIUS] = speed, t, r
+
+
+@jit
+def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
+    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois method);
+    ``point`` is left holding the interpolated state there."""
+    lo, hi, side, x = 0.0, 1.0, 0, 0.5
+    for _ in range(_ROOT_MAX_ITERATIONS):
+        x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
+        if not lo < x < hi:
+            x = 0.5 * (lo + hi)
+        dop853.dense_value(coefficients, y_old, x, point)
+        g = _residual(kind, point, tau, omega)
+        if g == 0.0:
+            break
+        if (g < 0.0) == (g_lo < 0.0):
+            lo, g_lo = x, g
+            if side == 1:
+                g_hi *= 0.5
+            side = 1
+        else:
+            hi, g_hi = x, g
+            if side == -1:
+                g_lo *= 0.5
+            side = -1
+        if hi - lo <= _ROOT_TOLERANCE:
+            break
+    return x
+
+
+@jit
+def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
+    """DOP853 monitor: the extremes inside one accepted step, into work[0] (nothing when it is empty)."""
+    ext, coefficients, point = work
+    if ext.size == 0:
+        return
+    tau, omega = params[0], params[1]
+    dense = False
+    for kind in range(2):
+        g_old, g_new = _residual(kind, y_old, tau, omega), _residual(kind, y_new, tau, omega)
+        if g_new == 0.0:
+            _record(kind, t_old + h, y_new, ext)
+        elif g_old != 0.0 and (g_old < 0.0) != (g_new < 0.0):
+            if not dense:
+                dop853.dense_coefficients(_hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients)
+                dense = True
+            x = _root(kind, coefficients, y_old, g_old, g_new, tau, omega, point)
+            _record(kind, t_old + x * h, point, ext)
+
+
+@jit
+def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
+    """One tension arc of Eq. 3 from the state x (4,) at t_start to t_end (s).
+
+    Returns (y, status): y (4,) or, with ``variations``, (_AUGMENTED,) with Phi and d x/d tau;
+    status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it is empty.
+    """
+    y0 = np.zeros(_AUGMENTED if variations else _STATE)
+    y0[:_STATE] = x
+    if variations:
+        for c in range(_STATE):
+            y0[_STATE + 5 * c] = 1.0   # Phi(t_start) = I
+    ext = work[0]
+    if ext.size:
+        for kind in range(2):
+            _record(kind, t_start, x, ext)
+    y, status, _ = dop853.integrate(_hill_rhs, _extremes_monitor, params, work, y0, t_start, t_end, RTOL, ATOL,
+                                    _STATE, dop853.MAX_STEPS, tableau)
+    if ext.size and status == dop853.SUCCESS:
+        for kind in range(2):
+            _record(kind, t_end, y, ext)
+    return y, status
+
+
+@jit
+def _workspace(with_extremes):
+    """(extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)) for _tension_arc."""
+    ext = np.array([0.0, np.inf, -np.inf, 0.0, 0.0]) if with_extremes else np.empty(0)
+    return ext, np.empty((dop853.INTERPOLATOR_POWER, _STATE)), np.empty(_STATE)
+
+
+@jit
+def _arcs(states, dts, params, variations, with_extremes, tableau):
+    """Tension arcs from states (n, 4) over dts (n,) (s): ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4),
+    extremes (n, 5) (times from the arc start), status (n,)."""
+    n = states.shape[0]
+    ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
+    extremes, status = np.zeros((n, 5)), np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        work = _workspace(with_extremes)
+        y, status[j] = _tension_arc(states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work)
+        ends[j] = y[:_STATE]
+        if variations:
+            for c in range(_STATE):
+                phi[j, :, c] = y[_STATE + 4 * c:_STATE + 4 * c + 4]
+            d_tau[j] = y[_TAU_COLUMN:]
+        if with_extremes:
+            extremes[j] = work[0]
+    return ends, phi, d_tau, extremes, status
+
+
+@jit
+def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
+    """Plans from their ejection states (n, 4): see :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
+
+    Returns the arc start states and release (k + 2, n, 4), the tension-arc extremes (n, 5) (absolute
+    times), the Jacobian rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,).
+    A failed plan's states from the failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
+    """
+    n, k = switch_times.shape
+    tau, omega = params[0], params[1]
+    states = np.full((k + 2, n, _STATE), np.nan)
+    extremes = np.zeros((n, 5))
+    jac = np.zeros((n, k + 2, _STATE) if with_jacobian else (n, 0, _STATE))
+    status = np.zeros(n, dtype=np.int64)
+    free_end = np.empty(_STATE)
+    for j in range(n):
+        work = _workspace(with_extremes)
+        states[0, j] = start[j]
+        if with_jacobian:
+            jac[j, 0] = d_start[j]
+        arc_start = 0.0
+        for i in range(k + 1):
+            arc_end = switch_times[j, i] if i < k else t_final
+            dt = max(arc_end - arc_start, 0.0)
+            x = states[i, j]
+            if with_jacobian and i > 0:
+                # Switching time t_i: f_before - f_after = +tau u when tension turns on (odd i), -tau u when off.
+                r = math.hypot(x[0], x[1])
+                jump = (tau if i % 2 else -tau) / r if r > 0.0 else 0.0
+                jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
+            if i % 2:
+                y, status[j] = _tension_arc(x, arc_start, arc_start + dt, params, with_jacobian, tableau, work)
+                if status[j] != dop853.SUCCESS:
+                    break
+                states[i + 1, j] = y[:_STATE]
+                if with_jacobian:
+                    # Rows 0..i and the tau row (the later switching rows are still zero).
+                    for row_index in range(i + 2):
+                        m = row_index if row_index <= i else k + 1
+                        p = jac[j, m].copy()
+                        for row in range(_STATE):
+                            acc = y[_TAU_COLUMN + row] if m == k + 1 else 0.0
+                            for c in range(_STATE):
+                                acc += y[_STATE + 4 * c + row] * p[c]
+                            jac[j, m, row] = acc
+            else:
+                free_arc_step(x, dt, omega, states[i + 1, j])
+                if with_jacobian:
+                    # Eq. 8 is linear: Phi_CW p is the free-arc step of p.
+                    for row_index in range(i + 2):
+                        m = row_index if row_index <= i else k + 1
+                        free_arc_step(jac[j, m], dt, omega, free_end)
+                        jac[j, m] = free_end
+            arc_start = arc_end
+        if status[j] != dop853.SUCCESS:
+            extremes[j], jac[j] = np.nan, np.nan
+        elif with_extremes:
+            extremes[j] = work[0]
+    return states, extremes, jac, status
+
+
+@dataclass(frozen=True)
+class TensionArcSensitivity:
+    """End states of Hill-model tension arcs and their derivatives (batch of n arcs).
+
+    Attributes
+    ----------
+    end : ndarray, shape (n, 4)
+        [rho, eta, rho_dot, eta_dot] at the arc end (m, m, m/s, m/s).
+    transition : ndarray, shape (n, 4, 4)
+        Phi = d end / d start (dimensionless, s, 1/s blocks).
+    tau_derivative : ndarray, shape (n, 4)
+        d end / d tau (s^2, s^2, s, s).
+    """
+
+    end: np.ndarray
+    transition: np.ndarray
+    tau_derivative: np.ndarray
+
+
+@dataclass(frozen=True)
+class ReleaseSensitivity:
+    """Release states of Hill-model plans and their Jacobian (batch of n plans with k switching times).
+
+    Attributes
+    ----------
+    release_state : ndarray, shape (n, 4)
+        x(T_f) (m, m, m/s, m/s).
+    jacobian : ndarray, shape (n, 4, k + 1)
+        d x(T_f) / d [theta0, t_1..t_k]: column 0 per rad, the others per s.
+    tau_derivative : ndarray, shape (n, 4)
+        d x(T_f) / d tau (s^2, s^2, s, s).
+    """
+
+    release_state: np.ndarray
+    jacobian: np.ndarray
+    tau_derivative: np.ndarray
+
+
+def _batch_arcs(state, dt, tau: float, omega: float, variations: bool, with_extremes: bool):
+    x = contiguous(np.atleast_2d(np.asarray(state, dtype=float)))
+    dts = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1]))
+    out = _arcs(x, dts, np.array([float(tau), float(omega)]), variations, with_extremes, dop853.tableau())
+    if (out[-1] != dop853.SUCCESS).any():
+        raise ArithmeticError(_FAILED)
+    return out
+
+
+def propagate_hill_tension(state, dt, tau: float, omega: float):
+    """Propagate rotating-frame states over Hill-model (Eq. 3) full-tension arcs.
+
+    Parameters
+    ----------
+    state : array_like, shape (n, 4)
+        [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s).
+    dt : array_like, shape (n,)
+        Arc durations (s), >= 0.
+    tau, omega : float
+        Tether acceleration (m/s^2) and orbit rate (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+
+    Raises
+    ------
+    ArithmeticError
+        When an arc runs into the orbiter (r = 0, where Eq. 3 is singular).
+    """
+    return _batch_arcs(state, dt, tau, omega, False, False)[0]
+
+
+def hill_tension_transition(state, dt, tau: float, omega: float) -> TensionArcSensitivity:
+    """End states, transition matrices and tau derivatives of Hill-model tension arcs (arguments as
+    :func:`propagate_hill_tension`), from one integration of Eq. 3 with its variational equations."""
+    ends, phi, d_tau, _, _ = _batch_arcs(state, dt, tau, omega, True, False)
+    return TensionArcSensitivity(ends, phi, d_tau)
+
+
+def hill_tension_arc_extremes(state, dt, tau: float, omega: float) -> dict:
+    """Extremes of r and of the reel-in speed -r_dot over Hill-model tension arcs (arguments as
+    :func:`propagate_hill_tension`).
+
+    Returns
+    -------
+    dict of ndarray, shape (n,)
+        As ``tension_arc.tension_arc_extremes``: ``r_max``, ``r_min`` (m), ``reel_max`` (m/s),
+        ``reel_time`` (s after the arc start), ``reel_radius`` (m).
+    """
+    extremes = _batch_arcs(state, dt, tau, omega, False, True)[3]
+    return {name: extremes[:, j] for j, name in enumerate(_EXTREMES)}
+
+
+def _run_plans(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float, with_extremes: bool,
+               with_jacobian: bool):
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    d_start = np.zeros((th.size, _STATE))
+    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)   # d(Eq. 23)/d theta0
+    return _plans(contiguous(ejection_state(v0, th)), d_start, switches, float(t_final),
+                  np.array([float(tau), float(omega)]), with_extremes, with_jacobian, dop853.tableau())
+
+
+def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+    """Release states x(T_f) of plans flown in the Hill model, shape (n, 4).
+
+    Parameters
+    ----------
+    theta0 : array_like, shape (n,)
+        Ejection angles (rad), Eq. 23.
+    switch_times : array_like, shape (n, k)
+        Switching times (s), sorted in each row, within [0, t_final]; tension is on from
+        the first to the second, and so on (``trajectory.arc_schedule``).
+    v0, tau, t_final, omega : float
+        Ejection speed (m/s), tether acceleration (m/s^2), release time (s), orbit rate (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (n, 4)
+        NaN rows for plans whose tension arc runs into the orbiter (r = 0).
+    """
+    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0][-1]
+
+
+def hill_release_sensitivity(theta0, switch_times, v0: float, tau: float, t_final: float,
+                             omega: float) -> ReleaseSensitivity:
+    """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau), one integration
+    per tension arc (arguments as :func:`hill_release_states`); NaN for a plan through the orbiter.
+    """
+    states, _, jac, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
+    return ReleaseSensitivity(states[-1], np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1)), jac[:, -1])
+
+
+def hill_plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit) -> dict:
+    """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
+
+    The same arguments and keys as ``evaluation.plan_metrics`` (the paper's model): ``release_state``
+    (n, 4); ``delta_e`` (J/kg, Eq. 25); ``max_tether_length`` (m); ``max_reel_in_speed`` (m/s),
+    ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m); ``min_separation_under_tension`` (m);
+    ``release_cable_rate`` (m/s); ``release_separation`` (m). Extremes on tension arcs are root-found
+    on the dense output, on free arcs as in the paper's model (the same Clohessy-Wiltshire motion).
+    A plan whose tension arc runs into the orbiter has NaN entries.
+    """
+    omega = orbit.omega
+    states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
+    _, durations = arc_durations(theta0, switch_times, t_final)
+    r_max = extremes[:, _R_MAX]
+    for i in range(0, durations.shape[0], 2):
+        r_max = np.maximum(r_max, free_arc_max_separation(states[i], durations[i], omega))
+    release = states[-1]
+    return {
+        "release_state": release,
+        "delta_e": delta_e(release, orbit),
+        "max_tether_length": r_max,
+        "max_reel_in_speed": np.maximum(extremes[:, _REEL], 0.0),
+        "peak_reel_in_time": extremes[:, _REEL_TIME],
+        "peak_reel_in_radius": extremes[:, _REEL_RADIUS],
+        "min_separation_under_tension": extremes[:, _R_MIN],
+        "release_cable_rate": cable_rate(release),
+        "release_separation": separation(release),
+    }
