@@ -70,11 +70,11 @@ def plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, or
 
 def _numeric_metrics(theta0, switch_times, v0, tau, t_final, orbit, model):
     """:func:`plan_metrics` of one plan under the Hill model (Eq. 3; model must be 'hill'), compiled
-    (``hill_arc.hill_plan_metrics``): a dict of floats, the release state an array (4,)."""
+    (``hill_arc.hill_plan_metrics``): a dict of floats, the release state (4,) and per-arc entries arrays."""
     if model != "hill":
         raise ValueError(f"numerical metrics are for model 'hill', got {model!r}")
     batch = hill_plan_metrics([theta0], [list(switch_times)], v0, tau, t_final, orbit)
-    return {k: v[0] if k == "release_state" else float(v[0]) for k, v in batch.items()}
+    return {k: v[0] if np.ndim(v) > 1 else float(v[0]) for k, v in batch.items()}
 
 
 def evaluate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,

@@ -136,7 +136,8 @@ _SAMPLES_PER_ORBIT = 24
 the extremes of a free arc. Along a Clohessy-Wiltshire arc g changes sign at most a few times per
 orbit (r^2 is a trigonometric polynomial of degree 2 plus secular terms), and a close pass, however
 brief, is one sign change of g from - to +, which the samples see."""
-_MIN_EXTREME_SAMPLES = 48
+_MIN_EXTREME_SAMPLES = 5
+"""Fewest samples of one free arc: a short arc has at most one extremum between two samples."""
 
 
 @jit

@@ -575,7 +575,7 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
     inactive there) and, when no infeasible Newton optimum is worth more, the answer; otherwise
     Lagrange-Newton (SQP) runs from the best ``sqp_starts`` infeasible Newton optima worth more
     and from the first ``sqp_starts`` starts themselves (the caller ranks them feasible-first),
-    with SLSQP as a fallback when none succeeds.
+    with SLSQP as a fallback when none ends feasible.
     """
     starts = np.atleast_2d(np.asarray(z0, dtype=float))
     free = _newton(model, problem.sign, starts)
@@ -597,7 +597,8 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
         return ranked[0]
     results = free + [_sqp(model, problem.sign, z, conditions) for z in outside + list(starts[:sqp_starts])]
     best = best_of(problem, results)
-    if not (feasible(best) and best.success):
+    if not feasible(best):
+        # SLSQP's merit function sometimes finds the feasible set where the SQP steps did not.
         results.append(_slsqp(model, problem.sign, best.z, conditions))
     return best_of(problem, results)
 

@@ -34,10 +34,12 @@ CONTINUATION_STEP = 600.0
 """Largest T_f increment (s) of one continuation step."""
 
 
-SCREENED_SQP_STARTS = {1: 6, 2: 4, 3: 4, 4: 4, 5: 4}
+SCREENED_SQP_STARTS = {1: 6, 2: 3, 3: 2, 4: 2, 5: 2}
 """Screened starts (of six) from which the constrained solver runs, per number of tension arcs: the
 penalty ranks feasible points first but not always the best basin first (an equality such as
-release_tangent is met by few samples), so a single arc tries them all."""
+release_tangent is met by few samples), so a single arc tries them all; with more arcs each SQP
+run costs more (a Hessian stencil of 2n^2 + 1 plans in n = 2N dimensions) and the insertion
+starts already begin at the best plan with one arc fewer."""
 
 
 class Budget:
