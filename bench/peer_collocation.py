@@ -29,7 +29,6 @@ from dataclasses import dataclass
 
 import casadi as ca
 import numpy as np
-
 from scipy.integrate import solve_ivp
 
 from tether_planner.hill_model import hill_rhs, integrate_plan
@@ -99,10 +98,34 @@ class PeerResult:
         return self.structure.count("T")
 
 
-def _scales(v0: float, tau_max: float, t_final: float):
+def scales(v0: float, tau_max: float, t_final: float):
     """Position (m), velocity (m/s) scales: the free drift v0 T_f and the speed it gives under tau."""
     length = max(v0 * t_final, 1.0)
     return length, max(math.sqrt(tau_max * length), v0)
+
+
+def hill_casadi(x, tau, omega):
+    """Eq. 3 as a CasADi expression: d/dt of the physical state x = [rho, eta, rho_dot, eta_dot].
+
+    The tether direction is smoothed, r = sqrt(rho^2 + eta^2 + EPS_SMOOTH^2), so the
+    expression is defined at the orbiter (r = 0); tau is the tether acceleration (m/s^2).
+    """
+    r = ca.sqrt(x[0] ** 2 + x[1] ** 2 + EPS_SMOOTH**2)
+    return ca.vertcat(x[2], x[3],
+                      2 * omega * x[3] + 3 * omega**2 * x[0] - tau * x[0] / r,
+                      -2 * omega * x[2] - tau * x[1] / r)
+
+
+def hermite_simpson_defects(X, XM, F_start, FM, F_end, h):
+    """Separated Hermite-Simpson defects of one phase, as two column-stacked vectors (= 0 when collocated).
+
+    X: states at the n + 1 nodes (columns); XM: at the n interval midpoints; F_start, FM,
+    F_end: the state derivatives at each interval's start, midpoint and end (n columns each;
+    F_start[:, i + 1] differs from F_end[:, i] when the control jumps at node i + 1);
+    h: the interval length in the phase's independent variable.
+    """
+    return [ca.vec(XM - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (F_start - F_end)),
+            ca.vec(X[:, 1:] - X[:, :-1] - h / 6 * (F_start + 4 * FM + F_end))]
 
 
 class CollocationPeer:
@@ -131,16 +154,11 @@ class CollocationPeer:
         self.v0, self.tau_max, self.t_final, self.n = float(v0), float(tau_max), float(t_final), int(n_intervals)
         self.orbit = ReferenceOrbit.from_period(orbit_period)
         om = self.orbit.omega
-        self.length, self.speed = _scales(v0, tau_max, t_final)
+        self.length, self.speed = scales(v0, tau_max, t_final)
         scale = ca.DM([self.length, self.length, self.speed, self.speed])
 
         xs, u = ca.SX.sym("x", 4), ca.SX.sym("u")
-        x = xs * scale
-        r = ca.sqrt(x[0] ** 2 + x[1] ** 2 + EPS_SMOOTH**2)
-        tau = u * self.tau_max
-        xdot = ca.vertcat(x[2], x[3],
-                          2 * om * x[3] + 3 * om**2 * x[0] - tau * x[0] / r,
-                          -2 * om * x[2] - tau * x[1] / r)
+        xdot = hill_casadi(xs * scale, u * self.tau_max, om)
         f = ca.Function("f", [xs, u], [self.t_final * xdot / scale])   # d(scaled x)/d(t/T_f)
 
         n, h = self.n, 1.0 / self.n
@@ -151,9 +169,7 @@ class CollocationPeer:
         fmid = f.map(n)
         F, FM = fmap(X, U), fmid(XM, UM)
         x_start = ca.vertcat(0, 0, -v0 * ca.sin(theta0) / self.speed, -v0 * ca.cos(theta0) / self.speed)
-        g = [X[:, 0] - x_start,
-             ca.vec(XM - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (F[:, :-1] - F[:, 1:])),
-             ca.vec(X[:, 1:] - X[:, :-1] - h / 6 * (F[:, :-1] + 4 * FM + F[:, 1:]))]
+        g = [X[:, 0] - x_start, *hermite_simpson_defects(X, XM, F[:, :-1], FM, F[:, 1:], h)]
         if max_tether_length > 0:
             allowed = (max_tether_length / self.length) ** 2
             g.append(ca.vec(ca.sum1(ca.horzcat(X, XM)[:2, :] ** 2) - allowed))
