@@ -15,7 +15,6 @@ import functools
 from dataclasses import dataclass, replace
 
 import numpy as np
-from scipy.optimize import minimize
 
 from ..problem import LoftingProblem
 from .decision import MIN_ARC_FRACTION, arc_fractions, degenerate, ordering_ok, project_order, project_rows
@@ -328,6 +327,10 @@ def _accept(z, i, trial, active, success, message):
 
 def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
+    # Imported here: scipy.optimize costs a quarter of a second of start-up, and SLSQP is only the
+    # constrained solver's fallback.
+    from scipy.optimize import minimize
+
     n = len(z0)
     cache = {}
     extremes = any(c.needs_extremes for c in conditions)
@@ -600,7 +603,20 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
     if not feasible(best):
         # SLSQP's merit function sometimes finds the feasible set where the SQP steps did not.
         results.append(_slsqp(model, problem.sign, best.z, conditions))
+        best = best_of(problem, results)
+    if feasible(best) and not _converged(best):
+        # An SQP run that stalls (a stale working set, or a line search on a plan a Newton run left
+        # on a ridge) usually converges when restarted from where it stopped; SLSQP's quasi-Newton
+        # model is the last resort. Neither can end below the plan it starts from and be chosen.
+        results.append(_sqp(model, problem.sign, best.z, conditions))
+        if not _converged(results[-1]):
+            results.append(_slsqp(model, problem.sign, best.z, conditions))
     return best_of(problem, results)
+
+
+def _converged(result: LocalResult) -> bool:
+    """Converged in the strict sense: success, no collapsed arc, and not a stall on a ridge."""
+    return acceptable(result) and not result.message.startswith("stalled")
 
 
 def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
@@ -630,9 +646,16 @@ def rank(problem: LoftingProblem, result: LocalResult) -> tuple:
     return (feasible(result), problem.sign * result.value, acceptable(result))
 
 
+VALUE_TIE = 1e-9
+"""Relative Delta E within which two results count as the same plan value, so the converged one wins."""
+
+
 def best_of(problem: LoftingProblem, results) -> LocalResult:
-    """The best result by :func:`rank`."""
-    return max(results, key=lambda r: rank(problem, r))
+    """The best result by :func:`rank`; among those within VALUE_TIE of its value, a converged one."""
+    top = max(results, key=lambda r: rank(problem, r))
+    floor = problem.sign * top.value - VALUE_TIE * (abs(top.value) + 1.0)
+    ties = [r for r in results if feasible(r) == feasible(top) and problem.sign * r.value >= floor]
+    return max(ties, key=lambda r: (acceptable(r), problem.sign * r.value))
 
 
 def acceptable(result: LocalResult) -> bool:
