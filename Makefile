@@ -80,7 +80,7 @@ colcon:
 	PYTHON=$(PYTHON) bash scripts/colcon_check.sh
 
 clean:
-	rm -rf build install log out .pytest_cache .hypothesis *.egg-info
+	rm -rf build install log out .pytest_cache .hypothesis *.egg-info tether_planner/_aot_kernels*
 	find . -path ./$(VENV) -prune -o -name __pycache__ -type d -prune \
 		-exec rm -rf {} + 2>/dev/null || true
 	rm -f $(PROJECT_STAMP)

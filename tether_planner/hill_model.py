@@ -7,7 +7,6 @@ independent reference the analytic arcs are tested against.
 from __future__ import annotations
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .free_arc import free_arc_rhs
 from .tension_arc import tension_arc_rhs
@@ -45,6 +44,9 @@ def arc_rhs(model: str, tension: bool, tau: float, omega: float):
 def integrate_arc(state, t_start: float, t_end: float, model: str, tension: bool, tau: float, omega: float,
                   rtol: float = RTOL, atol: float = ATOL_POSITION, dense: bool = False):
     """Integrate one arc with DOP853; returns scipy's OdeResult (``sol`` when dense)."""
+    # Imported here: scipy.integrate costs about 0.3 s to import, and paper-model plans never integrate.
+    from scipy.integrate import solve_ivp
+
     return solve_ivp(arc_rhs(model, tension, tau, omega), (t_start, t_end), np.asarray(state, dtype=float),
                      method="DOP853", rtol=rtol, atol=atol, dense_output=dense)
 

@@ -70,11 +70,11 @@ here lacks the constraint multipliers, so the check does not apply;
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
 import numpy as np
-from scipy.integrate import solve_ivp
 
 from .free_arc import cw_transition_matrix
 from .hill_model import integrate_plan
@@ -295,6 +295,9 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
             lam_out[sel] = np.einsum("nji,j->ni", maps[:-1], lam_end)
             lam_end = maps[-1].T @ lam_end
             continue
+        # Imported here: only Hill-model costates integrate (scipy.integrate costs about 0.3 s to import).
+        from scipy.integrate import solve_ivp
+
         res = solve_ivp(_hill_augmented_rhs(tau_max, omega), (arc.t_end, arc.t_start),
                         np.r_[starts[i + 1], lam_end], method="DOP853", rtol=RTOL, atol=ATOL,
                         dense_output=bool(np.any(sel)))
@@ -386,5 +389,5 @@ def disagreements(theta0: float, switch_times, *, v0: float, tau_max: float, t_f
     key = np.where(bad, 1 + c.tension.astype(int), 0)
     edges = np.flatnonzero(np.diff(np.r_[0, key, 0]) != 0)
     return [(float(c.times[a] - half), float(c.times[b - 1] + half), bool(c.tension[a]))
-            for a, b in zip(edges[:-1], edges[1:]) if key[a]]
+            for a, b in itertools.pairwise(edges) if key[a]]
 

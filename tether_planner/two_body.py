@@ -48,10 +48,13 @@ compile on first use (~1.5 s, then cached on disk).
 from __future__ import annotations
 
 import dataclasses
+import importlib.util
 import math
+import os
+import sys
 
 import numpy as np
-from scipy.integrate._ivp import dop853_coefficients
+import scipy
 
 from .compiled import jit
 from .orbit import ReferenceOrbit
@@ -69,6 +72,28 @@ _MAX_STEPS = 10**7
 """DOP853 step limit on one tension arc: effectively none, as with ``solve_ivp``."""
 _SUCCESS, _STEP_TOO_SMALL, _TOO_MANY_STEPS = 0, 1, 2
 """Status codes of :func:`_dop853_arc`."""
+
+
+def _dop853_coefficients():
+    """scipy's DOP853 tableau module, loaded without running scipy.integrate's ``__init__``.
+
+    ``from scipy.integrate._ivp import dop853_coefficients`` imports all of scipy.integrate (quadpack,
+    ODEPACK, scipy.special: about 0.3 s), which a paper-model plan never uses; the tableau module
+    itself imports only numpy.
+    """
+    name = "scipy.integrate._ivp.dop853_coefficients"
+    if name in sys.modules:
+        return sys.modules[name]
+    path = os.path.join(os.path.dirname(scipy.__file__), "integrate", "_ivp", "dop853_coefficients.py")
+    spec = importlib.util.spec_from_file_location("_tether_planner_dop853_coefficients", path)
+    if spec is None or spec.loader is None:
+        raise ImportError(f"scipy's DOP853 coefficients not found at {path}")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+dop853_coefficients = _dop853_coefficients()
 _N_STAGES = dop853_coefficients.N_STAGES
 _A = np.ascontiguousarray(dop853_coefficients.A[:_N_STAGES, :_N_STAGES])
 _B, _E3, _E5 = dop853_coefficients.B, dop853_coefficients.E3, dop853_coefficients.E5
@@ -267,7 +292,7 @@ def _dop853_arc(y0, t_start, t_end, mu, payload_acc, orbiter_acc, rtol, atol, ma
                 h_abs *= min(1.0, factor) if rejected else factor
                 break
             factor = 0.9 * error ** (-1.0 / 8.0)
-            h_abs *= factor if factor > 0.2 else 0.2   # 0.2 also for NaN
+            h_abs *= factor if factor > 0.2 else 0.2  # noqa: FURB136 - 0.2 also for NaN, which max() need not give
             rejected = True
         t = t_new
         y[:] = y_new

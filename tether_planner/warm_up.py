@@ -1,16 +1,22 @@
-"""Compile every numba kernel once and leave it in numba's on-disk cache.
+"""Compile every numba kernel once: into numba's on-disk cache and into the ahead-of-time extension.
 
 A kernel compiles on its first call in a process with no valid cache entry
 (after an install or an edit of its module): about 9 s on these machines. make
 runs this before the tests and the demo, so that a ROS node's first plan or a
-test with a timeout is never the call that compiles. With a valid cache it
-takes well under a second.
+test with a timeout is never the call that compiles. When the ahead-of-time
+extension (:mod:`tether_planner.compiled`) is missing or stale, it is rebuilt
+from the JIT kernels in a child process (about 10 s more); a build failure (no C
+compiler, a numba without ``numba.pycc``) is reported and leaves the JIT kernels
+in use. With everything up to date it takes about 0.1 s.
 
 Usage:  python -m tether_planner.warm_up
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -20,8 +26,15 @@ def warm_up() -> float:
     """Call each compiled entry point once on a small input; returns the seconds it took."""
     from .free_arc import propagate_free
     from .orbit import ReferenceOrbit
-    from .tension_arc import (angle_since_perishuttle, phase_of_state, propagate_tension, shuttle_elements,
-                              solve_phase, tension_arc_end_and_extremes, time_since_perishuttle)
+    from .tension_arc import (
+        angle_since_perishuttle,
+        phase_of_state,
+        propagate_tension,
+        shuttle_elements,
+        solve_phase,
+        tension_arc_end_and_extremes,
+        time_since_perishuttle,
+    )
     from .trajectory import release_states
     from .two_body import propagate
 
@@ -42,11 +55,49 @@ def warm_up() -> float:
     return time.perf_counter() - start
 
 
-def main() -> None:
+BUILD_FLAG = "--build-aot"
+"""Argument of the child process that compiles the JIT kernels and builds the extension from them."""
+
+
+def main(argv=None) -> int:
+    from . import compiled
+
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if argv == [BUILD_FLAG]:
+        return _build()
+    if argv:
+        print(f"usage: python -m tether_planner.warm_up (got {' '.join(argv)!r})", file=sys.stderr)
+        return 2
+    seconds = warm_up()
+    if compiled.kernel_source() == "aot":  # up to date, and warm_up called nothing it lacks
+        return 0
+    if os.environ.get(compiled.KERNELS_ENV) == "jit":
+        if seconds > 1.0:
+            print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+        return 0
+    # A fresh interpreter: this one may have called some kernels through the (stale) extension, and the
+    # build needs every entry point compiled by numba with the signature Python calls it with.
+    env = dict(os.environ, **{compiled.KERNELS_ENV: "jit"})
+    return subprocess.run([sys.executable, "-m", __spec__.name, BUILD_FLAG], env=env, check=False).returncode
+
+
+def _build() -> int:
+    from . import compiled
+
     seconds = warm_up()
     if seconds > 1.0:
         print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+    start = time.perf_counter()
+    try:
+        exports = compiled.build_aot()
+    except Exception as exc:  # noqa: BLE001 - any failure leaves the working JIT kernels; say why
+        print(f"tether_planner: WARNING: the ahead-of-time kernel build failed ({type(exc).__name__}: {exc}); "
+              "processes use the JIT kernels (about 0.4 s more to start)", file=sys.stderr)
+        return 0
+    print(f"tether_planner: built the ahead-of-time kernels ({len(exports)} entry points) in "
+          f"{time.perf_counter() - start:.1f} s")
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

@@ -1,0 +1,105 @@
+"""The two sources of the kernels' machine code (tether_planner.compiled): the ahead-of-time extension
+that ``warm_up`` builds, and numba's JIT dispatchers, give the same plans; a process that plans with the
+extension never imports numba; a call to a kernel the extension does not export switches to JIT and
+keeps working.
+
+Each case runs in a fresh interpreter: the source is chosen once per process, at import.
+"""
+
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from tether_planner import compiled
+
+PLAN_SCRIPT = """
+import json, sys
+from tether_planner import compiled
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+out = []
+for kwargs in ({"t_final": 1800.0}, {"t_final": 5400.0, "tension_arcs": 2}):
+    sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, **kwargs))
+    d = sol.to_json_dict()
+    out.append({k: d[k] for k in ("theta0_rad", "switch_times_s", "delta_e_j_kg", "max_reel_in_speed_m_s",
+                                  "iterations", "evaluations", "status")})
+print(json.dumps({"source": compiled.kernel_source(), "numba": "numba" in sys.modules, "plans": out}))
+"""
+
+
+def run_python(script: str, kernels: str) -> dict:
+    env = dict(os.environ, **{compiled.KERNELS_ENV: kernels})
+    done = subprocess.run([sys.executable, "-c", script], check=False, env=env, capture_output=True, text=True, timeout=300)
+    assert done.returncode == 0, done.stderr
+    return json.loads(done.stdout.splitlines()[-1])
+
+
+@pytest.fixture(scope="module")
+def aot_available():
+    if compiled.NOT_AOT_REASON is not None and os.environ.get(compiled.KERNELS_ENV) != "jit":
+        pytest.skip(f"no usable ahead-of-time build: {compiled.NOT_AOT_REASON}")
+
+
+def test_aot_and_jit_plans_agree(aot_available):
+    aot = run_python(PLAN_SCRIPT, "aot")
+    jit = run_python(PLAN_SCRIPT, "jit")
+    assert (aot["source"], aot["numba"]) == ("aot", False)
+    assert (jit["source"], jit["numba"]) == ("jit", True)
+    for a, j in zip(aot["plans"], jit["plans"]):
+        # Same LLVM IR through two compile pipelines: equal to rounding; the iterates may differ in
+        # the last bits, so counts get an allowance of one iteration / one stencil.
+        assert a["status"] == j["status"]
+        assert a["theta0_rad"] == pytest.approx(j["theta0_rad"], rel=1e-9, abs=1e-12)
+        assert a["switch_times_s"] == pytest.approx(j["switch_times_s"], rel=1e-9)
+        assert a["delta_e_j_kg"] == pytest.approx(j["delta_e_j_kg"], rel=1e-12)
+        assert a["max_reel_in_speed_m_s"] == pytest.approx(j["max_reel_in_speed_m_s"], rel=1e-9)
+        assert abs(a["iterations"] - j["iterations"]) <= 1
+
+
+def test_unexported_kernel_switches_to_jit(aot_available):
+    script = """
+import json, sys
+import numpy as np
+from scipy.special import elliprf as reference
+from tether_planner import compiled
+from tether_planner.carlson import elliprf           # internal kernel: not exported
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+before = compiled.kernel_source()
+value = elliprf(1.0, 2.0, 3.0)
+after = compiled.kernel_source()
+sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0))  # the switched globals still plan
+print(json.dumps({"before": before, "after": after, "error": abs(value / float(reference(1.0, 2.0, 3.0)) - 1),
+                  "status": sol.status}))
+"""
+    got = run_python(script, "auto")
+    assert (got["before"], got["after"], got["status"]) == ("aot", "jit", "OK")
+    assert got["error"] < 1e-14
+
+
+def test_ieee_division_in_the_extension(aot_available):
+    # omega = 0 divides by zero inside the free-arc solution: pycc's default ('python') error model would
+    # raise ZeroDivisionError; build_aot compiles with the numpy one, as the dispatchers are.
+    script = """
+import json
+import numpy as np
+from tether_planner import compiled
+from tether_planner.free_arc import propagate_free
+y = propagate_free(np.array([[100.0, 50.0, 3.0, -10.0]]), np.array([300.0]), 0.0)
+print(json.dumps({"source": compiled.kernel_source(), "y": y.tolist()}))
+"""
+    aot, jit = run_python(script, "aot"), run_python(script, "jit")
+    assert (aot["source"], jit["source"]) == ("aot", "jit")
+    assert np.array_equal(aot["y"], jit["y"], equal_nan=True)
+
+
+def test_bad_kernel_mode_is_refused():
+    env = dict(os.environ, **{compiled.KERNELS_ENV: "fast"})
+    done = subprocess.run([sys.executable, "-c", "import tether_planner.compiled"], check=False, env=env,
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode != 0
+    assert "TETHER_PLANNER_KERNELS must be one of auto, aot, jit, got 'fast'" in done.stderr
