@@ -13,7 +13,15 @@ PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
 ROS_PIP_PACKAGES := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
-	numpy scipy numba matplotlib pytest hypothesis
+	numpy scipy numba matplotlib pytest hypothesis pyyaml
+
+# The official ros2 command line (jazzy wheels, not on PyPI) for test/test_ros2_cli.py, which runs the
+# README's ros2 commands and skips without it. These machines and CI keep it in ../shared next to the
+# clone (/work/shared for a clone at /work/<name>); a clone elsewhere finds /work/shared, and
+# ROS2CLI_WHEELS=DIR overrides. Nothing is installed when no candidate holds the wheels.
+ROS2CLI_WHEELS ?=
+ROS2CLI_CANDIDATES := $(ROS2CLI_WHEELS) ../shared/tools/ros2cli ../../shared/tools/ros2cli /work/shared/tools/ros2cli
+ROS2CLI_DIR := $(firstword $(foreach d,$(ROS2CLI_CANDIDATES),$(if $(wildcard $(d)/ros2cli-*.whl),$(d))))
 PIP := $(VENV)/bin/python -m pip --disable-pip-version-check
 
 # DDS discovery must stay on loopback for every process any recipe starts.
@@ -22,6 +30,7 @@ export ROS_AUTOMATIC_DISCOVERY_RANGE := LOCALHOST
 
 DEPS_STAMP := $(VENV)/.tether_planner-deps.stamp
 PROJECT_STAMP := $(VENV)/.tether_planner-project.stamp
+ROS2CLI_STAMP := $(if $(ROS2CLI_DIR),$(VENV)/.tether_planner-ros2cli.stamp)
 
 .PHONY: all venv test run bench colcon clean distclean
 .DEFAULT_GOAL := test
@@ -34,8 +43,9 @@ $(VENV)/bin/python:
 	$(PYTHON) -m venv $(VENV)
 
 # Third-party dependencies: installed once per venv (pip is idempotent, so a
-# venv made by hand is simply completed).  Delete the stamp to force a re-run.
-$(DEPS_STAMP): | $(VENV)/bin/python
+# venv made by hand is simply completed, and a package added to the list above arrives).
+# Delete the stamp to force a re-run.
+$(DEPS_STAMP): Makefile | $(VENV)/bin/python
 	$(PIP) install -q $(ROS_PIP_PACKAGES)
 	touch $@
 
@@ -49,11 +59,20 @@ $(PROJECT_STAMP): $(DEPS_STAMP) setup.py setup.cfg package.xml \
 	$(PIP) install -q -e .
 	touch $@
 
+# --no-deps: the wheels' own requirements (rclpy, the message packages) come from the ROS wheels above;
+# ros2cli's pure-Python ones from PyPI.
+$(VENV)/.tether_planner-ros2cli.stamp: $(DEPS_STAMP) $(wildcard $(ROS2CLI_DIR)/*.whl)
+	$(PIP) install -q pyyaml psutil packaging
+	$(PIP) install -q --no-deps $(wildcard $(ROS2CLI_DIR)/*.whl)
+	touch $@
+
 # Compiles the numba kernels when their cache is stale (after an install or an edit), so
-# no test or node is the first caller; a no-op in well under a second otherwise.
+# no test or node is the first caller, and rebuilds the ahead-of-time kernels from them
+# (tether_planner/compiled.py: a process then starts without numba); a no-op in about
+# 0.1 s otherwise.
 WARM_UP := $(VENV)/bin/python -m tether_planner.warm_up
 
-test: $(PROJECT_STAMP)
+test: $(PROJECT_STAMP) $(ROS2CLI_STAMP)
 	@$(WARM_UP)
 	@$(VENV)/bin/python -m pytest -q test $(PYTEST_ARGS); rc=$$?; \
 	if [ $$rc -eq 5 ]; then \

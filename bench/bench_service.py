@@ -43,6 +43,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from msg_adapters.payload_path import serialize_path, to_path  # noqa: E402
 from msg_adapters.plan_report import to_diagnostic_array  # noqa: E402
 from msg_adapters.winch_profile import serialize_joint_trajectory, to_joint_trajectory  # noqa: E402
+from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, params_file_args  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
 from tether_planner.winch_profile import reduced_mass, sample_plan  # noqa: E402
@@ -62,7 +63,7 @@ def percentile(values, q):
 
 
 def time_service(calls: int, warmup: int, subscribe: bool = False):
-    args = ["--ros-args", "--params-file", str(REPO_ROOT / "config" / "planner.yaml")]
+    args = ["--ros-args", *params_file_args(REPO_ROOT / "config" / name for name in PLANNER_PARAMS_FILES)]
     with console_process("planner_node", "tether_planner.nodes.planner_node", SERVICE, Trigger, args=args):
         with RosSession() as ros:
             node = ros.node("bench_client")

@@ -1,27 +1,10 @@
-# Planner node parameters: the paper's case (v0 = 10 m/s, tau_max = 2 m/s^2,
-# 90-min reference orbit, release after 60 min). Units and ranges: README.md,
-# "ROS 2 interface".
-#   ros2 run tether_planner planner_node --ros-args --params-file config/planner.yaml
+# Planner node: start-up-only (read-only) parameters. ROS refuses them after start-up, so this file is
+# for --params-file only; everything that can change at runtime is in planner_runtime.yaml.
+# Units and ranges: README.md, "ROS 2 interface".
+#   ros2 run tether_planner planner_node --ros-args \
+#       --params-file config/planner.yaml --params-file config/planner_runtime.yaml
 tether_planner:
   ros__parameters:
-    v0: 10.0                        # ejection speed (m/s)
-    tau_max: 2.0                    # tether acceleration limit tau+ (m/s^2)
-    t_final: 3600.0                 # release time after ejection (s)
-    orbit_period: 5400.0            # reference circular orbit period (s)
-    tension_arcs: 1                 # number of tension arcs N; 0 = auto
-    objective: loft                 # loft | deorbit
-    model: paper                    # paper | hill
-    zero_release_cable_rate: false  # impose r_dot(T_f) = 0
-    release_tangent: false          # impose rho_dot(T_f) = 0
-    min_release_separation: 0.0     # (m)
-    max_tether_length: 0.0          # (m), 0 = unlimited
-    max_reel_speed: 0.0             # (m/s), 0 = unlimited
-    min_tension_separation: 0.0     # (m)
-    payload_mass: 100.0             # (kg)
-    orbiter_mass: 100000.0          # (kg)
-    profile_rate: 1.0               # winch-profile points per second of plan time (Hz)
-    joint_name: tether_winch        # read-only
-    frame_id: orbiter_lvlh          # read-only
-    ejection_time: 0.0              # s since the epoch; 0 = start at the first sample
-    stream_rate: 10.0               # setpoint stream rate (Hz, wall time), read-only
-    stream_time_scale: 60.0         # plan seconds per wall second when streaming
+    joint_name: tether_winch        # winch joint of the profile and the setpoints
+    frame_id: orbiter_lvlh          # frame of payload_path (and of the profile header)
+    stream_rate: 10.0               # setpoint stream rate (Hz, wall time)

@@ -8,7 +8,7 @@ import pytest
 
 from tether_planner.cli import build_parser, main, problem_from_args
 from tether_planner.optimizer import family, plan
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import MAX_TENSION_ARCS, LoftingProblem, SideConditions
 
 MISSION = ["--v0", "10", "--tau-max", "2"]
 OPTIMIZE = ["optimize", *MISSION, "--t-final", "3600"]
@@ -150,3 +150,9 @@ def test_figures_unwritable_directory_exits_2(capsys, tmp_path):
     blocker.write_text("")
     code, _, err = run_main(capsys, ["figures", "--out", str(blocker / "sub"), "--no-progress"])
     assert code == 2 and err.count("\n") == 1 and "--out" in err
+
+
+def test_help_states_the_structure_search_limit(capsys):
+    assert main(["optimize", "--help"]) == 0
+    help_text = " ".join(capsys.readouterr().out.split())
+    assert f"'auto' to search N = 1 to {MAX_TENSION_ARCS}" in help_text

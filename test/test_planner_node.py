@@ -24,6 +24,7 @@ from msg_adapters.plan_report import from_diagnostic_array
 from msg_adapters.time import duration_to_ns, ns_to_seconds, time_to_ns
 from ros_helpers import REPO_ROOT, LatchedCollector, RosSession, call_service, console_command, console_process
 from tether_planner.nodes.planner_node import PlannerNode, serialized_messages_ok
+from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, params_file_args
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem, SideConditions
 
@@ -272,12 +273,12 @@ class TestInProcess:
 
 # ---- separate process ------------------------------------------------------------------
 
-PARAMS_FILE = str(REPO_ROOT / "config" / "planner.yaml")
+PARAMS_FILE_ARGS = params_file_args(REPO_ROOT / "config" / name for name in PLANNER_PARAMS_FILES)
 
 
 @pytest.fixture(scope="class")
 def planner_process():
-    args = ["--ros-args", "--params-file", PARAMS_FILE, "-p", f"t_final:={T_FINAL}"]
+    args = ["--ros-args", *PARAMS_FILE_ARGS, "-p", f"t_final:={T_FINAL}"]
     with console_process("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger,
                          args=args) as proc:
         with RosSession() as session:

@@ -162,7 +162,7 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
                         help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
     parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
                         help=f"number N of tension arcs in [1, {MAX_TENSION_ARCS}], or 'auto' to search "
-                             "N = 1, 2, 3 and keep the best feasible plan (default 1)")
+                             f"N = 1 to {MAX_TENSION_ARCS} and keep the best feasible plan (default 1)")
     parser.add_argument("--zero-release-cable-rate", action="store_true",
                         help="impose r_dot(T_f) = 0 (no incoming cable after release)")
     parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")

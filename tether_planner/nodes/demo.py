@@ -3,7 +3,7 @@
 Starts the planner node and the winch simulator as separate processes on the
 loopback interface (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS_DOMAIN_ID of
 its own), calls ``/tether_planner/plan`` with the default configuration
-(config/planner.yaml), lets the winch fly the profile at an accelerated time
+(config/planner_runtime.yaml), lets the winch fly the profile at an accelerated time
 scale with a progress bar, prints a summary table (planned, the Hill model of the
 same plan, achieved) and writes PNG plots to the output folder. Every process it
 started is stopped at the end, on Ctrl-C and on errors.
@@ -47,7 +47,7 @@ from msg_adapters.time import time_to_ns  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
-from tether_planner.nodes.processes import console_command, finish  # noqa: E402
+from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, console_command, finish, params_file_args  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
 
@@ -65,10 +65,9 @@ def config_file(name: str):
     return None
 
 
-def ros_args(params_file, overrides: dict) -> list:
-    args = ["--ros-args"]
-    if params_file is not None:
-        args += ["--params-file", str(params_file)]
+def ros_args(params_files, overrides: dict) -> list:
+    """``--ros-args`` with each existing file of ``params_files`` (None = absent) and ``-p`` overrides."""
+    args = ["--ros-args", *params_file_args(params_files)]
     for name, value in overrides.items():
         args += ["-p", f"{name}:={value}"]
     return args
@@ -111,7 +110,7 @@ def parse_args(argv):
     parser.add_argument("--time-scale", type=float, default=100.0,
                         help="simulated seconds per wall second (default: %(default)s)")
     parser.add_argument("--t-final", type=float, default=None,
-                        help="override the plan's release time T_f (s); default: config/planner.yaml")
+                        help="override the plan's release time T_f (s); default: config/planner_runtime.yaml")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else one derived from the pid)")
     parser.add_argument("--timeout", type=float, default=110.0,
@@ -154,9 +153,9 @@ def _run(args, output: Path, children: Children) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     planner_overrides = {} if args.t_final is None else {"t_final": float(args.t_final)}
     children.start("planner_node", console_command("planner_node", "tether_planner.nodes.planner_node")
-                   + ros_args(config_file("planner.yaml"), planner_overrides), env)
+                   + ros_args([config_file(name) for name in PLANNER_PARAMS_FILES], planner_overrides), env)
     children.start("winch_sim_node", console_command("winch_sim_node", "tether_planner.nodes.winch_sim_node")
-                   + ros_args(config_file("winch_sim.yaml"), {"time_scale": float(args.time_scale)}), env)
+                   + ros_args([config_file("winch_sim.yaml")], {"time_scale": float(args.time_scale)}), env)
     print(f"tether-demo: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (localhost only); "
           f"node logs in {children.log_dir}")
     deadline = time.monotonic() + args.timeout

@@ -7,6 +7,15 @@ import subprocess
 import sys
 from pathlib import Path
 
+PLANNER_PARAMS_FILES = ("planner.yaml", "planner_runtime.yaml")
+"""The planner node's start-up parameter files (in config/), in order: the read-only parameters, then the
+runtime ones (the only file ``ros2 param load`` accepts without failures)."""
+
+
+def params_file_args(paths) -> list:
+    """``--params-file PATH`` for each of ``paths`` (None, an absent file, is skipped), after ``--ros-args``."""
+    return [arg for path in paths if path is not None for arg in ("--params-file", str(path))]
+
 
 def console_command(script: str, module: str) -> list:
     """Command of a console script: next to this Python (its venv), on PATH, or ``python -m module``."""

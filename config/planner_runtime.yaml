@@ -1,0 +1,25 @@
+# Planner node: the parameters that can change at runtime, set to the paper's case (v0 = 10 m/s,
+# tau_max = 2 m/s^2, 90-min reference orbit, release after 60 min). Use it at start-up (after
+# planner.yaml, which holds the read-only ones) or on a running node:
+#   ros2 param load /tether_planner config/planner_runtime.yaml
+# Units and ranges: README.md, "ROS 2 interface".
+tether_planner:
+  ros__parameters:
+    v0: 10.0                        # ejection speed (m/s)
+    tau_max: 2.0                    # tether acceleration limit tau+ (m/s^2)
+    t_final: 3600.0                 # release time after ejection (s)
+    orbit_period: 5400.0            # reference circular orbit period (s)
+    tension_arcs: 1                 # number of tension arcs N; 0 = auto
+    objective: loft                 # loft | deorbit
+    model: paper                    # paper | hill
+    zero_release_cable_rate: false  # impose r_dot(T_f) = 0
+    release_tangent: false          # impose rho_dot(T_f) = 0
+    min_release_separation: 0.0     # (m)
+    max_tether_length: 0.0          # (m), 0 = unlimited
+    max_reel_speed: 0.0             # (m/s), 0 = unlimited
+    min_tension_separation: 0.0     # (m)
+    payload_mass: 100.0             # (kg)
+    orbiter_mass: 100000.0          # (kg)
+    profile_rate: 1.0               # winch-profile points per second of plan time (Hz)
+    ejection_time: 0.0              # s since the epoch; 0 = start at the first sample
+    stream_time_scale: 60.0         # plan seconds per wall second when streaming
