@@ -17,6 +17,7 @@ from .evaluation import evaluate
 from .optimizer import family, plan
 from .problem import (MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions, check_range,
                       check_tension_arcs)
+from .progress import Progress
 
 THETA0_RANGE = (-100.0, 100.0)
 """Accepted ejection angles (rad), as in :func:`tether_planner.evaluation.evaluate`."""
@@ -225,19 +226,6 @@ def solution_table(solution) -> str:
 
 T_FINAL_MIN_RANGE = tuple(t / 60.0 for t in RANGES["t_final"])
 """Accepted release times of ``family`` (min)."""
-PROGRESS_WIDTH = 30
-"""Characters of the progress bar."""
-
-
-def progress_bar(done: int, total: int, label: str, stream=None) -> None:
-    """Redraw a one-line progress bar ``[####   ] done/total label`` on stderr (newline when done)."""
-    stream = sys.stderr if stream is None else stream
-    filled = int(round(PROGRESS_WIDTH * done / max(total, 1)))
-    end = "\n" if done >= total else ""
-    stream.write(f"\r[{'#' * filled}{' ' * (PROGRESS_WIDTH - filled)}] {done}/{total} {label}{end}")
-    stream.flush()
-
-
 def register_family(subparsers) -> None:
     """``tether-plan family``: optimal plans along T_f by continuation."""
     p = subparsers.add_parser("family", help="optimal plans for several release times (continuation in T_f)",
@@ -259,11 +247,13 @@ def run_family(args) -> int:
     t_finals = [60.0 * t for t in args.t_final_min]
     problem = problem_from_args(args, t_finals[0])
 
+    bar = Progress(len(t_finals), enabled=not args.no_progress)
+
     def report(i, n, sol):
-        if not args.no_progress:
-            progress_bar(i + 1, n, f"T_f = {sol.evaluation.t_final / 60:g} min")
+        bar.update(i + 1, f"{i + 1}/{n} T_f = {sol.evaluation.t_final / 60:g} min")
 
     solutions = family(problem, t_finals, progress=report)
+    bar.close()
     if args.json:
         for sol in solutions:
             print(json.dumps(sol.to_json_dict(), allow_nan=False))
@@ -308,14 +298,20 @@ def run_figures(args) -> int:
     """Handler of ``figures``: writes the files and prints their paths, one per line."""
     from .figures import write_figures  # matplotlib is only needed here
 
+    bar = None
+
     def report(done, total):
-        if not args.no_progress:
-            progress_bar(done, total, "plans")
+        nonlocal bar
+        bar = bar or Progress(total, enabled=not args.no_progress)
+        bar.update(done, f"{done}/{total} plans")
 
     try:
         paths = write_figures(args.out, progress=report)
     except OSError as exc:
         return usage_error(args, f"argument --out: cannot write to {args.out!r}: {exc.strerror}")
+    finally:
+        if bar is not None:
+            bar.close()
     print("\n".join(paths))
     return 0
 

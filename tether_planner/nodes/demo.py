@@ -50,6 +50,7 @@ from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, console_command, finish, params_file_args  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
+from tether_planner.progress import Progress  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIRS = (REPO_ROOT / "config", Path(sys.prefix) / "share" / "tether_planner" / "config")
@@ -308,16 +309,19 @@ class DemoSession:
             ours = [t for t in self.tracking if t.get("plan_id") == plan_id]
             return ours[-1] if ours and ours[-1].get("release_reason") else None
 
-        bar = ProgressBar(plan["t_final_s"], enabled=progress)
+        bar = Progress(plan["t_final_s"], enabled=progress, width=40)
 
         def tick():
             ours = [t for t in self.tracking if t.get("plan_id") == plan_id and "ejection_stamp_ns" in t]
             if ours and self.joint_states:
                 stamp, length, _, tension = self.joint_states[-1]
-                bar.show((stamp - ours[-1]["ejection_stamp_ns"]) / 1e9 * ours[-1]["time_scale"], length, tension)
+                t = (stamp - ours[-1]["ejection_stamp_ns"]) / 1e9 * ours[-1]["time_scale"]
+                bar.update(t, f"t={min(t, bar.total):7.1f}/{bar.total:.0f} s  tether {length:9.1f} m  "
+                              f"tension {tension:6.1f} N")
 
         tracking = self._wait(final, children, deadline, f"the release of plan {plan_id}", tick)
-        bar.done(tracking.get("release_time_s", plan["t_final_s"]))
+        released = tracking.get("release_time_s", plan["t_final_s"])
+        bar.close(released, f"t={released:7.1f}/{bar.total:.0f} s  released")
         with self._lock:
             profile_msg, path_msg, states = self.profile_msg, self.path_msg, list(self.joint_states)
         if profile_msg is None or path_msg is None:
@@ -328,31 +332,6 @@ class DemoSession:
         path = np.array([(p.pose.position.x, p.pose.position.y) for p in path_msg.poses], dtype=float)
         return DemoResult(plan=plan, tracking=tracking, profile=from_joint_trajectory(profile_msg, 1.0, JOINT),
                           path=path, followed=followed[followed[:, 0] <= tracking.get("release_time_s", math.inf)])
-
-
-class ProgressBar:
-    """A one-line text progress bar on stderr (no-op when disabled)."""
-
-    WIDTH = 40
-
-    def __init__(self, total: float, enabled: bool = True):
-        self.total = float(total)
-        self.enabled = enabled
-
-    def show(self, t: float, length: float, tension: float) -> None:
-        if not self.enabled:
-            return
-        frac = min(max(t / self.total, 0.0), 1.0)
-        filled = int(round(frac * self.WIDTH))
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.WIDTH - filled)}] {100 * frac:5.1f}%  "
-                         f"t={min(t, self.total):7.1f}/{self.total:.0f} s  tether {length:9.1f} m  tension {tension:6.1f} N ")
-        sys.stderr.flush()
-
-    def done(self, t: float) -> None:
-        if self.enabled:
-            sys.stderr.write(f"\r[{'#' * self.WIDTH}] 100.0%  t={t:7.1f}/{self.total:.0f} s  released"
-                             f"{' ' * 30}\n")
-            sys.stderr.flush()
 
 
 # ---- report: table and plots ----------------------------------------------------------------------
