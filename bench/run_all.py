@@ -9,8 +9,12 @@ Sections:
 2b. equal Delta E: the bounded peer refined (N = 200, 400) until its control, re-simulated
    under Eq. 3, reaches our plan's Delta E under Eq. 3; its solve time there against ours;
 3. growth of our planner's cost (bench/bench_growth.py);
+3b. cold start (bench/bench_cold_start.py): the CLI's wall time and its first plan against
+   ``python -c "import numpy"``, and a warm plan;
 4. a cProfile of one plan;
 5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py) when present.
+
+It then copies the headline sections of the new BENCHMARKS.md into README.md (bench/readme_numbers.py).
 
 Usage:  .venv/bin/python bench/run_all.py [--quick]
 (--quick: fewer cases and repeats, for checking the script; prints instead of writing BENCHMARKS.md and the CSV.)
@@ -40,9 +44,12 @@ import scipy
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from bench_arcs import cpu_model  # noqa: E402
+from bench_cold_start import cold_start_rows  # noqa: E402
+from bench_cold_start import markdown as cold_start_markdown  # noqa: E402
 from bench_growth import growth_rows, median_time  # noqa: E402
 from bench_growth import markdown as growth_markdown  # noqa: E402
 from peer_collocation import EPS_SMOOTH, HIGH, IPOPT_TOL, LOW, CollocationPeer, cold_guess, resimulate  # noqa: E402
+from readme_numbers import update_readme  # noqa: E402
 
 from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
@@ -66,6 +73,10 @@ GRID_CASE = (10.0, 2.0, 3600.0)
 OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py")
 OTHER_TIMEOUT = 240.0
 """Seconds each of the other bench scripts may run."""
+COLD_REPEAT = 7
+"""Fresh processes per cold-start row."""
+CLI_WALL_TARGET, FIRST_PLAN_TARGET = 1.0, 0.05
+"""Cold start targets (s): ``tether-plan optimize`` wall and its plan's solve_time_s (issue 14)."""
 
 
 def git_commit() -> str:
@@ -277,7 +288,7 @@ EQUAL_COLUMNS = [
 ]
 
 
-def summary(rows, growth, equal_rows) -> str:
+def summary(rows, growth, equal_rows, cold_start=()) -> str:
     """The targets of issue 6 against the measured numbers (reported, not asserted)."""
     ours1 = [r for r in rows if r["method"] == "ours, tension_arcs=1"]
     warm = [r for r in rows if r["method"] == "peer warm, r <= ours"]
@@ -323,6 +334,17 @@ def summary(rows, growth, equal_rows) -> str:
     if paper_family is not None:
         lines.append(f"| 21-case paper family <= 0.2 s | {paper_family['time_median_s']:.3f} s "
                      f"({paper_family['status']}) | {'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |")
+    cli = next((r for r in cold_start if r["case"].startswith("tether-plan optimize")), None)
+    if cli is not None:
+        numpy_floor = next(r for r in cold_start if "import numpy" in r["case"])["time_median_s"]
+        lines += [
+            (f"| `{cli['case'].split(' (')[0]}` <= {CLI_WALL_TARGET:g} s wall | {cli['time_median_s']:.2f} s "
+             f"(`python -c 'import numpy'`: {numpy_floor:.2f} s, same run) | "
+             f"{'yes' if cli['time_median_s'] <= CLI_WALL_TARGET else 'no'} |"),
+            (f"| its first plan's solve_time_s <= {1e3 * FIRST_PLAN_TARGET:g} ms | "
+             f"{1e3 * cli['first_solve_time_s']:.1f} ms | "
+             f"{'yes' if cli['first_solve_time_s'] <= FIRST_PLAN_TARGET else 'no'} |"),
+        ]
     lines += ["", "Equal Delta E: the peer's collocated Delta E is at least ours under Eq. 3 (-0.1 %) in "
               f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded cases; its "
               "control, re-simulated exactly under Eq. 3, in "
@@ -383,6 +405,8 @@ def main():
     equal_rows = equal_delta_e(rows, EQUAL_N[:1] if quick else EQUAL_N)
     print("3. growth", flush=True)
     growth = growth_rows(1 if quick else 3, quick)
+    print("3b. cold start", flush=True)
+    cold = cold_start_rows(2 if quick else COLD_REPEAT)
     print("4. profile", flush=True)
     profile = profile_text(LoftingProblem(v0=GRID_CASE[0], tau_max=GRID_CASE[1], t_final=GRID_CASE[2]))
     print("5. other bench scripts", flush=True)
@@ -392,16 +416,17 @@ def main():
     _prepare(grid + rows + equal_rows)
     for r in growth:
         r["section"] = "growth"
-    text = document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others)
+    text = document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, cold)
     if quick:
         print(text)
     else:
-        write_csv(ROOT / "bench" / "results.csv", grid + rows + equal_rows + growth)
+        write_csv(ROOT / "bench" / "results.csv", grid + rows + equal_rows + growth + cold)
         (ROOT / "BENCHMARKS.md").write_text(text)
-        print(f"wrote BENCHMARKS.md and bench/results.csv in {facts['elapsed']:.0f} s")
+        update_readme()
+        print(f"wrote BENCHMARKS.md, bench/results.csv and README.md's numbers in {facts['elapsed']:.0f} s")
 
 
-def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others) -> str:
+def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, cold_start=()) -> str:
     """BENCHMARKS.md."""
     v0, tau, t_f = GRID_CASE
     out = [
@@ -422,7 +447,16 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others) 
         "",
         "## Targets (reported, not asserted)",
         "",
-        summary(rows, growth, equal_rows),
+        summary(rows, growth, equal_rows, cold_start),
+        "",
+        "## Cold start",
+        "",
+        ("`bench/bench_cold_start.py`: wall time of fresh processes (median of "
+         f"{COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
+         "plan (a new process) costs the CLI wall below; a warm one (a process that has planned before, e.g. the "
+         "planner node) the last row."),
+        "",
+        cold_start_markdown(cold_start),
         "",
         "## The peer",
         "",
@@ -510,7 +544,8 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others) 
     out += ["## Commands", "", "```", "make bench                       # everything below, then this file",
             ".venv/bin/python bench/run_all.py",
             ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 [--max-length M]",
-            ".venv/bin/python bench/bench_growth.py --repeat 3"]
+            ".venv/bin/python bench/bench_growth.py --repeat 3",
+            ".venv/bin/python bench/bench_cold_start.py --repeat 7"]
     out += [command for _, command, _ in others] + ["```", ""]
     return "\n".join(out)
 
