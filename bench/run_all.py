@@ -452,7 +452,7 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, 
         "## Cold start",
         "",
         ("`bench/bench_cold_start.py`: wall time of fresh processes (median of "
-         f"{COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
+         f"{cold_start[0]['repeats'] if cold_start else COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
          "plan (a new process) costs the CLI wall below; a warm one (a process that has planned before, e.g. the "
          "planner node) the last row."),
         "",
