@@ -28,8 +28,11 @@ def run_main(capsys, args):
 
 
 def comparable(d):
-    """A JSON object without its wall-clock fields."""
-    return {k: v for k, v in d.items() if k not in TIMING}
+    """A JSON object without its wall-clock fields (also those of each structure tried)."""
+    out = {k: v for k, v in d.items() if k not in TIMING}
+    if "structures_tried" in out:
+        out["structures_tried"] = [comparable(s) for s in out["structures_tried"]]
+    return out
 
 
 def test_optimize_json_is_the_plan_solution(capsys):
@@ -155,4 +158,4 @@ def test_figures_unwritable_directory_exits_2(capsys, tmp_path):
 def test_help_states_the_structure_search_limit(capsys):
     assert main(["optimize", "--help"]) == 0
     help_text = " ".join(capsys.readouterr().out.split())
-    assert f"'auto' to search N = 1 to {MAX_TENSION_ARCS}" in help_text
+    assert f"'auto' for N = {MAX_TENSION_ARCS}" in help_text and "1, 2, 3" not in help_text

@@ -22,7 +22,7 @@ from tether_planner import compiled
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
 out = []
-for kwargs in ({"t_final": 1800.0}, {"t_final": 5400.0, "tension_arcs": 2}):
+for kwargs in ({"t_final": 1800.0}, {"t_final": 5400.0, "tension_arcs": 2}, {"t_final": 1800.0, "model": "hill"}):
     sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, **kwargs))
     d = sol.to_json_dict()
     out.append({k: d[k] for k in ("theta0_rad", "switch_times_s", "delta_e_j_kg", "max_reel_in_speed_m_s",
@@ -47,6 +47,7 @@ def aot_available():
 def test_aot_and_jit_plans_agree(aot_available):
     aot = run_python(PLAN_SCRIPT, "aot")
     jit = run_python(PLAN_SCRIPT, "jit")
+    # Every kernel these plans call is exported (warm_up calls each entry point), so none switched to JIT.
     assert (aot["source"], aot["numba"]) == ("aot", False)
     assert (jit["source"], jit["numba"]) == ("jit", True)
     for a, j in zip(aot["plans"], jit["plans"]):

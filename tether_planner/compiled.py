@@ -108,10 +108,14 @@ def kernel_source() -> str:
     return "jit" if _aot is None else "aot"
 
 
-def _njit(func):
+_options: dict = {}
+"""numba options of each key, when they differ from OPTIONS (see :func:`jit`)."""
+
+
+def _njit(func, key: str):
     from numba import njit  # imported only when a kernel is JIT-compiled (0.15 s)
 
-    return njit(**OPTIONS)(func)
+    return njit(**_options.get(key, OPTIONS))(func)
 
 
 class _LazyKernel:
@@ -136,7 +140,7 @@ def switch_to_jit() -> dict:
     with _lock:
         if _aot is None:
             return _bound
-        new = {key: _njit(func) for key, func in _kernels.items()}
+        new = {key: _njit(func, key) for key, func in _kernels.items()}
         old = {id(_bound[key]): (_bound[key], new[key]) for key in new}
         for name, module in list(sys.modules.items()):
             if module is None or not (name == _PACKAGE or name.startswith(_PACKAGE + ".")):
@@ -150,13 +154,21 @@ def switch_to_jit() -> dict:
         return _bound
 
 
-def jit(func):
-    """Decorator of every kernel: the extension's compiled function when there is one, else a numba dispatcher."""
+def jit(func=None, **options):
+    """Decorator of every kernel: the extension's compiled function when there is one, else a numba dispatcher.
+
+    ``@jit`` uses OPTIONS; ``jit(func, **options)`` overrides some of them (e.g. ``inline='always'``
+    for a function only kernels call, which is then never exported).
+    """
+    if func is None:
+        return functools.partial(jit, **options)
     key = f"{func.__module__}.{func.__qualname__}"
     with _lock:
         _kernels[key] = func
+        if options:
+            _options[key] = {**OPTIONS, **options}
         if _aot is None:
-            kernel = _njit(func)
+            kernel = _njit(func, key)
         elif key in _exports:
             kernel = getattr(_aot, _exports[key])
         else:

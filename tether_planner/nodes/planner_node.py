@@ -55,11 +55,14 @@ from msg_adapters.time import seconds_to_ns
 from msg_adapters.winch_profile import serialize_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
 from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
-from tether_planner.problem import MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES, LoftingProblem, SideConditions
+from tether_planner.problem import (DEFAULT_KEEP_OUT_RADIUS, DEFAULT_MAX_SOLVE_TIME, MAX_TENSION_ARCS, MODELS,
+                                    OBJECTIVES, RANGES, LoftingProblem, SideConditions)
 from tether_planner.warm_up import warm_up
 from tether_planner.winch_profile import MAX_PROFILE_POINTS, PayloadPath, WinchProfile, reduced_mass, sample_plan
 
 NODE_NAME = "tether_planner"
+STOP_POLL = 0.05
+"""How often (s) a waiting plan request checks whether the node is stopping."""
 
 
 @dataclass(frozen=True)
@@ -105,6 +108,10 @@ PARAMETERS = (
                   RANGES["max_reel_speed"]),
     ParameterSpec("min_tension_separation", 0.0, "minimum separation while under tension [m]",
                   RANGES["min_tension_separation"]),
+    ParameterSpec("keep_out_radius", DEFAULT_KEEP_OUT_RADIUS, "radius of the sphere around the orbiter the payload "
+                  "never re-enters once it has left it [m]; 0 = none", RANGES["keep_out_radius"]),
+    ParameterSpec("max_solve_time", DEFAULT_MAX_SOLVE_TIME, "planning time budget [s]: the best feasible plan "
+                  "found within it is returned", RANGES["max_solve_time"]),
     ParameterSpec("payload_mass", 100.0, "payload mass [kg]", (1e-3, 1e7)),
     ParameterSpec("orbiter_mass", 100000.0, "orbiter mass [kg]", (1e-3, 1e9)),
     ParameterSpec("profile_rate", 1.0, "winch-profile points per second of plan time [Hz] "
@@ -133,7 +140,8 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
     side = SideConditions(
         zero_release_cable_rate=values["zero_release_cable_rate"], release_tangent=values["release_tangent"],
         min_release_separation=values["min_release_separation"], max_tether_length=values["max_tether_length"],
-        max_reel_speed=values["max_reel_speed"], min_tension_separation=values["min_tension_separation"])
+        max_reel_speed=values["max_reel_speed"], min_tension_separation=values["min_tension_separation"],
+        keep_out_radius=values["keep_out_radius"])
     limit = side.max_tether_length
     for name in ("min_release_separation", "min_tension_separation"):
         if limit > 0.0 and getattr(side, name) > limit:
@@ -142,7 +150,19 @@ def problem_from_parameters(values: dict) -> LoftingProblem:
     arcs = values["tension_arcs"]
     return LoftingProblem(v0=values["v0"], tau_max=values["tau_max"], t_final=values["t_final"],
                           orbit_period=values["orbit_period"], objective=values["objective"],
-                          tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side)
+                          tension_arcs="auto" if arcs == 0 else arcs, model=values["model"], side=side,
+                          max_solve_time=values["max_solve_time"])
+
+
+NONEMPTY_STRINGS = ("joint_name", "frame_id")
+"""String parameters that name something (a joint, a frame) and so must not be empty."""
+
+
+def check_nonempty_strings(values: dict, names) -> None:
+    """Raise ValueError naming the first of ``names`` whose value is empty or only whitespace."""
+    for name in names:
+        if not str(values[name]).strip():
+            raise ValueError(f"{name} must be a non-empty string, got {values[name]!r}")
 
 
 STAMP_MAX_S = 2**31 - 1
@@ -151,6 +171,7 @@ STAMP_MAX_S = 2**31 - 1
 
 def check_parameters(values: dict) -> LoftingProblem:
     """Validate a full parameter set (problem, masses, stamps); returns its problem."""
+    check_nonempty_strings(values, NONEMPTY_STRINGS)
     problem = problem_from_parameters(values)
     reduced_mass(values["payload_mass"], values["orbiter_mass"])
     # The release is stamped ejection_time + t_final: it must fit the message's int32 seconds,
@@ -257,6 +278,8 @@ class PlannerNode(Node):
         self._values = values
         self._output_lock = threading.Lock()
         self._stream = None
+        self._stopping = threading.Event()
+        self.context.on_shutdown(self.request_stop)
         self._joint_name = values["joint_name"]
         self._frame_id = values["frame_id"]
         self._serialized = serialized_messages_ok(self._joint_name, self._frame_id)
@@ -348,9 +371,36 @@ class PlannerNode(Node):
 
     # ---- planning -------------------------------------------------------------------
 
+    def request_stop(self) -> None:
+        """Ask a plan in progress to be abandoned (shutdown: SIGINT, SIGTERM, context shutdown)."""
+        self._stopping.set()
+
     def _on_plan(self, request, response):
-        response.success, response.message = self.plan_and_publish(self.parameter_snapshot())
+        response.success, response.message = self._abandonable(self.plan_and_publish, self.parameter_snapshot())
         return response
+
+    def _abandonable(self, work, values: dict):
+        """``work(values)`` in a daemon thread; its result, or an error answer once the node is stopping.
+
+        The executor's worker threads are joined at interpreter exit, so a plan computed
+        in one would keep a stopped node alive until the plan ends (minutes for a hard
+        problem). This callback only waits, checking the stop flag every
+        :data:`STOP_POLL` s; an abandoned plan dies with the process and publishes nothing.
+        """
+        result = []
+        done = threading.Event()
+
+        def target():
+            try:
+                result.append(work(values))
+            finally:
+                done.set()
+
+        threading.Thread(target=target, name="plan", daemon=True).start()
+        while not done.wait(STOP_POLL):
+            if self._stopping.is_set():
+                return False, error_message(NOT_CONVERGED, "plan abandoned: the node is shutting down")
+        return result[0]
 
     def plan_and_publish(self, values: dict):
         """Plan with ``values``; on success publish the latched topics.
@@ -367,11 +417,13 @@ class PlannerNode(Node):
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         try:
-            solution = plan(problem)
+            solution = plan(problem, should_stop=self._stopping.is_set)
         except ValueError as exc:
             return False, error_message(INVALID_PARAMETERS, str(exc))
         except Exception as exc:  # noqa: BLE001 -- any optimizer failure is a failed plan, not a crash
             return False, error_message(NOT_CONVERGED, f"planner failed: {type(exc).__name__}: {exc}")
+        if self._stopping.is_set():  # abandoned: the node is going away, publish nothing
+            return False, error_message(NOT_CONVERGED, "plan abandoned: the node is shutting down")
         code = error_for_status(solution.status)
         if code is not None:
             self.get_logger().warning(f"plan failed ({code}): {solution.message}")
