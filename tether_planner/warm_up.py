@@ -14,17 +14,40 @@ Usage:  python -m tether_planner.warm_up
 
 from __future__ import annotations
 
+import hashlib
 import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
+
+_PACKAGE = Path(__file__).resolve().parent
+_SOURCES_STAMP = _PACKAGE / "__pycache__" / "kernel-sources.sha256"
+
+
+def discard_stale_kernels() -> bool:
+    """Drop numba's cached kernels when any module source changed since the last warm-up.
+
+    numba checks a cached kernel against its own module's file only, so a kernel that inlines
+    one from another module (trajectory's plan loop calls free_arc's and tension_arc's steps)
+    keeps running the old code after an edit of that other module. One hash over every module
+    of the package decides instead. Returns True when caches were dropped.
+    """
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(_PACKAGE.glob("*.py")))).hexdigest()
+    if _SOURCES_STAMP.exists() and _SOURCES_STAMP.read_text() == digest:
+        return False
+    for cached in (_PACKAGE / "__pycache__").glob("*.nb[ic]"):
+        cached.unlink()
+    _SOURCES_STAMP.parent.mkdir(exist_ok=True)
+    _SOURCES_STAMP.write_text(digest)
+    return True
 
 
 def warm_up() -> float:
     """Call each compiled entry point once on a small input; returns the seconds it took."""
-    from .free_arc import propagate_free
+    from .free_arc import free_arc_extremes, propagate_free
     from .hill_arc import (
         hill_plan_metrics,
         hill_release_sensitivity,
@@ -54,6 +77,7 @@ def warm_up() -> float:
     tension_arc_end_and_extremes(state, dt, 2.0, omega)
     release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     plan_extremes([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    free_arc_extremes(state, dt, omega)
     el = shuttle_elements(np.array([1000.0]), np.array([7.0]), np.array([-46000.0]), 2.0)
     phi = np.array([0.5])
     time_since_perishuttle(phi, el)
@@ -78,17 +102,21 @@ def main(argv=None) -> int:
     from . import compiled
 
     argv = sys.argv[1:] if argv is None else list(argv)
-    if argv == [BUILD_FLAG]:
-        return _build()
-    if argv:
+    if argv not in ([], [BUILD_FLAG]):
         print(f"usage: python -m tether_planner.warm_up (got {' '.join(argv)!r})", file=sys.stderr)
         return 2
+    # Before any kernel loads from numba's cache (the build compiles from it too).
+    dropped = discard_stale_kernels()
+    if argv == [BUILD_FLAG]:
+        return _build()
     seconds = warm_up()
-    if compiled.kernel_source() == "aot":  # up to date, and warm_up called nothing it lacks
+    if seconds > 1.0:
+        print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches to JIT,
+    # or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below refills them.
+    if compiled.kernel_source() == "aot" and not dropped:
         return 0
     if os.environ.get(compiled.KERNELS_ENV) == "jit":
-        if seconds > 1.0:
-            print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
         return 0
     # A fresh interpreter: this one may have called some kernels through the (stale) extension, and the
     # build needs every entry point compiled by numba with the signature Python calls it with.
