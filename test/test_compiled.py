@@ -62,24 +62,27 @@ def test_aot_and_jit_plans_agree(aot_available):
 
 
 def test_unexported_kernel_switches_to_jit(aot_available):
+    # A kernel the extension does not export (here one defined after the build, outside the package; not
+    # cached: a -c script has no file) switches every kernel to JIT at its first call, and plans still work:
+    # the package's globals now hold dispatchers, which the JIT-compiled kernels need.
     script = """
-import json, sys
-import numpy as np
-from scipy.special import elliprf as reference
+import json
 from tether_planner import compiled
-from tether_planner.carlson import elliprf           # internal kernel: not exported
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
+
+@compiled.jit(cache=False)
+def twice(x):
+    return 2.0 * x
+
 before = compiled.kernel_source()
-value = elliprf(1.0, 2.0, 3.0)
+value = twice(1.5)
 after = compiled.kernel_source()
-sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0))  # the switched globals still plan
-print(json.dumps({"before": before, "after": after, "error": abs(value / float(reference(1.0, 2.0, 3.0)) - 1),
-                  "status": sol.status}))
+sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0))
+print(json.dumps({"before": before, "after": after, "value": value, "status": sol.status}))
 """
     got = run_python(script, "auto")
-    assert (got["before"], got["after"], got["status"]) == ("aot", "jit", "OK")
-    assert got["error"] < 1e-14
+    assert (got["before"], got["after"], got["value"], got["status"]) == ("aot", "jit", 3.0, "OK")
 
 
 def test_ieee_division_in_the_extension(aot_available):
@@ -104,3 +107,15 @@ def test_bad_kernel_mode_is_refused():
                           capture_output=True, text=True, timeout=60)
     assert done.returncode != 0
     assert "TETHER_PLANNER_KERNELS must be one of auto, aot, jit, got 'fast'" in done.stderr
+
+
+def test_nodes_use_the_gil_releasing_jit_kernels(aot_available):
+    # A plan runs beside signal handling and setpoint timers: the node's kernels must be numba's (nogil).
+    script = ("import json, tether_planner.nodes.planner_node\n"
+              "from tether_planner import compiled\n"
+              "print(json.dumps({'source': compiled.kernel_source()}))")
+    env = {k: v for k, v in os.environ.items() if k != compiled.KERNELS_ENV}
+    done = subprocess.run([sys.executable, "-c", script], check=False, env=env, capture_output=True, text=True,
+                          timeout=120)
+    assert done.returncode == 0, done.stderr
+    assert json.loads(done.stdout.splitlines()[-1]) == {"source": "jit"}
