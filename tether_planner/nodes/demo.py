@@ -3,7 +3,7 @@
 Starts the planner node and the winch simulator as separate processes on the
 loopback interface (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS_DOMAIN_ID of
 its own), calls ``/tether_planner/plan`` with the default configuration
-(config/planner.yaml), lets the winch fly the profile at an accelerated time
+(config/planner_runtime.yaml), lets the winch fly the profile at an accelerated time
 scale with a progress bar, prints a summary table (planned, the Hill model of the
 same plan, achieved) and writes PNG plots to the output folder. Every process it
 started is stopped at the end, on Ctrl-C and on errors.
@@ -47,9 +47,10 @@ from msg_adapters.time import time_to_ns  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
-from tether_planner.nodes.processes import console_command, finish  # noqa: E402
+from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, console_command, finish, params_file_args  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
+from tether_planner.progress import Progress  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIRS = (REPO_ROOT / "config", Path(sys.prefix) / "share" / "tether_planner" / "config")
@@ -65,10 +66,9 @@ def config_file(name: str):
     return None
 
 
-def ros_args(params_file, overrides: dict) -> list:
-    args = ["--ros-args"]
-    if params_file is not None:
-        args += ["--params-file", str(params_file)]
+def ros_args(params_files, overrides: dict) -> list:
+    """``--ros-args`` with each existing file of ``params_files`` (None = absent) and ``-p`` overrides."""
+    args = ["--ros-args", *params_file_args(params_files)]
     for name, value in overrides.items():
         args += ["-p", f"{name}:={value}"]
     return args
@@ -111,7 +111,7 @@ def parse_args(argv):
     parser.add_argument("--time-scale", type=float, default=100.0,
                         help="simulated seconds per wall second (default: %(default)s)")
     parser.add_argument("--t-final", type=float, default=None,
-                        help="override the plan's release time T_f (s); default: config/planner.yaml")
+                        help="override the plan's release time T_f (s); default: config/planner_runtime.yaml")
     parser.add_argument("--domain-id", type=int, default=None,
                         help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else one derived from the pid)")
     parser.add_argument("--timeout", type=float, default=110.0,
@@ -154,9 +154,9 @@ def _run(args, output: Path, children: Children) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     planner_overrides = {} if args.t_final is None else {"t_final": float(args.t_final)}
     children.start("planner_node", console_command("planner_node", "tether_planner.nodes.planner_node")
-                   + ros_args(config_file("planner.yaml"), planner_overrides), env)
+                   + ros_args([config_file(name) for name in PLANNER_PARAMS_FILES], planner_overrides), env)
     children.start("winch_sim_node", console_command("winch_sim_node", "tether_planner.nodes.winch_sim_node")
-                   + ros_args(config_file("winch_sim.yaml"), {"time_scale": float(args.time_scale)}), env)
+                   + ros_args([config_file("winch_sim.yaml")], {"time_scale": float(args.time_scale)}), env)
     print(f"tether-demo: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (localhost only); "
           f"node logs in {children.log_dir}")
     deadline = time.monotonic() + args.timeout
@@ -309,16 +309,19 @@ class DemoSession:
             ours = [t for t in self.tracking if t.get("plan_id") == plan_id]
             return ours[-1] if ours and ours[-1].get("release_reason") else None
 
-        bar = ProgressBar(plan["t_final_s"], enabled=progress)
+        bar = Progress(plan["t_final_s"], enabled=progress, width=40)
 
         def tick():
             ours = [t for t in self.tracking if t.get("plan_id") == plan_id and "ejection_stamp_ns" in t]
             if ours and self.joint_states:
                 stamp, length, _, tension = self.joint_states[-1]
-                bar.show((stamp - ours[-1]["ejection_stamp_ns"]) / 1e9 * ours[-1]["time_scale"], length, tension)
+                t = (stamp - ours[-1]["ejection_stamp_ns"]) / 1e9 * ours[-1]["time_scale"]
+                bar.update(t, f"t={min(t, bar.total):7.1f}/{bar.total:.0f} s  tether {length:9.1f} m  "
+                              f"tension {tension:6.1f} N")
 
         tracking = self._wait(final, children, deadline, f"the release of plan {plan_id}", tick)
-        bar.done(tracking.get("release_time_s", plan["t_final_s"]))
+        released = tracking.get("release_time_s", plan["t_final_s"])
+        bar.close(released, f"t={released:7.1f}/{bar.total:.0f} s  released")
         with self._lock:
             profile_msg, path_msg, states = self.profile_msg, self.path_msg, list(self.joint_states)
         if profile_msg is None or path_msg is None:
@@ -329,31 +332,6 @@ class DemoSession:
         path = np.array([(p.pose.position.x, p.pose.position.y) for p in path_msg.poses], dtype=float)
         return DemoResult(plan=plan, tracking=tracking, profile=from_joint_trajectory(profile_msg, 1.0, JOINT),
                           path=path, followed=followed[followed[:, 0] <= tracking.get("release_time_s", math.inf)])
-
-
-class ProgressBar:
-    """A one-line text progress bar on stderr (no-op when disabled)."""
-
-    WIDTH = 40
-
-    def __init__(self, total: float, enabled: bool = True):
-        self.total = float(total)
-        self.enabled = enabled
-
-    def show(self, t: float, length: float, tension: float) -> None:
-        if not self.enabled:
-            return
-        frac = min(max(t / self.total, 0.0), 1.0)
-        filled = int(round(frac * self.WIDTH))
-        sys.stderr.write(f"\r[{'#' * filled}{'.' * (self.WIDTH - filled)}] {100 * frac:5.1f}%  "
-                         f"t={min(t, self.total):7.1f}/{self.total:.0f} s  tether {length:9.1f} m  tension {tension:6.1f} N ")
-        sys.stderr.flush()
-
-    def done(self, t: float) -> None:
-        if self.enabled:
-            sys.stderr.write(f"\r[{'#' * self.WIDTH}] 100.0%  t={t:7.1f}/{self.total:.0f} s  released"
-                             f"{' ' * 30}\n")
-            sys.stderr.flush()
 
 
 # ---- report: table and plots ----------------------------------------------------------------------
