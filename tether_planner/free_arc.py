@@ -138,6 +138,9 @@ orbit (r^2 is a trigonometric polynomial of degree 2 plus secular terms), and a 
 brief, is one sign change of g from - to +, which the samples see."""
 _MIN_EXTREME_SAMPLES = 5
 """Fewest samples of one free arc: a short arc has at most one extremum between two samples."""
+_MAX_ORBITS = 1000.0
+"""Orbits of one free arc beyond which the sampling stops growing (a plan lasts at most 144 orbits of
+the shortest reference orbit; longer arcs only come from an optimizer's wild trial point)."""
 
 
 @jit
@@ -184,7 +187,8 @@ def free_arc_extremes_step(x, dt, omega, from_ejection, out):
     start point only unless ``from_ejection`` (the first arc starts at the orbiter, r = 0,
     and the keep-out sphere counts from the payload's first exit of it).
     """
-    samples = max(_MIN_EXTREME_SAMPLES, int(math.ceil(_SAMPLES_PER_ORBIT * omega * dt / (2.0 * math.pi))) + 1)
+    orbits = min(omega * dt / (2.0 * math.pi), _MAX_ORBITS) if dt > 0.0 else 0.0  # False for NaN too
+    samples = max(_MIN_EXTREME_SAMPLES, int(math.ceil(_SAMPLES_PER_ORBIT * orbits)) + 1)
     y = np.empty(4)
     free_arc_step(x, dt, omega, y)
     r2_end = y[0] * y[0] + y[1] * y[1]

@@ -137,8 +137,12 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
         r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, -np.inf, 0.0, 0.0, np.inf, np.inf
         arc_start = 0.0
         for i in range(k + 1):
-            arc_end = switch_times[j, i] if i < k else t_final
-            dt = max(arc_end - arc_start, 0.0)
+            # An optimizer's trial point may hold times outside [0, T_f] (or NaN): the arcs stay
+            # within the plan, so a wild trial costs no more than a plan.
+            arc_end = min(switch_times[j, i], t_final) if i < k else t_final
+            if not arc_end >= arc_start:
+                arc_end = arc_start
+            dt = arc_end - arc_start
             if i % 2:
                 tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
                 per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = tension_ext[0], tension_ext[1], tension_ext[2]

@@ -72,6 +72,23 @@ def degenerate(z) -> bool:
     return bool((arc_fractions(z) <= 1.5 * MIN_ARC_FRACTION).any())
 
 
+def drop_collapsed_arcs(z) -> np.ndarray:
+    """The plan z without its collapsed inner arcs (no longer than 1.5 x MIN_ARC_FRACTION).
+
+    Removing inner arc i (switching times i - 1 and i) joins its two neighbours, which are of
+    the same kind, so the plan flies the same up to the collapsed arc's few tenths of a second;
+    the first arc (the coast from ejection) and the last (the tension arc to release) stay.
+    """
+    z = np.asarray(z, dtype=float)
+    while z.size > 2:
+        inner = arc_fractions(z)[1:-1]
+        i = int(np.argmin(inner)) + 1
+        if inner[i - 1] > 1.5 * MIN_ARC_FRACTION:
+            break
+        z = np.delete(z, [i, i + 1])  # z[1 + j] is switching time j: arc i spans times i - 1 and i
+    return z
+
+
 def warm_start(z, t_old: float, t_new: float) -> np.ndarray:
     """Move a plan from T_f = t_old to t_new (s) keeping the time from each switch to release."""
     z = np.asarray(z, dtype=float).copy()

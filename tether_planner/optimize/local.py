@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import functools
 from dataclasses import dataclass, replace
+from typing import Callable
 
 import numpy as np
 
@@ -569,7 +570,8 @@ def _is_local_max(eig, value) -> bool:
     return bool(eig.size == 0 or np.all(eig < -1e-9 * (abs(value) + 1.0)))
 
 
-def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -> LocalResult:
+def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
+           spent: Callable[[], bool] = None) -> LocalResult:
     """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
 
     Batched Newton from every start first. Without side conditions that is the answer
@@ -578,8 +580,12 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
     inactive there) and, when no infeasible Newton optimum is worth more, the answer; otherwise
     Lagrange-Newton (SQP) runs from the best ``sqp_starts`` infeasible Newton optima worth more
     and from the first ``sqp_starts`` starts themselves (the caller ranks them feasible-first),
-    with SLSQP as a fallback when none ends feasible.
+    with SLSQP as a fallback when none ends feasible. ``spent`` (optional) is polled before
+    each constrained run after the first: once it returns True no further run starts.
     """
+    def may_run(results) -> bool:
+        return not (spent is not None and len(results) > len(free) and spent())
+
     starts = np.atleast_2d(np.asarray(z0, dtype=float))
     free = _newton(model, problem.sign, starts)
     conditions = side_conditions(problem, starts.shape[1] // 2)
@@ -598,13 +604,16 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2) -
                if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value][:sqp_starts]
     if _settled(problem, ranked[0]) and not outside:
         return ranked[0]
-    results = free + [_sqp(model, problem.sign, z, conditions) for z in outside + list(starts[:sqp_starts])]
+    results = list(free)
+    for z in outside + list(starts[:sqp_starts]):
+        if may_run(results):
+            results.append(_sqp(model, problem.sign, z, conditions))
     best = best_of(problem, results)
-    if not feasible(best):
+    if not feasible(best) and may_run(results):
         # SLSQP's merit function sometimes finds the feasible set where the SQP steps did not.
         results.append(_slsqp(model, problem.sign, best.z, conditions))
         best = best_of(problem, results)
-    if feasible(best) and not _converged(best):
+    if feasible(best) and not _converged(best) and may_run(results):
         # An SQP run that stalls (a stale working set, or a line search on a plan a Newton run left
         # on a ridge) usually converges when restarted from where it stopped; SLSQP's quasi-Newton
         # model is the last resort. Neither can end below the plan it starts from and be chosen.

@@ -21,7 +21,7 @@ from ..evaluation import build_evaluation, plan_metrics
 from ..problem import MAX_TENSION_ARCS, LoftingProblem
 from ..solution import PlanSolution
 from ..two_body import model_validity
-from .decision import degenerate, ordering_ok, to_z, warm_start
+from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
                     best_of, feasible, near_pass_distance, physical_derivatives, refine, verified)
 from .model import PlanModel, side_conditions
@@ -182,12 +182,33 @@ def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutco
                 if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
 
 
+def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome,
+                            budget: Budget) -> StructureOutcome:
+    """The best plan with an arc collapsed to the minimum length, re-solved without that arc.
+
+    Such a plan is a plan with fewer arcs (up to the collapsed arc's few tenths of a second);
+    solved in that structure it converges where the collapsed arc kept the solver at the
+    arc-length bound. Kept only when it is worth as much (VALUE_TIE).
+    """
+    z = drop_collapsed_arcs(outcome.result.z)
+    if z.size == outcome.result.z.size:
+        return outcome
+    t0 = time.perf_counter()
+    result = refine(model, problem, z, spent=budget.spent)
+    if best_of(problem, [outcome.result, result]) is not result:
+        return outcome
+    return StructureOutcome(z.size // 2, result, outcome.note + f"; its collapsed arcs removed",
+                            outcome.solve_time + time.perf_counter() - t0)
+
+
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
     outcomes = search(paper_problem, paper_model, max_arcs, budget)
     chosen = _fewest_arcs_among_best(paper_problem, outcomes)
+    if degenerate(chosen.result.z) and not budget.spent():
+        chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, budget)
     best = chosen.result
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
     note = chosen.note
@@ -195,9 +216,11 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
     if len(outcomes) < max_arcs:
         note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {budget.reason}"
+    elif budget.reason:
+        note += f"; the last structure's search was cut short: {budget.reason}"
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best = refine(model, problem, best.z)
+        best = refine(model, problem, best.z, spent=budget.spent)
         note += "; refined under the full Hill model"
     return _assemble(problem, best, model, chosen.tension_arcs, note, tried, t0)
 

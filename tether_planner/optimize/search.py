@@ -95,7 +95,7 @@ def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
     return feasible(result) and acceptable(result) and verified(problem, result)
 
 
-def _one_arc(problem: LoftingProblem, model: PlanModel) -> tuple:
+def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple:
     """Single tension arc: Eq. 29 and grid starts; under side conditions that the best of those
     violates, also the whole grid and a quasi-random sample screened for feasibility; then
     continuation in T_f if that fails.
@@ -103,15 +103,15 @@ def _one_arc(problem: LoftingProblem, model: PlanModel) -> tuple:
     An unconstrained optimum that satisfies every side condition is the constrained optimum
     too (no feasible plan can beat it), so the screening only runs when it does not.
     """
-    direct = refine(model, problem, grid_starts(problem, model))
+    direct = refine(model, problem, grid_starts(problem, model), spent=budget.spent)
     why = "best of Eq. 29 and grid starts"
     unconstrained_optimum = _settled(problem, direct) and direct.solver == "newton"
     if not unconstrained_optimum and side_conditions(problem, 1):
         screened = refine(model, problem, screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
-                          sqp_starts=SCREENED_SQP_STARTS[1])
+                          sqp_starts=SCREENED_SQP_STARTS[1], spent=budget.spent)
         if best_of(problem, [direct, screened]) is screened:
             direct, why = screened, "best of Eq. 29, grid and sampled starts screened for the side conditions"
-    if _settled(problem, direct) or not feasible(direct):
+    if _settled(problem, direct) or not feasible(direct) or budget.spent():
         # Continuation helps convergence, not feasibility.
         return direct, why
     schedule = _continuation_schedule(problem.t_final)
@@ -125,11 +125,11 @@ def _one_arc(problem: LoftingProblem, model: PlanModel) -> tuple:
     return best, note
 
 
-def _more_arcs(problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult) -> tuple:
+def _more_arcs(problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget) -> tuple:
     """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened in it."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
-    return (refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs]),
+    return (refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs], spent=budget.spent),
             f"best of sampled and inserted starts for {n_arcs} tension arcs")
 
 
@@ -144,7 +144,7 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
         if n > 1 and budget.spent():
             break
         t0 = time.perf_counter()
-        result, note = _one_arc(problem, model) if n == 1 else _more_arcs(problem, model, n, fewer)
+        result, note = _one_arc(problem, model, budget) if n == 1 else _more_arcs(problem, model, n, fewer, budget)
         outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
         fewer = result
     return outcomes
