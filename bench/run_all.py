@@ -70,7 +70,7 @@ EQUAL_TOLERANCE = 1e-3
 """'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
-OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py")
+OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py", "bench_structures.py")
 OTHER_TIMEOUT = 240.0
 """Seconds each of the other bench scripts may run."""
 COLD_REPEAT = 7

@@ -413,6 +413,7 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
     kinds = [c.kind for c in conditions] + ["ineq"] * n
     is_eq = np.array([k == "eq" for k in kinds])
     z = project_order(np.asarray(z0, dtype=float))
+    fd_scale = 1.0
     f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
     lam = np.zeros(len(kinds))
     working = is_eq | (c <= ACTIVE_TOLERANCE)
@@ -446,6 +447,12 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
                        for j in range(len(trials))])
         merits = sign * mt["delta_e"] - mu * np.array([_violation(row, is_eq) for row in ct])
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
+        if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
+            # As in the Newton iteration: a step the model predicts but the plan does not follow means
+            # the finite differences do not resolve the curvature; retry with shorter stencils.
+            fd_scale = max(0.1 * fd_scale, MIN_STEP_SCALE)
+            f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions, fd_scale)
+            continue
         if ok.size == 0:
             message = "line search failed"
             success = violation <= 1e-8 and residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0)
@@ -455,7 +462,8 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
             break
         moved = np.abs(trials[ok[0]] - z).max()
         z = trials[ok[0]]
-        f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+        fd_scale = min(1.0, 10.0 * fd_scale)
+        f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions, fd_scale)
         working = working | (is_eq | (c <= ACTIVE_TOLERANCE))
         if moved <= 1e-14:
             success, message = violation <= 1e-8, "step below tolerance"
@@ -613,17 +621,17 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
         # SLSQP's merit function sometimes finds the feasible set where the SQP steps did not.
         results.append(_slsqp(model, problem.sign, best.z, conditions))
         best = best_of(problem, results)
-    if feasible(best) and not _converged(best) and may_run(results):
+    if feasible(best) and not converged(best) and may_run(results):
         # An SQP run that stalls (a stale working set, or a line search on a plan a Newton run left
         # on a ridge) usually converges when restarted from where it stopped; SLSQP's quasi-Newton
         # model is the last resort. Neither can end below the plan it starts from and be chosen.
         results.append(_sqp(model, problem.sign, best.z, conditions))
-        if not _converged(results[-1]):
+        if not converged(results[-1]):
             results.append(_slsqp(model, problem.sign, best.z, conditions))
     return best_of(problem, results)
 
 
-def _converged(result: LocalResult) -> bool:
+def converged(result: LocalResult) -> bool:
     """Converged in the strict sense: success, no collapsed arc, and not a stall on a ridge."""
     return acceptable(result) and not result.message.startswith("stalled")
 
@@ -655,8 +663,9 @@ def rank(problem: LoftingProblem, result: LocalResult) -> tuple:
     return (feasible(result), problem.sign * result.value, acceptable(result))
 
 
-VALUE_TIE = 1e-9
-"""Relative Delta E within which two results count as the same plan value, so the converged one wins."""
+VALUE_TIE = 1e-4
+"""Relative Delta E within which a converged result is preferred to a better unconverged one: the last
+digits an unconverged run claims are not evidence, a converged plan is (KKT, reduced Hessian)."""
 
 
 def best_of(problem: LoftingProblem, results) -> LocalResult:
@@ -664,7 +673,7 @@ def best_of(problem: LoftingProblem, results) -> LocalResult:
     top = max(results, key=lambda r: rank(problem, r))
     floor = problem.sign * top.value - VALUE_TIE * (abs(top.value) + 1.0)
     ties = [r for r in results if feasible(r) == feasible(top) and problem.sign * r.value >= floor]
-    return max(ties, key=lambda r: (acceptable(r), problem.sign * r.value))
+    return max(ties, key=lambda r: (converged(r), problem.sign * r.value))
 
 
 def acceptable(result: LocalResult) -> bool:

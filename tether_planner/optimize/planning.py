@@ -23,7 +23,7 @@ from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, feasible, near_pass_distance, physical_derivatives, refine, verified)
+                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified)
 from .model import PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
 from .starts import gravity_free_start
@@ -182,6 +182,22 @@ def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutco
                 if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
 
 
+def _verified_choice(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> tuple:
+    """The plan to report, and a note: the best converged feasible plan when the best feasible plan's
+    local solver did not converge (its value is reported in the note and in ``structures_tried``), so
+    an OK status always comes with optimality evidence; the chosen one otherwise."""
+    if not feasible(chosen.result) or converged(chosen.result):
+        return chosen, ""
+    verified = [o for o in outcomes if feasible(o.result) and converged(o.result)]
+    if not verified:
+        return chosen, ""
+    alternative = _fewest_arcs_among_best(problem, verified)
+    gain = (chosen.result.value - alternative.result.value) / max(abs(alternative.result.value), 1.0)
+    return alternative, (f"; a feasible {chosen.tension_arcs}-tension-arc plan worth {gain:+.2%} more "
+                         f"({chosen.result.value:.6g} J/kg) was found, but its local solver did not converge "
+                         f"({chosen.result.message})")
+
+
 def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome,
                             budget: Budget) -> StructureOutcome:
     """The best plan with an arc collapsed to the minimum length, re-solved without that arc.
@@ -209,9 +225,10 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     chosen = _fewest_arcs_among_best(paper_problem, outcomes)
     if degenerate(chosen.result.z) and not budget.spent():
         chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, budget)
+    chosen, unverified = _verified_choice(paper_problem, chosen, outcomes)
     best = chosen.result
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
-    note = chosen.note
+    note = chosen.note + unverified
     if len(outcomes) > 1:
         note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
     if len(outcomes) < max_arcs:
