@@ -68,9 +68,25 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
     ndarray, shape (k + 2, n, 4)
         Entry i is the state at the start of arc i; the last entry is the release state.
     """
+    return _arc_states(*_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega))
+
+
+def _kernel_inputs(theta0, switch_times, v0: float) -> tuple:
+    """Ejection states (n, 4) and switching times (n, k) (s) in the layout the kernels take."""
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
-    return _arc_states(contiguous(ejection_state(v0, th)), switches, float(t_final), float(tau), float(omega))
+    return contiguous(ejection_state(v0, th)), switches
+
+
+@jit
+def _arc_end(switch_times, j, i, arc_start, t_final):
+    """End (s) of arc i of plan j: its switching time, or T_f for the last arc.
+
+    An optimizer's trial point may hold times outside [0, T_f] (or NaN): the arcs stay within
+    the plan and never run backwards, so a wild trial costs no more than a plan.
+    """
+    arc_end = min(switch_times[j, i], t_final) if i < switch_times.shape[1] else t_final
+    return arc_end if arc_end >= arc_start else arc_start
 
 
 @jit
@@ -83,8 +99,8 @@ def _arc_states(start, switch_times, t_final, tau, omega):
         states[0, j] = start[j]
         arc_start = 0.0
         for i in range(k + 1):
-            arc_end = switch_times[j, i] if i < k else t_final
-            dt = max(arc_end - arc_start, 0.0)
+            arc_end = _arc_end(switch_times, j, i, arc_start, t_final)
+            dt = arc_end - arc_start
             arc_start = arc_end
             if i % 2:
                 tension_arc_step(states[i, j], dt, tau, omega, states[i + 1, j], el, no_extremes)
@@ -119,9 +135,7 @@ def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, o
         function of the plan where the whole-plan extremes (their maxima and minima over the
         arcs) have kinks, so the optimizer constrains the arcs one by one.
     """
-    th = np.atleast_1d(np.asarray(theta0, dtype=float))
-    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
-    return _plan_extremes(contiguous(ejection_state(v0, th)), switches, float(t_final), float(tau), float(omega))
+    return _plan_extremes(*_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega))
 
 
 @jit
@@ -137,11 +151,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
         r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, -np.inf, 0.0, 0.0, np.inf, np.inf
         arc_start = 0.0
         for i in range(k + 1):
-            # An optimizer's trial point may hold times outside [0, T_f] (or NaN): the arcs stay
-            # within the plan, so a wild trial costs no more than a plan.
-            arc_end = min(switch_times[j, i], t_final) if i < k else t_final
-            if not arc_end >= arc_start:
-                arc_end = arc_start
+            arc_end = _arc_end(switch_times, j, i, arc_start, t_final)
             dt = arc_end - arc_start
             if i % 2:
                 tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
@@ -170,11 +180,13 @@ def arc_durations(theta0, switch_times, t_final: float):
     """Ejection angles as an array (n,) (rad) and the arc durations, shape (k + 1, n) (s).
 
     Arc i lasts from switching time i - 1 (0 for the first) to switching time i
-    (t_final for the last); unsorted times give zero-length arcs, not negative ones.
+    (t_final for the last); as in the kernels (:func:`_arc_end`), times are clipped to T_f
+    and an unsorted time gives a zero-length arc, never a negative one or a step back.
     """
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
-    sw = np.asarray(switch_times, dtype=float).reshape(th.size, -1)
+    sw = np.minimum(np.asarray(switch_times, dtype=float).reshape(th.size, -1), float(t_final))
     bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
+    bounds = np.maximum.accumulate(np.nan_to_num(bounds, nan=-np.inf), axis=1)
     # Rows are contiguous per arc, as the propagators take them.
     return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
 
