@@ -137,3 +137,12 @@ def test_bad_keep_out_is_refused_naming_it(name, value):
 def test_bad_time_budget_is_refused_naming_it():
     with pytest.raises(ValueError, match="max_solve_time"):
         LoftingProblem(max_solve_time=0.0)
+
+
+def test_time_budget_bounds_the_hill_refinement_too():
+    """A budget spent during the Hill refinement returns the paper-model plan flown in the Hill model."""
+    sol = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=5400.0, tension_arcs="auto", model="hill",
+                              max_solve_time=0.05, side=SideConditions(max_tether_length=2.0e4)))
+    assert "time budget" in sol.message
+    assert sol.evaluation.model == "hill"
+    assert sol.status in ("OK", "INFEASIBLE", "NOT_CONVERGED") and sol.message

@@ -604,7 +604,7 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
         return best_of(problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]])
-    free = _with_violations(model, conditions, free)
+    free = with_violations(model, conditions, free)
     ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
     # A feasible Newton optimum settles it only when no infeasible one is worth more: otherwise the
     # best feasible plan may lie on the boundary next to that better one.
@@ -641,7 +641,7 @@ def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
     return feasible(result) and acceptable(result) and verified(problem, result)
 
 
-def _with_violations(model: PlanModel, conditions, results) -> list:
+def with_violations(model: PlanModel, conditions, results) -> list:
     """The results with the side conditions' violations at their plans (one batched evaluation)."""
     m = model.metrics(np.array([r.z for r in results]), need_all=needs_extremes(conditions))
     values = [c.value(m) / c.scale for c in conditions]

@@ -21,19 +21,33 @@ from ..trajectory import cable_rate, release_states, separation
 from .decision import split
 
 
-class PlanModel:
-    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of decision vectors z."""
+class BudgetSpent(Exception):
+    """Raised by a PlanModel evaluation once its ``spent`` callable says the time budget is used up."""
 
-    def __init__(self, problem: LoftingProblem):
+
+class PlanModel:
+    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of decision vectors z.
+
+    ``spent`` (optional, settable) is polled before every batch: once it returns True each
+    evaluation raises BudgetSpent, so a solver of any depth stops within one batch.
+    """
+
+    def __init__(self, problem: LoftingProblem, spent: Callable[[], bool] = None):
         self.problem = problem
         self.orbit = problem.orbit
         self.nfev = 0
+        self.spent = spent
+
+    def _count(self, n: int) -> None:
+        if self.spent is not None and self.spent():
+            raise BudgetSpent()
+        self.nfev += n
 
     def metrics(self, z, need_all: bool):
         """``evaluation.plan_metrics`` of the rows of z; only the release quantities unless ``need_all``."""
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
-        self.nfev += theta0.size
+        self._count(theta0.size)
         hill = p.model == "hill"
         if need_all:
             return (hill_plan_metrics if hill else plan_metrics)(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
@@ -48,7 +62,7 @@ class PlanModel:
         if p.model == "hill":
             return self.metrics(z, need_all=False)["delta_e"]
         theta0, u = split(z)
-        self.nfev += theta0.size
+        self._count(theta0.size)
         return delta_e(release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit)
 
 

@@ -23,8 +23,9 @@ from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified)
-from .model import PlanModel, side_conditions
+                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified,
+                    with_violations)
+from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
 from .starts import gravity_free_start
 
@@ -217,6 +218,25 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
                             outcome.solve_time + time.perf_counter() - t0)
 
 
+def _hill_refinement(problem: LoftingProblem, model: PlanModel, paper: LocalResult, budget: Budget) -> tuple:
+    """The paper-model plan refined under the full Hill model (Eq. 3), within the budget.
+
+    When the budget ends the refinement, the paper-model plan itself is reported as flown in
+    the Hill model (its side conditions checked there). Returns the result and a note.
+    """
+    model.spent = budget.spent
+    try:
+        return refine(model, problem, paper.z, spent=budget.spent), "; refined under the full Hill model"
+    except BudgetSpent:
+        model.spent = None
+        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
+        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
+                       message=f"Hill refinement not done: {budget.reason}"), \
+            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+    finally:
+        model.spent = None
+
+
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
@@ -237,8 +257,8 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         note += f"; the last structure's search was cut short: {budget.reason}"
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best = refine(model, problem, best.z, spent=budget.spent)
-        note += "; refined under the full Hill model"
+        best, how = _hill_refinement(problem, model, best, budget)
+        note += how
     return _assemble(problem, best, model, chosen.tension_arcs, note, tried, t0)
 
 

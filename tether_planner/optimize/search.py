@@ -25,7 +25,7 @@ import numpy as np
 from ..problem import RANGES, LoftingProblem
 from .decision import warm_start
 from .local import LocalResult, acceptable, best_of, feasible, refine, verified
-from .model import PlanModel, side_conditions
+from .model import BudgetSpent, PlanModel, side_conditions
 from .starts import grid_starts, insertion_starts, screened_starts, single_arc_grid
 
 CONTINUATION_START = 900.0
@@ -137,14 +137,25 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
     """Best plan for each number of tension arcs 1..max_arcs, in order, until the budget is spent.
 
     The single arc is always solved; each later structure starts from the best plan with
-    one arc fewer found so far (feasible first). Returns one StructureOutcome per N tried.
+    one arc fewer found so far. A structure still being solved when the budget is spent is
+    dropped. Returns one StructureOutcome per N solved.
     """
     outcomes, fewer = [], None
-    for n in range(1, max_arcs + 1):
-        if n > 1 and budget.spent():
-            break
-        t0 = time.perf_counter()
-        result, note = _one_arc(problem, model, budget) if n == 1 else _more_arcs(problem, model, n, fewer, budget)
-        outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
-        fewer = result
+    try:
+        for n in range(1, max_arcs + 1):
+            if n > 1 and budget.spent():
+                break
+            t0 = time.perf_counter()
+            if n == 1:
+                result, note = _one_arc(problem, model, budget)
+                # From here on every evaluation polls the budget: a structure cut short is dropped.
+                model.spent = budget.spent
+            else:
+                result, note = _more_arcs(problem, model, n, fewer, budget)
+            outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
+            fewer = result
+    except BudgetSpent:
+        pass
+    finally:
+        model.spent = None
     return outcomes
