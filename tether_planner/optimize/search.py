@@ -105,6 +105,17 @@ def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple
     """
     direct = refine(model, problem, grid_starts(problem, model), spent=budget.spent)
     why = "best of Eq. 29 and grid starts"
+    # The plan above is the one the search always has; from here on every evaluation polls the budget.
+    model.spent = budget.spent
+    try:
+        return _improve_one_arc(problem, model, budget, direct, why)
+    except BudgetSpent:
+        return direct, f"{why} (the time budget ended the rest of the single-arc search)"
+
+
+def _improve_one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget, direct: LocalResult,
+                     why: str) -> tuple:
+    """The screening and continuation stages of :func:`_one_arc` from its first result ``direct``."""
     unconstrained_optimum = _settled(problem, direct) and direct.solver == "newton"
     if not unconstrained_optimum and side_conditions(problem, 1):
         screened = refine(model, problem, screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
@@ -147,9 +158,9 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
                 break
             t0 = time.perf_counter()
             if n == 1:
+                # Sets model.spent: from then on every evaluation polls the budget, and a later
+                # structure cut short is dropped.
                 result, note = _one_arc(problem, model, budget)
-                # From here on every evaluation polls the budget: a structure cut short is dropped.
-                model.spent = budget.spent
             else:
                 result, note = _more_arcs(problem, model, n, fewer, budget)
             outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
