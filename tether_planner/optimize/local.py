@@ -458,7 +458,8 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
             success = violation <= 1e-8 and residual <= 1e3 * GRADIENT_TOLERANCE * (abs(f) + 1.0)
             if violation <= 1e-8 and not success and _passes_orbiter(model, z):
                 # As in the unconstrained Newton stall: a ridge, not a failure to converge.
-                success, message = True, "stalled (line search failed) with a large gradient: Delta E is not smooth here"
+                success = True
+                message = "stalled (line search failed) with a large gradient: Delta E is not smooth here"
             break
         moved = np.abs(trials[ok[0]] - z).max()
         z = trials[ok[0]]

@@ -214,7 +214,7 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
     result = refine(model, problem, z, spent=budget.spent)
     if best_of(problem, [outcome.result, result]) is not result:
         return outcome
-    return StructureOutcome(z.size // 2, result, outcome.note + f"; its collapsed arcs removed",
+    return StructureOutcome(z.size // 2, result, outcome.note + "; its collapsed arcs removed",
                             outcome.solve_time + time.perf_counter() - t0)
 
 

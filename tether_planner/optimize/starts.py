@@ -65,8 +65,8 @@ def grid_starts(problem: LoftingProblem, model: PlanModel, count: int = 2) -> np
     theta, duration, z = single_arc_grid(problem)
     values = (problem.sign * model.energy_gain(z)).reshape(theta.size, duration.size)
     best_per_theta = np.nanmax(values, axis=1)
-    peaks = [i for i in range(theta.size)
-             if best_per_theta[i] >= best_per_theta[i - 1] and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
+    peaks = [i for i in range(theta.size) if best_per_theta[i] >= best_per_theta[i - 1]
+             and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
     peaks = sorted(peaks, key=lambda i: -best_per_theta[i])[:count]
     starts = [gravity_free_start(problem)]
     starts += [np.array([theta[i], 1.0 - duration[int(np.nanargmax(values[i]))]]) for i in peaks]
