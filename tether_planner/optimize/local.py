@@ -600,7 +600,7 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
     conditions = side_conditions(problem, starts.shape[1] // 2)
     if not conditions:
         ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
-        if _settled(problem, ranked[0]):
+        if settled(problem, ranked[0]):
             return ranked[0]
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
@@ -611,7 +611,7 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
     # best feasible plan may lie on the boundary next to that better one.
     outside = [r.z for r in sorted(free, key=lambda r: problem.sign * r.value, reverse=True)
                if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value][:sqp_starts]
-    if _settled(problem, ranked[0]) and not outside:
+    if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
     for z in outside + list(starts[:sqp_starts]):
@@ -637,7 +637,7 @@ def converged(result: LocalResult) -> bool:
     return acceptable(result) and not result.message.startswith("stalled")
 
 
-def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
+def settled(problem: LoftingProblem, result: LocalResult) -> bool:
     """Feasible, converged and a verified local optimum: no other solver needs to run."""
     return feasible(result) and acceptable(result) and verified(problem, result)
 

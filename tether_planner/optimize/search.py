@@ -24,7 +24,7 @@ import numpy as np
 
 from ..problem import RANGES, LoftingProblem
 from .decision import warm_start
-from .local import LocalResult, acceptable, best_of, feasible, refine, verified
+from .local import LocalResult, best_of, feasible, refine, settled
 from .model import BudgetSpent, PlanModel, side_conditions
 from .starts import grid_starts, insertion_starts, screened_starts, single_arc_grid
 
@@ -91,10 +91,6 @@ def continue_family(problem: LoftingProblem, z, t_from: float, schedule, counter
     return result
 
 
-def _settled(problem: LoftingProblem, result: LocalResult) -> bool:
-    return feasible(result) and acceptable(result) and verified(problem, result)
-
-
 def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple:
     """Single tension arc: Eq. 29 and grid starts; under side conditions that the best of those
     violates, also the whole grid and a quasi-random sample screened for feasibility; then
@@ -116,13 +112,13 @@ def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple
 def _improve_one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget, direct: LocalResult,
                      why: str) -> tuple:
     """The screening and continuation stages of :func:`_one_arc` from its first result ``direct``."""
-    unconstrained_optimum = _settled(problem, direct) and direct.solver == "newton"
+    unconstrained_optimum = settled(problem, direct) and direct.solver == "newton"
     if not unconstrained_optimum and side_conditions(problem, 1):
         screened = refine(model, problem, screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
                           sqp_starts=SCREENED_SQP_STARTS[1], spent=budget.spent)
         if best_of(problem, [direct, screened]) is screened:
             direct, why = screened, "best of Eq. 29, grid and sampled starts screened for the side conditions"
-    if _settled(problem, direct) or not feasible(direct) or budget.spent():
+    if settled(problem, direct) or not feasible(direct) or budget.spent():
         # Continuation helps convergence, not feasibility.
         return direct, why
     schedule = _continuation_schedule(problem.t_final)
