@@ -23,9 +23,10 @@ Each row is the median over the cases of the mean over REPEAT calls after one wa
 import argparse
 import math
 import statistics
-import time
 
 import numpy as np
+
+from bench_arcs import mean_time
 
 from tether_planner.hill_arc import (
     hill_plan_metrics,
@@ -46,15 +47,6 @@ OMEGA = ORBIT.omega
 V0 = 10.0
 CASES = tuple((tau, 60.0 * minutes) for tau in (2.0, 5.0, 10.0) for minutes in (15, 30, 45, 60, 75, 90, 105))
 SAMPLES_PER_ARC = 2001
-
-
-def mean_time(call, repeat: int) -> float:
-    """Mean wall time of ``call()`` over ``repeat`` calls after one warm-up call (s)."""
-    call()
-    start = time.perf_counter()
-    for _ in range(repeat):
-        call()
-    return (time.perf_counter() - start) / repeat
 
 
 def solve_ivp_metrics(theta0, switch_times, tau, t_final):

@@ -13,7 +13,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from tether_planner.free_arc import cw_transition_matrix, free_arc_max_separation, free_arc_rhs, propagate_free
+from tether_planner.free_arc import cw_transition_matrix, free_arc_extremes, free_arc_rhs, propagate_free
 from tether_planner.orbit import ReferenceOrbit
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
@@ -79,7 +79,7 @@ def test_max_separation_vs_dense_sampling():
     rng = np.random.default_rng(3)
     x0 = np.column_stack([rng.normal(0, 1e3, (20, 2)), rng.normal(0, 5.0, (20, 2))])
     dts = rng.uniform(10.0, 2.0 * 5400.0, 20)
-    got = free_arc_max_separation(x0, dts, OMEGA)
+    got = free_arc_extremes(x0, dts, OMEGA)[0]
     for k in range(20):
         t = np.linspace(0.0, dts[k], 200001)
         y = propagate_free(np.broadcast_to(x0[k], (t.size, 4)), t, OMEGA)

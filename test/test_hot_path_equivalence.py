@@ -16,7 +16,7 @@ import pytest
 from scipy.special import elliprd, elliprf, elliprj
 
 from tether_planner.evaluation import plan_metrics
-from tether_planner.free_arc import free_arc_max_separation, propagate_free
+from tether_planner.free_arc import free_arc_extremes, propagate_free
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.tension_arc import propagate_tension, tension_arc_extremes
 
@@ -210,7 +210,7 @@ def test_free_arc_max_separation_matches_dense_sampling():
     omega = 2.0 * math.pi / 5400.0
     x, rng = random_states(5, n=40)
     dt = rng.uniform(0.0, 7000.0, x.shape[0])
-    got = free_arc_max_separation(x, dt, omega)
+    got = free_arc_extremes(x, dt, omega)[0]
     for xi, ti, gi in zip(x, dt, got):
         t = np.linspace(0.0, ti, 20001)
         r = np.array([math.hypot(*ref_cw(xi, tt, omega)[:2]) for tt in t])

@@ -118,11 +118,6 @@ def free_arc_extremes(state, dt, omega: float, from_ejection: bool = False):
     return out[:, 0], out[:, 1]
 
 
-def free_arc_max_separation(state, dt, omega: float):
-    """Largest separation r over free arcs (m), shape (n,); see :func:`free_arc_extremes`."""
-    return free_arc_extremes(state, dt, omega)[0]
-
-
 @jit
 def _free_arc_extremes(states, dts, omega, from_ejection):
     out = np.empty((states.shape[0], 2))
