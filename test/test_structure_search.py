@@ -68,6 +68,18 @@ def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
         assert {"delta_e_j_kg", "feasible", "converged", "certified", "max_tether_length_m",
                 "max_reel_in_speed_m_s", "solve_time_s"} <= set(s)
         assert isinstance(s["feasible"], bool) and isinstance(s["certified"], bool)
+        assert 1 <= s["tension_arcs_in_use"] <= s["tension_arcs"]
+
+
+def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plans):
+    """tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs; each is
+    worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses 2 arcs."""
+    tried = auto_plans[(2.0, 1800.0, 1.0e5)].structures_tried
+    two = plan(_problem(2.0, 1800.0, 1.0e5, arcs=2))
+    assert two.tension_arcs == 2
+    for s in tried[2:]:
+        assert s["tension_arcs_in_use"] == 2
+        assert s["delta_e_j_kg"] == pytest.approx(two.evaluation.delta_e, rel=1e-3)
 
 
 def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):

@@ -167,7 +167,11 @@ class PlanSolution:
     tension_arcs : int
         Number of tension arcs N of the returned plan.
     structures_tried : tuple of dict
-        The arc structures the search evaluated, with their Delta E and feasibility.
+        The arc structures the search evaluated, one dict per N: ``tension_arcs`` (N),
+        ``tension_arcs_in_use`` (N less the inner arcs that collapsed to the minimum length: the
+        N-arc plan is then that simpler plan), ``delta_e_j_kg`` (J/kg), ``feasible``,
+        ``converged``, ``certified``, ``max_tether_length_m`` (m), ``max_reel_in_speed_m_s``
+        (m/s) and ``solve_time_s`` (s).
     certificate : dict
         Pontryagin check results (``pmp_*`` keys), empty when not computed.
     extra : dict

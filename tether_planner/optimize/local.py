@@ -430,7 +430,7 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
             working[np.argmin(np.where(drop, multipliers, np.inf))] = False
         lam = multipliers
         residual = np.linalg.norm(g + a[working].T @ lam[working])
-        violation = _violation(c, is_eq)
+        violation = float(_violation(c, is_eq))
         if residual <= GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-10:
             success, message = True, "KKT conditions satisfied"
             break
@@ -443,9 +443,8 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
         lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
         trials = project_rows(z + lengths[:, None] * step)
         mt = model.metrics(trials, need_all=needs_extremes(conditions))
-        ct = np.array([[cd.value(mt)[j] / cd.scale for cd in conditions] + list(_order_values(trials[j]))
-                       for j in range(len(trials))])
-        merits = sign * mt["delta_e"] - mu * np.array([_violation(row, is_eq) for row in ct])
+        ct = np.column_stack([cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)])
+        merits = sign * mt["delta_e"] - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
             # As in the Newton iteration: a step the model predicts but the plan does not follow means
@@ -484,8 +483,9 @@ def _passes_orbiter(model: PlanModel, z) -> bool:
     return bool(m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0]))
 
 
-def _violation(c, is_eq) -> float:
-    return float(np.sum(np.abs(c[is_eq])) + np.sum(np.maximum(-c[~is_eq], 0.0)))
+def _violation(c, is_eq):
+    """l1 violation of constraint values c (..., k) (equalities where ``is_eq``), per leading row."""
+    return np.sum(np.abs(c[..., is_eq]), axis=-1) + np.sum(np.maximum(-c[..., ~is_eq], 0.0), axis=-1)
 
 
 def _kkt_step(g, hess, a, c):

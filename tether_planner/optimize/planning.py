@@ -74,7 +74,8 @@ def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome
     and what the winch must do for it."""
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
-    return {"tension_arcs": outcome.tension_arcs, "delta_e_j_kg": float(r.value),
+    return {"tension_arcs": outcome.tension_arcs, "tension_arcs_in_use": drop_collapsed_arcs(r.z).size // 2,
+            "delta_e_j_kg": float(r.value),
             "feasible": feasible(r), "converged": acceptable(r),
             "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
             "max_tether_length_m": float(m["max_tether_length"][0]),
