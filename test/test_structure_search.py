@@ -16,12 +16,13 @@ from tether_planner.trajectory import separation
 
 V0 = 10.0
 CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
-    (2.0, 1800.0, 1.0e5), (2.0, 1800.0, 0.0), (5.0, 3600.0, 1.0e5), (10.0, 5400.0, 2.0e4),
+    (2.0, 1800.0, 1.0e5), (2.0, 1800.0, 0.0), (5.0, 3600.0, 1.0e5), (10.0, 5400.0, 2.0e4), (5.0, 5400.0, 2.0e4),
 ]
 
 
 def _problem(tau, t_f, limit, arcs="auto", **side):
-    return LoftingProblem(v0=V0, tau_max=tau, t_final=t_f, tension_arcs=arcs,
+    # A budget far above the search's few seconds: the results must not depend on the machine's load.
+    return LoftingProblem(v0=V0, tau_max=tau, t_final=t_f, tension_arcs=arcs, max_solve_time=600.0,
                           side=SideConditions(max_tether_length=limit, **side))
 
 
@@ -158,3 +159,15 @@ def test_time_budget_bounds_the_hill_refinement_too():
     assert "time budget" in sol.message
     assert sol.evaluation.model == "hill"
     assert sol.status in ("OK", "INFEASIBLE", "NOT_CONVERGED") and sol.message
+
+
+@pytest.mark.parametrize("case", CASES)
+def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
+    """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
+    plan is worth at least every structure's converged feasible plan, and says when its own solver did
+    not converge."""
+    sol = auto_plans[case]
+    assert sol.feasible and sol.status == "OK"
+    assert ("not converged" in sol.message) == (not sol.success or "shrank" in sol.message)
+    verified = [s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]]
+    assert sol.evaluation.delta_e >= max(verified) * (1 - 1e-9)

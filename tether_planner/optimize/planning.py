@@ -108,17 +108,22 @@ def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_
     elif near_pass:
         verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
                     "Delta E is not smooth there; keep_out_radius avoids it)")
+    # A feasible plan is a plan the winch can fly: it is returned as OK whatever the local solver's
+    # convergence, which the message (and 'converged' in the report) states.
     if not is_feasible:
         status = "INFEASIBLE"
         message = "infeasible: " + ", ".join(
             f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
             else "infeasible: switching times out of order"
+        message += f" ({note})"
     elif degenerate(result.z):
-        status = "NOT_CONVERGED"
-        message = (f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero length "
-                   "(a structure with fewer arcs does at least as well)")
+        status = "OK"
+        message = (f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
+                   f"length (a structure with fewer arcs does about as well) ({note}); {verdict}")
     elif not result.success:
-        status, message = "NOT_CONVERGED", f"not converged: {result.message}"
+        status = "OK"
+        message = (f"feasible, not converged ({result.message}): the best plan found, without a converged "
+                   f"local solver's evidence ({note}); {verdict}")
     else:
         status = "OK"
         message = f"converged ({note}); {verdict}"
@@ -184,20 +189,20 @@ def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutco
                 if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
 
 
-def _verified_choice(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> tuple:
-    """The plan to report, and a note: the best converged feasible plan when the best feasible plan's
-    local solver did not converge (its value is reported in the note and in ``structures_tried``), so
-    an OK status always comes with optimality evidence; the chosen one otherwise."""
-    if not feasible(chosen.result) or converged(chosen.result):
-        return chosen, ""
-    verified = [o for o in outcomes if feasible(o.result) and converged(o.result)]
-    if not verified:
-        return chosen, ""
-    alternative = _fewest_arcs_among_best(problem, verified)
-    gain = (chosen.result.value - alternative.result.value) / max(abs(alternative.result.value), 1.0)
-    return alternative, (f"; a feasible {chosen.tension_arcs}-tension-arc plan worth {gain:+.2%} more "
-                         f"({chosen.result.value:.6g} J/kg) was found, but its local solver did not converge "
-                         f"({chosen.result.message})")
+def _flyable(result: LocalResult) -> bool:
+    """Feasible, and no collapsed arc left once the collapsed inner arcs are dropped.
+
+    A collapsed last tension arc is a release after a long coast: in free flight the orbital energy
+    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of km
+    out, with an unlimited tether), not a better plan; the search does not choose such plans.
+    """
+    return feasible(result) and not degenerate(drop_collapsed_arcs(result.z))
+
+
+def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
+    """The best flyable plan over the structures (fewest arcs among equals, a converged one among
+    near-equals), whatever its optimality evidence says: that is reported, not ranked."""
+    return _fewest_arcs_among_best(problem, [o for o in outcomes if _flyable(o.result)] or outcomes)
 
 
 def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome,
@@ -243,13 +248,12 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
     outcomes = search(paper_problem, paper_model, max_arcs, budget)
-    chosen = _fewest_arcs_among_best(paper_problem, outcomes)
+    chosen = _choice(paper_problem, outcomes)
     if degenerate(chosen.result.z) and not budget.spent():
         chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, budget)
-    chosen, unverified = _verified_choice(paper_problem, chosen, outcomes)
     best = chosen.result
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
-    note = chosen.note + unverified
+    note = chosen.note
     if len(outcomes) > 1:
         note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
     if len(outcomes) < max_arcs:
