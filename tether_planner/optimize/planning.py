@@ -23,7 +23,7 @@ from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified,
+                    best_of, feasible, near_pass_distance, physical_derivatives, refine, verified,
                     with_violations)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
