@@ -353,14 +353,20 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # restart with a fresh scaling when the curvature has moved on.
     z = np.asarray(z0, dtype=float)
     nit = 0
+    eq = np.array([i for i, c in enumerate(conditions) if c.kind == "eq"], dtype=int)
+    ineq = np.array([i for i, c in enumerate(conditions) if c.kind != "eq"], dtype=int)
     for _ in range(SLSQP_RESTARTS):
         _, _, hess, _ = stencil_derivatives(model, sign, z[None])
         scale = abs(evaluate_at(z)[0]) + 1.0
         d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
-        constraints = [{"type": "ineq", "fun": lambda y: _order_values(y / d), "jac": lambda y: _order_jac(n) / d}]
-        for i, c in enumerate(conditions):
-            constraints.append({"type": c.kind, "fun": lambda y, i=i: evaluate_at(y / d)[2][i],
-                                "jac": lambda y, i=i: evaluate_at(y / d)[3][i] / d})
+        # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python calls
+        # cost far more than the evaluations themselves.
+        constraints = [{"type": "ineq",
+                        "fun": lambda y: np.r_[_order_values(y / d), evaluate_at(y / d)[2][ineq]],
+                        "jac": lambda y: np.vstack([_order_jac(n), evaluate_at(y / d)[3][ineq]]) / d}]
+        if eq.size:
+            constraints.append({"type": "eq", "fun": lambda y: evaluate_at(y / d)[2][eq],
+                                "jac": lambda y: evaluate_at(y / d)[3][eq] / d})
         res = minimize(lambda y: evaluate_at(y / d)[0] / scale, z * d,
                        jac=lambda y: evaluate_at(y / d)[1] / scale / d, method="SLSQP", constraints=constraints,
                        options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14})
@@ -524,7 +530,9 @@ def _order_values(z):
     return arc_fractions(z) - MIN_ARC_FRACTION
 
 
+@functools.lru_cache(maxsize=None)
 def _order_jac(n):
+    """Jacobian (n, n) of :func:`_order_values` (constant; cached, read-only)."""
     k = n - 1
     jac = np.zeros((k + 1, n))
     for i in range(k + 1):
@@ -532,6 +540,7 @@ def _order_jac(n):
             jac[i, 1 + i] = 1.0
         if i > 0:
             jac[i, i] = -1.0
+    jac.flags.writeable = False
     return jac
 
 
