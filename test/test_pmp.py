@@ -86,6 +86,40 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
         np.testing.assert_allclose(lam, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
+def _hill_adjoint_rhs(tau: float):
+    """[x, lambda]_dot on a Hill-model tension arc (Eq. 3) and its adjoint -(df/dx)^T lambda, for solve_ivp."""
+    def rhs(_, y):
+        rho, eta, vr, ve, l1, l2, l3, l4 = y
+        r = math.hypot(rho, eta)
+        k, ur, ue = (tau / r**3, rho / r, eta / r) if tau else (0.0, 0.0, 0.0)   # a free arc: tau = 0
+        a_rr, a_re, a_ee = 3.0 * OMEGA**2 - k * eta * eta, k * rho * eta, -k * rho * rho
+        return [vr, ve, 2.0 * OMEGA * ve + 3.0 * OMEGA**2 * rho - tau * ur, -2.0 * OMEGA * vr - tau * ue,
+                -(a_rr * l3 + a_re * l4), -(a_re * l3 + a_ee * l4), -(l1 - 2.0 * OMEGA * l4), -(l2 + 2.0 * OMEGA * l3)]
+    return rhs
+
+
+@pytest.mark.parametrize("theta0, switches, tau, t_final", PLANS)
+def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, tau, t_final):
+    """Hill-model costates on the default 400 samples (compiled transition matrices) against [x, lambda]
+    integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc by arc."""
+    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model="hill")
+    _, starts, _ = integrate_plan(theta0, switches, V0, tau, t_final, OMEGA, model="hill", rtol=1e-13, atol=1e-10)
+    lam = delta_e_gradient(starts[-1], ORBIT)
+    arcs = arc_schedule(switches, t_final)
+    for i in range(len(arcs) - 1, -1, -1):
+        arc = arcs[i]
+        res = solve_ivp(_hill_adjoint_rhs(tau if arc.tension else 0.0), (arc.t_end, arc.t_start),
+                        np.r_[starts[i + 1], lam], method="DOP853", rtol=1e-13, atol=1e-12, dense_output=True)
+        sel = (c.times >= arc.t_start) & (c.times < arc.t_end)
+        y = res.sol(c.times[sel]).T
+        np.testing.assert_allclose(c.states[sel], y[:, :4], rtol=1e-8, atol=1e-6)
+        scale = np.abs(y[:, 4:]).max()
+        np.testing.assert_allclose(c.costates[sel], y[:, 4:], rtol=1e-7, atol=1e-8 * scale)
+        lam = res.y[4:, -1]
+    np.testing.assert_allclose(c.initial_costate, lam, rtol=1e-7, atol=1e-8 * np.abs(lam).max())
+    assert c.state_closure < 1e-10
+
+
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_switching_quantity_is_the_switch_time_derivative(model):
     """dDeltaE/dt_on = -tau D(t_on), dDeltaE/dt_off = +tau D(t_off): checks D's drift term for 'paper'."""

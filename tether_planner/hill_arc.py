@@ -228,19 +228,19 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
 def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
     """Plans from their ejection states (n, 4): see :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
 
-    Returns the arc start states and release (k + 2, n, 4), the tension-arc extremes (n, 5) (absolute
-    times), the Jacobian rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,).
-    A failed plan's states from the failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
+    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k + 1, 5)
+    (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian rows
+    d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's states from the
+    failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
     """
     n, k = switch_times.shape
     tau, omega = params[0], params[1]
     states = np.full((k + 2, n, _STATE), np.nan)
-    extremes = np.zeros((n, 5))
+    extremes = np.zeros((n, k + 1 if with_extremes else 0, 5))
     jac = np.zeros((n, k + 2, _STATE) if with_jacobian else (n, 0, _STATE))
     status = np.zeros(n, dtype=np.int64)
     free_end = np.empty(_STATE)
     for j in range(n):
-        work = _workspace(with_extremes)
         states[0, j] = start[j]
         if with_jacobian:
             jac[j, 0] = d_start[j]
@@ -255,10 +255,13 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                 jump = (tau if i % 2 else -tau) / r if r > 0.0 else 0.0
                 jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
             if i % 2:
+                work = _workspace(with_extremes)
                 y, status[j] = _tension_arc(x, arc_start, arc_start + dt, params, with_jacobian, tableau, work)
                 if status[j] != dop853.SUCCESS:
                     break
                 states[i + 1, j] = y[:_STATE]
+                if with_extremes:
+                    extremes[j, i] = work[0]
                 if with_jacobian:
                     # Rows 0..i and the tau row (the later switching rows are still zero).
                     for row_index in range(i + 2):
@@ -280,9 +283,47 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
             arc_start = arc_end
         if status[j] != dop853.SUCCESS:
             extremes[j], jac[j] = np.nan, np.nan
-        elif with_extremes:
-            extremes[j] = work[0]
     return states, extremes, jac, status
+
+
+@jit
+def _sampled_arc(x, t_start, t_end, times, params, tableau):
+    """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted sample times (m,) inside it.
+
+    Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end from
+    each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the status: each
+    segment between samples is one integration with the variational equations, and the maps are their
+    products, composed backward from t_end.
+    """
+    m = times.size
+    states, maps = np.empty((m, _STATE)), np.empty((m + 1, _STATE, _STATE))
+    segments = np.empty((m + 1, _STATE, _STATE))
+    work = _workspace(False)
+    y, t0, status = x.copy(), t_start, dop853.SUCCESS
+    for s in range(m + 1):
+        t1 = times[s] if s < m else t_end
+        out, status = _tension_arc(y, t0, t1, params, True, tableau, work)
+        if status != dop853.SUCCESS:
+            return states, maps, y, status
+        for c in range(_STATE):
+            segments[s, :, c] = out[_STATE + 4 * c:_STATE + 4 * c + 4]
+        y = out[:_STATE].copy()
+        if s < m:
+            states[s] = y
+        t0 = t1
+    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1] for s >= 1, maps[m] for s = 0.
+    product, left = segments[m].copy(), np.empty((_STATE, _STATE))
+    for s in range(m, -1, -1):
+        if s < m:
+            left[:] = product
+            for r in range(_STATE):
+                for c in range(_STATE):
+                    acc = 0.0
+                    for q in range(_STATE):
+                        acc += left[r, q] * segments[s, q, c]
+                    product[r, c] = acc
+        maps[s - 1 if s > 0 else m] = product
+    return states, maps, y, status
 
 
 @dataclass(frozen=True)
@@ -387,6 +428,54 @@ def _run_plans(theta0, switch_times, v0: float, tau: float, t_final: float, omeg
                   np.array([float(tau), float(omega)]), with_extremes, with_jacobian, dop853.tableau())
 
 
+def hill_arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+    """States at the start of every arc and at release of plans flown in the Hill model (arguments as
+    :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the paper's model;
+    NaN from the failing arc on for a plan through the orbiter."""
+    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
+
+
+def hill_tension_sample_maps(state, t_start: float, t_end: float, times, tau: float, omega: float) -> tuple:
+    """States and transition matrices to the arc end at sample times inside one Hill-model tension arc.
+
+    Parameters
+    ----------
+    state : array_like, shape (4,)
+        [rho, eta, rho_dot, eta_dot] at t_start (m, m, m/s, m/s).
+    t_start, t_end : float
+        Arc start and end (s).
+    times : array_like, shape (m,)
+        Sample times (s) in [t_start, t_end], any order.
+    tau, omega : float
+        Tether acceleration (m/s^2) and orbit rate (rad/s).
+
+    Returns
+    -------
+    states : ndarray, shape (m, 4)
+        x(times).
+    maps : ndarray, shape (m + 1, 4, 4)
+        Phi(t_end, t) = d x(t_end) / d x(t) at each sample, then at t_start (last entry): the adjoint of
+        the arc is lambda(t) = Phi(t_end, t)^T lambda(t_end).
+    end : ndarray, shape (4,)
+        x(t_end), integrated through the samples.
+
+    Raises
+    ------
+    ArithmeticError
+        When the arc runs into the orbiter.
+    """
+    t = np.asarray(times, dtype=float).ravel()
+    order = np.argsort(t, kind="stable")
+    states, maps, end, status = _sampled_arc(contiguous(np.asarray(state, dtype=float)), float(t_start),
+                                             float(t_end), contiguous(t[order]),
+                                             np.array([float(tau), float(omega)]), dop853.tableau())
+    if status != dop853.SUCCESS:
+        raise ArithmeticError(_FAILED)
+    back = np.empty_like(order)
+    back[order] = np.arange(order.size)
+    return states[back], np.concatenate([maps[:-1][back], maps[-1:]]), end
+
+
 def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
     """Release states x(T_f) of plans flown in the Hill model, shape (n, 4).
 
@@ -431,26 +520,26 @@ def hill_plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: floa
     states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
     _, durations = arc_durations(theta0, switch_times, t_final)
     # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
-    # without the ejection instant) and largest -r_dot (tension arcs only).
+    # without the ejection instant) and largest -r_dot (tension arcs only), from the one integration.
     per_arc = np.full((states.shape[1], durations.shape[0], 3), np.nan)
-    flown = np.isfinite(states[-1]).all(axis=1)
     for i in range(durations.shape[0]):
         if i % 2 == 0:
             r_hi, r_lo = free_arc_extremes(states[i], durations[i], omega, from_ejection=i == 0)
             per_arc[:, i, 0], per_arc[:, i, 1], per_arc[:, i, 2] = r_hi, r_lo, -np.inf
-        elif flown.any():
-            arc = hill_tension_arc_extremes(states[i][flown], durations[i][flown], tau, omega)
-            per_arc[flown, i, 0], per_arc[flown, i, 1], per_arc[flown, i, 2] = arc["r_max"], arc["r_min"], \
-                arc["reel_max"]
+        else:
+            per_arc[:, i] = extremes[:, i, [_R_MAX, _R_MIN, _REEL]]
+    tension = extremes[:, 1::2]
+    rows = np.arange(tension.shape[0])
+    peak = tension[rows, np.argmax(np.nan_to_num(tension[:, :, _REEL], nan=-np.inf), axis=1)]
     release = states[-1]
     return {
         "release_state": release,
         "delta_e": delta_e(release, orbit),
         "max_tether_length": per_arc[..., 0].max(axis=1),
-        "max_reel_in_speed": np.maximum(extremes[:, _REEL], 0.0),
-        "peak_reel_in_time": extremes[:, _REEL_TIME],
-        "peak_reel_in_radius": extremes[:, _REEL_RADIUS],
-        "min_separation_under_tension": extremes[:, _R_MIN],
+        "max_reel_in_speed": np.maximum(peak[:, _REEL], 0.0),
+        "peak_reel_in_time": peak[:, _REEL_TIME],
+        "peak_reel_in_radius": peak[:, _REEL_RADIUS],
+        "min_separation_under_tension": tension[:, :, _R_MIN].min(axis=1),
         "min_separation_after_exit": per_arc[..., 1].min(axis=1),
         "arc_max_separation": per_arc[..., 0], "arc_min_separation": per_arc[..., 1],
         "arc_max_reel_in_speed": per_arc[..., 2],

@@ -22,10 +22,12 @@ lambda_4 in J/kg/(m/s) = m/s.
   vectorised call, which is far cheaper than an ODE solve. ``state_closure`` is
   then the mismatch between each sample state propagated to the arc's end and
   the arc's known end state: it checks that the analytic solution composes.
-- Hill-model tension arcs (Eq. 3) have no analytic solution. The augmented
-  system [x, lambda] is integrated backward with DOP853 (tight tolerances) from
-  the arc's end state; the backward state must land on the arc's known start
-  state, and that closure error (``state_closure``) is the accuracy check.
+- Hill-model tension arcs (Eq. 3) have no analytic solution. The same transposed
+  transition matrices come from the compiled DOP853 with the variational equations
+  (``hill_arc.hill_tension_sample_maps``): each arc integrated forward once, restarted
+  at its samples, Phi(t_end, t) the product of the segments' matrices. That
+  integration must land on the arc's end state from the plan's own integration, and
+  that closure error (``state_closure``) is the accuracy check.
 
 Switching quantity
 ------------------
@@ -77,14 +79,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from .free_arc import cw_transition_matrix
-from .hill_model import integrate_plan
+from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
 from .orbit import ReferenceOrbit, delta_e_gradient
 from .tension_arc import propagate_tension
 from .trajectory import arc_schedule, arc_start_states
 
-RTOL = 1e-11
-ATOL = 1e-9
-"""DOP853 tolerances for the backward [x, lambda] integration of Hill-model tension arcs (relative; SI units)."""
 FD_RELATIVE_STEP = 1e-5
 """Central-difference step for Phi on paper-model tension arcs, relative to |position| (m) and |velocity| (m/s).
 
@@ -130,8 +129,8 @@ class Costates:
         lambda(0).
     state_closure : float
         Accuracy check of the tension arcs, relative to the state's norm (dimensionless):
-        'hill', largest mismatch between a backward-integrated arc start state and the
-        forward one; 'paper', largest mismatch between a sample state propagated to its
+        'hill', largest mismatch between an arc's end state integrated through its samples and
+        integrated in one go; 'paper', largest mismatch between a sample state propagated to its
         arc's end and the known end state.
     """
 
@@ -142,24 +141,6 @@ class Costates:
     switching: np.ndarray
     initial_costate: np.ndarray
     state_closure: float
-
-
-def _hill_augmented_rhs(tau: float, omega: float):
-    """[x, lambda]_dot on a Hill-model tension arc (Eq. 3), with plain floats (the solver calls it often)."""
-    grad_rho = 3.0 * omega**2
-    two_omega = 2.0 * omega
-
-    def rhs(t, y):
-        rho, eta, vr, ve, l1, l2, l3, l4 = y
-        r = math.hypot(rho, eta)
-        ur, ue = rho / r, eta / r
-        k = tau / r**3
-        a_rr, a_re, a_ee = grad_rho - k * eta * eta, k * rho * eta, -k * rho * rho
-        return [vr, ve, two_omega * ve + grad_rho * rho - tau * ur, -two_omega * vr - tau * ue,
-                -(a_rr * l3 + a_re * l4), -(a_re * l3 + a_ee * l4),
-                -(l1 - two_omega * l4), -(l2 + two_omega * l3)]
-
-    return rhs
 
 
 def switching_quantity(states, costates, tau: float, omega: float, model: str = "paper"):
@@ -236,10 +217,26 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     return states, maps, closure
 
 
+def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
+    """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3): each arc integrated once through
+    its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure`` is the
+    largest mismatch between that integration's end and the arc's end from the plan's own integration."""
+    states, maps, closure = {}, {}, 0.0
+    for i, arc in enumerate(arcs):
+        if not arc.tension or arc.t_end <= arc.t_start:
+            continue
+        states[i], maps[i], end = hill_tension_sample_maps(starts[i], arc.t_start, arc.t_end, t[index == i], tau,
+                                                           omega)
+        closure = max(closure, float(np.linalg.norm(end - starts[i + 1]) / max(np.linalg.norm(starts[i + 1]), 1.0)))
+    return states, maps, closure
+
+
 def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
-    if model == "paper":
-        return arc_start_states([theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
-    return integrate_plan(theta0, switch_times, v0, tau, t_final, omega, model="hill")[1]
+    starts = (arc_start_states if model == "paper" else hill_arc_start_states)(
+        [theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
+    if not np.isfinite(starts).all():
+        raise ArithmeticError("a Hill-model tension arc of the plan runs into the orbiter")
+    return starts
 
 
 def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
@@ -275,9 +272,8 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
     x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
     lam_end = sign * delta_e_gradient(starts[-1], orbit)
-    closure = 0.0
-    if model == "paper":
-        tension_states, tension_maps, closure = _paper_tension_maps(arcs, starts, t, index, tau_max, omega)
+    tension_states, tension_maps, closure = (_paper_tension_maps if model == "paper" else _hill_tension_maps)(
+        arcs, starts, t, index, tau_max, omega)
     for i in range(len(arcs) - 1, -1, -1):
         arc = arcs[i]
         sel = index == i
@@ -289,25 +285,10 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
             continue
         if arc.t_end <= arc.t_start:
             continue
-        if model == "paper":
-            maps = tension_maps[i]
-            x_out[sel] = tension_states[i]
-            lam_out[sel] = np.einsum("nji,j->ni", maps[:-1], lam_end)
-            lam_end = maps[-1].T @ lam_end
-            continue
-        # Imported here: only Hill-model costates integrate (scipy.integrate costs about 0.3 s to import).
-        from scipy.integrate import solve_ivp
-
-        res = solve_ivp(_hill_augmented_rhs(tau_max, omega), (arc.t_end, arc.t_start),
-                        np.r_[starts[i + 1], lam_end], method="DOP853", rtol=RTOL, atol=ATOL,
-                        dense_output=bool(np.any(sel)))
-        if not res.success:
-            raise ArithmeticError(f"adjoint integration failed on tension arc {i}: {res.message}")
-        if np.any(sel):
-            y = res.sol(t[sel]).T
-            x_out[sel], lam_out[sel] = y[:, :4], y[:, 4:]
-        closure = max(closure, float(np.linalg.norm(res.y[:4, -1] - starts[i]) / max(np.linalg.norm(starts[i]), 1.0)))
-        lam_end = res.y[4:, -1]
+        maps = tension_maps[i]
+        x_out[sel] = tension_states[i]
+        lam_out[sel] = np.einsum("nji,j->ni", maps[:-1], lam_end)
+        lam_end = maps[-1].T @ lam_end
     tension = np.array([arcs[j].tension for j in index], dtype=bool)
     return Costates(times=t, states=x_out, costates=lam_out, tension=tension,
                     switching=switching_quantity(x_out, lam_out, tau_max, omega, model),

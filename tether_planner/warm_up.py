@@ -49,10 +49,12 @@ def warm_up() -> float:
     """Call each compiled entry point once on a small input; returns the seconds it took."""
     from .free_arc import free_arc_extremes, propagate_free
     from .hill_arc import (
+        hill_arc_start_states,
         hill_plan_metrics,
         hill_release_sensitivity,
         hill_release_states,
         hill_tension_arc_extremes,
+        hill_tension_sample_maps,
         hill_tension_transition,
         propagate_hill_tension,
     )
@@ -91,6 +93,8 @@ def warm_up() -> float:
     hill_release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_release_sensitivity([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_plan_metrics([0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0))
+    hill_arc_start_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    hill_tension_sample_maps(state[0], 0.0, 300.0, [100.0, 200.0], 2.0, omega)
     return time.perf_counter() - start
 
 
