@@ -11,7 +11,7 @@ tether_planner:
     orbit_period: 5400.0            # reference circular orbit period (s)
     tension_arcs: 1                 # number of tension arcs N; 0 = auto
     objective: loft                 # loft | deorbit
-    model: paper                    # paper | hill
+    model: hill                     # hill (Eq. 3, what the winch flies) | paper (the paper's analytic arcs)
     zero_release_cable_rate: false  # impose r_dot(T_f) = 0
     release_tangent: false          # impose rho_dot(T_f) = 0
     min_release_separation: 0.0     # (m)

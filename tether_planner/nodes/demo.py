@@ -4,8 +4,9 @@ Starts the planner node and the winch simulator as separate processes on the
 loopback interface (ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST, a ROS_DOMAIN_ID of
 its own), calls ``/tether_planner/plan`` with the default configuration
 (config/planner_runtime.yaml), lets the winch fly the profile at an accelerated time
-scale with a progress bar, prints a summary table (planned, the Hill model of the
-same plan, achieved) and writes PNG plots to the output folder. Every process it
+scale with a progress bar, prints a summary table (planned; for a Hill-model plan the
+paper-model plan of the same mission, as planned and flown in the Hill model; for a
+paper-model plan the Hill model of the same plan; achieved) and writes PNG plots to the output folder. Every process it
 started is stopped at the end, on Ctrl-C and on errors.
 """
 
@@ -49,7 +50,9 @@ from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, console_command, finish, params_file_args  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
+from tether_planner.optimizer import plan as optimize  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
+from tether_planner.problem import LoftingProblem  # noqa: E402
 from tether_planner.progress import Progress  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -342,39 +345,58 @@ def hill_reference(plan: dict):
                     t_final=plan["t_final_s"], orbit_period=plan["orbit_period_s"], model="hill")
 
 
+def paper_model_plan(plan: dict):
+    """The plan the paper's model makes of the same mission (same N), for comparison with a Hill-model plan."""
+    return optimize(LoftingProblem(v0=plan["v0_m_s"], tau_max=plan["tau_max_m_s2"], t_final=plan["t_final_s"],
+                                   orbit_period=plan["orbit_period_s"], tension_arcs=plan["tension_arcs"],
+                                   model="paper")).evaluation
+
+
+def comparison_columns(plan: dict) -> list:
+    """(title, PlanEvaluation) columns of the summary next to the plan: for a paper-model plan the same plan
+    flown in the Hill model; for a Hill-model plan the paper-model plan of the same mission, as planned
+    and as flown in the Hill model (what planning in the paper's model would have promised and delivered)."""
+    if plan["model"] == "paper":
+        return [("Hill, same plan", hill_reference(plan))]
+    paper = paper_model_plan(plan)
+    flown = evaluate(paper.theta0, paper.switch_times, v0=paper.v0, tau_max=paper.tau_max, t_final=paper.t_final,
+                     orbit_period=plan["orbit_period_s"], model="hill")
+    return [("paper-model plan", paper), ("paper plan, Hill", flown)]
+
+
 def _fmt(value, digits=6):
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "-"
     return f"{value:.{digits}g}"
 
 
-def summary_table(plan: dict, hill, tracking: dict) -> str:
-    """The demo's summary: planned (paper model), Hill model of the same plan, achieved (winch sim)."""
-    rows = [
-        ("Delta E, Eq. 25 (J/kg)", plan["delta_e_j_kg"], hill.delta_e, tracking.get("achieved_delta_e_j_kg")),
-        ("Delta E, exact (J/kg)", plan["delta_e_exact_j_kg"], hill.delta_e_exact,
-         tracking.get("achieved_delta_e_exact_j_kg")),
-        ("release speed (m/s)", plan["release_speed_m_s"], hill.release_speed,
-         tracking.get("achieved_release_speed_m_s")),
-        ("peak reel-in speed (m/s)", plan["max_reel_in_speed_m_s"], hill.max_reel_in_speed,
-         tracking.get("achieved_peak_reel_in_speed_m_s")),
-        ("release separation (m)", plan["release_separation_m"], hill.release_separation,
-         tracking.get("achieved_release_separation_m")),
-        ("release cable rate (m/s)", plan["release_cable_rate_m_s"], hill.release_cable_rate,
-         tracking.get("achieved_release_cable_rate_m_s")),
-    ]
-    head = ("quantity", "planned (paper)", "Hill, same plan", "achieved (sim)")
-    widths = (26, 16, 16, 16)
+SUMMARY_ROWS = (
+    ("Delta E, Eq. 25 (J/kg)", "delta_e_j_kg", "delta_e", "achieved_delta_e_j_kg"),
+    ("Delta E, exact (J/kg)", "delta_e_exact_j_kg", "delta_e_exact", "achieved_delta_e_exact_j_kg"),
+    ("release speed (m/s)", "release_speed_m_s", "release_speed", "achieved_release_speed_m_s"),
+    ("peak reel-in speed (m/s)", "max_reel_in_speed_m_s", "max_reel_in_speed", "achieved_peak_reel_in_speed_m_s"),
+    ("release separation (m)", "release_separation_m", "release_separation", "achieved_release_separation_m"),
+    ("release cable rate (m/s)", "release_cable_rate_m_s", "release_cable_rate", "achieved_release_cable_rate_m_s"),
+)
+"""Rows of the summary: label, key of the plan JSON, PlanEvaluation attribute, key of ~/tracking."""
+
+
+def summary_table(plan: dict, columns, tracking: dict) -> str:
+    """The demo's summary: planned, the comparison ``columns`` ((title, PlanEvaluation), from
+    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and tracking."""
+    head = ("quantity", f"planned ({plan['model']})", *(title for title, _ in columns), "achieved (sim)")
+    widths = (26,) + (16,) * (len(head) - 1)
     line = "+".join("-" * (w + 2) for w in widths)
     out = [line, " | ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(head, widths))),
            line]
-    for name, *values in rows:
+    for name, key, attribute, achieved_key in SUMMARY_ROWS:
+        values = [plan[key], *(getattr(ev, attribute) for _, ev in columns), tracking.get(achieved_key)]
         out.append(" | ".join([name.ljust(widths[0])] + [_fmt(v).rjust(w) for v, w in zip(values, widths[1:])]))
     out.append(line)
     achieved, planned = tracking.get("achieved_delta_e_j_kg"), plan["delta_e_j_kg"]
     if achieved is not None:
-        out.append(f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % "
-                   f"(Hill - paper: {100 * (hill.delta_e - planned) / abs(planned):+.3f} %)")
+        others = ", ".join(f"{title}: {100 * (ev.delta_e - planned) / abs(planned):+.3f} %" for title, ev in columns)
+        out.append(f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % ({others})")
     out.append(f"tension error: RMS {_fmt(tracking.get('tension_error_rms_n'), 4)} N, "
                f"max {_fmt(tracking.get('tension_error_max_n'), 4)} N; "
                f"reel-speed error: RMS {_fmt(tracking.get('reel_speed_error_rms_m_s'), 4)} m/s, "
@@ -414,13 +436,14 @@ def plot_profile(result: DemoResult, path: Path) -> None:
 
 
 def plot_path(result: DemoResult, path: Path) -> None:
-    """Payload path in the rotating frame: planned (paper model), Hill model, achieved release."""
+    """Payload path in the rotating frame: planned (the plan's model), Hill model of the plan, achieved release."""
     plan = result.plan
     omega = ReferenceOrbit.from_period(plan["orbit_period_s"]).omega
     arcs, _, solutions = integrate_plan(plan["theta0_rad"], plan["switch_times_s"], plan["v0_m_s"],
                                         plan["tau_max_m_s2"], plan["t_final_s"], omega, model="hill")
     fig, ax = plt.subplots(figsize=(9, 6))
-    ax.plot(result.path[:, 1] / 1e3, result.path[:, 0] / 1e3, color="C0", lw=2, label="planned (paper model)")
+    ax.plot(result.path[:, 1] / 1e3, result.path[:, 0] / 1e3, color="C0", lw=2,
+            label=f"planned ({plan['model']} model)")
     for i, (arc, sol) in enumerate(zip(arcs, solutions)):
         y = np.asarray(sol(np.linspace(arc.t_start, arc.t_end, 400)))
         ax.plot(y[1] / 1e3, y[0] / 1e3, "--", color="C2" if arc.tension else "C7", lw=1.2,
@@ -444,7 +467,7 @@ def plot_path(result: DemoResult, path: Path) -> None:
 
 def render(result: DemoResult, output: Path) -> str:
     """Write the plots into ``output``; return the summary text."""
-    table = summary_table(result.plan, hill_reference(result.plan), result.tracking)
+    table = summary_table(result.plan, comparison_columns(result.plan), result.tracking)
     files = [output / "winch_profile.png", output / "payload_path.png"]
     plot_profile(result, files[0])
     plot_path(result, files[1])

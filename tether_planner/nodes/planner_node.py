@@ -96,7 +96,7 @@ PARAMETERS = (
                   (0, MAX_TENSION_ARCS)),
     ParameterSpec("objective", "loft", "loft maximises the energy gain Delta E, deorbit minimises it",
                   constraints="one of: " + ", ".join(OBJECTIVES)),
-    ParameterSpec("model", "paper", "paper: analytic arcs; hill: Eq. 3 integrated numerically",
+    ParameterSpec("model", "hill", "hill: Eq. 3 (the truth model the winch flies); paper: the paper's analytic arcs",
                   constraints="one of: " + ", ".join(MODELS)),
     ParameterSpec("zero_release_cable_rate", False, "side condition r_dot(T_f) = 0"),
     ParameterSpec("release_tangent", False, "side condition rho_dot(T_f) = 0"),

@@ -218,33 +218,75 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
                             outcome.solve_time + time.perf_counter() - t0)
 
 
-def _hill_refinement(problem: LoftingProblem, model: PlanModel, paper: LocalResult, budget: Budget) -> tuple:
-    """The paper-model plan refined under the full Hill model (Eq. 3), within the budget.
+HILL_SEARCH_SHARE = 0.6
+"""Share of the time budget the paper-model structure search may use when the plan is for the Hill model:
+the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
 
-    When the budget ends the refinement, the paper-model plan itself is reported as flown in
-    the Hill model (its side conditions checked there). Returns the result and a note.
+
+def _hill_starts(chosen: StructureOutcome, outcomes) -> dict:
+    """Starts of the Hill refinement by number of tension arcs: the paper-model choice, then each
+    structure's best plan, with arcs collapsed to the minimum length removed (such a plan belongs to the
+    structure with fewer arcs), distinct rows only."""
+    starts = {}
+    for z in [chosen.result.z] + [o.result.z for o in outcomes]:
+        z = drop_collapsed_arcs(z)
+        rows = starts.setdefault(z.size // 2, [])
+        if not any(np.array_equal(z, row) for row in rows):
+            rows.append(np.asarray(z, dtype=float))
+    return starts
+
+
+def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes,
+                     budget: Budget) -> tuple:
+    """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
+
+    The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
+    basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
+    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best Hill result is kept
+    (feasible first, then Delta E; fewer tension arcs within STRUCTURE_TIE). When the budget ends the
+    refinement before the first structure is done, the paper-model plan itself is reported as flown in
+    the Hill model (its side conditions checked there). Returns the result, its number of tension arcs
+    and a note.
     """
+    starts = _hill_starts(chosen, outcomes)
+    first = drop_collapsed_arcs(chosen.result.z).size // 2
+    done = []
     model.spent = budget.spent
     try:
-        return refine(model, problem, paper.z, spent=budget.spent), "; refined under the full Hill model"
+        for n_arcs in [first] + sorted(set(starts) - {first}):
+            done.append(StructureOutcome(n_arcs, refine(model, problem, np.array(starts[n_arcs]),
+                                                        spent=budget.spent), "", 0.0))
     except BudgetSpent:
-        model.spent = None
-        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
-        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                       message=f"Hill refinement not done: {budget.reason}"), \
-            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+        pass
     finally:
         model.spent = None
+    if not done:
+        paper = chosen.result
+        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
+        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
+                       message=f"Hill refinement not done: {budget.reason}"), first, \
+            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+    best = _fewest_arcs_among_best(problem, sorted(done, key=lambda o: o.tension_arcs))
+    count = sum(len(starts[o.tension_arcs]) for o in done)
+    note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
+    if len(done) > 1:
+        note += f" with {', '.join(str(o.tension_arcs) for o in sorted(done, key=lambda o: o.tension_arcs))} " \
+                f"tension arcs (best in the Hill model: {best.tension_arcs})"
+    if len(done) < len(starts):
+        note += f"; the Hill refinement stopped after {len(done)} of {len(starts)} structures: {budget.reason}"
+    return best.result, best.tension_arcs, note
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
-    outcomes = search(paper_problem, paper_model, max_arcs, budget)
+    search_budget = Budget(HILL_SEARCH_SHARE * problem.max_solve_time, budget.should_stop) \
+        if problem.model == "hill" else budget
+    outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
     chosen = _fewest_arcs_among_best(paper_problem, outcomes)
-    if degenerate(chosen.result.z) and not budget.spent():
-        chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, budget)
+    if degenerate(chosen.result.z) and not search_budget.spent():
+        chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, search_budget)
     chosen, unverified = _verified_choice(paper_problem, chosen, outcomes)
     best = chosen.result
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
@@ -252,14 +294,15 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     if len(outcomes) > 1:
         note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
     if len(outcomes) < max_arcs:
-        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {budget.reason}"
-    elif budget.reason:
-        note += f"; the last structure's search was cut short: {budget.reason}"
+        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {search_budget.reason}"
+    elif search_budget.reason:
+        note += f"; the last structure's search was cut short: {search_budget.reason}"
+    n_arcs = chosen.tension_arcs
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best, how = _hill_refinement(problem, model, best, budget)
+        best, n_arcs, how = _hill_refinement(problem, model, chosen, outcomes, budget)
         note += how
-    return _assemble(problem, best, model, chosen.tension_arcs, note, tried, t0)
+    return _assemble(problem, best, model, n_arcs, note, tried, t0)
 
 
 def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
