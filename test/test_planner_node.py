@@ -38,7 +38,8 @@ REPORT_KEYS = {"reduced_mass_kg", "payload_mass_kg", "orbiter_mass_kg", "profile
 
 
 def core_json(**problem):
-    """The core's plan JSON for a LoftingProblem (the independent reference)."""
+    """The core's plan JSON for a LoftingProblem (the independent reference), in the node's default model."""
+    problem.setdefault("model", "hill")
     side = {k: problem.pop(k) for k in list(problem) if k in SideConditions.__dataclass_fields__}
     return plan(LoftingProblem(side=SideConditions(**side), **problem)).to_json_dict()
 
@@ -153,6 +154,7 @@ class TestInProcess:
         ok, body = ros.first
         assert ok, body
         assert_same_plan(body, core_json(t_final=T_FINAL))
+        assert body["model"] == "hill"   # the node plans in the truth model by default, and says so
         assert isinstance(body["plan_id"], str) and body["plan_id"]
 
     def test_early_and_late_subscribers_get_the_plan(self, ros):

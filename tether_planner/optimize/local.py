@@ -171,6 +171,8 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     """
     k, n = z_batch.shape
     h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(n)
+    if getattr(model, "exact_gradient", False):
+        return _gradient_stencil_derivatives(model, sign, z_batch, h, points)
     pattern, pairs = _hessian_pattern(n)
     pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
     extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
@@ -180,6 +182,26 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
     result = (f[:, 0], grads, hessians, peak)
     return result if points is None else result + (values[pts.shape[0]:],)
+
+
+def _gradient_stencil_derivatives(model: PlanModel, sign: float, z_batch, h, points=None):
+    """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``): the gradient at each
+    row, the Hessian by central differences of the gradients at z +/- h_j e_j (2n + 1 plans per row
+    instead of the 2n^2 + 1 of the value stencil), symmetrised; ``peak`` compares the value with the 2n
+    neighbours."""
+    k, n = z_batch.shape
+    offsets = np.vstack([np.zeros((1, n)), np.eye(n), -np.eye(n)])
+    pts = (z_batch[:, None, :] + offsets[None, :, :] * h[:, None, :]).reshape(-1, n)
+    values, grads = model.energy_gradient(pts)
+    f, g = sign * values.reshape(k, 2 * n + 1), sign * grads.reshape(k, 2 * n + 1, n)
+    hess = np.swapaxes((g[:, 1:n + 1] - g[:, n + 1:]) / (2.0 * h[:, :, None]), 1, 2)
+    hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+    peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
+    result = (f[:, 0], g[:, 0], hess, peak)
+    if points is None:
+        return result
+    extra = np.asarray(points).reshape(-1, n)
+    return result + (sign * model.energy_gain(extra) if extra.size else np.zeros(0),)
 
 
 def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:

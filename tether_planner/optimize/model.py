@@ -14,8 +14,8 @@ from typing import Callable
 import numpy as np
 
 from ..evaluation import plan_metrics
-from ..hill_arc import hill_plan_metrics, hill_release_states
-from ..orbit import delta_e
+from ..hill_arc import hill_plan_metrics, hill_release_sensitivity, hill_release_states
+from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
 from ..trajectory import cable_rate, release_states, separation
 from .decision import split
@@ -64,6 +64,31 @@ class PlanModel:
         theta0, u = split(z)
         self._count(theta0.size)
         return delta_e(release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit)
+
+
+    @property
+    def exact_gradient(self) -> bool:
+        """True when :meth:`energy_gradient` is available: the Hill model, whose tension arcs integrate
+        their variational equations (the paper model's gradient is taken by finite differences)."""
+        return self.problem.model == "hill"
+
+    def energy_gradient(self, z):
+        """Delta E (J/kg, Eq. 25) and its gradient with respect to z of every row of z (Hill model only).
+
+        d Delta E / d z = (d Delta E / d x(T_f)) (d x(T_f) / d z): the first factor is
+        ``orbit.delta_e_gradient``, the second the release Jacobian of
+        ``hill_arc.hill_release_sensitivity`` (one integration of each tension arc with its
+        variational equations); the switching columns are per s, so they are scaled by T_f for
+        z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of t/T_f).
+        """
+        theta0, u = split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self._count(theta0.size)
+        sensitivity = hill_release_sensitivity(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        release = sensitivity.release_state
+        grad = np.einsum("mi,mij->mj", delta_e_gradient(release, self.orbit), sensitivity.jacobian)
+        grad[:, 1:] *= t_f
+        return delta_e(release, self.orbit), grad
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,130 @@
+"""Planning in the Hill model (issue 13, items 1, 2 and 6): the exact Hill gradient, Hill optima against the
+paper's optima flown in the Hill model, and which model the plan JSON says made it.
+
+References: central differences of the Hill release (``hill_arc.hill_release_states``, itself tested against
+solve_ivp DOP853 in test_hill_arc.py), and the paper-model optimum re-evaluated in the Hill model by
+``evaluate(model='hill')``.
+"""
+
+import numpy as np
+import pytest
+
+from tether_planner.evaluation import evaluate
+from tether_planner.optimize.local import stencil_derivatives
+from tether_planner.optimize.model import PlanModel
+from tether_planner.optimizer import plan
+from tether_planner.problem import DEFAULT_KEEP_OUT_RADIUS, LoftingProblem, SideConditions
+
+V0 = 10.0
+PAPER_CASES = tuple((tau, 60.0 * minutes) for tau in (2.0, 5.0, 10.0) for minutes in (15, 30, 45, 60, 75, 90, 105))
+"""The 21 paper cases: tau_max (m/s^2), T_f (s), v0 10 m/s, 90-min orbit."""
+
+PLANS = [
+    (2.0, 3600.0, [0.3, 0.85]),
+    (5.0, 5400.0, [2.5, 0.2, 0.4, 0.8]),
+    (10.0, 2700.0, [-1.0, 0.1, 0.3, 0.5, 0.7, 0.9]),
+]
+"""(tau_max m/s^2, T_f s, z = [theta0 rad, switching fractions of T_f]): plans that are not optima."""
+
+
+def central_gradient(model, z, steps):
+    out = np.empty(z.size)
+    for i, h in enumerate(steps):
+        e = np.zeros(z.size)
+        e[i] = h
+        out[i] = (model.energy_gain((z + e)[None])[0] - model.energy_gain((z - e)[None])[0]) / (2.0 * h)
+    return out
+
+
+@pytest.mark.parametrize("tau, t_final, z", PLANS)
+def test_hill_gradient_matches_central_differences(tau, t_final, z):
+    model = PlanModel(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2))
+    z = np.array(z)
+    assert model.exact_gradient
+    value, grad = model.energy_gradient(z[None])
+    assert value[0] == model.energy_gain(z[None])[0]
+    fd = central_gradient(model, z, [1e-5] + [1e-6] * (z.size - 1))
+    np.testing.assert_allclose(grad[0], fd, rtol=0, atol=2e-6 * np.abs(fd).max())
+
+
+@pytest.mark.parametrize("tau, t_final, z", PLANS[:2])
+def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
+    """The Newton solver's Hessian from differences of exact gradients, against second differences of Delta E."""
+    model = PlanModel(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2))
+    z = np.array(z)
+    f, grad, hess, _ = stencil_derivatives(model, 1.0, z[None])
+    n, h = z.size, np.r_[1e-5, np.full(z.size - 1, 1e-6)]
+    ref = np.empty((n, n))
+    for i in range(n):
+        for j in range(n):
+            ei, ej = np.eye(n)[i] * h[i], np.eye(n)[j] * h[j]
+            corners = np.array([z + ei + ej, z + ei - ej, z - ei + ej, z - ei - ej])
+            values = model.energy_gain(corners)
+            ref[i, j] = (values[0] - values[1] - values[2] + values[3]) / (4.0 * h[i] * h[j])
+    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4 relative on the stiffest entry here.
+    np.testing.assert_allclose(hess[0], ref, rtol=0, atol=2e-3 * np.abs(ref).max())
+    np.testing.assert_allclose(grad[0], model.energy_gradient(z[None])[1][0], rtol=1e-14)
+    assert f[0] == model.energy_gain(z[None])[0]
+
+
+@pytest.fixture(scope="module")
+def paper_and_hill_optima():
+    out = []
+    for tau, t_final in PAPER_CASES:
+        paper = plan(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final))
+        hill = plan(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill"))
+        out.append((tau, t_final, paper, hill))
+    return out
+
+
+def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill_optima):
+    """On the 21 paper cases the Hill-model plan is worth at least what the paper-model plan delivers when
+    flown in the Hill model (the truth model the winch flies) wherever that flight keeps out of the default
+    100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every Hill plan is OK."""
+    compared = 0
+    for tau, t_final, paper, hill in paper_and_hill_optima:
+        ev = paper.evaluation
+        flown = evaluate(ev.theta0, ev.switch_times, v0=V0, tau_max=tau, t_final=t_final, model="hill")
+        assert hill.status == "OK", (tau, t_final, hill.message)
+        assert hill.evaluation.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
+        if flown.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS:
+            compared += 1
+            assert hill.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12), (tau, t_final)
+        # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives them back.
+        again = evaluate(hill.evaluation.theta0, hill.evaluation.switch_times, v0=V0, tau_max=tau, t_final=t_final,
+                         model="hill")
+        assert again.delta_e == pytest.approx(hill.evaluation.delta_e, rel=1e-12)
+    assert compared >= 20
+
+
+def test_hill_plans_are_certified_where_the_paper_plans_are(paper_and_hill_optima):
+    """The certificate of a Hill plan uses the Hill costates (compiled transition matrices): where the
+    paper-model single arc is certified in its model and no side condition is active at the Hill plan,
+    the Hill single arc is certified in the Hill model."""
+    checked = 0
+    for tau, t_final, paper, hill in paper_and_hill_optima:
+        if paper.certificate.get("pmp_certified") and not hill.certificate["pmp_side_conditions_active"]:
+            checked += 1
+            assert hill.certificate["pmp_certified"], (tau, t_final, hill.certificate)
+    assert checked >= 10
+
+
+@pytest.mark.parametrize("model", ["paper", "hill"])
+def test_plan_json_says_which_model_made_it(model):
+    body = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, model=model)).to_json_dict()
+    assert body["model"] == model
+
+
+def test_hill_auto_starts_from_every_structure():
+    """With tension_arcs 'auto' the Hill refinement starts from each structure's paper-model plan and keeps
+    the best in the Hill model: never below the refinement of the paper-model choice alone."""
+    problem = LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs="auto", model="hill",
+                             side=SideConditions(max_tether_length=1.0e5))
+    sol = plan(problem)
+    assert sol.status == "OK", sol.message
+    assert "refined under the full Hill model from" in sol.message
+    paper = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs="auto",
+                                side=SideConditions(max_tether_length=1.0e5))).evaluation
+    flown = evaluate(paper.theta0, paper.switch_times, v0=V0, tau_max=2.0, t_final=1800.0, model="hill")
+    assert sol.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12)
+    assert sol.evaluation.max_tether_length <= 1.0e5 * (1.0 + 1e-6)
