@@ -236,7 +236,7 @@ class TestInProcess:
             assert node.set_parameters_atomically([Parameter("max_tether_length", value=0.0),
                                                    Parameter("t_final", value=T_FINAL)]).successful
         assert not ok
-        expected = plan(LoftingProblem(t_final=100.0, side=SideConditions(max_tether_length=1.0)))
+        expected = plan(LoftingProblem(t_final=100.0, model="hill", side=SideConditions(max_tether_length=1.0)))
         assert body == {"error": expected.status, "message": expected.message}
         assert body["error"] == "INFEASIBLE"
         late = subscribe_all(ros.node("late_after_failure"))

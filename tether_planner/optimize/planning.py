@@ -112,6 +112,8 @@ def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_
         message = "infeasible: " + ", ".join(
             f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
             else "infeasible: switching times out of order"
+        if result.message.startswith(HILL_NOT_DONE):
+            message += f" ({result.message})"
     elif degenerate(result.z):
         status = "NOT_CONVERGED"
         message = (f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero length "
@@ -218,6 +220,8 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
                             outcome.solve_time + time.perf_counter() - t0)
 
 
+HILL_NOT_DONE = "Hill refinement not done"
+"""Start of the message of a Hill-model plan that is the paper-model plan flown in the Hill model."""
 HILL_SEARCH_SHARE = 0.6
 """Share of the time budget the paper-model structure search may use when the plan is for the Hill model:
 the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
@@ -264,7 +268,7 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
         paper = chosen.result
         flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
         return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                       message=f"Hill refinement not done: {budget.reason}"), first, \
+                       message=f"{HILL_NOT_DONE}: {budget.reason}"), first, \
             f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
     best = _fewest_arcs_among_best(problem, sorted(done, key=lambda o: o.tension_arcs))
     count = sum(len(starts[o.tension_arcs]) for o in done)
