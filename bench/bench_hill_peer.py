@@ -11,7 +11,8 @@ so both sides' Delta E are of the same flight model.
 Per case, measured in this run: ours, the median wall time of ``plan(model='hill')`` (the whole plan:
 paper-model search, Hill refinement, certificate) over REPEAT calls; the peer, the median IPOPT solve
 time (building the NLP excluded) over PEER_REPEAT solves at the smallest N of GRID whose re-simulated
-Delta E is within EQUAL of ours ("equal Delta E"); the ratio of the two.
+Delta E is within EQUAL of ours ("equal Delta E"); the ratio of the two; and, for reference, the peer at
+REFERENCE_N intervals per phase.
 
 Usage:  .venv/bin/python bench/bench_hill_peer.py [--repeat 5] [--cases paper|all]
 Needs casadi (``make bench`` installs it).
@@ -42,8 +43,10 @@ V0 = 10.0
 ORBIT = ReferenceOrbit.from_period(5400.0)
 ALL_CASES = tuple((tau, 60.0 * minutes) for tau in (2.0, 5.0, 10.0) for minutes in (15, 30, 45, 60, 75, 90, 105))
 """The 21 paper cases (tau_max m/s^2, T_f s)."""
-GRID = (20, 40, 80)
+GRID = (10, 20, 40, 80)
 """Intervals per phase tried, coarse first."""
+REFERENCE_N = 100
+"""Intervals per phase of a reference peer solve reported whatever Delta E it reaches (a typical fine grid)."""
 EQUAL = 1e-4
 """'Equal Delta E': the peer's re-simulated Delta E is within this fraction of ours."""
 PEER_REPEAT = 3
@@ -118,9 +121,10 @@ def main() -> None:
     cases = ALL_CASES if args.cases == "all" else [c for c in ALL_CASES if c[1] in (1800.0, 3600.0, 5400.0)]
     plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, model="hill"))   # loads the kernels
     print("| tau_max | T_f (min) | ours Delta E (J/kg) | ours median (ms) | peer N | peer re-simulated Delta E (J/kg) "
-          "| peer / ours - 1 | peer IPOPT median (ms) | peer status | peer time / ours |")
-    print("|" + "---:|" * 10)
-    ratios, ours_times = [], []
+          "| peer / ours - 1 | peer IPOPT median (ms) | peer status | peer time / ours "
+          f"| peer N = {REFERENCE_N}: IPOPT median (ms) | its peer / ours - 1 | its time / ours |")
+    print("|" + "---:|" * 13)
+    ratios, ours_times, reference_ratios = [], [], []
     for tau, t_final in cases:
         problem = LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill")
         solutions = [plan(problem) for _ in range(args.repeat)]
@@ -143,13 +147,22 @@ def main() -> None:
         ratio = peer_time / ours_time
         if equal:
             ratios.append(ratio)
+        fine = TwoPhasePeer(tau, t_final, REFERENCE_N)
+        w0 = fine.guess(paper.theta0, paper.switch_times[0])
+        runs = [fine.solve(w0) for _ in range(PEER_REPEAT)]
+        fine_value = resimulated(tau, t_final, runs[-1][0], runs[-1][1])
+        fine_time = statistics.median(r[3] for r in runs)
+        reference_ratios.append(fine_time / ours_time)
         print(f"| {tau:g} | {t_final / 60:.0f} | {ours:.6e} | {ours_time * 1e3:.2f} | {n} | {value:.6e} | "
               f"{value / ours - 1.0:+.1e} | {peer_time * 1e3:.1f} | {status} | "
-              f"{ratio:.1f}x{'' if equal else ' (not equal)'} |", flush=True)
+              f"{ratio:.1f}x{'' if equal else ' (not equal)'} | {fine_time * 1e3:.1f} | {fine_value / ours - 1.0:+.1e} "
+              f"| {fine_time / ours_time:.1f}x |", flush=True)
     print(f"\nours: median {statistics.median(ours_times) * 1e3:.2f} ms per plan over {len(cases)} cases; "
           f"peer time / ours at equal Delta E (within {EQUAL:g}): "
           + (f"median {statistics.median(ratios):.1f}x, min {min(ratios):.1f}x over {len(ratios)} cases"
-             if ratios else "no case reached equal Delta E"))
+             if ratios else "no case reached equal Delta E")
+          + f"; at N = {REFERENCE_N} per phase: median {statistics.median(reference_ratios):.1f}x, "
+            f"min {min(reference_ratios):.1f}x")
 
 
 if __name__ == "__main__":

@@ -12,8 +12,8 @@ Sections:
 3b. cold start (bench/bench_cold_start.py): the CLI's wall time and its first plan against
    ``python -c "import numpy"``, and a warm plan;
 4. a cProfile of one plan;
-5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py, bench_structures.py,
-   bench_peer_constrained.py) when present.
+5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py, bench_hill_peer.py,
+   bench_structures.py, bench_peer_constrained.py) when present.
 
 It then copies the headline sections of the new BENCHMARKS.md into README.md (bench/readme_numbers.py).
 
@@ -71,8 +71,8 @@ EQUAL_TOLERANCE = 1e-3
 """'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
-OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py", "bench_structures.py",
-                 "bench_peer_constrained.py")
+OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py", "bench_hill_peer.py",
+                 "bench_structures.py", "bench_peer_constrained.py")
 OTHER_TIMEOUT = 600.0
 """Seconds each of the other bench scripts may run."""
 COLD_REPEAT = 7

@@ -23,7 +23,7 @@ from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified,
+                    best_of, converged, feasible, near_pass_distance, physical_derivatives, rank, refine, verified,
                     with_violations)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
@@ -227,12 +227,14 @@ HILL_SEARCH_SHARE = 0.6
 the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
 
 
-def _hill_starts(chosen: StructureOutcome, outcomes) -> dict:
-    """Starts of the Hill refinement by number of tension arcs: the paper-model choice, then each
-    structure's best plan, with arcs collapsed to the minimum length removed (such a plan belongs to the
-    structure with fewer arcs), distinct rows only."""
+def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
+    """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
+    choice, then each structure's best plan from the best (feasible first, then Delta E in the paper model)
+    down, with arcs collapsed to the minimum length removed (such a plan belongs to the structure with fewer
+    arcs), distinct rows only."""
     starts = {}
-    for z in [chosen.result.z] + [o.result.z for o in outcomes]:
+    ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
+    for z in [chosen.result.z] + [o.result.z for o in ranked]:
         z = drop_collapsed_arcs(z)
         rows = starts.setdefault(z.size // 2, [])
         if not any(np.array_equal(z, row) for row in rows):
@@ -247,19 +249,27 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
     The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
     basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
     its best plans (:func:`_hill_starts`), the paper-model choice first, and the best Hill result is kept
-    (feasible first, then Delta E; fewer tension arcs within STRUCTURE_TIE). When the budget ends the
+    (feasible first, then Delta E; fewer tension arcs within STRUCTURE_TIE; a converged one when the best
+    did not converge, as :func:`_verified_choice` chooses). When the budget ends the
     refinement before the first structure is done, the paper-model plan itself is reported as flown in
     the Hill model (its side conditions checked there). Returns the result, its number of tension arcs
     and a note.
     """
-    starts = _hill_starts(chosen, outcomes)
-    first = drop_collapsed_arcs(chosen.result.z).size // 2
+    starts = _hill_starts(problem, chosen, outcomes)
     done = []
     model.spent = budget.spent
     try:
-        for n_arcs in [first] + sorted(set(starts) - {first}):
-            done.append(StructureOutcome(n_arcs, refine(model, problem, np.array(starts[n_arcs]),
-                                                        spent=budget.spent), "", 0.0))
+        for i, n_arcs in enumerate(starts):
+            # Each structure's share of what is left: once it is used, refine starts no further constrained
+            # run (the one running completes unless the whole budget ends), so no structure starves the next.
+            share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (len(starts) - i)
+
+            def share_spent(share_end=share_end) -> bool:
+                return budget.spent() or time.perf_counter() >= share_end
+
+            t0 = time.perf_counter()
+            result = refine(model, problem, np.array(starts[n_arcs]), spent=share_spent)
+            done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
     except BudgetSpent:
         pass
     finally:
@@ -268,17 +278,18 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
         paper = chosen.result
         flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
         return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                       message=f"{HILL_NOT_DONE}: {budget.reason}"), first, \
+                       message=f"{HILL_NOT_DONE}: {budget.reason}"), paper.z.size // 2, \
             f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
-    best = _fewest_arcs_among_best(problem, sorted(done, key=lambda o: o.tension_arcs))
+    done.sort(key=lambda o: o.tension_arcs)
+    best, unverified = _verified_choice(problem, _fewest_arcs_among_best(problem, done), done)
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
     if len(done) > 1:
-        note += f" with {', '.join(str(o.tension_arcs) for o in sorted(done, key=lambda o: o.tension_arcs))} " \
+        note += f" with {', '.join(str(o.tension_arcs) for o in done)} " \
                 f"tension arcs (best in the Hill model: {best.tension_arcs})"
     if len(done) < len(starts):
         note += f"; the Hill refinement stopped after {len(done)} of {len(starts)} structures: {budget.reason}"
-    return best.result, best.tension_arcs, note
+    return best.result, best.tension_arcs, note + unverified
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
