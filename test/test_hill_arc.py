@@ -278,3 +278,13 @@ def test_importing_evaluation_does_not_import_scipy_integrate():
     code = "import sys, tether_planner.evaluation; print('scipy.integrate' in sys.modules)"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "False"
+
+
+def test_a_tension_arc_collapsing_onto_the_orbiter_fails_within_max_steps():
+    """Pulled from 1 m at rest, the payload falls through r = 0 again and again (the tension's direction
+    flips there): the arc fails after MAX_STEPS steps, like a plan through the orbiter, instead of running on."""
+    with pytest.raises(ArithmeticError, match="MAX_STEPS"):
+        hill_arc.propagate_hill_tension([[1.0, 0.5, 0.0, 0.0]], [1000.0], 10.0, OMEGA)
+    # In a plan: NaN, the other rows of the batch unaffected.
+    release = hill_arc.hill_release_states([0.0, 0.3], [[10.0], [1000.0]], 0.01, 10.0, 1000.0, OMEGA)
+    assert np.isnan(release[0]).all() and np.isfinite(release[1]).all()

@@ -65,7 +65,13 @@ _R_EXTREME, _REEL_PEAK = 0, 1
 _ROOT_MAX_ITERATIONS = 100
 _ROOT_TOLERANCE = 1e-14
 """Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
-_FAILED = "DOP853 failed on a tension arc (the step size fell below the spacing of t: a plan through the orbiter)"
+MAX_STEPS = 20_000
+"""Accepted DOP853 steps allowed per tension arc. A tension arc takes 30-40 steps on the paper's optima and
+about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the tension
+pulls the payload back through r = 0 again and again, where its direction flips) takes steps without end.
+Such a plan fails like a plan through the orbiter (NaN), after about 10 ms instead of seconds."""
+_FAILED = ("DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than MAX_STEPS "
+           "steps: a plan through or onto the orbiter)")
 
 
 @jit
@@ -190,7 +196,7 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
         for kind in range(2):
             _record(kind, t_start, x, ext)
     y, status, _ = dop853.integrate(_hill_rhs, _extremes_monitor, params, work, y0, t_start, t_end, RTOL, ATOL,
-                                    _STATE, dop853.MAX_STEPS, tableau)
+                                    _STATE, MAX_STEPS, tableau)
     if ext.size and status == dop853.SUCCESS:
         for kind in range(2):
             _record(kind, t_end, y, ext)
