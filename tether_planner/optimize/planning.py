@@ -269,7 +269,8 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
 
             t0 = time.perf_counter()
             result = refine(model, problem, np.array(starts[n_arcs]), spent=share_spent)
-            done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
+            if math.isfinite(result.value):   # not a plan whose flight in Eq. 3 fails (NaN)
+                done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
     except BudgetSpent:
         pass
     finally:
