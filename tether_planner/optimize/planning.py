@@ -249,8 +249,9 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
     The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
     basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
     its best plans (:func:`_hill_starts`), the paper-model choice first, and the best Hill result is kept
-    (feasible first, then Delta E; fewer tension arcs within STRUCTURE_TIE; a converged one when the best
-    did not converge, as :func:`_verified_choice` chooses). When the budget ends the
+    (feasible first, then Delta E, a converged one within VALUE_TIE; fewer tension arcs within STRUCTURE_TIE:
+    unlike :func:`_verified_choice` a better feasible plan is not traded for a converged one, since here a
+    structure's run is mostly unconverged because its share of the budget ended). When the budget ends the
     refinement before the first structure is done, the paper-model plan itself is reported as flown in
     the Hill model (its side conditions checked there). Returns the result, its number of tension arcs
     and a note.
@@ -282,7 +283,7 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
                        message=f"{HILL_NOT_DONE}: {budget.reason}"), paper.z.size // 2, \
             f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
     done.sort(key=lambda o: o.tension_arcs)
-    best, unverified = _verified_choice(problem, _fewest_arcs_among_best(problem, done), done)
+    best = _fewest_arcs_among_best(problem, done)
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
     if len(done) > 1:
@@ -290,7 +291,7 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
                 f"tension arcs (best in the Hill model: {best.tension_arcs})"
     if len(done) < len(starts):
         note += f"; the Hill refinement stopped after {len(done)} of {len(starts)} structures: {budget.reason}"
-    return best.result, best.tension_arcs, note + unverified
+    return best.result, best.tension_arcs, note
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
