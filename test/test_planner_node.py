@@ -38,7 +38,8 @@ REPORT_KEYS = {"reduced_mass_kg", "payload_mass_kg", "orbiter_mass_kg", "profile
 
 
 def core_json(**problem):
-    """The core's plan JSON for a LoftingProblem (the independent reference)."""
+    """The core's plan JSON for a LoftingProblem (the independent reference), in the node's default model."""
+    problem.setdefault("model", "hill")
     side = {k: problem.pop(k) for k in list(problem) if k in SideConditions.__dataclass_fields__}
     return plan(LoftingProblem(side=SideConditions(**side), **problem)).to_json_dict()
 
@@ -153,6 +154,7 @@ class TestInProcess:
         ok, body = ros.first
         assert ok, body
         assert_same_plan(body, core_json(t_final=T_FINAL))
+        assert body["model"] == "hill"   # the node plans in the truth model by default, and says so
         assert isinstance(body["plan_id"], str) and body["plan_id"]
 
     def test_early_and_late_subscribers_get_the_plan(self, ros):
@@ -234,7 +236,7 @@ class TestInProcess:
             assert node.set_parameters_atomically([Parameter("max_tether_length", value=0.0),
                                                    Parameter("t_final", value=T_FINAL)]).successful
         assert not ok
-        expected = plan(LoftingProblem(t_final=100.0, side=SideConditions(max_tether_length=1.0)))
+        expected = plan(LoftingProblem(t_final=100.0, model="hill", side=SideConditions(max_tether_length=1.0)))
         assert body == {"error": expected.status, "message": expected.message}
         assert body["error"] == "INFEASIBLE"
         late = subscribe_all(ros.node("late_after_failure"))
