@@ -5,7 +5,9 @@ N-arc plans together with the best (N-1)-arc plan with one more arc opened at
 several places (``starts``), refines the best distinct candidates with the local
 solvers under every side condition (``local.refine``), and keeps the best. Since
 an (N-1)-arc plan is an N-arc plan with an empty arc, and the insertion starts
-begin there, the best N-arc value never falls below the best (N-1)-arc value.
+begin there, the best N-arc value falls below the best (N-1)-arc value by at most
+what the inserted arc's minimum length (MIN_ARC_FRACTION of T_f) costs (measured: up to
+1e-4 relative); ``tension_arcs = N`` (at most N arcs) is monotone in N.
 
 The Pontryagin certificate of a single arc is a local, necessary condition, so
 the search never stops because a plan is certified: ``auto`` tries every N up to
