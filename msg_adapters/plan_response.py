@@ -3,8 +3,10 @@
 Success: ``success=True``, ``message`` = compact JSON of the plan (the keys of
 ``tether-plan optimize --json``) plus ``plan_id``. Failure: ``success=False``,
 ``message`` = ``{"error": CODE, "message": "..."}`` with CODE one of
-:data:`ERROR_CODES`. Only strict JSON is written (non-finite numbers are already
-``null`` in the plan JSON; a stray one is refused rather than sent as ``NaN``).
+:data:`ERROR_CODES`, from :data:`ERROR_CODE_OF` (the one table from the core's
+statuses and typed errors to the codes, as nav2's planner_server maps its planner
+exceptions). Only strict JSON is written (non-finite numbers are already ``null`` in
+the plan JSON; a stray one is refused rather than sent as ``NaN``).
 """
 
 from __future__ import annotations
@@ -12,12 +14,25 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
+from tether_planner.errors import InvalidProblem, NumericalFailure, PlanAbandoned, PlannerError, PlanStatus
+
 INVALID_PARAMETERS = "INVALID_PARAMETERS"
 INFEASIBLE = "INFEASIBLE"
 NOT_CONVERGED = "NOT_CONVERGED"
 ERROR_CODES = (INVALID_PARAMETERS, INFEASIBLE, NOT_CONVERGED)
 
-_STATUS_ERRORS = {"INFEASIBLE": INFEASIBLE, "NOT_CONVERGED": NOT_CONVERGED}
+ERROR_CODE_OF = {
+    PlanStatus.OK: None,
+    PlanStatus.INFEASIBLE: INFEASIBLE,
+    PlanStatus.NOT_CONVERGED: NOT_CONVERGED,
+    InvalidProblem: INVALID_PARAMETERS,
+    NumericalFailure: NOT_CONVERGED,
+    PlanAbandoned: NOT_CONVERGED,
+    PlannerError: NOT_CONVERGED,
+}
+"""Service error code of each plan status (None: success) and error type. An error takes
+the code of the first of its classes (its MRO) in the table; the ``PlannerError`` row
+covers a new error type until it gets a row of its own."""
 
 
 def compact_json(value) -> str:
@@ -25,9 +40,20 @@ def compact_json(value) -> str:
     return json.dumps(value, separators=(",", ":"), allow_nan=False)
 
 
-def error_for_status(status: str):
-    """Error code of a PlanSolution status ('OK' -> None; unknown -> NOT_CONVERGED)."""
-    return None if status == "OK" else _STATUS_ERRORS.get(status, NOT_CONVERGED)
+def error_for_status(status) -> str | None:
+    """Error code of a PlanSolution status (PlanStatus or its str; OK -> None; an unknown string,
+    which no PlanSolution holds, -> NOT_CONVERGED: it is no success)."""
+    return ERROR_CODE_OF.get(status, NOT_CONVERGED)
+
+
+def error_for_exception(exc: PlannerError) -> str:
+    """Error code of a typed planner error (:data:`ERROR_CODE_OF`, by the error's class hierarchy)."""
+    return next(ERROR_CODE_OF[cls] for cls in type(exc).__mro__ if cls in ERROR_CODE_OF)
+
+
+def exception_message(exc: PlannerError) -> str:
+    """The failure response's message of a typed planner error."""
+    return error_message(error_for_exception(exc), str(exc))
 
 
 def success_message(plan_json: dict, plan_id: str) -> str:

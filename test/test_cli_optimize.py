@@ -6,9 +6,9 @@ import math
 
 import pytest
 
-from tether_planner.cli import build_parser, main, problem_from_args
+from tether_planner.cli import build_parser, main
 from tether_planner.optimizer import family, plan
-from tether_planner.problem import MAX_TENSION_ARCS, LoftingProblem, SideConditions
+from tether_planner.problem import MAX_TENSION_ARCS, LoftingProblem, SideConditions, problem_from_mapping
 
 MISSION = ["--v0", "10", "--tau-max", "2"]
 OPTIMIZE = ["optimize", *MISSION, "--t-final", "3600"]
@@ -53,7 +53,7 @@ def test_optimize_passes_every_option_to_the_problem():
     parsed = build_parser().parse_args(["optimize", *MISSION, *args])
     side = SideConditions(zero_release_cable_rate=True, release_tangent=True, min_release_separation=100.0,
                           max_tether_length=5e5, max_reel_speed=2000.0, min_tension_separation=10.0)
-    assert problem_from_args(parsed, parsed.t_final) == LoftingProblem(
+    assert problem_from_mapping(vars(parsed)) == LoftingProblem(
         v0=10.0, tau_max=2.0, t_final=600.0, orbit_period=6000.0, objective="deorbit", tension_arcs=2,
         model="hill", side=side)
     assert build_parser().parse_args(["optimize", *MISSION, "--t-final", "60", "--tension-arcs",

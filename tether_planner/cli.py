@@ -15,9 +15,9 @@ import sys
 
 from .evaluation import evaluate
 from .optimizer import family, plan
+from .errors import InvalidProblem, PlanStatus
 from .problem import (DEFAULT_KEEP_OUT_RADIUS, DEFAULT_MAX_SOLVE_TIME, MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES,
-                      LoftingProblem, SideConditions, check_range,
-                      check_tension_arcs)
+                      check_range, check_tension_arcs, problem_from_mapping)
 from .progress import Progress
 
 THETA0_RANGE = (-100.0, 100.0)
@@ -187,18 +187,6 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
                                                                               DEFAULT_MAX_SOLVE_TIME))
 
 
-def problem_from_args(args, t_final: float) -> LoftingProblem:
-    """The LoftingProblem described by parsed ``optimize``/``family`` arguments at release time t_final (s)."""
-    side = SideConditions(
-        zero_release_cable_rate=args.zero_release_cable_rate, release_tangent=args.release_tangent,
-        min_release_separation=args.min_release_separation, max_tether_length=args.max_tether_length,
-        max_reel_speed=args.max_reel_speed, min_tension_separation=args.min_tension_separation,
-        keep_out_radius=args.keep_out_radius)
-    return LoftingProblem(v0=args.v0, tau_max=args.tau_max, t_final=t_final, orbit_period=args.orbit_period,
-                          objective=args.objective, tension_arcs=args.tension_arcs, model=args.model, side=side,
-                          max_solve_time=args.max_solve_time)
-
-
 def register_optimize(subparsers) -> None:
     """``tether-plan optimize``: the optimal plan for one mission."""
     p = subparsers.add_parser("optimize", help="optimal ejection angle and switching times for one mission",
@@ -211,13 +199,17 @@ def register_optimize(subparsers) -> None:
 
 
 def run_optimize(args) -> int:
-    """Handler of ``optimize``: 0 for an OK plan, 1 for an infeasible or unconverged one."""
-    solution = plan(problem_from_args(args, args.t_final))
+    """Handler of ``optimize``: 0 for an OK plan, 1 for an infeasible or unconverged one, 2 for a refused problem."""
+    try:
+        problem = problem_from_mapping(vars(args))
+    except InvalidProblem as exc:  # a rule across arguments (each one alone was checked by argparse)
+        return usage_error(args, str(exc))
+    solution = plan(problem)
     if args.json:
         print(json.dumps(solution.to_json_dict(), allow_nan=False))
     else:
         print(solution_table(solution))
-    return 0 if solution.status == "OK" else 1
+    return 0 if solution.status == PlanStatus.OK else 1
 
 
 def solution_table(solution) -> str:
@@ -234,7 +226,10 @@ def solution_table(solution) -> str:
         ("solve time", f"{solution.solve_time:.4f} s"), ("message", solution.message),
     ]
     width = max(len(name) for name, _ in rows)
-    return evaluation_table(solution.evaluation) + "\n" + "\n".join(f"{n:<{width}}  {v}" for n, v in rows)
+    report = "\n".join(f"{n:<{width}}  {v}" for n, v in rows)
+    if solution.evaluation is None:  # the optimizer failed before it had a plan
+        return "no plan\n" + report
+    return evaluation_table(solution.evaluation) + "\n" + report
 
 
 T_FINAL_MIN_RANGE = tuple(t / 60.0 for t in RANGES["t_final"])
@@ -258,12 +253,15 @@ def register_family(subparsers) -> None:
 def run_family(args) -> int:
     """Handler of ``family``: a table (or JSON Lines) with one row per T_f."""
     t_finals = [60.0 * t for t in args.t_final_min]
-    problem = problem_from_args(args, t_finals[0])
+    try:
+        problem = problem_from_mapping(vars(args), t_final=t_finals[0])
+    except InvalidProblem as exc:
+        return usage_error(args, str(exc))
 
     bar = Progress(len(t_finals), enabled=not args.no_progress)
 
     def report(i, n, sol):
-        bar.update(i + 1, f"{i + 1}/{n} T_f = {sol.evaluation.t_final / 60:g} min")
+        bar.update(i + 1, f"{i + 1}/{n} T_f = {args.t_final_min[i]:g} min")
 
     solutions = family(problem, t_finals, progress=report)
     bar.close()
@@ -271,12 +269,12 @@ def run_family(args) -> int:
         for sol in solutions:
             print(json.dumps(sol.to_json_dict(), allow_nan=False))
     else:
-        print(family_table(solutions))
-    return 0 if all(s.status == "OK" for s in solutions) else 1
+        print(family_table(solutions, t_finals))
+    return 0 if all(s.status == PlanStatus.OK for s in solutions) else 1
 
 
 FAMILY_COLUMNS = (
-    ("T_f(min)", lambda s: f"{s.evaluation.t_final / 60:g}"), ("status", lambda s: s.status),
+    ("status", lambda s: s.status),
     ("theta0(deg)", lambda s: f"{math.degrees(s.evaluation.theta0):.2f}"),
     ("switch_times(s)", lambda s: " ".join(f"{t:.1f}" for t in s.evaluation.switch_times)),
     ("DeltaE(J/kg)", lambda s: f"{s.evaluation.delta_e:.5g}"),
@@ -286,14 +284,19 @@ FAMILY_COLUMNS = (
     ("tether(m)", lambda s: f"{s.evaluation.max_tether_length:.0f}"),
     ("apogee(m)", lambda s: _number(s.evaluation.apogee_radius, 0)),
 )
-"""Columns of the ``family`` table: header (unit) and formatter of a PlanSolution."""
+"""Columns of the ``family`` table after T_f: header (unit) and formatter of a PlanSolution
+(only ``status`` for a failed plan, which has no evaluation: the others show ``-``)."""
 
 
-def family_table(solutions) -> str:
-    """One aligned row per solution with the FAMILY_COLUMNS."""
-    cells = [[name for name, _ in FAMILY_COLUMNS]] + [[fmt(s) for _, fmt in FAMILY_COLUMNS] for s in solutions]
-    widths = [max(len(row[j]) for row in cells) for j in range(len(FAMILY_COLUMNS))]
-    return "\n".join("  ".join(c.rjust(w) for c, w in zip(row, widths)) for row in cells)
+def family_table(solutions, t_finals) -> str:
+    """One aligned row per solution, its T_f (s) first, then the FAMILY_COLUMNS."""
+    def row(s, t_f):
+        cells = [fmt(s) if s.evaluation is not None or name == "status" else "-" for name, fmt in FAMILY_COLUMNS]
+        return [f"{t_f / 60:g}", *cells]
+
+    cells = [["T_f(min)", *(name for name, _ in FAMILY_COLUMNS)]] + [row(s, t) for s, t in zip(solutions, t_finals)]
+    widths = [max(len(r[j]) for r in cells) for j in range(len(cells[0]))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells)
 
 
 def register_figures(subparsers) -> None:

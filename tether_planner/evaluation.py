@@ -7,6 +7,7 @@ import numbers
 
 import numpy as np
 
+from .errors import InvalidProblem
 from .hill_arc import hill_plan_metrics
 from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity, released_orbit
 from .problem import MODELS, RANGES, check_choice, check_range
@@ -23,14 +24,14 @@ def check_switch_times(switch_times, t_final: float) -> tuple:
     except TypeError:
         items = None
     if items is None or not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in items):
-        raise ValueError(f"switch_times must be a sequence of numbers in (0, {t_final:g}] s, got {switch_times!r}")
+        raise InvalidProblem(f"switch_times must be a sequence of numbers in (0, {t_final:g}] s, got {switch_times!r}")
     values = tuple(float(v) for v in items)
     for i, v in enumerate(values):
         if not (math.isfinite(v) and 0.0 < v <= t_final):
-            raise ValueError(f"switch_times[{i}] must be in (0, {t_final:g}] s (0 < t <= t_final), got {v!r}")
+            raise InvalidProblem(f"switch_times[{i}] must be in (0, {t_final:g}] s (0 < t <= t_final), got {v!r}")
     for i in range(1, len(values)):
         if values[i] <= values[i - 1]:
-            raise ValueError(f"switch_times must be strictly increasing, got {values[i - 1]!r} then {values[i]!r}")
+            raise InvalidProblem(f"switch_times must be strictly increasing, got {values[i - 1]!r} then {values[i]!r}")
     return values
 
 

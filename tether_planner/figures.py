@@ -26,6 +26,7 @@ from typing import Callable
 
 import numpy as np
 
+from .errors import NumericalFailure
 from .evaluation import evaluate
 from .optimizer import family
 from .orbit import EARTH_RADIUS
@@ -98,6 +99,9 @@ def paper_families(taus=PAPER_TAUS, t_finals=PAPER_T_FINALS, v0: float = PAPER_V
                                  objective=objective, side=PAPER_SIDE)
         step = None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
         solutions = family(problem, t_finals, progress=step)
+        for t_f, s in zip(t_finals, solutions):
+            if s.evaluation is None:  # a figure cannot plot a plan the optimizer did not find
+                raise NumericalFailure(f"no plan for tau_max = {tau:g} m/s^2, T_f = {t_f:g} s: {s.message}")
         out[float(tau)] = [FamilyCase(s, hill_delta_e(s)) for s in solutions]
     return out
 

@@ -15,6 +15,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InvalidProblem
+
+ORBIT_PERIOD_RANGE = (600.0, 1.0e6)
+"""Accepted reference orbit periods (s): ``problem.RANGES['orbit_period']``."""
 MU_EARTH = 3.986004418e14
 """Earth's gravitational parameter mu (m^3/s^2)."""
 
@@ -39,19 +43,20 @@ class ReferenceOrbit:
 
     def __post_init__(self):
         if not (math.isfinite(self.radius) and self.radius > 0.0):
-            raise ValueError(f"orbit radius must be finite and > 0 m, got {self.radius!r}")
+            raise InvalidProblem(f"orbit radius must be finite and > 0 m, got {self.radius!r}")
         if not (math.isfinite(self.mu) and self.mu > 0.0):
-            raise ValueError(f"mu must be finite and > 0 m^3/s^2, got {self.mu!r}")
+            raise InvalidProblem(f"mu must be finite and > 0 m^3/s^2, got {self.mu!r}")
 
     @classmethod
     def from_period(cls, period: float = 5400.0, mu: float = MU_EARTH) -> "ReferenceOrbit":
-        """Circular orbit with the given period (s), in [600, 1e6] s.
+        """Circular orbit with the given period (s), in ORBIT_PERIOD_RANGE ([600, 1e6] s).
 
         The bounds admit a relative 1e-12 of rounding, so ``from_period(orbit.period)``
         of an orbit built at a bound round-trips.
         """
-        if not (math.isfinite(period) and 600.0 * (1 - 1e-12) <= period <= 1.0e6 * (1 + 1e-12)):
-            raise ValueError(f"orbit_period must be in [600, 1e6] s, got {period!r}")
+        low, high = ORBIT_PERIOD_RANGE
+        if not (math.isfinite(period) and low * (1 - 1e-12) <= period <= high * (1 + 1e-12)):
+            raise InvalidProblem(f"orbit_period must be in [{low:g}, {high:g}] s, got {period!r}")
         return cls(radius=(mu * (period / (2.0 * math.pi)) ** 2) ** (1.0 / 3.0), mu=mu)
 
     @property

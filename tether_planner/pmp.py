@@ -76,6 +76,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import NumericalFailure
 from .free_arc import cw_transition_matrix
 from .hill_model import integrate_plan
 from .orbit import ReferenceOrbit, delta_e_gradient
@@ -226,7 +227,7 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     phi = np.swapaxes((ends[:, 1:5] - ends[:, 5:]) / (2.0 * step[:, :, None]), 1, 2)
     if not np.isfinite(phi).all():
         # E.g. a tension arc starting at r = 0, where the tether direction is undefined.
-        raise ArithmeticError("transition matrix of a paper-model tension arc is not finite")
+        raise NumericalFailure("transition matrix of a paper-model tension arc is not finite")
     bounds = np.cumsum([0] + [np.count_nonzero(q) + 1 for q in sels])
     maps, closure = {}, 0.0
     for k, i in enumerate(arcs_in):
@@ -302,7 +303,7 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
                         np.r_[starts[i + 1], lam_end], method="DOP853", rtol=RTOL, atol=ATOL,
                         dense_output=bool(np.any(sel)))
         if not res.success:
-            raise ArithmeticError(f"adjoint integration failed on tension arc {i}: {res.message}")
+            raise NumericalFailure(f"adjoint integration failed on tension arc {i}: {res.message}")
         if np.any(sel):
             y = res.sol(t[sel]).T
             x_out[sel], lam_out[sel] = y[:, :4], y[:, 4:]

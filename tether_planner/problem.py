@@ -1,11 +1,20 @@
-"""The lofting problem: mission data, limits and side conditions, validated."""
+"""The lofting problem: mission data, limits and side conditions, validated.
+
+Every rule an input must satisfy lives here (ranges, choices, the cross-field rule of
+the separation limits, masses, the int32 release stamp), so the Python API, the
+``tether-plan`` CLI and the planner node refuse the same input with the same
+:class:`~tether_planner.errors.InvalidProblem` message; :func:`problem_from_mapping`
+is the one reader of a flat parameter set (the CLI's arguments, the node's parameters).
+"""
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
+from typing import Mapping
 
-from .orbit import ReferenceOrbit
+from .errors import InvalidProblem
+from .orbit import ORBIT_PERIOD_RANGE, ReferenceOrbit
 
 OBJECTIVES = ("loft", "deorbit")
 MODELS = ("paper", "hill")
@@ -17,34 +26,43 @@ RANGES = {
     "v0": (0.01, 1000.0),                 # ejection speed (m/s)
     "tau_max": (1e-4, 1000.0),            # tether acceleration limit (m/s^2)
     "t_final": (1.0, 86400.0),            # release time (s)
-    "orbit_period": (600.0, 1.0e6),       # reference orbit period (s)
+    "orbit_period": ORBIT_PERIOD_RANGE,   # reference orbit period (s)
     "min_release_separation": (0.0, 1.0e8),   # (m)
     "max_tether_length": (0.0, 1.0e9),        # (m); 0 = unlimited
     "max_reel_speed": (0.0, 1.0e5),           # (m/s); 0 = unlimited
     "min_tension_separation": (0.0, 1.0e8),   # (m)
     "keep_out_radius": (0.0, 1.0e6),          # (m); 0 = no keep-out sphere
     "max_solve_time": (0.01, 86400.0),        # planning time budget (s)
+    "payload_mass": (1e-3, 1e7),              # (kg)
+    "orbiter_mass": (1e-3, 1e9),              # (kg)
+    "ejection_time": (0.0, 1e10),             # planned ejection (s since the epoch); 0 = not stamped
 }
+STAMP_MAX_S = 2**31 - 1
+"""Latest header stamp (s since the epoch): builtin_interfaces/Time.sec is an int32."""
 DEFAULT_KEEP_OUT_RADIUS = 100.0
 """Default radius (m) of the sphere around the orbiter the payload never re-enters once it has left it."""
 DEFAULT_MAX_SOLVE_TIME = 10.0
 """Default planning time budget (s)."""
+DEFAULT_PAYLOAD_MASS = 100.0
+"""Default payload mass (kg)."""
+DEFAULT_ORBITER_MASS = 100000.0
+"""Default orbiter mass (kg)."""
 
 
 def check_range(name: str, value, low: float, high: float) -> float:
-    """Return ``value`` as float or raise ValueError naming the parameter, value and range."""
+    """Return ``value`` as float or raise InvalidProblem naming the parameter, value and range."""
     if isinstance(value, bool) or not isinstance(value, (int, float)):
-        raise ValueError(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
+        raise InvalidProblem(f"{name} must be a number in [{low:g}, {high:g}], got {value!r}")
     value = float(value)
     if not (math.isfinite(value) and low <= value <= high):
-        raise ValueError(f"{name} must be in [{low:g}, {high:g}], got {value!r}")
+        raise InvalidProblem(f"{name} must be in [{low:g}, {high:g}], got {value!r}")
     return value
 
 
 def check_choice(name: str, value, choices) -> str:
-    """Return ``value`` or raise ValueError naming the parameter and its valid choices."""
+    """Return ``value`` or raise InvalidProblem naming the parameter and its valid choices."""
     if value not in choices:
-        raise ValueError(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")
+        raise InvalidProblem(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")
     return value
 
 
@@ -53,7 +71,7 @@ def check_tension_arcs(value):
     if value == "auto":
         return value
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TENSION_ARCS:
-        raise ValueError(f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {value!r}")
+        raise InvalidProblem(f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {value!r}")
     return value
 
 
@@ -97,7 +115,13 @@ class SideConditions:
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         for name in ("zero_release_cable_rate", "release_tangent"):
             if not isinstance(getattr(self, name), bool):
-                raise ValueError(f"{name} must be true or false, got {getattr(self, name)!r}")
+                raise InvalidProblem(f"{name} must be true or false, got {getattr(self, name)!r}")
+        # Cross-field: a separation the tether cannot reach is a request no plan meets.
+        limit = self.max_tether_length
+        for name in ("min_release_separation", "min_tension_separation"):
+            if limit > 0.0 and getattr(self, name) > limit:
+                raise InvalidProblem(f"{name} must be in [0, max_tether_length = {limit:g}] m when "
+                                     f"max_tether_length is set, got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -125,6 +149,13 @@ class LoftingProblem:
     max_solve_time : float
         Planning time budget (s): the structure search returns the best feasible plan found
         within it, and says so when the budget ended the search.
+    payload_mass, orbiter_mass : float
+        Masses (kg): the tension of the winch profile is the reduced mass times tau (N). The
+        optimization itself does not depend on them.
+    ejection_time : float
+        Planned ejection (s since the epoch), the stamp of the published plan; 0 = start at
+        the first sample. The release stamp ``ejection_time + t_final`` must fit
+        builtin_interfaces/Time (:data:`STAMP_MAX_S`).
     """
 
     v0: float = 10.0
@@ -136,15 +167,31 @@ class LoftingProblem:
     model: str = "paper"
     side: SideConditions = field(default_factory=SideConditions)
     max_solve_time: float = DEFAULT_MAX_SOLVE_TIME
+    payload_mass: float = DEFAULT_PAYLOAD_MASS
+    orbiter_mass: float = DEFAULT_ORBITER_MASS
+    ejection_time: float = 0.0
 
     def __post_init__(self):
-        for name in ("v0", "tau_max", "t_final", "orbit_period", "max_solve_time"):
+        for name in ("v0", "tau_max", "t_final", "orbit_period", "max_solve_time", "payload_mass",
+                     "orbiter_mass", "ejection_time"):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         check_choice("objective", self.objective, OBJECTIVES)
         check_choice("model", self.model, MODELS)
         check_tension_arcs(self.tension_arcs)
         if not isinstance(self.side, SideConditions):
-            raise ValueError(f"side must be a SideConditions, got {type(self.side).__name__}")
+            raise InvalidProblem(f"side must be a SideConditions, got {type(self.side).__name__}")
+        # The release is stamped ejection_time + t_final: it must fit the message's int32
+        # seconds, or a plan would be computed and then fail to publish.
+        latest = STAMP_MAX_S - self.t_final
+        if self.ejection_time > latest:
+            raise InvalidProblem(f"ejection_time must be in [0, {latest:.0f}] s (the release stamp ejection_time "
+                                 f"+ t_final must fit builtin_interfaces/Time, at most {STAMP_MAX_S} s), "
+                                 f"got {self.ejection_time!r}")
+
+    @property
+    def reduced_mass(self) -> float:
+        """Reduced mass M = m_p m_o / (m_p + m_o) (kg); tension (N) = M tau (m/s^2)."""
+        return self.payload_mass * self.orbiter_mass / (self.payload_mass + self.orbiter_mass)
 
     @property
     def orbit(self) -> ReferenceOrbit:
@@ -155,3 +202,32 @@ class LoftingProblem:
     def sign(self) -> float:
         """+1 to maximise Delta E (loft), -1 to minimise it (deorbit)."""
         return 1.0 if self.objective == "loft" else -1.0
+
+
+_SIDE_FIELDS = tuple(f.name for f in fields(SideConditions))
+_PROBLEM_FIELDS = tuple(f.name for f in fields(LoftingProblem) if f.name != "side")
+
+
+def problem_from_mapping(values: Mapping, **overrides) -> LoftingProblem:
+    """The LoftingProblem of a flat parameter set: the one reader of the CLI's and the node's inputs.
+
+    Parameters
+    ----------
+    values : mapping
+        Keys named as the fields of LoftingProblem and SideConditions (the node's parameter
+        names and the CLI's option names); other keys are ignored, missing ones take the
+        defaults. ``tension_arcs`` 0 means 'auto' (a ROS integer parameter cannot be 'auto').
+    **overrides
+        Values that replace those of ``values`` (the CLI's ``family`` sets each t_final).
+
+    Raises
+    ------
+    InvalidProblem
+        Naming the parameter, its value and the valid range or choices.
+    """
+    values = dict(values, **overrides)
+    problem = {name: values[name] for name in _PROBLEM_FIELDS if name in values}
+    if problem.get("tension_arcs") == 0 and not isinstance(problem["tension_arcs"], bool):
+        problem["tension_arcs"] = "auto"
+    side = SideConditions(**{name: values[name] for name in _SIDE_FIELDS if name in values})
+    return LoftingProblem(side=side, **problem)

@@ -12,6 +12,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from .errors import PlanStatus
+
 
 def _json_number(value):
     # numpy scalars are not bool/int subclasses: np.bool_ would become 0.0/1.0 and
@@ -140,16 +142,17 @@ class PlanSolution:
 
     Attributes
     ----------
-    evaluation : PlanEvaluation
-        The plan and its metrics.
+    evaluation : PlanEvaluation or None
+        The plan and its metrics; None when the optimizer failed before it had a plan (status
+        NOT_CONVERGED, the message says why): a failed plan carries no numbers to fly.
     objective : str
         'loft' or 'deorbit'.
     success : bool
         The optimizer converged (gradient of the Lagrangian small, steps small).
     feasible : bool
         Every imposed side condition holds within tolerance.
-    status : str
-        'OK', 'INFEASIBLE' or 'NOT_CONVERGED'.
+    status : PlanStatus
+        OK, INFEASIBLE or NOT_CONVERGED (a ``str`` Enum: ``status == 'OK'`` holds for OK).
     message : str
         Human-readable outcome, naming the violated condition when infeasible.
     violated : tuple of str
@@ -192,19 +195,30 @@ class PlanSolution:
     certificate: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", PlanStatus(self.status))
+        if self.evaluation is None and self.status is not PlanStatus.NOT_CONVERGED:
+            raise ValueError(f"a {self.status} plan must carry its evaluation")
+
     @property
     def converged(self) -> bool:
         """Alias of ``success`` under the CLI's name."""
         return self.success
 
     def to_json_dict(self) -> dict:
-        """The ``tether-plan optimize --json`` object (also the service's message)."""
-        out = self.evaluation.to_json_dict(extras=True)
+        """The ``tether-plan optimize --json`` object (also the service's message).
+
+        Without an evaluation (a failed plan) the evaluation's keys are there, null.
+        """
+        if self.evaluation is None:
+            out = dict.fromkeys({**PlanEvaluation._JSON_KEYS, **PlanEvaluation._EXTRA_KEYS}.values())
+        else:
+            out = self.evaluation.to_json_dict(extras=True)
         out.update({
             "objective": self.objective,
             "converged": bool(self.success),
             "feasible": bool(self.feasible),
-            "status": self.status,
+            "status": self.status.value,
             "iterations": int(self.nit),
             "evaluations": int(self.nfev),
             "gradient_norm": _json_number(self.gradient_norm),

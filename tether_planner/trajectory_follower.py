@@ -33,16 +33,14 @@ from typing import ClassVar
 
 import numpy as np
 
+from .errors import InvalidProblem, ProfileRejected
 from .orbit import ReferenceOrbit
+from .problem import RANGES, STAMP_MAX_S
 from .winch_dynamics import HOLD, MODE_FOLLOW, MODE_TENSION, Reference, ReleaseState, WinchParameters, WinchSimulation
 from .winch_profile import MAX_PROFILE_POINTS, WinchProfile
 
 EJECTION_LENGTH_TOLERANCE = 1e-3
 """Largest tether length (m) accepted at the first sample (the ejection, length 0)."""
-
-
-class ProfileRejected(ValueError):
-    """A winch profile the follower refuses; the message is the logged reason."""
 
 
 MAX_FOLLOWED_POINTS = 5 * MAX_PROFILE_POINTS
@@ -323,19 +321,19 @@ MATCH_RTOL = 1e-9
 #: planner's parameter ranges where a key is one (docs/interfaces.md), physical bounds
 #: otherwise. A report outside them is rejected, naming the key.
 REPORT_RANGES = {
-    "v0_m_s": (0.01, 1000.0),                  # the planner's v0
+    "v0_m_s": RANGES["v0"],
     "theta0_rad": (-2.0 * math.pi, 2.0 * math.pi),   # an angle: at most one turn either way
     "reduced_mass_kg": (5e-4, 1e7),            # M of masses in the planner's ranges
-    "orbit_period_s": (600.0, 1e6),            # the planner's orbit_period
-    "t_final_s": (1.0, 86400.0),               # the planner's t_final
-    "tau_max_m_s2": (1e-4, 1000.0),            # the planner's tau_max
+    "orbit_period_s": RANGES["orbit_period"],
+    "t_final_s": RANGES["t_final"],
+    "tau_max_m_s2": RANGES["tau_max"],
     "delta_e_j_kg": (-1e12, 1e12),             # |Delta E| <= 1e12 J/kg: a 1.4e6 m/s speed change
     "delta_e_exact_j_kg": (-1e12, 1e12),
     "release_speed_m_s": (0.0, 1e7),
     "max_reel_in_speed_m_s": (0.0, 1e7),
     "release_separation_m": (0.0, 1e10),       # the largest tether_capacity
 }
-PUBLISHED_TIME_MAX_NS = (2**31 - 1) * 1_000_000_000
+PUBLISHED_TIME_MAX_NS = STAMP_MAX_S * 1_000_000_000
 """Latest ``published_time_ns`` (the int32 seconds of builtin_interfaces/Time)."""
 
 
@@ -398,28 +396,28 @@ class PlannedValues:
 
         Raises
         ------
-        ValueError
+        ProfileRejected (a ValueError)
             Naming a missing, non-numeric, non-finite or out-of-range key
             (:data:`REPORT_RANGES`), with its value and range.
         """
         plan_id = values.get("plan_id", "")
-        # A bad report is a ValueError like every other invalid input (not a TypeError).
+        # A bad report is refused like every other invalid input (not a TypeError).
         if not isinstance(plan_id, str):
-            raise ValueError(f"plan report key 'plan_id' must be a string, got {plan_id!r}")  # noqa: TRY004
+            raise ProfileRejected(f"plan report key 'plan_id' must be a string, got {plan_id!r}")
         out = {"plan_id": plan_id}
         for attr, key in cls._KEYS.items():
             low, high = REPORT_RANGES[key]
             value = values.get(key)
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ValueError(f"plan report key {key!r} must be a finite number in [{low:g}, {high:g}], "
+                raise ProfileRejected(f"plan report key {key!r} must be a finite number in [{low:g}, {high:g}], "
                                  f"got {value!r}")
             if not low <= value <= high:
-                raise ValueError(f"plan report key {key!r} must be in [{low:g}, {high:g}], got {value!r}")
+                raise ProfileRejected(f"plan report key {key!r} must be in [{low:g}, {high:g}], got {value!r}")
             out[attr] = float(value)
         published = values.get("published_time_ns", 0)
         if isinstance(published, bool) or not isinstance(published, int) or not (
                 0 <= published <= PUBLISHED_TIME_MAX_NS):
-            raise ValueError(f"plan report key 'published_time_ns' must be an integer in [0, "
+            raise ProfileRejected(f"plan report key 'published_time_ns' must be an integer in [0, "
                              f"{PUBLISHED_TIME_MAX_NS}] ns since the epoch, got {published!r}")
         out["published_time_ns"] = published
         return cls(**out)
@@ -544,6 +542,10 @@ class TrackingStats:
         return self._summary
 
 
+TOLERANCE_RANGE = (0.0, 1e9)
+"""Accepted tracking tolerances (m); also the winch_sim parameters' range."""
+
+
 @dataclass(frozen=True)
 class Tolerances:
     """Tracking tolerances (ros2_control's ``constraints.<joint>.trajectory`` / ``.goal``); 0 = not enforced.
@@ -563,8 +565,10 @@ class Tolerances:
     def __post_init__(self):
         for name in ("trajectory", "goal"):
             value = getattr(self, name)
-            if not (math.isfinite(value) and 0.0 <= value <= 1e9):
-                raise ValueError(f"tolerance {name} must be in [0, 1e9] m (0 = not enforced), got {value!r}")
+            low, high = TOLERANCE_RANGE
+            if not (math.isfinite(value) and low <= value <= high):
+                raise InvalidProblem(f"tolerance {name} must be in [{low:g}, {high:g}] m (0 = not enforced), "
+                                     f"got {value!r}")
 
 
 @dataclass(frozen=True)

@@ -54,6 +54,7 @@ import numpy as np
 
 from . import dop853
 from .compiled import jit
+from .errors import InvalidProblem, NumericalFailure
 from .orbit import ReferenceOrbit
 from .trajectory import arc_schedule, ejection_state
 
@@ -154,7 +155,7 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
     failed = _kepler_bodies(r0, v0, float(dt), float(mu), KEPLER_MAX_ITERATIONS, r, v)
     if failed >= 0:
         alpha = 2.0 / math.hypot(*r0[failed]) - float(v0[failed] @ v0[failed]) / mu
-        raise ArithmeticError(f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
+        raise NumericalFailure(f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
                               f"iterations (body {failed}, alpha = {alpha:g} 1/m)")
     return r, v
 
@@ -198,7 +199,7 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
     if status != dop853.SUCCESS:
         reason = ("the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
                   if status == dop853.STEP_TOO_SMALL else f"more than {_MAX_STEPS} steps needed")
-        raise ArithmeticError(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
+        raise NumericalFailure(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
                               f"at t = {t_fail:g} s: {reason}")
     return y_end
 
@@ -224,7 +225,7 @@ def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final
         as at t = 0; ``delta_e`` (J/kg) the payload's exact energy gain.
     """
     if not (math.isfinite(mass_ratio) and 0.0 <= mass_ratio <= 1.0e6):
-        raise ValueError(f"mass_ratio must be in [0, 1e6], got {mass_ratio!r}")
+        raise InvalidProblem(f"mass_ratio must be in [0, 1e6], got {mass_ratio!r}")
     payload_share, orbiter_share = 1.0 / (1.0 + mass_ratio), mass_ratio / (1.0 + mass_ratio)
     rel_v = ejection_state(v0, float(theta0))[2:]
     vc = orbit.speed

@@ -50,6 +50,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.integrate import solve_ivp
 
+from .errors import NumericalFailure
 from .hill_model import hill_rhs
 from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_velocity
 from .problem import check_range
@@ -430,7 +431,7 @@ class WinchSimulation:
 
         Raises
         ------
-        RuntimeError
+        NumericalFailure
             When the integrator fails (its message is included).
         """
         t0 = self.t
@@ -448,8 +449,8 @@ class WinchSimulation:
             sol = solve_ivp(self._rhs, (t0, t_end), y0, method=self.method, t_eval=t_eval, rtol=RTOL,
                             atol=ATOL, max_step=max_step, args=(reference,))
         if sol.status != 0:
-            raise RuntimeError(f"winch simulation failed at t={sol.t[-1] if sol.t.size else t0:g} s: "
-                               f"{sol.message}")
+            raise NumericalFailure(f"winch simulation failed at t={sol.t[-1] if sol.t.size else t0:g} s: "
+                                   f"{sol.message}")
         ys = sol.y.T
         self.t = float(t_end)
         self.y = ys[-1].copy()

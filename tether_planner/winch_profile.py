@@ -38,6 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import InvalidProblem
 from .hill_model import arc_rhs, integrate_plan
 from .orbit import ReferenceOrbit
 from .solution import PlanEvaluation
@@ -66,7 +67,7 @@ def reduced_mass(payload_mass: float, orbiter_mass: float) -> float:
     for name, value in (("payload_mass", payload_mass), ("orbiter_mass", orbiter_mass)):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
                 math.isfinite(value) and value > 0.0):
-            raise ValueError(f"{name} must be a finite mass > 0 kg, got {value!r}")
+            raise InvalidProblem(f"{name} must be a finite mass > 0 kg, got {value!r}")
     return float(payload_mass) * float(orbiter_mass) / (float(payload_mass) + float(orbiter_mass))
 
 
@@ -214,7 +215,7 @@ def _evaluation(plan) -> PlanEvaluation:
 def _check_rate(rate_hz) -> float:
     if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not (
             math.isfinite(rate_hz) and rate_hz > 0.0):
-        raise ValueError(f"rate_hz must be a finite rate > 0 Hz, got {rate_hz!r}")
+        raise InvalidProblem(f"rate_hz must be a finite rate > 0 Hz, got {rate_hz!r}")
     return float(rate_hz)
 
 

@@ -26,13 +26,12 @@ from __future__ import annotations
 import functools
 import sys
 import threading
+import traceback
 from dataclasses import dataclass, replace
 
 from diagnostic_msgs.msg import DiagnosticArray
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from sensor_msgs.msg import JointState
 from trajectory_msgs.msg import JointTrajectory
@@ -43,29 +42,29 @@ from msg_adapters.plan_report import from_diagnostic_array as plan_report_values
 from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import profile_from_serialized, read_joint_trajectory_head
-from tether_planner.nodes.planner_node import ParameterSpec, check_nonempty_strings, guard_parameter_services
+from tether_planner.errors import NumericalFailure, ProfileRejected
+from tether_planner.nodes.parameters import (LATCHED_QOS, STREAM_QOS, WINCH_DEFAULT_JOINT, WINCH_JOINT_SPEC,
+                                             ParameterLayer, WinchSimSettings, winch_sim_parameters,
+                                             winch_sim_settings)
+from tether_planner.nodes.rclpy_compat import NamedParameterReasons, guard_parameter_services
 from tether_planner.nodes.spin import run_node
 from tether_planner.trajectory_follower import (
     STATUS_FLYING,
     Follower,
     PlannedValues,
-    ProfileRejected,
-    Tolerances,
     check_not_ended,
     check_not_published_before_start,
     check_not_started_late,
     check_profile_size,
     validate_profile,
 )
-from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import WinchProfile
 
 NODE_NAME = "winch_sim"
-DEFAULT_JOINT = "tether_winch"
+DEFAULT_JOINT = WINCH_DEFAULT_JOINT
 NS_PER_S = 1_000_000_000
 MAX_REPORT_BYTES = 1 << 20
 """Largest serialized plan report taken (bytes); the planner's is about 5 kB."""
-NONEMPTY_STRINGS = ("joint_name", "profile_topic", "plan_report_topic")
 UPDATE_BUDGET = 0.5
 """Wall time an update may spend catching the simulation up, as a fraction of the update
 period: it then hands the lock over, so a stop waits at most one integration chunk."""
@@ -74,60 +73,6 @@ period: it then hands the lock over, so a stop waits at most one integration chu
 INPUT_OK = "ok"
 INPUT_REJECTED = "rejected"
 INPUT_MISMATCH = "mismatch"
-
-#: Node parameter -> WinchParameters field.
-PHYSICS = {
-    "tether_stiffness": ("stiffness", "tether stiffness k while taut [N/m]"),
-    "tether_damping": ("damping", "tether damping c while taut [N s/m]"),
-    "drum_inertia": ("drum_inertia", "drum and motor inertia J [kg m^2]"),
-    "drum_radius": ("drum_radius", "drum radius R_d [m]"),
-    "motor_torque_limit": ("torque_limit", "motor torque limit [N m]"),
-    "motor_speed_limit": ("speed_limit", "motor (drum) speed limit [rad/s]"),
-    "tension_kp": ("tension_kp", "tension loop proportional gain [N/N]"),
-    "tension_ki": ("tension_ki", "tension loop integral gain [1/s]"),
-    "follow_bandwidth": ("follow_bandwidth", "free-arc follow loop and hold brake bandwidth [rad/s]"),
-    "tether_capacity": ("tether_capacity", "tether on the drum: the longest tether length a profile may ask for [m]"),
-}
-
-
-JOINT_SPEC = ParameterSpec("joint_name", DEFAULT_JOINT, "name of the winch joint", read_only=True)
-
-
-def parameter_specs(joint_name: str) -> tuple:
-    """The node's parameters; the tolerance names contain the joint name (ros2_control style)."""
-    defaults = WinchParameters()
-    physics = tuple(ParameterSpec(name, float(getattr(defaults, field)), text, PARAMETER_RANGES[field])
-                    for name, (field, text) in PHYSICS.items())
-    return physics + (
-        ParameterSpec("time_scale", 1.0, "simulated seconds per clock second [s/s]; 1 = real time", (0.01, 1e4)),
-        ParameterSpec("update_rate", 50.0, "simulation update and joint_states rate [Hz, clock time]",
-                      (1.0, 1000.0), read_only=True),
-        ParameterSpec("tracking_rate", 1.0, "~/tracking publication rate [Hz, clock time]", (0.1, 100.0),
-                      read_only=True),
-        JOINT_SPEC,
-        ParameterSpec("profile_topic", "/tether_planner/winch_profile", "winch profile topic (JointTrajectory)",
-                      read_only=True),
-        ParameterSpec("plan_report_topic", "/tether_planner/plan_report", "plan report topic (DiagnosticArray)",
-                      read_only=True),
-        ParameterSpec(f"constraints.{joint_name}.trajectory", 0.0,
-                      "largest tether length error during the flight [m]; 0 = not enforced; "
-                      "a violation stops the flight", (0.0, 1e9)),
-        ParameterSpec(f"constraints.{joint_name}.goal", 0.0,
-                      "largest tether length error at release [m]; 0 = not enforced; a violation is flagged",
-                      (0.0, 1e9)),
-    )
-
-
-def winch_parameters(values: dict) -> WinchParameters:
-    """WinchParameters from the node's parameter values (raises ValueError naming the field)."""
-    return WinchParameters(**{field: values[name] for name, (field, _) in PHYSICS.items()})
-
-
-def tolerances(values: dict, joint_name: str) -> Tolerances:
-    """Tolerances from the node's parameter values."""
-    return Tolerances(trajectory=values[f"constraints.{joint_name}.trajectory"],
-                      goal=values[f"constraints.{joint_name}.goal"])
-
 
 @dataclass(frozen=True)
 class _Pending:
@@ -167,51 +112,47 @@ def guarded(what: str):
     """Outermost guard of a callback: no exception from a message (or a bug) ends the node.
 
     rclpy's executor re-raises a callback's exception out of ``spin()``, which ends the
-    process (and the flight). The guard logs it with its type and keeps the node alive;
-    for an input callback (``what`` names the input) the reason also goes to
-    ``last_rejection`` on ~/tracking.
+    process (and the flight). The guard logs it with its traceback and keeps the node
+    alive; for an input callback (``what`` names the input) the reason also goes to
+    ``last_rejection`` on ~/tracking. Reporting it publishes, which fails only when the
+    node is shutting down (rclpy's RCLError, a RuntimeError): that is logged too.
     """
     def decorate(callback):
         @functools.wraps(callback)
         def wrapper(self, *args):
             try:
                 return callback(self, *args)
-            except Exception as exc:  # noqa: BLE001 -- the node must outlive any one message
+            except Exception as exc:  # noqa: BLE001 -- the node's outermost guard: it outlives any one message
                 reason = f"internal error handling the {what}: {type(exc).__name__}: {exc}"
-                self.get_logger().error(reason, throttle_duration_sec=5.0)
-                if what != "update":
-                    try:
-                        self._reject(reason)
-                    except Exception as inner:  # noqa: BLE001 -- never re-raise from the guard
-                        self.get_logger().error(f"could not report it on ~/tracking: {inner!r}")
+                self.get_logger().error(f"{reason}\n{traceback.format_exc()}", throttle_duration_sec=5.0)
+            if what == "update":
+                return None
+            try:
+                self._reject(reason)
+            except RuntimeError as inner:
+                self.get_logger().error(f"could not report it on ~/tracking: {inner!r}")
+            return None
         return wrapper
     return decorate
 
 
-class WinchSimNode(Node):
+class WinchSimNode(NamedParameterReasons, Node):
     """The ``winch_sim`` node (see the module docstring)."""
 
     def __init__(self, **kwargs):
         super().__init__(NODE_NAME, **kwargs)
         self._started_ns = self.get_clock().now().nanoseconds
         # The joint name first: the tolerance parameters are named after it.
-        self.declare_parameter(JOINT_SPEC.name, JOINT_SPEC.default, JOINT_SPEC.descriptor())
-        self._joint = self.get_parameter(JOINT_SPEC.name).value
-        self._specs = parameter_specs(self._joint)
-        for spec in self._specs:
-            if spec is not JOINT_SPEC:
-                self.declare_parameter(spec.name, spec.default, spec.descriptor())
-        values = {spec.name: self.get_parameter(spec.name).value for spec in self._specs}
-        # An invalid --params-file stops the node here, with the reason.
-        check_nonempty_strings(values, NONEMPTY_STRINGS)
-        winch_parameters(values)
-        self._values = values
+        self.declare_parameter(WINCH_JOINT_SPEC.name, WINCH_JOINT_SPEC.default, WINCH_JOINT_SPEC.descriptor())
+        self._joint = self.get_parameter(WINCH_JOINT_SPEC.name).value
         # One lock for the follower and the input state: the inputs and the control loop run
         # in separate callback groups (a big profile is parsed while the loop keeps running).
         self._lock = threading.RLock()
-        self._follower = Follower(winch_parameters(values), values["time_scale"] / values["update_rate"],
-                                  tolerances(values, self._joint))
-        self._period = 1.0 / values["update_rate"]
+        self._param_layer = ParameterLayer(self, winch_sim_parameters(self._joint), winch_sim_settings,
+                                          self._after_set_parameters)
+        settings = self._param_layer.snapshot
+        self._follower = Follower(settings.winch, settings.chunk, settings.tolerances)
+        self._period = 1.0 / settings.update_rate
         self._sim_clock = None
         self._pending = None
         self._planned = None        # (stamp_ns, PlannedValues) of the latest unused plan report
@@ -219,58 +160,40 @@ class WinchSimNode(Node):
         self._last_rejection = ""
         self._input_status = INPUT_OK
         self._reported_mismatch = None   # the (profile, report) pair whose mismatch was reported
-        self.add_on_set_parameters_callback(self._on_set_parameters)
         guard_parameter_services(self)
-        self.add_post_set_parameters_callback(self._after_set_parameters)
 
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        stream = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=ReliabilityPolicy.RELIABLE,
-                            durability=DurabilityPolicy.VOLATILE)
         control = MutuallyExclusiveCallbackGroup()
         inputs = MutuallyExclusiveCallbackGroup()
-        self._joint_pub = self.create_publisher(JointState, "~/joint_states", stream)
-        self._tracking_pub = self.create_publisher(DiagnosticArray, "~/tracking", latched)
+        self._joint_pub = self.create_publisher(JointState, "~/joint_states", STREAM_QOS)
+        self._tracking_pub = self.create_publisher(DiagnosticArray, "~/tracking", LATCHED_QOS)
         # raw=True: the serialized bytes. rclpy's conversion to message objects of a 200000-point
         # trajectory takes seconds, holding the GIL, before any callback could look at its size.
-        self.create_subscription(JointTrajectory, values["profile_topic"], self._on_profile, latched,
+        self.create_subscription(JointTrajectory, settings.profile_topic, self._on_profile, LATCHED_QOS,
                                  callback_group=inputs, raw=True)
-        self.create_subscription(DiagnosticArray, values["plan_report_topic"], self._on_report, latched,
+        self.create_subscription(DiagnosticArray, settings.plan_report_topic, self._on_report, LATCHED_QOS,
                                  callback_group=inputs, raw=True)
         self.create_timer(self._period, self._on_update, callback_group=control)
-        self.create_timer(1.0 / values["tracking_rate"], self._on_tracking_timer, callback_group=control)
+        self.create_timer(1.0 / settings.tracking_rate, self._on_tracking_timer, callback_group=control)
         self._publish_tracking()
-        self.get_logger().info(f"ready: following {values['profile_topic']} at time scale {values['time_scale']:g}")
+        self.get_logger().info(f"ready: following {settings.profile_topic} at time scale {settings.time_scale:g}")
 
     # ---- parameters -----------------------------------------------------------------
 
-    def _on_set_parameters(self, parameters) -> SetParametersResult:
-        ours = {p.name: p.value for p in parameters if p.name in self._values}
-        if not ours:
-            return SetParametersResult(successful=True)
-        candidate = dict(self._values, **ours)
-        try:
-            winch_parameters(candidate)
-            tolerances(candidate, self._joint)
-        except ValueError as exc:
-            return SetParametersResult(successful=False, reason=str(exc))
-        return SetParametersResult(successful=True)
+    @property
+    def settings(self) -> WinchSimSettings:
+        """The typed snapshot of the current parameters."""
+        return self._param_layer.snapshot
 
-    def _after_set_parameters(self, parameters) -> None:
-        ours = {p.name: p.value for p in parameters if p.name in self._values}
-        if not ours:
-            return
+    def _after_set_parameters(self, previous: WinchSimSettings, settings: WinchSimSettings, changed) -> None:
         with self._lock:
             now = self._now_ns()
-            self._values = dict(self._values, **ours)
-            scale = self._values["time_scale"]
             if self._sim_clock is not None:
                 # Re-anchor so the simulated time is continuous across a time-scale change.
-                self._sim_clock = _Clock(now, self._sim_clock.sim_time(now), scale)
-            self._follower.chunk = scale / self._values["update_rate"]
-            self._follower.params = winch_parameters(self._values)
-            self._follower.tolerances = tolerances(self._values, self._joint)
-        self.get_logger().info(f"parameters set ({', '.join(f'{k}={v!r}' for k, v in ours.items())}); "
+                self._sim_clock = _Clock(now, self._sim_clock.sim_time(now), settings.time_scale)
+            self._follower.chunk = settings.chunk
+            self._follower.params = settings.winch
+            self._follower.tolerances = settings.tolerances
+        self.get_logger().info(f"parameters set ({', '.join(f'{k}={v!r}' for k, v in changed.items())}); "
                                f"winch physics apply from the next profile")
 
     # ---- inputs ---------------------------------------------------------------------
@@ -306,7 +229,7 @@ class WinchSimNode(Node):
             profile = validate_profile(profile_from_serialized(head, 1.0, self._joint), self._follower.params)
             if head.stamp_ns:
                 now = self._now_ns() / NS_PER_S
-                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now, self._values["time_scale"])
+                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now, self.settings.time_scale)
                 check_not_started_late(head.stamp_ns / NS_PER_S, now)
         except ValueError as exc:  # ProfileRejected included
             self._reject(f"winch profile rejected: {exc}")
@@ -393,7 +316,7 @@ class WinchSimNode(Node):
                 self.get_logger().warning(f"plan {replaced.plan_id} replaced in flight: "
                                           f"{summary_message(replaced)}")
                 self._publish_tracking(replaced)
-            self._sim_clock = _Clock(start_ns, 0.0, self._values["time_scale"])
+            self._sim_clock = _Clock(start_ns, 0.0, self.settings.time_scale)
         self.get_logger().info(f"plan {planned.plan_id}: ejected at v0={planned.v0:g} m/s, "
                                f"theta0={planned.theta0:g} rad; release in {pending.profile.duration:g} s")
         self._publish_tracking()
@@ -418,7 +341,7 @@ class WinchSimNode(Node):
             status = self._follower.status
             try:
                 chunks = self._follower.advance_to(clock.sim_time(self._now_ns()), UPDATE_BUDGET * self._period)
-            except RuntimeError as exc:  # the integrator failed: stop rather than take the node down
+            except NumericalFailure as exc:  # the integrator failed: stop rather than take the node down
                 self.get_logger().error(f"simulation failed, stopping: {exc}")
                 self._follower.stop()
                 chunks = []
@@ -444,7 +367,7 @@ class WinchSimNode(Node):
     def _publish_tracking(self, report=None) -> None:
         with self._lock:
             report = self._follower.report() if report is None else report
-            values = dict(report.to_dict(), time_scale=self._values["time_scale"],
+            values = dict(report.to_dict(), time_scale=self.settings.time_scale,
                           last_rejection=self._last_rejection, input_status=self._input_status)
             if self._sim_clock is not None:
                 values["ejection_stamp_ns"] = self._sim_clock.clock_ns

@@ -17,7 +17,8 @@ from typing import Callable
 import numpy as np
 
 from .. import pmp
-from ..evaluation import build_evaluation, plan_metrics
+from ..errors import PlanStatus
+from ..evaluation import build_evaluation
 from ..problem import MAX_TENSION_ARCS, LoftingProblem
 from ..solution import PlanSolution
 from ..two_body import model_validity
@@ -27,7 +28,6 @@ from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERAN
                     with_violations)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
-from .starts import gravity_free_start
 
 
 def certify(problem: LoftingProblem, z, metrics) -> dict:
@@ -159,14 +159,10 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
 
 
 def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str) -> PlanSolution:
-    z = gravity_free_start(problem)
-    t_f = problem.t_final
-    m = {k: v[0] for k, v in plan_metrics(z[:1], z[None, 1:] * t_f, problem.v0, problem.tau_max, t_f,
-                                          problem.orbit).items()}
-    evaluation = build_evaluation(z[0], (z[1] * t_f,), problem.v0, problem.tau_max, t_f, problem.orbit,
-                                  problem.model, m)
-    return PlanSolution(evaluation=evaluation, objective=problem.objective, success=False, feasible=False,
-                        status="NOT_CONVERGED", message=message, nfev=model.nfev,
+    # No evaluation: the search has no plan to report, and the Eq. 29 start's numbers
+    # would read as a plan to fly.
+    return PlanSolution(evaluation=None, objective=problem.objective, success=False, feasible=False,
+                        status=PlanStatus.NOT_CONVERGED, message=message, nfev=model.nfev,
                         solve_time=time.perf_counter() - t0)
 
 
