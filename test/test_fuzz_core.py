@@ -50,6 +50,12 @@ def in_range(name, value) -> bool:
     return math.isfinite(value) and low <= value <= high
 
 
+def cross_field_violations(side) -> list:
+    """The documented cross-field rule: with max_tether_length > 0, neither minimum separation exceeds it."""
+    limit = side["max_tether_length"]
+    return [n for n in ("min_release_separation", "min_tension_separation") if 0.0 < limit < side[n]]
+
+
 def number_in(name):
     low, high = DOC_RANGES[name]
     return st.floats(min_value=low, max_value=high, allow_nan=False, allow_infinity=False)
@@ -70,6 +76,8 @@ def maybe_wild(valid):
 def test_problem_construction_accepts_exactly_the_documented_inputs(numbers, side, flags, objective, model, arcs):
     invalid_side = [n for n in SIDE_NUMBERS if not in_range(n, side[n])]
     invalid_side += [n for n in SIDE_FLAGS if not isinstance(flags[n], bool)]
+    if not invalid_side:
+        invalid_side = cross_field_violations(side)
     try:
         conditions = SideConditions(**side, **flags)
     except ValueError as exc:
@@ -155,11 +163,12 @@ HARD = st.fixed_dictionaries({
     # N = 1, 2, 3 itself.
     "tension_arcs": st.sampled_from([1, "auto"]),
     "objective": st.sampled_from(["loft", "deorbit"]),
-    "side": st.builds(SideConditions, zero_release_cable_rate=st.booleans(), release_tangent=st.booleans(),
-                      min_release_separation=st.sampled_from([0.0, 1e6]),
-                      max_tether_length=st.sampled_from([0.0, 1.0, 1e9]),
-                      max_reel_speed=st.sampled_from([0.0, 1e-3]),
-                      min_tension_separation=st.sampled_from([0.0, 1e8])),
+    # Separations the tether cannot reach are refused at construction (cross_field_violations).
+    "side": st.fixed_dictionaries({
+        "zero_release_cable_rate": st.booleans(), "release_tangent": st.booleans(),
+        "min_release_separation": st.sampled_from([0.0, 1e6]), "max_tether_length": st.sampled_from([0.0, 1.0, 1e9]),
+        "max_reel_speed": st.sampled_from([0.0, 1e-3]), "min_tension_separation": st.sampled_from([0.0, 1e8]),
+    }).filter(lambda side: not cross_field_violations(side)).map(lambda side: SideConditions(**side)),
 })
 
 
