@@ -158,4 +158,4 @@ def test_figures_unwritable_directory_exits_2(capsys, tmp_path):
 def test_help_states_the_structure_search_limit(capsys):
     assert main(["optimize", "--help"]) == 0
     help_text = " ".join(capsys.readouterr().out.split())
-    assert f"'auto' for N = {MAX_TENSION_ARCS}" in help_text and "1, 2, 3" not in help_text
+    assert f"'auto' searches N = 1..{MAX_TENSION_ARCS}" in help_text and "1, 2, 3" not in help_text

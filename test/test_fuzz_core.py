@@ -160,7 +160,7 @@ HARD = st.fixed_dictionaries({
     "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
     "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
     # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
-    # N = 1, 2, 3 itself.
+    # N = 1..5 itself, within max_solve_time.
     "tension_arcs": st.sampled_from([1, "auto"]),
     "objective": st.sampled_from(["loft", "deorbit"]),
     # Separations the tether cannot reach are refused at construction (cross_field_violations).

@@ -216,3 +216,17 @@ def test_failed_integration_leaves_the_plan_unchecked(monkeypatch):
 def test_kepler_failure_raises():
     with pytest.raises(ArithmeticError, match="Kepler solve"):
         two_body.kepler_propagate([[math.nan, 0.0]], [[0.0, VC]], 100.0, ORBIT.mu)
+
+
+def test_dop853_tableau_is_scipy_s_public_one():
+    """The copied coefficients equal scipy.integrate.DOP853's attributes bit for bit, and the file is
+    what its generator writes from the installed scipy."""
+    from pathlib import Path
+
+    from scipy.integrate import DOP853
+
+    from tether_planner import dop853, dop853_tableau
+
+    for name, ours in zip(dop853_tableau.NAMES, dop853.tableau()):
+        assert np.array_equal(ours, np.asarray(getattr(DOP853, name))), name
+    assert dop853_tableau.source() == Path(dop853_tableau.__file__).read_text()

@@ -163,8 +163,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", default="loft", choices=OBJECTIVES,
                         help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
     parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
-                        help=f"the best plan with at most N tension arcs, N in [1, {MAX_TENSION_ARCS}], or 'auto' "
-                             f"for N = {MAX_TENSION_ARCS} (default 1)")
+                        help=f"the best plan with at most N tension arcs, N in [1, {MAX_TENSION_ARCS}]; 'auto' "
+                             f"searches N = 1..{MAX_TENSION_ARCS} (default 1)")
     parser.add_argument("--zero-release-cable-rate", action="store_true",
                         help="impose r_dot(T_f) = 0 (no incoming cable after release)")
     parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")

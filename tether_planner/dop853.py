@@ -16,8 +16,8 @@ Conventions of the compiled functions:
   (16, n): rows 0-12 filled (row 12 = f(y_new)), rows 13-15 free for
   :func:`dense_coefficients`; ``work`` is the monitor's own scratch and results.
 * ``tableau``: the tuple from :func:`tableau`, the public class attributes of
-  ``scipy.integrate.DOP853``, read from the module scipy takes them from (importing
-  scipy.integrate costs about 0.3 s, which a planner that never integrates should not pay).
+  ``scipy.integrate.DOP853``, copied in ``dop853_tableau.py`` (importing scipy.integrate
+  costs about 0.3 s, which a planner that never integrates should not pay).
 
 A caller compiles its kernel (with ``compiled.jit``) around :func:`integrate`; the
 functions here are inlined into it, and numba caches the result with the caller's
@@ -29,14 +29,11 @@ entries) so that their kernels recompile.
 from __future__ import annotations
 
 import functools
-import importlib.util
 import math
-import os
-import sys
 
 import numpy as np
-import scipy
 
+from . import dop853_tableau
 from .compiled import contiguous, jit
 
 generic = functools.partial(jit, cache=False, inline="always")
@@ -66,27 +63,11 @@ def tableau() -> tuple:
     """The Dormand-Prince 8(5,3) coefficients (a, b, e3, e5, a_extra, d) as C-contiguous arrays.
 
     Shapes (12, 12), (12,), (13,), (13,), (3, 16), (4, 16): ``scipy.integrate.DOP853``'s
-    A, B, E3, E5, A_EXTRA and D. The nodes C are not needed: the systems are autonomous.
+    A, B, E3, E5, A_EXTRA and D, as copied in ``dop853_tableau.py`` (checked against the class
+    by the tests). The nodes C are not needed: the systems are autonomous.
     """
-    c = _scipy_coefficients()
-    return tuple(contiguous(a) for a in (c.A[:N_STAGES, :N_STAGES], c.B, c.E3, c.E5, c.A[N_STAGES + 1:], c.D))
-
-
-def _scipy_coefficients():
-    """scipy's DOP853 tableau module (``scipy.integrate._ivp.dop853_coefficients``), the source of
-    ``scipy.integrate.DOP853``'s attributes, loaded without running scipy.integrate's ``__init__``
-    (quadpack, ODEPACK, scipy.special: about 0.3 s, which a paper-model plan's two-body check would
-    pay in every new process); the module itself imports only numpy."""
-    name = "scipy.integrate._ivp.dop853_coefficients"
-    if name in sys.modules:
-        return sys.modules[name]
-    path = os.path.join(os.path.dirname(scipy.__file__), "integrate", "_ivp", "dop853_coefficients.py")
-    spec = importlib.util.spec_from_file_location("_tether_planner_dop853_coefficients", path)
-    if spec is None or spec.loader is None:
-        raise ImportError(f"scipy's DOP853 coefficients not found at {path}")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    c = dop853_tableau
+    return tuple(contiguous(np.array(a, dtype=float)) for a in (c.A, c.B, c.E3, c.E5, c.A_EXTRA, c.D))
 
 
 @generic

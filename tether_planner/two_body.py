@@ -40,14 +40,13 @@ Cost: about 50 us for a single-arc optimum (v0 = 10 m/s, T_f = 1-1.5 h;
 scipy's ``ode('dop853')`` with a Python right-hand side took 0.6 ms, DOP853 on
 every arc 4 ms; tension arcs passing within ~40 m of the orbiter need many
 small steps: ~1 ms, formerly 12 ms), so ``optimizer.plan`` runs it
-(small-payload limit) on every plan, after its ``solve_time`` is taken;
-:func:`with_model_validity` re-runs it for a finite mass ratio. The kernels
+(small-payload limit) on every plan, after its ``solve_time`` is taken
+(:func:`model_validity` also takes a finite mass ratio). The kernels
 compile on first use (~1.5 s, then cached on disk).
 """
 
 from __future__ import annotations
 
-import dataclasses
 import math
 
 import numpy as np
@@ -277,8 +276,3 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
         "linear_model_error": float(error),
         "linear_model_valid": bool(error <= LINEAR_MODEL_TOLERANCE),
     }
-
-
-def with_model_validity(solution, mass_ratio: float = 0.0):
-    """The PlanSolution with :func:`model_validity`'s fields added to its ``extra``."""
-    return dataclasses.replace(solution, extra={**solution.extra, **model_validity(solution.evaluation, mass_ratio)})

@@ -152,7 +152,8 @@ PLANNER_PARAMETERS = (
     ParameterSpec("tau_max", 2.0, "tether acceleration limit tau_max = T_max / M [m/s^2]", RANGES["tau_max"]),
     ParameterSpec("t_final", 3600.0, "release time T_f after ejection [s]", RANGES["t_final"]),
     ParameterSpec("orbit_period", 5400.0, "period of the circular reference orbit [s]", RANGES["orbit_period"]),
-    ParameterSpec("tension_arcs", 1, "number of tension arcs N (2N - 1 switches); 0 = auto (structure search)",
+    ParameterSpec("tension_arcs", 1, "number of tension arcs N (2N - 1 switches); "
+                  f"0 = auto (searches N = 1..{MAX_TENSION_ARCS})",
                   (0, MAX_TENSION_ARCS)),
     ParameterSpec("objective", "loft", "loft maximises the energy gain Delta E, deorbit minimises it",
                   constraints="one of: " + ", ".join(OBJECTIVES)),
