@@ -3,6 +3,8 @@
 #
 #   make run     end-to-end demo with the default configuration
 #   make test    the whole test suite   (extra pytest args: PYTEST_ARGS="-k foo")
+#   make unit    the unit tier alone: numeric core, CLI, msg_adapters (no ROS nodes), in seconds
+#   make lint    ruff (ruff.toml: pycodestyle, pyflakes, isort, bugbear, numpy docstrings)
 #   make bench   benchmarks
 #   make colcon  check that `colcon build` installs the package the ROS way
 #   make clean   remove build products (keeps the venv; `make distclean` drops it)
@@ -32,7 +34,7 @@ DEPS_STAMP := $(VENV)/.tether_planner-deps.stamp
 PROJECT_STAMP := $(VENV)/.tether_planner-project.stamp
 ROS2CLI_STAMP := $(if $(ROS2CLI_DIR),$(VENV)/.tether_planner-ros2cli.stamp)
 
-.PHONY: all venv test run bench colcon clean distclean
+.PHONY: all venv test unit lint run bench colcon clean distclean
 .DEFAULT_GOAL := test
 
 all: test
@@ -79,6 +81,22 @@ test: $(PROJECT_STAMP) $(ROS2CLI_STAMP)
 		echo "make test: ERROR: pytest collected no tests (exit 5)" >&2; \
 	fi; \
 	exit $$rc
+
+# The unit tier: every test not marked `ros`, `slow` or `reliability` (test/conftest.py marks them).
+unit: $(PROJECT_STAMP)
+	@$(WARM_UP)
+	@$(VENV)/bin/python -m pytest -q test -m "not ros and not slow and not reliability" $(PYTEST_ARGS)
+
+# ruff, pinned: a new ruff release adds rules and findings, so it is upgraded on purpose (here).
+# A development tool, not a dependency of the package: installed by this target only.
+RUFF_VERSION := 0.17.7
+LINT_STAMP := $(VENV)/.tether_planner-lint.stamp
+$(LINT_STAMP): Makefile | $(VENV)/bin/python
+	$(PIP) install -q ruff==$(RUFF_VERSION)
+	touch $@
+
+lint: $(LINT_STAMP)
+	$(VENV)/bin/ruff check .
 
 run: $(PROJECT_STAMP)
 	@$(WARM_UP)

@@ -1,4 +1,11 @@
-"""Layering contract: the numeric core never imports ROS.
+"""Layering contract (README "Layout"): core -> msg_adapters -> nodes, never backwards, no cycles.
+
+* The numeric core (``tether_planner`` except ``tether_planner.nodes``) never imports ROS
+  or ``msg_adapters``.
+* ``msg_adapters`` never imports ``tether_planner.nodes``.
+* No import cycles among the modules of ``tether_planner/`` (and ``msg_adapters/``).
+
+The first two are checked by importing, the third by reading the imports (``ast``).
 
 Every module under ``tether_planner/`` -- except the ROS-facing
 ``tether_planner.nodes`` subpackage (nodes and the demo) -- is imported
@@ -13,6 +20,7 @@ checker against fake packages in a temporary directory to show that it really
 catches ROS imports and skips the excluded modules.
 """
 
+import ast
 import json
 import os
 import subprocess
@@ -58,7 +66,10 @@ _CHECKER = textwrap.dedent(r'''
     def is_blocked(name):
         top = name.partition('.')[0]
         for pattern in blocked:
-            if pattern.endswith('*'):
+            if '.' in pattern:  # a dotted name blocks that module and everything below it
+                if name == pattern or name.startswith(pattern + '.'):
+                    return True
+            elif pattern.endswith('*'):
                 if top.startswith(pattern[:-1]):
                     return True
             elif top == pattern:
@@ -80,8 +91,8 @@ _CHECKER = textwrap.dedent(r'''
                 attempts.setdefault(current[0] or '<discovery>', []).append(
                     fullname)
                 raise ImportError(
-                    f'{fullname} is blocked: the numeric core must not '
-                    f'import ROS', name=fullname)
+                    f'{fullname} is blocked by the layering rules',
+                    name=fullname)
             return None
 
 
@@ -261,3 +272,151 @@ def test_checker_reports_missing_package(tmp_path):
     report = run_checker('nosuchpkg', tmp_path, tmp_path)
     assert report['modules'] == []
 
+
+# --- msg_adapters never imports the nodes --------------------------------------
+
+#: What msg_adapters must not import: the ROS-facing layer above it.
+ABOVE_MSG_ADAPTERS = ('tether_planner.nodes',)
+
+
+def test_msg_adapters_do_not_import_nodes(tmp_path):
+    report = run_checker('msg_adapters', REPO_ROOT, tmp_path, excluded=(),
+                         blocked=ABOVE_MSG_ADAPTERS)
+    assert 'msg_adapters.plan_response' in report['modules']
+    failures = format_failures(report)
+    assert not failures, failures
+
+
+def test_checker_blocks_dotted_names(tmp_path):
+    src = tmp_path / 'src'
+    _make_package(src, {
+        'outer/__init__.py': '',
+        'outer/nodes/__init__.py': '',
+        'outer/nodes/node.py': 'X = 1\n',
+        'adapters/__init__.py': '',
+        'adapters/ok.py': 'import outer\n',
+        'adapters/bad.py': 'from outer.nodes import node\n',
+    })
+    report = run_checker('adapters', src, tmp_path, excluded=(),
+                         blocked=('outer.nodes',))
+    assert report['attempts'] == {'adapters.bad': ['outer.nodes']}
+
+
+# --- no import cycles ----------------------------------------------------------
+
+def module_imports(root, packages=('tether_planner', 'msg_adapters')):
+    """Module name -> the project modules it imports at module level.
+
+    Imports inside functions are left out: they run on a call, after every module
+    has loaded, which is what a deferred import is for. ``from pkg import name``
+    counts as an import of ``pkg.name`` when that is a module, of ``pkg``
+    otherwise.
+    """
+    files = {}
+    for package in packages:
+        for path in sorted((root / package).rglob('*.py')):
+            parts = path.relative_to(root).with_suffix('').parts
+            name = '.'.join(parts[:-1] if parts[-1] == '__init__' else parts)
+            files[name] = path
+
+    def resolve(base, level, module, is_package):
+        if level:
+            anchor = base.split('.') if is_package else base.split('.')[:-1]
+            anchor = anchor[:len(anchor) - (level - 1)]
+            return '.'.join(anchor + ([module] if module else []))
+        return module
+
+    graph = {}
+    for name, path in files.items():
+        tree = ast.parse(path.read_text(), str(path))
+        is_package = path.name == '__init__.py'
+        edges = set()
+        for node in _module_level(tree.body):
+            if isinstance(node, ast.Import):
+                targets = [alias.name for alias in node.names]
+            elif isinstance(node, ast.ImportFrom):
+                target = resolve(name, node.level, node.module, is_package)
+                targets = [f'{target}.{a.name}' if f'{target}.{a.name}' in files
+                           else target for a in node.names]
+            else:
+                continue
+            edges.update(t for t in targets if t in files and t != name)
+        graph[name] = edges
+    return graph
+
+
+def _module_level(body):
+    """The statements run at import: the body and the blocks of its if/try/with."""
+    for node in body:
+        yield node
+        for field in ('body', 'orelse', 'finalbody', 'handlers'):
+            block = getattr(node, field, None)
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef,
+                                 ast.ClassDef)) or not isinstance(block, list):
+                continue
+            yield from _module_level(block)
+
+
+def import_cycles(graph):
+    """The strongly connected components with more than one module (Tarjan)."""
+    index, low, stack, on_stack, cycles = {}, {}, [], set(), []
+
+    def visit(v):
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph[v]):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1:
+                cycles.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return cycles
+
+
+def test_no_import_cycles():
+    graph = module_imports(REPO_ROOT)
+    assert 'tether_planner.optimize.planning' in graph
+    assert 'tether_planner.errors' in graph['tether_planner.problem']
+    assert import_cycles(graph) == []
+
+
+def test_cycle_finder_on_a_fake_package(tmp_path):
+    _make_package(tmp_path, {
+        'cyc/__init__.py': 'from . import a\n',
+        'cyc/a.py': 'from .b import VALUE\n',
+        'cyc/b.py': 'from cyc import c\nVALUE = 1\n',
+        'cyc/c.py': 'import cyc.a\n',
+        'cyc/lazy.py': 'def f():\n    from . import a\n',
+        'cyc/sub/__init__.py': '',
+        'cyc/sub/d.py': 'from .. import lazy\ntry:\n    from ..sub import e\nexcept ImportError:\n    pass\n',
+        'cyc/sub/e.py': 'from . import d\n',
+    })
+    graph = module_imports(tmp_path, packages=('cyc',))
+    assert graph['cyc.lazy'] == set()
+    assert graph['cyc.sub.d'] == {'cyc.lazy', 'cyc.sub.e'}
+    assert import_cycles(graph) == [['cyc.a', 'cyc.b', 'cyc.c'], ['cyc.sub.d', 'cyc.sub.e']]
+
+
+
+def test_nodes_share_helpers_through_modules_not_through_each_other():
+    """What both nodes use lives in tether_planner.nodes.parameters / rclpy_compat / spin."""
+    graph = module_imports(REPO_ROOT)
+    nodes = [m for m in graph if m.startswith('tether_planner.nodes.') and m.endswith('_node')]
+    assert len(nodes) >= 2
+    for node in nodes:
+        assert not graph[node] & set(nodes), (node, sorted(graph[node] & set(nodes)))
