@@ -14,7 +14,13 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 
-from tether_planner.errors import InvalidProblem, NumericalFailure, PlanAbandoned, PlannerError, PlanStatus
+from tether_planner.errors import (
+    InvalidProblem,
+    NumericalFailure,
+    PlanAbandoned,
+    PlannerError,
+    PlanStatus,
+)
 
 INVALID_PARAMETERS = "INVALID_PARAMETERS"
 INFEASIBLE = "INFEASIBLE"
@@ -41,13 +47,16 @@ def compact_json(value) -> str:
 
 
 def error_for_status(status) -> str | None:
-    """Error code of a PlanSolution status (PlanStatus or its str; OK -> None; an unknown string,
-    which no PlanSolution holds, -> NOT_CONVERGED: it is no success)."""
+    """Error code of a PlanSolution status (PlanStatus or its str).
+
+    OK -> None; an unknown string, which no PlanSolution holds, -> NOT_CONVERGED (it is no
+    success).
+    """
     return ERROR_CODE_OF.get(status, NOT_CONVERGED)
 
 
 def error_for_exception(exc: PlannerError) -> str:
-    """Error code of a typed planner error (:data:`ERROR_CODE_OF`, by the error's class hierarchy)."""
+    """Error code of a typed planner error (:data:`ERROR_CODE_OF`, by its class hierarchy)."""
     return next(ERROR_CODE_OF[cls] for cls in type(exc).__mro__ if cls in ERROR_CODE_OF)
 
 
@@ -106,5 +115,6 @@ def parse_response(success: bool, message: str) -> PlanResponse:
     if success:
         return PlanResponse(success=True, plan=body, message=str(body.get("message", "")))
     if body.get("error") not in ERROR_CODES:
-        raise ValueError(f"failed plan response must carry error in {ERROR_CODES}, got {body.get('error')!r}")
+        raise ValueError(f"failed plan response must carry error in {ERROR_CODES}, "
+                         f"got {body.get('error')!r}")
     return PlanResponse(success=False, error=body["error"], message=str(body.get("message", "")))

@@ -10,11 +10,22 @@ import json
 import pytest
 
 import tether_planner.optimize.planning as planning
-from msg_adapters.plan_response import (ERROR_CODE_OF, ERROR_CODES, error_for_exception, error_for_status,
-                                        exception_message)
+from msg_adapters.plan_response import (
+    ERROR_CODE_OF,
+    ERROR_CODES,
+    error_for_exception,
+    error_for_status,
+    exception_message,
+)
 from tether_planner import errors
 from tether_planner.cli import main
-from tether_planner.errors import InvalidProblem, NumericalFailure, PlanAbandoned, PlanStatus, ProfileRejected
+from tether_planner.errors import (
+    InvalidProblem,
+    NumericalFailure,
+    PlanAbandoned,
+    PlanStatus,
+    ProfileRejected,
+)
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
 from tether_planner.solution import PlanEvaluation
@@ -23,7 +34,8 @@ from tether_planner.solution import PlanEvaluation
 def test_plan_status_is_str_compatible():
     assert PlanStatus.OK == "OK" and "INFEASIBLE" == PlanStatus.INFEASIBLE
     assert PlanStatus("NOT_CONVERGED") is PlanStatus.NOT_CONVERGED
-    assert (str(PlanStatus.OK), f"{PlanStatus.INFEASIBLE}", f"{PlanStatus.OK:>4}") == ("OK", "INFEASIBLE", "  OK")
+    formatted = (str(PlanStatus.OK), f"{PlanStatus.INFEASIBLE}", f"{PlanStatus.OK:>4}")
+    assert formatted == ("OK", "INFEASIBLE", "  OK")
     assert json.dumps({"status": PlanStatus.OK}) == '{"status": "OK"}'
     assert {"OK": 1}[PlanStatus.OK] == 1
 
@@ -39,7 +51,8 @@ def test_every_status_and_error_type_has_a_service_code():
     assert {error_for_status(s) for s in PlanStatus} == {None, "INFEASIBLE", "NOT_CONVERGED"}
     assert error_for_status("OK") is None and error_for_status("??") == "NOT_CONVERGED"
     assert set(ERROR_CODE_OF.values()) - {None} == set(ERROR_CODES)
-    assert error_for_exception(InvalidProblem("v0 must be in [0.01, 1000], got 5000.0")) == "INVALID_PARAMETERS"
+    refused = InvalidProblem("v0 must be in [0.01, 1000], got 5000.0")
+    assert error_for_exception(refused) == "INVALID_PARAMETERS"
     assert error_for_exception(NumericalFailure("no convergence")) == "NOT_CONVERGED"
     assert error_for_exception(PlanAbandoned("stopping")) == "NOT_CONVERGED"
 
@@ -47,8 +60,8 @@ def test_every_status_and_error_type_has_a_service_code():
         pass
 
     assert error_for_exception(NewKind("x")) == "NOT_CONVERGED"   # the base row covers it
-    assert json.loads(exception_message(InvalidProblem("v0 bad"))) == {"error": "INVALID_PARAMETERS",
-                                                                       "message": "v0 bad"}
+    body = json.loads(exception_message(InvalidProblem("v0 bad")))
+    assert body == {"error": "INVALID_PARAMETERS", "message": "v0 bad"}
 
 
 def test_core_refusals_are_invalid_problem():
@@ -80,8 +93,8 @@ def test_a_failed_plan_carries_no_evaluation(failing_search):
 
 def test_only_a_not_converged_plan_may_lack_its_evaluation():
     with pytest.raises(ValueError, match="OK plan must carry its evaluation"):
-        planning.PlanSolution(evaluation=None, objective="loft", success=True, feasible=True, status="OK",
-                              message="")
+        planning.PlanSolution(evaluation=None, objective="loft", success=True, feasible=True,
+                              status="OK", message="")
 
 
 def test_cli_prints_a_failed_plan_without_numbers(failing_search, capsys):

@@ -28,7 +28,6 @@ import sys
 import textwrap
 from pathlib import Path
 
-
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 CORE_PACKAGE = 'tether_planner'
@@ -403,7 +402,8 @@ def test_cycle_finder_on_a_fake_package(tmp_path):
         'cyc/c.py': 'import cyc.a\n',
         'cyc/lazy.py': 'def f():\n    from . import a\n',
         'cyc/sub/__init__.py': '',
-        'cyc/sub/d.py': 'from .. import lazy\ntry:\n    from ..sub import e\nexcept ImportError:\n    pass\n',
+        'cyc/sub/d.py': ('from .. import lazy\n'
+                         'try:\n    from ..sub import e\nexcept ImportError:\n    pass\n'),
         'cyc/sub/e.py': 'from . import d\n',
     })
     graph = module_imports(tmp_path, packages=('cyc',))

@@ -8,11 +8,10 @@ traceback, answered NOT_CONVERGED, nothing published, and the node keeps serving
 import json
 
 import pytest
-
+from ros_helpers import RosSession, call_service
 from std_srvs.srv import Trigger
 
 import tether_planner.nodes.planner_node as planner_node
-from ros_helpers import RosSession, call_service
 from tether_planner.errors import InvalidProblem, NumericalFailure
 
 pytestmark = pytest.mark.ros
@@ -32,8 +31,8 @@ def call_plan(ros):
 
 
 @pytest.mark.parametrize("exc, code, text", [
-    (NumericalFailure("adjoint integration failed"), "NOT_CONVERGED", "adjoint integration failed"),
-    (InvalidProblem("v0 must be in [0.01, 1000], got 5000.0"), "INVALID_PARAMETERS", "v0 must be in"),
+    (NumericalFailure("adjoint integration failed"), "NOT_CONVERGED", "adjoint integration"),
+    (InvalidProblem("v0 must be in [0.01, 1000], got 5000.0"), "INVALID_PARAMETERS", "v0 must"),
     (RuntimeError("a bug"), "NOT_CONVERGED", "internal error: RuntimeError: a bug"),
     (KeyError("missing"), "NOT_CONVERGED", "internal error: KeyError"),
 ])

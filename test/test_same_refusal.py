@@ -1,4 +1,4 @@
-"""The same bad input is refused by the Python API, the CLI and the planner node, with the same message.
+"""The same bad input is refused by the Python API, the CLI and the planner node, with one message.
 
 The rules live on LoftingProblem/SideConditions (tether_planner.problem); the CLI and the
 node read their inputs through the one problem_from_mapping, so each refusal here is the
@@ -6,20 +6,24 @@ core's message, word for word.
 """
 
 import pytest
-
 from rclpy.parameter import Parameter
-
 from ros_helpers import RosSession
+
 from tether_planner.cli import main
 from tether_planner.errors import InvalidProblem
 from tether_planner.nodes.planner_node import PlannerNode
-from tether_planner.problem import STAMP_MAX_S, LoftingProblem, SideConditions, problem_from_mapping
+from tether_planner.problem import (
+    STAMP_MAX_S,
+    LoftingProblem,
+    SideConditions,
+    problem_from_mapping,
+)
 
 pytestmark = pytest.mark.ros
 
 CROSS_FIELD = {"max_tether_length": 100.0, "min_release_separation": 500.0}
-CROSS_FIELD_MESSAGE = ("min_release_separation must be in [0, max_tether_length = 100] m when max_tether_length "
-                       "is set, got 500.0")
+CROSS_FIELD_MESSAGE = ("min_release_separation must be in [0, max_tether_length = 100] m "
+                       "when max_tether_length is set, got 500.0")
 STAMP = {"t_final": 3600.0, "ejection_time": float(STAMP_MAX_S - 100)}
 
 
@@ -81,7 +85,8 @@ def test_release_stamp_rule_is_refused_alike_by_api_and_node(planner):
 
 
 def test_masses_are_the_problem_s(planner):
-    with pytest.raises(InvalidProblem, match=r"payload_mass must be in \[0.001, 1e\+07\], got 0.0"):
+    refusal = r"payload_mass must be in \[0.001, 1e\+07\], got 0.0"
+    with pytest.raises(InvalidProblem, match=refusal):
         LoftingProblem(payload_mass=0.0)
     problem = planner.settings().problem
     assert problem.reduced_mass == pytest.approx(100.0 * 1e5 / (100.0 + 1e5), rel=1e-15)

@@ -13,11 +13,20 @@ import json
 import math
 import sys
 
+from .errors import InvalidProblem, PlanStatus
 from .evaluation import evaluate
 from .optimizer import family, plan
-from .errors import InvalidProblem, PlanStatus
-from .problem import (DEFAULT_KEEP_OUT_RADIUS, DEFAULT_MAX_SOLVE_TIME, MAX_TENSION_ARCS, MODELS, OBJECTIVES, RANGES,
-                      check_range, check_tension_arcs, problem_from_mapping)
+from .problem import (
+    DEFAULT_KEEP_OUT_RADIUS,
+    DEFAULT_MAX_SOLVE_TIME,
+    MAX_TENSION_ARCS,
+    MODELS,
+    OBJECTIVES,
+    RANGES,
+    check_range,
+    check_tension_arcs,
+    problem_from_mapping,
+)
 from .progress import Progress
 
 THETA0_RANGE = (-100.0, 100.0)
@@ -32,7 +41,7 @@ class ArgumentParser(argparse.ArgumentParser):
 
 
 def ranged_float(name: str, low: float, high: float):
-    """argparse type: a finite float in [low, high]; the error names ``name`` and the range."""
+    """Argparse type: a finite float in [low, high]; the error names ``name`` and the range."""
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -47,7 +56,7 @@ def ranged_float(name: str, low: float, high: float):
 
 
 def finite_float(name: str, what: str):
-    """argparse type: a finite float; ``what`` describes the valid range in the error."""
+    """Argparse type: a finite float; ``what`` describes the valid range in the error."""
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -150,7 +159,7 @@ def evaluation_table(ev) -> str:
 
 
 def tension_arcs_type(text: str):
-    """argparse type: an integer N in [1, MAX_TENSION_ARCS] or 'auto'."""
+    """Argparse type: an integer N in [1, MAX_TENSION_ARCS] or 'auto'."""
     try:
         return check_tension_arcs("auto" if text == "auto" else int(text))
     except ValueError:
@@ -163,8 +172,9 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--objective", default="loft", choices=OBJECTIVES,
                         help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
     parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
-                        help=f"the best plan with at most N tension arcs, N in [1, {MAX_TENSION_ARCS}]; 'auto' "
-                             f"searches N = 1..{MAX_TENSION_ARCS} (default 1)")
+                        help=f"the best plan with at most N tension arcs, "
+                             f"N in [1, {MAX_TENSION_ARCS}]; 'auto' searches "
+                             f"N = 1..{MAX_TENSION_ARCS} (default 1)")
     parser.add_argument("--zero-release-cable-rate", action="store_true",
                         help="impose r_dot(T_f) = 0 (no incoming cable after release)")
     parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")
@@ -199,10 +209,10 @@ def register_optimize(subparsers) -> None:
 
 
 def run_optimize(args) -> int:
-    """Handler of ``optimize``: 0 for an OK plan, 1 for an infeasible or unconverged one, 2 for a refused problem."""
+    """Handle ``optimize``: 0 for an OK plan, 1 if infeasible or not converged, 2 if refused."""
     try:
         problem = problem_from_mapping(vars(args))
-    except InvalidProblem as exc:  # a rule across arguments (each one alone was checked by argparse)
+    except InvalidProblem as exc:  # a rule across arguments (argparse checked each one alone)
         return usage_error(args, str(exc))
     solution = plan(problem)
     if args.json:
@@ -291,12 +301,14 @@ FAMILY_COLUMNS = (
 def family_table(solutions, t_finals) -> str:
     """One aligned row per solution, its T_f (s) first, then the FAMILY_COLUMNS."""
     def row(s, t_f):
-        cells = [fmt(s) if s.evaluation is not None or name == "status" else "-" for name, fmt in FAMILY_COLUMNS]
+        cells = [fmt(s) if s.evaluation is not None or name == "status" else "-"
+                 for name, fmt in FAMILY_COLUMNS]
         return [f"{t_f / 60:g}", *cells]
 
-    cells = [["T_f(min)", *(name for name, _ in FAMILY_COLUMNS)]] + [row(s, t) for s, t in zip(solutions, t_finals)]
-    widths = [max(len(r[j]) for r in cells) for j in range(len(cells[0]))]
-    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths)) for r in cells)
+    header = ["T_f(min)", *(name for name, _ in FAMILY_COLUMNS)]
+    cells = [header] + [row(s, t) for s, t in zip(solutions, t_finals, strict=True)]
+    widths = [max(len(r[j]) for r in cells) for j in range(len(header))]
+    return "\n".join("  ".join(c.rjust(w) for c, w in zip(r, widths, strict=True)) for r in cells)
 
 
 def register_figures(subparsers) -> None:

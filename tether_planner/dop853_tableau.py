@@ -15,7 +15,7 @@ NAMES = ("A", "B", "E3", "E5", "A_EXTRA", "D")
 
 
 def source() -> str:
-    """This module's text, regenerated from the installed scipy (imports scipy.integrate)."""
+    """Regenerate the text of this module from the installed scipy (imports scipy.integrate)."""
     import inspect
 
     import numpy as np

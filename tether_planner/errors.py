@@ -43,7 +43,7 @@ class PlannerError(Exception):
 
 
 class InvalidProblem(PlannerError, ValueError):
-    """An input the planner refuses: the message names the parameter, its value and the valid range.
+    """An input the planner refuses; the message names the parameter, its value and the range.
 
     Raised by the core's checks (LoftingProblem, SideConditions, the evaluation and
     sampling inputs), so the API, the CLI and the nodes refuse the same input with the
@@ -52,13 +52,15 @@ class InvalidProblem(PlannerError, ValueError):
 
 
 class NumericalFailure(PlannerError, ArithmeticError):
-    """A numerical method failed on a valid input (an integration or an iteration did not
-    converge, a result was not finite)."""
+    """A numerical method failed on a valid input.
+
+    An integration or an iteration did not converge, or a result was not finite.
+    """
 
 
 class ProfileRejected(PlannerError, ValueError):
-    """A winch profile (or its plan report) the follower refuses; the message is the logged reason."""
+    """A winch profile (or its plan report) the follower refuses; the message is the reason."""
 
 
 class PlanAbandoned(PlannerError):
-    """A plan stopped before its end because the process is shutting down (nothing is published)."""
+    """A plan stopped before its end: the process is shutting down (nothing is published)."""

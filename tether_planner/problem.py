@@ -35,12 +35,12 @@ RANGES = {
     "max_solve_time": (0.01, 86400.0),        # planning time budget (s)
     "payload_mass": (1e-3, 1e7),              # (kg)
     "orbiter_mass": (1e-3, 1e9),              # (kg)
-    "ejection_time": (0.0, 1e10),             # planned ejection (s since the epoch); 0 = not stamped
+    "ejection_time": (0.0, 1e10),             # (s since the epoch); 0 = not stamped
 }
 STAMP_MAX_S = 2**31 - 1
 """Latest header stamp (s since the epoch): builtin_interfaces/Time.sec is an int32."""
 DEFAULT_KEEP_OUT_RADIUS = 100.0
-"""Default radius (m) of the sphere around the orbiter the payload never re-enters once it has left it."""
+"""Default radius (m) of the sphere around the orbiter the payload never re-enters once out."""
 DEFAULT_MAX_SOLVE_TIME = 10.0
 """Default planning time budget (s)."""
 DEFAULT_PAYLOAD_MASS = 100.0
@@ -62,7 +62,8 @@ def check_range(name: str, value, low: float, high: float) -> float:
 def check_choice(name: str, value, choices) -> str:
     """Return ``value`` or raise InvalidProblem naming the parameter and its valid choices."""
     if value not in choices:
-        raise InvalidProblem(f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}")
+        raise InvalidProblem(f"{name} must be one of {', '.join(map(str, choices))}, "
+                             f"got {value!r}")
     return value
 
 
@@ -71,7 +72,8 @@ def check_tension_arcs(value):
     if value == "auto":
         return value
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TENSION_ARCS:
-        raise InvalidProblem(f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {value!r}")
+        raise InvalidProblem(f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] "
+                             f"or 'auto', got {value!r}")
     return value
 
 
@@ -110,8 +112,8 @@ class SideConditions:
     keep_out_radius: float = DEFAULT_KEEP_OUT_RADIUS
 
     def __post_init__(self):
-        for name in ("min_release_separation", "max_tether_length", "max_reel_speed", "min_tension_separation",
-                     "keep_out_radius"):
+        for name in ("min_release_separation", "max_tether_length", "max_reel_speed",
+                     "min_tension_separation", "keep_out_radius"):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         for name in ("zero_release_cable_rate", "release_tangent"):
             if not isinstance(getattr(self, name), bool):
@@ -120,8 +122,9 @@ class SideConditions:
         limit = self.max_tether_length
         for name in ("min_release_separation", "min_tension_separation"):
             if limit > 0.0 and getattr(self, name) > limit:
-                raise InvalidProblem(f"{name} must be in [0, max_tether_length = {limit:g}] m when "
-                                     f"max_tether_length is set, got {getattr(self, name)!r}")
+                raise InvalidProblem(f"{name} must be in [0, max_tether_length = {limit:g}] m "
+                                     f"when max_tether_length is set, "
+                                     f"got {getattr(self, name)!r}")
 
 
 @dataclass(frozen=True)
@@ -184,8 +187,9 @@ class LoftingProblem:
         # seconds, or a plan would be computed and then fail to publish.
         latest = STAMP_MAX_S - self.t_final
         if self.ejection_time > latest:
-            raise InvalidProblem(f"ejection_time must be in [0, {latest:.0f}] s (the release stamp ejection_time "
-                                 f"+ t_final must fit builtin_interfaces/Time, at most {STAMP_MAX_S} s), "
+            raise InvalidProblem(f"ejection_time must be in [0, {latest:.0f}] s (the release "
+                                 f"stamp ejection_time + t_final must fit "
+                                 f"builtin_interfaces/Time, at most {STAMP_MAX_S} s), "
                                  f"got {self.ejection_time!r}")
 
     @property
@@ -209,7 +213,7 @@ _PROBLEM_FIELDS = tuple(f.name for f in fields(LoftingProblem) if f.name != "sid
 
 
 def problem_from_mapping(values: Mapping, **overrides) -> LoftingProblem:
-    """The LoftingProblem of a flat parameter set: the one reader of the CLI's and the node's inputs.
+    """The LoftingProblem of a flat parameter set (the one reader of the CLI's and node's inputs).
 
     Parameters
     ----------

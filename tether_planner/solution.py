@@ -116,7 +116,8 @@ class PlanEvaluation:
 
     _JSON_KEYS: ClassVar[dict] = {
         "theta0": "theta0_rad", "switch_times": "switch_times_s", "t_final": "t_final_s",
-        "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model", "release_state": "release_state",
+        "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model",
+        "release_state": "release_state",
         "delta_e": "delta_e_j_kg", "delta_e_exact": "delta_e_exact_j_kg",
         "release_speed": "release_speed_m_s", "max_reel_in_speed": "max_reel_in_speed_m_s",
         "release_cable_rate": "release_cable_rate_m_s", "max_tether_length": "max_tether_length_m",
@@ -125,7 +126,8 @@ class PlanEvaluation:
     }
     _EXTRA_KEYS: ClassVar[dict] = {
         "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
-        "peak_reel_in_radius": "peak_reel_in_radius_m", "release_separation": "release_separation_m",
+        "peak_reel_in_radius": "peak_reel_in_radius_m",
+        "release_separation": "release_separation_m",
         "min_separation_under_tension": "min_separation_under_tension_m",
         "min_separation_after_exit": "min_separation_after_exit_m",
     }
@@ -211,7 +213,8 @@ class PlanSolution:
         Without an evaluation (a failed plan) the evaluation's keys are there, null.
         """
         if self.evaluation is None:
-            out = dict.fromkeys({**PlanEvaluation._JSON_KEYS, **PlanEvaluation._EXTRA_KEYS}.values())
+            keys = {**PlanEvaluation._JSON_KEYS, **PlanEvaluation._EXTRA_KEYS}
+            out = dict.fromkeys(keys.values())
         else:
             out = self.evaluation.to_json_dict(extras=True)
         out.update({
@@ -228,7 +231,8 @@ class PlanSolution:
             "message": self.message,
             "violated": list(self.violated),
             "tension_arcs": int(self.tension_arcs),
-            "structures_tried": [{k: _json_value(v) for k, v in s.items()} for s in self.structures_tried],
+            "structures_tried": [{k: _json_value(v) for k, v in s.items()}
+                                 for s in self.structures_tried],
         })
         out.update({k: _json_value(v) for k, v in self.certificate.items()})
         out.update({k: _json_value(v) for k, v in self.extra.items()})

@@ -45,12 +45,28 @@ from trajectory_msgs.msg import JointTrajectory
 from msg_adapters.cdr import same_message
 from msg_adapters.payload_path import serialize_path, to_path
 from msg_adapters.plan_report import to_diagnostic_array
-from msg_adapters.plan_response import NOT_CONVERGED, error_for_status, error_message, exception_message, success_message
+from msg_adapters.plan_response import (
+    NOT_CONVERGED,
+    error_for_status,
+    error_message,
+    exception_message,
+    success_message,
+)
 from msg_adapters.time import seconds_to_ns
-from msg_adapters.winch_profile import serialize_joint_trajectory, setpoint_to_joint_state, to_joint_trajectory
+from msg_adapters.winch_profile import (
+    serialize_joint_trajectory,
+    setpoint_to_joint_state,
+    to_joint_trajectory,
+)
 from tether_planner.errors import PlanAbandoned, PlannerError
-from tether_planner.nodes.parameters import (LATCHED_QOS, PLANNER_PARAMETERS, STREAM_QOS, ParameterLayer,
-                                             PlannerSettings, planner_settings)
+from tether_planner.nodes.parameters import (
+    LATCHED_QOS,
+    PLANNER_PARAMETERS,
+    STREAM_QOS,
+    ParameterLayer,
+    PlannerSettings,
+    planner_settings,
+)
 from tether_planner.nodes.rclpy_compat import NamedParameterReasons, guard_parameter_services
 from tether_planner.nodes.spin import run_node
 from tether_planner.optimizer import plan
@@ -68,15 +84,15 @@ PARAMETER_NAMES = tuple(spec.name for spec in PARAMETERS)
 
 
 def serialized_messages_ok(joint_name: str, frame_id: str) -> bool:
-    """Whether the serialized profile and path of msg_adapters are, with this rmw, the messages' own.
+    """Whether msg_adapters' serialized profile and path are, with this rmw, the messages' own.
 
     Checks a three-sample profile and path with the node's joint and frame names
     (the strings fix the layout of every element) against the object adapters,
     through the rmw's (de)serialization (msg_adapters.cdr.same_message).
     """
     t = np.array([0.0, 0.5, 1.25])
-    profile = WinchProfile(times=t, tether_length=1.5 * t, cable_rate=t - 0.75, cable_accel=-t, tension=t + 2.0,
-                           reduced_mass=1.0, ejection_time=1.25)
+    profile = WinchProfile(times=t, tether_length=1.5 * t, cable_rate=t - 0.75, cable_accel=-t,
+                           tension=t + 2.0, reduced_mass=1.0, ejection_time=1.25)
     path = PayloadPath(times=t, rho=t - 1.0, eta=2.0 * t, ejection_time=1.25)
     try:
         return (same_message(to_joint_trajectory(profile, joint_name, frame_id),
@@ -106,7 +122,8 @@ class PlannerNode(NamedParameterReasons, Node):
         super().__init__(NODE_NAME, **kwargs)
         # The parameter layer's lock is the one the service's snapshot is read under
         # (nav2 planner_server's dynamic_params_lock_), so a plan never sees half an update.
-        self._param_layer = ParameterLayer(self, PARAMETERS, planner_settings, self._after_set_parameters)
+        self._param_layer = ParameterLayer(self, PARAMETERS, planner_settings,
+                                           self._after_set_parameters)
         settings = self._param_layer.snapshot
         self._output_lock = threading.Lock()
         self._stream = None
@@ -116,8 +133,8 @@ class PlannerNode(NamedParameterReasons, Node):
         self._frame_id = settings.frame_id
         self._serialized = serialized_messages_ok(self._joint_name, self._frame_id)
         if not self._serialized:
-            self.get_logger().warning("serialized profile and path do not match this rmw's serialization: "
-                                      "publishing message objects (slower)")
+            self.get_logger().warning("serialized profile and path do not match this rmw's "
+                                      "serialization: publishing message objects (slower)")
         guard_parameter_services(self)
 
         self._profile_pub = self.create_publisher(JointTrajectory, "~/winch_profile", LATCHED_QOS)
@@ -125,14 +142,17 @@ class PlannerNode(NamedParameterReasons, Node):
         self._report_pub = self.create_publisher(DiagnosticArray, "~/plan_report", LATCHED_QOS)
         self._setpoint_pub = self.create_publisher(JointState, "~/setpoint", STREAM_QOS)
 
-        # The first plan must not be the call that compiles the arc kernels (about 9 s without a cache).
+        # The first plan must not be the call that compiles the arc kernels (about 9 s without
+        # a cache).
         seconds = warm_up()
         if seconds > 1.0:
-            self.get_logger().info(f"compiled the arc kernels in {seconds:.1f} s (cached for later starts)")
+            self.get_logger().info(f"compiled the arc kernels in {seconds:.1f} s "
+                                   "(cached for later starts)")
 
         self._service_group = MutuallyExclusiveCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
-        self._plan_srv = self.create_service(Trigger, "~/plan", self._on_plan, callback_group=self._service_group)
+        self._plan_srv = self.create_service(Trigger, "~/plan", self._on_plan,
+                                             callback_group=self._service_group)
         self._stream_timer = self.create_timer(1.0 / settings.stream_rate, self._on_stream_tick,
                                                callback_group=self._timer_group)
         self.get_logger().info("ready: call ~/plan (std_srvs/srv/Trigger) to plan")
@@ -159,11 +179,12 @@ class PlannerNode(NamedParameterReasons, Node):
         self._stopping.set()
 
     def _on_plan(self, request, response):
-        response.success, response.message = self._abandonable(self.plan_and_publish, self.settings())
+        response.success, response.message = self._abandonable(self.plan_and_publish,
+                                                               self.settings())
         return response
 
     def _abandonable(self, work, settings: PlannerSettings):
-        """``work(settings)`` in a daemon thread; its result, or an error answer once the node is stopping.
+        """``work(settings)`` in a daemon thread: its result, or an error once the node stops.
 
         The executor's worker threads are joined at interpreter exit, so a plan computed
         in one would keep a stopped node alive until the plan ends (minutes for a hard
@@ -184,12 +205,16 @@ class PlannerNode(NamedParameterReasons, Node):
         threading.Thread(target=target, name="plan", daemon=True).start()
         while not done.wait(STOP_POLL):
             if self._stopping.is_set():
-                return False, exception_message(PlanAbandoned("plan abandoned: the node is shutting down"))
+                abandoned = PlanAbandoned("plan abandoned: the node is shutting down")
+                return False, exception_message(abandoned)
         return result[0]
 
     def _internal_error(self, exc: Exception):
-        """The answer to an exception no layer below expected: logged with its traceback, and
-        nothing published, so the last good plan stays latched and the node keeps serving."""
+        """Answer an exception no layer below expected.
+
+        It is logged with its traceback and nothing is published, so the last good plan stays
+        latched and the node keeps serving.
+        """
         self.get_logger().error("plan request failed with an internal error:\n"
                                 + "".join(traceback.format_exception(exc)))
         return False, error_message(NOT_CONVERGED, f"internal error: {type(exc).__name__}: {exc}")
@@ -217,9 +242,10 @@ class PlannerNode(NamedParameterReasons, Node):
             return False, error_message(code, solution.message)
         try:
             return True, self._publish(solution, settings)
-        except (ValueError, ArithmeticError) as exc:  # sampling refused the plan: the last good plan stays
-            self.get_logger().error(f"publishing the plan failed: {type(exc).__name__}: {exc}")
-            return False, error_message(NOT_CONVERGED, f"sampling the plan failed: {type(exc).__name__}: {exc}")
+        except (ValueError, ArithmeticError) as exc:  # sampling refused it: the last plan stays
+            reason = f"{type(exc).__name__}: {exc}"
+            self.get_logger().error(f"publishing the plan failed: {reason}")
+            return False, error_message(NOT_CONVERGED, f"sampling the plan failed: {reason}")
 
     def _publish(self, solution, settings: PlannerSettings) -> str:
         """Build every message first, then publish them together; returns the response JSON."""
@@ -230,7 +256,8 @@ class PlannerNode(NamedParameterReasons, Node):
         profile, path = sample_plan(solution, settings.profile_rate, mass, ejection_time)
         plan_json = solution.to_json_dict()
         response = success_message(plan_json, plan_id)
-        report = dict(plan_json, plan_id=plan_id, reduced_mass_kg=mass, payload_mass_kg=problem.payload_mass,
+        report = dict(plan_json, plan_id=plan_id, reduced_mass_kg=mass,
+                      payload_mass_kg=problem.payload_mass,
                       orbiter_mass_kg=problem.orbiter_mass, profile_rate_hz=profile.rate_hz,
                       profile_decimated=profile.decimated, profile_points=int(profile.times.size),
                       published_time_ns=self.get_clock().now().nanoseconds)
@@ -238,7 +265,8 @@ class PlannerNode(NamedParameterReasons, Node):
             large = (serialize_joint_trajectory(profile, self._joint_name, self._frame_id),
                      serialize_path(path, self._frame_id))
         else:
-            large = (to_joint_trajectory(profile, self._joint_name, self._frame_id), to_path(path, self._frame_id))
+            large = (to_joint_trajectory(profile, self._joint_name, self._frame_id),
+                     to_path(path, self._frame_id))
         messages = (*large, to_diagnostic_array(report, self._joint_name, ejection_time))
         if profile.decimated:
             self.get_logger().warning(f"winch profile decimated to {profile.rate_hz:.6g} Hz "
@@ -247,7 +275,8 @@ class PlannerNode(NamedParameterReasons, Node):
             self._profile_pub.publish(messages[0])
             self._path_pub.publish(messages[1])
             self._report_pub.publish(messages[2])
-            self._stream = _Stream(profile=profile, joint_name=self._joint_name, started=time.monotonic(),
+            self._stream = _Stream(profile=profile, joint_name=self._joint_name,
+                                   started=time.monotonic(),
                                    time_scale=settings.stream_time_scale,
                                    ejection_ns=seconds_to_ns(ejection_time))
         self.get_logger().info(f"plan {plan_id}: {solution.message}")
@@ -268,7 +297,8 @@ class PlannerNode(NamedParameterReasons, Node):
             stamp_ns = stream.ejection_ns + seconds_to_ns(plan_time)
         else:
             stamp_ns = self.get_clock().now().nanoseconds
-        self._setpoint_pub.publish(setpoint_to_joint_state(stream.joint_name, stamp_ns, position, velocity, effort))
+        self._setpoint_pub.publish(setpoint_to_joint_state(stream.joint_name, stamp_ns, position,
+                                                           velocity, effort))
         if released:
             # The release setpoint is the last one; a newer plan may have replaced it meanwhile.
             with self._output_lock:

@@ -32,14 +32,15 @@ _PARAMETER_TYPES = frozenset(t.value for t in Parameter.Type)
 
 
 def _type_error(msg):
-    """Reason to refuse an rcl_interfaces/Parameter message whose type code is unknown, else None."""
+    """Reason to refuse an rcl_interfaces/Parameter message of an unknown type code, else None."""
     if msg.value.type in _PARAMETER_TYPES:
         return None
-    return f"{msg.name}: unknown parameter type code {msg.value.type} (rcl_interfaces/msg/ParameterType)"
+    return (f"{msg.name}: unknown parameter type code {msg.value.type} "
+            f"(rcl_interfaces/msg/ParameterType)")
 
 
 def guard_parameter_services(node: Node) -> None:
-    """Make the node's set_parameters services answer malformed requests instead of raising (1. above).
+    """Make the set_parameters services answer malformed requests instead of raising (1. above).
 
     Wraps the callbacks of rclpy's ``~/set_parameters`` and ``~/set_parameters_atomically``
     services: a parameter with an unknown type code is refused with a reason naming it
@@ -50,10 +51,11 @@ def guard_parameter_services(node: Node) -> None:
             reasons = [_type_error(p) for p in request.parameters]
             if not any(reasons):
                 return callback(request, response)
-            valid = SetParameters.Request(parameters=[p for p, r in zip(request.parameters, reasons) if r is None])
+            pairs = zip(request.parameters, reasons, strict=True)
+            valid = SetParameters.Request(parameters=[p for p, r in pairs if r is None])
             results = iter(callback(valid, SetParameters.Response()).results)
-            response.results = [SetParametersResult(successful=False, reason=r) if r else next(results)
-                                for r in reasons]
+            response.results = [SetParametersResult(successful=False, reason=r) if r
+                                else next(results) for r in reasons]
             return response
         return guarded
 
@@ -74,7 +76,7 @@ def guard_parameter_services(node: Node) -> None:
 
 
 class NamedParameterReasons:
-    """Node mixin: every rejection of set_parameters(_atomically) names its parameter (2. and 3. above).
+    """Node mixin: each rejection of set_parameters(_atomically) names its parameter (2. and 3.).
 
     Put it before ``Node`` in the bases: ``class MyNode(NamedParameterReasons, Node)``.
     """
@@ -82,12 +84,15 @@ class NamedParameterReasons:
     def set_parameters(self, parameter_list):
         """Node.set_parameters, with every rejection reason naming its parameter."""
         self._check_declared(parameter_list)
-        return [self._name_in_reason([p], r) for p, r in zip(parameter_list, super().set_parameters(parameter_list))]
+        results = super().set_parameters(parameter_list)
+        return [self._name_in_reason([p], r)
+                for p, r in zip(parameter_list, results, strict=True)]
 
     def set_parameters_atomically(self, parameter_list):
-        """Node.set_parameters_atomically (also behind the services), the reason naming the parameter."""
+        """Node.set_parameters_atomically (also behind the services), the reason naming it."""
         self._check_declared(parameter_list)
-        return self._name_in_reason(parameter_list, super().set_parameters_atomically(parameter_list))
+        result = super().set_parameters_atomically(parameter_list)
+        return self._name_in_reason(parameter_list, result)
 
     def _check_declared(self, parameter_list) -> None:
         undeclared = [p.name for p in parameter_list if not self.has_parameter(p.name)]

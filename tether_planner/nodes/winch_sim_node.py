@@ -43,9 +43,16 @@ from msg_adapters.time import seconds_to_ns, time_to_ns
 from msg_adapters.tracking import to_diagnostic_array
 from msg_adapters.winch_profile import profile_from_serialized, read_joint_trajectory_head
 from tether_planner.errors import NumericalFailure, ProfileRejected
-from tether_planner.nodes.parameters import (LATCHED_QOS, STREAM_QOS, WINCH_DEFAULT_JOINT, WINCH_JOINT_SPEC,
-                                             ParameterLayer, WinchSimSettings, winch_sim_parameters,
-                                             winch_sim_settings)
+from tether_planner.nodes.parameters import (
+    LATCHED_QOS,
+    STREAM_QOS,
+    WINCH_DEFAULT_JOINT,
+    WINCH_JOINT_SPEC,
+    ParameterLayer,
+    WinchSimSettings,
+    winch_sim_parameters,
+    winch_sim_settings,
+)
 from tether_planner.nodes.rclpy_compat import NamedParameterReasons, guard_parameter_services
 from tether_planner.nodes.spin import run_node
 from tether_planner.trajectory_follower import (
@@ -69,7 +76,8 @@ UPDATE_BUDGET = 0.5
 """Wall time an update may spend catching the simulation up, as a fraction of the update
 period: it then hands the lock over, so a stop waits at most one integration chunk."""
 
-#: ``input_status`` of ~/tracking: the last input was taken, refused, or does not match its partner.
+#: ``input_status`` of ~/tracking: the last input was taken, refused, or does not match its
+#: partner.
 INPUT_OK = "ok"
 INPUT_REJECTED = "rejected"
 INPUT_MISMATCH = "mismatch"
@@ -124,7 +132,8 @@ def guarded(what: str):
                 return callback(self, *args)
             except Exception as exc:  # noqa: BLE001 -- the node's outermost guard: it outlives any one message
                 reason = f"internal error handling the {what}: {type(exc).__name__}: {exc}"
-                self.get_logger().error(f"{reason}\n{traceback.format_exc()}", throttle_duration_sec=5.0)
+                self.get_logger().error(f"{reason}\n{traceback.format_exc()}",
+                                        throttle_duration_sec=5.0)
             if what == "update":
                 return None
             try:
@@ -143,13 +152,14 @@ class WinchSimNode(NamedParameterReasons, Node):
         super().__init__(NODE_NAME, **kwargs)
         self._started_ns = self.get_clock().now().nanoseconds
         # The joint name first: the tolerance parameters are named after it.
-        self.declare_parameter(WINCH_JOINT_SPEC.name, WINCH_JOINT_SPEC.default, WINCH_JOINT_SPEC.descriptor())
-        self._joint = self.get_parameter(WINCH_JOINT_SPEC.name).value
+        joint = WINCH_JOINT_SPEC
+        self.declare_parameter(joint.name, joint.default, joint.descriptor())
+        self._joint = self.get_parameter(joint.name).value
         # One lock for the follower and the input state: the inputs and the control loop run
         # in separate callback groups (a big profile is parsed while the loop keeps running).
         self._lock = threading.RLock()
-        self._param_layer = ParameterLayer(self, winch_sim_parameters(self._joint), winch_sim_settings,
-                                          self._after_set_parameters)
+        self._param_layer = ParameterLayer(self, winch_sim_parameters(self._joint),
+                                           winch_sim_settings, self._after_set_parameters)
         settings = self._param_layer.snapshot
         self._follower = Follower(settings.winch, settings.chunk, settings.tolerances)
         self._period = 1.0 / settings.update_rate
@@ -168,14 +178,16 @@ class WinchSimNode(NamedParameterReasons, Node):
         self._tracking_pub = self.create_publisher(DiagnosticArray, "~/tracking", LATCHED_QOS)
         # raw=True: the serialized bytes. rclpy's conversion to message objects of a 200000-point
         # trajectory takes seconds, holding the GIL, before any callback could look at its size.
-        self.create_subscription(JointTrajectory, settings.profile_topic, self._on_profile, LATCHED_QOS,
-                                 callback_group=inputs, raw=True)
-        self.create_subscription(DiagnosticArray, settings.plan_report_topic, self._on_report, LATCHED_QOS,
-                                 callback_group=inputs, raw=True)
+        self.create_subscription(JointTrajectory, settings.profile_topic, self._on_profile,
+                                 LATCHED_QOS, callback_group=inputs, raw=True)
+        self.create_subscription(DiagnosticArray, settings.plan_report_topic, self._on_report,
+                                 LATCHED_QOS, callback_group=inputs, raw=True)
         self.create_timer(self._period, self._on_update, callback_group=control)
-        self.create_timer(1.0 / settings.tracking_rate, self._on_tracking_timer, callback_group=control)
+        self.create_timer(1.0 / settings.tracking_rate, self._on_tracking_timer,
+                          callback_group=control)
         self._publish_tracking()
-        self.get_logger().info(f"ready: following {settings.profile_topic} at time scale {settings.time_scale:g}")
+        self.get_logger().info(f"ready: following {settings.profile_topic} "
+                               f"at time scale {settings.time_scale:g}")
 
     # ---- parameters -----------------------------------------------------------------
 
@@ -184,7 +196,8 @@ class WinchSimNode(NamedParameterReasons, Node):
         """The typed snapshot of the current parameters."""
         return self._param_layer.snapshot
 
-    def _after_set_parameters(self, previous: WinchSimSettings, settings: WinchSimSettings, changed) -> None:
+    def _after_set_parameters(self, previous: WinchSimSettings, settings: WinchSimSettings,
+                              changed) -> None:
         with self._lock:
             now = self._now_ns()
             if self._sim_clock is not None:
@@ -193,8 +206,9 @@ class WinchSimNode(NamedParameterReasons, Node):
             self._follower.chunk = settings.chunk
             self._follower.params = settings.winch
             self._follower.tolerances = settings.tolerances
-        self.get_logger().info(f"parameters set ({', '.join(f'{k}={v!r}' for k, v in changed.items())}); "
-                               f"winch physics apply from the next profile")
+        text = ", ".join(f"{k}={v!r}" for k, v in changed.items())
+        self.get_logger().info(f"parameters set ({text}); "
+                               "winch physics apply from the next profile")
 
     # ---- inputs ---------------------------------------------------------------------
 
@@ -217,8 +231,8 @@ class WinchSimNode(NamedParameterReasons, Node):
             return
         names = head.joint_names
         if names and self._joint not in names:
-            self._reject(f"winch profile rejected: unknown joint: joint_names {names} do not contain "
-                         f"{self._joint!r}")
+            self._reject(f"winch profile rejected: unknown joint: joint_names {names} "
+                         f"do not contain {self._joint!r}")
             return
         if head.points <= 1:
             self._stop(f"{'an empty' if not head.points else 'a one-point (hold)'} profile")
@@ -226,10 +240,12 @@ class WinchSimNode(NamedParameterReasons, Node):
         try:
             check_profile_size(head.points)
             # The reduced mass is the plan report's; 1 kg only serves the validation here.
-            profile = validate_profile(profile_from_serialized(head, 1.0, self._joint), self._follower.params)
+            profile = validate_profile(profile_from_serialized(head, 1.0, self._joint),
+                                       self._follower.params)
             if head.stamp_ns:
                 now = self._now_ns() / NS_PER_S
-                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now, self.settings.time_scale)
+                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now,
+                                self.settings.time_scale)
                 check_not_started_late(head.stamp_ns / NS_PER_S, now)
         except ValueError as exc:  # ProfileRejected included
             self._reject(f"winch profile rejected: {exc}")
@@ -241,7 +257,8 @@ class WinchSimNode(NamedParameterReasons, Node):
     @guarded("plan report")
     def _on_report(self, data: bytes) -> None:
         if len(data) > MAX_REPORT_BYTES:
-            self._reject(f"plan report rejected: {len(data)} bytes, more than the {MAX_REPORT_BYTES} taken")
+            self._reject(f"plan report rejected: {len(data)} bytes, "
+                         f"more than the {MAX_REPORT_BYTES} taken")
             return
         msg = deserialize_message(data, DiagnosticArray)
         ours = [s for s in msg.status if s.name == PLAN_STATUS_NAME]
@@ -250,8 +267,8 @@ class WinchSimNode(NamedParameterReasons, Node):
                          f"(got {[s.name for s in msg.status]})")
             return
         if ours[0].hardware_id != self._joint:
-            self._reject(f"plan report rejected: hardware_id {ours[0].hardware_id!r} is not this winch's joint "
-                         f"{self._joint!r}")
+            self._reject(f"plan report rejected: hardware_id {ours[0].hardware_id!r} "
+                         f"is not this winch's joint {self._joint!r}")
             return
         try:
             planned = PlannedValues.from_report(plan_report_values(msg))
@@ -266,8 +283,9 @@ class WinchSimNode(NamedParameterReasons, Node):
         """Start the pending profile when the latest report is its own (called under the lock)."""
         pending, planned = self._pending, self._planned
         if pending is None or planned is None:
-            self.get_logger().info(f"{'plan report' if pending is None else 'winch profile'} accepted; "
-                                   f"waiting for its {'winch profile' if pending is None else 'plan report'}")
+            got, waiting = (("plan report", "winch profile") if pending is None
+                            else ("winch profile", "plan report"))
+            self.get_logger().info(f"{got} accepted; waiting for its {waiting}")
             return
         stamp_ns, values = planned
         if stamp_ns != pending.stamp_ns:
@@ -280,8 +298,8 @@ class WinchSimNode(NamedParameterReasons, Node):
             # report arrive separately). Reported once per pair, not at every later message.
             if self._reported_mismatch != (pending, planned):
                 self._reported_mismatch = (pending, planned)
-                self._reject(f"plan report {values.plan_id!r} and winch profile do not match: {reason}",
-                             INPUT_MISMATCH)
+                self._reject(f"plan report {values.plan_id!r} and winch profile do not match: "
+                             f"{reason}", INPUT_MISMATCH)
             return
         # Each report starts one flight: a re-plan's profile may arrive before its
         # report and must not start with the previous (possibly identical) plan's.
@@ -318,7 +336,8 @@ class WinchSimNode(NamedParameterReasons, Node):
                 self._publish_tracking(replaced)
             self._sim_clock = _Clock(start_ns, 0.0, self.settings.time_scale)
         self.get_logger().info(f"plan {planned.plan_id}: ejected at v0={planned.v0:g} m/s, "
-                               f"theta0={planned.theta0:g} rad; release in {pending.profile.duration:g} s")
+                               f"theta0={planned.theta0:g} rad; "
+                               f"release in {pending.profile.duration:g} s")
         self._publish_tracking()
 
     def _stop(self, what: str) -> None:
@@ -340,16 +359,18 @@ class WinchSimNode(NamedParameterReasons, Node):
                 return
             status = self._follower.status
             try:
-                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()), UPDATE_BUDGET * self._period)
-            except NumericalFailure as exc:  # the integrator failed: stop rather than take the node down
+                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()),
+                                                   UPDATE_BUDGET * self._period)
+            except NumericalFailure as exc:  # stop rather than take the node down
                 self.get_logger().error(f"simulation failed, stopping: {exc}")
                 self._follower.stop()
                 chunks = []
             changed = self._follower.status != status
         # One joint state per simulated update, so a lagging update still yields every sample.
         for chunk in chunks:
-            self._joint_pub.publish(to_joint_state(self._joint, clock.clock_time_ns(float(chunk.times[-1])),
-                                                   chunk.length[-1], chunk.length_rate[-1], chunk.tension[-1]))
+            stamp_ns = clock.clock_time_ns(float(chunk.times[-1]))
+            self._joint_pub.publish(to_joint_state(self._joint, stamp_ns, chunk.length[-1],
+                                                   chunk.length_rate[-1], chunk.tension[-1]))
         if changed:
             report = self._follower.report()
             log = self.get_logger().info if report.release_executed else self.get_logger().warning
@@ -374,7 +395,8 @@ class WinchSimNode(NamedParameterReasons, Node):
         message = summary_message(report)
         if values["last_rejection"]:
             message = f"{message}; last input {values['input_status']}: {values['last_rejection']}"
-        self._tracking_pub.publish(to_diagnostic_array(values, self._joint, self._now_ns(), message))
+        self._tracking_pub.publish(to_diagnostic_array(values, self._joint, self._now_ns(),
+                                                       message))
 
 
 def main(args=None):
