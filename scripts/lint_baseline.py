@@ -10,7 +10,7 @@ import os
 import subprocess
 
 root = os.path.dirname(os.path.dirname(os.path.abspath(__file__))) + os.sep
-HEAD = '''# ruff configuration (`make lint`; CI runs it first). Line length 99 as ament_flake8 uses.
+HEAD = '''# ruff configuration (`make lint`, run first by CI). Line length 99 as ament_flake8.
 # ruff.toml rather than a [tool.ruff] table: a pyproject.toml would switch `pip install -e .`
 # to a PEP 517 isolated build and is read by colcon's package identification; this file is
 # read by ruff alone.
