@@ -15,6 +15,17 @@ sets up is in place before anything imports rclpy:
 Both are written to ``os.environ`` so that subprocesses started by tests (console
 scripts under ``subprocess.Popen``) inherit them. With ``CI`` set, hypothesis runs
 derandomized (profile ``ci``).
+
+Test tiers (markers; ``make test`` runs them all):
+
+* ``ros``: starts ROS 2 nodes (set by the modules themselves, ``pytestmark``);
+* ``reliability``: the fuzz, load, fault, size and network tests of docs/reliability.md
+  (:data:`RELIABILITY_MODULES`);
+* ``slow``: a test that takes more than about a second here (:data:`SLOW_TESTS`, or
+  ``@pytest.mark.slow`` on the test).
+
+The unit tier is everything else: ``make unit``, i.e.
+``pytest test -m "not ros and not slow and not reliability"``.
 """
 
 import fcntl
@@ -82,9 +93,60 @@ def _lock_domain(value):
 ROS_DOMAIN_ID = _session_domain_id()
 
 
+#: Modules of the reliability tier (docs/reliability.md).
+RELIABILITY_MODULES = frozenset({
+    'test_fuzz_core', 'test_fuzz_cli', 'test_fuzz_node_params', 'test_concurrency',
+    'test_faults', 'test_profile_size', 'test_loopback', 'test_hostile_inputs',
+})
+
+#: Tests measured at more than about 1 s each on the 2-core machine (module::function,
+#: every parametrization), kept out of the unit tier, and every user of a slow module
+#: fixture (test_structure_search's auto_plans). test/test_tiers.py checks the names.
+SLOW_TESTS = frozenset({
+    'test_structure_search::test_keep_out_holds_on_every_returned_plan',
+    'test_structure_search::test_auto_is_at_least_every_fixed_structure',
+    'test_structure_search::test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use',
+    'test_structure_search::test_auto_does_not_stop_at_a_certified_single_arc',
+    'test_hill_arc::test_long_tension_arcs_match_solve_ivp',
+    'test_hill_arc::test_extremes_match_dense_solve_ivp_with_brentq',
+    'test_hill_arc::test_issue_case_sampled_estimate_was_off',
+    'test_hot_path_equivalence::test_free_arc_max_separation_matches_dense_sampling',
+    'test_tension_arc::test_matches_ode_for_random_states',
+    'test_tension_arc::test_peak_reel_in_radius_eq30_matches_numerical_peak',
+    'test_tension_arc::test_period_eq19_matches_measured_perishuttle_passages',
+    'test_tension_arc::test_arc_spanning_fifty_periods',
+    'test_compiled::test_aot_and_jit_plans_agree',
+    'test_compiled::test_nodes_use_the_gil_releasing_jit_kernels',
+    'test_compiled::test_unexported_kernel_switches_to_jit',
+    'test_compiled::test_ieee_division_in_the_extension',
+    'test_winch_dynamics::test_generous_limits_follow_the_profile_and_match_the_hill_delta_e',
+    'test_winch_dynamics::test_speed_limit_below_peak_reel_in_saturates_and_loses_energy',
+    'test_pmp::test_switching_quantity_is_the_switch_time_derivative',
+    'test_pmp::test_analytic_tension_arc_costates_match_adjoint_integration',
+    'test_cli_optimize::test_figures_writes_four_pngs_and_the_csvs',
+    'test_optimizer::test_side_conditions_hold_at_the_result',
+    'test_carlson::test_rf_matches_scipy',
+})
+
+
 def pytest_configure(config):
     config.addinivalue_line(
         'markers', 'ros: needs rclpy (starts ROS 2 nodes on localhost)')
+    config.addinivalue_line(
+        'markers', 'reliability: fuzz, load, fault, size and network tests '
+        '(docs/reliability.md)')
+    config.addinivalue_line(
+        'markers', 'slow: takes more than about a second; not in the unit tier')
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark the reliability and slow tiers (see the module docstring)."""
+    for item in items:
+        module = item.path.stem
+        if module in RELIABILITY_MODULES:
+            item.add_marker(pytest.mark.reliability)
+        if f'{module}::{getattr(item, "originalname", item.name)}' in SLOW_TESTS:
+            item.add_marker(pytest.mark.slow)
 
 
 def pytest_report_header(config):
