@@ -26,6 +26,28 @@ STATUS_NAME = "tether_planner: plan"
 _CHECK_SUFFIXES = ("_valid", "_certified", "_ok")
 
 
+def report_values(plan_json: dict, plan_id: str, problem, profile, published_time_ns: int) -> dict:
+    """The report's key/values: the plan's JSON plus ``tether_planner.schema.REPORT_KEYS``.
+
+    Parameters
+    ----------
+    plan_json : dict
+        ``PlanSolution.to_json_dict()``.
+    plan_id : str
+    problem : LoftingProblem
+        For the masses (kg).
+    profile : WinchProfile
+        The published profile (its rate in Hz, decimation and points).
+    published_time_ns : int
+        Node clock at publication (ns since the epoch).
+    """
+    added = {"plan_id": plan_id, "reduced_mass_kg": problem.reduced_mass,
+             "payload_mass_kg": problem.payload_mass, "orbiter_mass_kg": problem.orbiter_mass,
+             "profile_rate_hz": profile.rate_hz, "profile_decimated": profile.decimated,
+             "profile_points": int(profile.times.size), "published_time_ns": published_time_ns}
+    return dict(plan_json, **added)  # test/test_schema.py: exactly REPORT_KEYS, in order
+
+
 def encode_value(value) -> str:
     """A KeyValue value: strings unchanged, anything else compact JSON."""
     return value if isinstance(value, str) else json.dumps(value, separators=(",", ":"), allow_nan=False)

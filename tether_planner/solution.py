@@ -13,6 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .errors import PlanStatus
+from .schema import EVALUATION_EXTRA_KEYS, EVALUATION_KEYS, key_map
 
 
 def _json_number(value):
@@ -114,23 +115,9 @@ class PlanEvaluation:
     apogee_radius: float
     perigee_radius: float
 
-    _JSON_KEYS: ClassVar[dict] = {
-        "theta0": "theta0_rad", "switch_times": "switch_times_s", "t_final": "t_final_s",
-        "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model",
-        "release_state": "release_state",
-        "delta_e": "delta_e_j_kg", "delta_e_exact": "delta_e_exact_j_kg",
-        "release_speed": "release_speed_m_s", "max_reel_in_speed": "max_reel_in_speed_m_s",
-        "release_cable_rate": "release_cable_rate_m_s", "max_tether_length": "max_tether_length_m",
-        "time_under_tension": "time_under_tension_s", "apogee_radius": "apogee_radius_m",
-        "perigee_radius": "perigee_radius_m",
-    }
-    _EXTRA_KEYS: ClassVar[dict] = {
-        "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
-        "peak_reel_in_radius": "peak_reel_in_radius_m",
-        "release_separation": "release_separation_m",
-        "min_separation_under_tension": "min_separation_under_tension_m",
-        "min_separation_after_exit": "min_separation_after_exit_m",
-    }
+    # attribute -> JSON key (tether_planner.schema holds the names, units and descriptions).
+    _JSON_KEYS: ClassVar[dict] = key_map(EVALUATION_KEYS)
+    _EXTRA_KEYS: ClassVar[dict] = key_map(EVALUATION_EXTRA_KEYS)
 
     def to_json_dict(self, extras: bool = False) -> dict:
         """The ``tether-plan evaluate --json`` object; ``extras`` adds the report-only keys."""

@@ -36,6 +36,7 @@ import numpy as np
 from .errors import InvalidProblem, ProfileRejected
 from .orbit import ReferenceOrbit
 from .problem import RANGES, STAMP_MAX_S
+from .schema import json_key
 from .winch_dynamics import HOLD, MODE_FOLLOW, MODE_TENSION, Reference, ReleaseState, WinchParameters, WinchSimulation
 from .winch_profile import MAX_PROFILE_POINTS, WinchProfile
 
@@ -384,11 +385,10 @@ class PlannedValues:
     published_time_ns: int = 0
     tau_max: float = math.nan
 
-    _KEYS: ClassVar[dict] = {"v0": "v0_m_s", "theta0": "theta0_rad", "reduced_mass": "reduced_mass_kg",
-             "orbit_period": "orbit_period_s", "t_final": "t_final_s", "delta_e": "delta_e_j_kg",
-             "delta_e_exact": "delta_e_exact_j_kg", "release_speed": "release_speed_m_s",
-             "max_reel_in_speed": "max_reel_in_speed_m_s", "release_separation": "release_separation_m",
-             "tau_max": "tau_max_m_s2"}
+    _KEYS: ClassVar[dict] = {attr: json_key(attr) for attr in (
+        "v0", "theta0", "reduced_mass", "orbit_period", "t_final", "delta_e", "delta_e_exact",
+        "release_speed", "max_reel_in_speed", "release_separation", "tau_max")}
+    """The report keys read (tether_planner.schema): attribute -> key."""
 
     @classmethod
     def from_report(cls, values: dict) -> PlannedValues:

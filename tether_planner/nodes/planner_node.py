@@ -44,7 +44,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from msg_adapters.cdr import same_message
 from msg_adapters.payload_path import serialize_path, to_path
-from msg_adapters.plan_report import to_diagnostic_array
+from msg_adapters.plan_report import report_values, to_diagnostic_array
 from msg_adapters.plan_response import (
     NOT_CONVERGED,
     error_for_status,
@@ -256,11 +256,8 @@ class PlannerNode(NamedParameterReasons, Node):
         profile, path = sample_plan(solution, settings.profile_rate, mass, ejection_time)
         plan_json = solution.to_json_dict()
         response = success_message(plan_json, plan_id)
-        report = dict(plan_json, plan_id=plan_id, reduced_mass_kg=mass,
-                      payload_mass_kg=problem.payload_mass,
-                      orbiter_mass_kg=problem.orbiter_mass, profile_rate_hz=profile.rate_hz,
-                      profile_decimated=profile.decimated, profile_points=int(profile.times.size),
-                      published_time_ns=self.get_clock().now().nanoseconds)
+        report = report_values(plan_json, plan_id, problem, profile,
+                               self.get_clock().now().nanoseconds)
         if self._serialized:  # the same messages, as bytes for Publisher.publish
             large = (serialize_joint_trajectory(profile, self._joint_name, self._frame_id),
                      serialize_path(path, self._frame_id))
