@@ -4,10 +4,13 @@ Interface (docs/interfaces.md is the contract; README.md, "ROS 2 interface", the
 user's guide):
 
 * parameters: the planning problem, masses, sampling and streaming settings,
-  declared with descriptors (units, finite ranges); cross-field and choice checks
-  in the on-set callback, so the node never holds an invalid set;
-* service ``~/plan`` (std_srvs/srv/Trigger): plans with one snapshot of the
-  parameters; the message is the plan's compact JSON or an error JSON;
+  declared with descriptors (units, finite ranges) from the table of
+  ``nodes/parameters.py``; a change is validated in the on-set callback (the core's
+  checks, by building the typed PlannerSettings) and applied in the post-set one, so
+  the node never holds an invalid set;
+* service ``~/plan`` (std_srvs/srv/Trigger): plans with one PlannerSettings snapshot;
+  the message is the plan's compact JSON or an error JSON, the code from the typed
+  error or status (msg_adapters.plan_response.ERROR_CODE_OF);
 * latched topics (RELIABLE, TRANSIENT_LOCAL, depth 1) ``~/winch_profile``,
   ``~/payload_path``, ``~/plan_report``, published after each successful plan;
   a failed plan publishes nothing, so the last good plan stays latched;
