@@ -105,3 +105,10 @@ def test_cli_prints_a_failed_plan_without_numbers(failing_search, capsys):
     assert main(["family", *mission, "--t-final-min", "15", "20", "--no-progress"]) == 1
     rows = capsys.readouterr().out.splitlines()
     assert rows[1].split()[:3] == ["15", "NOT_CONVERGED", "-"] and rows[2].split()[0] == "20"
+
+
+def test_a_failed_plan_has_no_profile_to_sample(failing_search):
+    from tether_planner.winch_profile import sample_plan
+
+    with pytest.raises(InvalidProblem, match="the plan failed and has nothing to sample"):
+        sample_plan(plan(LoftingProblem(t_final=900.0)), 1.0, 100.0)

@@ -207,6 +207,8 @@ class PayloadPath:
 def _evaluation(plan) -> PlanEvaluation:
     """Accept a PlanSolution (its ``evaluation``) or a PlanEvaluation."""
     ev = getattr(plan, "evaluation", plan)
+    if ev is None:  # a failed plan (tether_planner.solution.PlanSolution) carries no evaluation
+        raise InvalidProblem(f"the plan failed and has nothing to sample: {plan.message}")
     if not isinstance(ev, PlanEvaluation):
         raise ValueError(f"plan must be a PlanSolution or PlanEvaluation, got {type(plan).__name__}")
     return ev
