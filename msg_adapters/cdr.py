@@ -1,4 +1,4 @@
-"""The serialized (CDR) form of a message, written with numpy for messages of thousands of elements.
+"""The serialized (CDR) form of a message, written with numpy for messages of many elements.
 
 ``rclpy.publisher.Publisher.publish`` takes a message object or its serialized
 bytes. For a JointTrajectory of a few thousand points, or a Path of as many
@@ -70,7 +70,8 @@ def record_dtype(fields, offset: int) -> np.dtype:
         formats.append(fmt)
         offsets.append(pos - offset)
         pos += np.dtype(fmt).itemsize
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets, "itemsize": pos - offset})
+    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
+                     "itemsize": pos - offset})
 
 
 class CdrWriter:
@@ -92,12 +93,15 @@ class CdrWriter:
         self._put(struct.pack(fmt, value))
 
     def uint32(self, value: int) -> None:
+        """Append a uint32 (aligned)."""
         self._aligned("<I", value)
 
     def int32(self, value: int) -> None:
+        """Append an int32 (aligned)."""
         self._aligned("<i", value)
 
     def string(self, text: str) -> None:
+        """Append a string: its length with the NUL, then UTF-8 bytes and the NUL."""
         data = text.encode("utf-8") + b"\0"
         self.uint32(len(data))
         self._put(data)
@@ -156,8 +160,8 @@ class CdrReader:
     def __init__(self, data):
         self._data = memoryview(data).cast("B")
         if bytes(self._data[:4]) != ENCAPSULATION:
-            raise ValueError(f"serialized message must start with the plain little-endian CDR header "
-                             f"{ENCAPSULATION.hex()}, got {bytes(self._data[:4]).hex()}")
+            raise ValueError(f"serialized message must start with the plain little-endian CDR "
+                             f"header {ENCAPSULATION.hex()}, got {bytes(self._data[:4]).hex()}")
         self.offset = 0  # bytes read after the encapsulation header
 
     @property
@@ -169,27 +173,34 @@ class CdrReader:
         size = struct.calcsize(fmt)
         self.align(min(size, _MAX_ALIGN))
         if self.remaining < size:
-            raise ValueError(f"serialized message truncated reading {what} at byte {4 + self.offset}")
+            raise ValueError(f"serialized message truncated reading {what} "
+                             f"at byte {4 + self.offset}")
         value = struct.unpack_from(fmt, self._data, 4 + self.offset)[0]
         self.offset += size
         return value
 
     def align(self, size: int) -> None:
+        """Skip the padding to the next multiple of ``size`` bytes."""
         self.offset += -self.offset % size
 
     def uint32(self, what: str = "a uint32") -> int:
+        """Read a uint32 (``what`` names it in the error)."""
         return self._aligned("<I", what)
 
     def int32(self, what: str = "an int32") -> int:
+        """Read an int32 (``what`` names it in the error)."""
         return self._aligned("<i", what)
 
     def float64(self, what: str = "a float64") -> float:
+        """Read a float64 (``what`` names it in the error)."""
         return self._aligned("<d", what)
 
     def string(self, what: str = "a string") -> str:
+        """Read a NUL-terminated string (``what`` names it in the error)."""
         size = self.uint32(what)
         if size == 0 or size > self.remaining:
-            raise ValueError(f"serialized message: bad length {size} of {what} at byte {4 + self.offset}")
+            raise ValueError(f"serialized message: bad length {size} of {what} "
+                             f"at byte {4 + self.offset}")
         start = 4 + self.offset
         data = bytes(self._data[start:start + size])
         self.offset += size
@@ -198,8 +209,10 @@ class CdrReader:
         return data[:-1].decode("utf-8", errors="replace")
 
     def records(self, fields, count: int, what: str = "records"):
-        """``count`` structs of ``fields`` as a list of record arrays (the blocks :meth:`CdrWriter.records`
-        writes; one block unless the struct's size is not a multiple of 8).
+        """``count`` structs of ``fields`` as a list of record arrays.
+
+        The blocks :meth:`CdrWriter.records` writes: one block unless the struct's size is
+        not a multiple of 8.
 
         Raises
         ------
@@ -211,16 +224,17 @@ class CdrReader:
             dtype = record_dtype(fields, self.offset)
             take = count - start if dtype.itemsize % _MAX_ALIGN == 0 else 1
             if self.remaining < take * dtype.itemsize:
-                raise ValueError(f"serialized message truncated: {count} {what} do not fit in {self.remaining} "
-                                 f"bytes at byte {4 + self.offset}")
-            blocks.append(np.frombuffer(self._data, dtype=dtype, count=take, offset=4 + self.offset))
+                raise ValueError(f"serialized message truncated: {count} {what} do not fit in "
+                                 f"{self.remaining} bytes at byte {4 + self.offset}")
+            blocks.append(np.frombuffer(self._data, dtype=dtype, count=take,
+                                        offset=4 + self.offset))
             self.offset += take * dtype.itemsize
             start += take
         return blocks
 
 
 def same_message(msg, data: bytes) -> bool:
-    """True when ``data`` serializes the message object ``msg`` (by the rmw's own (de)serialization).
+    """True when ``data`` serializes the message object ``msg`` (by the rmw's (de)serialization).
 
     ``data`` must be as long as the rmw's serialization of ``msg`` and deserialize
     to a message equal to ``msg``; padding bytes may differ (module docstring).

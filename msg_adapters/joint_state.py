@@ -29,7 +29,8 @@ def to_joint_state(joint_name: str, stamp_ns: int, position, velocity, effort) -
     position, velocity, effort : float or None
         Tether paid out (m), reel rate (m/s), tension (N).
     """
-    return setpoint_to_joint_state(joint_name, stamp_ns, _known(position), _known(velocity), _known(effort))
+    return setpoint_to_joint_state(joint_name, stamp_ns, _known(position), _known(velocity),
+                                   _known(effort))
 
 
 def from_joint_state(msg: JointState, joint_name: str) -> tuple:

@@ -21,7 +21,14 @@ from std_msgs.msg import Header
 from tether_planner.winch_profile import PayloadPath
 
 from .cdr import CdrWriter, string_fields
-from .time import ns_to_seconds, seconds_to_ns, seconds_to_ns_array, split_ns_array, time_from_ns, time_to_ns
+from .time import (
+    ns_to_seconds,
+    seconds_to_ns,
+    seconds_to_ns_array,
+    split_ns_array,
+    time_from_ns,
+    time_to_ns,
+)
 
 _POSE_FIELDS = (("x", "<f8"), ("y", "<f8"), ("z", "<f8"),
                 ("qx", "<f8"), ("qy", "<f8"), ("qz", "<f8"), ("qw", "<f8"))
@@ -40,7 +47,8 @@ def to_path(path: PayloadPath, frame_id: str) -> Path:
     stamp, sec, nanosec = _stamps(path)
     msg = Path(header=Header(stamp=stamp, frame_id=frame_id))
     poses = []
-    for s, ns, rho, eta in zip(sec.tolist(), nanosec.tolist(), path.rho.tolist(), path.eta.tolist()):
+    columns = (sec.tolist(), nanosec.tolist(), path.rho.tolist(), path.eta.tolist())
+    for s, ns, rho, eta in zip(*columns, strict=True):
         pose = PoseStamped()
         header, position = pose.header, pose.pose.position
         header.stamp.sec, header.stamp.nanosec, header.frame_id = s, ns, frame_id
@@ -62,8 +70,8 @@ def serialize_path(path: PayloadPath, frame_id: str) -> bytes:
     fields = (("sec", "<i4"), ("nanosec", "<u4"), *frame_fields, *_POSE_FIELDS)
     out = CdrWriter()
     out.header(stamp.sec, stamp.nanosec, frame_id)
-    out.sequence(fields, dict(frame_values, sec=sec, nanosec=nanosec, x=path.rho, y=path.eta, qw=1.0),
-                 int(path.times.size))
+    values = dict(frame_values, sec=sec, nanosec=nanosec, x=path.rho, y=path.eta, qw=1.0)
+    out.sequence(fields, values, int(path.times.size))
     return out.getvalue()
 
 
@@ -82,4 +90,5 @@ def from_path(msg: Path) -> PayloadPath:
     start_ns = time_to_ns(msg.header.stamp)
     times = [ns_to_seconds(time_to_ns(p.header.stamp) - start_ns) for p in msg.poses]
     return PayloadPath(times=times, rho=[p.pose.position.x for p in msg.poses],
-                       eta=[p.pose.position.y for p in msg.poses], ejection_time=ns_to_seconds(start_ns))
+                       eta=[p.pose.position.y for p in msg.poses],
+                       ejection_time=ns_to_seconds(start_ns))

@@ -50,7 +50,9 @@ def report_values(plan_json: dict, plan_id: str, problem, profile, published_tim
 
 def encode_value(value) -> str:
     """A KeyValue value: strings unchanged, anything else compact JSON."""
-    return value if isinstance(value, str) else json.dumps(value, separators=(",", ":"), allow_nan=False)
+    if isinstance(value, str):
+        return value
+    return json.dumps(value, separators=(",", ":"), allow_nan=False)
 
 
 def decode_value(text: str):
@@ -64,7 +66,8 @@ def decode_value(text: str):
 def report_level(values: dict) -> bytes:
     """DiagnosticStatus.OK for a certified plan, WARN otherwise (module docstring)."""
     checks = [v for k, v in values.items() if isinstance(v, bool) and k.endswith(_CHECK_SUFFIXES)]
-    certified = values.get("status") == "OK" and values.get("local_optimum") is True and all(checks)
+    certified = (values.get("status") == "OK" and values.get("local_optimum") is True
+                 and all(checks))
     return DiagnosticStatus.OK if certified else DiagnosticStatus.WARN
 
 
@@ -81,9 +84,10 @@ def to_diagnostic_array(values: dict, hardware_id: str, stamp_seconds: float) ->
     stamp_seconds : float
         ``header.stamp`` (s since the epoch), the same as the winch profile's.
     """
-    status = DiagnosticStatus(level=report_level(values), name=STATUS_NAME, hardware_id=hardware_id,
-                              message=str(values.get("message", "")),
-                              values=[KeyValue(key=k, value=encode_value(v)) for k, v in values.items()])
+    status = DiagnosticStatus(level=report_level(values), name=STATUS_NAME,
+                              hardware_id=hardware_id, message=str(values.get("message", "")),
+                              values=[KeyValue(key=k, value=encode_value(v))
+                                      for k, v in values.items()])
     return DiagnosticArray(header=Header(stamp=time_from_seconds(stamp_seconds)), status=[status])
 
 
@@ -98,7 +102,8 @@ def status_values(msg: DiagnosticArray, name: str) -> dict:
     for status in msg.status:
         if status.name == name:
             return {kv.key: decode_value(kv.value) for kv in status.values}
-    raise ValueError(f"no DiagnosticStatus named {name!r} in the array (got {[s.name for s in msg.status]})")
+    raise ValueError(f"no DiagnosticStatus named {name!r} in the array "
+                     f"(got {[s.name for s in msg.status]})")
 
 
 def from_diagnostic_array(msg: DiagnosticArray) -> dict:

@@ -24,13 +24,15 @@ _INT32_MIN, _INT32_MAX = -2**31, 2**31 - 1
 
 def seconds_to_ns(seconds: float) -> int:
     """Float seconds (s) -> integer nanoseconds, rounded to the nearest (ties to even)."""
-    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not math.isfinite(seconds):
+    if (isinstance(seconds, bool) or not isinstance(seconds, (int, float))
+            or not math.isfinite(seconds)):
         raise ValueError(f"seconds must be a finite number, got {seconds!r}")
     return round(Fraction(seconds) * NS_PER_S)
 
 
 ARRAY_SECONDS_MAX = 2.0**32
-"""Largest magnitude (s) :func:`seconds_to_ns_array` takes (beyond any Time or Duration; int64 sums stay exact)."""
+"""Largest magnitude (s) :func:`seconds_to_ns_array` takes (beyond any Time or Duration; int64
+sums stay exact)."""
 
 
 def seconds_to_ns_array(seconds) -> np.ndarray:

@@ -49,7 +49,7 @@ def _columns(profile: WinchProfile):
     """(time_from_start sec, nanosec) and the four per-point values, as arrays."""
     sec, nanosec = split_ns_array(seconds_to_ns_array(profile.times), "duration")
     values = (profile.tether_length, profile.cable_rate, profile.cable_accel, profile.tension)
-    return sec, nanosec, dict(zip(_POINT_ARRAYS, values))
+    return sec, nanosec, dict(zip(_POINT_ARRAYS, values, strict=True))
 
 
 def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -> JointTrajectory:
@@ -68,8 +68,10 @@ def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -
     msg.joint_names = [joint_name]
     sec, nanosec, values = _columns(profile)
     points = []
-    for s, ns, r, v, a, f in zip(sec.tolist(), nanosec.tolist(), *(x.tolist() for x in values.values())):
-        point = JointTrajectoryPoint(positions=(r,), velocities=(v,), accelerations=(a,), effort=(f,))
+    columns = (sec.tolist(), nanosec.tolist(), *(x.tolist() for x in values.values()))
+    for s, ns, r, v, a, f in zip(*columns, strict=True):
+        point = JointTrajectoryPoint(positions=(r,), velocities=(v,), accelerations=(a,),
+                                     effort=(f,))
         point.time_from_start.sec, point.time_from_start.nanosec = s, ns
         points.append(point)
     msg.points = points
@@ -89,11 +91,13 @@ def serialize_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id:
     out.uint32(1)
     out.string(joint_name)
     lengths = {name + "_length": 1 for name in _POINT_ARRAYS}
-    out.sequence(_POINT_FIELDS, dict(values, sec=sec, nanosec=nanosec, **lengths), int(profile.times.size))
+    out.sequence(_POINT_FIELDS, dict(values, sec=sec, nanosec=nanosec, **lengths),
+                 int(profile.times.size))
     return out.getvalue()
 
 
-def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float, joint_name: str = "") -> WinchProfile:
+def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float,
+                          joint_name: str = "") -> WinchProfile:
     """A WinchProfile from a JointTrajectory, validated.
 
     Parameters
@@ -151,7 +155,7 @@ def _profile(t, r, v, a, f, reduced_mass: float, stamp_seconds: float) -> WinchP
 
 @dataclass(frozen=True)
 class TrajectoryHead:
-    """What precedes the points of a serialized JointTrajectory (read in microseconds, whatever its size).
+    """What precedes the points of a serialized JointTrajectory (read in microseconds, any size).
 
     Attributes
     ----------
@@ -183,18 +187,21 @@ def read_joint_trajectory_head(data) -> TrajectoryHead:
     reader.string("header.frame_id")
     count = reader.uint32("joint_names length")
     if count > reader.remaining // 4:
-        raise ValueError(f"serialized JointTrajectory: {count} joint names do not fit in the message")
+        raise ValueError(f"serialized JointTrajectory: {count} joint names do not fit "
+                         "in the message")
     names = [reader.string(f"joint_names[{i}]") for i in range(count)]
     points = reader.uint32("points length")
     # A point is at least four sequence lengths and a Duration (24 bytes).
     if points > reader.remaining // 24:
         raise ValueError(f"serialized JointTrajectory truncated: {points} points do not fit in "
                          f"{reader.remaining} bytes")
-    return TrajectoryHead(stamp_ns=sec * NS_PER_S + nanosec, joint_names=names, points=points, _reader=reader)
+    return TrajectoryHead(stamp_ns=sec * NS_PER_S + nanosec, joint_names=names, points=points,
+                          _reader=reader)
 
 
-def profile_from_serialized(head: TrajectoryHead, reduced_mass: float, joint_name: str = "") -> WinchProfile:
-    """The WinchProfile of a serialized JointTrajectory whose head was read by :func:`read_joint_trajectory_head`.
+def profile_from_serialized(head: TrajectoryHead, reduced_mass: float,
+                            joint_name: str = "") -> WinchProfile:
+    """The WinchProfile of a serialized JointTrajectory (see :func:`read_joint_trajectory_head`).
 
     One-joint messages (what the planner sends) are decoded as numpy record arrays,
     in about a millisecond per 100000 points; other layouts point by point. Same
@@ -209,7 +216,9 @@ def profile_from_serialized(head: TrajectoryHead, reduced_mass: float, joint_nam
     if head.points == 0:
         raise ValueError("points must not be empty")
     reader = copy.copy(head._reader)
-    columns = _uniform_points(copy.copy(reader), head.points) if len(head.joint_names) == 1 else None
+    columns = None
+    if len(head.joint_names) == 1:
+        columns = _uniform_points(copy.copy(reader), head.points)
     if columns is None:
         columns = _points_one_by_one(reader, head.points, len(head.joint_names), j)
     ns, r, v, a, f = columns
@@ -217,7 +226,10 @@ def profile_from_serialized(head: TrajectoryHead, reduced_mass: float, joint_nam
 
 
 def _uniform_points(reader: CdrReader, count: int):
-    """(time ns, positions, velocities, accelerations, effort) of one-joint points; None for another layout."""
+    """(time ns, positions, velocities, accelerations, effort) of one-joint points.
+
+    None for another layout.
+    """
     try:
         blocks = reader.records(_POINT_FIELDS, count, "points")
     except ValueError:
@@ -236,7 +248,8 @@ def _points_one_by_one(reader: CdrReader, count: int, joints: int, j: int):
         for k, name in enumerate(_POINT_ARRAYS):
             n = reader.uint32(f"points[{i}].{name} length")
             if n > reader.remaining // 8:
-                raise ValueError(f"serialized JointTrajectory truncated: points[{i}].{name} has length {n}")
+                raise ValueError(f"serialized JointTrajectory truncated: points[{i}].{name} "
+                                 f"has length {n}")
             lengths.append(n)
             if n:
                 reader.align(8)
@@ -262,4 +275,5 @@ def setpoint_to_joint_state(joint_name: str, stamp_ns: int, position: float, vel
         Tether length (m), predicted cable rate (m/s), commanded tension (N).
     """
     return JointState(header=Header(stamp=time_from_ns(stamp_ns)), name=[joint_name],
-                      position=[float(position)], velocity=[float(velocity)], effort=[float(effort)])
+                      position=[float(position)], velocity=[float(velocity)],
+                      effort=[float(effort)])

@@ -1,4 +1,4 @@
-"""Child processes of the nodes' console scripts, as the demo and the integration tests run them."""
+"""Child processes of the nodes' console scripts, as the demo and the integration tests run."""
 
 from __future__ import annotations
 
@@ -8,17 +8,20 @@ import sys
 from pathlib import Path
 
 PLANNER_PARAMS_FILES = ("planner.yaml", "planner_runtime.yaml")
-"""The planner node's start-up parameter files (in config/), in order: the read-only parameters, then the
-runtime ones (the only file ``ros2 param load`` accepts without failures)."""
+"""The planner node's start-up parameter files (in config/), in order: the read-only parameters,
+then the runtime ones (the only file ``ros2 param load`` accepts without failures)."""
 
 
 def params_file_args(paths) -> list:
-    """``--params-file PATH`` for each of ``paths`` (None, an absent file, is skipped), after ``--ros-args``."""
+    """The ``--params-file PATH`` arguments (after ``--ros-args``) of ``paths``.
+
+    None (an absent file) is skipped.
+    """
     return [arg for path in paths if path is not None for arg in ("--params-file", str(path))]
 
 
 def console_command(script: str, module: str) -> list:
-    """Command of a console script: next to this Python (its venv), on PATH, or ``python -m module``."""
+    """Command of a console script: next to this Python (its venv), on PATH, or ``python -m``."""
     here = Path(sys.executable).parent / script
     if here.exists():
         return [str(here)]
