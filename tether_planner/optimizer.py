@@ -1,4 +1,4 @@
-"""Public entry points of the optimizer (``tether_planner.optimize``), under their historical module name."""
+"""Public entry points of the optimizer (``tether_planner.optimize``), under their historical name."""
 
 from .optimize import family, near_pass_distance, plan
 

@@ -96,7 +96,8 @@ def release_energy(state, orbit: ReferenceOrbit):
     """
     x = np.asarray(state, dtype=float)
     w = inertial_relative_velocity(x, orbit.omega)
-    return 0.5 * (w[..., 0] ** 2 + (orbit.speed + w[..., 1]) ** 2) - orbit.mu / (orbit.radius + x[..., 0])
+    kinetic = 0.5 * (w[..., 0] ** 2 + (orbit.speed + w[..., 1]) ** 2)
+    return kinetic - orbit.mu / (orbit.radius + x[..., 0])
 
 
 def delta_e_exact(state, orbit: ReferenceOrbit):

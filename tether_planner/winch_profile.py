@@ -135,9 +135,11 @@ class WinchProfile:
         for name in ("tether_length", "cable_rate", "cable_accel", "tension"):
             object.__setattr__(self, name, _frozen_array(name, getattr(self, name), t.size))
         if not (math.isfinite(self.reduced_mass) and self.reduced_mass > 0.0):
-            raise ValueError(f"reduced_mass must be a finite mass > 0 kg, got {self.reduced_mass!r}")
+            raise ValueError(f"reduced_mass must be a finite mass > 0 kg, "
+                             f"got {self.reduced_mass!r}")
         if not (math.isfinite(self.ejection_time) and self.ejection_time >= 0.0):
-            raise ValueError(f"ejection_time must be >= 0 s since the epoch, got {self.ejection_time!r}")
+            raise ValueError(f"ejection_time must be >= 0 s since the epoch, "
+                             f"got {self.ejection_time!r}")
 
     @property
     def tau(self) -> np.ndarray:
@@ -161,7 +163,8 @@ class WinchProfile:
         if t <= self.times[0]:
             return float(self.tether_length[0]), float(self.cable_rate[0]), float(self.tension[0])
         if t >= self.times[-1]:
-            return float(self.tether_length[-1]), float(self.cable_rate[-1]), float(self.tension[-1])
+            return (float(self.tether_length[-1]), float(self.cable_rate[-1]),
+                    float(self.tension[-1]))
         i = int(np.searchsorted(self.times, t, side="right")) - 1
         h = self.times[i + 1] - self.times[i]
         s = (t - self.times[i]) / h
@@ -201,7 +204,8 @@ class PayloadPath:
         for name in ("rho", "eta"):
             object.__setattr__(self, name, _frozen_array(name, getattr(self, name), t.size))
         if not (math.isfinite(self.ejection_time) and self.ejection_time >= 0.0):
-            raise ValueError(f"ejection_time must be >= 0 s since the epoch, got {self.ejection_time!r}")
+            raise ValueError(f"ejection_time must be >= 0 s since the epoch, "
+                             f"got {self.ejection_time!r}")
 
 
 def _evaluation(plan) -> PlanEvaluation:
@@ -210,7 +214,8 @@ def _evaluation(plan) -> PlanEvaluation:
     if ev is None:  # a failed plan (tether_planner.solution.PlanSolution) carries no evaluation
         raise InvalidProblem(f"the plan failed and has nothing to sample: {plan.message}")
     if not isinstance(ev, PlanEvaluation):
-        raise ValueError(f"plan must be a PlanSolution or PlanEvaluation, got {type(plan).__name__}")
+        raise ValueError(f"plan must be a PlanSolution or PlanEvaluation, "
+                         f"got {type(plan).__name__}")
     return ev
 
 
@@ -262,8 +267,8 @@ def sample_times(plan, rate_hz: float):
 
 def _hill_states(ev: PlanEvaluation, omega: float, times) -> np.ndarray:
     """States of a 'hill' plan at ``times`` from the dense numerical solution."""
-    arcs, _, solutions = integrate_plan(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega,
-                                        model="hill")
+    arcs, _, solutions = integrate_plan(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final,
+                                        omega, model="hill")
     index = _arc_index(arcs, times)
     out = np.empty((times.size, 4))
     for i, sol in enumerate(solutions):
@@ -326,8 +331,8 @@ def plan_kinematics(plan, times):
                              pos / np.where(at_origin, 1.0, r)[:, None])
         r_dot = np.einsum("ij,ij->i", direction, vel)
         r_ddot = np.where(at_origin, np.einsum("ij,ij->i", direction, a),
-                          (np.einsum("ij,ij->i", vel, vel) + np.einsum("ij,ij->i", pos, a) - r_dot**2)
-                          / np.where(at_origin, 1.0, r))
+                          (np.einsum("ij,ij->i", vel, vel) + np.einsum("ij,ij->i", pos, a)
+                           - r_dot**2) / np.where(at_origin, 1.0, r))
     return x, r, r_dot, r_ddot, tau
 
 
@@ -364,7 +369,8 @@ def sample_plan(plan, rate_hz: float, reduced_mass: float, ejection_time: float 
     return profile, path
 
 
-def build_winch_profile(plan, rate_hz: float, reduced_mass: float, ejection_time: float = 0.0) -> WinchProfile:
+def build_winch_profile(plan, rate_hz: float, reduced_mass: float,
+                        ejection_time: float = 0.0) -> WinchProfile:
     """The winch profile of a plan; see :func:`sample_plan`."""
     return sample_plan(plan, rate_hz, reduced_mass, ejection_time)[0]
 
