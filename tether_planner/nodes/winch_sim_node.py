@@ -191,9 +191,8 @@ class WinchSimNode(NamedParameterReasons, Node):
 
     # ---- parameters -----------------------------------------------------------------
 
-    @property
     def settings(self) -> WinchSimSettings:
-        """The typed snapshot of the current parameters."""
+        """The typed snapshot of the current parameters (as PlannerNode.settings)."""
         return self._param_layer.snapshot
 
     def _after_set_parameters(self, previous: WinchSimSettings, settings: WinchSimSettings,
@@ -245,7 +244,7 @@ class WinchSimNode(NamedParameterReasons, Node):
             if head.stamp_ns:
                 now = self._now_ns() / NS_PER_S
                 check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now,
-                                self.settings.time_scale)
+                                self.settings().time_scale)
                 check_not_started_late(head.stamp_ns / NS_PER_S, now)
         except ValueError as exc:  # ProfileRejected included
             self._reject(f"winch profile rejected: {exc}")
@@ -334,7 +333,7 @@ class WinchSimNode(NamedParameterReasons, Node):
                 self.get_logger().warning(f"plan {replaced.plan_id} replaced in flight: "
                                           f"{summary_message(replaced)}")
                 self._publish_tracking(replaced)
-            self._sim_clock = _Clock(start_ns, 0.0, self.settings.time_scale)
+            self._sim_clock = _Clock(start_ns, 0.0, self.settings().time_scale)
         self.get_logger().info(f"plan {planned.plan_id}: ejected at v0={planned.v0:g} m/s, "
                                f"theta0={planned.theta0:g} rad; "
                                f"release in {pending.profile.duration:g} s")
@@ -388,7 +387,7 @@ class WinchSimNode(NamedParameterReasons, Node):
     def _publish_tracking(self, report=None) -> None:
         with self._lock:
             report = self._follower.report() if report is None else report
-            values = dict(report.to_dict(), time_scale=self.settings.time_scale,
+            values = dict(report.to_dict(), time_scale=self.settings().time_scale,
                           last_rejection=self._last_rejection, input_status=self._input_status)
             if self._sim_clock is not None:
                 values["ejection_stamp_ns"] = self._sim_clock.clock_ns
