@@ -108,3 +108,16 @@ def test_planner_settings_are_the_core_problem():
 def test_shared_qos():
     assert (LATCHED_QOS.depth, STREAM_QOS.depth) == (1, 10)
     assert LATCHED_QOS.durability != STREAM_QOS.durability
+
+
+def test_winch_sim_settings_are_the_core_winch_and_tolerances():
+    from tether_planner.nodes.parameters import winch_sim_parameters, winch_sim_settings
+    from tether_planner.trajectory_follower import Tolerances
+    from tether_planner.winch_dynamics import WinchParameters
+
+    values = {spec.name: spec.default for spec in winch_sim_parameters("tether_winch")}
+    settings = winch_sim_settings(values)
+    assert settings.winch == WinchParameters() and settings.tolerances == Tolerances()
+    assert settings.chunk == values["time_scale"] / values["update_rate"]
+    with pytest.raises(ValueError, match="tolerance goal must be in"):
+        winch_sim_settings(dict(values, **{"constraints.tether_winch.goal": -1.0}))
