@@ -171,6 +171,8 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     """
     k, n = z_batch.shape
     h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(n)
+    if getattr(model, "exact_gradient", False):
+        return _gradient_stencil_derivatives(model, sign, z_batch, h, points)
     pattern, pairs = _hessian_pattern(n)
     pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
     extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
@@ -180,6 +182,26 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
     result = (f[:, 0], grads, hessians, peak)
     return result if points is None else result + (values[pts.shape[0]:],)
+
+
+def _gradient_stencil_derivatives(model: PlanModel, sign: float, z_batch, h, points=None):
+    """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``): the gradient at each
+    row, the Hessian by central differences of the gradients at z +/- h_j e_j (2n + 1 plans per row
+    instead of the 2n^2 + 1 of the value stencil), symmetrised; ``peak`` compares the value with the 2n
+    neighbours."""
+    k, n = z_batch.shape
+    offsets = np.vstack([np.zeros((1, n)), np.eye(n), -np.eye(n)])
+    pts = (z_batch[:, None, :] + offsets[None, :, :] * h[:, None, :]).reshape(-1, n)
+    values, grads = model.energy_gradient(pts)
+    f, g = sign * values.reshape(k, 2 * n + 1), sign * grads.reshape(k, 2 * n + 1, n)
+    hess = np.swapaxes((g[:, 1:n + 1] - g[:, n + 1:]) / (2.0 * h[:, :, None]), 1, 2)
+    hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
+    peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
+    result = (f[:, 0], g[:, 0], hess, peak)
+    if points is None:
+        return result
+    extra = np.asarray(points).reshape(-1, n)
+    return result + (sign * model.energy_gain(extra) if extra.size else np.zeros(0),)
 
 
 def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
@@ -353,14 +375,20 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # restart with a fresh scaling when the curvature has moved on.
     z = np.asarray(z0, dtype=float)
     nit = 0
+    eq = np.array([i for i, c in enumerate(conditions) if c.kind == "eq"], dtype=int)
+    ineq = np.array([i for i, c in enumerate(conditions) if c.kind != "eq"], dtype=int)
     for _ in range(SLSQP_RESTARTS):
         _, _, hess, _ = stencil_derivatives(model, sign, z[None])
         scale = abs(evaluate_at(z)[0]) + 1.0
         d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
-        constraints = [{"type": "ineq", "fun": lambda y: _order_values(y / d), "jac": lambda y: _order_jac(n) / d}]
-        for i, c in enumerate(conditions):
-            constraints.append({"type": c.kind, "fun": lambda y, i=i: evaluate_at(y / d)[2][i],
-                                "jac": lambda y, i=i: evaluate_at(y / d)[3][i] / d})
+        # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python calls
+        # cost far more than the evaluations themselves.
+        constraints = [{"type": "ineq",
+                        "fun": lambda y: np.r_[_order_values(y / d), evaluate_at(y / d)[2][ineq]],
+                        "jac": lambda y: np.vstack([_order_jac(n), evaluate_at(y / d)[3][ineq]]) / d}]
+        if eq.size:
+            constraints.append({"type": "eq", "fun": lambda y: evaluate_at(y / d)[2][eq],
+                                "jac": lambda y: evaluate_at(y / d)[3][eq] / d})
         res = minimize(lambda y: evaluate_at(y / d)[0] / scale, z * d,
                        jac=lambda y: evaluate_at(y / d)[1] / scale / d, method="SLSQP", constraints=constraints,
                        options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14})
@@ -524,7 +552,9 @@ def _order_values(z):
     return arc_fractions(z) - MIN_ARC_FRACTION
 
 
+@functools.lru_cache(maxsize=None)
 def _order_jac(n):
+    """Jacobian (n, n) of :func:`_order_values` (constant; cached, read-only)."""
     k = n - 1
     jac = np.zeros((k + 1, n))
     for i in range(k + 1):
@@ -532,6 +562,7 @@ def _order_jac(n):
             jac[i, 1 + i] = 1.0
         if i > 0:
             jac[i, i] = -1.0
+    jac.flags.writeable = False
     return jac
 
 

@@ -24,7 +24,7 @@ from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, converged, feasible, near_pass_distance, physical_derivatives, refine, verified,
+                    best_of, feasible, near_pass_distance, physical_derivatives, rank, refine, verified,
                     with_violations)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
@@ -108,17 +108,22 @@ def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_
     elif near_pass:
         verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
                     "Delta E is not smooth there; keep_out_radius avoids it)")
+    # A feasible plan is a plan the winch can fly: it is returned as OK whatever the local solver's
+    # convergence, which the message (and 'converged' in the report) states.
     if not is_feasible:
         status = "INFEASIBLE"
         message = "infeasible: " + ", ".join(
             f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
             else "infeasible: switching times out of order"
+        message += f" ({note})"
     elif degenerate(result.z):
-        status = "NOT_CONVERGED"
-        message = (f"not converged: an arc of the {n_arcs}-tension-arc plan shrank to zero length "
-                   "(a structure with fewer arcs does at least as well)")
+        status = "OK"
+        message = (f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
+                   f"length (a structure with fewer arcs does about as well) ({note}); {verdict}")
     elif not result.success:
-        status, message = "NOT_CONVERGED", f"not converged: {result.message}"
+        status = "OK"
+        message = (f"feasible, not converged ({result.message}): the best plan found, without a converged "
+                   f"local solver's evidence ({note}); {verdict}")
     else:
         status = "OK"
         message = f"converged ({note}); {verdict}"
@@ -180,20 +185,20 @@ def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutco
                 if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
 
 
-def _verified_choice(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> tuple:
-    """The plan to report, and a note: the best converged feasible plan when the best feasible plan's
-    local solver did not converge (its value is reported in the note and in ``structures_tried``), so
-    an OK status always comes with optimality evidence; the chosen one otherwise."""
-    if not feasible(chosen.result) or converged(chosen.result):
-        return chosen, ""
-    verified = [o for o in outcomes if feasible(o.result) and converged(o.result)]
-    if not verified:
-        return chosen, ""
-    alternative = _fewest_arcs_among_best(problem, verified)
-    gain = (chosen.result.value - alternative.result.value) / max(abs(alternative.result.value), 1.0)
-    return alternative, (f"; a feasible {chosen.tension_arcs}-tension-arc plan worth {gain:+.2%} more "
-                         f"({chosen.result.value:.6g} J/kg) was found, but its local solver did not converge "
-                         f"({chosen.result.message})")
+def _flyable(result: LocalResult) -> bool:
+    """Feasible, and no collapsed arc left once the collapsed inner arcs are dropped.
+
+    A collapsed last tension arc is a release after a long coast: in free flight the orbital energy
+    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of km
+    out, with an unlimited tether), not a better plan; the search does not choose such plans.
+    """
+    return feasible(result) and not degenerate(drop_collapsed_arcs(result.z))
+
+
+def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
+    """The best flyable plan over the structures (fewest arcs among equals, a converged one among
+    near-equals), whatever its optimality evidence says: that is reported, not ranked."""
+    return _fewest_arcs_among_best(problem, [o for o in outcomes if _flyable(o.result)] or outcomes)
 
 
 def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome,
@@ -215,48 +220,104 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
                             outcome.solve_time + time.perf_counter() - t0)
 
 
-def _hill_refinement(problem: LoftingProblem, model: PlanModel, paper: LocalResult, budget: Budget) -> tuple:
-    """The paper-model plan refined under the full Hill model (Eq. 3), within the budget.
+HILL_NOT_DONE = "Hill refinement not done"
+"""Start of the message of a Hill-model plan that is the paper-model plan flown in the Hill model."""
+HILL_SEARCH_SHARE = 0.6
+"""Share of the time budget the paper-model structure search may use when the plan is for the Hill model:
+the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
 
-    When the budget ends the refinement, the paper-model plan itself is reported as flown in
-    the Hill model (its side conditions checked there). Returns the result and a note.
+
+def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
+    """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
+    choice, then each structure's best plan from the best (feasible first, then Delta E in the paper model)
+    down, with arcs collapsed to the minimum length removed (such a plan belongs to the structure with fewer
+    arcs), distinct rows only."""
+    starts = {}
+    ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
+    for z in [chosen.result.z] + [o.result.z for o in ranked]:
+        z = drop_collapsed_arcs(z)
+        rows = starts.setdefault(z.size // 2, [])
+        if not any(np.array_equal(z, row) for row in rows):
+            rows.append(np.asarray(z, dtype=float))
+    return starts
+
+
+def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes,
+                     budget: Budget) -> tuple:
+    """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
+
+    The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
+    basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
+    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best Hill result is kept
+    (feasible first, then Delta E, a converged one within VALUE_TIE; fewer tension arcs within STRUCTURE_TIE:
+    as in :func:`_choice` a better feasible plan is not traded for a converged one). When the budget ends the
+    refinement before the first structure is done, the paper-model plan itself is reported as flown in
+    the Hill model (its side conditions checked there). Returns the result, its number of tension arcs
+    and a note.
     """
+    starts = _hill_starts(problem, chosen, outcomes)
+    done = []
     model.spent = budget.spent
     try:
-        return refine(model, problem, paper.z, spent=budget.spent), "; refined under the full Hill model"
+        for i, n_arcs in enumerate(starts):
+            # Each structure's share of what is left: once it is used, refine starts no further constrained
+            # run (the one running completes unless the whole budget ends), so no structure starves the next.
+            share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (len(starts) - i)
+
+            def share_spent(share_end=share_end) -> bool:
+                return budget.spent() or time.perf_counter() >= share_end
+
+            t0 = time.perf_counter()
+            result = refine(model, problem, np.array(starts[n_arcs]), spent=share_spent)
+            if math.isfinite(result.value):   # not a plan whose flight in Eq. 3 fails (NaN)
+                done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
     except BudgetSpent:
-        model.spent = None
-        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
-        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                       message=f"Hill refinement not done: {budget.reason}"), \
-            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+        pass
     finally:
         model.spent = None
+    if not done:
+        paper = chosen.result
+        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
+        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
+                       message=f"{HILL_NOT_DONE}: {budget.reason}"), paper.z.size // 2, \
+            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+    done.sort(key=lambda o: o.tension_arcs)
+    best = _fewest_arcs_among_best(problem, done)
+    count = sum(len(starts[o.tension_arcs]) for o in done)
+    note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
+    if len(done) > 1:
+        note += f" with {', '.join(str(o.tension_arcs) for o in done)} " \
+                f"tension arcs (best in the Hill model: {best.tension_arcs})"
+    if len(done) < len(starts):
+        note += f"; the Hill refinement stopped after {len(done)} of {len(starts)} structures: {budget.reason}"
+    return best.result, best.tension_arcs, note
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
-    outcomes = search(paper_problem, paper_model, max_arcs, budget)
-    chosen = _fewest_arcs_among_best(paper_problem, outcomes)
-    if degenerate(chosen.result.z) and not budget.spent():
-        chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, budget)
-    chosen, unverified = _verified_choice(paper_problem, chosen, outcomes)
+    search_budget = Budget(HILL_SEARCH_SHARE * problem.max_solve_time, budget.should_stop) \
+        if problem.model == "hill" else budget
+    outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
+    chosen = _choice(paper_problem, outcomes)
+    if degenerate(chosen.result.z) and not search_budget.spent():
+        chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, search_budget)
     best = chosen.result
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
-    note = chosen.note + unverified
+    note = chosen.note
     if len(outcomes) > 1:
         note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
     if len(outcomes) < max_arcs:
-        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {budget.reason}"
-    elif budget.reason:
-        note += f"; the last structure's search was cut short: {budget.reason}"
+        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {search_budget.reason}"
+    elif search_budget.reason:
+        note += f"; the last structure's search was cut short: {search_budget.reason}"
+    n_arcs = chosen.tension_arcs
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best, how = _hill_refinement(problem, model, best, budget)
+        best, n_arcs, how = _hill_refinement(problem, model, chosen, outcomes, budget)
         note += how
-    return _assemble(problem, best, model, chosen.tension_arcs, note, tried, t0)
+    return _assemble(problem, best, model, n_arcs, note, tried, t0)
 
 
 def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
