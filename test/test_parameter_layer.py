@@ -99,7 +99,7 @@ def test_concurrent_changes_never_combine_into_an_invalid_set(layered):
 def test_planner_settings_are_the_core_problem():
     values = {spec.name: spec.default for spec in PARAMETERS}
     settings = planner_settings(values)
-    assert settings.problem == LoftingProblem()
+    assert settings.problem == LoftingProblem(model="hill")  # the node plans in Eq. 3 by default
     assert (settings.joint_name, settings.frame_id) == ("tether_winch", "orbiter_lvlh")
     with pytest.raises(ValueError, match="frame_id must be a non-empty string"):
         planner_settings(dict(values, frame_id=" "))
