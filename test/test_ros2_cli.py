@@ -154,8 +154,9 @@ def test_readme_commands(session):
     assert "frame_id: orbiter_lvlh" in echoed["payload_path"]
     assert first["plan_id"] in echoed["plan_report"]
     assert "- tether_winch" in echoed["setpoint"]
-    # The last plan, after `param load` of the runtime file, is the paper's case again.
-    paper = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0)).to_json_dict()
+    # The last plan, after `param load` of the runtime file, is the paper's case again (planned in
+    # the Hill model, the runtime file's and the node's default).
+    paper = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, model="hill")).to_json_dict()
     for got in (first, last):
         assert got["status"] == "OK"
         assert got["delta_e_j_kg"] == pytest.approx(paper["delta_e_j_kg"], rel=1e-9)
