@@ -21,8 +21,8 @@ Test tiers (markers; ``make test`` runs them all):
 * ``ros``: starts ROS 2 nodes (set by the modules themselves, ``pytestmark``);
 * ``reliability``: the fuzz, load, fault, size and network tests of docs/reliability.md
   (:data:`RELIABILITY_MODULES`);
-* ``slow``: a test that takes more than about a second here (:data:`SLOW_TESTS`, or
-  ``@pytest.mark.slow`` on the test).
+* ``slow``: a test that takes more than about a second here (:data:`SLOW_TESTS`, a user
+  of a :data:`SLOW_FIXTURES` fixture, or ``@pytest.mark.slow`` on the test).
 
 The unit tier is everything else: ``make unit``, i.e.
 ``pytest test -m "not ros and not slow and not reliability"``.
@@ -100,13 +100,8 @@ RELIABILITY_MODULES = frozenset({
 })
 
 #: Tests measured at more than about 1 s each on the 2-core machine (module::function,
-#: every parametrization), kept out of the unit tier, and every user of a slow module
-#: fixture (test_structure_search's auto_plans). test/test_tiers.py checks the names.
+#: every parametrization), kept out of the unit tier. test/test_tiers.py checks the names.
 SLOW_TESTS = frozenset({
-    'test_structure_search::test_keep_out_holds_on_every_returned_plan',
-    'test_structure_search::test_auto_is_at_least_every_fixed_structure',
-    'test_structure_search::test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use',
-    'test_structure_search::test_auto_does_not_stop_at_a_certified_single_arc',
     'test_hill_arc::test_long_tension_arcs_match_solve_ivp',
     'test_hill_arc::test_extremes_match_dense_solve_ivp_with_brentq',
     'test_hill_arc::test_issue_case_sampled_estimate_was_off',
@@ -126,7 +121,12 @@ SLOW_TESTS = frozenset({
     'test_cli_optimize::test_figures_writes_four_pngs_and_the_csvs',
     'test_optimizer::test_side_conditions_hold_at_the_result',
     'test_carlson::test_rf_matches_scipy',
+    'test_hill_plan::test_hill_auto_starts_from_every_structure',
 })
+
+#: Fixtures that take more than a few seconds (the structure search's auto plans): every
+#: test using one is slow.
+SLOW_FIXTURES = frozenset({'auto_plans'})
 
 
 def pytest_configure(config):
@@ -145,7 +145,8 @@ def pytest_collection_modifyitems(config, items):
         module = item.path.stem
         if module in RELIABILITY_MODULES:
             item.add_marker(pytest.mark.reliability)
-        if f'{module}::{getattr(item, "originalname", item.name)}' in SLOW_TESTS:
+        name = f'{module}::{getattr(item, "originalname", item.name)}'
+        if name in SLOW_TESTS or SLOW_FIXTURES & set(getattr(item, 'fixturenames', ())):
             item.add_marker(pytest.mark.slow)
 
 

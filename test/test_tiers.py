@@ -21,3 +21,9 @@ def test_every_tier_entry_names_an_existing_test():
 
 def test_conftest_is_importable_as_a_module():
     assert importlib.util.find_spec("conftest") is not None
+
+
+def test_slow_fixtures_exist():
+    sources = "".join(p.read_text() for p in TEST_DIR.glob("test_*.py"))
+    for fixture in conftest.SLOW_FIXTURES:
+        assert f"def {fixture}(" in sources, fixture
