@@ -78,6 +78,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .errors import NumericalFailure
 from .free_arc import cw_transition_matrix
 from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
 from .orbit import ReferenceOrbit, delta_e_gradient
@@ -207,7 +208,7 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     phi = np.swapaxes((ends[:, 1:5] - ends[:, 5:]) / (2.0 * step[:, :, None]), 1, 2)
     if not np.isfinite(phi).all():
         # E.g. a tension arc starting at r = 0, where the tether direction is undefined.
-        raise ArithmeticError("transition matrix of a paper-model tension arc is not finite")
+        raise NumericalFailure("transition matrix of a paper-model tension arc is not finite")
     bounds = np.cumsum([0] + [np.count_nonzero(q) + 1 for q in sels])
     maps, closure = {}, 0.0
     for k, i in enumerate(arcs_in):
@@ -235,7 +236,7 @@ def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
     starts = (arc_start_states if model == "paper" else hill_arc_start_states)(
         [theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
     if not np.isfinite(starts).all():
-        raise ArithmeticError("a Hill-model tension arc of the plan runs into the orbiter")
+        raise NumericalFailure("a Hill-model tension arc of the plan runs into the orbiter")
     return starts
 
 

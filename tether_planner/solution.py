@@ -12,6 +12,9 @@ from typing import ClassVar
 
 import numpy as np
 
+from .errors import PlanStatus
+from .schema import EVALUATION_EXTRA_KEYS, EVALUATION_KEYS, key_map
+
 
 def _json_number(value):
     # numpy scalars are not bool/int subclasses: np.bool_ would become 0.0/1.0 and
@@ -112,21 +115,9 @@ class PlanEvaluation:
     apogee_radius: float
     perigee_radius: float
 
-    _JSON_KEYS: ClassVar[dict] = {
-        "theta0": "theta0_rad", "switch_times": "switch_times_s", "t_final": "t_final_s",
-        "tau_max": "tau_max_m_s2", "v0": "v0_m_s", "model": "model", "release_state": "release_state",
-        "delta_e": "delta_e_j_kg", "delta_e_exact": "delta_e_exact_j_kg",
-        "release_speed": "release_speed_m_s", "max_reel_in_speed": "max_reel_in_speed_m_s",
-        "release_cable_rate": "release_cable_rate_m_s", "max_tether_length": "max_tether_length_m",
-        "time_under_tension": "time_under_tension_s", "apogee_radius": "apogee_radius_m",
-        "perigee_radius": "perigee_radius_m",
-    }
-    _EXTRA_KEYS: ClassVar[dict] = {
-        "orbit_period": "orbit_period_s", "peak_reel_in_time": "peak_reel_in_time_s",
-        "peak_reel_in_radius": "peak_reel_in_radius_m", "release_separation": "release_separation_m",
-        "min_separation_under_tension": "min_separation_under_tension_m",
-        "min_separation_after_exit": "min_separation_after_exit_m",
-    }
+    # attribute -> JSON key (tether_planner.schema holds the names, units and descriptions).
+    _JSON_KEYS: ClassVar[dict] = key_map(EVALUATION_KEYS)
+    _EXTRA_KEYS: ClassVar[dict] = key_map(EVALUATION_EXTRA_KEYS)
 
     def to_json_dict(self, extras: bool = False) -> dict:
         """The ``tether-plan evaluate --json`` object; ``extras`` adds the report-only keys."""
@@ -140,16 +131,17 @@ class PlanSolution:
 
     Attributes
     ----------
-    evaluation : PlanEvaluation
-        The plan and its metrics.
+    evaluation : PlanEvaluation or None
+        The plan and its metrics; None when the optimizer failed before it had a plan (status
+        NOT_CONVERGED, the message says why): a failed plan carries no numbers to fly.
     objective : str
         'loft' or 'deorbit'.
     success : bool
         The optimizer converged (gradient of the Lagrangian small, steps small).
     feasible : bool
         Every imposed side condition holds within tolerance.
-    status : str
-        'OK', 'INFEASIBLE' or 'NOT_CONVERGED'.
+    status : PlanStatus
+        OK, INFEASIBLE or NOT_CONVERGED (a ``str`` Enum: ``status == 'OK'`` holds for OK).
     message : str
         Human-readable outcome, naming the violated condition when infeasible.
     violated : tuple of str
@@ -196,19 +188,31 @@ class PlanSolution:
     certificate: dict = field(default_factory=dict)
     extra: dict = field(default_factory=dict)
 
+    def __post_init__(self):
+        object.__setattr__(self, "status", PlanStatus(self.status))
+        if self.evaluation is None and self.status is not PlanStatus.NOT_CONVERGED:
+            raise ValueError(f"a {self.status} plan must carry its evaluation")
+
     @property
     def converged(self) -> bool:
         """Alias of ``success`` under the CLI's name."""
         return self.success
 
     def to_json_dict(self) -> dict:
-        """The ``tether-plan optimize --json`` object (also the service's message)."""
-        out = self.evaluation.to_json_dict(extras=True)
+        """The ``tether-plan optimize --json`` object (also the service's message).
+
+        Without an evaluation (a failed plan) the evaluation's keys are there, null.
+        """
+        if self.evaluation is None:
+            keys = {**PlanEvaluation._JSON_KEYS, **PlanEvaluation._EXTRA_KEYS}
+            out = dict.fromkeys(keys.values())
+        else:
+            out = self.evaluation.to_json_dict(extras=True)
         out.update({
             "objective": self.objective,
             "converged": bool(self.success),
             "feasible": bool(self.feasible),
-            "status": self.status,
+            "status": self.status.value,
             "iterations": int(self.nit),
             "evaluations": int(self.nfev),
             "gradient_norm": _json_number(self.gradient_norm),
@@ -218,7 +222,8 @@ class PlanSolution:
             "message": self.message,
             "violated": list(self.violated),
             "tension_arcs": int(self.tension_arcs),
-            "structures_tried": [{k: _json_value(v) for k, v in s.items()} for s in self.structures_tried],
+            "structures_tried": [{k: _json_value(v) for k, v in s.items()}
+                                 for s in self.structures_tried],
         })
         out.update({k: _json_value(v) for k, v in self.certificate.items()})
         out.update({k: _json_value(v) for k, v in self.extra.items()})

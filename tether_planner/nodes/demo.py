@@ -359,6 +359,8 @@ def comparison_columns(plan: dict) -> list:
     if plan["model"] == "paper":
         return [("Hill, same plan", hill_reference(plan))]
     paper = paper_model_plan(plan)
+    if paper is None:  # the paper-model optimizer failed: a failed plan has no numbers to show
+        return []
     flown = evaluate(paper.theta0, paper.switch_times, v0=paper.v0, tau_max=paper.tau_max, t_final=paper.t_final,
                      orbit_period=plan["orbit_period_s"], model="hill")
     return [("paper-model plan", paper), ("paper plan, Hill", flown)]
