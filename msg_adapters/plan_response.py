@@ -29,6 +29,7 @@ ERROR_CODES = (INVALID_PARAMETERS, INFEASIBLE, NOT_CONVERGED)
 
 ERROR_CODE_OF = {
     PlanStatus.OK: None,
+    PlanStatus.FEASIBLE: None,
     PlanStatus.INFEASIBLE: INFEASIBLE,
     PlanStatus.NOT_CONVERGED: NOT_CONVERGED,
     InvalidProblem: INVALID_PARAMETERS,
@@ -49,8 +50,8 @@ def compact_json(value) -> str:
 def error_for_status(status) -> str | None:
     """Error code of a PlanSolution status (PlanStatus or its str).
 
-    OK -> None; an unknown string, which no PlanSolution holds, -> NOT_CONVERGED (it is no
-    success).
+    OK and FEASIBLE (a plan to fly) -> None; an unknown string, which no PlanSolution
+    holds, -> NOT_CONVERGED (it is no success).
     """
     return ERROR_CODE_OF.get(status, NOT_CONVERGED)
 

@@ -29,7 +29,7 @@ DOC_RANGES = {
 PROBLEM_NUMBERS = ("v0", "tau_max", "t_final", "orbit_period")
 SIDE_NUMBERS = ("min_release_separation", "max_tether_length", "max_reel_speed", "min_tension_separation")
 SIDE_FLAGS = ("zero_release_cable_rate", "release_tangent")
-STATUSES = {"OK", "INFEASIBLE", "NOT_CONVERGED"}
+STATUSES = {"OK", "FEASIBLE", "INFEASIBLE", "NOT_CONVERGED"}
 
 FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
@@ -179,8 +179,9 @@ def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
     assert isinstance(solution, PlanSolution)
     assert solution.status in STATUSES
     assert solution.message.strip()
-    if solution.status == "OK":
-        assert solution.feasible and solution.success
+    if solution.status in ("OK", "FEASIBLE"):
+        # Status and 'converged' agree: OK converged, FEASIBLE did not; both are plans to fly.
+        assert solution.feasible and solution.success == (solution.status == "OK")
         assert math.isfinite(solution.evaluation.delta_e)
     if solution.status == "INFEASIBLE":
         assert solution.violated, solution.message

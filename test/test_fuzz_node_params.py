@@ -172,7 +172,9 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
         node.set_parameters([Parameter(name, value=default)])
     body = json.loads(response.message)
     if response.success:
-        assert body["status"] == "OK" and body["plan_id"]
+        # A plan to fly: OK (converged) or FEASIBLE (not converged); status and 'converged' agree.
+        assert body["status"] in ("OK", "FEASIBLE") and body["plan_id"]
+        assert body["converged"] == (body["status"] == "OK")
     else:
         assert body["error"] in ERROR_CODES and body["message"].strip()
         assert "sampling the plan failed" not in body["message"], "an accepted parameter set failed to publish"

@@ -164,10 +164,11 @@ def test_time_budget_bounds_the_hill_refinement_too():
 @pytest.mark.parametrize("case", CASES)
 def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
     """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
-    plan is worth at least every structure's converged feasible plan, and says when its own solver did
-    not converge."""
+    plan is worth at least every structure's converged feasible plan; OK when its own solver converged,
+    FEASIBLE (and the message says so) when it did not."""
     sol = auto_plans[case]
-    assert sol.feasible and sol.status == "OK"
-    assert ("not converged" in sol.message) == (not sol.success or "shrank" in sol.message)
+    assert sol.feasible and sol.status in ("OK", "FEASIBLE")
+    assert (sol.status == "OK") == sol.success
+    assert ("not converged" in sol.message) == (sol.status == "FEASIBLE")
     verified = [s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]]
     assert sol.evaluation.delta_e >= max(verified) * (1 - 1e-9)

@@ -13,7 +13,7 @@ import json
 import math
 import sys
 
-from .errors import InvalidProblem, PlanStatus
+from .errors import FLYABLE, InvalidProblem
 from .evaluation import evaluate
 from .optimizer import family, plan
 from .problem import (
@@ -201,7 +201,8 @@ def register_optimize(subparsers) -> None:
     """``tether-plan optimize``: the optimal plan for one mission."""
     p = subparsers.add_parser("optimize", help="optimal ejection angle and switching times for one mission",
                               description="Optimize the plan (Delta E, Eq. 25) and print it with its metrics. "
-                                          "Exit status 0 when converged and feasible, 1 otherwise.")
+                                          "Exit status 0 for a feasible plan (status OK, or FEASIBLE: the best "
+                                          "plan found, its local solver not converged), 1 otherwise.")
     add_mission_arguments(p)
     add_planning_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of a table")
@@ -209,7 +210,7 @@ def register_optimize(subparsers) -> None:
 
 
 def run_optimize(args) -> int:
-    """Handle ``optimize``: 0 for an OK plan, 1 if infeasible or not converged, 2 if refused."""
+    """Handle ``optimize``: 0 for a feasible plan (OK or FEASIBLE), 1 if infeasible or not converged, 2 if refused."""
     try:
         problem = problem_from_mapping(vars(args))
     except InvalidProblem as exc:  # a rule across arguments (argparse checked each one alone)
@@ -219,7 +220,7 @@ def run_optimize(args) -> int:
         print(json.dumps(solution.to_json_dict(), allow_nan=False))
     else:
         print(solution_table(solution))
-    return 0 if solution.status == PlanStatus.OK else 1
+    return 0 if solution.status in FLYABLE else 1
 
 
 def solution_table(solution) -> str:
@@ -249,7 +250,7 @@ def register_family(subparsers) -> None:
     p = subparsers.add_parser("family", help="optimal plans for several release times (continuation in T_f)",
                               description="One optimal plan per T_f, each warm-started from the previous "
                                           "(the paper's continuation). Progress bar on stderr. Exit status 0 "
-                                          "when every plan is converged and feasible, 1 otherwise.")
+                                          "when every plan is feasible (OK or FEASIBLE), 1 otherwise.")
     add_mission_arguments(p, t_final=False)
     p.add_argument("--t-final-min", required=True, nargs="+", type=ranged_float("t_final_min", *T_FINAL_MIN_RANGE),
                    help="release times T_f (min), in [%g, %g], visited in the given order" % T_FINAL_MIN_RANGE)
@@ -280,7 +281,7 @@ def run_family(args) -> int:
             print(json.dumps(sol.to_json_dict(), allow_nan=False))
     else:
         print(family_table(solutions, t_finals))
-    return 0 if all(s.status == PlanStatus.OK for s in solutions) else 1
+    return 0 if all(s.status in FLYABLE for s in solutions) else 1
 
 
 FAMILY_COLUMNS = (

@@ -24,6 +24,9 @@ class PlanStatus(str, Enum):
 
     OK = "OK"
     """Converged and feasible."""
+    FEASIBLE = "FEASIBLE"
+    """Feasible, the best plan the search found, but its local solver did not converge: a plan the
+    winch can fly, without the optimality evidence of OK (the message says why)."""
     INFEASIBLE = "INFEASIBLE"
     """A side condition cannot be met; the message names it."""
     NOT_CONVERGED = "NOT_CONVERGED"
@@ -36,6 +39,11 @@ class PlanStatus(str, Enum):
 
     def __format__(self, spec: str) -> str:
         return format(self.value, spec)
+
+
+FLYABLE = frozenset({PlanStatus.OK, PlanStatus.FEASIBLE})
+"""The statuses of a plan the winch can fly: the service answers success and publishes it, the CLI
+exits 0."""
 
 
 class PlannerError(Exception):

@@ -87,7 +87,7 @@ SOLUTION_KEYS = (
     Key("objective", "", "loft or deorbit", "objective"),
     Key("converged", "", "the optimizer converged", "success"),
     Key("feasible", "", "every imposed side condition holds", "feasible"),
-    Key("status", "", "OK, INFEASIBLE or NOT_CONVERGED", "status"),
+    Key("status", "", "OK, FEASIBLE, INFEASIBLE or NOT_CONVERGED", "status"),
     Key("iterations", "", "optimizer iterations", "nit"),
     Key("evaluations", "", "plans propagated", "nfev"),
     Key("gradient_norm", "", "norm of the projected gradient (J/kg per unit parameter)",

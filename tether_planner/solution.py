@@ -141,7 +141,8 @@ class PlanSolution:
     feasible : bool
         Every imposed side condition holds within tolerance.
     status : PlanStatus
-        OK, INFEASIBLE or NOT_CONVERGED (a ``str`` Enum: ``status == 'OK'`` holds for OK).
+        OK, FEASIBLE, INFEASIBLE or NOT_CONVERGED (a ``str`` Enum: ``status == 'OK'`` holds for
+        OK; FEASIBLE is a feasible plan whose local solver did not converge).
     message : str
         Human-readable outcome, naming the violated condition when infeasible.
     violated : tuple of str

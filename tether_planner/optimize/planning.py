@@ -108,28 +108,31 @@ def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_
     elif near_pass:
         verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
                     "Delta E is not smooth there; keep_out_radius avoids it)")
-    # A feasible plan is a plan the winch can fly: it is returned as OK whatever the local solver's
-    # convergence, which the message (and 'converged' in the report) states.
+    # A feasible plan is a plan the winch can fly: it is returned whatever the local solver's
+    # convergence, as FEASIBLE when that did not converge (so status and 'converged' agree).
     if not is_feasible:
-        status = "INFEASIBLE"
+        status = PlanStatus.INFEASIBLE
         message = "infeasible: " + ", ".join(
             f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
             else "infeasible: switching times out of order"
         message += f" ({note})"
     elif degenerate(result.z):
-        status = "OK"
+        status = PlanStatus.FEASIBLE
         message = (f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
                    f"length (a structure with fewer arcs does about as well) ({note}); {verdict}")
     elif not result.success:
-        status = "OK"
+        status = PlanStatus.FEASIBLE
         message = (f"feasible, not converged ({result.message}): the best plan found, without a converged "
                    f"local solver's evidence ({note}); {verdict}")
     else:
-        status = "OK"
+        status = PlanStatus.OK
         message = f"converged ({note}); {verdict}"
     certificate = dict(certify(problem, result.z, metrics), **kkt)
     return PlanSolution(
-        evaluation=evaluation, objective=problem.objective, success=bool(result.success), feasible=is_feasible,
+        # A collapsed arc is no convergence in this structure, whatever the solver said (status and
+        # 'converged' agree).
+        evaluation=evaluation, objective=problem.objective, success=bool(result.success) and status != PlanStatus.FEASIBLE,
+        feasible=is_feasible,
         status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
         gradient_norm=grad_norm, hessian_eigenvalues=tuple(problem.sign * float(e) for e in eig),
         local_optimum=local,
