@@ -51,7 +51,8 @@ def test_every_status_and_error_type_has_a_service_code():
     assert {error_for_status(s) for s in PlanStatus} == {None, "INFEASIBLE", "NOT_CONVERGED"}
     assert error_for_status("OK") is None and error_for_status("??") == "NOT_CONVERGED"
     # The flyable statuses are the successes: a FEASIBLE plan (not converged) is published too.
-    assert {s for s in PlanStatus if error_for_status(s) is None} == errors.FLYABLE == {"OK", "FEASIBLE"}
+    successes = {s for s in PlanStatus if error_for_status(s) is None}
+    assert successes == errors.FLYABLE == {"OK", "FEASIBLE"}
     assert set(ERROR_CODE_OF.values()) - {None} == set(ERROR_CODES)
     refused = InvalidProblem("v0 must be in [0.01, 1000], got 5000.0")
     assert error_for_exception(refused) == "INVALID_PARAMETERS"
