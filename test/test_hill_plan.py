@@ -128,3 +128,27 @@ def test_hill_auto_starts_from_every_structure():
     flown = evaluate(paper.theta0, paper.switch_times, v0=V0, tau_max=2.0, t_final=1800.0, model="hill")
     assert sol.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12)
     assert sol.evaluation.max_tether_length <= 1.0e5 * (1.0 + 1e-6)
+
+
+def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structures():
+    """The Hill refinement's starts: the paper-model choice first, then the structures from the best paper
+    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no duplicates."""
+    from tether_planner.optimize.decision import MIN_ARC_FRACTION
+    from tether_planner.optimize.local import LocalResult
+    from tether_planner.optimize.planning import _hill_starts
+    from tether_planner.optimize.search import StructureOutcome
+
+    def outcome(z, value):
+        z = np.array(z, dtype=float)
+        return StructureOutcome(z.size // 2, LocalResult(z, value, np.zeros(z.size), np.zeros((z.size, z.size)), 1,
+                                                         True, "", {}), "", 0.0)
+
+    one = outcome([0.1, 0.9], 1.0e6)
+    two = outcome([0.2, 0.3, 0.5, 0.8], 3.0e6)
+    collapsed = outcome([0.3, 0.2, 0.4, 0.4 + MIN_ARC_FRACTION, 0.6, 0.7], 2.0e6)   # arc 3 collapsed: a 2-arc plan
+    problem = LoftingProblem(model="hill", tension_arcs="auto")
+    starts = _hill_starts(problem, one, [one, two, collapsed])
+    assert list(starts) == [1, 2]   # the choice, then the best paper value (the 3-arc plan is a 2-arc one)
+    assert len(starts[1]) == 1 and len(starts[2]) == 2
+    np.testing.assert_array_equal(starts[2][0], two.result.z)
+    np.testing.assert_allclose(starts[2][1], [0.3, 0.2, 0.6, 0.7])
