@@ -252,48 +252,61 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
 
     The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
     basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
-    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best Hill result is kept
-    (feasible first, then Delta E, a converged one within VALUE_TIE; fewer tension arcs within STRUCTURE_TIE:
-    as in :func:`_choice` a better feasible plan is not traded for a converged one). When the budget ends the
-    refinement before the first structure is done, the paper-model plan itself is reported as flown in
-    the Hill model (its side conditions checked there). Returns the result, its number of tension arcs
-    and a note.
+    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best flyable Hill result is
+    kept as :func:`_choice` keeps it (a better feasible plan is not traded for a converged one). Each
+    structure has an equal share of the time left. The paper-model choice as flown in the Hill model (its
+    side conditions checked there) is a candidate too, so no refinement that ends below it is reported; it
+    is also the plan when the budget ends the refinement before the first structure is done. Returns the
+    result, its number of tension arcs and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
-    done = []
-    model.spent = budget.spent
-    try:
-        for i, n_arcs in enumerate(starts):
-            # Each structure's share of what is left: once it is used, refine starts no further constrained
-            # run (the one running completes unless the whole budget ends), so no structure starves the next.
-            share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (len(starts) - i)
+    done, cut = [], []
+    for i, n_arcs in enumerate(starts):
+        if budget.spent():
+            break
+        # Each structure gets an equal share of what is left (the first, the paper-model choice, all of it when
+        # it is the only one): once the share is used its evaluations raise BudgetSpent, so a slow structure
+        # cannot starve the next; a structure cut short is dropped (the plan flown below is the safety net).
+        share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (len(starts) - i)
 
-            def share_spent(share_end=share_end) -> bool:
-                return budget.spent() or time.perf_counter() >= share_end
+        def share_spent(share_end=share_end) -> bool:
+            return budget.spent() or time.perf_counter() >= share_end
 
-            t0 = time.perf_counter()
+        t0 = time.perf_counter()
+        model.spent = share_spent
+        try:
             result = refine(model, problem, np.array(starts[n_arcs]), spent=share_spent)
-            if math.isfinite(result.value):   # not a plan whose flight in Eq. 3 fails (NaN)
-                done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
-    except BudgetSpent:
-        pass
-    finally:
-        model.spent = None
+        except BudgetSpent:
+            cut.append(n_arcs)
+            continue
+        finally:
+            model.spent = None
+        if math.isfinite(result.value):   # not a plan whose flight in Eq. 3 fails (NaN)
+            done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
+    paper, why = chosen.result, budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
+    flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
+    flown = replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
+                    message=f"{HILL_NOT_DONE}: {why}" if not done else
+                    "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)")
     if not done:
-        paper = chosen.result
-        flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
-        return replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                       message=f"{HILL_NOT_DONE}: {budget.reason}"), paper.z.size // 2, \
-            f"; the Hill refinement was cut short ({budget.reason}): the paper-model plan flown in the Hill model"
+        return flown, paper.z.size // 2, \
+            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill model"
     done.sort(key=lambda o: o.tension_arcs)
-    best = _fewest_arcs_among_best(problem, done)
+    # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is reported.
+    best = _choice(problem, done + [StructureOutcome(paper.z.size // 2, flown, "", 0.0)])
+    if best.result is flown:
+        return flown, best.tension_arcs, "; its Hill refinements all ended lower: the paper-model plan flown in " \
+                                         "the Hill model"
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
     if len(done) > 1:
         note += f" with {', '.join(str(o.tension_arcs) for o in done)} " \
                 f"tension arcs (best in the Hill model: {best.tension_arcs})"
-    if len(done) < len(starts):
-        note += f"; the Hill refinement stopped after {len(done)} of {len(starts)} structures: {budget.reason}"
+    if cut:
+        note += f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by its share of the " \
+                "time budget"
+    if budget.reason:
+        note += f"; the Hill refinement stopped: {budget.reason}"
     return best.result, best.tension_arcs, note
 
 
