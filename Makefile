@@ -15,7 +15,8 @@ PYTEST_ARGS ?=
 DEMO_ARGS ?=
 
 ROS_PIP_PACKAGES := "ros-jazzy-rclpy[fastrtps]" ros-jazzy-common-interfaces \
-	numpy scipy numba matplotlib pytest hypothesis pyyaml
+	numpy scipy numba matplotlib pytest hypothesis pyyaml \
+	dask distributed pyarrow threadpoolctl
 
 # The official ros2 command line (jazzy wheels, not on PyPI) for test/test_ros2_cli.py, which runs the
 # README's ros2 commands and skips without it. These machines and CI keep it in ../shared next to the

@@ -1,0 +1,99 @@
+"""Run a sweep into an output directory: skip what is written, plan the rest, report progress."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+from ..progress import Progress
+from .spec import case_id
+from .store import SweepStore, cases_digest
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """What a sweep did.
+
+    Attributes
+    ----------
+    cases : int
+        Cases in the spec (plans).
+    skipped : int
+        Cases already in the output before this run (not planned again).
+    planned : int
+        Cases planned by this run.
+    seconds : float
+        Wall time of this run's planning, set-up of the engine included (s).
+    rows : int
+        Rows in the output at the end (one per case).
+    """
+
+    cases: int
+    skipped: int
+    planned: int
+    seconds: float
+    rows: int
+
+    @property
+    def plans_per_second(self) -> float:
+        """This run's throughput (plans/s); 0 when nothing was planned."""
+        return self.planned / self.seconds if self.planned and self.seconds > 0 else 0.0
+
+
+def _duration(seconds: float) -> str:
+    seconds = int(round(seconds))
+    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}" if seconds >= 3600 else \
+        f"{seconds // 60}:{seconds % 60:02d}"
+
+
+def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=None) -> SweepResult:
+    """Plan every case of ``spec`` not yet in ``out_dir`` with ``engine``; returns a SweepResult.
+
+    Parameters
+    ----------
+    spec : SweepSpec
+        The sweep.
+    out_dir : str or Path
+        Output directory (see :mod:`tether_planner.sweep.store`); created if missing.
+    engine : SerialEngine or DaskEngine
+        Runs the chunks.
+    show_progress : bool
+        Draw the progress bar (plans/s and ETA) on stderr.
+    on_progress : callable, optional
+        ``on_progress(done, total)`` after each chunk is written (done and total in plans of this run).
+
+    Raises
+    ------
+    StoreError
+        ``out_dir`` holds another spec's rows, another sweep is writing it, or it cannot be written.
+    """
+    with SweepStore(out_dir) as store:
+        store.claim(spec, cases_digest(spec))
+        done = store.done_ids()
+        store.consolidate(parquet=False)  # a CSV line cut short by a kill goes; the header is the parts'
+        todo = []
+        for index, inputs in enumerate(spec.cases()):
+            cid = case_id(inputs)
+            if cid not in done:
+                todo.append((index, cid, inputs))
+        bar = Progress(len(todo), enabled=show_progress and bool(todo))
+        start = time.perf_counter()
+        planned = 0
+
+        def write(rows):
+            nonlocal planned
+            store.append(rows)
+            planned += len(rows)
+            elapsed = time.perf_counter() - start
+            rate = planned / elapsed if elapsed > 0 else 0.0
+            eta = _duration((len(todo) - planned) / rate) if rate > 0 else "?"
+            bar.update(planned, f"{planned}/{len(todo)} plans, {rate:.1f} plans/s, ETA {eta}")
+            if on_progress is not None:
+                on_progress(planned, len(todo))
+
+        if todo:
+            engine.run(todo, write)
+        seconds = time.perf_counter() - start
+        bar.close()
+        rows = store.consolidate().num_rows
+    return SweepResult(cases=spec.size, skipped=spec.size - len(todo), planned=planned, seconds=seconds, rows=rows)
