@@ -344,7 +344,101 @@ def run_figures(args) -> int:
     return 0
 
 
-SUBCOMMANDS = (register_evaluate, register_optimize, register_family, register_figures)
+def chunk_size_type(text: str):
+    """argparse type: plans per task, an integer in [1, 100000], or 'auto'."""
+    if text == "auto":
+        return None
+    try:
+        value = int(text)
+    except ValueError:
+        value = 0
+    if not 1 <= value <= 100000:
+        raise argparse.ArgumentTypeError(f"chunk_size must be an integer in [1, 100000] or 'auto', got {text!r}")
+    return value
+
+
+def register_sweep(subparsers) -> None:
+    """``tether-plan sweep``: a trade study, one plan per case of a SPEC, resumable, on Dask."""
+    p = subparsers.add_parser("sweep", help="trade study: one plan per case of a SPEC (YAML/TOML), on Dask",
+                              description="Plan every case of SPEC (fixed values and swept axes of any problem "
+                                          "field, SI units; see tether_planner/sweep/spec.py and config/"
+                                          "trade_study.yaml) into DIR: sweep.parquet and sweep.csv, one row per "
+                                          "plan, written as chunks finish; rerun to resume (rows present are "
+                                          "skipped). Then the Pareto fronts and plots (as `pareto DIR`). "
+                                          "Progress with plans/s and ETA on stderr. Exit status 0 when every "
+                                          "case has its row (whatever the plans' status), 2 for a bad SPEC.")
+    p.add_argument("spec", metavar="SPEC", help="sweep specification (.yaml, .yml or .toml)")
+    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
+    p.add_argument("--scheduler", metavar="ADDRESS",
+                   help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster of "
+                        "worker processes on 127.0.0.1")
+    p.add_argument("--workers", type=int, default=None, metavar="N",
+                   help="worker processes of the local cluster (default: one per core); 0 = plan in this "
+                        "process, no Dask")
+    p.add_argument("--chunk-size", type=chunk_size_type, default=None, metavar="N",
+                   help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 1 s of work)")
+    p.add_argument("--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)")
+    p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
+    p.set_defaults(handler=run_sweep_command, prog=p.prog)
+
+
+def run_sweep_command(args) -> int:
+    """Handler of ``sweep``: bad SPEC or unusable DIR exit 2 with one line naming the field or the reason."""
+    from .sweep import DaskEngine, SerialEngine, SpecError, StoreError, load_spec, run_sweep
+    from .sweep.study import write_report
+
+    if args.workers is not None and not 0 <= args.workers <= 4096:
+        return usage_error(args, f"argument --workers: workers must be an integer in [0, 4096], got {args.workers}")
+    try:
+        spec = load_spec(args.spec)
+    except SpecError as exc:
+        return usage_error(args, f"SPEC {args.spec}: {exc}")
+    if args.workers == 0:
+        engine = SerialEngine(args.chunk_size)
+    else:
+        engine = DaskEngine(args.scheduler, args.workers, args.chunk_size)
+    try:
+        result = run_sweep(spec, args.out, engine, show_progress=not args.no_progress)
+        paths = [] if args.no_pareto else write_report(args.out)
+    except StoreError as exc:
+        return usage_error(args, f"argument --out: {exc}")
+    print(f"{result.rows} rows in {args.out} ({result.planned} planned in {result.seconds:.1f} s, "
+          f"{result.plans_per_second:.1f} plans/s; {result.skipped} already there)")
+    print("\n".join(paths))
+    return 0
+
+
+def register_pareto(subparsers) -> None:
+    """``tether-plan pareto``: Pareto fronts and plots of a sweep's output directory."""
+    p = subparsers.add_parser("pareto", help="Pareto fronts and plots of a sweep's output directory",
+                              description="Non-dominated plans (Delta E up; tether length, peak reel-in speed, "
+                                          "tension down) per (v0, T_f) into DIR/pareto.csv and .parquet, counts "
+                                          "per status in DIR/pareto_summary.json, and the plots: Delta E vs an "
+                                          "axis per series, and a heatmap over two axes (non-OK cells marked).")
+    p.add_argument("dir", metavar="DIR", help="output directory of `tether-plan sweep`")
+    p.add_argument("--line-x", metavar="FIELD", help="x axis of the line plot (a swept field)")
+    p.add_argument("--series", metavar="FIELD", help="one line per value of this swept field")
+    p.add_argument("--heatmap", nargs=2, metavar=("X", "Y"), help="the heatmap's two swept fields")
+    p.set_defaults(handler=run_pareto, prog=p.prog)
+
+
+def run_pareto(args) -> int:
+    """Handler of ``pareto``: prints the written paths."""
+    from .sweep import SpecError, StoreError
+    from .sweep.study import write_report
+
+    line = {k: v for k, v in (("x", args.line_x), ("series", args.series)) if v}
+    heat = dict(zip(("x", "y"), args.heatmap)) if args.heatmap else None
+    try:
+        paths = write_report(args.dir, line=line, heatmap=heat)
+    except (SpecError, StoreError) as exc:
+        return usage_error(args, str(exc))
+    print("\n".join(paths))
+    return 0
+
+
+SUBCOMMANDS = (register_evaluate, register_optimize, register_family, register_figures, register_sweep,
+               register_pareto)
 """Registration functions, one per subcommand, called in order by :func:`build_parser`."""
 
 

@@ -55,6 +55,17 @@ def _csv_bytes(table, header: bool) -> bytes:
     return sink.getvalue()
 
 
+def write_table(path, table) -> None:
+    """Write a pyarrow Table to ``path`` atomically, as CSV or Parquet by the path's suffix."""
+    path = Path(path)
+    _replace_atomically(path, _csv_bytes(table, header=True) if path.suffix == ".csv" else _parquet_bytes(table))
+
+
+def write_json(path, data) -> None:
+    """Write ``data`` as indented JSON to ``path`` atomically."""
+    _replace_atomically(Path(path), json.dumps(data, indent=1).encode())
+
+
 def cases_digest(spec) -> str:
     """SHA-256 over the case ids of ``spec`` in order: equal digests, equal sweeps."""
     from .spec import case_id
@@ -100,8 +111,7 @@ class SweepStore:
             if recorded.get("cases_sha256") != digest:
                 raise StoreError(f"{str(self.dir)!r} holds the rows of another spec ({recorded.get('cases')} "
                                  "cases); give a new --out, or the spec that wrote it")
-        _replace_atomically(path, json.dumps({"spec": spec.to_json_dict(), "cases": spec.size,
-                                              "cases_sha256": digest}, indent=1).encode())
+        write_json(path, {"spec": spec.to_json_dict(), "cases": spec.size, "cases_sha256": digest})
 
     def append(self, rows: list) -> None:
         """Write one chunk's rows: a new part (atomically), then the same rows appended to the CSV."""
@@ -124,9 +134,9 @@ class SweepStore:
         """Rewrite sweep.csv (and sweep.parquet) from the parts; returns the table of all rows."""
         table = self.read()
         self._csv_columns = list(table.column_names)
-        _replace_atomically(self.dir / CSV_NAME, _csv_bytes(table, header=True))
+        write_table(self.dir / CSV_NAME, table)
         if parquet:
-            _replace_atomically(self.dir / PARQUET_NAME, _parquet_bytes(table))
+            write_table(self.dir / PARQUET_NAME, table)
         return table
 
     # -- reading -----------------------------------------------------------------------------------------

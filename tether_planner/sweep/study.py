@@ -97,3 +97,40 @@ def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=Non
         bar.close()
         rows = store.consolidate().num_rows
     return SweepResult(cases=spec.size, skipped=spec.size - len(todo), planned=planned, seconds=seconds, rows=rows)
+
+
+def write_report(out_dir, line=None, heatmap=None) -> list:
+    """Pareto fronts (pareto.csv/.parquet, pareto_summary.json) and plots of the sweep in ``out_dir``.
+
+    ``line`` ({'x': field, 'series': field or None}) and ``heatmap`` ({'x': field, 'y': field}) override
+    the spec's plot axes; they are validated as the spec's ``plots`` section. Returns the written paths.
+
+    Raises
+    ------
+    StoreError
+        ``out_dir`` holds no sweep (no spec.json or no rows).
+    SpecError
+        An override names a field that is not a swept axis.
+    """
+    import json
+    from pathlib import Path
+
+    from .pareto import write_pareto
+    from .plots import write_plots
+    from .spec import parse_spec
+    from .store import SPEC_NAME, StoreError
+
+    path = Path(out_dir) / SPEC_NAME
+    try:
+        recorded = json.loads(path.read_text(encoding="utf-8"))["spec"]
+    except (OSError, ValueError, KeyError):
+        raise StoreError(f"{str(out_dir)!r} holds no sweep ({SPEC_NAME} missing or unreadable)") from None
+    plots = dict(recorded.get("plots") or {})
+    for kind, override in (("line", line), ("heatmap", heatmap)):
+        if override:
+            plots[kind] = dict(plots.get(kind) or {}, **override)
+    spec = parse_spec(dict(recorded, plots=plots))
+    rows = SweepStore(out_dir).read().to_pylist()
+    if not rows:
+        raise StoreError(f"{str(out_dir)!r} holds no rows yet")
+    return write_pareto(out_dir, rows) + write_plots(out_dir, rows, dict(spec.line), dict(spec.heatmap))
