@@ -384,7 +384,10 @@ def register_sweep(subparsers) -> None:
 
 def run_sweep_command(args) -> int:
     """Handler of ``sweep``: bad SPEC or unusable DIR exit 2 with one line naming the field or the reason."""
+    from pathlib import Path
+
     from .sweep import DaskEngine, SerialEngine, SpecError, StoreError, load_spec, run_sweep
+    from .sweep.store import CSV_NAME, PARQUET_NAME
     from .sweep.study import write_report
 
     if args.workers is not None and not 0 <= args.workers <= 4096:
@@ -404,7 +407,7 @@ def run_sweep_command(args) -> int:
         return usage_error(args, f"argument --out: {exc}")
     print(f"{result.rows} rows in {args.out} ({result.planned} planned in {result.seconds:.1f} s, "
           f"{result.plans_per_second:.1f} plans/s; {result.skipped} already there)")
-    print("\n".join(paths))
+    print("\n".join([str(Path(args.out) / name) for name in (PARQUET_NAME, CSV_NAME)] + paths))
     return 0
 
 
