@@ -13,7 +13,7 @@ Sections:
    ``python -c "import numpy"``, and a warm plan;
 4. a cProfile of one plan;
 5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py, bench_hill_peer.py,
-   bench_structures.py, bench_peer_constrained.py) when present.
+   bench_structures.py, bench_peer_constrained.py, bench_sweep.py) when present.
 
 It then copies the headline sections of the new BENCHMARKS.md into README.md (bench/readme_numbers.py).
 
@@ -72,7 +72,7 @@ EQUAL_TOLERANCE = 1e-3
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
 OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py", "bench_hill_peer.py",
-                 "bench_structures.py", "bench_peer_constrained.py")
+                 "bench_structures.py", "bench_peer_constrained.py", "bench_sweep.py")
 OTHER_TIMEOUT = 600.0
 """Seconds each of the other bench scripts may run."""
 COLD_REPEAT = 7

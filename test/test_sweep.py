@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from tether_planner import cli
-from tether_planner.sweep import DaskEngine, SerialEngine, SpecError, load_spec, parse_spec, run_sweep
+from tether_planner.sweep import DaskEngine, SerialEngine, load_spec, parse_spec, run_sweep
 from tether_planner.sweep.pareto import fronts, non_dominated
 from tether_planner.sweep.spec import case_id
 from tether_planner.sweep.store import SweepStore

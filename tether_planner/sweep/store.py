@@ -31,11 +31,11 @@ class StoreError(ValueError):
 
 
 def _replace_atomically(path: Path, data: bytes) -> None:
+    # Write-then-rename: a killed process leaves the old file or the new one, never half of one. No fsync:
+    # it guards against a crash of the machine, not of the process, and costs ~10 ms, two plans, per chunk.
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     with open(tmp, "wb") as f:
         f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
     os.replace(tmp, path)
 
 
@@ -122,11 +122,11 @@ class SweepStore:
         table = pa.Table.from_pylist(rows)
         name = f"part-{min(r['case_index'] for r in rows):09d}-{uuid.uuid4().hex[:8]}.parquet"
         _replace_atomically(self.parts / name, _parquet_bytes(table))
-        if self._csv_columns is None or set(table.column_names) - set(self._csv_columns):
+        names = set(table.column_names)
+        if self._csv_columns is None or names - set(self._csv_columns):
             self.consolidate(parquet=False)  # a new column: the CSV's header must be rewritten
             return
-        columns = [table.column(c) if c in table.column_names else pa.nulls(len(table))
-                   for c in self._csv_columns]
+        columns = [table.column(c) if c in names else pa.nulls(len(table)) for c in self._csv_columns]
         with open(self.dir / CSV_NAME, "ab") as f:
             f.write(_csv_bytes(pa.table(columns, names=self._csv_columns), header=False))
 

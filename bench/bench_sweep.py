@@ -1,0 +1,117 @@
+"""Sweep throughput: plans/s of the serial loop, of 1 and 2 Dask workers, and per chunk size, in one run.
+
+Cases: single-arc plans (about 5-10 ms each), v0 in {5, 10, 20} m/s x tau_max in {2, 5, 10} m/s^2 x
+T_f from 15 to 90 min, 90-min orbit, no side condition but the default keep-out. Rows:
+
+* serial loop: ``run_case`` for every case in this process, nothing written (the floor of any engine);
+* serial engine: ``tether-plan sweep --workers 0`` (chunks in this process, rows written to Parquet+CSV);
+* Dask, 1 and 2 workers, default (adaptive) chunks: a LocalCluster of worker processes on 127.0.0.1, started
+  before the clock (its start-up is reported apart), rows written by this process as chunks finish;
+* Dask, 2 workers, fixed chunk sizes: the numbers the default chunk sizing is chosen from.
+
+Each row's plans/s = cases / median wall time of the sweep over the rounds (every row once per round, in
+turn, so a drift of the machine's load hits all rows alike); the cluster's start and the workers' one-time
+warm-up are excluded, as the serial loop's is, and reported apart. Ratio = plans/s / the serial loop's, same
+run. Other sessions may load this machine: see the load average printed with the table.
+
+Usage:  .venv/bin/python bench/bench_sweep.py [--quick] [--rounds 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import logging
+import os
+import shutil
+import statistics
+import tempfile
+import time
+
+from tether_planner.sweep import DaskEngine, SerialEngine, parse_spec, run_sweep
+from tether_planner.sweep.engine import TARGET_CHUNK_S
+from tether_planner.sweep.runner import prepare_process, run_case
+from tether_planner.sweep.spec import case_id
+
+CHUNK_SIZES = (1, 4, 16, 64, 256)
+
+
+def spec(quick: bool):
+    t_final = {"start": 900.0, "stop": 5400.0, "num": 4 if quick else 60}
+    return parse_spec({"fixed": {"tension_arcs": 1},
+                       "sweep": {"v0": [5.0, 10.0, 20.0], "tau_max": [2.0, 5.0, 10.0], "t_final": t_final}})
+
+
+def serial_loop(study) -> float:
+    prepare_process()
+    start = time.perf_counter()
+    for i, inputs in enumerate(study.cases()):
+        run_case(i, case_id(inputs), inputs)
+    return time.perf_counter() - start
+
+
+def timed_sweep(study, engine) -> float:
+    out = tempfile.mkdtemp(prefix="bench_sweep_")
+    try:
+        start = time.perf_counter()
+        result = run_sweep(study, out, engine, show_progress=False)
+        seconds = time.perf_counter() - start
+        assert result.rows == study.size
+        return seconds
+    finally:
+        shutil.rmtree(out, ignore_errors=True)
+
+
+def main():
+    from distributed import Client, LocalCluster
+
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--quick", action="store_true", help="few cases and one round, for checking the script")
+    parser.add_argument("--rounds", type=int, default=3, help="rounds of every row (default 3)")
+    args = parser.parse_args()
+    study = spec(args.quick)
+    rounds = 1 if args.quick else args.rounds
+    n = study.size
+    load = os.getloadavg()
+    starts, warm, clusters = {}, {}, {}
+    try:
+        for workers in (1, 2):
+            start = time.perf_counter()
+            clusters[workers] = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
+                                             host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+            starts[workers] = time.perf_counter() - start
+            with Client(clusters[workers]) as client:
+                start = time.perf_counter()
+                client.run(prepare_process)  # what the engine's worker plugin does, once per worker
+                warm[workers] = time.perf_counter() - start
+        configs = [("serial loop (run_case, nothing written)", "-", None),
+                   ("serial engine (`--workers 0`, rows written)", "auto", lambda: SerialEngine())]
+        for workers in (1, 2):
+            for size in (None,) + (CHUNK_SIZES if workers == 2 and not args.quick else ()):
+                address = clusters[workers].scheduler_address
+                configs.append((f"Dask, {workers} worker{'s' if workers > 1 else ''}", size or "auto",
+                                lambda a=address, c=size: DaskEngine(scheduler=a, chunk_size=c)))
+        # Rounds of every row in turn, so a change of the machine's load over the run hits every row alike.
+        times = {i: [] for i in range(len(configs))}
+        for _ in range(rounds):
+            for i, (_, _, make) in enumerate(configs):
+                times[i].append(serial_loop(study) if make is None else timed_sweep(study, make()))
+    finally:
+        for cluster in clusters.values():
+            cluster.close()
+    median = {i: statistics.median(t) for i, t in times.items()}
+    base = n / median[0]
+    print(f"bench_sweep: {n} single-arc plans per row (v0 x tau_max x T_f), median of {rounds} rounds, "
+          f"{os.cpu_count()} cores, load average {load[0]:.2f} at start, {os.getloadavg()[0]:.2f} at end")
+    print("")
+    print("| engine | chunk (plans) | wall (s), median | plans/s | ratio to serial loop |")
+    print("|---|---|---|---|---|")
+    for i, (name, size, _) in enumerate(configs):
+        print(f"| {name} | {size} | {median[i]:.2f} | {n / median[i]:.1f} | {n / median[i] / base:.2f} |")
+    print("")
+    print(f"Not in the rows: LocalCluster start-up, 1 worker {starts[1]:.1f} s, 2 workers {starts[2]:.1f} s; the "
+          f"workers' warm-up {warm[1]:.1f} s and {warm[2]:.1f} s. 'auto' chunks aim at {TARGET_CHUNK_S:g} s of "
+          "work each (tether_planner/sweep/engine.py).")
+
+
+if __name__ == "__main__":
+    main()
