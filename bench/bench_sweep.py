@@ -20,7 +20,6 @@ Usage:  .venv/bin/python bench/bench_sweep.py [--quick] [--rounds 3]
 from __future__ import annotations
 
 import argparse
-import logging
 import os
 import shutil
 import statistics
@@ -28,7 +27,7 @@ import tempfile
 import time
 
 from tether_planner.sweep import DaskEngine, SerialEngine, parse_spec, run_sweep
-from tether_planner.sweep.engine import TARGET_CHUNK_S
+from tether_planner.sweep.engine import TARGET_CHUNK_S, local_cluster
 from tether_planner.sweep.runner import prepare_process, run_case
 from tether_planner.sweep.spec import case_id
 
@@ -62,7 +61,7 @@ def timed_sweep(study, engine) -> float:
 
 
 def main():
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="few cases and one round, for checking the script")
@@ -76,8 +75,7 @@ def main():
     try:
         for workers in (1, 2):
             start = time.perf_counter()
-            clusters[workers] = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True,
-                                             host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+            clusters[workers] = local_cluster(workers)
             starts[workers] = time.perf_counter() - start
             with Client(clusters[workers]) as client:
                 start = time.perf_counter()

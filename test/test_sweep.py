@@ -13,6 +13,7 @@ import pytest
 
 from tether_planner import cli
 from tether_planner.sweep import DaskEngine, SerialEngine, load_spec, parse_spec, run_sweep
+from tether_planner.sweep.engine import local_cluster
 from tether_planner.sweep.pareto import fronts, non_dominated
 from tether_planner.sweep.spec import case_id
 from tether_planner.sweep.store import SweepStore
@@ -35,10 +36,7 @@ def without_timing(rows):
 
 @pytest.fixture(scope="module")
 def cluster():
-    from distributed import LocalCluster
-
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.ERROR) as c:
+    with local_cluster(2) as c:
         yield c
 
 
@@ -116,8 +114,14 @@ def test_serial_rows_hold_inputs_and_optimize_json_scalars(serial_small):
 
 
 def test_two_worker_cluster_equals_serial_row_for_row(cluster, serial_small, tmp_path):
+    import psutil  # a dependency of distributed
+
     assert cluster.scheduler_address.startswith("tcp://127.0.0.1:")
+    assert cluster.scheduler.http_server.address == "127.0.0.1"
     assert all(w.startswith("tcp://127.0.0.1:") for w in cluster.scheduler_info["workers"])
+    listening = [c.laddr.ip for p in psutil.Process().children(recursive=True)
+                 for c in p.net_connections(kind="inet") if c.status == psutil.CONN_LISTEN]
+    assert listening and set(listening) == {"127.0.0.1"}  # nannies and workers: loopback only
     out, _ = serial_small
     engine = DaskEngine(scheduler=cluster.scheduler_address, chunk_size=1)
     result = run_sweep(parse_spec(SMALL), tmp_path, engine, show_progress=False)
@@ -126,14 +130,13 @@ def test_two_worker_cluster_equals_serial_row_for_row(cluster, serial_small, tmp
 
 
 def test_killed_worker_still_gives_every_row_exactly_once(tmp_path):
-    from distributed import Client, LocalCluster
+    from distributed import Client
 
     spec = parse_spec({"fixed": {"t_final": 1800.0, "tension_arcs": 1},
                        "sweep": {"tau_max": [2.0, 3.0, 5.0, 10.0], "max_tether_length": [0.0, 10000.0, 15000.0],
                                  "v0": [5.0, 10.0]}})
     killed = []
-    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, host="127.0.0.1",
-                      dashboard_address=None, silence_logs=logging.CRITICAL) as c, Client(c) as client:
+    with local_cluster(2, silence_logs=logging.CRITICAL) as c, Client(c) as client:
 
         def kill_one(done, total):
             if killed or done < 2:

@@ -109,6 +109,19 @@ def _warm_up_plugin():
     return WarmUp()
 
 
+def local_cluster(workers: int, silence_logs=logging.ERROR):
+    """A Dask LocalCluster of ``workers`` single-threaded worker processes, every port on 127.0.0.1.
+
+    The dashboard is off. The scheduler's HTTP server (health and metrics, which Dask always starts) gets
+    a free port on 127.0.0.1: its default, 8787, is often taken by another cluster on the machine.
+    """
+    from distributed import LocalCluster
+
+    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
+                        dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+                        silence_logs=silence_logs)
+
+
 class DaskEngine:
     """Chunks as Dask distributed tasks.
 
@@ -130,12 +143,11 @@ class DaskEngine:
         self.chunk_size = chunk_size
 
     def _client(self):
-        from distributed import Client, LocalCluster
+        from distributed import Client
 
         if self.scheduler:
             return Client(self.scheduler, timeout="30s"), None
-        cluster = LocalCluster(n_workers=self.workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                               dashboard_address=None, silence_logs=logging.ERROR)
+        cluster = local_cluster(self.workers)
         return Client(cluster), cluster
 
     def run(self, cases, on_rows) -> None:
