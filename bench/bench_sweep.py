@@ -94,7 +94,7 @@ def main():
             for i, (_, _, make) in enumerate(configs):
                 times[i].append(serial_loop(study) if make is None else timed_sweep(study, make()))
     finally:
-        for cluster in clusters.values():
+        for cluster in reversed(list(clusters.values())):  # each restores the log level the one before set
             cluster.close()
     median = {i: statistics.median(t) for i, t in times.items()}
     base = n / median[0]

@@ -376,7 +376,7 @@ def register_sweep(subparsers) -> None:
                    help="worker processes of the local cluster (default: one per core); 0 = plan in this "
                         "process, no Dask")
     p.add_argument("--chunk-size", type=chunk_size_type, default=None, metavar="N",
-                   help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 1 s of work)")
+                   help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of work)")
     p.add_argument("--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)")
     p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
     p.set_defaults(handler=run_sweep_command, prog=p.prog)

@@ -7,11 +7,13 @@ the chunks it held, which Dask runs again elsewhere, and each chunk's rows arriv
 Chunk size. A plan costs 5 ms (one tension arc) to seconds (``tension_arcs='auto'``, bounded by
 ``max_solve_time``), so no fixed size fits: by default (:class:`ChunkSizer`) each chunk is sized from the
 mean plan time seen so far to last about ``TARGET_CHUNK_S``, starting from ``FIRST_CHUNK`` plans, and never
-more than an even share of what is left (so the last chunks do not leave workers idle).
-bench/bench_sweep.py measured the fixed sizes' plans/s on 2 workers (see BENCHMARKS.md): per-task overhead
-is a few ms (scheduler round trip plus one Parquet part written here), so single-plan chunks lose about a
-third of the throughput on 5-ms plans, while chunks above about 0.5 s of work gain nothing more and lose
-more work when a worker dies.
+more than an even share of what is left (so the last chunks do not leave workers idle). The numbers
+(bench/bench_sweep.py, 540 single-arc plans of about 10 ms, 2 workers, 2 cores under a load of 4-8 from
+other sessions; plans/s relative to the serial loop): chunks of 1 plan 0.63, 4 plans 1.23, 16 plans
+1.35, 64 plans 1.30, 256 plans 1.25. A task costs a few ms (the scheduler's round trip and one Parquet
+part written here, about 5 ms), so below about 0.1 s of work per chunk the overhead shows; from 16 plans
+(0.15 s) to 64 (0.6 s) it is flat; bigger chunks lose more work when a worker dies and leave a worker
+idle at the end. 0.5 s sits on the flat part for any plan cost.
 """
 
 from __future__ import annotations
@@ -23,8 +25,8 @@ import os
 
 from .runner import run_chunk
 
-TARGET_CHUNK_S = 1.0
-"""Work per chunk the default sizing aims at (s)."""
+TARGET_CHUNK_S = 0.5
+"""Work per chunk the default sizing aims at (s); see the module docstring for the numbers."""
 FIRST_CHUNK = 4
 """Plans in each first chunk, before any plan time is known."""
 MAX_CHUNK = 512
