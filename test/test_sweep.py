@@ -263,3 +263,17 @@ def test_example_spec_is_valid():
 
     spec = load_spec(REPO_ROOT / "config" / "trade_study.yaml")
     assert dict(spec.fixed)["t_final"] == 1800.0 and dict(spec.axes)["tau_max"] == (2.0, 5.0, 10.0)
+
+
+def test_plots_take_text_axes_as_series_or_heatmap_axes(tmp_path):
+    from tether_planner.sweep.plots import write_plots
+
+    spec = parse_spec({"sweep": {"model": ["paper", "hill"], "tension_arcs": [1, "auto"]}})
+    assert spec.line == () and dict(spec.heatmap) == {"x": "model", "y": "tension_arcs"}
+    with pytest.raises(ValueError, match="plots.line.x: 'model' is not a numeric axis"):
+        parse_spec({"sweep": {"model": ["paper"], "v0": [5.0]}, "plots": {"line": {"x": "model"}}})
+    rows = [{"in_v0_m_s": 10.0, "in_t_final_s": 3600.0, "in_objective": "loft", "in_model": m,
+             "in_tension_arcs": n, "in_tau_max_m_s2": tau, "status": s, "delta_e_j_kg": 1e6 * tau}
+            for m in ("paper", "hill") for n in ("1", "auto") for tau, s in ((2.0, "OK"), (5.0, "NOT_CONVERGED"))]
+    paths = write_plots(tmp_path, rows, {"x": "tau_max", "series": "tension_arcs"}, {"x": "model", "y": "tension_arcs"})
+    assert [p.rsplit("/", 1)[1] for p in paths] == ["delta_e_vs_tau_max.png", "heatmap_model_tension_arcs.png"]

@@ -399,6 +399,11 @@ def run_sweep_command(args) -> int:
     if args.workers == 0:
         engine = SerialEngine(args.chunk_size)
     else:
+        try:
+            import distributed  # noqa: F401
+        except ImportError:
+            return usage_error(args, "Dask distributed is not installed (pip install dask distributed); "
+                                     "--workers 0 plans in this process without it")
         engine = DaskEngine(args.scheduler, args.workers, args.chunk_size)
     try:
         result = run_sweep(spec, args.out, engine, show_progress=not args.no_progress)

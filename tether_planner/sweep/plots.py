@@ -50,9 +50,14 @@ def cells(rows, keys: tuple) -> dict:
     return out
 
 
+def _text(value) -> str:
+    """An axis value as a label: numbers in %g, text and booleans as they are."""
+    return str(value) if isinstance(value, (str, bool)) else f"{value:g}"
+
+
 def _order(value):
     """Sort key of axis values: numbers by value, then text (objective, model, tension_arcs)."""
-    return (1, 0.0, value) if isinstance(value, str) else (0, float(value), "")
+    return (1, 0.0, str(value)) if isinstance(value, str) else (0, float(value), "")
 
 
 def _worst_status(statuses) -> str:
@@ -85,8 +90,8 @@ def line_plot(rows, path, x: str, series=None) -> str:
         for j, s in enumerate(series_values):
             color = colors[j % len(colors)]
             coords = sorted((c for c in table if (c[0] == s if sc else True)), key=lambda c: c[-1])
-            label = f"{series} = {s:g} {_axis_label(series, 1.0).partition('(')[2].rstrip(')')}".rstrip() \
-                if sc else "Delta E"
+            unit = _axis_label(series, 1.0).partition("(")[2].rstrip(")") if sc else ""
+            label = f"{series} = {_text(s)} {unit}".rstrip() if sc else "Delta E"
             xs, ys = [], []
             for c in coords:
                 best, statuses = table[c]
@@ -156,8 +161,8 @@ def heatmap(rows, path, x: str, y: str) -> str:
     kx, ky = _scale(x, xs), _scale(y, ys)
 
     def ticks(name, values, k):
-        return [v if isinstance(v, str) else "unlim." if v == 0 and name in UNLIMITED_WHEN_ZERO else f"{v / k:g}"
-                for v in values]
+        return [_text(v) if isinstance(v, (str, bool)) else "unlim." if v == 0 and name in UNLIMITED_WHEN_ZERO
+                else f"{v / k:g}" for v in values]
 
     ax.set_xticks(range(len(xs)), ticks(x, xs, kx), rotation=45 if len(xs) > 8 else 0, fontsize=8)
     ax.set_yticks(range(len(ys)), ticks(y, ys, ky), fontsize=8)
@@ -174,9 +179,11 @@ def heatmap(rows, path, x: str, y: str) -> str:
 
 
 def write_plots(out_dir, rows, line: dict, heat: dict) -> list:
-    """The line plot (``line``: x, series) and, when ``heat`` names x and y, the heatmap; returns paths."""
+    """The line plot when ``line`` names x (and series), the heatmap when ``heat`` names x and y; returns paths."""
     out_dir = Path(out_dir)
-    paths = [line_plot(rows, out_dir / f"delta_e_vs_{line['x']}.png", line["x"], line.get("series"))]
+    paths = []
+    if line:
+        paths.append(line_plot(rows, out_dir / f"delta_e_vs_{line['x']}.png", line["x"], line.get("series")))
     if heat:
         paths.append(heatmap(rows, out_dir / f"heatmap_{heat['x']}_{heat['y']}.png", heat["x"], heat["y"]))
     return paths

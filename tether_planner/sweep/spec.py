@@ -93,7 +93,7 @@ class SweepSpec:
     axes : tuple of (str, tuple)
         Swept fields and their values (SI units), in the order given; the first varies slowest.
     line : tuple of (str, str or None)
-        ('x', field) and ('series', field or None) of the Delta E line plot.
+        ('x', field) and ('series', field or None) of the Delta E line plot, or () when no axis is numeric.
     heatmap : tuple of (str, str)
         ('x', field) and ('y', field) of the Delta E heatmap, or () when fewer than two axes.
     """
@@ -222,8 +222,9 @@ def _plots(raw, axis_names: list) -> tuple:
     if not isinstance(raw, dict) or set(raw) - {"line", "heatmap"}:
         raise SpecError(f"plots must be a mapping with line and/or heatmap, got {raw!r}")
     preferred = [n for n in ("max_tether_length", "tau_max") if n in axis_names]
-    order = preferred + [n for n in axis_names if n not in preferred]
-    default_line = {"x": order[0], "series": order[1] if len(order) > 1 else None}
+    # Numeric axes first: the line plot's x needs one.
+    order = preferred + sorted((n for n in axis_names if n not in preferred), key=lambda n: n not in UNITS)
+    default_line = {"x": order[0], "series": order[1] if len(order) > 1 else None} if order[0] in UNITS else {}
     default_heat = {"x": order[0], "y": order[1]} if len(order) > 1 else {}
     chosen = []
     for kind, default, keys in (("line", default_line, ("x", "series")), ("heatmap", default_heat, ("x", "y"))):
@@ -235,6 +236,9 @@ def _plots(raw, axis_names: list) -> tuple:
             if merged.get(key) is not None and merged[key] not in axis_names:
                 raise SpecError(f"plots.{kind}.{key}: {merged[key]!r} is not a swept axis; axes: "
                                 f"{', '.join(axis_names)}")
+        if kind == "line" and merged and merged.get("x") not in UNITS:
+            raise SpecError(f"plots.line.x: {merged['x']!r} is not a numeric axis; give it as series, or use "
+                            "the heatmap")
         if kind == "heatmap" and merged and (len(merged) < 2 or merged["x"] == merged["y"]):
             raise SpecError(f"plots.heatmap needs two different swept axes x and y, got {merged!r}")
         chosen.append(tuple((key, merged[key]) for key in keys if key in merged))
