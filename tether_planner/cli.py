@@ -366,7 +366,8 @@ def register_sweep(subparsers) -> None:
                                           "plan, written as chunks finish; rerun to resume (rows present are "
                                           "skipped). Then the Pareto fronts and plots (as `pareto DIR`). "
                                           "Progress with plans/s and ETA on stderr. Exit status 0 when every "
-                                          "case has its row (whatever the plans' status), 2 for a bad SPEC.")
+                                          "case has its row (whatever the plans' status), 1 when interrupted "
+                                          "or a chunk failed for good (rerun to resume), 2 for a bad SPEC.")
     p.add_argument("spec", metavar="SPEC", help="sweep specification (.yaml, .yml or .toml)")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
     p.add_argument("--scheduler", metavar="ADDRESS",
@@ -387,6 +388,7 @@ def run_sweep_command(args) -> int:
     from pathlib import Path
 
     from .sweep import DaskEngine, SerialEngine, SpecError, StoreError, load_spec, run_sweep
+    from .sweep.engine import EngineError
     from .sweep.store import CSV_NAME, PARQUET_NAME
     from .sweep.study import write_report
 
@@ -410,6 +412,10 @@ def run_sweep_command(args) -> int:
         paths = [] if args.no_pareto else write_report(args.out)
     except StoreError as exc:
         return usage_error(args, f"argument --out: {exc}")
+    except (EngineError, KeyboardInterrupt) as exc:
+        reason = str(exc) or "interrupted; the rows written so far are kept, and a rerun resumes"
+        print(f"{args.prog}: {reason}", file=sys.stderr)
+        return 1
     print(f"{result.rows} rows in {args.out} ({result.planned} planned in {result.seconds:.1f} s, "
           f"{result.plans_per_second:.1f} plans/s; {result.skipped} already there)")
     print("\n".join([str(Path(args.out) / name) for name in (PARQUET_NAME, CSV_NAME)] + paths))

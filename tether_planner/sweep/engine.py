@@ -36,6 +36,10 @@ IN_FLIGHT_PER_WORKER = 2
 WARM_UP_PLUGIN = "tether-planner-warm-up"
 
 
+class EngineError(RuntimeError):
+    """A chunk failed on the cluster for good (e.g. it killed its worker too often); the rows written stay."""
+
+
 class ChunkSizer:
     """Sizes of successive chunks: fixed (``size``), or adaptive to ``TARGET_CHUNK_S`` (``size=None``).
 
@@ -174,7 +178,11 @@ class DaskEngine:
 
             futures = as_completed([f for f in (submit() for _ in range(workers * IN_FLIGHT_PER_WORKER)) if f])
             for future in futures:
-                rows = future.result()
+                try:
+                    rows = future.result()
+                except Exception as exc:  # noqa: BLE001 - Dask re-raises whatever ended the task
+                    raise EngineError(f"a chunk failed on the cluster ({type(exc).__name__}: {exc}); the rows "
+                                      "written so far are kept, and a rerun resumes") from exc
                 future.release()
                 sizer.observe(rows)
                 on_rows(rows)
