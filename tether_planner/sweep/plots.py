@@ -105,8 +105,9 @@ def line_plot(rows, path, x: str, series=None) -> str:
                     ys.append(best["delta_e_j_kg"] / 1e6)
                 else:
                     marker = STATUS_STYLE[_worst_status(statuses)][0]
-                    ax.plot([xv / kx], [0.02], marker=marker, color=color, ls="none", ms=8, clip_on=False,
-                            transform=ax.get_xaxis_transform())
+                    # One row per series along the bottom edge, so equal x of two series do not hide each other.
+                    ax.plot([xv / kx], [0.03 + 0.05 * j], marker=marker, color=color, ls="none", ms=7,
+                            clip_on=False, transform=ax.get_xaxis_transform())
             ax.plot(xs, ys, "o-", color=color, label=label)
         ax.set_title(group_label(key), fontsize=9)
         ax.set_xlabel(_axis_label(x, kx))
