@@ -277,3 +277,21 @@ def test_plots_take_text_axes_as_series_or_heatmap_axes(tmp_path):
             for m in ("paper", "hill") for n in ("1", "auto") for tau, s in ((2.0, "OK"), (5.0, "NOT_CONVERGED"))]
     paths = write_plots(tmp_path, rows, {"x": "tau_max", "series": "tension_arcs"}, {"x": "model", "y": "tension_arcs"})
     assert [p.rsplit("/", 1)[1] for p in paths] == ["delta_e_vs_tau_max.png", "heatmap_model_tension_arcs.png"]
+
+
+def test_the_console_script_runs_a_sweep_on_its_own_local_cluster(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    import yaml
+
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump({"fixed": {"t_final": 1800.0}, "sweep": {"tau_max": [2.0, 5.0, 10.0, 20.0]}}))
+    script = Path(sys.executable).with_name("tether-plan")
+    proc = subprocess.run([str(script), "sweep", str(spec), "--out", str(tmp_path / "out"), "--workers", "2",
+                           "--chunk-size", "1", "--no-pareto"], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert proc.stdout.startswith(f"4 rows in {tmp_path / 'out'} (4 planned in ")
+    assert "plans/s, ETA" in proc.stderr  # the progress lines (stderr is not a terminal: plain lines)
+    assert [r["status"] for r in rows_of(tmp_path / "out")] == ["OK"] * 4
