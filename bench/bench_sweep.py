@@ -12,7 +12,9 @@ T_f from 15 to 90 min, 90-min orbit, no side condition but the default keep-out.
 Each row's plans/s = cases / median wall time of the sweep over the rounds (every row once per round, in
 turn, so a drift of the machine's load hits all rows alike); the cluster's start and the workers' one-time
 warm-up are excluded, as the serial loop's is, and reported apart. Ratio = plans/s / the serial loop's, same
-run. Other sessions may load this machine: see the load average printed with the table.
+run. Other sessions may load this machine: see the load average printed with the table, and the columns
+'CPU ms per plan' (CPU time of this process and its workers, per plan: an engine's own cost) and 'cores
+used' (CPU s / wall s: how much of the machine the row got), which say what a ratio is worth.
 
 Usage:  .venv/bin/python bench/bench_sweep.py [--quick] [--rounds 3]
 """
@@ -40,22 +42,44 @@ def spec(quick: bool):
                        "sweep": {"v0": [5.0, 10.0, 20.0], "tau_max": [2.0, 5.0, 10.0], "t_final": t_final}})
 
 
-def serial_loop(study) -> float:
+def cpu_seconds() -> float:
+    """CPU time (user + system, s) of this process and every live descendant: the workers are children."""
+    import psutil  # a dependency of distributed
+
+    total = 0.0
+    for proc in [psutil.Process()] + psutil.Process().children(recursive=True):
+        try:
+            times = proc.cpu_times()
+        except psutil.NoSuchProcess:
+            continue
+        total += times.user + times.system
+    return total
+
+
+def measured(run) -> tuple:
+    """(wall s, CPU s of this process tree) of ``run()``."""
+    cpu, start = cpu_seconds(), time.perf_counter()
+    run()
+    return time.perf_counter() - start, cpu_seconds() - cpu
+
+
+def serial_loop(study) -> tuple:
     prepare_process()
-    start = time.perf_counter()
-    for i, inputs in enumerate(study.cases()):
-        run_case(i, case_id(inputs), inputs)
-    return time.perf_counter() - start
+
+    def run():
+        for i, inputs in enumerate(study.cases()):
+            run_case(i, case_id(inputs), inputs)
+
+    return measured(run)
 
 
-def timed_sweep(study, engine) -> float:
+def timed_sweep(study, engine) -> tuple:
     out = tempfile.mkdtemp(prefix="bench_sweep_")
     try:
-        start = time.perf_counter()
-        result = run_sweep(study, out, engine, show_progress=False)
-        seconds = time.perf_counter() - start
-        assert result.rows == study.size
-        return seconds
+        def run():
+            assert run_sweep(study, out, engine, show_progress=False).rows == study.size
+
+        return measured(run)
     finally:
         shutil.rmtree(out, ignore_errors=True)
 
@@ -96,15 +120,22 @@ def main():
     finally:
         for cluster in reversed(list(clusters.values())):  # each restores the log level the one before set
             cluster.close()
-    median = {i: statistics.median(t) for i, t in times.items()}
+    median = {i: statistics.median(w for w, _ in t) for i, t in times.items()}
+    cpu = {i: statistics.median(c for _, c in t) for i, t in times.items()}
     base = n / median[0]
     print(f"bench_sweep: {n} single-arc plans per row (v0 x tau_max x T_f), median of {rounds} rounds, "
           f"{os.cpu_count()} cores, load average {load[0]:.2f} at start, {os.getloadavg()[0]:.2f} at end")
     print("")
-    print("| engine | chunk (plans) | wall (s), median | plans/s | ratio to serial loop |")
-    print("|---|---|---|---|---|")
+    print("| engine | chunk (plans) | wall (s), median | plans/s | ratio to serial loop | CPU ms per plan | "
+          "cores used |")
+    print("|---|---|---|---|---|---|---|")
     for i, (name, size, _) in enumerate(configs):
-        print(f"| {name} | {size} | {median[i]:.2f} | {n / median[i]:.1f} | {n / median[i] / base:.2f} |")
+        print(f"| {name} | {size} | {median[i]:.2f} | {n / median[i]:.1f} | {n / median[i] / base:.2f} | "
+              f"{1e3 * cpu[i] / n:.1f} | {cpu[i] / median[i]:.2f} |")
+    print("")
+    print("CPU ms per plan: CPU time of this process and its worker processes (psutil), per plan, median over "
+          "the rounds: what an engine costs beyond the plans. Cores used = CPU s / wall s: what the machine gave "
+          "the row; with other sessions running, 2 workers get fewer than 2 cores and the ratio shows it.")
     print("")
     print(f"Not in the rows: LocalCluster start-up, 1 worker {starts[1]:.1f} s, 2 workers {starts[2]:.1f} s; the "
           f"workers' warm-up {warm[1]:.1f} s and {warm[2]:.1f} s. 'auto' chunks aim at {TARGET_CHUNK_S:g} s of "
