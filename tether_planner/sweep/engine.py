@@ -8,12 +8,13 @@ Chunk size. A plan costs 5 ms (one tension arc) to seconds (``tension_arcs='auto
 ``max_solve_time``), so no fixed size fits: by default (:class:`ChunkSizer`) each chunk is sized from the
 mean plan time seen so far to last about ``TARGET_CHUNK_S``, starting from ``FIRST_CHUNK`` plans, and never
 more than an even share of what is left (so the last chunks do not leave workers idle). The numbers
-(bench/bench_sweep.py, 540 single-arc plans of about 10 ms, 2 workers, 2 cores under a load of 4-8 from
-other sessions; plans/s relative to the serial loop): chunks of 1 plan 0.63, 4 plans 1.23, 16 plans
-1.35, 64 plans 1.30, 256 plans 1.25. A task costs a few ms (the scheduler's round trip and one Parquet
-part written here, about 5 ms), so below about 0.1 s of work per chunk the overhead shows; from 16 plans
-(0.15 s) to 64 (0.6 s) it is flat; bigger chunks lose more work when a worker dies and leave a worker
-idle at the end. 0.5 s sits on the flat part for any plan cost.
+(bench/bench_sweep.py, 540 single-arc plans, 2 workers; BENCHMARKS.md): the serial loop spends 9.8 ms of
+CPU per plan; on 2 workers the engine's CPU per plan, everything counted (scheduler, this process writing
+the rows, workers), is 24.9 ms with chunks of 1 plan, 13.8 with 4, 11.0 with 16, 10.7 with 64 and 9.3-10.6
+with 256 or the default: a task costs about 15 ms of CPU, so it must carry 0.1 s of work or more to cost
+less than a tenth. Wall-clock ratios on that machine (shared, load 4-6 on 2 cores) moved by +-0.3 from
+run to run and say less. Bigger chunks lose more work when a worker dies and leave a worker idle at the
+end of a sweep; 0.5 s a chunk keeps the overhead at a few per cent for any plan cost.
 """
 
 from __future__ import annotations
