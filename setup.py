@@ -17,8 +17,9 @@ setup(
         ('share/' + package_name + '/config', glob('config/*.yaml')),
     ],
     install_requires=['numpy', 'scipy', 'numba'],
-    # `tether-plan sweep` / `pareto` (tether_planner/sweep/); the Makefile installs them into the venv.
-    extras_require={'sweep': ['dask', 'distributed', 'pyarrow', 'threadpoolctl', 'pyyaml', 'matplotlib']},
+    # `tether-plan sweep` / `pareto` (tether_planner/sweep/); the Makefile installs them.
+    extras_require={'sweep': ['dask', 'distributed', 'pyarrow', 'threadpoolctl', 'pyyaml',
+                              'matplotlib']},
     zip_safe=True,
     maintainer='tether_planner maintainers',
     maintainer_email='maintainer@example.com',

@@ -345,7 +345,7 @@ def run_figures(args) -> int:
 
 
 def chunk_size_type(text: str):
-    """argparse type: plans per task, an integer in [1, 100000], or 'auto'."""
+    """Argparse type: plans per task, an integer in [1, 100000], or 'auto'."""
     if text == "auto":
         return None
     try:
@@ -442,7 +442,7 @@ def run_pareto(args) -> int:
     from .sweep.study import write_report
 
     line = {k: v for k, v in (("x", args.line_x), ("series", args.series)) if v}
-    heat = dict(zip(("x", "y"), args.heatmap)) if args.heatmap else None
+    heat = dict(zip(("x", "y"), args.heatmap, strict=True)) if args.heatmap else None
     try:
         paths = write_report(args.dir, line=line, heatmap=heat)
     except (SpecError, StoreError) as exc:

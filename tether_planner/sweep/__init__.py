@@ -2,7 +2,8 @@
 
 - ``spec``: the SPEC file (fixed values and swept axes) validated into a :class:`SweepSpec`;
 - ``runner``: one row per plan, and the chunk of plans that is the unit of work;
-- ``engine``: runs the chunks in this process (:class:`SerialEngine`) or on Dask (:class:`DaskEngine`);
+- ``engine``: runs the chunks in this process (:class:`SerialEngine`) or on Dask
+  (:class:`DaskEngine`);
 - ``store``: the output directory (Parquet parts, CSV, the consolidated Parquet), resumable;
 - ``study``: :func:`run_sweep`, which ties them together with a progress bar;
 - ``pareto``: non-dominated plans per (v0, T_f); ``plots``: Delta E vs an axis and a heatmap.
@@ -15,5 +16,15 @@ from .spec import SpecError, SweepSpec, load_spec, parse_spec
 from .store import StoreError, SweepStore
 from .study import SweepResult, run_sweep
 
-__all__ = ["DaskEngine", "SerialEngine", "SpecError", "StoreError", "SweepResult", "SweepSpec", "SweepStore",
-           "load_spec", "parse_spec", "run_sweep"]
+__all__ = [
+    "DaskEngine",
+    "SerialEngine",
+    "SpecError",
+    "StoreError",
+    "SweepResult",
+    "SweepSpec",
+    "SweepStore",
+    "load_spec",
+    "parse_spec",
+    "run_sweep",
+]

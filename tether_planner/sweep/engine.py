@@ -1,20 +1,22 @@
 """Engines that run chunks of cases: in this process, or on Dask distributed workers.
 
-Both hand out chunks of cases (:func:`tether_planner.sweep.runner.run_chunk`) and pass each finished
-chunk's rows to ``on_rows`` in this process, which alone writes the output: a worker that dies loses only
-the chunks it held, which Dask runs again elsewhere, and each chunk's rows arrive here exactly once.
+Both hand out chunks of cases (:func:`tether_planner.sweep.runner.run_chunk`) and pass each
+finished chunk's rows to ``on_rows`` in this process, which alone writes the output: a worker that
+dies loses only the chunks it held, which Dask runs again elsewhere, and each chunk's rows arrive
+here exactly once.
 
 Chunk size. A plan costs 5 ms (one tension arc) to seconds (``tension_arcs='auto'``, bounded by
-``max_solve_time``), so no fixed size fits: by default (:class:`ChunkSizer`) each chunk is sized from the
-mean plan time seen so far to last about ``TARGET_CHUNK_S``, starting from ``FIRST_CHUNK`` plans, and never
-more than an even share of what is left (so the last chunks do not leave workers idle). The numbers
-(bench/bench_sweep.py, 540 single-arc plans, 2 workers; BENCHMARKS.md): the serial loop spends 9.8 ms of
-CPU per plan; on 2 workers the engine's CPU per plan, everything counted (scheduler, this process writing
-the rows, workers), is 24.9 ms with chunks of 1 plan, 13.8 with 4, 11.0 with 16, 10.7 with 64 and 9.3-10.6
-with 256 or the default: a task costs about 15 ms of CPU, so it must carry 0.1 s of work or more to cost
-less than a tenth. Wall-clock ratios on that machine (shared, load 4-6 on 2 cores) moved by +-0.3 from
-run to run and say less. Bigger chunks lose more work when a worker dies and leave a worker idle at the
-end of a sweep; 0.5 s a chunk keeps the overhead at a few per cent for any plan cost.
+``max_solve_time``), so no fixed size fits: by default (:class:`ChunkSizer`) each chunk is sized
+from the mean plan time seen so far to last about ``TARGET_CHUNK_S``, starting from ``FIRST_CHUNK``
+plans, and never more than an even share of what is left (so the last chunks do not leave workers
+idle). The numbers (bench/bench_sweep.py, 540 single-arc plans, 2 workers; BENCHMARKS.md): the
+serial loop spends 9.8 ms of CPU per plan; on 2 workers the engine's CPU per plan, everything
+counted (scheduler, this process writing the rows, workers), is 24.9 ms with chunks of 1 plan, 13.8
+with 4, 11.0 with 16, 10.7 with 64 and 9.3-10.6 with 256 or the default: a task costs about 15 ms
+of CPU, so it must carry 0.1 s of work or more to cost less than a tenth. Wall-clock ratios on that
+machine (shared, load 4-6 on 2 cores) moved by +-0.3 from run to run and say less. Bigger chunks
+lose more work when a worker dies and leave a worker idle at the end of a sweep; 0.5 s a chunk
+keeps the overhead at a few per cent for any plan cost.
 """
 
 from __future__ import annotations
@@ -33,16 +35,22 @@ FIRST_CHUNK = 4
 MAX_CHUNK = 512
 """Largest chunk (plans)."""
 IN_FLIGHT_PER_WORKER = 2
-"""Chunks submitted per worker at a time: one running, one queued, so no worker waits for this process."""
+"""Chunks submitted per worker at a time.
+
+One running, one queued, so no worker waits for this process.
+"""
 WARM_UP_PLUGIN = "tether-planner-warm-up"
 
 
 class EngineError(RuntimeError):
-    """A chunk failed on the cluster for good (e.g. it killed its worker too often); the rows written stay."""
+    """A chunk failed on the cluster for good (e.g. it killed its worker too often).
+
+    The rows written stay.
+    """
 
 
 class ChunkSizer:
-    """Sizes of successive chunks: fixed (``size``), or adaptive to ``TARGET_CHUNK_S`` (``size=None``).
+    """Sizes of successive chunks: fixed, or adaptive to ``TARGET_CHUNK_S``.
 
     Parameters
     ----------
@@ -76,17 +84,23 @@ class ChunkSizer:
 
 
 def _chunks(cases, sizer: ChunkSizer):
-    """Generator of chunks (lists of cases) with sizes from ``sizer``, asked when each chunk is needed."""
+    """Generator of chunks (lists of cases) with sizes from ``sizer``.
+
+    Asked when each chunk is needed.
+    """
     cases = list(cases)
     at = 0
     while at < len(cases):
         size = sizer.next_size(len(cases) - at)
-        yield cases[at:at + size]
+        yield cases[at : at + size]
         at += size
 
 
 class SerialEngine:
-    """Every chunk in this process, one after the other (``--workers 0``; the reference for the others)."""
+    """Every chunk in this process, one after the other (``--workers 0``.
+
+    The reference for the others).
+    """
 
     workers = 1
 
@@ -94,7 +108,10 @@ class SerialEngine:
         self.chunk_size = chunk_size
 
     def run(self, cases, on_rows) -> None:
-        """Run ``cases`` ((case_index, case_id, inputs) triples); ``on_rows(rows)`` after each chunk."""
+        """Run ``cases`` ((case_index, case_id, inputs) triples).
+
+        ``on_rows(rows)`` after each chunk.
+        """
         sizer = ChunkSizer(self.chunk_size, 1)
         for chunk in _chunks(cases, sizer):
             rows = run_chunk(chunk)
@@ -106,7 +123,10 @@ def _warm_up_plugin():
     from distributed import WorkerPlugin
 
     class WarmUp(WorkerPlugin):
-        """Warm the numba kernels when a worker starts (also a restarted one), before its first plan."""
+        """Warm the numba kernels when a worker starts (also a restarted one).
+
+        Before its first plan.
+        """
 
         def setup(self, worker):
             from .runner import prepare_process
@@ -117,16 +137,23 @@ def _warm_up_plugin():
 
 
 def local_cluster(workers: int, silence_logs=logging.ERROR):
-    """A Dask LocalCluster of ``workers`` single-threaded worker processes, every port on 127.0.0.1.
+    """Dask LocalCluster of ``workers`` single-threaded worker processes, on 127.0.0.1 only.
 
-    The dashboard is off. The scheduler's HTTP server (health and metrics, which Dask always starts) gets
-    a free port on 127.0.0.1: its default, 8787, is often taken by another cluster on the machine.
+    The dashboard is off. The scheduler's HTTP server (health and metrics, which Dask always
+    starts) gets a free port on 127.0.0.1: its default, 8787, is often taken by another cluster on
+    the machine.
     """
     from distributed import LocalCluster
 
-    return LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                        dashboard_address=None, scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
-                        silence_logs=silence_logs)
+    return LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        scheduler_kwargs={"dashboard_address": "127.0.0.1:0"},
+        silence_logs=silence_logs,
+    )
 
 
 class DaskEngine:
@@ -135,9 +162,9 @@ class DaskEngine:
     Parameters
     ----------
     scheduler : str or None
-        Address of an existing scheduler (``tcp://host:port``); None starts a LocalCluster of worker
-        processes bound to 127.0.0.1, dashboard off, closed when the sweep ends. The workers of an existing
-        cluster need tether_planner importable.
+        Address of an existing scheduler (``tcp://host:port``); None starts a LocalCluster of
+        worker processes bound to 127.0.0.1, dashboard off, closed when the sweep ends. The workers
+        of an existing cluster need tether_planner importable.
     workers : int or None
         Worker processes of the LocalCluster (default: one per core); ignored with ``scheduler``.
     chunk_size : int or None
@@ -158,7 +185,10 @@ class DaskEngine:
         return Client(cluster), cluster
 
     def run(self, cases, on_rows) -> None:
-        """Run ``cases`` ((case_index, case_id, inputs) triples); ``on_rows(rows)`` here after each chunk."""
+        """Run ``cases`` ((case_index, case_id, inputs) triples).
+
+        ``on_rows(rows)`` here after each chunk.
+        """
         from distributed import as_completed
 
         client, cluster = self._client()
@@ -174,16 +204,23 @@ class DaskEngine:
                 chunk = next(chunks, None)
                 if chunk is None:
                     return None
-                # pure=False: a chunk is run for its rows, never shared with another sweep's identical chunk.
-                return client.submit(run_chunk, chunk, key=f"tether-sweep-{token}-{next(counter)}", pure=False)
+                # pure=False: a chunk is run for its rows, never shared with another sweep's
+                # identical chunk.
+                return client.submit(
+                    run_chunk, chunk, key=f"tether-sweep-{token}-{next(counter)}", pure=False
+                )
 
-            futures = as_completed([f for f in (submit() for _ in range(workers * IN_FLIGHT_PER_WORKER)) if f])
+            futures = as_completed(
+                [f for f in (submit() for _ in range(workers * IN_FLIGHT_PER_WORKER)) if f]
+            )
             for future in futures:
                 try:
                     rows = future.result()
                 except Exception as exc:  # noqa: BLE001 - Dask re-raises whatever ended the task
-                    raise EngineError(f"a chunk failed on the cluster ({type(exc).__name__}: {exc}); the rows "
-                                      "written so far are kept, and a rerun resumes") from exc
+                    raise EngineError(
+                        f"a chunk failed on the cluster ({type(exc).__name__}: {exc}); the rows "
+                        "written so far are kept, and a rerun resumes"
+                    ) from exc
                 future.release()
                 sizer.observe(rows)
                 on_rows(rows)

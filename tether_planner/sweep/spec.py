@@ -10,16 +10,18 @@ A SPEC file (YAML, or TOML by its ``.toml`` suffix) has up to three sections::
       max_tether_length: {start: 2000.0, stop: 20000.0, num: 10}  # (m), inclusive linspace
       v0: {start: 1.0, stop: 100.0, num: 5, scale: log}           # (m/s), geomspace
       t_final: {start: 900.0, stop: 2700.0, step: 900.0}          # (s), inclusive, by step
-    plots:                        # optional: which axes the plots use (default: chosen from the sweep)
+    plots:                        # optional: the plots' axes (default: chosen from the sweep)
       line: {x: max_tether_length, series: tau_max}
       heatmap: {x: max_tether_length, y: tau_max}
 
-Fields are the names of :class:`~tether_planner.problem.LoftingProblem` (v0, tau_max, t_final, orbit_period,
-objective, tension_arcs, model, max_solve_time) and of :class:`~tether_planner.problem.SideConditions`
-(zero_release_cable_rate, release_tangent, min_release_separation, max_tether_length, max_reel_speed,
-min_tension_separation, keep_out_radius), in SI units. The cases are the Cartesian product of the axes, the
-first axis varying slowest. Every value is validated by building the LoftingProblem, so a bad one is reported
-with problem.py's own message (parameter, value and valid range); any error raises :class:`SpecError`.
+Fields are the names of :class:`~tether_planner.problem.LoftingProblem` (v0, tau_max, t_final,
+orbit_period, objective, tension_arcs, model, max_solve_time) and of
+:class:`~tether_planner.problem.SideConditions` (zero_release_cable_rate, release_tangent,
+min_release_separation, max_tether_length, max_reel_speed, min_tension_separation,
+keep_out_radius), in SI units. The cases are the Cartesian product of the axes, the first axis
+varying slowest. Every value is validated by building the LoftingProblem, so a bad one is reported
+with problem.py's own message (parameter, value and valid range); any error raises
+:class:`SpecError`.
 """
 
 from __future__ import annotations
@@ -42,14 +44,24 @@ FIELDS = PROBLEM_FIELDS + SIDE_FIELDS
 """Every field a spec may fix or sweep."""
 
 UNITS = {
-    "v0": "m_s", "tau_max": "m_s2", "t_final": "s", "orbit_period": "s", "max_solve_time": "s",
-    "min_release_separation": "m", "max_tether_length": "m", "max_reel_speed": "m_s",
-    "min_tension_separation": "m", "keep_out_radius": "m",
+    "v0": "m_s",
+    "tau_max": "m_s2",
+    "t_final": "s",
+    "orbit_period": "s",
+    "max_solve_time": "s",
+    "min_release_separation": "m",
+    "max_tether_length": "m",
+    "max_reel_speed": "m_s",
+    "min_tension_separation": "m",
+    "keep_out_radius": "m",
 }
 """SI unit suffix of each numeric field, as in the ``optimize --json`` keys."""
 
 UNLIMITED_WHEN_ZERO = ("max_tether_length", "max_reel_speed")
-"""Limits for which 0 means 'not imposed' (the plots draw that value as a reference line, not at x = 0)."""
+"""Limits for which 0 means 'not imposed' (the plots draw that value as a reference line.
+
+Not at x = 0).
+"""
 
 SECTIONS = ("fixed", "sweep", "plots")
 MAX_CASES = 10_000_000
@@ -61,7 +73,10 @@ class SpecError(ValueError):
 
 
 def input_column(name: str) -> str:
-    """Column of a row holding input field ``name``: ``in_`` + name + its unit suffix (``in_tau_max_m_s2``)."""
+    """Column of a row holding input field ``name``.
+
+    ``in_`` + name + its unit suffix (``in_tau_max_m_s2``).
+    """
     return f"in_{name}_{UNITS[name]}" if name in UNITS else f"in_{name}"
 
 
@@ -72,8 +87,13 @@ def problem_of(inputs: dict) -> LoftingProblem:
 
 
 def inputs_of(problem: LoftingProblem) -> dict:
-    """Every field of ``problem`` (side conditions flattened), normalized as the dataclasses store them."""
-    return {name: getattr(problem.side if name in SIDE_FIELDS else problem, name) for name in FIELDS}
+    """Every field of ``problem`` (side conditions flattened).
+
+    Normalized as the dataclasses store them.
+    """
+    return {
+        name: getattr(problem.side if name in SIDE_FIELDS else problem, name) for name in FIELDS
+    }
 
 
 def case_id(inputs: dict) -> str:
@@ -93,7 +113,8 @@ class SweepSpec:
     axes : tuple of (str, tuple)
         Swept fields and their values (SI units), in the order given; the first varies slowest.
     line : tuple of (str, str or None)
-        ('x', field) and ('series', field or None) of the Delta E line plot, or () when no axis is numeric.
+        ('x', field) and ('series', field or None) of the Delta E line plot, or () when no axis is
+        numeric.
     heatmap : tuple of (str, str)
         ('x', field) and ('y', field) of the Delta E heatmap, or () when fewer than two axes.
     """
@@ -113,12 +134,15 @@ class SweepSpec:
         base = inputs_of(problem_of(dict(self.fixed)))
         names = [name for name, _ in self.axes]
         for values in itertools.product(*(values for _, values in self.axes)):
-            yield dict(base, **dict(zip(names, values)))
+            yield dict(base, **dict(zip(names, values, strict=True)))
 
     def to_json_dict(self) -> dict:
         """The spec as plain JSON (written next to the rows so the output says what it holds)."""
-        return {"fixed": dict(self.fixed), "sweep": {k: list(v) for k, v in self.axes},
-                "plots": {"line": dict(self.line), "heatmap": dict(self.heatmap)}}
+        return {
+            "fixed": dict(self.fixed),
+            "sweep": {k: list(v) for k, v in self.axes},
+            "plots": {"line": dict(self.line), "heatmap": dict(self.heatmap)},
+        }
 
 
 def _axis_values(name: str, raw) -> list:
@@ -128,7 +152,9 @@ def _axis_values(name: str, raw) -> list:
     elif isinstance(raw, dict):
         values = _range_values(where, raw)
     else:
-        raise SpecError(f"{where} must be a list of values or a range {{start, stop, num | step}}, got {raw!r}")
+        raise SpecError(
+            f"{where} must be a list of values or a range {{start, stop, num | step}}, got {raw!r}"
+        )
     if not values:
         raise SpecError(f"{where} is empty: an axis needs at least one value")
     return values
@@ -137,10 +163,14 @@ def _axis_values(name: str, raw) -> list:
 def _range_values(where: str, raw: dict) -> list:
     unknown = sorted(set(raw) - {"start", "stop", "num", "step", "scale"})
     if unknown:
-        raise SpecError(f"{where}: unknown range key {unknown[0]!r}; a range has start, stop and num or step "
-                        "(and scale: linear | log)")
+        raise SpecError(
+            f"{where}: unknown range key {unknown[0]!r}; a range has start, stop and num or step "
+            "(and scale: linear | log)"
+        )
     if "start" not in raw or "stop" not in raw or ("num" in raw) == ("step" in raw):
-        raise SpecError(f"{where}: a range needs start, stop and exactly one of num and step, got {raw!r}")
+        raise SpecError(
+            f"{where}: a range needs start, stop and exactly one of num and step, got {raw!r}"
+        )
     start, stop = (_range_number(where, key, raw[key]) for key in ("start", "stop"))
     scale = raw.get("scale", "linear")
     if scale not in ("linear", "log"):
@@ -151,15 +181,21 @@ def _range_values(where: str, raw: dict) -> list:
             raise SpecError(f"{where}.num must be an integer in [0, {MAX_CASES}], got {num!r}")
         if scale == "log":
             if start <= 0 or stop <= 0:
-                raise SpecError(f"{where}: a log range needs start > 0 and stop > 0, got {start!r}, {stop!r}")
+                raise SpecError(
+                    f"{where}: a log range needs start > 0 and stop > 0, got {start!r}, {stop!r}"
+                )
             return np.geomspace(start, stop, num).tolist()
         return np.linspace(start, stop, num).tolist()
     if scale == "log":
         raise SpecError(f"{where}: scale: log needs num, not step")
     step = _range_number(where, "step", raw["step"])
     if step <= 0 or (stop - start) / step > MAX_CASES:
-        raise SpecError(f"{where}.step must be > 0 with at most {MAX_CASES} steps from start to stop, got {step!r}")
-    # Inclusive of stop up to rounding: 0.1-steps must not lose the end point to 0.30000000000000004.
+        raise SpecError(
+            f"{where}.step must be > 0 with at most {MAX_CASES} steps from start to stop, "
+            f"got {step!r}"
+        )
+    # Inclusive of stop up to rounding: 0.1-steps must not lose the end point to
+    # 0.30000000000000004.
     count = math.floor((stop - start) / step * (1.0 + 1e-12) + 1e-9) + 1 if stop >= start else 0
     return [start + i * step for i in range(count)]
 
@@ -184,9 +220,14 @@ def _normalized(section: str, name: str, value, fixed: dict):
 
 
 def parse_spec(data) -> SweepSpec:
-    """Validate a spec mapping (a parsed YAML/TOML document) into a SweepSpec; SpecError when invalid."""
+    """Validate a spec mapping (a parsed YAML/TOML document) into a SweepSpec.
+
+    SpecError when invalid.
+    """
     if not isinstance(data, dict):
-        raise SpecError(f"a spec is a mapping with sections {', '.join(SECTIONS)}, got {type(data).__name__}")
+        raise SpecError(
+            f"a spec is a mapping with sections {', '.join(SECTIONS)}, got {type(data).__name__}"
+        )
     for section in data:
         if section not in SECTIONS:
             raise SpecError(f"unknown section {section!r}; valid sections: {', '.join(SECTIONS)}")
@@ -218,29 +259,49 @@ def parse_spec(data) -> SweepSpec:
 
 
 def _plots(raw, axis_names: list) -> tuple:
-    """The line and heatmap axes: the spec's, else max_tether_length/tau_max when swept, else the first axes."""
+    """The line and heatmap axes.
+
+    The spec's, else max_tether_length/tau_max when swept, else the first axes.
+    """
     if not isinstance(raw, dict) or set(raw) - {"line", "heatmap"}:
         raise SpecError(f"plots must be a mapping with line and/or heatmap, got {raw!r}")
     preferred = [n for n in ("max_tether_length", "tau_max") if n in axis_names]
     # Numeric axes first: the line plot's x needs one.
-    order = preferred + sorted((n for n in axis_names if n not in preferred), key=lambda n: n not in UNITS)
-    default_line = {"x": order[0], "series": order[1] if len(order) > 1 else None} if order[0] in UNITS else {}
+    order = preferred + sorted(
+        (n for n in axis_names if n not in preferred), key=lambda n: n not in UNITS
+    )
+    default_line = (
+        {"x": order[0], "series": order[1] if len(order) > 1 else None}
+        if order[0] in UNITS
+        else {}
+    )
     default_heat = {"x": order[0], "y": order[1]} if len(order) > 1 else {}
     chosen = []
-    for kind, default, keys in (("line", default_line, ("x", "series")), ("heatmap", default_heat, ("x", "y"))):
+    for kind, default, keys in (
+        ("line", default_line, ("x", "series")),
+        ("heatmap", default_heat, ("x", "y")),
+    ):
         given = raw.get(kind) or {}
         if not isinstance(given, dict) or set(given) - set(keys):
-            raise SpecError(f"plots.{kind} must be a mapping with keys {', '.join(keys)}, got {given!r}")
+            raise SpecError(
+                f"plots.{kind} must be a mapping with keys {', '.join(keys)}, got {given!r}"
+            )
         merged = dict(default, **given)
         for key in keys:
             if merged.get(key) is not None and merged[key] not in axis_names:
-                raise SpecError(f"plots.{kind}.{key}: {merged[key]!r} is not a swept axis; axes: "
-                                f"{', '.join(axis_names)}")
+                raise SpecError(
+                    f"plots.{kind}.{key}: {merged[key]!r} is not a swept axis; axes: "
+                    f"{', '.join(axis_names)}"
+                )
         if kind == "line" and merged and merged.get("x") not in UNITS:
-            raise SpecError(f"plots.line.x: {merged['x']!r} is not a numeric axis; give it as series, or use "
-                            "the heatmap")
+            raise SpecError(
+                f"plots.line.x: {merged['x']!r} is not a numeric axis; give it as series, or use "
+                "the heatmap"
+            )
         if kind == "heatmap" and merged and (len(merged) < 2 or merged["x"] == merged["y"]):
-            raise SpecError(f"plots.heatmap needs two different swept axes x and y, got {merged!r}")
+            raise SpecError(
+                f"plots.heatmap needs two different swept axes x and y, got {merged!r}"
+            )
         chosen.append(tuple((key, merged[key]) for key in keys if key in merged))
     return tuple(chosen)
 

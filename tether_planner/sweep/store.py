@@ -2,13 +2,15 @@
 
 Layout of ``DIR``:
 
-- ``parts/part-*.parquet``: one file per finished chunk, written to a temporary name and renamed, so a file
-  is either whole or absent whatever kills the process. The parts are the record a resumed sweep reads:
-  a case whose ``case_id`` is in a part is not planned again.
-- ``sweep.csv``: the rows as CSV, appended chunk by chunk while the sweep runs (rebuilt from the parts when
-  the sweep starts, which also drops a line cut short by a kill, and when it ends).
-- ``sweep.parquet``: every row, one per case, sorted by ``case_index``; rebuilt from the parts at the end.
-- ``spec.json``: the validated spec and a digest of its cases; a sweep into a DIR of another spec is refused.
+- ``parts/part-*.parquet``: one file per finished chunk, written to a temporary name and renamed,
+  so a file is either whole or absent whatever kills the process. The parts are the record a
+  resumed sweep reads: a case whose ``case_id`` is in a part is not planned again.
+- ``sweep.csv``: the rows as CSV, appended chunk by chunk while the sweep runs (rebuilt from the
+  parts when the sweep starts, which also drops a line cut short by a kill, and when it ends).
+- ``sweep.parquet``: every row, one per case, sorted by ``case_index``; rebuilt from the parts at
+  the end.
+- ``spec.json``: the validated spec and a digest of its cases; a sweep into a DIR of another spec
+  is refused.
 - ``.lock``: held while a sweep writes, so two sweeps never write into one DIR.
 """
 
@@ -27,12 +29,16 @@ CSV_NAME, PARQUET_NAME, SPEC_NAME = "sweep.csv", "sweep.parquet", "spec.json"
 
 
 class StoreError(ValueError):
-    """The output directory cannot take this sweep (another spec's rows, another sweep writing, unwritable)."""
+    """The output directory cannot take this sweep (another spec's rows.
+
+    Another sweep writing, unwritable).
+    """
 
 
 def _replace_atomically(path: Path, data: bytes) -> None:
-    # Write-then-rename: a killed process leaves the old file or the new one, never half of one. No fsync:
-    # it guards against a crash of the machine, not of the process, and costs ~10 ms, two plans, per chunk.
+    # Write-then-rename: a killed process leaves the old file or the new one, never half of one. No
+    # fsync: it guards against a crash of the machine, not of the process, and costs ~10 ms, two
+    # plans, per chunk.
     tmp = path.with_name(f".{path.name}.{uuid.uuid4().hex[:8]}.tmp")
     with open(tmp, "wb") as f:
         f.write(data)
@@ -58,7 +64,9 @@ def _csv_bytes(table, header: bool) -> bytes:
 def write_table(path, table) -> None:
     """Write a pyarrow Table to ``path`` atomically, as CSV or Parquet by the path's suffix."""
     path = Path(path)
-    _replace_atomically(path, _csv_bytes(table, header=True) if path.suffix == ".csv" else _parquet_bytes(table))
+    _replace_atomically(
+        path, _csv_bytes(table, header=True) if path.suffix == ".csv" else _parquet_bytes(table)
+    )
 
 
 def write_json(path, data) -> None:
@@ -77,7 +85,10 @@ def cases_digest(spec) -> str:
 
 
 class SweepStore:
-    """Rows of one sweep in ``out_dir`` (see the module docstring). Use as a context manager to write."""
+    """Rows of one sweep in ``out_dir`` (see the module docstring).
+
+    Use as a context manager to write.
+    """
 
     def __init__(self, out_dir):
         self.dir = Path(out_dir)
@@ -85,7 +96,8 @@ class SweepStore:
         self._lock = None
         self._csv_columns = None
 
-    # -- writing -----------------------------------------------------------------------------------------
+    # -- writing
+    # -----------------------------------------------------------------------------------------
     def __enter__(self):
         try:
             self.parts.mkdir(parents=True, exist_ok=True)
@@ -104,17 +116,25 @@ class SweepStore:
         return False
 
     def claim(self, spec, digest: str) -> None:
-        """Record ``spec`` as this DIR's sweep; StoreError when DIR already holds another spec's rows."""
+        """Record ``spec`` as this DIR's sweep.
+
+        StoreError when DIR already holds another spec's rows.
+        """
         path = self.dir / SPEC_NAME
         if path.exists():
             recorded = json.loads(path.read_text(encoding="utf-8"))
             if recorded.get("cases_sha256") != digest:
-                raise StoreError(f"{str(self.dir)!r} holds the rows of another spec ({recorded.get('cases')} "
-                                 "cases); give a new --out, or the spec that wrote it")
+                raise StoreError(
+                    f"{str(self.dir)!r} holds the rows of another spec ({recorded.get('cases')} "
+                    "cases); give a new --out, or the spec that wrote it"
+                )
         write_json(path, {"spec": spec.to_json_dict(), "cases": spec.size, "cases_sha256": digest})
 
     def append(self, rows: list) -> None:
-        """Write one chunk's rows: a new part (atomically), then the same rows appended to the CSV."""
+        """Write one chunk's rows.
+
+        A new part (atomically), then the same rows appended to the CSV.
+        """
         import pyarrow as pa
 
         if not rows:
@@ -126,7 +146,9 @@ class SweepStore:
         if self._csv_columns is None or names - set(self._csv_columns):
             self.consolidate(parquet=False)  # a new column: the CSV's header must be rewritten
             return
-        columns = [table.column(c) if c in names else pa.nulls(len(table)) for c in self._csv_columns]
+        columns = [
+            table.column(c) if c in names else pa.nulls(len(table)) for c in self._csv_columns
+        ]
         with open(self.dir / CSV_NAME, "ab") as f:
             f.write(_csv_bytes(pa.table(columns, names=self._csv_columns), header=False))
 
@@ -139,8 +161,10 @@ class SweepStore:
             write_table(self.dir / PARQUET_NAME, table)
         return table
 
-    # -- reading -----------------------------------------------------------------------------------------
+    # -- reading
+    # -----------------------------------------------------------------------------------------
     def part_paths(self) -> list:
+        """The Parquet parts written so far, by name."""
         return sorted(self.parts.glob("part-*.parquet"))
 
     def done_ids(self) -> set:
@@ -153,16 +177,22 @@ class SweepStore:
         return done
 
     def read(self):
-        """Every row, one per case_id (the first written), sorted by case_index, as a pyarrow Table."""
+        """Every row.
+
+        One per case_id (the first written), sorted by case_index, as a pyarrow Table.
+        """
         import pyarrow as pa
         import pyarrow.compute as pc
         import pyarrow.parquet as pq
 
         tables = [pq.read_table(p) for p in self.part_paths()]
         if not tables:
-            return pa.table({"case_index": pa.array([], pa.int64()), "case_id": pa.array([], pa.string())})
+            return pa.table(
+                {"case_index": pa.array([], pa.int64()), "case_id": pa.array([], pa.string())}
+            )
         table = pa.concat_tables(tables, promote_options="default")
-        # Parts never repeat a case (a resumed sweep skips what is written); this keeps it so regardless.
+        # Parts never repeat a case (a resumed sweep skips what is written); this keeps it so
+        # regardless.
         ids = table.column("case_id").to_pylist()
         first = {}
         for i, cid in enumerate(ids):

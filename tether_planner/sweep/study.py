@@ -36,14 +36,17 @@ class SweepResult:
 
     @property
     def plans_per_second(self) -> float:
-        """This run's throughput (plans/s); 0 when nothing was planned."""
+        """Throughput of this run (plans/s); 0 when nothing was planned."""
         return self.planned / self.seconds if self.planned and self.seconds > 0 else 0.0
 
 
 def _duration(seconds: float) -> str:
     seconds = int(round(seconds))
-    return f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}" if seconds >= 3600 else \
-        f"{seconds // 60}:{seconds % 60:02d}"
+    return (
+        f"{seconds // 3600}:{seconds // 60 % 60:02d}:{seconds % 60:02d}"
+        if seconds >= 3600
+        else f"{seconds // 60}:{seconds % 60:02d}"
+    )
 
 
 def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=None) -> SweepResult:
@@ -60,17 +63,21 @@ def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=Non
     show_progress : bool
         Draw the progress bar (plans/s and ETA) on stderr.
     on_progress : callable, optional
-        ``on_progress(done, total)`` after each chunk is written (done and total in plans of this run).
+        ``on_progress(done, total)`` after each chunk is written (done and total in plans of this
+        run).
 
     Raises
     ------
     StoreError
-        ``out_dir`` holds another spec's rows, another sweep is writing it, or it cannot be written.
+        ``out_dir`` holds another spec's rows, another sweep is writing it, or it cannot be
+        written.
     """
     with SweepStore(out_dir) as store:
         store.claim(spec, cases_digest(spec))
         done = store.done_ids()
-        store.consolidate(parquet=False)  # a CSV line cut short by a kill goes; the header is the parts'
+        store.consolidate(
+            parquet=False
+        )  # a CSV line cut short by a kill goes; the header is the parts'
         todo = []
         for index, inputs in enumerate(spec.cases()):
             cid = case_id(inputs)
@@ -96,14 +103,17 @@ def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=Non
         seconds = time.perf_counter() - start
         bar.close()
         rows = store.consolidate().num_rows
-    return SweepResult(cases=spec.size, skipped=spec.size - len(todo), planned=planned, seconds=seconds, rows=rows)
+    return SweepResult(
+        cases=spec.size, skipped=spec.size - len(todo), planned=planned, seconds=seconds, rows=rows
+    )
 
 
 def write_report(out_dir, line=None, heatmap=None) -> list:
-    """Pareto fronts (pareto.csv/.parquet, pareto_summary.json) and plots of the sweep in ``out_dir``.
+    """Pareto fronts (pareto.csv/.parquet, pareto_summary.json) and plots of ``out_dir``'s sweep.
 
-    ``line`` ({'x': field, 'series': field or None}) and ``heatmap`` ({'x': field, 'y': field}) override
-    the spec's plot axes; they are validated as the spec's ``plots`` section. Returns the written paths.
+    ``line`` ({'x': field, 'series': field or None}) and ``heatmap`` ({'x': field, 'y': field})
+    override the spec's plot axes; they are validated as the spec's ``plots`` section. Returns the
+    written paths.
 
     Raises
     ------
@@ -124,7 +134,9 @@ def write_report(out_dir, line=None, heatmap=None) -> list:
     try:
         recorded = json.loads(path.read_text(encoding="utf-8"))["spec"]
     except (OSError, ValueError, KeyError):
-        raise StoreError(f"{str(out_dir)!r} holds no sweep ({SPEC_NAME} missing or unreadable)") from None
+        raise StoreError(
+            f"{str(out_dir)!r} holds no sweep ({SPEC_NAME} missing or unreadable)"
+        ) from None
     plots = dict(recorded.get("plots") or {})
     for kind, override in (("line", line), ("heatmap", heatmap)):
         if override:
@@ -133,4 +145,6 @@ def write_report(out_dir, line=None, heatmap=None) -> list:
     rows = SweepStore(out_dir).read().to_pylist()
     if not rows:
         raise StoreError(f"{str(out_dir)!r} holds no rows yet")
-    return write_pareto(out_dir, rows) + write_plots(out_dir, rows, dict(spec.line), dict(spec.heatmap))
+    return write_pareto(out_dir, rows) + write_plots(
+        out_dir, rows, dict(spec.line), dict(spec.heatmap)
+    )
