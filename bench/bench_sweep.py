@@ -117,9 +117,7 @@ def main():
             starts[workers] = time.perf_counter() - start
             with Client(clusters[workers]) as client:
                 start = time.perf_counter()
-                client.run(
-                    prepare_process
-                )  # what the engine's worker plugin does, once per worker
+                client.run(prepare_process)  # what the engine's worker plugin does, once
                 warm[workers] = time.perf_counter() - start
         configs = [
             ("serial loop (run_case, nothing written)", "-", None),

@@ -221,9 +221,8 @@ def test_killed_worker_still_gives_every_row_exactly_once(tmp_path):
             show_progress=False,
             on_progress=kill_one,
         )
-    assert killed and killed[0][0] < killed[0][1], (
-        killed
-    )  # mid-sweep (a worker holding a chunk when one does)
+    # Mid-sweep (a worker holding a chunk when one does).
+    assert killed and killed[0][0] < killed[0][1], killed
     rows = rows_of(tmp_path)
     assert (result.planned, result.rows, len(rows)) == (24, 24, 24)
     assert sorted(r["case_id"] for r in rows) == sorted(case_id(x) for x in spec.cases())
@@ -448,7 +447,6 @@ def test_the_console_script_runs_a_sweep_on_its_own_local_cluster(tmp_path):
     )
     assert proc.returncode == 0, proc.stderr[-2000:]
     assert proc.stdout.startswith(f"4 rows in {tmp_path / 'out'} (4 planned in ")
-    assert (
-        "plans/s, ETA" in proc.stderr
-    )  # the progress lines (stderr is not a terminal: plain lines)
+    # The progress lines (stderr is not a terminal: plain lines).
+    assert "plans/s, ETA" in proc.stderr
     assert [r["status"] for r in rows_of(tmp_path / "out")] == ["OK"] * 4

@@ -75,9 +75,8 @@ def run_sweep(spec, out_dir, engine, show_progress: bool = True, on_progress=Non
     with SweepStore(out_dir) as store:
         store.claim(spec, cases_digest(spec))
         done = store.done_ids()
-        store.consolidate(
-            parquet=False
-        )  # a CSV line cut short by a kill goes; the header is the parts'
+        # A CSV line cut short by a kill goes; the header becomes the parts' columns.
+        store.consolidate(parquet=False)
         todo = []
         for index, inputs in enumerate(spec.cases()):
             cid = case_id(inputs)
