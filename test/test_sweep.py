@@ -145,6 +145,7 @@ def test_bad_spec_exits_2_naming_the_field(tmp_path, capsys, sweep, fixed, expec
 
 # -- engines
 # -------------------------------------------------------------------------------------------------
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_serial_rows_hold_inputs_and_optimize_json_scalars(serial_small):
     from tether_planner.optimizer import plan
     from tether_planner.sweep.spec import problem_of
@@ -168,6 +169,7 @@ def test_serial_rows_hold_inputs_and_optimize_json_scalars(serial_small):
     assert len(csv_lines) == 7 and csv_lines[0].startswith('"case_index","case_id"')
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_two_worker_cluster_equals_serial_row_for_row(cluster, serial_small, tmp_path):
     import psutil  # a dependency of distributed
 
@@ -188,6 +190,7 @@ def test_two_worker_cluster_equals_serial_row_for_row(cluster, serial_small, tmp
     assert without_timing(rows_of(tmp_path)) == without_timing(rows_of(out))
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_killed_worker_still_gives_every_row_exactly_once(tmp_path):
     from distributed import Client
 
@@ -234,6 +237,7 @@ class Interrupt(Exception):
     pass
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_resume_completes_a_half_written_output(tmp_path, serial_small):
     spec = parse_spec(SMALL)
 
@@ -261,6 +265,7 @@ def test_resume_completes_a_half_written_output(tmp_path, serial_small):
     assert (again.skipped, again.planned, again.rows) == (6, 0, 6)
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_output_of_another_spec_is_refused(tmp_path, serial_small, capsys):
     import yaml
 
@@ -340,6 +345,7 @@ def test_fronts_keep_only_ok_plans_and_count_the_others():
     }
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_sweep_command_writes_rows_fronts_and_plots(tmp_path, capsys):
     import json
 
@@ -414,6 +420,7 @@ def test_plots_take_text_axes_as_series_or_heatmap_axes(tmp_path):
     ]
 
 
+@pytest.mark.slow  # a Dask cluster or several plans: about 1-5 s
 def test_the_console_script_runs_a_sweep_on_its_own_local_cluster(tmp_path):
     import subprocess
     import sys
