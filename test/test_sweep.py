@@ -308,7 +308,7 @@ def test_non_dominated_by_hand():
     assert non_dominated(costs).tolist() == [True, True, True, False, True, False, False]
 
 
-def test_fronts_keep_only_ok_plans_and_count_the_others():
+def test_fronts_keep_only_plans_to_fly_and_count_the_others():
     def row(delta_e, length, status="OK", t_final=1800.0):
         return {
             "in_v0_m_s": 10.0,
@@ -328,20 +328,23 @@ def test_fronts_keep_only_ok_plans_and_count_the_others():
         row(9e6, 1e3, "INFEASIBLE"),
         row(5e6, 5e4, t_final=900.0),
         row(None, 1e4, "NOT_CONVERGED"),
+        row(4e6, 3e4, "FEASIBLE"),  # flyable, its solver not converged: it competes
     ]
     front, summary = fronts(rows)
     assert sorted((r["delta_e_j_kg"], r["pareto_group"]) for r in front) == [
         (2e6, "v0 = 10 m/s, T_f = 30 min, loft"),
         (3e6, "v0 = 10 m/s, T_f = 30 min, loft"),
+        (4e6, "v0 = 10 m/s, T_f = 30 min, loft"),
         (5e6, "v0 = 10 m/s, T_f = 15 min, loft"),
     ]
     assert summary["v0 = 10 m/s, T_f = 30 min, loft"] == {
         "OK": 3,
+        "FEASIBLE": 1,
         "INFEASIBLE": 1,
         "NOT_CONVERGED": 1,
         "ERROR": 0,
         "ok_missing_objective": 0,
-        "front": 2,
+        "front": 3,
     }
 
 

@@ -14,6 +14,8 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import FLYABLE
+
 OBJECTIVES = (
     ("delta_e_j_kg", "up"),
     ("max_tether_length_m", "down"),
@@ -23,7 +25,7 @@ OBJECTIVES = (
 """(row column, direction) of each objective; Delta E's direction flips for deorbit plans."""
 GROUP_BY = ("in_v0_m_s", "in_t_final_s", "in_objective")
 """One front per (v0, T_f); per objective too, since a loft and a deorbit plan do not compete."""
-STATUSES = ("OK", "INFEASIBLE", "NOT_CONVERGED", "ERROR")
+STATUSES = ("OK", "FEASIBLE", "INFEASIBLE", "NOT_CONVERGED", "ERROR")
 PARETO_CSV, PARETO_PARQUET, SUMMARY_JSON = "pareto.csv", "pareto.parquet", "pareto_summary.json"
 
 
@@ -87,8 +89,8 @@ def fronts(rows) -> tuple:
 
     Each front row gains ``pareto_group``, its group's label.
 
-    The summary maps each group label to its count of rows per status, the count of OK rows with a
-    missing objective, and the front's size.
+    The summary maps each group label to its count of rows per status, the count of OK or
+    FEASIBLE rows with a missing objective, and the front's size.
     """
     groups = {}
     for row in rows:
@@ -98,7 +100,7 @@ def fronts(rows) -> tuple:
         members = groups[key]
         label = group_label(key)
         counts = {s: sum(r.get("status") == s for r in members) for s in STATUSES}
-        ok = [r for r in members if r.get("status") == "OK"]
+        ok = [r for r in members if r.get("status") in FLYABLE]  # OK or FEASIBLE: plans to fly
         matrix = np.array([costs(r) for r in ok], dtype=float).reshape(len(ok), len(OBJECTIVES))
         complete = np.all(np.isfinite(matrix), axis=1)
         candidates = [r for r, c in zip(ok, complete, strict=True) if c]

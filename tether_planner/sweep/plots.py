@@ -1,7 +1,8 @@
 """Plots of a sweep (matplotlib, Agg backend): Delta E along an axis, and a Delta E heatmap.
 
-Each point or cell is the best status-OK Delta E among the rows sharing its coordinates (the other
-swept axes collapsed by taking the best). Coordinates with no OK row are drawn by status, never
+Each point or cell is the best Delta E of a plan to fly (status OK or FEASIBLE) among the rows
+sharing its coordinates (the other swept axes collapsed by taking the best). Coordinates with none
+are drawn by status, never
 left out: in the line plot as markers along the bottom edge (x INFEASIBLE, v NOT_CONVERGED, *
 ERROR), in the heatmap as grey cells labelled INF, NC or ERR. For a limit where 0 means unlimited
 (tether length, reel speed) the value 0 is drawn as a dashed horizontal line per series, not at x =
@@ -15,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from ..errors import FLYABLE
 from .pareto import group_key, group_label, score
 from .spec import UNITS, UNLIMITED_WHEN_ZERO, input_column
 
@@ -47,7 +49,7 @@ def cells(rows, keys: tuple) -> dict:
         coord = tuple(row.get(k) for k in keys)
         best, statuses = out.get(coord, (None, set()))
         statuses.add(row.get("status"))
-        s = score(row) if row.get("status") == "OK" else math.nan
+        s = score(row) if row.get("status") in FLYABLE else math.nan
         if math.isfinite(s) and (best is None or s < score(best)):
             best = row
         out[coord] = (best, statuses)
