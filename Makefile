@@ -4,7 +4,8 @@
 #   make run     end-to-end demo with the default configuration
 #   make test    the whole test suite   (extra pytest args: PYTEST_ARGS="-k foo")
 #   make unit    the unit tier alone: numeric core, CLI, msg_adapters (no ROS nodes), in seconds
-#   make lint    ruff (ruff.toml: pycodestyle, pyflakes, isort, bugbear, numpy docstrings)
+#   make lint    ruff check and ruff format --check (ruff.toml: pycodestyle, pyflakes, isort,
+#                bugbear, numpy docstrings; `ruff format .` fixes the layout)
 #   make bench   benchmarks
 #   make colcon  check that `colcon build` installs the package the ROS way
 #   make clean   remove build products (keeps the venv; `make distclean` drops it)
@@ -98,6 +99,7 @@ $(LINT_STAMP): Makefile | $(VENV)/bin/python
 
 lint: $(LINT_STAMP)
 	$(VENV)/bin/ruff check .
+	$(VENV)/bin/ruff format --check .
 
 run: $(PROJECT_STAMP)
 	@$(WARM_UP)

@@ -83,8 +83,14 @@ def batch(n: int):
 
 def median_plan_time() -> float:
     """Median over the 21 paper cases of the best of 3 plan() solve times (s)."""
-    times = [min(plan(LoftingProblem(v0=V0, tau_max=tau, t_final=60.0 * t_f)).solve_time for _ in range(3))
-             for tau in PAPER_TAUS for t_f in PAPER_T_FINALS_MIN]
+    times = [
+        min(
+            plan(LoftingProblem(v0=V0, tau_max=tau, t_final=60.0 * t_f)).solve_time
+            for _ in range(3)
+        )
+        for tau in PAPER_TAUS
+        for t_f in PAPER_T_FINALS_MIN
+    ]
     return statistics.median(times)
 
 
@@ -94,8 +100,12 @@ def measure_rows(repeat: int) -> dict:
         "release_states, 1 plan/call": mean_time(batch(1), repeat),
         "release_states, 9 plans/call": mean_time(batch(9), repeat),
         "release_states, 45 plans/call": mean_time(batch(45), repeat),
-        "plan_metrics, 1 plan": mean_time(lambda: plan_metrics([0.0], [[T_SW]], V0, TAU, T_F, ORBIT), repeat),
-        "evaluate(), 1 plan": mean_time(lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F), repeat),
+        "plan_metrics, 1 plan": mean_time(
+            lambda: plan_metrics([0.0], [[T_SW]], V0, TAU, T_F, ORBIT), repeat
+        ),
+        "evaluate(), 1 plan": mean_time(
+            lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F), repeat
+        ),
         "plan(), median of 21 paper cases": median_plan_time(),
     }
 
@@ -104,12 +114,29 @@ def measure_before(rev: str, repeat: int):
     """The rows at revision ``rev``, timed in a subprocess on its extracted package; None if unavailable."""
     with tempfile.TemporaryDirectory() as tmp:
         try:
-            archive = subprocess.run(["git", "archive", rev, "tether_planner"], cwd=ROOT, capture_output=True,
-                                     timeout=60, check=True).stdout
-            subprocess.run(["tar", "-x", "-C", tmp], input=archive, capture_output=True, timeout=60, check=True)
+            archive = subprocess.run(
+                ["git", "archive", rev, "tether_planner"],
+                cwd=ROOT,
+                capture_output=True,
+                timeout=60,
+                check=True,
+            ).stdout
+            subprocess.run(
+                ["tar", "-x", "-C", tmp],
+                input=archive,
+                capture_output=True,
+                timeout=60,
+                check=True,
+            )
             env = dict(os.environ, PYTHONPATH=tmp)
-            out = subprocess.run([sys.executable, __file__, "--rows-json", "--repeat", str(repeat)], env=env,
-                                 capture_output=True, text=True, timeout=600, check=True).stdout
+            out = subprocess.run(
+                [sys.executable, __file__, "--rows-json", "--repeat", str(repeat)],
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=600,
+                check=True,
+            ).stdout
         except (OSError, subprocess.SubprocessError) as exc:
             print(f"before ({rev}): not measured ({type(exc).__name__})")
             return None
@@ -118,9 +145,15 @@ def measure_before(rev: str, repeat: int):
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--repeat", type=int, default=200, help="timed calls per row (default 200)")
-    parser.add_argument("--before", nargs="*", default=list(BEFORE_REVS),
-                        help=f"revisions of the 'before' columns (default {' '.join(BEFORE_REVS)})")
+    parser.add_argument(
+        "--repeat", type=int, default=200, help="timed calls per row (default 200)"
+    )
+    parser.add_argument(
+        "--before",
+        nargs="*",
+        default=list(BEFORE_REVS),
+        help=f"revisions of the 'before' columns (default {' '.join(BEFORE_REVS)})",
+    )
     parser.add_argument("--rows-json", action="store_true", help=argparse.SUPPRESS)
     args = parser.parse_args()
     repeat = max(1, args.repeat)
@@ -129,11 +162,17 @@ def main():
         print(json.dumps(measure_rows(repeat)))
         return
     print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
-    print(f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average {os.getloadavg()[0]:.2f} "
-          "(other processes on the machine inflate every row)")
-    print(f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s (Eq. 29)")
+    print(
+        f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average {os.getloadavg()[0]:.2f} "
+        "(other processes on the machine inflate every row)"
+    )
+    print(
+        f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s (Eq. 29)"
+    )
     baseline_repeat = max(1, repeat // 20)
-    baseline = mean_time(lambda: integrate_plan(0.0, [T_SW], V0, TAU, T_F, OMEGA, model="paper"), baseline_repeat)
+    baseline = mean_time(
+        lambda: integrate_plan(0.0, [T_SW], V0, TAU, T_F, OMEGA, model="paper"), baseline_repeat
+    )
     befores = [(rev, measure_before(rev, repeat)) for rev in args.before]
     after = measure_rows(repeat)
     head = "".join(f" {rev:>10} {rev + '/now':>12}" for rev, _ in befores)
@@ -142,10 +181,14 @@ def main():
         cells = ""
         for _, before in befores:
             old = before.get(name) if before else None
-            cells += f" {old * 1e6:10.1f} {old / seconds:12.2f}" if old else f" {'n/a':>10} {'n/a':>12}"
+            cells += (
+                f" {old * 1e6:10.1f} {old / seconds:12.2f}" if old else f" {'n/a':>10} {'n/a':>12}"
+            )
         print(f"{name:<34} {repeat:>7d}{cells} {seconds * 1e6:10.1f} {baseline / seconds:13.1f}")
     blank = " " * (24 * len(befores))
-    print(f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} {baseline * 1e6:10.1f} {1.0:13.1f}")
+    print(
+        f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} {baseline * 1e6:10.1f} {1.0:13.1f}"
+    )
     print("(plan() row: repeat does not apply, best of 3 per case)")
 
 

@@ -27,29 +27,49 @@ PEER_CSV = Path(__file__).resolve().parent / "peer_constrained_results.csv"
 def main():
     rows = list(csv.DictReader(PEER_CSV.open()))
     plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0, model="hill"))  # loads the kernels
-    print("| tau_max | T_f (min) | tether | ours (Hill) Delta E (J/kg) | status | N | ours time (s) | "
-          "peer re-simulated Delta E (J/kg) | peer feasible | peer time per cell (s) | ours / peer Delta E | "
-          "peer time / ours |")
+    print(
+        "| tau_max | T_f (min) | tether | ours (Hill) Delta E (J/kg) | status | N | ours time (s) | "
+        "peer re-simulated Delta E (J/kg) | peer feasible | peer time per cell (s) | ours / peer Delta E | "
+        "peer time / ours |"
+    )
     print("|" + "---:|" * 12)
     ratios, speed = [], []
     for row in rows:
-        tau, t_f, limit = float(row["tau_max"]), float(row["t_final_s"]), float(row["max_tether_length_m"])
-        limit = 0.0 if limit == float("inf") else limit  # the peer writes an unlimited tether as inf
+        tau, t_f, limit = (
+            float(row["tau_max"]),
+            float(row["t_final_s"]),
+            float(row["max_tether_length_m"]),
+        )
+        limit = (
+            0.0 if limit == float("inf") else limit
+        )  # the peer writes an unlimited tether as inf
         t0 = time.perf_counter()
-        sol = plan(LoftingProblem(v0=10.0, tau_max=tau, t_final=t_f, tension_arcs="auto", model="hill",
-                                  side=SideConditions(max_tether_length=limit)))
+        sol = plan(
+            LoftingProblem(
+                v0=10.0,
+                tau_max=tau,
+                t_final=t_f,
+                tension_arcs="auto",
+                model="hill",
+                side=SideConditions(max_tether_length=limit),
+            )
+        )
         ours_time = time.perf_counter() - t0
         peer, peer_time = float(row["resimulated_delta_e_j_kg"]), float(row["total_s"])
         ratio = sol.evaluation.delta_e / peer
         ratios.append(ratio)
         speed.append(peer_time / ours_time)
-        print(f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
-              f"{sol.evaluation.delta_e:.4e} | {sol.status} | {sol.tension_arcs} | {ours_time:.2f} | {peer:.4e} | "
-              f"{row['feasible_resimulation']} | {peer_time:.0f} | {ratio:.3f} | {peer_time / ours_time:.0f}x |",
-              flush=True)
-    print(f"\nours / peer Delta E: median {statistics.median(ratios):.3f}, min {min(ratios):.3f}, "
-          f"{sum(r >= 1.0 for r in ratios)}/{len(ratios)} cells at or above the peer; "
-          f"peer time / ours: median {statistics.median(speed):.0f}x, min {min(speed):.0f}x.")
+        print(
+            f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
+            f"{sol.evaluation.delta_e:.4e} | {sol.status} | {sol.tension_arcs} | {ours_time:.2f} | {peer:.4e} | "
+            f"{row['feasible_resimulation']} | {peer_time:.0f} | {ratio:.3f} | {peer_time / ours_time:.0f}x |",
+            flush=True,
+        )
+    print(
+        f"\nours / peer Delta E: median {statistics.median(ratios):.3f}, min {min(ratios):.3f}, "
+        f"{sum(r >= 1.0 for r in ratios)}/{len(ratios)} cells at or above the peer; "
+        f"peer time / ours: median {statistics.median(speed):.0f}x, min {min(speed):.0f}x."
+    )
 
 
 if __name__ == "__main__":

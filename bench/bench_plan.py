@@ -57,14 +57,20 @@ def nelder_mead(problem):
         return -float(delta_e(x, ORBIT)[0])
 
     u0 = 1.0 - math.sqrt(2.0 * V0 * t_f / tau) / t_f
-    res = minimize(objective, [0.0, u0], method="Nelder-Mead",
-                   options={"xatol": 1e-9, "fatol": 1e-6, "maxfev": 20000})
+    res = minimize(
+        objective,
+        [0.0, u0],
+        method="Nelder-Mead",
+        options={"xatol": 1e-9, "fatol": 1e-6, "maxfev": 20000},
+    )
     return -res.fun, res.nfev
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.split("\n")[0])
-    parser.add_argument("--repeat", type=int, default=5, help="calls per case (median taken), default 5")
+    parser.add_argument(
+        "--repeat", type=int, default=5, help="calls per case (median taken), default 5"
+    )
     args = parser.parse_args()
     problems = cases()
     for p in problems:  # warm-up: imports, caches
@@ -78,8 +84,12 @@ def main():
         per_case.append(float(np.median(times)))
         nfev.append(sol.nfev)
         values.append(sol.evaluation.delta_e)
-    fam_time, _ = timed(lambda: [family(LoftingProblem(v0=V0, tau_max=tau, t_final=T_FINALS[0]), T_FINALS)
-                                 for tau in TAUS])
+    fam_time, _ = timed(
+        lambda: [
+            family(LoftingProblem(v0=V0, tau_max=tau, t_final=T_FINALS[0]), T_FINALS)
+            for tau in TAUS
+        ]
+    )
     nm_times, nm_nfev, nm_ratio = [], [], []
     for p, best in zip(problems, values):
         dt, (value, n) = timed(lambda: nelder_mead(p))
@@ -88,19 +98,31 @@ def main():
         nm_ratio.append(value / best)
     nm_ratio = np.array(nm_ratio)
     t_plan, t_nm = np.array(per_case), np.array(nm_times)
-    print(f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  scipy {scipy.__version__}")
-    print(f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat {args.repeat}")
+    print(
+        f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  scipy {scipy.__version__}"
+    )
+    print(
+        f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat {args.repeat}"
+    )
     print(f"{'method':<34}{'median ms':>10}{'p95 ms':>10}{'mean nfev':>11}{'total s':>9}")
-    print(f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}{1e3 * np.percentile(t_plan, 95):>10.2f}"
-          f"{np.mean(nfev):>11.0f}{t_plan.sum():>9.3f}")
+    print(
+        f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}{1e3 * np.percentile(t_plan, 95):>10.2f}"
+        f"{np.mean(nfev):>11.0f}{t_plan.sum():>9.3f}"
+    )
     print(f"{'family() x 3 (21 plans)':<34}{'':>10}{'':>10}{'':>11}{fam_time:>9.3f}")
-    print(f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}{1e3 * np.percentile(t_nm, 95):>10.2f}"
-          f"{np.mean(nm_nfev):>11.0f}{t_nm.sum():>9.3f}")
-    print(f"ratio baseline / plan(): median time {np.median(t_nm) / np.median(t_plan):.2f}, "
-          f"total time {t_nm.sum() / t_plan.sum():.2f}")
-    print(f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median {np.median(nm_ratio):.6f}; "
-          f"{int(np.sum(nm_ratio >= 1 - 1e-6))}/21 cases within 1e-6, "
-          f"{int(np.sum(nm_ratio < 0.99))}/21 more than 1 % short")
+    print(
+        f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}{1e3 * np.percentile(t_nm, 95):>10.2f}"
+        f"{np.mean(nm_nfev):>11.0f}{t_nm.sum():>9.3f}"
+    )
+    print(
+        f"ratio baseline / plan(): median time {np.median(t_nm) / np.median(t_plan):.2f}, "
+        f"total time {t_nm.sum() / t_plan.sum():.2f}"
+    )
+    print(
+        f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median {np.median(nm_ratio):.6f}; "
+        f"{int(np.sum(nm_ratio >= 1 - 1e-6))}/21 cases within 1e-6, "
+        f"{int(np.sum(nm_ratio < 0.99))}/21 more than 1 % short"
+    )
     print(f"per case plan() ms: {' '.join(f'{1e3 * t:.1f}' for t in t_plan)}")
 
 

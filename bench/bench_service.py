@@ -49,7 +49,11 @@ from tether_planner.problem import LoftingProblem  # noqa: E402
 from tether_planner.winch_profile import reduced_mass, sample_plan  # noqa: E402
 
 SERVICE = "/tether_planner/plan"
-TOPICS = {"winch_profile": JointTrajectory, "payload_path": PathMsg, "plan_report": DiagnosticArray}
+TOPICS = {
+    "winch_profile": JointTrajectory,
+    "payload_path": PathMsg,
+    "plan_report": DiagnosticArray,
+}
 JOINT, FRAME = "tether_winch", "orbiter_lvlh"
 
 
@@ -63,16 +67,27 @@ def percentile(values, q):
 
 
 def time_service(calls: int, warmup: int, subscribe: bool = False):
-    args = ["--ros-args", *params_file_args(REPO_ROOT / "config" / name for name in PLANNER_PARAMS_FILES)]
-    with console_process("planner_node", "tether_planner.nodes.planner_node", SERVICE, Trigger, args=args):
+    args = [
+        "--ros-args",
+        *params_file_args(REPO_ROOT / "config" / name for name in PLANNER_PARAMS_FILES),
+    ]
+    with console_process(
+        "planner_node", "tether_planner.nodes.planner_node", SERVICE, Trigger, args=args
+    ):
         with RosSession() as ros:
             node = ros.node("bench_client")
-            if subscribe:  # raw: the bytes are delivered, not deserialized into Python objects here
-                latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            if (
+                subscribe
+            ):  # raw: the bytes are delivered, not deserialized into Python objects here
+                latched = QoSProfile(
+                    depth=1,
+                    reliability=ReliabilityPolicy.RELIABLE,
+                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+                )
                 for name, msg_type in TOPICS.items():
-                    node.create_subscription(msg_type, f"/tether_planner/{name}", lambda msg: None, latched,
-                                             raw=True)
+                    node.create_subscription(
+                        msg_type, f"/tether_planner/{name}", lambda msg: None, latched, raw=True
+                    )
             client = node.create_client(Trigger, SERVICE)
             if not client.wait_for_service(timeout_sec=30.0):
                 raise RuntimeError(f"{SERVICE} not available")
@@ -121,11 +136,18 @@ def time_breakdown(calls: int) -> dict:
     return {
         "sample_plan": median_ms(lambda: sample_plan(solution, 1.0, mass), calls),
         "profile + path, serialized (published)": median_ms(
-            lambda: (serialize_joint_trajectory(profile, JOINT, FRAME), serialize_path(path, FRAME)), calls),
+            lambda: (
+                serialize_joint_trajectory(profile, JOINT, FRAME),
+                serialize_path(path, FRAME),
+            ),
+            calls,
+        ),
         "profile + path, message objects": median_ms(
-            lambda: (to_joint_trajectory(profile, JOINT, FRAME), to_path(path, FRAME)), calls),
+            lambda: (to_joint_trajectory(profile, JOINT, FRAME), to_path(path, FRAME)), calls
+        ),
         "  + their conversion at publish (serialize_message)": median_ms(
-            lambda: [serialize_message(m) for m in objects], calls),
+            lambda: [serialize_message(m) for m in objects], calls
+        ),
         "plan_report": median_ms(lambda: to_diagnostic_array(report, JOINT, 0.0), calls),
         "points": profile.times.size,
     }
@@ -135,22 +157,33 @@ def main(argv=None):
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--calls", type=int, default=100)
     parser.add_argument("--warmup", type=int, default=5)
-    parser.add_argument("--subscribe", action="store_true",
-                        help="subscribe to the latched topics in the client process")
+    parser.add_argument(
+        "--subscribe",
+        action="store_true",
+        help="subscribe to the latched topics in the client process",
+    )
     opts = parser.parse_args(argv)
     service, body = time_service(opts.calls, opts.warmup, opts.subscribe)
     core = time_core(opts.calls)
     steps = time_breakdown(min(opts.calls, 20))
     med_s, p95_s = statistics.median(service), percentile(service, 0.95)
     med_c = statistics.median(core)
-    print(f"planner service ~/plan round trip over {len(service)} calls (node warm, paper's case, "
-          f"delta_e = {body['delta_e_j_kg']:.6g} J/kg{', topics subscribed' if opts.subscribe else ''}):")
-    print(f"  median {med_s * 1e3:.1f} ms   p95 {p95_s * 1e3:.1f} ms   "
-          f"min {min(service) * 1e3:.1f} ms   max {max(service) * 1e3:.1f} ms")
-    print(f"in-process plan() baseline over {len(core)} calls: median {med_c * 1e3:.1f} ms   "
-          f"p95 {percentile(core, 0.95) * 1e3:.1f} ms")
+    print(
+        f"planner service ~/plan round trip over {len(service)} calls (node warm, paper's case, "
+        f"delta_e = {body['delta_e_j_kg']:.6g} J/kg{', topics subscribed' if opts.subscribe else ''}):"
+    )
+    print(
+        f"  median {med_s * 1e3:.1f} ms   p95 {p95_s * 1e3:.1f} ms   "
+        f"min {min(service) * 1e3:.1f} ms   max {max(service) * 1e3:.1f} ms"
+    )
+    print(
+        f"in-process plan() baseline over {len(core)} calls: median {med_c * 1e3:.1f} ms   "
+        f"p95 {percentile(core, 0.95) * 1e3:.1f} ms"
+    )
     print(f"ratio service/plan() medians: {med_s / med_c:.2f}")
-    print(f"breakdown of the callback after plan() (medians, in this process, {steps.pop('points')} points):")
+    print(
+        f"breakdown of the callback after plan() (medians, in this process, {steps.pop('points')} points):"
+    )
     for name, ms in steps.items():
         print(f"  {name:<52} {ms:7.2f} ms")
     return 0

@@ -23,8 +23,12 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-GRID = [(tau, minutes * 60.0, limit) for tau in (2.0, 5.0, 10.0) for minutes in (30, 60, 90)
-        for limit in (2.0e4, 1.0e5, 0.0)]
+GRID = [
+    (tau, minutes * 60.0, limit)
+    for tau in (2.0, 5.0, 10.0)
+    for minutes in (30, 60, 90)
+    for limit in (2.0e4, 1.0e5, 0.0)
+]
 BASELINE = "90cabc4"
 
 _SOLVE = r"""
@@ -48,8 +52,15 @@ for tau, t_f, limit in json.loads(sys.argv[1]):
 def solve_grid(cases, cwd: Path) -> list:
     """Run the grid with the tether_planner found in ``cwd`` (one subprocess, JSON lines back)."""
     env = dict(os.environ, PYTHONPATH=str(cwd))
-    out = subprocess.run([sys.executable, "-c", _SOLVE, json.dumps(cases)], cwd=cwd, env=env, check=True,
-                         capture_output=True, text=True, timeout=3600).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", _SOLVE, json.dumps(cases)],
+        cwd=cwd,
+        env=env,
+        check=True,
+        capture_output=True,
+        text=True,
+        timeout=3600,
+    ).stdout
     return [json.loads(line) for line in out.splitlines() if line.startswith("{")]
 
 
@@ -57,36 +68,51 @@ def baseline_grid(rev: str, cases) -> list:
     """The grid solved by revision ``rev`` from a temporary worktree (its kernels compile first)."""
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "baseline"
-        subprocess.run(["git", "worktree", "add", "--detach", str(tree), rev], cwd=ROOT, check=True,
-                       capture_output=True)
+        subprocess.run(
+            ["git", "worktree", "add", "--detach", str(tree), rev],
+            cwd=ROOT,
+            check=True,
+            capture_output=True,
+        )
         try:
             return solve_grid(cases, tree)
         finally:
-            subprocess.run(["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True)
+            subprocess.run(
+                ["git", "worktree", "remove", "--force", str(tree)], cwd=ROOT, capture_output=True
+            )
 
 
 def markdown(cases, ours, base, rev) -> str:
-    lines = [f"| tau_max | T_f (min) | tether | auto Delta E (J/kg) | status | N | time (s) | "
-             f"best Delta E for N = 1 .. 5 (J/kg) | {rev} auto Delta E | {rev} closest approach (m) | "
-             f"{rev} time (s) | gain |",
-             "|" + "---:|" * 12]
+    lines = [
+        f"| tau_max | T_f (min) | tether | auto Delta E (J/kg) | status | N | time (s) | "
+        f"best Delta E for N = 1 .. 5 (J/kg) | {rev} auto Delta E | {rev} closest approach (m) | "
+        f"{rev} time (s) | gain |",
+        "|" + "---:|" * 12,
+    ]
     for (tau, t_f, limit), o, b in zip(cases, ours, base):
         per_n = " / ".join(f"{o['per_n'][k]:.3e}" for k in sorted(o["per_n"], key=int))
-        lines.append(f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
-                     f"{o['delta_e']:.4e} | {o['status']} | {o['arcs']} | {o['time']:.3f} | {per_n} | "
-                     f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | {o['delta_e'] / b['delta_e']:.2f}x |")
+        lines.append(
+            f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
+            f"{o['delta_e']:.4e} | {o['status']} | {o['arcs']} | {o['time']:.3f} | {per_n} | "
+            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | {o['delta_e'] / b['delta_e']:.2f}x |"
+        )
     times = [o["time"] for o in ours]
     base_times = [b["time"] for b in base]
-    lines += ["", f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} s "
-              f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max {max(base_times):.3f} s); "
-              f"{sum(o['status'] == 'OK' for o in ours)}/{len(ours)} OK "
-              f"(baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)})."]
+    lines += [
+        "",
+        f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} s "
+        f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max {max(base_times):.3f} s); "
+        f"{sum(o['status'] == 'OK' for o in ours)}/{len(ours)} OK "
+        f"(baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)}).",
+    ]
     return "\n".join(lines)
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--baseline", default=BASELINE, help="git revision to compare with (default %(default)s)")
+    parser.add_argument(
+        "--baseline", default=BASELINE, help="git revision to compare with (default %(default)s)"
+    )
     parser.add_argument("--quick", action="store_true", help="three cells only")
     args = parser.parse_args()
     cases = GRID[:3] if args.quick else GRID

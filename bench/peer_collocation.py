@@ -111,9 +111,12 @@ def hill_casadi(x, tau, omega):
     expression is defined at the orbiter (r = 0); tau is the tether acceleration (m/s^2).
     """
     r = ca.sqrt(x[0] ** 2 + x[1] ** 2 + EPS_SMOOTH**2)
-    return ca.vertcat(x[2], x[3],
-                      2 * omega * x[3] + 3 * omega**2 * x[0] - tau * x[0] / r,
-                      -2 * omega * x[2] - tau * x[1] / r)
+    return ca.vertcat(
+        x[2],
+        x[3],
+        2 * omega * x[3] + 3 * omega**2 * x[0] - tau * x[0] / r,
+        -2 * omega * x[2] - tau * x[1] / r,
+    )
 
 
 def hermite_simpson_defects(X, XM, F_start, FM, F_end, h):
@@ -124,8 +127,10 @@ def hermite_simpson_defects(X, XM, F_start, FM, F_end, h):
     F_start[:, i + 1] differs from F_end[:, i] when the control jumps at node i + 1);
     h: the interval length in the phase's independent variable.
     """
-    return [ca.vec(XM - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (F_start - F_end)),
-            ca.vec(X[:, 1:] - X[:, :-1] - h / 6 * (F_start + 4 * FM + F_end))]
+    return [
+        ca.vec(XM - 0.5 * (X[:, :-1] + X[:, 1:]) - h / 8 * (F_start - F_end)),
+        ca.vec(X[:, 1:] - X[:, :-1] - h / 6 * (F_start + 4 * FM + F_end)),
+    ]
 
 
 class CollocationPeer:
@@ -148,10 +153,22 @@ class CollocationPeer:
         compare with our plans like with like (same tether length).
     """
 
-    def __init__(self, v0: float, tau_max: float, t_final: float, n_intervals: int, orbit_period: float = 5400.0,
-                 max_tether_length: float = 0.0):
+    def __init__(
+        self,
+        v0: float,
+        tau_max: float,
+        t_final: float,
+        n_intervals: int,
+        orbit_period: float = 5400.0,
+        max_tether_length: float = 0.0,
+    ):
         t0 = time.perf_counter()
-        self.v0, self.tau_max, self.t_final, self.n = float(v0), float(tau_max), float(t_final), int(n_intervals)
+        self.v0, self.tau_max, self.t_final, self.n = (
+            float(v0),
+            float(tau_max),
+            float(t_final),
+            int(n_intervals),
+        )
         self.orbit = ReferenceOrbit.from_period(orbit_period)
         om = self.orbit.omega
         self.length, self.speed = scales(v0, tau_max, t_final)
@@ -159,7 +176,7 @@ class CollocationPeer:
 
         xs, u = ca.SX.sym("x", 4), ca.SX.sym("u")
         xdot = hill_casadi(xs * scale, u * self.tau_max, om)
-        f = ca.Function("f", [xs, u], [self.t_final * xdot / scale])   # d(scaled x)/d(t/T_f)
+        f = ca.Function("f", [xs, u], [self.t_final * xdot / scale])  # d(scaled x)/d(t/T_f)
 
         n, h = self.n, 1.0 / self.n
         theta0 = ca.SX.sym("theta0")
@@ -168,23 +185,36 @@ class CollocationPeer:
         fmap = f.map(n + 1)
         fmid = f.map(n)
         F, FM = fmap(X, U), fmid(XM, UM)
-        x_start = ca.vertcat(0, 0, -v0 * ca.sin(theta0) / self.speed, -v0 * ca.cos(theta0) / self.speed)
+        x_start = ca.vertcat(
+            0, 0, -v0 * ca.sin(theta0) / self.speed, -v0 * ca.cos(theta0) / self.speed
+        )
         g = [X[:, 0] - x_start, *hermite_simpson_defects(X, XM, F[:, :-1], FM, F[:, 1:], h)]
         if max_tether_length > 0:
             allowed = (max_tether_length / self.length) ** 2
             g.append(ca.vec(ca.sum1(ca.horzcat(X, XM)[:2, :] ** 2) - allowed))
         xf = X[:, -1] * scale
         rho, eta, rd, ed = xf[0], xf[1], xf[2], xf[3]
-        w_rad, w_tan = rd - om * eta, ed + om * rho   # Eq. 25, as tether_planner.orbit.delta_e
+        w_rad, w_tan = rd - om * eta, ed + om * rho  # Eq. 25, as tether_planner.orbit.delta_e
         mu, r0 = self.orbit.mu, self.orbit.radius
-        de = 0.5 * w_rad**2 + self.orbit.speed * w_tan + 0.5 * w_tan**2 + mu * rho / r0**2 - mu * rho**2 / r0**3
+        de = (
+            0.5 * w_rad**2
+            + self.orbit.speed * w_tan
+            + 0.5 * w_tan**2
+            + mu * rho / r0**2
+            - mu * rho**2 / r0**3
+        )
         self.energy_scale = self.orbit.speed * self.speed
         w = ca.vertcat(theta0, ca.vec(X), ca.vec(XM), ca.vec(U), ca.vec(UM))
         self._n_x = 4 * (n + 1)
         self._n_xm = 4 * n
         nlp = {"x": w, "f": -de / self.energy_scale, "g": ca.vertcat(*g)}
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
-                "ipopt.tol": IPOPT_TOL, "ipopt.max_iter": IPOPT_MAX_ITER}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.tol": IPOPT_TOL,
+            "ipopt.max_iter": IPOPT_MAX_ITER,
+        }
         self.solver = ca.nlpsol("peer", "ipopt", nlp, opts)
         n_w = w.size1()
         self.lbw = -np.inf * np.ones(n_w)
@@ -211,8 +241,17 @@ class CollocationPeer:
 
     def guess(self, theta0: float, switch_times) -> np.ndarray:
         """Initial guess: the bang-bang plan (theta0, switch_times) simulated under Eq. 3."""
-        arcs, _, solutions = integrate_plan(theta0, switch_times, self.v0, self.tau_max, self.t_final,
-                                            self.orbit.omega, model="hill", rtol=1e-8, atol=1e-6)
+        arcs, _, solutions = integrate_plan(
+            theta0,
+            switch_times,
+            self.v0,
+            self.tau_max,
+            self.t_final,
+            self.orbit.omega,
+            model="hill",
+            rtol=1e-8,
+            atol=1e-6,
+        )
         scale = np.array([self.length, self.length, self.speed, self.speed])
 
         def sample(times):
@@ -236,10 +275,10 @@ class CollocationPeer:
         w = np.asarray(sol["x"]).ravel()
         n = self.n
         scale = np.array([self.length, self.length, self.speed, self.speed])
-        xn = w[1:1 + self._n_x].reshape(n + 1, 4) * scale
-        xm = w[1 + self._n_x:1 + self._n_x + self._n_xm].reshape(n, 4) * scale
-        un = w[1 + self._n_x + self._n_xm:2 + self._n_x + self._n_xm + n]
-        um = w[2 + self._n_x + self._n_xm + n:]
+        xn = w[1 : 1 + self._n_x].reshape(n + 1, 4) * scale
+        xm = w[1 + self._n_x : 1 + self._n_x + self._n_xm].reshape(n, 4) * scale
+        un = w[1 + self._n_x + self._n_xm : 2 + self._n_x + self._n_xm + n]
+        um = w[2 + self._n_x + self._n_xm + n :]
         times = np.empty(2 * n + 1)
         times[0::2], times[1::2] = self.node_times, self.mid_times
         states = np.empty((2 * n + 1, 4))
@@ -252,12 +291,20 @@ class CollocationPeer:
         # The sample at t = 0 is dropped: at r = 0 the tension has no effect.
         structure, inter = control_structure(u[1:], self.t_final / (2 * n))
         return PeerResult(
-            delta_e=float(delta_e(xn[-1], self.orbit)), theta0=float(math.atan2(math.sin(w[0]), math.cos(w[0]))),
-            solve_time=elapsed, build_time=self.build_time, iterations=int(stats.get("iter_count", -1)),
-            status=str(stats.get("return_status", "?")), times=times, tau=u * self.tau_max, states=states,
+            delta_e=float(delta_e(xn[-1], self.orbit)),
+            theta0=float(math.atan2(math.sin(w[0]), math.cos(w[0]))),
+            solve_time=elapsed,
+            build_time=self.build_time,
+            iterations=int(stats.get("iter_count", -1)),
+            status=str(stats.get("return_status", "?")),
+            times=times,
+            tau=u * self.tau_max,
+            states=states,
             max_tether_length=float(r.max()),
             max_reel_in_speed=float(max(0.0, (-r_dot[pulling]).max())) if pulling.any() else 0.0,
-            structure=structure, intermediate_fraction=inter / self.t_final)
+            structure=structure,
+            intermediate_fraction=inter / self.t_final,
+        )
 
 
 def hs_control(times: np.ndarray, tau: np.ndarray, t: float) -> float:
@@ -280,8 +327,15 @@ def resimulate(peer: CollocationPeer, result: PeerResult) -> float:
     omega = peer.orbit.omega
     times, tau = result.times, np.clip(result.tau, 0.0, peer.tau_max)
     x0 = ejection_state(peer.v0, result.theta0)
-    sol = solve_ivp(lambda t, x: hill_rhs(x, hs_control(times, tau, t), omega), (0.0, peer.t_final), x0,
-                    method="DOP853", rtol=1e-10, atol=1e-8, max_step=float(times[1] - times[0]))
+    sol = solve_ivp(
+        lambda t, x: hill_rhs(x, hs_control(times, tau, t), omega),
+        (0.0, peer.t_final),
+        x0,
+        method="DOP853",
+        rtol=1e-10,
+        atol=1e-8,
+        max_step=float(times[1] - times[0]),
+    )
     return float(delta_e(sol.y[:, -1], peer.orbit))
 
 
@@ -306,8 +360,16 @@ def control_structure(u: np.ndarray, dt: float):
             runs[-1][1] += 1
         else:
             runs.append([lab, 1])
-    kept = [lab for i, (lab, count) in enumerate(runs)
-            if not (lab == "I" and count <= 2 and 0 < i < len(runs) - 1 and runs[i - 1][0] != runs[i + 1][0])]
+    kept = [
+        lab
+        for i, (lab, count) in enumerate(runs)
+        if not (
+            lab == "I"
+            and count <= 2
+            and 0 < i < len(runs) - 1
+            and runs[i - 1][0] != runs[i + 1][0]
+        )
+    ]
     merged = "".join(lab for i, lab in enumerate(kept) if i == 0 or lab != kept[i - 1])
     return merged, float(np.count_nonzero(labels == "I") * dt)
 
@@ -325,15 +387,19 @@ def main():
     parser.add_argument("--tau", type=float, default=2.0, help="tau_max (m/s^2)")
     parser.add_argument("--tf", type=float, default=3600.0, help="release time T_f (s)")
     parser.add_argument("--n", type=int, default=100, help="collocation intervals")
-    parser.add_argument("--max-length", type=float, default=0.0, help="tether length bound (m); 0 = none")
+    parser.add_argument(
+        "--max-length", type=float, default=0.0, help="tether length bound (m); 0 = none"
+    )
     args = parser.parse_args()
     peer = CollocationPeer(args.v0, args.tau, args.tf, args.n, max_tether_length=args.max_length)
     res = peer.solve(cold_guess(peer))
-    print(f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, {res.iterations} it, "
-          f"solve {res.solve_time:.3f} s (build {res.build_time:.3f} s), structure {res.structure}, "
-          f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r {res.max_tether_length:.4g} m, "
-          f"max reel-in {res.max_reel_in_speed:.4g} m/s; control re-simulated under Eq. 3: "
-          f"Delta E {resimulate(peer, res):.6e} J/kg")
+    print(
+        f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, {res.iterations} it, "
+        f"solve {res.solve_time:.3f} s (build {res.build_time:.3f} s), structure {res.structure}, "
+        f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r {res.max_tether_length:.4g} m, "
+        f"max reel-in {res.max_reel_in_speed:.4g} m/s; control re-simulated under Eq. 3: "
+        f"Delta E {resimulate(peer, res):.6e} J/kg"
+    )
 
 
 if __name__ == "__main__":

@@ -71,7 +71,15 @@ from scipy.integrate import solve_ivp
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from peer_collocation import HIGH, IPOPT_TOL, LOW, control_structure, hermite_simpson_defects, hill_casadi, scales
+from peer_collocation import (
+    HIGH,
+    IPOPT_TOL,
+    LOW,
+    control_structure,
+    hermite_simpson_defects,
+    hill_casadi,
+    scales,
+)
 
 from tether_planner.hill_model import hill_rhs
 from tether_planner.orbit import ReferenceOrbit, delta_e
@@ -129,7 +137,11 @@ class Cell:
 
     @property
     def label(self) -> str:
-        length = "unlimited" if math.isinf(self.max_tether_length) else f"{self.max_tether_length / 1e3:g} km"
+        length = (
+            "unlimited"
+            if math.isinf(self.max_tether_length)
+            else f"{self.max_tether_length / 1e3:g} km"
+        )
         return f"tau={self.tau_max:g} T_f={self.t_final / 60:g}min L={length}"
 
 
@@ -143,7 +155,7 @@ class Seed:
     u: np.ndarray
 
     def control(self, t):
-        """u at time(s) t."""
+        """U at time(s) t."""
         k = np.clip(np.searchsorted(self.breaks, t, side="right") - 1, 0, self.u.size - 1)
         return self.u[k]
 
@@ -230,8 +242,14 @@ class Layout:
 class ConstrainedPeer:
     """The NLP of one Cell, built once, solved from many starts."""
 
-    def __init__(self, cell: Cell, n_main: int = N_FINE, units_per_interval: float = UNITS_PER_INTERVAL["fine"],
-                 max_wall_s: float = 10.0, n_exit: int = N_EXIT):
+    def __init__(
+        self,
+        cell: Cell,
+        n_main: int = N_FINE,
+        units_per_interval: float = UNITS_PER_INTERVAL["fine"],
+        max_wall_s: float = 10.0,
+        n_exit: int = N_EXIT,
+    ):
         t0 = time.perf_counter()
         self.cell, self.n_main, self.n_exit = cell, int(n_main), int(n_exit)
         self.max_units = units_per_interval * self.n_main
@@ -241,9 +259,13 @@ class ConstrainedPeer:
         self.scale = np.array([self.length, self.length, self.speed, self.speed])
         sc = ca.DM(self.scale)
 
-        xt, u, k = ca.SX.sym("xt", 5), ca.SX.sym("u"), ca.SX.sym("K")   # xt: scaled state, then t / T_f
+        xt, u, k = (
+            ca.SX.sym("xt", 5),
+            ca.SX.sym("u"),
+            ca.SX.sym("K"),
+        )  # xt: scaled state, then t / T_f
         x = xt[:4] * sc
-        xdot = hill_casadi(x, u * tau_max, om) / sc                      # d(scaled state)/dt
+        xdot = hill_casadi(x, u * tau_max, om) / sc  # d(scaled state)/dt
         f_exit = ca.Function("f_exit", [xt[:4], u], [cell.t_exit * xdot])
         dt_dsigma = k / local_rate(x[0], x[1], x[2], x[3], u, tau_max, om, keep, ca.sqrt)
         f_main = ca.Function("f_main", [xt, u, k], [ca.vertcat(dt_dsigma * xdot, dt_dsigma / t_f)])
@@ -262,19 +284,27 @@ class ConstrainedPeer:
         F2_end = ca.horzcat(*[f_main(X2[:, i + 1], U2[i], k_var) for i in range(nm)])
         FM2 = ca.horzcat(*[f_main(XM2[:, i], U2[i], k_var) for i in range(nm)])
 
-        x_start = ca.vertcat(0, 0, -cell.v0 * ca.sin(theta0) / self.speed, -cell.v0 * ca.cos(theta0) / self.speed)
-        eq = [X1[:, 0] - x_start,
-              *hermite_simpson_defects(X1, XM1, F1_start, FM1, F1_end, 1.0 / ne),
-              X2[:4, 0] - X1[:, ne], X2[4, 0] - cell.t_exit / t_f, X2[4, nm] - 1.0,
-              *hermite_simpson_defects(X2, XM2, F2_start, FM2, F2_end, 1.0 / nm)]
+        x_start = ca.vertcat(
+            0, 0, -cell.v0 * ca.sin(theta0) / self.speed, -cell.v0 * ca.cos(theta0) / self.speed
+        )
+        eq = [
+            X1[:, 0] - x_start,
+            *hermite_simpson_defects(X1, XM1, F1_start, FM1, F1_end, 1.0 / ne),
+            X2[:4, 0] - X1[:, ne],
+            X2[4, 0] - cell.t_exit / t_f,
+            X2[4, nm] - 1.0,
+            *hermite_simpson_defects(X2, XM2, F2_start, FM2, F2_end, 1.0 / nm),
+        ]
         eq = ca.vertcat(*eq)
         g, lbg, ubg = [eq], [np.zeros(eq.size1())], [np.zeros(eq.size1())]
 
-        def r2(block):   # r^2 (m^2) of every column of a scaled-state block
+        def r2(block):  # r^2 (m^2) of every column of a scaled-state block
             return (block[0, :] ** 2 + block[1, :] ** 2) * self.length**2
 
         if math.isfinite(cell.max_tether_length):
-            tether = ca.vec(ca.horzcat(r2(X1), r2(XM1), r2(X2), r2(XM2))) / cell.max_tether_length**2
+            tether = (
+                ca.vec(ca.horzcat(r2(X1), r2(XM1), r2(X2), r2(XM2))) / cell.max_tether_length**2
+            )
             g.append(tether)
             lbg.append(np.full(tether.size1(), -np.inf))
             ubg.append(np.ones(tether.size1()))
@@ -287,13 +317,19 @@ class ConstrainedPeer:
         de = self._delta_e_expr(xf)
         self.energy_scale = self.orbit.speed * self.speed
         nlp = {"x": w, "f": -de / self.energy_scale, "g": ca.vertcat(*g)}
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": IPOPT_TOL,
-                "ipopt.max_iter": IPOPT_MAX_ITER, "ipopt.mu_strategy": MU_STRATEGY,
-                "ipopt.max_wall_time": max_wall_s}
+        opts = {
+            "ipopt.print_level": 0,
+            "print_time": False,
+            "ipopt.sb": "yes",
+            "ipopt.tol": IPOPT_TOL,
+            "ipopt.max_iter": IPOPT_MAX_ITER,
+            "ipopt.mu_strategy": MU_STRATEGY,
+            "ipopt.max_wall_time": max_wall_s,
+        }
         self.solver = ca.nlpsol("peer_constrained", "ipopt", nlp, opts)
         self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
         self.lbw, self.ubw = np.full(lay.size, -np.inf), np.full(lay.size, np.inf)
-        self.lbw[lay.slice("U1")], self.ubw[lay.slice("U1")] = 0.0, 0.0   # no tension before t_exit
+        self.lbw[lay.slice("U1")], self.ubw[lay.slice("U1")] = 0.0, 0.0  # no tension before t_exit
         self.lbw[lay.slice("U2")], self.ubw[lay.slice("U2")] = 0.0, 1.0
         self.lbw[lay.slice("K")], self.ubw[lay.slice("K")] = 1e-2, self.max_units
         self.build_time = time.perf_counter() - t0
@@ -302,21 +338,38 @@ class ConstrainedPeer:
         """Eq. 25 as a CasADi expression (as tether_planner.orbit.delta_e)."""
         om, mu, r0 = self.orbit.omega, self.orbit.mu, self.orbit.radius
         w_rad, w_tan = xf[2] - om * xf[1], xf[3] + om * xf[0]
-        return 0.5 * w_rad**2 + self.orbit.speed * w_tan + 0.5 * w_tan**2 + mu * xf[0] / r0**2 \
+        return (
+            0.5 * w_rad**2
+            + self.orbit.speed * w_tan
+            + 0.5 * w_tan**2
+            + mu * xf[0] / r0**2
             - mu * xf[0] ** 2 / r0**3
+        )
 
     def rate(self, states, u):
         """local_rate of physical states (n, 4) with controls (n,) (1/s)."""
         s = np.asarray(states)
-        return local_rate(s[:, 0], s[:, 1], s[:, 2], s[:, 3], u, self.cell.tau_max, self.orbit.omega,
-                          self.cell.keep_out, np.sqrt)
+        return local_rate(
+            s[:, 0],
+            s[:, 1],
+            s[:, 2],
+            s[:, 3],
+            u,
+            self.cell.tau_max,
+            self.orbit.omega,
+            self.cell.keep_out,
+            np.sqrt,
+        )
 
     def initial_guess(self, seed: Seed) -> np.ndarray:
         """The decision vector of ``seed`` simulated under Eq. 3 (states at the sigma grid it implies)."""
         cell, lay = self.cell, self.layout
-        pieces = simulate(cell, seed.theta0, seed.breaks, seed.u, self.orbit.omega, rtol=1e-7, atol=1e-5)
-        t_main = np.union1d(np.linspace(cell.t_exit, cell.t_final, 4001),
-                            np.concatenate([p[2] for p in pieces]))
+        pieces = simulate(
+            cell, seed.theta0, seed.breaks, seed.u, self.orbit.omega, rtol=1e-7, atol=1e-5
+        )
+        t_main = np.union1d(
+            np.linspace(cell.t_exit, cell.t_final, 4001), np.concatenate([p[2] for p in pieces])
+        )
         t_main = t_main[(t_main >= cell.t_exit) & (t_main <= cell.t_final)]
         x_main = evaluate_pieces(pieces, t_main)
         rate = self.rate(x_main, seed.control(t_main))
@@ -335,7 +388,13 @@ class ConstrainedPeer:
         lay.put(w, "XM1", evaluate_pieces(pieces, t_exit_mids) / self.scale)
         lay.put(w, "U1", seed.control(t_exit_mids))
         for name, times in (("X2", t_nodes), ("XM2", t_mids)):
-            lay.put(w, name, np.column_stack([evaluate_pieces(pieces, times) / self.scale, times / cell.t_final]))
+            lay.put(
+                w,
+                name,
+                np.column_stack(
+                    [evaluate_pieces(pieces, times) / self.scale, times / cell.t_final]
+                ),
+            )
         lay.put(w, "U2", seed.control(t_mids))
         return w
 
@@ -350,16 +409,24 @@ class ConstrainedPeer:
         x2, xm2 = lay.get(w, "X2"), lay.get(w, "XM2")
         t_exit_nodes = np.linspace(0.0, cell.t_exit, self.n_exit + 1)
         node_times = np.concatenate([t_exit_nodes, x2[1:, 4] * cell.t_final])
-        mid_times = np.concatenate([0.5 * (t_exit_nodes[1:] + t_exit_nodes[:-1]), xm2[:, 4] * cell.t_final])
+        mid_times = np.concatenate(
+            [0.5 * (t_exit_nodes[1:] + t_exit_nodes[:-1]), xm2[:, 4] * cell.t_final]
+        )
         nodes = np.vstack([x1, x2[1:, :4] * self.scale])
         theta0 = float(lay.get(w, "theta0")[0, 0])
         return Collocated(
-            status=str(stats.get("return_status", "?")), iterations=int(stats.get("iter_count", -1)),
-            solve_time=elapsed, delta_e=float(delta_e(nodes[-1], self.orbit)),
-            theta0=math.atan2(math.sin(theta0), math.cos(theta0)), node_times=node_times,
-            u=np.concatenate([lay.get(w, "U1")[:, 0], lay.get(w, "U2")[:, 0]]), nodes=nodes,
-            mids=np.vstack([xm1, xm2[:, :4] * self.scale]), mid_times=mid_times,
-            units=float(lay.get(w, "K")[0, 0]))
+            status=str(stats.get("return_status", "?")),
+            iterations=int(stats.get("iter_count", -1)),
+            solve_time=elapsed,
+            delta_e=float(delta_e(nodes[-1], self.orbit)),
+            theta0=math.atan2(math.sin(theta0), math.cos(theta0)),
+            node_times=node_times,
+            u=np.concatenate([lay.get(w, "U1")[:, 0], lay.get(w, "U2")[:, 0]]),
+            nodes=nodes,
+            mids=np.vstack([xm1, xm2[:, :4] * self.scale]),
+            mid_times=mid_times,
+            units=float(lay.get(w, "K")[0, 0]),
+        )
 
 
 def simulate(cell: Cell, theta0: float, breaks, u, omega: float, rtol: float, atol: float):
@@ -372,8 +439,15 @@ def simulate(cell: Cell, theta0: float, breaks, u, omega: float, rtol: float, at
         if t_b <= t_a:
             continue
         tau = float(level) * cell.tau_max
-        res = solve_ivp(lambda t, x, tau=tau: hill_rhs(x, tau, omega), (float(t_a), float(t_b)), state,
-                        method="DOP853", rtol=rtol, atol=atol, dense_output=True)
+        res = solve_ivp(
+            lambda t, x, tau=tau: hill_rhs(x, tau, omega),
+            (float(t_a), float(t_b)),
+            state,
+            method="DOP853",
+            rtol=rtol,
+            atol=atol,
+            dense_output=True,
+        )
         pieces.append((float(t_a), float(t_b), res.t, res.sol))
         state = res.y[:, -1]
     return pieces
@@ -397,21 +471,40 @@ def resimulate(peer: ConstrainedPeer, result: Collocated) -> Resimulated:
     The separation is sampled at every step and at 8 points inside each step (dense output).
     """
     cell = peer.cell
-    pieces = simulate(cell, result.theta0, result.node_times, np.clip(result.u, 0.0, 1.0), peer.orbit.omega,
-                      rtol=1e-10, atol=1e-8)
-    times = np.concatenate([np.linspace(p[2][j], p[2][j + 1], 9, endpoint=False)
-                            for p in pieces for j in range(p[2].size - 1)] + [[cell.t_final]])
+    pieces = simulate(
+        cell,
+        result.theta0,
+        result.node_times,
+        np.clip(result.u, 0.0, 1.0),
+        peer.orbit.omega,
+        rtol=1e-10,
+        atol=1e-8,
+    )
+    times = np.concatenate(
+        [
+            np.linspace(p[2][j], p[2][j + 1], 9, endpoint=False)
+            for p in pieces
+            for j in range(p[2].size - 1)
+        ]
+        + [[cell.t_final]]
+    )
     states = evaluate_pieces(pieces, times)
     r = np.hypot(states[:, 0], states[:, 1])
     after = times >= cell.t_exit
-    return Resimulated(delta_e=float(delta_e(pieces[-1][3](cell.t_final), peer.orbit)), max_r=float(r.max()),
-                       min_r_after_exit=float(r[after].min()), times=times, r=r)
+    return Resimulated(
+        delta_e=float(delta_e(pieces[-1][3](cell.t_final), peer.orbit)),
+        max_r=float(r.max()),
+        min_r_after_exit=float(r[after].min()),
+        times=times,
+        r=r,
+    )
 
 
 def feasible(cell: Cell, sim: Resimulated) -> bool:
     """The re-simulation keeps r <= L and r >= R_keep after exit, within LENGTH_SLACK / KEEP_OUT_SLACK."""
-    return sim.max_r <= cell.max_tether_length * (1 + LENGTH_SLACK) \
-        and sim.min_r_after_exit >= cell.keep_out * (1 - KEEP_OUT_SLACK)
+    return sim.max_r <= cell.max_tether_length * (
+        1 + LENGTH_SLACK
+    ) and sim.min_r_after_exit >= cell.keep_out * (1 - KEEP_OUT_SLACK)
 
 
 def make_seeds(cell: Cell, count: int, rng: np.random.Generator) -> list:
@@ -430,14 +523,27 @@ def make_seeds(cell: Cell, count: int, rng: np.random.Generator) -> list:
         if len(seeds) % 2:
             arcs = int(rng.integers(1, 4))
             switches = np.sort(rng.uniform(t_exit, t_f, 2 * arcs - 1))
-            seeds.append(Seed(f"bang-bang {arcs}", theta0, np.concatenate([[0.0, t_exit], switches, [t_f]]),
-                              np.concatenate([[0.0], np.arange(2 * arcs) % 2]).astype(float)))
+            seeds.append(
+                Seed(
+                    f"bang-bang {arcs}",
+                    theta0,
+                    np.concatenate([[0.0, t_exit], switches, [t_f]]),
+                    np.concatenate([[0.0], np.arange(2 * arcs) % 2]).astype(float),
+                )
+            )
         else:
             coast = rng.uniform(0.2, 0.8) * (t_f - t_exit)
             pieces = int(rng.integers(2, 6))
             lengths = rng.dirichlet(np.ones(pieces)) * (t_f - t_exit - coast)
             breaks = np.concatenate([[0.0, t_exit + coast], t_exit + coast + np.cumsum(lengths)])
-            seeds.append(Seed("random", theta0, breaks, np.concatenate([[0.0], rng.uniform(0.0, 1.0, pieces)])))
+            seeds.append(
+                Seed(
+                    "random",
+                    theta0,
+                    breaks,
+                    np.concatenate([[0.0], rng.uniform(0.0, 1.0, pieces)]),
+                )
+            )
     return seeds[:count]
 
 
@@ -460,16 +566,21 @@ def tension_stretches(cell: Cell, res: Collocated, omega: float) -> list:
         j = i
         while j + 1 < u.size and label[j + 1] == "I":
             j += 1
-        samples = np.vstack([res.nodes[i:j + 2], res.mids[i:j + 1]])
+        samples = np.vstack([res.nodes[i : j + 2], res.mids[i : j + 1]])
         r = np.hypot(samples[:, 0], samples[:, 1])
-        mids = res.mids[i:j + 1]
+        mids = res.mids[i : j + 1]
         r_mid = np.hypot(mids[:, 0], mids[:, 1])
         r_dot = (mids[:, 0] * mids[:, 2] + mids[:, 1] * mids[:, 3]) / r_mid
-        drift = np.column_stack([2 * omega * mids[:, 3] + 3 * omega**2 * mids[:, 0], -2 * omega * mids[:, 2]])
+        drift = np.column_stack(
+            [2 * omega * mids[:, 3] + 3 * omega**2 * mids[:, 0], -2 * omega * mids[:, 2]]
+        )
         hold = (mids[:, 2] ** 2 + mids[:, 3] ** 2 + np.sum(mids[:, :2] * drift, axis=1)) / r_mid
         before = label[i - 1] if i > 0 else ""
         after = label[j + 1] if j + 1 < u.size else ""
-        if math.isfinite(cell.max_tether_length) and r.min() >= (1 - AT_LIMIT) * cell.max_tether_length:
+        if (
+            math.isfinite(cell.max_tether_length)
+            and r.min() >= (1 - AT_LIMIT) * cell.max_tether_length
+        ):
             kind = "hold r = L"
         elif r.min() <= 1.01 * cell.keep_out:
             kind = "keep-out"
@@ -477,11 +588,22 @@ def tension_stretches(cell: Cell, res: Collocated, omega: float) -> list:
             kind = "switch"
         else:
             kind = "other"
-        tau = u[i:j + 1] * cell.tau_max
-        out.append({"t_start_s": times[i], "t_end_s": times[j + 1], "intervals": j - i + 1, "kind": kind,
-                    "tau_min_m_s2": tau.min(), "tau_max_m_s2": tau.max(),
-                    "hold_tau_min_m_s2": hold.min(), "hold_tau_max_m_s2": hold.max(),
-                    "r_min_m": r.min(), "r_max_m": r.max(), "max_abs_r_dot_m_s": np.abs(r_dot).max()})
+        tau = u[i : j + 1] * cell.tau_max
+        out.append(
+            {
+                "t_start_s": times[i],
+                "t_end_s": times[j + 1],
+                "intervals": j - i + 1,
+                "kind": kind,
+                "tau_min_m_s2": tau.min(),
+                "tau_max_m_s2": tau.max(),
+                "hold_tau_min_m_s2": hold.min(),
+                "hold_tau_max_m_s2": hold.max(),
+                "r_min_m": r.min(),
+                "r_max_m": r.max(),
+                "max_abs_r_dot_m_s": np.abs(r_dot).max(),
+            }
+        )
         i = j + 1
     return out
 
@@ -494,10 +616,17 @@ def structure_summary(cell: Cell, res: Collocated, stretches: list) -> dict:
     held = sum(s["t_end_s"] - s["t_start_s"] for s in stretches if s["kind"] == "hold r = L")
     structure, _ = control_structure(res.u[1:], 0.0)
     r_nodes = np.hypot(res.nodes[:, 0], res.nodes[:, 1])
-    r_dot = (res.nodes[:, 0] * res.nodes[:, 2] + res.nodes[:, 1] * res.nodes[:, 3]) / np.maximum(r_nodes, 1e-9)
-    return {"frac_full_tension": full / cell.t_final, "frac_free": free / cell.t_final,
-            "frac_intermediate": inter / cell.t_final, "frac_intermediate_at_L": held / cell.t_final,
-            "structure": structure, "max_reel_in_m_s": float(max(0.0, (-r_dot).max()))}
+    r_dot = (res.nodes[:, 0] * res.nodes[:, 2] + res.nodes[:, 1] * res.nodes[:, 3]) / np.maximum(
+        r_nodes, 1e-9
+    )
+    return {
+        "frac_full_tension": full / cell.t_final,
+        "frac_free": free / cell.t_final,
+        "frac_intermediate": inter / cell.t_final,
+        "frac_intermediate_at_L": held / cell.t_final,
+        "structure": structure,
+        "max_reel_in_m_s": float(max(0.0, (-r_dot).max())),
+    }
 
 
 def run_cell(cell: Cell, n_coarse: int, n_fine: int, starts: int, seed: int) -> dict:
@@ -516,43 +645,75 @@ def run_cell(cell: Cell, n_coarse: int, n_fine: int, starts: int, seed: int) -> 
         res, elapsed, status = _attempt(coarse, s)
         runs.append((s, res, elapsed))
         start_rows.append(_start_row(cell, i, "coarse", n_coarse, s, res, elapsed, status))
-    ok = sorted((r for r in runs if r[1] is not None and r[1].converged), key=lambda r: -r[1].delta_e)
+    ok = sorted(
+        (r for r in runs if r[1] is not None and r[1].converged), key=lambda r: -r[1].delta_e
+    )
     fine = ConstrainedPeer(cell, n_fine, UNITS_PER_INTERVAL["fine"], MAX_WALL_S["fine"])
     # Every converged control, re-simulated, is an honest candidate: the coarse ones as well.
     checked = [(s, res, resimulate(coarse, res), coarse) for s, res, _ in ok[:REFINE]]
     for s, res, _ in ok[:REFINE]:
         refine_seed = Seed(f"{s.kind}, refined", res.theta0, res.node_times, res.u)
         fres, elapsed, status = _attempt(fine, refine_seed)
-        start_rows.append(_start_row(cell, len(start_rows), "fine", n_fine, refine_seed, fres, elapsed, status))
+        start_rows.append(
+            _start_row(cell, len(start_rows), "fine", n_fine, refine_seed, fres, elapsed, status)
+        )
         if fres is not None and fres.converged:
             checked.append((refine_seed, fres, resimulate(fine, fres), fine))
     good = [c for c in checked if feasible(cell, c[2])]
     best = max(good or checked, key=lambda c: c[2].delta_e) if checked else None
-    row_checked = "; ".join(f"{c[0].kind}: {c[1].delta_e:.4g}/{c[2].delta_e:.4g}{'' if feasible(cell, c[2]) else ' x'}"
-                            for c in checked)
+    row_checked = "; ".join(
+        f"{c[0].kind}: {c[1].delta_e:.4g}/{c[2].delta_e:.4g}{'' if feasible(cell, c[2]) else ' x'}"
+        for c in checked
+    )
     coarse_times = [r[2] for r in runs]
-    row = {"tau_max": cell.tau_max, "t_final_s": cell.t_final,
-           "max_tether_length_m": "inf" if math.isinf(cell.max_tether_length) else cell.max_tether_length,
-           "model": MODEL, "starts": starts, "converged_starts": len(ok),
-           "median_solve_s": statistics.median(coarse_times), "max_solve_s": max(coarse_times),
-           "best_coarse_delta_e_j_kg": ok[0][1].delta_e if ok else "",
-           "n_intervals": f"{n_coarse}+{N_EXIT} / {n_fine}+{N_EXIT}",
-           "build_s": coarse.build_time + fine.build_time}
+    row = {
+        "tau_max": cell.tau_max,
+        "t_final_s": cell.t_final,
+        "max_tether_length_m": "inf"
+        if math.isinf(cell.max_tether_length)
+        else cell.max_tether_length,
+        "model": MODEL,
+        "starts": starts,
+        "converged_starts": len(ok),
+        "median_solve_s": statistics.median(coarse_times),
+        "max_solve_s": max(coarse_times),
+        "best_coarse_delta_e_j_kg": ok[0][1].delta_e if ok else "",
+        "n_intervals": f"{n_coarse}+{N_EXIT} / {n_fine}+{N_EXIT}",
+        "build_s": coarse.build_time + fine.build_time,
+    }
     out = {"cell": cell, "row": row, "starts": start_rows, "stretches": [], "control": None}
     if best is not None:
         s, res, sim, peer = best
         stretches = tension_stretches(cell, res, peer.orbit.omega)
-        row.update({"best_delta_e_j_kg": res.delta_e, "resimulated_delta_e_j_kg": sim.delta_e,
-                    "max_r_m": sim.max_r, "min_r_after_exit_m": sim.min_r_after_exit,
-                    "feasible_resimulation": feasible(cell, sim), "best_seed": s.kind, "theta0_rad": res.theta0,
-                    "ipopt_iterations": res.iterations, "best_grid": f"{peer.n_main}+{peer.n_exit}",
-                    "units_k": res.units, "units_at_bound": res.units >= 0.999 * peer.max_units,
-                    "candidates": row_checked, **structure_summary(cell, res, stretches)})
+        row.update(
+            {
+                "best_delta_e_j_kg": res.delta_e,
+                "resimulated_delta_e_j_kg": sim.delta_e,
+                "max_r_m": sim.max_r,
+                "min_r_after_exit_m": sim.min_r_after_exit,
+                "feasible_resimulation": feasible(cell, sim),
+                "best_seed": s.kind,
+                "theta0_rad": res.theta0,
+                "ipopt_iterations": res.iterations,
+                "best_grid": f"{peer.n_main}+{peer.n_exit}",
+                "units_k": res.units,
+                "units_at_bound": res.units >= 0.999 * peer.max_units,
+                "candidates": row_checked,
+                **structure_summary(cell, res, stretches),
+            }
+        )
         out["stretches"] = [{"cell": cell.label, **st} for st in stretches]
-        out["control"] = {"cell": cell.label, "tau_max": cell.tau_max, "t_final_s": cell.t_final,
-                          "max_tether_length_m": row["max_tether_length_m"], "model": MODEL,
-                          "theta0_rad": res.theta0, "node_times_s": res.node_times.tolist(),
-                          "u": np.clip(res.u, 0.0, 1.0).tolist(), "resimulated_delta_e_j_kg": sim.delta_e}
+        out["control"] = {
+            "cell": cell.label,
+            "tau_max": cell.tau_max,
+            "t_final_s": cell.t_final,
+            "max_tether_length_m": row["max_tether_length_m"],
+            "model": MODEL,
+            "theta0_rad": res.theta0,
+            "node_times_s": res.node_times.tolist(),
+            "u": np.clip(res.u, 0.0, 1.0).tolist(),
+            "resimulated_delta_e_j_kg": sim.delta_e,
+        }
     row["total_s"] = time.perf_counter() - t0
     return out
 
@@ -562,28 +723,68 @@ def _attempt(peer: ConstrainedPeer, seed: Seed):
     t0 = time.perf_counter()
     try:
         res = peer.solve(peer.initial_guess(seed))
-    except (RuntimeError, ValueError, FloatingPointError) as exc:   # a start IPOPT cannot even begin from
+    except (
+        RuntimeError,
+        ValueError,
+        FloatingPointError,
+    ) as exc:  # a start IPOPT cannot even begin from
         return None, time.perf_counter() - t0, f"error: {exc}"[:80]
     return res, time.perf_counter() - t0, res.status
 
 
 def _start_row(cell, index, stage, n, seed, res, elapsed, status) -> dict:
-    return {"cell": cell.label, "model": MODEL, "start": index, "stage": stage, "n_main": n, "kind": seed.kind,
-            "theta0_seed_rad": seed.theta0, "status": status, "iterations": res.iterations if res else "",
-            "ipopt_s": res.solve_time if res else "", "start_s": elapsed,
-            "collocated_delta_e_j_kg": res.delta_e if res else ""}
+    return {
+        "cell": cell.label,
+        "model": MODEL,
+        "start": index,
+        "stage": stage,
+        "n_main": n,
+        "kind": seed.kind,
+        "theta0_seed_rad": seed.theta0,
+        "status": status,
+        "iterations": res.iterations if res else "",
+        "ipopt_s": res.solve_time if res else "",
+        "start_s": elapsed,
+        "collocated_delta_e_j_kg": res.delta_e if res else "",
+    }
 
 
 def _run_cell_args(args):
     return run_cell(*args)
 
 
-CSV_COLUMNS = ["tau_max", "t_final_s", "max_tether_length_m", "model", "best_delta_e_j_kg",
-               "resimulated_delta_e_j_kg", "starts", "median_solve_s", "total_s", "max_r_m", "min_r_after_exit_m",
-               "frac_full_tension", "frac_free", "frac_intermediate", "frac_intermediate_at_L", "structure",
-               "converged_starts", "feasible_resimulation", "best_seed", "best_coarse_delta_e_j_kg", "theta0_rad",
-               "max_reel_in_m_s", "ipopt_iterations", "best_grid", "units_k", "units_at_bound", "max_solve_s",
-               "n_intervals", "build_s", "candidates"]
+CSV_COLUMNS = [
+    "tau_max",
+    "t_final_s",
+    "max_tether_length_m",
+    "model",
+    "best_delta_e_j_kg",
+    "resimulated_delta_e_j_kg",
+    "starts",
+    "median_solve_s",
+    "total_s",
+    "max_r_m",
+    "min_r_after_exit_m",
+    "frac_full_tension",
+    "frac_free",
+    "frac_intermediate",
+    "frac_intermediate_at_L",
+    "structure",
+    "converged_starts",
+    "feasible_resimulation",
+    "best_seed",
+    "best_coarse_delta_e_j_kg",
+    "theta0_rad",
+    "max_reel_in_m_s",
+    "ipopt_iterations",
+    "best_grid",
+    "units_k",
+    "units_at_bound",
+    "max_solve_s",
+    "n_intervals",
+    "build_s",
+    "candidates",
+]
 
 
 def write_csv(path: Path, rows: list, columns=None) -> None:
@@ -598,6 +799,7 @@ def write_csv(path: Path, rows: list, columns=None) -> None:
 def plot_controls(controls: list, path: Path) -> None:
     """Tension (the control, steps) and separation r (its exact re-simulation) over time, one panel per control."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -608,9 +810,13 @@ def plot_controls(controls: list, path: Path) -> None:
         times, u = np.array(c["node_times_s"]), np.array(c["u"])
         peer_orbit = ReferenceOrbit.from_period(cell.orbit_period)
         pieces = simulate(cell, c["theta0_rad"], times, u, peer_orbit.omega, rtol=1e-10, atol=1e-8)
-        t_dense = np.unique(np.concatenate([np.linspace(0, cell.t_final, 4000)] + [p[2] for p in pieces]))
+        t_dense = np.unique(
+            np.concatenate([np.linspace(0, cell.t_final, 4000)] + [p[2] for p in pieces])
+        )
         x = evaluate_pieces(pieces, t_dense)
-        ax.step(times / 60.0, np.append(u, u[-1]) * cell.tau_max, where="post", color="tab:red", lw=1.2)
+        ax.step(
+            times / 60.0, np.append(u, u[-1]) * cell.tau_max, where="post", color="tab:red", lw=1.2
+        )
         ax.set_ylabel("tau (m/s^2)", color="tab:red")
         ax.set_ylim(-0.05 * cell.tau_max, 1.1 * cell.tau_max)
         ax.set_xlabel("t (min)")
@@ -619,15 +825,25 @@ def plot_controls(controls: list, path: Path) -> None:
         if math.isfinite(length):
             twin.axhline(length / 1e3, color="tab:blue", ls=":", lw=0.8)
         twin.set_ylabel("r (km), re-simulated", color="tab:blue")
-        ax.set_title(f"{c['cell']}: Delta E {c['resimulated_delta_e_j_kg']:.4g} J/kg (re-simulated, {MODEL})",
-                     fontsize=9)
+        ax.set_title(
+            f"{c['cell']}: Delta E {c['resimulated_delta_e_j_kg']:.4g} J/kg (re-simulated, {MODEL})",
+            fontsize=9,
+        )
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
 
 
-PLOT_CELLS = ({"stem": "peer_constrained_tension",
-               "cells": ("tau=2 T_f=60min L=20 km", "tau=2 T_f=90min L=100 km", "tau=10 T_f=90min L=20 km")},)
+PLOT_CELLS = (
+    {
+        "stem": "peer_constrained_tension",
+        "cells": (
+            "tau=2 T_f=60min L=20 km",
+            "tau=2 T_f=90min L=100 km",
+            "tau=10 T_f=90min L=20 km",
+        ),
+    },
+)
 """The cells plotted by --report (tension and r over time of the best control): the two with the most\nintermediate tension and a bang-bang one whose tension arcs turn at r = L."""
 
 
@@ -645,51 +861,80 @@ def report(out: Path) -> None:
     controls = json.loads((out / "peer_constrained_controls.json").read_text())
 
     def label(r):
-        length = "unlimited" if r["max_tether_length_m"] == "inf" else f"{float(r['max_tether_length_m']) / 1e3:g} km"
+        length = (
+            "unlimited"
+            if r["max_tether_length_m"] == "inf"
+            else f"{float(r['max_tether_length_m']) / 1e3:g} km"
+        )
         return f"tau={float(r['tau_max']):g} T_f={float(r['t_final_s']) / 60:g}min L={length}"
 
     def pct(x):
         return f"{100 * float(x):.1f}" if x != "" else ""
 
-    lines = [f"# Constrained free-control peer ({MODEL})", "",
-             "Generated by `.venv/bin/python bench/peer_constrained.py` (see its docstring); do not edit by hand.",
-             f"Every Delta E, length and separation below is under the **{MODEL}** model; the free-control",
-             "paper model is not a meaningful problem (the docstring says why).", "",
-             ("| cell | Delta E collocated (J/kg) | Delta E re-simulated (J/kg) | feasible | max r (m) | "
-             "min r after exit (m) | structure | % T_f at tau_max | % at 0 | % intermediate | "
-             "% intermediate at r = L | starts (converged) | median start (s) | cell total (s) | best from grid | "
-              "K at bound |"),
-             "|---|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|---|---|"]
+    lines = [
+        f"# Constrained free-control peer ({MODEL})",
+        "",
+        "Generated by `.venv/bin/python bench/peer_constrained.py` (see its docstring); do not edit by hand.",
+        f"Every Delta E, length and separation below is under the **{MODEL}** model; the free-control",
+        "paper model is not a meaningful problem (the docstring says why).",
+        "",
+        (
+            "| cell | Delta E collocated (J/kg) | Delta E re-simulated (J/kg) | feasible | max r (m) | "
+            "min r after exit (m) | structure | % T_f at tau_max | % at 0 | % intermediate | "
+            "% intermediate at r = L | starts (converged) | median start (s) | cell total (s) | best from grid | "
+            "K at bound |"
+        ),
+        "|---|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|---|---|",
+    ]
     for r in rows:
-        lines.append(f"| {label(r)} | {float(r['best_delta_e_j_kg']):.5e} | {float(r['resimulated_delta_e_j_kg']):.5e} "
-                     f"| {r['feasible_resimulation']} | {float(r['max_r_m']):.6g} | {float(r['min_r_after_exit_m']):.4g} "
-                     f"| {r['structure']} | {pct(r['frac_full_tension'])} | {pct(r['frac_free'])} | "
-                     f"{pct(r['frac_intermediate'])} | {pct(r['frac_intermediate_at_L'])} | {r['starts']} "
-                     f"({r['converged_starts']}) | {float(r['median_solve_s']):.2f} | {float(r['total_s']):.1f} "
-                     f"| {r['best_grid']} | {r['units_at_bound']} |")
+        lines.append(
+            f"| {label(r)} | {float(r['best_delta_e_j_kg']):.5e} | {float(r['resimulated_delta_e_j_kg']):.5e} "
+            f"| {r['feasible_resimulation']} | {float(r['max_r_m']):.6g} | {float(r['min_r_after_exit_m']):.4g} "
+            f"| {r['structure']} | {pct(r['frac_full_tension'])} | {pct(r['frac_free'])} | "
+            f"{pct(r['frac_intermediate'])} | {pct(r['frac_intermediate_at_L'])} | {r['starts']} "
+            f"({r['converged_starts']}) | {float(r['median_solve_s']):.2f} | {float(r['total_s']):.1f} "
+            f"| {r['best_grid']} | {r['units_at_bound']} |"
+        )
     fine = [s for s in starts if s["stage"] == "fine"]
     coarse = [s for s in starts if s["stage"] == "coarse"]
     conv = sum(s["status"] in CONVERGED for s in coarse)
-    lines += ["", f"Starts: {len(coarse)} coarse ({conv} converged), {len(fine)} refinements "
-              f"({sum(s['status'] in CONVERGED for s in fine)} converged); statuses of the rest: "
-              + ", ".join(f"{k} {v}" for k, v in sorted(_count(s["status"] for s in starts
-                                                            if s["status"] not in CONVERGED).items())) + ".",
-              (f"Sum of the cells' times: {sum(float(r['total_s']) for r in rows):.0f} s (two cells at a time on "
-               "2 shared cores). 'best from grid' 60+2 is a coarse-stage control: its re-simulated Delta E is exact "
-               "and valid, but its collocated value (and its fine structure) is less accurate."), "",
-              "## Intermediate tension of the best solutions", "",
-              ("Runs of intervals with LOW < tau / tau_max < HIGH (0.05, 0.95). kind: 'hold r = L' (r within 0.1 % of "
-              "L at all its samples), 'keep-out' (r within 1 % of R_keep somewhere), 'switch' (one or two intervals "
-              "between a free and a full-tension run: a bang-bang switch inside an interval), 'other'. "
-              "hold tau: the tension that keeps r constant there, (|v|^2 + x . a_drift) / r. This peer has no "
-              "reel-speed limit, so no stretch can sit on one."), "",
-              "| cell | kind | t (s) | intervals | tau (m/s^2) | hold tau (m/s^2) | r (m) | max abs r_dot (m/s) |",
-              "|---|---|---|---:|---|---|---|---:|"]
+    lines += [
+        "",
+        f"Starts: {len(coarse)} coarse ({conv} converged), {len(fine)} refinements "
+        f"({sum(s['status'] in CONVERGED for s in fine)} converged); statuses of the rest: "
+        + ", ".join(
+            f"{k} {v}"
+            for k, v in sorted(
+                _count(s["status"] for s in starts if s["status"] not in CONVERGED).items()
+            )
+        )
+        + ".",
+        (
+            f"Sum of the cells' times: {sum(float(r['total_s']) for r in rows):.0f} s (two cells at a time on "
+            "2 shared cores). 'best from grid' 60+2 is a coarse-stage control: its re-simulated Delta E is exact "
+            "and valid, but its collocated value (and its fine structure) is less accurate."
+        ),
+        "",
+        "## Intermediate tension of the best solutions",
+        "",
+        (
+            "Runs of intervals with LOW < tau / tau_max < HIGH (0.05, 0.95). kind: 'hold r = L' (r within 0.1 % of "
+            "L at all its samples), 'keep-out' (r within 1 % of R_keep somewhere), 'switch' (one or two intervals "
+            "between a free and a full-tension run: a bang-bang switch inside an interval), 'other'. "
+            "hold tau: the tension that keeps r constant there, (|v|^2 + x . a_drift) / r. This peer has no "
+            "reel-speed limit, so no stretch can sit on one."
+        ),
+        "",
+        "| cell | kind | t (s) | intervals | tau (m/s^2) | hold tau (m/s^2) | r (m) | max abs r_dot (m/s) |",
+        "|---|---|---|---:|---|---|---|---:|",
+    ]
     for st in stretches:
-        lines.append(f"| {st['cell']} | {st['kind']} | {float(st['t_start_s']):.1f}..{float(st['t_end_s']):.1f} | "
-                     f"{st['intervals']} | {float(st['tau_min_m_s2']):.3g}..{float(st['tau_max_m_s2']):.3g} | "
-                     f"{float(st['hold_tau_min_m_s2']):.3g}..{float(st['hold_tau_max_m_s2']):.3g} | "
-                     f"{float(st['r_min_m']):.6g}..{float(st['r_max_m']):.6g} | {float(st['max_abs_r_dot_m_s']):.3g} |")
+        lines.append(
+            f"| {st['cell']} | {st['kind']} | {float(st['t_start_s']):.1f}..{float(st['t_end_s']):.1f} | "
+            f"{st['intervals']} | {float(st['tau_min_m_s2']):.3g}..{float(st['tau_max_m_s2']):.3g} | "
+            f"{float(st['hold_tau_min_m_s2']):.3g}..{float(st['hold_tau_max_m_s2']):.3g} | "
+            f"{float(st['r_min_m']):.6g}..{float(st['r_max_m']):.6g} | {float(st['max_abs_r_dot_m_s']):.3g} |"
+        )
     by_cell = {c["cell"]: c for c in controls}
     for group in PLOT_CELLS:
         chosen = [by_cell[c] for c in group["cells"] if c in by_cell]
@@ -708,22 +953,42 @@ def _count(items) -> dict:
 
 def grid_cells() -> list:
     """The grid, slowest (long T_f, long tether) first so two workers finish together."""
-    cells = [Cell(tau, 60.0 * minutes, length) for tau in GRID_TAU for minutes in GRID_T_FINAL_MIN
-             for length in GRID_LENGTH]
+    cells = [
+        Cell(tau, 60.0 * minutes, length)
+        for tau in GRID_TAU
+        for minutes in GRID_T_FINAL_MIN
+        for length in GRID_LENGTH
+    ]
     return sorted(cells, key=lambda c: (-c.t_final, -min(c.max_tether_length, 1e9), c.tau_max))
 
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--n", type=int, nargs=2, default=(N_COARSE, N_FINE), metavar=("COARSE", "FINE"),
-                        help="main-phase intervals of the multistart and of the refinement")
+    parser.add_argument(
+        "--n",
+        type=int,
+        nargs=2,
+        default=(N_COARSE, N_FINE),
+        metavar=("COARSE", "FINE"),
+        help="main-phase intervals of the multistart and of the refinement",
+    )
     parser.add_argument("--starts", type=int, default=STARTS, help="starts per cell")
-    parser.add_argument("--workers", type=int, default=min(2, os.cpu_count() or 1), help="cells solved in parallel")
+    parser.add_argument(
+        "--workers", type=int, default=min(2, os.cpu_count() or 1), help="cells solved in parallel"
+    )
     parser.add_argument("--seed", type=int, default=12, help="random seed of the starts")
-    parser.add_argument("--cell", nargs=3, metavar=("TAU", "TF_MIN", "L_M"),
-                        help="one cell only (L_M = inf for unlimited); prints instead of writing the CSVs")
-    parser.add_argument("--report", action="store_true", help="only write peer_constrained.md and the PNGs")
-    parser.add_argument("--quick", action="store_true", help="two short-T_f cells only (checks the script)")
+    parser.add_argument(
+        "--cell",
+        nargs=3,
+        metavar=("TAU", "TF_MIN", "L_M"),
+        help="one cell only (L_M = inf for unlimited); prints instead of writing the CSVs",
+    )
+    parser.add_argument(
+        "--report", action="store_true", help="only write peer_constrained.md and the PNGs"
+    )
+    parser.add_argument(
+        "--quick", action="store_true", help="two short-T_f cells only (checks the script)"
+    )
     parser.add_argument("--out", type=Path, default=BENCH, help="directory of the CSVs and PNGs")
     args = parser.parse_args()
     if args.report:
@@ -739,24 +1004,36 @@ def main():
     with ProcessPoolExecutor(max_workers=max(1, args.workers)) as pool:
         for res in pool.map(_run_cell_args, jobs):
             row = res["row"]
-            print(f"{res['cell'].label}: best {row.get('resimulated_delta_e_j_kg', '')} J/kg re-simulated "
-                  f"(collocated {row.get('best_delta_e_j_kg', '')}; {MODEL}), {row['converged_starts']}/"
-                  f"{row['starts']} converged, {row['total_s']:.1f} s, structure {row.get('structure', '')}, "
-                  f"max r {row.get('max_r_m', 0):.4g} m, min r after exit {row.get('min_r_after_exit_m', 0):.4g} m, "
-                  f"intermediate {row.get('frac_intermediate', 0):.3f} (at L {row.get('frac_intermediate_at_L', 0):.3f})",
-                  flush=True)
+            print(
+                f"{res['cell'].label}: best {row.get('resimulated_delta_e_j_kg', '')} J/kg re-simulated "
+                f"(collocated {row.get('best_delta_e_j_kg', '')}; {MODEL}), {row['converged_starts']}/"
+                f"{row['starts']} converged, {row['total_s']:.1f} s, structure {row.get('structure', '')}, "
+                f"max r {row.get('max_r_m', 0):.4g} m, min r after exit {row.get('min_r_after_exit_m', 0):.4g} m, "
+                f"intermediate {row.get('frac_intermediate', 0):.3f} (at L {row.get('frac_intermediate_at_L', 0):.3f})",
+                flush=True,
+            )
             for st in res["stretches"]:
-                print(f"    {st['kind']:10s} t {st['t_start_s']:8.1f}..{st['t_end_s']:8.1f} s  tau "
-                      f"{st['tau_min_m_s2']:.3g}..{st['tau_max_m_s2']:.3g} (hold tau {st['hold_tau_min_m_s2']:.3g}.."
-                      f"{st['hold_tau_max_m_s2']:.3g})  r {st['r_min_m']:.5g}..{st['r_max_m']:.5g} m  "
-                      f"|r_dot| <= {st['max_abs_r_dot_m_s']:.3g} m/s", flush=True)
+                print(
+                    f"    {st['kind']:10s} t {st['t_start_s']:8.1f}..{st['t_end_s']:8.1f} s  tau "
+                    f"{st['tau_min_m_s2']:.3g}..{st['tau_max_m_s2']:.3g} (hold tau {st['hold_tau_min_m_s2']:.3g}.."
+                    f"{st['hold_tau_max_m_s2']:.3g})  r {st['r_min_m']:.5g}..{st['r_max_m']:.5g} m  "
+                    f"|r_dot| <= {st['max_abs_r_dot_m_s']:.3g} m/s",
+                    flush=True,
+                )
             results.append(res)
     wall = time.perf_counter() - t0
-    print(f"{len(results)} cells in {wall:.0f} s wall ({args.workers} workers, N = {args.n} (+ {N_EXIT}), "
-          f"{args.starts} starts per cell)")
+    print(
+        f"{len(results)} cells in {wall:.0f} s wall ({args.workers} workers, N = {args.n} (+ {N_EXIT}), "
+        f"{args.starts} starts per cell)"
+    )
     if args.cell:
         return
-    order = {c: i for i, c in enumerate(sorted(cells, key=lambda c: (c.tau_max, c.t_final, c.max_tether_length)))}
+    order = {
+        c: i
+        for i, c in enumerate(
+            sorted(cells, key=lambda c: (c.tau_max, c.t_final, c.max_tether_length))
+        )
+    }
     results.sort(key=lambda r: order[r["cell"]])
     args.out.mkdir(parents=True, exist_ok=True)
     write_csv(args.out / "peer_constrained_results.csv", [r["row"] for r in results], CSV_COLUMNS)

@@ -31,8 +31,11 @@ def readme_block(benchmarks_text: str) -> str:
     """What README.md holds between README_BEGIN and README_END for this BENCHMARKS.md."""
     sections = benchmark_sections(benchmarks_text)
     machine_lines = sections.get("Machine", "").splitlines()
-    out = ["From the committed [BENCHMARKS.md](BENCHMARKS.md) (" + (machine_lines[0].lstrip("- ") if machine_lines
-                                                                   else "no machine facts") + "):"]
+    out = [
+        "From the committed [BENCHMARKS.md](BENCHMARKS.md) ("
+        + (machine_lines[0].lstrip("- ") if machine_lines else "no machine facts")
+        + "):"
+    ]
     for title in README_SECTIONS:
         if title in sections:
             out += ["", f"**{title}**", "", sections[title]]
@@ -48,7 +51,9 @@ def readme_parts(text: str):
     return head, block.strip("\n"), tail
 
 
-def update_readme(readme: Path = ROOT / "README.md", benchmarks: Path = ROOT / "BENCHMARKS.md") -> None:
+def update_readme(
+    readme: Path = ROOT / "README.md", benchmarks: Path = ROOT / "BENCHMARKS.md"
+) -> None:
     """Replace README's text between README_BEGIN and README_END by :func:`readme_block` of BENCHMARKS.md."""
     head, _, tail = readme_parts(readme.read_text(encoding="utf-8"))
     block = readme_block(benchmarks.read_text(encoding="utf-8"))

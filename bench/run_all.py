@@ -49,7 +49,15 @@ from bench_cold_start import cold_start_rows  # noqa: E402
 from bench_cold_start import markdown as cold_start_markdown  # noqa: E402
 from bench_growth import growth_rows, median_time  # noqa: E402
 from bench_growth import markdown as growth_markdown  # noqa: E402
-from peer_collocation import EPS_SMOOTH, HIGH, IPOPT_TOL, LOW, CollocationPeer, cold_guess, resimulate  # noqa: E402
+from peer_collocation import (
+    EPS_SMOOTH,
+    HIGH,
+    IPOPT_TOL,
+    LOW,
+    CollocationPeer,
+    cold_guess,
+    resimulate,
+)  # noqa: E402
 from readme_numbers import update_readme  # noqa: E402
 
 from tether_planner.evaluation import evaluate  # noqa: E402
@@ -57,7 +65,9 @@ from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
-PAPER_CASES = tuple((10.0, tau, 60.0 * minutes) for minutes in (30, 60, 90) for tau in (2.0, 5.0, 10.0))
+PAPER_CASES = tuple(
+    (10.0, tau, 60.0 * minutes) for minutes in (30, 60, 90) for tau in (2.0, 5.0, 10.0)
+)
 """(v0 m/s, tau_max m/s^2, T_f s): the paper's grid, 90-min orbit."""
 OFF_PAPER_CASES = ((3.0, 1.0, 2700.0), (30.0, 20.0, 1200.0))
 OURS_REPEAT = 20
@@ -71,8 +81,16 @@ EQUAL_TOLERANCE = 1e-3
 """'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
-OTHER_SCRIPTS = ("bench_arcs.py", "bench_plan.py", "bench_service.py", "bench_hill.py", "bench_hill_peer.py",
-                 "bench_structures.py", "bench_peer_constrained.py", "bench_sweep.py")
+OTHER_SCRIPTS = (
+    "bench_arcs.py",
+    "bench_plan.py",
+    "bench_service.py",
+    "bench_hill.py",
+    "bench_hill_peer.py",
+    "bench_structures.py",
+    "bench_peer_constrained.py",
+    "bench_sweep.py",
+)
 OTHER_TIMEOUT = 600.0
 """Seconds each of the other bench scripts may run."""
 COLD_REPEAT = 7
@@ -84,12 +102,30 @@ CLI_WALL_TARGET, FIRST_PLAN_TARGET = 1.0, 0.05
 def git_commit() -> str:
     """HEAD's short hash, with '+local changes' when the tree differs from it."""
     try:
-        head = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, capture_output=True,
-                              text=True, timeout=10).stdout.strip()
+        head = subprocess.run(
+            ["git", "rev-parse", "--short", "HEAD"],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         # The files this script writes do not count as local changes.
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no", "--", ".",
-                                ":!BENCHMARKS.md", ":!bench/results.csv"], cwd=ROOT,
-                               capture_output=True, text=True, timeout=10).stdout.strip()
+        dirty = subprocess.run(
+            [
+                "git",
+                "status",
+                "--porcelain",
+                "--untracked-files=no",
+                "--",
+                ".",
+                ":!BENCHMARKS.md",
+                ":!bench/results.csv",
+            ],
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=10,
+        ).stdout.strip()
         return head + (" + local changes" if dirty else "")
     except (OSError, subprocess.SubprocessError):
         return "unknown"
@@ -100,10 +136,13 @@ def machine() -> dict:
     load = os.getloadavg()
     return {
         "date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
-        "cpu": cpu_model(), "cores": os.cpu_count(),
+        "cpu": cpu_model(),
+        "cores": os.cpu_count(),
         "load": f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1/5/15 min)",
-        "versions": (f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
-                     f"casadi {casadi.__version__} (IPOPT, MUMPS)"),
+        "versions": (
+            f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"casadi {casadi.__version__} (IPOPT, MUMPS)"
+        ),
         "commit": git_commit(),
     }
 
@@ -114,12 +153,23 @@ def ours(v0: float, tau: float, t_f: float, arcs, repeat: int) -> dict:
     elapsed, sol = median_time(lambda: plan(problem), repeat)
     ev = sol.evaluation
     hill = evaluate(ev.theta0, ev.switch_times, v0=v0, tau_max=tau, t_final=t_f, model="hill")
-    return {"method": f"ours, tension_arcs={arcs}", "n_intervals": "", "tension_arcs": sol.tension_arcs,
-            "delta_e_j_kg": ev.delta_e, "delta_e_eq3_j_kg": hill.delta_e, "time_median_s": elapsed,
-            "repeats": repeat, "evaluations_or_iterations": sol.nfev, "theta0_rad": ev.theta0,
-            "max_tether_length_m": hill.max_tether_length, "max_reel_in_speed_m_s": hill.max_reel_in_speed,
-            "structure": "F" + "TF" * (sol.tension_arcs - 1) + "T", "status": sol.status,
-            "_solution": sol, "_hill": hill}
+    return {
+        "method": f"ours, tension_arcs={arcs}",
+        "n_intervals": "",
+        "tension_arcs": sol.tension_arcs,
+        "delta_e_j_kg": ev.delta_e,
+        "delta_e_eq3_j_kg": hill.delta_e,
+        "time_median_s": elapsed,
+        "repeats": repeat,
+        "evaluations_or_iterations": sol.nfev,
+        "theta0_rad": ev.theta0,
+        "max_tether_length_m": hill.max_tether_length,
+        "max_reel_in_speed_m_s": hill.max_reel_in_speed,
+        "structure": "F" + "TF" * (sol.tension_arcs - 1) + "T",
+        "status": sol.status,
+        "_solution": sol,
+        "_hill": hill,
+    }
 
 
 def peer_row(peer: CollocationPeer, w0, label: str, repeat: int) -> dict:
@@ -128,13 +178,23 @@ def peer_row(peer: CollocationPeer, w0, label: str, repeat: int) -> dict:
     for _ in range(max(1, repeat)):
         res = peer.solve(w0)
         times.append(res.solve_time)
-    return {"method": label, "n_intervals": peer.n, "tension_arcs": res.tension_arcs,
-            "delta_e_j_kg": res.delta_e, "delta_e_eq3_j_kg": resimulate(peer, res),
-            "time_median_s": statistics.median(times), "build_time_s": peer.build_time, "repeats": repeat,
-            "evaluations_or_iterations": res.iterations, "theta0_rad": res.theta0,
-            "max_tether_length_m": res.max_tether_length, "max_reel_in_speed_m_s": res.max_reel_in_speed,
-            "structure": res.structure, "intermediate_fraction": res.intermediate_fraction,
-            "status": res.status}
+    return {
+        "method": label,
+        "n_intervals": peer.n,
+        "tension_arcs": res.tension_arcs,
+        "delta_e_j_kg": res.delta_e,
+        "delta_e_eq3_j_kg": resimulate(peer, res),
+        "time_median_s": statistics.median(times),
+        "build_time_s": peer.build_time,
+        "repeats": repeat,
+        "evaluations_or_iterations": res.iterations,
+        "theta0_rad": res.theta0,
+        "max_tether_length_m": res.max_tether_length,
+        "max_reel_in_speed_m_s": res.max_reel_in_speed,
+        "structure": res.structure,
+        "intermediate_fraction": res.intermediate_fraction,
+        "status": res.status,
+    }
 
 
 def peers(v0, tau, t_f, n, our: dict, repeat: int) -> list:
@@ -143,9 +203,11 @@ def peers(v0, tau, t_f, n, our: dict, repeat: int) -> list:
     bounded = CollocationPeer(v0, tau, t_f, n, max_tether_length=our["max_tether_length_m"])
     ev = our["_solution"].evaluation
     warm = bounded.guess(ev.theta0, ev.switch_times)
-    return [peer_row(free, cold_guess(free), "peer cold, r free", repeat),
-            peer_row(bounded, warm, "peer warm, r <= ours", repeat),
-            peer_row(bounded, cold_guess(bounded), "peer cold, r <= ours", repeat)]
+    return [
+        peer_row(free, cold_guess(free), "peer cold, r free", repeat),
+        peer_row(bounded, warm, "peer warm, r <= ours", repeat),
+        peer_row(bounded, cold_guess(bounded), "peer cold, r <= ours", repeat),
+    ]
 
 
 def case_label(v0, tau, t_f) -> str:
@@ -156,15 +218,25 @@ def comparison(cases, repeat_ours, repeat_auto, repeat_peer, n, with_auto=True) 
     """Section 2 rows: ours (1 arc, auto) and the three peer variants per case, with ratios."""
     rows = []
     for v0, tau, t_f in cases:
-        base = {"section": "comparison", "case": case_label(v0, tau, t_f), "v0_m_s": v0, "tau_max_m_s2": tau,
-                "t_final_s": t_f}
+        base = {
+            "section": "comparison",
+            "case": case_label(v0, tau, t_f),
+            "v0_m_s": v0,
+            "tau_max_m_s2": tau,
+            "t_final_s": t_f,
+        }
         one = ours(v0, tau, t_f, 1, repeat_ours)
-        group = [one] + ([ours(v0, tau, t_f, "auto", repeat_auto)] if with_auto else []) \
+        group = (
+            [one]
+            + ([ours(v0, tau, t_f, "auto", repeat_auto)] if with_auto else [])
             + peers(v0, tau, t_f, n, one, repeat_peer)
+        )
         for row in group:
             row.update(base)
             row["ratio_to_ours"] = row["time_median_s"] / one["time_median_s"]
-            row["vs_ours_eq3_percent"] = 100.0 * (row["delta_e_j_kg"] / one["delta_e_eq3_j_kg"] - 1.0)
+            row["vs_ours_eq3_percent"] = 100.0 * (
+                row["delta_e_j_kg"] / one["delta_e_eq3_j_kg"] - 1.0
+            )
             rows.append(row)
         print(f"  {base['case']}: done", flush=True)
     return rows
@@ -190,16 +262,34 @@ def equal_delta_e(rows, ns=EQUAL_N) -> list:
             for n in ns:
                 if reaches(row, target):
                     break
-                peer = CollocationPeer(v0, tau, t_f, n, max_tether_length=one["max_tether_length_m"])
+                peer = CollocationPeer(
+                    v0, tau, t_f, n, max_tether_length=one["max_tether_length_m"]
+                )
                 ev = one["_solution"].evaluation
-                start = peer.guess(ev.theta0, ev.switch_times) if label.startswith("peer warm") else cold_guess(peer)
+                start = (
+                    peer.guess(ev.theta0, ev.switch_times)
+                    if label.startswith("peer warm")
+                    else cold_guess(peer)
+                )
                 row = peer_row(peer, start, label, 1)
             reached = reaches(row, target)
-            out.append({**row, "section": "equal_delta_e", "case": one["case"], "v0_m_s": v0, "tau_max_m_s2": tau,
-                        "t_final_s": t_f, "ours_delta_e_eq3_j_kg": target, "ours_time_s": one["time_median_s"],
-                        "reached": reached, "ratio_to_ours": row["time_median_s"] / one["time_median_s"],
-                        "ratio_text": ("" if reached else "> ") + f"{row['time_median_s'] / one['time_median_s']:.0f}",
-                        "reached_text": "yes" if reached else f"no (N <= {max(ns)})"})
+            out.append(
+                {
+                    **row,
+                    "section": "equal_delta_e",
+                    "case": one["case"],
+                    "v0_m_s": v0,
+                    "tau_max_m_s2": tau,
+                    "t_final_s": t_f,
+                    "ours_delta_e_eq3_j_kg": target,
+                    "ours_time_s": one["time_median_s"],
+                    "reached": reached,
+                    "ratio_to_ours": row["time_median_s"] / one["time_median_s"],
+                    "ratio_text": ("" if reached else "> ")
+                    + f"{row['time_median_s'] / one['time_median_s']:.0f}",
+                    "reached_text": "yes" if reached else f"no (N <= {max(ns)})",
+                }
+            )
         print(f"  {one['case']}: done", flush=True)
     return out
 
@@ -211,15 +301,22 @@ def grid_convergence(repeat: int, ns=GRID_N) -> list:
     rows = []
     for n in ns:
         for row in peers(v0, tau, t_f, n, one, repeat):
-            row.update({"section": "grid", "case": case_label(v0, tau, t_f), "v0_m_s": v0, "tau_max_m_s2": tau,
-                        "t_final_s": t_f})
+            row.update(
+                {
+                    "section": "grid",
+                    "case": case_label(v0, tau, t_f),
+                    "v0_m_s": v0,
+                    "tau_max_m_s2": tau,
+                    "t_final_s": t_f,
+                }
+            )
             rows.append(row)
         print(f"  N = {n}: done", flush=True)
     return rows, one
 
 
 def profile_text(problem: LoftingProblem, top: int = 15) -> str:
-    """cProfile of one plan after a warm-up call: the top entries by cumulative time."""
+    """CProfile of one plan after a warm-up call: the top entries by cumulative time."""
     plan(problem)
     prof = cProfile.Profile()
     prof.enable()
@@ -244,10 +341,19 @@ def other_scripts() -> list:
             continue
         print(f"  {name} ...", flush=True)
         try:
-            proc = subprocess.run([sys.executable, str(path)], cwd=ROOT, env=env, capture_output=True, text=True,
-                                  timeout=OTHER_TIMEOUT)
-            text = proc.stdout.strip() + (f"\n(exit {proc.returncode}: {proc.stderr.strip()[-800:]})"
-                                          if proc.returncode else "")
+            proc = subprocess.run(
+                [sys.executable, str(path)],
+                cwd=ROOT,
+                env=env,
+                capture_output=True,
+                text=True,
+                timeout=OTHER_TIMEOUT,
+            )
+            text = proc.stdout.strip() + (
+                f"\n(exit {proc.returncode}: {proc.stderr.strip()[-800:]})"
+                if proc.returncode
+                else ""
+            )
         except subprocess.TimeoutExpired:
             text = f"(stopped after {OTHER_TIMEOUT:g} s)"
         out.append((name, command, text))
@@ -262,31 +368,51 @@ def _fmt(value, spec: str) -> str:
 
 def table(rows, columns) -> str:
     """Markdown table of ``rows`` with (header, key, format) ``columns``."""
-    lines = ["| " + " | ".join(h for h, _, _ in columns) + " |",
-             "|" + "|".join("---" if f == "s" else "---:" for _, _, f in columns) + "|"]
+    lines = [
+        "| " + " | ".join(h for h, _, _ in columns) + " |",
+        "|" + "|".join("---" if f == "s" else "---:" for _, _, f in columns) + "|",
+    ]
     for r in rows:
         lines.append("| " + " | ".join(_fmt(r.get(k, ""), f) for _, k, f in columns) + " |")
     return "\n".join(lines)
 
 
 COMPARISON_COLUMNS = [
-    ("case", "case", "s"), ("method", "method", "s"), ("N", "n_intervals", "s"),
-    ("Delta E (J/kg)", "delta_e_j_kg", ".5e"), ("Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"),
-    ("vs ours Eq. 3 (%)", "vs_ours_eq3_percent", "+.2f"), ("structure", "structure", "s"),
-    ("max r (km)", "max_tether_length_km", ".1f"), ("max reel-in (m/s)", "max_reel_in_speed_m_s", ".0f"),
-    ("median time (s)", "time_median_s", ".4f"), ("repeats", "repeats", "d"),
-    ("evals / IPOPT it", "evaluations_or_iterations", "d"), ("time ratio to ours", "ratio_to_ours", ".0f"),
+    ("case", "case", "s"),
+    ("method", "method", "s"),
+    ("N", "n_intervals", "s"),
+    ("Delta E (J/kg)", "delta_e_j_kg", ".5e"),
+    ("Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"),
+    ("vs ours Eq. 3 (%)", "vs_ours_eq3_percent", "+.2f"),
+    ("structure", "structure", "s"),
+    ("max r (km)", "max_tether_length_km", ".1f"),
+    ("max reel-in (m/s)", "max_reel_in_speed_m_s", ".0f"),
+    ("median time (s)", "time_median_s", ".4f"),
+    ("repeats", "repeats", "d"),
+    ("evals / IPOPT it", "evaluations_or_iterations", "d"),
+    ("time ratio to ours", "ratio_to_ours", ".0f"),
     ("status", "status", "s"),
 ]
-GRID_COLUMNS = [c for c in COMPARISON_COLUMNS if c[1] not in ("case", "ratio_to_ours", "vs_ours_eq3_percent")] \
-    + [("intermediate tau (% of T_f)", "intermediate_percent", ".1f"), ("build time (s)", "build_time_s", ".3f")]
+GRID_COLUMNS = [
+    c for c in COMPARISON_COLUMNS if c[1] not in ("case", "ratio_to_ours", "vs_ours_eq3_percent")
+] + [
+    ("intermediate tau (% of T_f)", "intermediate_percent", ".1f"),
+    ("build time (s)", "build_time_s", ".3f"),
+]
 
 
 EQUAL_COLUMNS = [
-    ("case", "case", "s"), ("peer variant", "method", "s"), ("N", "n_intervals", "s"),
-    ("peer Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"), ("ours, Eq. 3 (J/kg)", "ours_delta_e_eq3_j_kg", ".5e"),
-    ("reached", "reached_text", "s"), ("peer time (s)", "time_median_s", ".3f"), ("our time (s)", "ours_time_s", ".4f"),
-    ("time ratio", "ratio_text", "s"), ("IPOPT it", "evaluations_or_iterations", "d"), ("status", "status", "s"),
+    ("case", "case", "s"),
+    ("peer variant", "method", "s"),
+    ("N", "n_intervals", "s"),
+    ("peer Delta E, Eq. 3 (J/kg)", "delta_e_eq3_j_kg", ".5e"),
+    ("ours, Eq. 3 (J/kg)", "ours_delta_e_eq3_j_kg", ".5e"),
+    ("reached", "reached_text", "s"),
+    ("peer time (s)", "time_median_s", ".3f"),
+    ("our time (s)", "ours_time_s", ".4f"),
+    ("time ratio", "ratio_text", "s"),
+    ("IPOPT it", "evaluations_or_iterations", "d"),
+    ("status", "status", "s"),
 ]
 
 
@@ -310,20 +436,29 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
         r["_ours_eq3"] = next(o["delta_e_eq3_j_kg"] for o in ours1 if o["case"] == r["case"])
     reached = [r for r in equal_rows if r["reached"]]
     bounds = [r for r in equal_rows if not r["reached"]]
-    equal_text = (f"reached in {len(reached)}/{len(equal_rows)} (case, variant) pairs"
-                  + (f": {ratios(reached)}" if reached else "")
-                  + (f"; not reached at N <= {max(r['n_intervals'] for r in bounds)} in {len(bounds)} "
-                     f"(lower bounds: {ratios(bounds)})" if bounds else ""))
+    equal_text = (
+        f"reached in {len(reached)}/{len(equal_rows)} (case, variant) pairs"
+        + (f": {ratios(reached)}" if reached else "")
+        + (
+            f"; not reached at N <= {max(r['n_intervals'] for r in bounds)} in {len(bounds)} "
+            f"(lower bounds: {ratios(bounds)})"
+            if bounds
+            else ""
+        )
+    )
     equal_met = bool(equal_rows) and min(r["ratio_to_ours"] for r in equal_rows) >= 100
     if not equal_met:
         equal_met_text = "no"
     elif not bounds:
         equal_met_text = "yes"
     else:
-        equal_met_text = (f"yes, {'all' if not reached else f'{len(bounds)} of {len(equal_rows)}'} as lower bounds: "
-                          "the peer's time to reach our Delta E exceeds its time at the finest N tried")
+        equal_met_text = (
+            f"yes, {'all' if not reached else f'{len(bounds)} of {len(equal_rows)}'} as lower bounds: "
+            "the peer's time to reach our Delta E exceeds its time at the finest N tried"
+        )
     lines = [
-        "| target | measured | met |", "|---|---|---|",
+        "| target | measured | met |",
+        "|---|---|---|",
         f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} cases of each "
         f"case's median of {OURS_REPEAT}) | {'yes' if median_plan <= 5e-3 else 'no'} |",
         f"| >= 100x faster than the peer at equal Delta E (section 'Equal Delta E': the bounded peer refined "
@@ -334,31 +469,43 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
         f"{'yes' if min(r['ratio_to_ours'] for r in warm + cold) >= 100 else 'no'} |",
     ]
     if paper_family is not None:
-        lines.append(f"| 21-case paper family <= 0.2 s | {paper_family['time_median_s']:.3f} s "
-                     f"({paper_family['status']}) | {'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |")
+        lines.append(
+            f"| 21-case paper family <= 0.2 s | {paper_family['time_median_s']:.3f} s "
+            f"({paper_family['status']}) | {'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |"
+        )
     cli = next((r for r in cold_start if r["case"].startswith("tether-plan optimize")), None)
     if cli is not None:
         numpy_floor = next(r for r in cold_start if "import numpy" in r["case"])["time_median_s"]
         lines += [
-            (f"| `{cli['case'].split(' (')[0]}` <= {CLI_WALL_TARGET:g} s wall | {cli['time_median_s']:.2f} s "
-             f"(`python -c 'import numpy'`: {numpy_floor:.2f} s, same run) | "
-             f"{'yes' if cli['time_median_s'] <= CLI_WALL_TARGET else 'no'} |"),
-            (f"| its first plan's solve_time_s <= {1e3 * FIRST_PLAN_TARGET:g} ms | "
-             f"{1e3 * cli['first_solve_time_s']:.1f} ms | "
-             f"{'yes' if cli['first_solve_time_s'] <= FIRST_PLAN_TARGET else 'no'} |"),
+            (
+                f"| `{cli['case'].split(' (')[0]}` <= {CLI_WALL_TARGET:g} s wall | {cli['time_median_s']:.2f} s "
+                f"(`python -c 'import numpy'`: {numpy_floor:.2f} s, same run) | "
+                f"{'yes' if cli['time_median_s'] <= CLI_WALL_TARGET else 'no'} |"
+            ),
+            (
+                f"| its first plan's solve_time_s <= {1e3 * FIRST_PLAN_TARGET:g} ms | "
+                f"{1e3 * cli['first_solve_time_s']:.1f} ms | "
+                f"{'yes' if cli['first_solve_time_s'] <= FIRST_PLAN_TARGET else 'no'} |"
+            ),
         ]
-    lines += ["", "Equal Delta E: the peer's collocated Delta E is at least ours under Eq. 3 (-0.1 %) in "
-              f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded cases; its "
-              "control, re-simulated exactly under Eq. 3, in "
-              f"{equal(warm, 'delta_e_eq3_j_kg')} warm and {equal(cold, 'delta_e_eq3_j_kg')}. "
-              "The peer's 'Delta E' minus its 'Delta E, Eq. 3' is its discretization error."]
+    lines += [
+        "",
+        "Equal Delta E: the peer's collocated Delta E is at least ours under Eq. 3 (-0.1 %) in "
+        f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded cases; its "
+        "control, re-simulated exactly under Eq. 3, in "
+        f"{equal(warm, 'delta_e_eq3_j_kg')} warm and {equal(cold, 'delta_e_eq3_j_kg')}. "
+        "The peer's 'Delta E' minus its 'Delta E, Eq. 3' is its discretization error.",
+    ]
     return "\n".join(lines)
 
 
 def structures(rows) -> str:
     """What control structure the peer found, per variant (counted from the comparison rows)."""
-    lines = ["| peer variant | full-tension arcs (min..max) | cases with > 5 % of T_f at intermediate tau | "
-             "max r (km, min..max) | max reel-in (m/s, min..max) |", "|---|---|---|---|---|"]
+    lines = [
+        "| peer variant | full-tension arcs (min..max) | cases with > 5 % of T_f at intermediate tau | "
+        "max r (km, min..max) | max reel-in (m/s, min..max) |",
+        "|---|---|---|---|---|",
+    ]
     for label in ("peer cold, r free", "peer warm, r <= ours", "peer cold, r <= ours"):
         group = [r for r in rows if r["method"] == label]
         if not group:
@@ -367,8 +514,10 @@ def structures(rows) -> str:
         inter = sum(r["intermediate_fraction"] > 0.05 for r in group)
         length = [r["max_tether_length_m"] / 1e3 for r in group]
         reel = [r["max_reel_in_speed_m_s"] for r in group]
-        lines.append(f"| {label} | {min(arcs)}..{max(arcs)} | {inter}/{len(group)} | "
-                     f"{min(length):.0f}..{max(length):.0f} | {min(reel):.0f}..{max(reel):.0f} |")
+        lines.append(
+            f"| {label} | {min(arcs)}..{max(arcs)} | {inter}/{len(group)} | "
+            f"{min(length):.0f}..{max(length):.0f} | {min(reel):.0f}..{max(reel):.0f} |"
+        )
     return "\n".join(lines)
 
 
@@ -391,7 +540,9 @@ def _prepare(rows) -> None:
 
 def main():
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--quick", action="store_true", help="few cases and repeats; print, write no files")
+    parser.add_argument(
+        "--quick", action="store_true", help="few cases and repeats; print, write no files"
+    )
     args = parser.parse_args()
     start = time.perf_counter()
     facts = machine()
@@ -401,8 +552,13 @@ def main():
     grid, grid_ours = grid_convergence(1, GRID_N[:2] if quick else GRID_N)
     print("2. comparison", flush=True)
     cases = (PAPER_CASES[:1] + OFF_PAPER_CASES[:1]) if quick else PAPER_CASES + OFF_PAPER_CASES
-    rows = comparison(cases, 3 if quick else OURS_REPEAT, 1 if quick else AUTO_REPEAT,
-                      1 if quick else PEER_REPEAT, PEER_N)
+    rows = comparison(
+        cases,
+        3 if quick else OURS_REPEAT,
+        1 if quick else AUTO_REPEAT,
+        1 if quick else PEER_REPEAT,
+        PEER_N,
+    )
     print("2b. equal Delta E", flush=True)
     equal_rows = equal_delta_e(rows, EQUAL_N[:1] if quick else EQUAL_N)
     print("3. growth", flush=True)
@@ -410,7 +566,9 @@ def main():
     print("3b. cold start", flush=True)
     cold = cold_start_rows(2 if quick else COLD_REPEAT)
     print("4. profile", flush=True)
-    profile = profile_text(LoftingProblem(v0=GRID_CASE[0], tau_max=GRID_CASE[1], t_final=GRID_CASE[2]))
+    profile = profile_text(
+        LoftingProblem(v0=GRID_CASE[0], tau_max=GRID_CASE[1], t_final=GRID_CASE[2])
+    )
     print("5. other bench scripts", flush=True)
     others = [] if quick else other_scripts()
     facts["load_end"] = " / ".join(f"{x:.2f}" for x in os.getloadavg())
@@ -425,10 +583,14 @@ def main():
         write_csv(ROOT / "bench" / "results.csv", grid + rows + equal_rows + growth + cold)
         (ROOT / "BENCHMARKS.md").write_text(text)
         update_readme()
-        print(f"wrote BENCHMARKS.md, bench/results.csv and README.md's numbers in {facts['elapsed']:.0f} s")
+        print(
+            f"wrote BENCHMARKS.md, bench/results.csv and README.md's numbers in {facts['elapsed']:.0f} s"
+        )
 
 
-def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, cold_start=()) -> str:
+def document(
+    facts, grid, grid_ours, rows, equal_rows, growth, profile, others, cold_start=()
+) -> str:
     """BENCHMARKS.md."""
     v0, tau, t_f = GRID_CASE
     out = [
@@ -453,10 +615,12 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, 
         "",
         "## Cold start",
         "",
-        ("`bench/bench_cold_start.py`: wall time of fresh processes (median of "
-         f"{cold_start[0]['repeats'] if cold_start else COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
-         "plan (a new process) costs the CLI wall below; a warm one (a process that has planned before, e.g. the "
-         "planner node) the last row."),
+        (
+            "`bench/bench_cold_start.py`: wall time of fresh processes (median of "
+            f"{cold_start[0]['repeats'] if cold_start else COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
+            "plan (a new process) costs the CLI wall below; a warm one (a process that has planned before, e.g. the "
+            "planner node) the last row."
+        ),
         "",
         cold_start_markdown(cold_start),
         "",
@@ -508,7 +672,9 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, 
         "",
         table(rows, COMPARISON_COLUMNS),
         "",
-        "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan is F then T):".format(PEER_N),
+        "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan is F then T):".format(
+            PEER_N
+        ),
         "",
         structures(rows),
         "",
@@ -543,11 +709,16 @@ def document(facts, grid, grid_ours, rows, equal_rows, growth, profile, others, 
     ]
     for name, command, text in others:
         out += [f"### `{command}`", "", "```", text, "```", ""]
-    out += ["## Commands", "", "```", "make bench                       # everything below, then this file",
-            ".venv/bin/python bench/run_all.py",
-            ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 [--max-length M]",
-            ".venv/bin/python bench/bench_growth.py --repeat 3",
-            ".venv/bin/python bench/bench_cold_start.py --repeat 7"]
+    out += [
+        "## Commands",
+        "",
+        "```",
+        "make bench                       # everything below, then this file",
+        ".venv/bin/python bench/run_all.py",
+        ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 [--max-length M]",
+        ".venv/bin/python bench/bench_growth.py --repeat 3",
+        ".venv/bin/python bench/bench_cold_start.py --repeat 7",
+    ]
     out += [command for _, command, _ in others] + ["```", ""]
     return "\n".join(out)
 

@@ -70,8 +70,9 @@ def record_dtype(fields, offset: int) -> np.dtype:
         formats.append(fmt)
         offsets.append(pos - offset)
         pos += np.dtype(fmt).itemsize
-    return np.dtype({"names": names, "formats": formats, "offsets": offsets,
-                     "itemsize": pos - offset})
+    return np.dtype(
+        {"names": names, "formats": formats, "offsets": offsets, "itemsize": pos - offset}
+    )
 
 
 class CdrWriter:
@@ -160,8 +161,10 @@ class CdrReader:
     def __init__(self, data):
         self._data = memoryview(data).cast("B")
         if bytes(self._data[:4]) != ENCAPSULATION:
-            raise ValueError(f"serialized message must start with the plain little-endian CDR "
-                             f"header {ENCAPSULATION.hex()}, got {bytes(self._data[:4]).hex()}")
+            raise ValueError(
+                f"serialized message must start with the plain little-endian CDR "
+                f"header {ENCAPSULATION.hex()}, got {bytes(self._data[:4]).hex()}"
+            )
         self.offset = 0  # bytes read after the encapsulation header
 
     @property
@@ -173,8 +176,9 @@ class CdrReader:
         size = struct.calcsize(fmt)
         self.align(min(size, _MAX_ALIGN))
         if self.remaining < size:
-            raise ValueError(f"serialized message truncated reading {what} "
-                             f"at byte {4 + self.offset}")
+            raise ValueError(
+                f"serialized message truncated reading {what} at byte {4 + self.offset}"
+            )
         value = struct.unpack_from(fmt, self._data, 4 + self.offset)[0]
         self.offset += size
         return value
@@ -199,10 +203,11 @@ class CdrReader:
         """Read a NUL-terminated string (``what`` names it in the error)."""
         size = self.uint32(what)
         if size == 0 or size > self.remaining:
-            raise ValueError(f"serialized message: bad length {size} of {what} "
-                             f"at byte {4 + self.offset}")
+            raise ValueError(
+                f"serialized message: bad length {size} of {what} at byte {4 + self.offset}"
+            )
         start = 4 + self.offset
-        data = bytes(self._data[start:start + size])
+        data = bytes(self._data[start : start + size])
         self.offset += size
         if data[-1:] != b"\0":
             raise ValueError(f"serialized message: {what} is not NUL-terminated")
@@ -224,10 +229,13 @@ class CdrReader:
             dtype = record_dtype(fields, self.offset)
             take = count - start if dtype.itemsize % _MAX_ALIGN == 0 else 1
             if self.remaining < take * dtype.itemsize:
-                raise ValueError(f"serialized message truncated: {count} {what} do not fit in "
-                                 f"{self.remaining} bytes at byte {4 + self.offset}")
-            blocks.append(np.frombuffer(self._data, dtype=dtype, count=take,
-                                        offset=4 + self.offset))
+                raise ValueError(
+                    f"serialized message truncated: {count} {what} do not fit in "
+                    f"{self.remaining} bytes at byte {4 + self.offset}"
+                )
+            blocks.append(
+                np.frombuffer(self._data, dtype=dtype, count=take, offset=4 + self.offset)
+            )
             self.offset += take * dtype.itemsize
             start += take
         return blocks
@@ -240,4 +248,5 @@ def same_message(msg, data: bytes) -> bool:
     to a message equal to ``msg``; padding bytes may differ (module docstring).
     """
     from rclpy.serialization import deserialize_message, serialize_message
+
     return len(serialize_message(msg)) == len(data) and deserialize_message(data, type(msg)) == msg

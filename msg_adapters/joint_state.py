@@ -29,8 +29,9 @@ def to_joint_state(joint_name: str, stamp_ns: int, position, velocity, effort) -
     position, velocity, effort : float or None
         Tether paid out (m), reel rate (m/s), tension (N).
     """
-    return setpoint_to_joint_state(joint_name, stamp_ns, _known(position), _known(velocity),
-                                   _known(effort))
+    return setpoint_to_joint_state(
+        joint_name, stamp_ns, _known(position), _known(velocity), _known(effort)
+    )
 
 
 def from_joint_state(msg: JointState, joint_name: str) -> tuple:
@@ -45,5 +46,7 @@ def from_joint_state(msg: JointState, joint_name: str) -> tuple:
     if joint_name not in names:
         raise ValueError(f"joint {joint_name!r} is not in name {names}")
     j = names.index(joint_name)
-    return tuple(float(values[j]) if j < len(values) else math.nan
-                 for values in (msg.position, msg.velocity, msg.effort))
+    return tuple(
+        float(values[j]) if j < len(values) else math.nan
+        for values in (msg.position, msg.velocity, msg.effort)
+    )

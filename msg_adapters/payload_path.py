@@ -30,8 +30,15 @@ from .time import (
     time_to_ns,
 )
 
-_POSE_FIELDS = (("x", "<f8"), ("y", "<f8"), ("z", "<f8"),
-                ("qx", "<f8"), ("qy", "<f8"), ("qz", "<f8"), ("qw", "<f8"))
+_POSE_FIELDS = (
+    ("x", "<f8"),
+    ("y", "<f8"),
+    ("z", "<f8"),
+    ("qx", "<f8"),
+    ("qy", "<f8"),
+    ("qz", "<f8"),
+    ("qw", "<f8"),
+)
 """CDR fields of a geometry_msgs/Pose (position, orientation)."""
 
 
@@ -89,6 +96,9 @@ def from_path(msg: Path) -> PayloadPath:
         raise ValueError("poses must not be empty")
     start_ns = time_to_ns(msg.header.stamp)
     times = [ns_to_seconds(time_to_ns(p.header.stamp) - start_ns) for p in msg.poses]
-    return PayloadPath(times=times, rho=[p.pose.position.x for p in msg.poses],
-                       eta=[p.pose.position.y for p in msg.poses],
-                       ejection_time=ns_to_seconds(start_ns))
+    return PayloadPath(
+        times=times,
+        rho=[p.pose.position.x for p in msg.poses],
+        eta=[p.pose.position.y for p in msg.poses],
+        ejection_time=ns_to_seconds(start_ns),
+    )

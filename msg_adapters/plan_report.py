@@ -41,10 +41,16 @@ def report_values(plan_json: dict, plan_id: str, problem, profile, published_tim
     published_time_ns : int
         Node clock at publication (ns since the epoch).
     """
-    added = {"plan_id": plan_id, "reduced_mass_kg": problem.reduced_mass,
-             "payload_mass_kg": problem.payload_mass, "orbiter_mass_kg": problem.orbiter_mass,
-             "profile_rate_hz": profile.rate_hz, "profile_decimated": profile.decimated,
-             "profile_points": int(profile.times.size), "published_time_ns": published_time_ns}
+    added = {
+        "plan_id": plan_id,
+        "reduced_mass_kg": problem.reduced_mass,
+        "payload_mass_kg": problem.payload_mass,
+        "orbiter_mass_kg": problem.orbiter_mass,
+        "profile_rate_hz": profile.rate_hz,
+        "profile_decimated": profile.decimated,
+        "profile_points": int(profile.times.size),
+        "published_time_ns": published_time_ns,
+    }
     return dict(plan_json, **added)  # test/test_schema.py: exactly REPORT_KEYS, in order
 
 
@@ -66,8 +72,9 @@ def decode_value(text: str):
 def report_level(values: dict) -> bytes:
     """DiagnosticStatus.OK for a certified plan, WARN otherwise (module docstring)."""
     checks = [v for k, v in values.items() if isinstance(v, bool) and k.endswith(_CHECK_SUFFIXES)]
-    certified = (values.get("status") == "OK" and values.get("local_optimum") is True
-                 and all(checks))
+    certified = (
+        values.get("status") == "OK" and values.get("local_optimum") is True and all(checks)
+    )
     return DiagnosticStatus.OK if certified else DiagnosticStatus.WARN
 
 
@@ -84,10 +91,13 @@ def to_diagnostic_array(values: dict, hardware_id: str, stamp_seconds: float) ->
     stamp_seconds : float
         ``header.stamp`` (s since the epoch), the same as the winch profile's.
     """
-    status = DiagnosticStatus(level=report_level(values), name=STATUS_NAME,
-                              hardware_id=hardware_id, message=str(values.get("message", "")),
-                              values=[KeyValue(key=k, value=encode_value(v))
-                                      for k, v in values.items()])
+    status = DiagnosticStatus(
+        level=report_level(values),
+        name=STATUS_NAME,
+        hardware_id=hardware_id,
+        message=str(values.get("message", "")),
+        values=[KeyValue(key=k, value=encode_value(v)) for k, v in values.items()],
+    )
     return DiagnosticArray(header=Header(stamp=time_from_seconds(stamp_seconds)), status=[status])
 
 
@@ -102,8 +112,9 @@ def status_values(msg: DiagnosticArray, name: str) -> dict:
     for status in msg.status:
         if status.name == name:
             return {kv.key: decode_value(kv.value) for kv in status.values}
-    raise ValueError(f"no DiagnosticStatus named {name!r} in the array "
-                     f"(got {[s.name for s in msg.status]})")
+    raise ValueError(
+        f"no DiagnosticStatus named {name!r} in the array (got {[s.name for s in msg.status]})"
+    )
 
 
 def from_diagnostic_array(msg: DiagnosticArray) -> dict:

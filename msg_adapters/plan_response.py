@@ -116,6 +116,7 @@ def parse_response(success: bool, message: str) -> PlanResponse:
     if success:
         return PlanResponse(success=True, plan=body, message=str(body.get("message", "")))
     if body.get("error") not in ERROR_CODES:
-        raise ValueError(f"failed plan response must carry error in {ERROR_CODES}, "
-                         f"got {body.get('error')!r}")
+        raise ValueError(
+            f"failed plan response must carry error in {ERROR_CODES}, got {body.get('error')!r}"
+        )
     return PlanResponse(success=False, error=body["error"], message=str(body.get("message", "")))

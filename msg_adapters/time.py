@@ -19,13 +19,16 @@ import numpy as np
 from builtin_interfaces.msg import Duration, Time
 
 NS_PER_S = 1_000_000_000
-_INT32_MIN, _INT32_MAX = -2**31, 2**31 - 1
+_INT32_MIN, _INT32_MAX = -(2**31), 2**31 - 1
 
 
 def seconds_to_ns(seconds: float) -> int:
     """Float seconds (s) -> integer nanoseconds, rounded to the nearest (ties to even)."""
-    if (isinstance(seconds, bool) or not isinstance(seconds, (int, float))
-            or not math.isfinite(seconds)):
+    if (
+        isinstance(seconds, bool)
+        or not isinstance(seconds, (int, float))
+        or not math.isfinite(seconds)
+    ):
         raise ValueError(f"seconds must be a finite number, got {seconds!r}")
     return round(Fraction(seconds) * NS_PER_S)
 
@@ -75,8 +78,10 @@ def split_ns_array(ns, kind: str = "time"):
     sec, nanosec = np.divmod(ns, NS_PER_S)
     if sec.size and not (_INT32_MIN <= sec.min() and sec.max() <= _INT32_MAX):
         bad = int(ns[(sec < _INT32_MIN) | (sec > _INT32_MAX)][0])
-        raise ValueError(f"{kind} of {bad} ns is outside the message's int32 seconds range "
-                         f"[{_INT32_MIN}, {_INT32_MAX}] s")
+        raise ValueError(
+            f"{kind} of {bad} ns is outside the message's int32 seconds range "
+            f"[{_INT32_MIN}, {_INT32_MAX}] s"
+        )
     return sec.astype(np.int32), nanosec.astype(np.uint32)
 
 
@@ -88,8 +93,10 @@ def ns_to_seconds(ns: int) -> float:
 def _split(ns: int, kind: str):
     sec, nanosec = divmod(int(ns), NS_PER_S)
     if not _INT32_MIN <= sec <= _INT32_MAX:
-        raise ValueError(f"{kind} of {ns} ns is outside the message's int32 seconds range "
-                         f"[{_INT32_MIN}, {_INT32_MAX}] s")
+        raise ValueError(
+            f"{kind} of {ns} ns is outside the message's int32 seconds range "
+            f"[{_INT32_MIN}, {_INT32_MAX}] s"
+        )
     return sec, nanosec
 
 

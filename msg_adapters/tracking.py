@@ -26,14 +26,17 @@ _NORMAL_ENDINGS = ("", "end")
 def tracking_level(values: dict) -> bytes:
     """DiagnosticStatus level of a report (see the module docstring)."""
     limited = (values.get("time_at_motor_limit_s") or 0.0) > 0.0
-    abnormal = (values.get("release_reason", "") not in _NORMAL_ENDINGS
-                or values.get("goal_violated") is True)
+    abnormal = (
+        values.get("release_reason", "") not in _NORMAL_ENDINGS
+        or values.get("goal_violated") is True
+    )
     refused = bool(values.get("last_rejection"))
     return DiagnosticStatus.WARN if limited or abnormal or refused else DiagnosticStatus.OK
 
 
-def to_diagnostic_array(values: dict, hardware_id: str, stamp_ns: int,
-                        message: str) -> DiagnosticArray:
+def to_diagnostic_array(
+    values: dict, hardware_id: str, stamp_ns: int, message: str
+) -> DiagnosticArray:
     """The report as a one-status DiagnosticArray.
 
     Parameters
@@ -47,10 +50,13 @@ def to_diagnostic_array(values: dict, hardware_id: str, stamp_ns: int,
     message : str
         Human summary.
     """
-    status = DiagnosticStatus(level=tracking_level(values), name=STATUS_NAME,
-                              hardware_id=hardware_id, message=message,
-                              values=[KeyValue(key=k, value=encode_value(v))
-                                      for k, v in values.items()])
+    status = DiagnosticStatus(
+        level=tracking_level(values),
+        name=STATUS_NAME,
+        hardware_id=hardware_id,
+        message=message,
+        values=[KeyValue(key=k, value=encode_value(v)) for k, v in values.items()],
+    )
     return DiagnosticArray(header=Header(stamp=time_from_ns(stamp_ns)), status=[status])
 
 
@@ -65,5 +71,7 @@ def from_diagnostic_array(msg: DiagnosticArray) -> dict:
     for status in msg.status:
         if status.name == STATUS_NAME:
             return {kv.key: decode_value(kv.value) for kv in status.values}
-    raise ValueError(f"no DiagnosticStatus named {STATUS_NAME!r} in the array "
-                     f"(got {[s.name for s in msg.status]})")
+    raise ValueError(
+        f"no DiagnosticStatus named {STATUS_NAME!r} in the array "
+        f"(got {[s.name for s in msg.status]})"
+    )

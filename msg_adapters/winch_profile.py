@@ -40,8 +40,11 @@ from .time import (
 )
 
 _POINT_ARRAYS = ("positions", "velocities", "accelerations", "effort")
-_POINT_FIELDS = (*(f for name in _POINT_ARRAYS for f in double_sequence_fields(name)),
-                 ("sec", "<i4"), ("nanosec", "<u4"))
+_POINT_FIELDS = (
+    *(f for name in _POINT_ARRAYS for f in double_sequence_fields(name)),
+    ("sec", "<i4"),
+    ("nanosec", "<u4"),
+)
 """CDR fields of a one-joint trajectory_msgs/JointTrajectoryPoint."""
 
 
@@ -70,8 +73,9 @@ def to_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id: str) -
     points = []
     columns = (sec.tolist(), nanosec.tolist(), *(x.tolist() for x in values.values()))
     for s, ns, r, v, a, f in zip(*columns, strict=True):
-        point = JointTrajectoryPoint(positions=(r,), velocities=(v,), accelerations=(a,),
-                                     effort=(f,))
+        point = JointTrajectoryPoint(
+            positions=(r,), velocities=(v,), accelerations=(a,), effort=(f,)
+        )
         point.time_from_start.sec, point.time_from_start.nanosec = s, ns
         points.append(point)
     msg.points = points
@@ -91,13 +95,15 @@ def serialize_joint_trajectory(profile: WinchProfile, joint_name: str, frame_id:
     out.uint32(1)
     out.string(joint_name)
     lengths = {name + "_length": 1 for name in _POINT_ARRAYS}
-    out.sequence(_POINT_FIELDS, dict(values, sec=sec, nanosec=nanosec, **lengths),
-                 int(profile.times.size))
+    out.sequence(
+        _POINT_FIELDS, dict(values, sec=sec, nanosec=nanosec, **lengths), int(profile.times.size)
+    )
     return out.getvalue()
 
 
-def from_joint_trajectory(msg: JointTrajectory, reduced_mass: float,
-                          joint_name: str = "") -> WinchProfile:
+def from_joint_trajectory(
+    msg: JointTrajectory, reduced_mass: float, joint_name: str = ""
+) -> WinchProfile:
     """A WinchProfile from a JointTrajectory, validated.
 
     Parameters
@@ -143,14 +149,25 @@ def _joint_index(names: list, joint_name: str) -> int:
 
 
 def _lengths_error(i: int, joints: int, lengths) -> str:
-    return (f"points[{i}] must have positions, velocities, accelerations and effort of "
-            f"length {joints} (one per joint), got {list(lengths)}")
+    return (
+        f"points[{i}] must have positions, velocities, accelerations and effort of "
+        f"length {joints} (one per joint), got {list(lengths)}"
+    )
 
 
 def _profile(t, r, v, a, f, reduced_mass: float, stamp_seconds: float) -> WinchProfile:
-    return WinchProfile(times=t, tether_length=r, cable_rate=v, cable_accel=a, tension=f,
-                        reduced_mass=float(reduced_mass), ejection_time=stamp_seconds,
-                        rate_hz=math.nan, requested_rate_hz=math.nan, decimated=False)
+    return WinchProfile(
+        times=t,
+        tether_length=r,
+        cable_rate=v,
+        cable_accel=a,
+        tension=f,
+        reduced_mass=float(reduced_mass),
+        ejection_time=stamp_seconds,
+        rate_hz=math.nan,
+        requested_rate_hz=math.nan,
+        decimated=False,
+    )
 
 
 @dataclass(frozen=True)
@@ -187,20 +204,25 @@ def read_joint_trajectory_head(data) -> TrajectoryHead:
     reader.string("header.frame_id")
     count = reader.uint32("joint_names length")
     if count > reader.remaining // 4:
-        raise ValueError(f"serialized JointTrajectory: {count} joint names do not fit "
-                         "in the message")
+        raise ValueError(
+            f"serialized JointTrajectory: {count} joint names do not fit in the message"
+        )
     names = [reader.string(f"joint_names[{i}]") for i in range(count)]
     points = reader.uint32("points length")
     # A point is at least four sequence lengths and a Duration (24 bytes).
     if points > reader.remaining // 24:
-        raise ValueError(f"serialized JointTrajectory truncated: {points} points do not fit in "
-                         f"{reader.remaining} bytes")
-    return TrajectoryHead(stamp_ns=sec * NS_PER_S + nanosec, joint_names=names, points=points,
-                          _reader=reader)
+        raise ValueError(
+            f"serialized JointTrajectory truncated: {points} points do not fit in "
+            f"{reader.remaining} bytes"
+        )
+    return TrajectoryHead(
+        stamp_ns=sec * NS_PER_S + nanosec, joint_names=names, points=points, _reader=reader
+    )
 
 
-def profile_from_serialized(head: TrajectoryHead, reduced_mass: float,
-                            joint_name: str = "") -> WinchProfile:
+def profile_from_serialized(
+    head: TrajectoryHead, reduced_mass: float, joint_name: str = ""
+) -> WinchProfile:
     """The WinchProfile of a serialized JointTrajectory (see :func:`read_joint_trajectory_head`).
 
     One-joint messages (what the planner sends) are decoded as numpy record arrays,
@@ -248,8 +270,9 @@ def _points_one_by_one(reader: CdrReader, count: int, joints: int, j: int):
         for k, name in enumerate(_POINT_ARRAYS):
             n = reader.uint32(f"points[{i}].{name} length")
             if n > reader.remaining // 8:
-                raise ValueError(f"serialized JointTrajectory truncated: points[{i}].{name} "
-                                 f"has length {n}")
+                raise ValueError(
+                    f"serialized JointTrajectory truncated: points[{i}].{name} has length {n}"
+                )
             lengths.append(n)
             if n:
                 reader.align(8)
@@ -258,12 +281,14 @@ def _points_one_by_one(reader: CdrReader, count: int, joints: int, j: int):
         if any(n != joints for n in lengths):
             raise ValueError(_lengths_error(i, joints, lengths))
         out[0, i] = reader.int32(f"points[{i}].time_from_start.sec") * NS_PER_S + reader.uint32(
-            f"points[{i}].time_from_start.nanosec")
+            f"points[{i}].time_from_start.nanosec"
+        )
     return out[0].astype(np.int64), out[1], out[2], out[3], out[4]
 
 
-def setpoint_to_joint_state(joint_name: str, stamp_ns: int, position: float, velocity: float,
-                            effort: float) -> JointState:
+def setpoint_to_joint_state(
+    joint_name: str, stamp_ns: int, position: float, velocity: float, effort: float
+) -> JointState:
     """One streamed setpoint as a JointState.
 
     Parameters
@@ -274,6 +299,10 @@ def setpoint_to_joint_state(joint_name: str, stamp_ns: int, position: float, vel
     position, velocity, effort : float
         Tether length (m), predicted cable rate (m/s), commanded tension (N).
     """
-    return JointState(header=Header(stamp=time_from_ns(stamp_ns)), name=[joint_name],
-                      position=[float(position)], velocity=[float(velocity)],
-                      effort=[float(effort)])
+    return JointState(
+        header=Header(stamp=time_from_ns(stamp_ns)),
+        name=[joint_name],
+        position=[float(position)],
+        velocity=[float(velocity)],
+        effort=[float(effort)],
+    )

@@ -35,8 +35,12 @@ from tether_planner.nodes.processes import console_command, stop  # noqa: E402
 REPO_ROOT = Path(__file__).resolve().parent.parent
 
 #: QoS of the latched topics: RELIABLE + TRANSIENT_LOCAL, depth 1.
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
 def ros_environment() -> dict:
@@ -124,7 +128,9 @@ def call_service(node, srv_type, name: str, request=None, timeout: float = 20.0)
     try:
         if not client.wait_for_service(timeout_sec=timeout):
             raise TimeoutError(f"service {name} not available within {timeout} s")
-        return wait_for(client.call_async(request if request is not None else srv_type.Request()), timeout)
+        return wait_for(
+            client.call_async(request if request is not None else srv_type.Request()), timeout
+        )
     finally:
         node.destroy_client(client)
 
@@ -148,8 +154,10 @@ class LatchedCollector:
         deadline = time.monotonic() + timeout
         while self.subscription.get_publisher_count() < count:
             if time.monotonic() > deadline:
-                raise TimeoutError(f"{self.subscription.get_publisher_count()} of {count} publishers matched "
-                                   f"{self.subscription.topic_name} within {timeout} s")
+                raise TimeoutError(
+                    f"{self.subscription.get_publisher_count()} of {count} publishers matched "
+                    f"{self.subscription.topic_name} within {timeout} s"
+                )
             time.sleep(0.01)
 
     def wait(self, count: int = 1, timeout: float = 20.0, predicate=None):
@@ -159,8 +167,10 @@ class LatchedCollector:
         ------
         TimeoutError
         """
+
         def matching():
             return [m for m in self.messages if predicate is None or predicate(m)]
+
         deadline = time.monotonic() + timeout
         with self._new:
             while len(matching()) < count:
@@ -173,8 +183,15 @@ class LatchedCollector:
 
 
 @contextlib.contextmanager
-def console_process(script: str, module: str, service: str, srv_type, args=(), wait_timeout: float = 30.0,
-                    stop_timeout: float = 10.0):
+def console_process(
+    script: str,
+    module: str,
+    service: str,
+    srv_type,
+    args=(),
+    wait_timeout: float = 30.0,
+    stop_timeout: float = 10.0,
+):
     """Run a console script as a subprocess until the block ends; wait for ``service`` first.
 
     Parameters
@@ -200,8 +217,13 @@ def console_process(script: str, module: str, service: str, srv_type, args=(), w
     env = ros_environment()
     env["PYTHONUNBUFFERED"] = "1"
     log = open(os.devnull if os.environ.get("ROS_HELPERS_QUIET") else _log_path(script), "w+")
-    proc = subprocess.Popen([*console_command(script, module), *args], env=env, cwd=str(REPO_ROOT),
-                            stdout=log, stderr=subprocess.STDOUT)
+    proc = subprocess.Popen(
+        [*console_command(script, module), *args],
+        env=env,
+        cwd=str(REPO_ROOT),
+        stdout=log,
+        stderr=subprocess.STDOUT,
+    )
     try:
         with RosSession() as ros:
             probe = ros.node(f"probe_{os.getpid()}_{threading.get_ident() % 10000}")
@@ -210,8 +232,10 @@ def console_process(script: str, module: str, service: str, srv_type, args=(), w
             while not client.wait_for_service(timeout_sec=0.5):
                 if proc.poll() is not None or time.monotonic() > deadline:
                     log.seek(0)
-                    raise RuntimeError(f"{script} did not offer {service} (exit code {proc.poll()}):\n"
-                                       f"{log.read()[-4000:]}")
+                    raise RuntimeError(
+                        f"{script} did not offer {service} (exit code {proc.poll()}):\n"
+                        f"{log.read()[-4000:]}"
+                    )
             probe.destroy_client(client)
         yield proc
     finally:
@@ -220,5 +244,8 @@ def console_process(script: str, module: str, service: str, srv_type, args=(), w
 
 
 def _log_path(script: str) -> str:
-    path = Path(os.environ.get("TMPDIR", "/tmp")) / f"{script}-{os.getpid()}-{time.monotonic_ns()}.log"
+    path = (
+        Path(os.environ.get("TMPDIR", "/tmp"))
+        / f"{script}-{os.getpid()}-{time.monotonic_ns()}.log"
+    )
     return str(path)

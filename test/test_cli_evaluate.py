@@ -15,12 +15,37 @@ from tether_planner.evaluation import evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 T_SW = 900.0 - math.sqrt(2.0 * 10.0 * 900.0 / 2.0)  # Eq. 29
-BASE = ["evaluate", "--v0", "10", "--tau-max", "2", "--t-final", "900", "--theta0", "0",
-        "--switch-times", repr(T_SW)]
-KEYS = ["theta0_rad", "switch_times_s", "t_final_s", "tau_max_m_s2", "v0_m_s", "model", "release_state",
-        "delta_e_j_kg", "delta_e_exact_j_kg", "release_speed_m_s", "max_reel_in_speed_m_s",
-        "release_cable_rate_m_s", "max_tether_length_m", "time_under_tension_s", "apogee_radius_m",
-        "perigee_radius_m"]
+BASE = [
+    "evaluate",
+    "--v0",
+    "10",
+    "--tau-max",
+    "2",
+    "--t-final",
+    "900",
+    "--theta0",
+    "0",
+    "--switch-times",
+    repr(T_SW),
+]
+KEYS = [
+    "theta0_rad",
+    "switch_times_s",
+    "t_final_s",
+    "tau_max_m_s2",
+    "v0_m_s",
+    "model",
+    "release_state",
+    "delta_e_j_kg",
+    "delta_e_exact_j_kg",
+    "release_speed_m_s",
+    "max_reel_in_speed_m_s",
+    "release_cable_rate_m_s",
+    "max_tether_length_m",
+    "time_under_tension_s",
+    "apogee_radius_m",
+    "perigee_radius_m",
+]
 
 
 def run_main(capsys, args):
@@ -46,10 +71,12 @@ def test_json_release_speed_is_the_nonrotating_relative_speed(capsys):
     data = json.loads(out)
     rho, eta, rho_dot, eta_dot = data["release_state"]
     omega = 2.0 * math.pi / 5400.0
-    assert data["release_speed_m_s"] == pytest.approx(math.hypot(rho_dot - omega * eta, eta_dot + omega * rho),
-                                                      rel=1e-12)
-    assert data["release_cable_rate_m_s"] == pytest.approx((rho * rho_dot + eta * eta_dot) / math.hypot(rho, eta),
-                                                           rel=1e-12)
+    assert data["release_speed_m_s"] == pytest.approx(
+        math.hypot(rho_dot - omega * eta, eta_dot + omega * rho), rel=1e-12
+    )
+    assert data["release_cable_rate_m_s"] == pytest.approx(
+        (rho * rho_dot + eta * eta_dot) / math.hypot(rho, eta), rel=1e-12
+    )
     assert data["time_under_tension_s"] == pytest.approx(900.0 - T_SW, rel=1e-12)
 
 
@@ -60,14 +87,21 @@ def test_orbit_period_option_changes_the_result(capsys):
 
 
 def test_table_is_aligned_with_units_and_degrees(capsys):
-    code, out, err = run_main(capsys, BASE[:-4] + ["--theta0", "-0.5", "--switch-times", "300", "500", "800"])
+    code, out, err = run_main(
+        capsys, BASE[:-4] + ["--theta0", "-0.5", "--switch-times", "300", "500", "800"]
+    )
     assert code == 0 and err == ""
     lines = out.strip().splitlines()
     assert len(lines) >= 16
     theta = next(line for line in lines if line.startswith("ejection angle"))
     assert "rad" in theta and f"({math.degrees(-0.5):.3f} deg)" in theta
-    for label, unit in [("max tether length", " m"), ("release speed", " m/s"), ("energy gain Delta E", "J/kg"),
-                        ("switching times", " s"), ("apogee radius", " m")]:
+    for label, unit in [
+        ("max tether length", " m"),
+        ("release speed", " m/s"),
+        ("energy gain Delta E", "J/kg"),
+        ("switching times", " s"),
+        ("apogee radius", " m"),
+    ]:
         assert any(line.startswith(label) and unit in line for line in lines), label
     # Values are right-aligned in one column: every value ends at the same character position.
     value_ends = {re.match(r"^(\S.*?)\s{2,}(\S.*?)(\s{2}|$)", line).end(2) for line in lines}
@@ -104,8 +138,9 @@ def test_bad_arguments_exit_2_with_one_line(capsys, extra, name, valid):
     assert name in err and valid in err
 
 
-@pytest.mark.parametrize("args", [["evaluate", "--v0", "10"], [], ["evaluate"], ["nonsense"],
-                                  BASE + ["--unknown-flag"]])
+@pytest.mark.parametrize(
+    "args", [["evaluate", "--v0", "10"], [], ["evaluate"], ["nonsense"], BASE + ["--unknown-flag"]]
+)
 def test_missing_or_unknown_arguments_exit_2_with_one_line(capsys, args):
     code, out, err = run_main(capsys, args)
     assert code == 2 and out == ""
@@ -124,10 +159,17 @@ def console_command():
 
 def test_console_script_runs_as_a_process():
     env = dict(os.environ, PYTHONPATH=str(ROOT))
-    ok = subprocess.run(console_command() + BASE + ["--json"], capture_output=True, text=True, timeout=60, env=env)
+    ok = subprocess.run(
+        console_command() + BASE + ["--json"], capture_output=True, text=True, timeout=60, env=env
+    )
     assert ok.returncode == 0, ok.stderr
     assert list(json.loads(ok.stdout)) == KEYS
-    bad = subprocess.run(console_command() + BASE + ["--tau-max", "-2"], capture_output=True, text=True,
-                         timeout=60, env=env)
+    bad = subprocess.run(
+        console_command() + BASE + ["--tau-max", "-2"],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env=env,
+    )
     assert bad.returncode == 2 and bad.stdout == ""
     assert bad.stderr.count("\n") == 1 and "--tau-max" in bad.stderr

@@ -8,16 +8,44 @@ import pytest
 
 from tether_planner.cli import build_parser, main
 from tether_planner.optimizer import family, plan
-from tether_planner.problem import MAX_TENSION_ARCS, LoftingProblem, SideConditions, problem_from_mapping
+from tether_planner.problem import (
+    MAX_TENSION_ARCS,
+    LoftingProblem,
+    SideConditions,
+    problem_from_mapping,
+)
 
 MISSION = ["--v0", "10", "--tau-max", "2"]
 OPTIMIZE = ["optimize", *MISSION, "--t-final", "3600"]
-EVALUATE_KEYS = ["theta0_rad", "switch_times_s", "t_final_s", "tau_max_m_s2", "v0_m_s", "model", "release_state",
-                 "delta_e_j_kg", "delta_e_exact_j_kg", "release_speed_m_s", "max_reel_in_speed_m_s",
-                 "release_cable_rate_m_s", "max_tether_length_m", "time_under_tension_s", "apogee_radius_m",
-                 "perigee_radius_m"]
-OPTIMIZE_KEYS = ["objective", "converged", "feasible", "iterations", "evaluations", "gradient_norm",
-                 "hessian_eigenvalues", "solve_time_s", "message"]
+EVALUATE_KEYS = [
+    "theta0_rad",
+    "switch_times_s",
+    "t_final_s",
+    "tau_max_m_s2",
+    "v0_m_s",
+    "model",
+    "release_state",
+    "delta_e_j_kg",
+    "delta_e_exact_j_kg",
+    "release_speed_m_s",
+    "max_reel_in_speed_m_s",
+    "release_cable_rate_m_s",
+    "max_tether_length_m",
+    "time_under_tension_s",
+    "apogee_radius_m",
+    "perigee_radius_m",
+]
+OPTIMIZE_KEYS = [
+    "objective",
+    "converged",
+    "feasible",
+    "iterations",
+    "evaluations",
+    "gradient_norm",
+    "hessian_eigenvalues",
+    "solve_time_s",
+    "message",
+]
 TIMING = ("solve_time_s",)
 
 
@@ -47,24 +75,62 @@ def test_optimize_json_is_the_plan_solution(capsys):
 
 
 def test_optimize_passes_every_option_to_the_problem():
-    args = ["--objective", "deorbit", "--tension-arcs", "2", "--zero-release-cable-rate", "--release-tangent",
-            "--min-release-separation", "100", "--max-tether-length", "5e5", "--max-reel-speed", "2000",
-            "--min-tension-separation", "10", "--orbit-period", "6000", "--t-final", "600", "--model", "hill"]
+    args = [
+        "--objective",
+        "deorbit",
+        "--tension-arcs",
+        "2",
+        "--zero-release-cable-rate",
+        "--release-tangent",
+        "--min-release-separation",
+        "100",
+        "--max-tether-length",
+        "5e5",
+        "--max-reel-speed",
+        "2000",
+        "--min-tension-separation",
+        "10",
+        "--orbit-period",
+        "6000",
+        "--t-final",
+        "600",
+        "--model",
+        "hill",
+    ]
     parsed = build_parser().parse_args(["optimize", *MISSION, *args])
-    side = SideConditions(zero_release_cable_rate=True, release_tangent=True, min_release_separation=100.0,
-                          max_tether_length=5e5, max_reel_speed=2000.0, min_tension_separation=10.0)
+    side = SideConditions(
+        zero_release_cable_rate=True,
+        release_tangent=True,
+        min_release_separation=100.0,
+        max_tether_length=5e5,
+        max_reel_speed=2000.0,
+        min_tension_separation=10.0,
+    )
     assert problem_from_mapping(vars(parsed)) == LoftingProblem(
-        v0=10.0, tau_max=2.0, t_final=600.0, orbit_period=6000.0, objective="deorbit", tension_arcs=2,
-        model="hill", side=side)
-    assert build_parser().parse_args(["optimize", *MISSION, "--t-final", "60", "--tension-arcs",
-                                      "auto"]).tension_arcs == "auto"
+        v0=10.0,
+        tau_max=2.0,
+        t_final=600.0,
+        orbit_period=6000.0,
+        objective="deorbit",
+        tension_arcs=2,
+        model="hill",
+        side=side,
+    )
+    assert (
+        build_parser()
+        .parse_args(["optimize", *MISSION, "--t-final", "60", "--tension-arcs", "auto"])
+        .tension_arcs
+        == "auto"
+    )
 
 
 def test_optimize_deorbit_end_to_end(capsys):
     code, out, _ = run_main(capsys, OPTIMIZE + ["--objective", "deorbit", "--json"])
     expected = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, objective="deorbit"))
     assert code == 0
-    assert comparable(json.loads(out)) == comparable(json.loads(json.dumps(expected.to_json_dict())))
+    assert comparable(json.loads(out)) == comparable(
+        json.loads(json.dumps(expected.to_json_dict()))
+    )
 
 
 def test_optimize_table_states_angles_in_degrees_and_the_winch_demands(capsys):
@@ -79,19 +145,28 @@ def test_optimize_table_states_angles_in_degrees_and_the_winch_demands(capsys):
 
 
 def test_optimize_infeasible_request_reports_and_exits_1(capsys):
-    code, out, err = run_main(capsys, ["optimize", *MISSION, "--t-final", "900", "--min-release-separation", "1e6",
-                                       "--json"])
+    code, out, err = run_main(
+        capsys,
+        ["optimize", *MISSION, "--t-final", "900", "--min-release-separation", "1e6", "--json"],
+    )
     data = json.loads(out)
     assert code == 1 and err == ""
     assert data["feasible"] is False and "min_release_separation" in data["message"]
 
 
-@pytest.mark.parametrize("args, name", [
-    (["--tension-arcs", "0"], "tension_arcs"), (["--tension-arcs", "two"], "tension_arcs"),
-    (["--max-tether-length", "-1"], "max_tether_length"), (["--max-reel-speed", "nan"], "max_reel_speed"),
-    (["--min-release-separation", "1e12"], "min_release_separation"), (["--objective", "up"], "objective"),
-    (["--model", "exact"], "model"), (["--min-tension-separation", "x"], "min_tension_separation"),
-])
+@pytest.mark.parametrize(
+    "args, name",
+    [
+        (["--tension-arcs", "0"], "tension_arcs"),
+        (["--tension-arcs", "two"], "tension_arcs"),
+        (["--max-tether-length", "-1"], "max_tether_length"),
+        (["--max-reel-speed", "nan"], "max_reel_speed"),
+        (["--min-release-separation", "1e12"], "min_release_separation"),
+        (["--objective", "up"], "objective"),
+        (["--model", "exact"], "model"),
+        (["--min-tension-separation", "x"], "min_tension_separation"),
+    ],
+)
 def test_bad_optimize_arguments_exit_2_with_one_line(capsys, args, name):
     code, out, err = run_main(capsys, OPTIMIZE + args)
     assert code == 2 and out == ""
@@ -104,17 +179,23 @@ def test_optimize_without_mission_arguments_exits_2(capsys):
 
 
 def test_family_json_lines_match_the_api_and_the_progress_bar_is_on_stderr(capsys):
-    code, out, err = run_main(capsys, ["family", *MISSION, "--t-final-min", "15", "30", "45", "--json"])
+    code, out, err = run_main(
+        capsys, ["family", *MISSION, "--t-final-min", "15", "30", "45", "--json"]
+    )
     rows = [json.loads(line) for line in out.splitlines()]
     expected = family(LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0), [900.0, 1800.0, 2700.0])
     assert code == 0
     assert [r["t_final_s"] for r in rows] == [900.0, 1800.0, 2700.0]
-    assert [comparable(r) for r in rows] == [comparable(json.loads(json.dumps(s.to_json_dict()))) for s in expected]
+    assert [comparable(r) for r in rows] == [
+        comparable(json.loads(json.dumps(s.to_json_dict()))) for s in expected
+    ]
     assert "3/3" in err and err.endswith("\n") and "#" in err
 
 
 def test_family_table_has_one_row_per_t_final(capsys):
-    code, out, err = run_main(capsys, ["family", *MISSION, "--t-final-min", "15", "30", "--no-progress"])
+    code, out, err = run_main(
+        capsys, ["family", *MISSION, "--t-final-min", "15", "30", "--no-progress"]
+    )
     lines = out.splitlines()
     assert code == 0 and err == ""
     assert "theta0(deg)" in lines[0] and "tether(m)" in lines[0] and "reel_max(m/s)" in lines[0]
@@ -127,7 +208,9 @@ def test_family_rejects_a_bad_release_time(capsys):
 
 
 def test_figures_writes_four_pngs_and_the_csvs(capsys, tmp_path):
-    code, out, err = run_main(capsys, ["figures", "--out", str(tmp_path / "figs"), "--no-progress"])
+    code, out, err = run_main(
+        capsys, ["figures", "--out", str(tmp_path / "figs"), "--no-progress"]
+    )
     assert code == 0 and err == ""
     paths = out.split()
     pngs = [p for p in paths if p.endswith(".png")]

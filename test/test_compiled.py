@@ -33,7 +33,14 @@ print(json.dumps({"source": compiled.kernel_source(), "numba": "numba" in sys.mo
 
 def run_python(script: str, kernels: str) -> dict:
     env = dict(os.environ, **{compiled.KERNELS_ENV: kernels})
-    done = subprocess.run([sys.executable, "-c", script], check=False, env=env, capture_output=True, text=True, timeout=300)
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        check=False,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert done.returncode == 0, done.stderr
     return json.loads(done.stdout.splitlines()[-1])
 
@@ -103,19 +110,33 @@ print(json.dumps({"source": compiled.kernel_source(), "y": y.tolist()}))
 
 def test_bad_kernel_mode_is_refused():
     env = dict(os.environ, **{compiled.KERNELS_ENV: "fast"})
-    done = subprocess.run([sys.executable, "-c", "import tether_planner.compiled"], check=False, env=env,
-                          capture_output=True, text=True, timeout=60)
+    done = subprocess.run(
+        [sys.executable, "-c", "import tether_planner.compiled"],
+        check=False,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
     assert done.returncode != 0
     assert "TETHER_PLANNER_KERNELS must be one of auto, aot, jit, got 'fast'" in done.stderr
 
 
 def test_nodes_use_the_gil_releasing_jit_kernels(aot_available):
     # A plan runs beside signal handling and setpoint timers: the node's kernels must be numba's (nogil).
-    script = ("import json, tether_planner.nodes.planner_node\n"
-              "from tether_planner import compiled\n"
-              "print(json.dumps({'source': compiled.kernel_source()}))")
+    script = (
+        "import json, tether_planner.nodes.planner_node\n"
+        "from tether_planner import compiled\n"
+        "print(json.dumps({'source': compiled.kernel_source()}))"
+    )
     env = {k: v for k, v in os.environ.items() if k != compiled.KERNELS_ENV}
-    done = subprocess.run([sys.executable, "-c", script], check=False, env=env, capture_output=True, text=True,
-                          timeout=120)
+    done = subprocess.run(
+        [sys.executable, "-c", script],
+        check=False,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.splitlines()[-1]) == {"source": "jit"}

@@ -24,17 +24,15 @@ import textwrap
 from pathlib import Path
 
 import pytest
-
-from std_srvs.srv import Trigger
-
 from ros_helpers import REPO_ROOT, RosSession, call_service, console_process
+from std_srvs.srv import Trigger
 
 pytestmark = pytest.mark.ros
 
 CLIENTS = 8
 CALLS = 25
 WARMUP_CALLS = 20
-PAIRS = ((2.0, 1800.0), (5.0, 2700.0))      # (tau_max m/s^2, t_final s), always set together
+PAIRS = ((2.0, 1800.0), (5.0, 2700.0))  # (tau_max m/s^2, t_final s), always set together
 #: Allowed VmRSS growth (kB) over the 200 calls after warm-up. A leak of one plan's messages and
 #: solution per call (a few hundred kB at this profile rate) would exceed it.
 RSS_GROWTH_BOUND_KB = 16 * 1024
@@ -104,8 +102,14 @@ def rss_kb(pid: int) -> int:
 
 
 def python_process(code: str, *args) -> subprocess.Popen:
-    return subprocess.Popen([sys.executable, "-c", code, *map(str, args)], cwd=str(REPO_ROOT), env=dict(os.environ),
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    return subprocess.Popen(
+        [sys.executable, "-c", code, *map(str, args)],
+        cwd=str(REPO_ROOT),
+        env=dict(os.environ),
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
 
 
 def stop(processes):
@@ -117,9 +121,22 @@ def stop(processes):
 
 def test_concurrent_calls_with_interleaved_parameter_changes(tmp_path):
     tau, t_final = PAIRS[0]
-    args = ["--ros-args", "-p", f"tau_max:={tau}", "-p", f"t_final:={t_final}", "-p", "profile_rate:=0.01"]
-    with console_process("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger,
-                         args=args) as planner:
+    args = [
+        "--ros-args",
+        "-p",
+        f"tau_max:={tau}",
+        "-p",
+        f"t_final:={t_final}",
+        "-p",
+        "profile_rate:=0.01",
+    ]
+    with console_process(
+        "planner_node",
+        "tether_planner.nodes.planner_node",
+        "/tether_planner/plan",
+        Trigger,
+        args=args,
+    ) as planner:
         with RosSession() as ros:
             warm = ros.node("load_warmup")
             for _ in range(WARMUP_CALLS):
@@ -153,7 +170,9 @@ def test_concurrent_calls_with_interleaved_parameter_changes(tmp_path):
     flips = [json.loads(line) for line in flips_out.splitlines()]
     assert flips and all(f["ok"] for f in flips), flips_err[-2000:]
     growth = rss_after - rss_before
-    print(f"{len(answers)} calls answered, {len(flips)} atomic flips, answers per set "
-          f"{ {p: sum((a['tau_max'], a['t_final']) == p for a in answers) for p in PAIRS} }, "
-          f"VmRSS {rss_before} -> {rss_after} kB")
+    print(
+        f"{len(answers)} calls answered, {len(flips)} atomic flips, answers per set "
+        f"{ {p: sum((a['tau_max'], a['t_final']) == p for a in answers) for p in PAIRS} }, "
+        f"VmRSS {rss_before} -> {rss_after} kB"
+    )
     assert growth < RSS_GROWTH_BOUND_KB, f"VmRSS grew {growth} kB over {len(answers)} calls"

@@ -1,6 +1,7 @@
 """The shipped parameter files: config/planner.yaml holds exactly the read-only (start-up-only) parameters,
 config/planner_runtime.yaml exactly the others, each at its declared default, so ``ros2 param load`` of the
-runtime file sets every line and the start-up pair reproduces the node's defaults."""
+runtime file sets every line and the start-up pair reproduces the node's defaults.
+"""
 
 import pytest
 import yaml
@@ -15,10 +16,13 @@ def load(name: str) -> dict:
     return data["tether_planner"]["ros__parameters"]
 
 
-@pytest.mark.parametrize("name, read_only", [("planner.yaml", True), ("planner_runtime.yaml", False)])
+@pytest.mark.parametrize(
+    "name, read_only", [("planner.yaml", True), ("planner_runtime.yaml", False)]
+)
 def test_files_split_read_only_from_runtime_parameters(name, read_only):
     expected = {p.name: p.default for p in PARAMETERS if p.read_only == read_only}
     got = load(name)
     assert got == expected
-    assert {k: type(v) for k, v in got.items()} == {k: type(v) for k, v in expected.items()}  # 10.0, not 10
-
+    assert {k: type(v) for k, v in got.items()} == {
+        k: type(v) for k, v in expected.items()
+    }  # 10.0, not 10

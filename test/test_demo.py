@@ -5,7 +5,6 @@ import subprocess
 from pathlib import Path
 
 import pytest
-
 from ros_helpers import console_command, ros_environment
 
 pytestmark = pytest.mark.ros
@@ -34,13 +33,31 @@ def test_demo_plans_flies_reports_and_cleans_up(tmp_path):
     domain = env["ROS_DOMAIN_ID"]
     out = tmp_path / "demo"
     cmd = console_command("tether-demo", "tether_planner.nodes.demo") + [
-        "--t-final", str(T_FINAL), "--time-scale", "300", "--output", str(out), "--no-progress",
-        "--domain-id", domain, "--timeout", "90"]
+        "--t-final",
+        str(T_FINAL),
+        "--time-scale",
+        "300",
+        "--output",
+        str(out),
+        "--no-progress",
+        "--domain-id",
+        domain,
+        "--timeout",
+        "90",
+    ]
     proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=120)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     text = proc.stdout
-    for row in ("Delta E, Eq. 25", "Delta E, exact", "release speed", "peak reel-in speed", "tension error",
-                "reel-speed error", "time at a motor limit", "release executed: True"):
+    for row in (
+        "Delta E, Eq. 25",
+        "Delta E, exact",
+        "release speed",
+        "peak reel-in speed",
+        "tension error",
+        "reel-speed error",
+        "time at a motor limit",
+        "release executed: True",
+    ):
         assert row in text, text
     for name in ("winch_profile.png", "payload_path.png"):
         png = out / name

@@ -62,7 +62,7 @@ def test_every_status_and_error_type_has_a_service_code():
     class NewKind(errors.PlannerError):
         pass
 
-    assert error_for_exception(NewKind("x")) == "NOT_CONVERGED"   # the base row covers it
+    assert error_for_exception(NewKind("x")) == "NOT_CONVERGED"  # the base row covers it
     body = json.loads(exception_message(InvalidProblem("v0 bad")))
     assert body == {"error": "INVALID_PARAMETERS", "message": "v0 bad"}
 
@@ -77,8 +77,10 @@ def test_core_refusals_are_invalid_problem():
 @pytest.fixture
 def failing_search(monkeypatch):
     """plan() whose search fails numerically (as a diverging integration would)."""
+
     def fail(*args, **kwargs):
         raise NumericalFailure("integration diverged")
+
     monkeypatch.setattr(planning, "_plan", fail)
 
 
@@ -96,8 +98,9 @@ def test_a_failed_plan_carries_no_evaluation(failing_search):
 
 def test_only_a_not_converged_plan_may_lack_its_evaluation():
     with pytest.raises(ValueError, match="OK plan must carry its evaluation"):
-        planning.PlanSolution(evaluation=None, objective="loft", success=True, feasible=True,
-                              status="OK", message="")
+        planning.PlanSolution(
+            evaluation=None, objective="loft", success=True, feasible=True, status="OK", message=""
+        )
 
 
 def test_cli_prints_a_failed_plan_without_numbers(failing_search, capsys):

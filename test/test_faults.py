@@ -18,43 +18,57 @@ import threading
 import time
 
 import pytest
-
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+from ros_helpers import LatchedCollector, RosSession, call_service, console_process
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from msg_adapters.plan_report import from_diagnostic_array as report_values
 from msg_adapters.tracking import from_diagnostic_array as tracking_values
-from ros_helpers import LatchedCollector, RosSession, call_service, console_process
 
 pytestmark = pytest.mark.ros
 
-TIME_SCALE = 100.0      # simulated s per wall s
+TIME_SCALE = 100.0  # simulated s per wall s
 #: Slower for the restart test: the flight (15 s wall) outlasts a slow restart of the winch process, so the
 #: restarted winch meets a profile still in flight, not one that ended meanwhile.
 RESTART_TIME_SCALE = 40.0
-T_FINAL = 600.0         # s
+T_FINAL = 600.0  # s
 PLANNER = ("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger)
-WINCH = ("winch_sim_node", "tether_planner.nodes.winch_sim_node", "/winch_sim/get_parameters", GetParameters)
+WINCH = (
+    "winch_sim_node",
+    "tether_planner.nodes.winch_sim_node",
+    "/winch_sim/get_parameters",
+    GetParameters,
+)
 WINCH_ARGS = ["--ros-args", "-p", f"time_scale:={TIME_SCALE}"]
 PLANNER_ARGS = ["--ros-args", "-p", f"t_final:={T_FINAL}", "-p", "profile_rate:=0.1"]
 WAIT = 60.0
-MID_PLAN_S = 0.25       # wall s after the request: the 5-arc plan (about 0.8 s here) is still running
-TRACKING_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=50, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=200, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
-HOLD_SAMPLES = 10       # joint states checked once the winch holds after release
-REST_SPEED = 1e-3       # m/s: the drum is at rest
-EJECTION_LEAD_S = 2.0   # s between setting ejection_time and the ejection
-HOLD_DRIFT = 1e-3       # m: the brake settles asymptotically; a held drum creeps by less than this
+MID_PLAN_S = 0.25  # wall s after the request: the 5-arc plan (about 0.8 s here) is still running
+TRACKING_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=50,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+JOINT_STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=200,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
+HOLD_SAMPLES = 10  # joint states checked once the winch holds after release
+REST_SPEED = 1e-3  # m/s: the drum is at rest
+EJECTION_LEAD_S = 2.0  # s between setting ejection_time and the ejection
+HOLD_DRIFT = 1e-3  # m: the brake settles asymptotically; a held drum creeps by less than this
 
 
 def tracking_of(collector, predicate, timeout=WAIT):
-    return tracking_values(collector.wait(predicate=lambda m: predicate(tracking_values(m)), timeout=timeout))
+    return tracking_values(
+        collector.wait(predicate=lambda m: predicate(tracking_values(m)), timeout=timeout)
+    )
 
 
 def plan_now(client, attempts: int = 1) -> str:
@@ -66,7 +80,9 @@ def plan_now(client, attempts: int = 1) -> str:
     """
     for attempt in range(attempts):
         try:
-            response = call_service(client, Trigger, "/tether_planner/plan", timeout=WAIT / attempts)
+            response = call_service(
+                client, Trigger, "/tether_planner/plan", timeout=WAIT / attempts
+            )
         except TimeoutError:
             if attempt == attempts - 1:
                 raise
@@ -84,8 +100,14 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
             with console_process(*PLANNER, args=PLANNER_ARGS) as planner:
                 first = plan_now(probe)
                 tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] == "flying")
-                slow = SetParameters.Request(parameters=[Parameter("tension_arcs", value=5).to_parameter_msg()])
-                assert call_service(probe, SetParameters, "/tether_planner/set_parameters", slow).results[0].successful
+                slow = SetParameters.Request(
+                    parameters=[Parameter("tension_arcs", value=5).to_parameter_msg()]
+                )
+                assert (
+                    call_service(probe, SetParameters, "/tether_planner/set_parameters", slow)
+                    .results[0]
+                    .successful
+                )
                 client = probe.create_client(Trigger, "/tether_planner/plan")
                 answered = threading.Event()
                 client.call_async(Trigger.Request()).add_done_callback(lambda _: answered.set())
@@ -95,27 +117,43 @@ def test_planner_killed_mid_plan_winch_holds_then_restarted_planner_publishes():
             assert not answered.is_set()
 
             # The winch holds the profile it has: it flies it to release, then brakes and holds.
-            done = tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] != "flying")
+            done = tracking_of(
+                tracking, lambda v: v["plan_id"] == first and v["status"] != "flying"
+            )
             assert done["status"] == "released" and done["release_executed"] is True, done
             held = LatchedCollector(probe, JointState, "/winch_sim/joint_states", JOINT_STATE_QOS)
-            held.wait(count=HOLD_SAMPLES, predicate=lambda m: abs(m.velocity[0]) < REST_SPEED, timeout=WAIT)
+            held.wait(
+                count=HOLD_SAMPLES,
+                predicate=lambda m: abs(m.velocity[0]) < REST_SPEED,
+                timeout=WAIT,
+            )
             resting = [m for m in held.messages if abs(m.velocity[0]) < REST_SPEED][-HOLD_SAMPLES:]
             assert all(m.effort[0] == 0.0 for m in resting), [m.effort[0] for m in resting]
             positions = [m.position[0] for m in resting]
-            assert max(positions) - min(positions) < HOLD_DRIFT, f"the drum moved while holding: {positions}"
+            assert max(positions) - min(positions) < HOLD_DRIFT, (
+                f"the drum moved while holding: {positions}"
+            )
             latest = tracking_values(tracking.messages[-1])
-            assert latest["plan_id"] == first and latest["status"] == "released"  # no flight without a planner
+            assert (
+                latest["plan_id"] == first and latest["status"] == "released"
+            )  # no flight without a planner
 
             # A restarted planner publishes after its next plan, and the winch takes it.
             with console_process(*PLANNER, args=PLANNER_ARGS):
                 second = plan_now(probe, attempts=4)
                 assert second != first
-                reports.wait(predicate=lambda m: report_values(m).get("plan_id") == second, timeout=WAIT)
+                reports.wait(
+                    predicate=lambda m: report_values(m).get("plan_id") == second, timeout=WAIT
+                )
                 tracking_of(tracking, lambda v: v["plan_id"] == second and v["status"] == "flying")
 
 
-@pytest.mark.parametrize("planned_ejection", [True, False], ids=["ejection_time", "start_on_receipt"])
-def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute(planned_ejection):
+@pytest.mark.parametrize(
+    "planned_ejection", [True, False], ids=["ejection_time", "start_on_receipt"]
+)
+def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execute(
+    planned_ejection,
+):
     """Both stamps: a planned ejection time, and header.stamp 0 (start when received)."""
     restart_args = ["--ros-args", "-p", f"time_scale:={RESTART_TIME_SCALE}"]
     with RosSession() as ros:
@@ -125,13 +163,27 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
             with console_process(*WINCH, args=restart_args) as winch:
                 if planned_ejection:
                     # A planned ejection (s since the epoch) just ahead, so the profile arrives before it.
-                    soon = SetParameters.Request(parameters=[
-                        Parameter("ejection_time", value=time.time() + EJECTION_LEAD_S).to_parameter_msg()])
-                    assert call_service(probe, SetParameters, "/tether_planner/set_parameters",
-                                        soon).results[0].successful
+                    soon = SetParameters.Request(
+                        parameters=[
+                            Parameter(
+                                "ejection_time", value=time.time() + EJECTION_LEAD_S
+                            ).to_parameter_msg()
+                        ]
+                    )
+                    assert (
+                        call_service(probe, SetParameters, "/tether_planner/set_parameters", soon)
+                        .results[0]
+                        .successful
+                    )
                 first = plan_now(probe)
-                tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] == "flying"
-                            and v["plan_time_s"] > 0.3 * T_FINAL)
+                tracking_of(
+                    tracking,
+                    lambda v: (
+                        v["plan_id"] == first
+                        and v["status"] == "flying"
+                        and v["plan_time_s"] > 0.3 * T_FINAL
+                    ),
+                )
                 winch.kill()
                 winch.wait(10.0)
             seen_before_restart = len(tracking.messages)
@@ -139,7 +191,13 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
                 # The restarted winch picks up the latched profile and report of the plan in flight...
                 tracking.wait(count=seen_before_restart + 1, timeout=WAIT)
                 # Either it ends that flight somehow, or it refuses the profile (also "not executed").
-                end = tracking_of(tracking, lambda v: v["plan_id"] == first and v["status"] not in ("idle", "flying")
-                                  or bool(v["last_rejection"]))
+                end = tracking_of(
+                    tracking,
+                    lambda v: (
+                        v["plan_id"] == first
+                        and v["status"] not in ("idle", "flying")
+                        or bool(v["last_rejection"])
+                    ),
+                )
                 # ... and must not claim it executed the release of a flight it was not running.
                 assert end["release_executed"] is False and end["status"] != "released", end

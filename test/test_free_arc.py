@@ -13,7 +13,12 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.integrate import solve_ivp
 
-from tether_planner.free_arc import cw_transition_matrix, free_arc_extremes, free_arc_rhs, propagate_free
+from tether_planner.free_arc import (
+    cw_transition_matrix,
+    free_arc_extremes,
+    free_arc_rhs,
+    propagate_free,
+)
 from tether_planner.orbit import ReferenceOrbit
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
@@ -26,8 +31,11 @@ def eq7(t, x, omega):
 
 # Subnormal components make the DOP853 reference itself meaningless, so states
 # whose scale is below metres/millimetres per second are lifted out of that range.
-states = (st.tuples(*[st.floats(-1e5, 1e5)] * 2, *[st.floats(-100.0, 100.0)] * 2).map(np.array)
-          .filter(lambda x: np.abs(x[:2]).max() > 1e-3 or np.abs(x[2:]).max() > 1e-6))
+states = (
+    st.tuples(*[st.floats(-1e5, 1e5)] * 2, *[st.floats(-100.0, 100.0)] * 2)
+    .map(np.array)
+    .filter(lambda x: np.abs(x[:2]).max() > 1e-3 or np.abs(x[2:]).max() > 1e-6)
+)
 periods = st.floats(3000.0, 20000.0)
 
 
@@ -38,9 +46,13 @@ def test_matches_eq7_over_several_periods(x0, period):
     t = np.linspace(0.0, 3.7 * period, 15)
     size = max(np.abs(x0[:2]).max(), np.abs(x0[2:]).max() / omega, 1e-300)
     atol = 1e-15 * size * np.array([1.0, 1.0, omega, omega])
-    ref = solve_ivp(eq7, (0.0, t[-1]), x0, method="DOP853", rtol=1e-12, atol=atol, t_eval=t, args=(omega,)).y.T
+    ref = solve_ivp(
+        eq7, (0.0, t[-1]), x0, method="DOP853", rtol=1e-12, atol=atol, t_eval=t, args=(omega,)
+    ).y.T
     got = propagate_free(np.broadcast_to(x0, (t.size, 4)), t, omega)
-    length = max(np.hypot(ref[:, 0], ref[:, 1]).max(), np.hypot(ref[:, 2], ref[:, 3]).max() / omega)
+    length = max(
+        np.hypot(ref[:, 0], ref[:, 1]).max(), np.hypot(ref[:, 2], ref[:, 3]).max() / omega
+    )
     assert np.abs(got[:, :2] - ref[:, :2]).max() <= 1e-9 * length
     assert np.abs(got[:, 2:] - ref[:, 2:]).max() <= 1e-9 * omega * length
 

@@ -19,30 +19,101 @@ from tether_planner.cli import main
 
 #: option -> (parameter name in messages, documented closed range) ; None: not a plain number.
 NUMBERS = {
-    "--v0": ("v0", (0.01, 1000.0)), "--tau-max": ("tau_max", (1e-4, 1000.0)),
-    "--t-final": ("t_final", (1.0, 86400.0)), "--orbit-period": ("orbit_period", (600.0, 1e6)),
+    "--v0": ("v0", (0.01, 1000.0)),
+    "--tau-max": ("tau_max", (1e-4, 1000.0)),
+    "--t-final": ("t_final", (1.0, 86400.0)),
+    "--orbit-period": ("orbit_period", (600.0, 1e6)),
     "--theta0": ("theta0", (-100.0, 100.0)),
     "--min-release-separation": ("min_release_separation", (0.0, 1e8)),
-    "--max-tether-length": ("max_tether_length", (0.0, 1e9)), "--max-reel-speed": ("max_reel_speed", (0.0, 1e5)),
+    "--max-tether-length": ("max_tether_length", (0.0, 1e9)),
+    "--max-reel-speed": ("max_reel_speed", (0.0, 1e5)),
     "--min-tension-separation": ("min_tension_separation", (0.0, 1e8)),
     "--t-final-min": ("t_final_min", (1.0 / 60.0, 86400.0 / 60.0)),
 }
-VALID = {"--v0": "10", "--tau-max": "2", "--t-final": "600", "--orbit-period": "5400", "--theta0": "0",
-         "--switch-times": "300", "--t-final-min": "10", "--tension-arcs": "1", "--objective": "loft",
-         "--model": "paper", "--min-release-separation": "0", "--max-tether-length": "0", "--max-reel-speed": "0",
-         "--min-tension-separation": "0"}
+VALID = {
+    "--v0": "10",
+    "--tau-max": "2",
+    "--t-final": "600",
+    "--orbit-period": "5400",
+    "--theta0": "0",
+    "--switch-times": "300",
+    "--t-final-min": "10",
+    "--tension-arcs": "1",
+    "--objective": "loft",
+    "--model": "paper",
+    "--min-release-separation": "0",
+    "--max-tether-length": "0",
+    "--max-reel-speed": "0",
+    "--min-tension-separation": "0",
+}
 COMMANDS = {
-    "evaluate": ("--v0", "--tau-max", "--t-final", "--orbit-period", "--theta0", "--switch-times", "--model"),
-    "optimize": ("--v0", "--tau-max", "--t-final", "--orbit-period", "--model", "--objective", "--tension-arcs",
-                 "--min-release-separation", "--max-tether-length", "--max-reel-speed", "--min-tension-separation"),
+    "evaluate": (
+        "--v0",
+        "--tau-max",
+        "--t-final",
+        "--orbit-period",
+        "--theta0",
+        "--switch-times",
+        "--model",
+    ),
+    "optimize": (
+        "--v0",
+        "--tau-max",
+        "--t-final",
+        "--orbit-period",
+        "--model",
+        "--objective",
+        "--tension-arcs",
+        "--min-release-separation",
+        "--max-tether-length",
+        "--max-reel-speed",
+        "--min-tension-separation",
+    ),
     "family": ("--v0", "--tau-max", "--orbit-period", "--t-final-min", "--tension-arcs"),
 }
 BAD_TEXT = st.one_of(
-    st.sampled_from(["nan", "NaN", "-nan", "inf", "+inf", "-inf", "Infinity", "1e400", "-1e400", "0", "-0", "-1",
-                     "-5.5", "1e308", "1e-320", "1e9", "1e12", "", " ", "abc", "0x10", "1,5", "None", "true", "[1]",
-                     "10.0.0", "--", "0", "50", "-3", "2.5", "auto2", "AUTO", "deorbit!", "Hill", "\u00b5"]),
+    st.sampled_from(
+        [
+            "nan",
+            "NaN",
+            "-nan",
+            "inf",
+            "+inf",
+            "-inf",
+            "Infinity",
+            "1e400",
+            "-1e400",
+            "0",
+            "-0",
+            "-1",
+            "-5.5",
+            "1e308",
+            "1e-320",
+            "1e9",
+            "1e12",
+            "",
+            " ",
+            "abc",
+            "0x10",
+            "1,5",
+            "None",
+            "true",
+            "[1]",
+            "10.0.0",
+            "--",
+            "0",
+            "50",
+            "-3",
+            "2.5",
+            "auto2",
+            "AUTO",
+            "deorbit!",
+            "Hill",
+            "\u00b5",
+        ]
+    ),
     st.floats(allow_nan=True, allow_infinity=True).map(repr),
-    st.integers(-10**6, 10**6).map(str),
+    st.integers(-(10**6), 10**6).map(str),
     st.text(max_size=8),
 )
 
@@ -96,7 +167,9 @@ def assert_one_line_usage_error(capsys, status, option):
     assert any(name in err for name in names(option)), err
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(command=st.sampled_from(sorted(COMMANDS)), data=st.data(), bad=BAD_TEXT)
 def test_a_bad_value_exits_2_with_one_line_naming_the_argument(capsys, command, data, bad):
     option = data.draw(st.sampled_from(COMMANDS[command]))
@@ -121,7 +194,9 @@ def test_a_missing_required_argument_exits_2_with_one_line(capsys, command, miss
     assert_one_line_usage_error(capsys, status, missing)
 
 
-@pytest.mark.parametrize("args", [[], ["nonsense"], ["optimize", "--bogus=1"], ["evaluate", "--v0"]])
+@pytest.mark.parametrize(
+    "args", [[], ["nonsense"], ["optimize", "--bogus=1"], ["evaluate", "--v0"]]
+)
 def test_malformed_command_lines_exit_2_with_one_line(capsys, args):
     status = main(args)
     out, err = capsys.readouterr()
@@ -138,16 +213,27 @@ def test_switch_times_out_of_order_or_range_exit_2(capsys, switch):
 
 def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
     """T_f = 1 s with a 1 m tether limit and zero release cable rate: valid arguments, no feasible plan."""
-    status = main(["optimize", "--v0=10", "--tau-max=2", "--t-final=1", "--max-tether-length=1",
-                   "--zero-release-cable-rate", "--json"])
+    status = main(
+        [
+            "optimize",
+            "--v0=10",
+            "--tau-max=2",
+            "--t-final=1",
+            "--max-tether-length=1",
+            "--zero-release-cable-rate",
+            "--json",
+        ]
+    )
     out, err = capsys.readouterr()
     assert status == 1, (out, err)
     body = json.loads(out)
     assert body["status"] in ("INFEASIBLE", "NOT_CONVERGED") and body["message"]
 
 
-@pytest.mark.parametrize("command,option", [(c, o) for c, options in sorted(COMMANDS.items()) for o in options])
+@pytest.mark.parametrize(
+    "command,option", [(c, o) for c, options in sorted(COMMANDS.items()) for o in options]
+)
 def test_a_double_dash_value_exits_2(capsys, command, option):
-    """argparse hands ``--opt=--`` to the program as an unchecked empty list: it must still be a usage error."""
+    """Argparse hands ``--opt=--`` to the program as an unchecked empty list: it must still be a usage error."""
     status = main(argv(command, option, "--"))
     assert_one_line_usage_error(capsys, status, option)

@@ -22,12 +22,22 @@ from tether_planner.solution import PlanEvaluation, PlanSolution
 
 #: docs/interfaces.md ranges (closed intervals), the independent reference.
 DOC_RANGES = {
-    "v0": (0.01, 1000.0), "tau_max": (1e-4, 1000.0), "t_final": (1.0, 86400.0), "orbit_period": (600.0, 1e6),
-    "min_release_separation": (0.0, 1e8), "max_tether_length": (0.0, 1e9), "max_reel_speed": (0.0, 1e5),
+    "v0": (0.01, 1000.0),
+    "tau_max": (1e-4, 1000.0),
+    "t_final": (1.0, 86400.0),
+    "orbit_period": (600.0, 1e6),
+    "min_release_separation": (0.0, 1e8),
+    "max_tether_length": (0.0, 1e9),
+    "max_reel_speed": (0.0, 1e5),
     "min_tension_separation": (0.0, 1e8),
 }
 PROBLEM_NUMBERS = ("v0", "tau_max", "t_final", "orbit_period")
-SIDE_NUMBERS = ("min_release_separation", "max_tether_length", "max_reel_speed", "min_tension_separation")
+SIDE_NUMBERS = (
+    "min_release_separation",
+    "max_tether_length",
+    "max_reel_speed",
+    "min_tension_separation",
+)
 SIDE_FLAGS = ("zero_release_cable_rate", "release_tangent")
 STATUSES = {"OK", "FEASIBLE", "INFEASIBLE", "NOT_CONVERGED"}
 
@@ -35,10 +45,14 @@ FUZZ = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCh
 
 #: Anything a caller might pass: specials, out-of-range and wrong types.
 WILD = st.one_of(
-    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e308, -1e308, 5e-324, 1e9, 1e12]),
+    st.sampled_from(
+        [math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e308, -1e308, 5e-324, 1e9, 1e12]
+    ),
     st.floats(allow_nan=True, allow_infinity=True),
-    st.integers(min_value=-10**20, max_value=10**20),
-    st.sampled_from(["", "10", "nan", "auto", None, True, False, [1.0], (2.0,), {"v": 1}, 1j, b"1"]),
+    st.integers(min_value=-(10**20), max_value=10**20),
+    st.sampled_from(
+        ["", "10", "nan", "auto", None, True, False, [1.0], (2.0,), {"v": 1}, 1j, b"1"]
+    ),
 )
 
 
@@ -53,7 +67,9 @@ def in_range(name, value) -> bool:
 def cross_field_violations(side) -> list:
     """The documented cross-field rule: with max_tether_length > 0, neither minimum separation exceeds it."""
     limit = side["max_tether_length"]
-    return [n for n in ("min_release_separation", "min_tension_separation") if 0.0 < limit < side[n]]
+    return [
+        n for n in ("min_release_separation", "min_tension_separation") if 0.0 < limit < side[n]
+    ]
 
 
 def number_in(name):
@@ -67,13 +83,17 @@ def maybe_wild(valid):
 
 
 @FUZZ
-@given(numbers=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in PROBLEM_NUMBERS}),
-       side=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in SIDE_NUMBERS}),
-       flags=st.fixed_dictionaries({n: st.one_of(st.booleans(), WILD) for n in SIDE_FLAGS}),
-       objective=st.one_of(st.sampled_from(["loft", "deorbit"]), WILD),
-       model=st.one_of(st.sampled_from(["paper", "hill"]), WILD),
-       arcs=st.one_of(st.integers(-3, 60), st.just("auto"), WILD))
-def test_problem_construction_accepts_exactly_the_documented_inputs(numbers, side, flags, objective, model, arcs):
+@given(
+    numbers=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in PROBLEM_NUMBERS}),
+    side=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in SIDE_NUMBERS}),
+    flags=st.fixed_dictionaries({n: st.one_of(st.booleans(), WILD) for n in SIDE_FLAGS}),
+    objective=st.one_of(st.sampled_from(["loft", "deorbit"]), WILD),
+    model=st.one_of(st.sampled_from(["paper", "hill"]), WILD),
+    arcs=st.one_of(st.integers(-3, 60), st.just("auto"), WILD),
+)
+def test_problem_construction_accepts_exactly_the_documented_inputs(
+    numbers, side, flags, objective, model, arcs
+):
     invalid_side = [n for n in SIDE_NUMBERS if not in_range(n, side[n])]
     invalid_side += [n for n in SIDE_FLAGS if not isinstance(flags[n], bool)]
     if not invalid_side:
@@ -94,7 +114,9 @@ def test_problem_construction_accepts_exactly_the_documented_inputs(numbers, sid
     if not (arcs == "auto" or (type(arcs) is int and 1 <= arcs <= 5)):
         invalid.append("tension_arcs")
     try:
-        problem = LoftingProblem(objective=objective, tension_arcs=arcs, model=model, side=conditions, **numbers)
+        problem = LoftingProblem(
+            objective=objective, tension_arcs=arcs, model=model, side=conditions, **numbers
+        )
     except ValueError as exc:
         assert invalid, f"valid problem rejected: {exc}"
         assert any(n in str(exc) for n in invalid), (str(exc), invalid)
@@ -107,30 +129,48 @@ def test_problem_construction_accepts_exactly_the_documented_inputs(numbers, sid
 def switch_time_lists():
     """Switch-time lists: sorted valid ones, unsorted, duplicated, out of (0, T_f], non-finite, wrong types."""
     times = st.one_of(st.floats(min_value=-1e5, max_value=1e6), WILD)
-    return st.one_of(st.lists(st.floats(min_value=0.0, max_value=1.0), min_size=1, max_size=5),  # fractions of T_f
-                     st.lists(times, min_size=0, max_size=6), WILD)
+    return st.one_of(
+        st.lists(
+            st.floats(min_value=0.0, max_value=1.0), min_size=1, max_size=5
+        ),  # fractions of T_f
+        st.lists(times, min_size=0, max_size=6),
+        WILD,
+    )
 
 
 def expected_switch_problem(switch, t_final):
     """True when ``switch`` is not a valid switch-time list for t_final: a list or tuple of real numbers
-    (not bools), finite, strictly increasing in (0, t_final] s; empty = no tension arc."""
+    (not bools), finite, strictly increasing in (0, t_final] s; empty = no tension arc.
+    """
     if not isinstance(switch, (list, tuple)):
         return True
-    if any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) for v in switch):
+    if any(
+        isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v)
+        for v in switch
+    ):
         return True
     values = [float(v) for v in switch]
-    return bool(values) and not (0.0 < values[0] and values[-1] <= t_final
-                                 and all(b > a for a, b in zip(values, values[1:])))
+    return bool(values) and not (
+        0.0 < values[0]
+        and values[-1] <= t_final
+        and all(b > a for a, b in zip(values, values[1:]))
+    )
 
 
 @FUZZ
-@given(theta0=st.one_of(st.floats(-4.0, 4.0), WILD),
-       numbers=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in PROBLEM_NUMBERS}),
-       switch=switch_time_lists(),
-       scaled=st.booleans())
+@given(
+    theta0=st.one_of(st.floats(-4.0, 4.0), WILD),
+    numbers=st.fixed_dictionaries({n: maybe_wild(number_in(n)) for n in PROBLEM_NUMBERS}),
+    switch=switch_time_lists(),
+    scaled=st.booleans(),
+)
 def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers, switch, scaled):
-    if scaled and isinstance(switch, list) and all(isinstance(v, float) for v in switch) \
-            and in_range("t_final", numbers["t_final"]):
+    if (
+        scaled
+        and isinstance(switch, list)
+        and all(isinstance(v, float) for v in switch)
+        and in_range("t_final", numbers["t_final"])
+    ):
         # Fractions of T_f, sorted: valid switch times of a plan with len // 2 + 1 tension arcs.
         switch = sorted(v * numbers["t_final"] for v in switch)
     try:
@@ -144,7 +184,9 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
     for name in PROBLEM_NUMBERS:
         assert in_range(name, numbers[name]), f"evaluate accepted {name}={numbers[name]!r}"
     assert not isinstance(theta0, bool) and math.isfinite(theta0)
-    assert not expected_switch_problem(switch, numbers["t_final"]), f"accepted switch_times {switch!r}"
+    assert not expected_switch_problem(switch, numbers["t_final"]), (
+        f"accepted switch_times {switch!r}"
+    )
     # A plan that escapes may have an infinite apogee; everything else is a finite number.
     for key, value in ev.to_json_dict().items():
         if isinstance(value, float) and key != "apogee_radius_m":
@@ -155,24 +197,39 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
 
 #: Valid but hard problems: release times too short for the arcs, extreme accelerations, side conditions
 #: that cannot all hold. plan() can take seconds on these, hence the small count.
-HARD = st.fixed_dictionaries({
-    "v0": st.sampled_from([0.01, 10.0, 1000.0]),
-    "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
-    "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
-    # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
-    # N = 1..5 itself, within max_solve_time.
-    "tension_arcs": st.sampled_from([1, "auto"]),
-    "objective": st.sampled_from(["loft", "deorbit"]),
-    # Separations the tether cannot reach are refused at construction (cross_field_violations).
-    "side": st.fixed_dictionaries({
-        "zero_release_cable_rate": st.booleans(), "release_tangent": st.booleans(),
-        "min_release_separation": st.sampled_from([0.0, 1e6]), "max_tether_length": st.sampled_from([0.0, 1.0, 1e9]),
-        "max_reel_speed": st.sampled_from([0.0, 1e-3]), "min_tension_separation": st.sampled_from([0.0, 1e8]),
-    }).filter(lambda side: not cross_field_violations(side)).map(lambda side: SideConditions(**side)),
-})
+HARD = st.fixed_dictionaries(
+    {
+        "v0": st.sampled_from([0.01, 10.0, 1000.0]),
+        "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
+        "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
+        # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
+        # N = 1..5 itself, within max_solve_time.
+        "tension_arcs": st.sampled_from([1, "auto"]),
+        "objective": st.sampled_from(["loft", "deorbit"]),
+        # Separations the tether cannot reach are refused at construction (cross_field_violations).
+        "side": st.fixed_dictionaries(
+            {
+                "zero_release_cable_rate": st.booleans(),
+                "release_tangent": st.booleans(),
+                "min_release_separation": st.sampled_from([0.0, 1e6]),
+                "max_tether_length": st.sampled_from([0.0, 1.0, 1e9]),
+                "max_reel_speed": st.sampled_from([0.0, 1e-3]),
+                "min_tension_separation": st.sampled_from([0.0, 1e8]),
+            }
+        )
+        .filter(lambda side: not cross_field_violations(side))
+        .map(lambda side: SideConditions(**side)),
+    }
+)
 
 
-@settings(max_examples=6, deadline=None, derandomize=True, database=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(
+    max_examples=6,
+    deadline=None,
+    derandomize=True,
+    database=None,
+    suppress_health_check=[HealthCheck.too_slow],
+)
 @given(problem=HARD)
 def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
     solution = plan(LoftingProblem(**problem))
@@ -188,7 +245,9 @@ def test_plan_on_hard_problems_returns_a_status_and_a_reason(problem):
         assert all(name in solution.message for name in solution.violated), solution.message
 
 
-@pytest.mark.parametrize("problem", [{"t_final": 1.0}, {"orbit_period": 600.0}], ids=["t_final=1", "orbit_period=600"])
+@pytest.mark.parametrize(
+    "problem", [{"t_final": 1.0}, {"orbit_period": 600.0}], ids=["t_final=1", "orbit_period=600"]
+)
 def test_plan_at_documented_bounds_reports_no_internal_range_error(problem):
     """The documented bounds are valid inputs: the answer must not leak an internal range check."""
     solution = plan(LoftingProblem(**problem))

@@ -16,47 +16,89 @@ import math
 import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
-
 from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.msg import ParameterValue
 from rcl_interfaces.srv import SetParameters, SetParametersAtomically
 from rclpy.exceptions import ParameterNotDeclaredException
 from rclpy.parameter import Parameter
+from ros_helpers import RosSession, call_service
 from std_srvs.srv import Trigger
 
-from ros_helpers import RosSession, call_service
 from tether_planner.nodes.planner_node import PlannerNode
 
 pytestmark = pytest.mark.ros
 
 #: docs/interfaces.md: name -> (python type, range or choices, read-only).
 TABLE = {
-    "v0": (float, (0.01, 1000.0), False), "tau_max": (float, (1e-4, 1000.0), False),
-    "t_final": (float, (1.0, 86400.0), False), "orbit_period": (float, (600.0, 1e6), False),
-    "tension_arcs": (int, (0, 5), False), "objective": (str, ("loft", "deorbit"), False),
-    "model": (str, ("paper", "hill"), False), "zero_release_cable_rate": (bool, None, False),
-    "release_tangent": (bool, None, False), "min_release_separation": (float, (0.0, 1e8), False),
-    "max_tether_length": (float, (0.0, 1e9), False), "max_reel_speed": (float, (0.0, 1e5), False),
-    "min_tension_separation": (float, (0.0, 1e8), False), "keep_out_radius": (float, (0.0, 1e6), False),
-    "max_solve_time": (float, (0.01, 86400.0), False), "payload_mass": (float, (1e-3, 1e7), False),
-    "orbiter_mass": (float, (1e-3, 1e9), False), "profile_rate": (float, (0.001, 100.0), False),
-    "joint_name": (str, None, True), "frame_id": (str, None, True), "ejection_time": (float, (0.0, 1e10), False),
-    "stream_rate": (float, (0.1, 100.0), True), "stream_time_scale": (float, (0.01, 1e4), False),
+    "v0": (float, (0.01, 1000.0), False),
+    "tau_max": (float, (1e-4, 1000.0), False),
+    "t_final": (float, (1.0, 86400.0), False),
+    "orbit_period": (float, (600.0, 1e6), False),
+    "tension_arcs": (int, (0, 5), False),
+    "objective": (str, ("loft", "deorbit"), False),
+    "model": (str, ("paper", "hill"), False),
+    "zero_release_cable_rate": (bool, None, False),
+    "release_tangent": (bool, None, False),
+    "min_release_separation": (float, (0.0, 1e8), False),
+    "max_tether_length": (float, (0.0, 1e9), False),
+    "max_reel_speed": (float, (0.0, 1e5), False),
+    "min_tension_separation": (float, (0.0, 1e8), False),
+    "keep_out_radius": (float, (0.0, 1e6), False),
+    "max_solve_time": (float, (0.01, 86400.0), False),
+    "payload_mass": (float, (1e-3, 1e7), False),
+    "orbiter_mass": (float, (1e-3, 1e9), False),
+    "profile_rate": (float, (0.001, 100.0), False),
+    "joint_name": (str, None, True),
+    "frame_id": (str, None, True),
+    "ejection_time": (float, (0.0, 1e10), False),
+    "stream_rate": (float, (0.1, 100.0), True),
+    "stream_time_scale": (float, (0.01, 1e4), False),
 }
 #: A quick baseline: short plan, few profile points.
 BASE = [Parameter("t_final", value=600.0), Parameter("profile_rate", value=0.05)]
 ERROR_CODES = {"INVALID_PARAMETERS", "INFEASIBLE", "NOT_CONVERGED"}
 
 SCALARS = st.one_of(
-    st.sampled_from([math.nan, math.inf, -math.inf, 0.0, -0.0, -1.0, 1e308, 5e-324, 1e10, 1e12, 0, -1, 50, 2**62,
-                     "", "loft", "deorbit", "paper", "hill", "auto", "nan", True, False]),
-    st.floats(allow_nan=True, allow_infinity=True), st.integers(-2**63, 2**63 - 1), st.text(max_size=6),
+    st.sampled_from(
+        [
+            math.nan,
+            math.inf,
+            -math.inf,
+            0.0,
+            -0.0,
+            -1.0,
+            1e308,
+            5e-324,
+            1e10,
+            1e12,
+            0,
+            -1,
+            50,
+            2**62,
+            "",
+            "loft",
+            "deorbit",
+            "paper",
+            "hill",
+            "auto",
+            "nan",
+            True,
+            False,
+        ]
+    ),
+    st.floats(allow_nan=True, allow_infinity=True),
+    st.integers(-(2**63), 2**63 - 1),
+    st.text(max_size=6),
     st.booleans(),
 )
-VALUES = st.one_of(SCALARS, SCALARS, st.lists(st.floats(allow_nan=False), min_size=1, max_size=3),
-                   st.lists(st.integers(-5, 5), min_size=1, max_size=3),
-                   st.lists(st.text(max_size=3), min_size=1, max_size=3),
-                   st.lists(st.booleans(), min_size=1, max_size=3))
+VALUES = st.one_of(
+    SCALARS,
+    SCALARS,
+    st.lists(st.floats(allow_nan=False), min_size=1, max_size=3),
+    st.lists(st.integers(-5, 5), min_size=1, max_size=3),
+    st.lists(st.text(max_size=3), min_size=1, max_size=3),
+    st.lists(st.booleans(), min_size=1, max_size=3),
+)
 
 
 def documented_verdict(name, value, current: dict) -> bool:
@@ -69,8 +111,13 @@ def documented_verdict(name, value, current: dict) -> bool:
     if kind is str and allowed is not None and value not in allowed:
         return False
     values = dict(current, **{name: value})
-    limit = values["max_tether_length"]   # documented cross-field rule: separations within the tether limit
-    if limit > 0 and max(values["min_release_separation"], values["min_tension_separation"]) > limit:
+    limit = values[
+        "max_tether_length"
+    ]  # documented cross-field rule: separations within the tether limit
+    if (
+        limit > 0
+        and max(values["min_release_separation"], values["min_tension_separation"]) > limit
+    ):
         return False
     # The release stamp must fit builtin_interfaces/Time (int32 seconds).
     return values["ejection_time"] + values["t_final"] <= 2**31 - 1
@@ -87,14 +134,20 @@ def values_of(node) -> dict:
     return {name: node.get_parameter(name).value for name in TABLE}
 
 
-@settings(max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture])
+@settings(
+    max_examples=300, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture]
+)
 @given(name=st.sampled_from(sorted(TABLE)), value=VALUES, atomic=st.booleans())
 def test_random_values_of_every_parameter(planner, name, value, atomic):
     _, node = planner
     before = values_of(node)
     expected = documented_verdict(name, value, before)
     parameter = Parameter(name, value=value)
-    result = node.set_parameters_atomically([parameter]) if atomic else node.set_parameters([parameter])[0]
+    result = (
+        node.set_parameters_atomically([parameter])
+        if atomic
+        else node.set_parameters([parameter])[0]
+    )
     assert result.successful == expected, (name, value, result.reason)
     after = values_of(node)
     if expected:
@@ -108,10 +161,25 @@ def test_random_values_of_every_parameter(planner, name, value, atomic):
 
 def test_the_node_still_plans_after_the_fuzz(planner):
     ros, node = planner
-    node.set_parameters_atomically(BASE + [Parameter(n, value=v) for n, v in (
-        ("tension_arcs", 1), ("model", "paper"), ("min_release_separation", 0.0), ("min_tension_separation", 0.0),
-        ("max_tether_length", 0.0), ("max_reel_speed", 0.0), ("zero_release_cable_rate", False),
-        ("release_tangent", False), ("v0", 10.0), ("tau_max", 2.0), ("orbit_period", 5400.0))])
+    node.set_parameters_atomically(
+        BASE
+        + [
+            Parameter(n, value=v)
+            for n, v in (
+                ("tension_arcs", 1),
+                ("model", "paper"),
+                ("min_release_separation", 0.0),
+                ("min_tension_separation", 0.0),
+                ("max_tether_length", 0.0),
+                ("max_reel_speed", 0.0),
+                ("zero_release_cable_rate", False),
+                ("release_tangent", False),
+                ("v0", 10.0),
+                ("tau_max", 2.0),
+                ("orbit_period", 5400.0),
+            )
+        ]
+    )
     response = call_service(ros.node("after_fuzz"), Trigger, "/tether_planner/plan", timeout=60.0)
     assert response.success, response.message
 
@@ -126,17 +194,27 @@ def raw(name, type_code, **fields):
     return ParameterMsg(name=name, value=ParameterValue(type=type_code, **fields))
 
 
-MALFORMED = [raw("v0", 99), raw("v0", 255), raw("v0", 0), raw("v0", 4, string_value="ten"),
-             raw("tension_arcs", 3, double_value=2.0), raw("no_such_parameter", 3, double_value=1.0),
-             raw("joint_name", 4, string_value="other")]
+MALFORMED = [
+    raw("v0", 99),
+    raw("v0", 255),
+    raw("v0", 0),
+    raw("v0", 4, string_value="ten"),
+    raw("tension_arcs", 3, double_value=2.0),
+    raw("no_such_parameter", 3, double_value=1.0),
+    raw("joint_name", 4, string_value="other"),
+]
 
 
 def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planner):
     ros, node = planner
     client = ros.node("malformed_client")
     before = values_of(node)
-    response = call_service(client, SetParameters, "/tether_planner/set_parameters",
-                            SetParameters.Request(parameters=MALFORMED + [raw("v0", 3, double_value=12.5)]))
+    response = call_service(
+        client,
+        SetParameters,
+        "/tether_planner/set_parameters",
+        SetParameters.Request(parameters=MALFORMED + [raw("v0", 3, double_value=12.5)]),
+    )
     assert len(response.results) == len(MALFORMED) + 1
     for msg, result in zip(MALFORMED, response.results):
         assert not result.successful
@@ -144,8 +222,12 @@ def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planne
     assert response.results[-1].successful  # the one valid parameter of the request is applied
     assert node.get_parameter("v0").value == 12.5
     for msg in MALFORMED:
-        atomic = call_service(client, SetParametersAtomically, "/tether_planner/set_parameters_atomically",
-                              SetParametersAtomically.Request(parameters=[raw("tau_max", 3, double_value=3.0), msg]))
+        atomic = call_service(
+            client,
+            SetParametersAtomically,
+            "/tether_planner/set_parameters_atomically",
+            SetParametersAtomically.Request(parameters=[raw("tau_max", 3, double_value=3.0), msg]),
+        )
         assert not atomic.result.successful
         assert msg.name in atomic.result.reason, atomic.result.reason
     assert node.get_parameter("tau_max").value == before["tau_max"]  # atomic: nothing applied
@@ -154,11 +236,26 @@ def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planne
 
 
 #: Documented extremes that the node accepts: each must be planned and answered, never crash it.
-EXTREMES = [("v0", 1000.0), ("v0", 0.01), ("tau_max", 1e-4), ("tau_max", 1000.0), ("t_final", 1.0),
-            ("t_final", 86400.0), ("orbit_period", 600.0), ("orbit_period", 1e6), ("objective", "deorbit"),
-            ("min_release_separation", 1e8), ("max_tether_length", 1.0), ("max_reel_speed", 1e-3),
-            ("zero_release_cable_rate", True), ("payload_mass", 1e7), ("orbiter_mass", 1e-3),
-            ("ejection_time", 2.0e9), ("profile_rate", 100.0), ("tension_arcs", 0)]
+EXTREMES = [
+    ("v0", 1000.0),
+    ("v0", 0.01),
+    ("tau_max", 1e-4),
+    ("tau_max", 1000.0),
+    ("t_final", 1.0),
+    ("t_final", 86400.0),
+    ("orbit_period", 600.0),
+    ("orbit_period", 1e6),
+    ("objective", "deorbit"),
+    ("min_release_separation", 1e8),
+    ("max_tether_length", 1.0),
+    ("max_reel_speed", 1e-3),
+    ("zero_release_cable_rate", True),
+    ("payload_mass", 1e7),
+    ("orbiter_mass", 1e-3),
+    ("ejection_time", 2.0e9),
+    ("profile_rate", 100.0),
+    ("tension_arcs", 0),
+]
 
 
 @pytest.mark.parametrize("name,value", EXTREMES)
@@ -167,7 +264,9 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
     default = node.get_parameter(name).value
     assert node.set_parameters([Parameter(name, value=value)])[0].successful
     try:
-        response = call_service(ros.node(f"extreme_{name}"), Trigger, "/tether_planner/plan", timeout=60.0)
+        response = call_service(
+            ros.node(f"extreme_{name}"), Trigger, "/tether_planner/plan", timeout=60.0
+        )
     finally:
         node.set_parameters([Parameter(name, value=default)])
     body = json.loads(response.message)
@@ -177,7 +276,9 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
         assert body["converged"] == (body["status"] == "OK")
     else:
         assert body["error"] in ERROR_CODES and body["message"].strip()
-        assert "sampling the plan failed" not in body["message"], "an accepted parameter set failed to publish"
+        assert "sampling the plan failed" not in body["message"], (
+            "an accepted parameter set failed to publish"
+        )
 
 
 def test_ejection_time_beyond_the_stamp_range_is_rejected_when_set(planner):
@@ -186,5 +287,7 @@ def test_ejection_time_beyond_the_stamp_range_is_rejected_when_set(planner):
     t_final = node.get_parameter("t_final").value
     result = node.set_parameters([Parameter("ejection_time", value=2.0**31 - t_final + 1.0)])[0]
     assert not result.successful and "ejection_time" in result.reason
-    assert node.set_parameters([Parameter("ejection_time", value=2.0**31 - 1.0 - t_final)])[0].successful
+    assert node.set_parameters([Parameter("ejection_time", value=2.0**31 - 1.0 - t_final)])[
+        0
+    ].successful
     node.set_parameters([Parameter("ejection_time", value=0.0)])

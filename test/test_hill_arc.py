@@ -31,8 +31,15 @@ SAMPLES = 20001
 
 
 def reference_arc(x0, dt, tau, rtol=REF_RTOL, atol=REF_ATOL, dense=False):
-    return solve_ivp(lambda t, x: hill_rhs(x, tau, OMEGA), (0.0, dt), np.asarray(x0, float), method="DOP853",
-                     rtol=rtol, atol=atol, dense_output=dense)
+    return solve_ivp(
+        lambda t, x: hill_rhs(x, tau, OMEGA),
+        (0.0, dt),
+        np.asarray(x0, float),
+        method="DOP853",
+        rtol=rtol,
+        atol=atol,
+        dense_output=dense,
+    )
 
 
 def state_scale(x):
@@ -48,7 +55,9 @@ def assert_state_close(actual, desired, rel):
 
 def random_arcs(seed, n, r_max, v_max, dt_range):
     rng = np.random.default_rng(seed)
-    states = np.column_stack([rng.uniform(-r_max, r_max, (n, 2)), rng.uniform(-v_max, v_max, (n, 2))])
+    states = np.column_stack(
+        [rng.uniform(-r_max, r_max, (n, 2)), rng.uniform(-v_max, v_max, (n, 2))]
+    )
     return states, rng.uniform(*dt_range, n), rng.uniform(0.5, 10.0, n)
 
 
@@ -79,7 +88,8 @@ def test_long_tension_arcs_match_solve_ivp(orbits):
 def test_near_radial_arcs_match_solve_ivp(miss):
     """A payload falling back almost straight at the orbiter from 20 km at 100 m/s (inertial angular
     momentum miss * 100 m^2/s at the start): it passes 2-11 m from the orbiter, where the tension turns
-    round within a fraction of a second."""
+    round within a fraction of a second.
+    """
     v, r0, tau = 100.0, 2.0e4, 2.0
     # Rotating-frame state with inertial velocity (-v, miss v/r0): along-track rate minus Omega rho.
     x0 = np.array([r0, 0.0, -v, miss * v / r0 - OMEGA * r0])
@@ -90,6 +100,7 @@ def test_near_radial_arcs_match_solve_ivp(miss):
     # Closest approach on the reference's dense output: samples, then brentq on d(r^2)/dt.
     t = np.linspace(0.0, dt, SAMPLES)
     i = int(np.argmin(np.hypot(*ref_sol.sol(t)[:2])))
+
     def r_rdot(tt):
         x = ref_sol.sol(tt)
         return x[0] * x[2] + x[1] * x[3]
@@ -106,7 +117,9 @@ def test_variations_do_not_change_the_steps():
     states, dts, taus = random_arcs(3, 4, 1e5, 100.0, (60.0, 3000.0))
     for x0, dt, tau in zip(states, dts, taus):
         plain = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)
-        np.testing.assert_array_equal(hill_arc.hill_tension_transition(x0[None], [dt], tau, OMEGA).end, plain)
+        np.testing.assert_array_equal(
+            hill_arc.hill_tension_transition(x0[None], [dt], tau, OMEGA).end, plain
+        )
 
 
 def test_transition_matrix_and_tau_derivative_match_central_differences():
@@ -119,21 +132,28 @@ def test_transition_matrix_and_tau_derivative_match_central_differences():
         for c in range(4):
             shift = np.zeros(4)
             shift[c] = steps[c]
-            fd[:, c] = (hill_arc.propagate_hill_tension((x0 + shift)[None], [dt], tau, OMEGA)[0]
-                        - hill_arc.propagate_hill_tension((x0 - shift)[None], [dt], tau, OMEGA)[0]) / (2 * steps[c])
+            fd[:, c] = (
+                hill_arc.propagate_hill_tension((x0 + shift)[None], [dt], tau, OMEGA)[0]
+                - hill_arc.propagate_hill_tension((x0 - shift)[None], [dt], tau, OMEGA)[0]
+            ) / (2 * steps[c])
         d = 1e-5 * tau
-        fd[:, 4] = (hill_arc.propagate_hill_tension(x0[None], [dt], tau + d, OMEGA)[0]
-                    - hill_arc.propagate_hill_tension(x0[None], [dt], tau - d, OMEGA)[0]) / (2 * d)
+        fd[:, 4] = (
+            hill_arc.propagate_hill_tension(x0[None], [dt], tau + d, OMEGA)[0]
+            - hill_arc.propagate_hill_tension(x0[None], [dt], tau - d, OMEGA)[0]
+        ) / (2 * d)
         exact = np.column_stack([sens.transition[0], sens.tau_derivative[0]])
         # Each column against its own size: the differences carry ~1e-7 relative truncation and rounding.
         assert (np.abs(exact - fd) <= 1e-6 * np.abs(fd).max(axis=0)).all(), (exact, fd)
 
 
-@pytest.mark.parametrize("theta0, switches, t_final", [
-    (0.3, [3000.0], 3600.0),
-    (-2.9, [900.0, 1700.0, 3300.0], 3600.0),
-    (1.2, [400.0, 2600.0], 4000.0),   # ends on a coast
-])
+@pytest.mark.parametrize(
+    "theta0, switches, t_final",
+    [
+        (0.3, [3000.0], 3600.0),
+        (-2.9, [900.0, 1700.0, 3300.0], 3600.0),
+        (1.2, [400.0, 2600.0], 4000.0),  # ends on a coast
+    ],
+)
 def test_release_jacobian_matches_central_differences(theta0, switches, t_final):
     v0, tau = 10.0, 2.0
     sens = hill_arc.hill_release_sensitivity([theta0], [switches], v0, tau, t_final, OMEGA)
@@ -148,9 +168,13 @@ def test_release_jacobian_matches_central_differences(theta0, switches, t_final)
         e = np.zeros_like(z)
         e[c] = h
         fd = (release(z + e) - release(z - e)) / (2 * h)
-        np.testing.assert_allclose(sens.jacobian[0, :, c], fd, rtol=0, atol=1e-6 * np.abs(fd).max())
+        np.testing.assert_allclose(
+            sens.jacobian[0, :, c], fd, rtol=0, atol=1e-6 * np.abs(fd).max()
+        )
     fd_tau = (release(z, tau + 1e-6) - release(z, tau - 1e-6)) / 2e-6
-    np.testing.assert_allclose(sens.tau_derivative[0], fd_tau, rtol=0, atol=1e-6 * np.abs(fd_tau).max())
+    np.testing.assert_allclose(
+        sens.tau_derivative[0], fd_tau, rtol=0, atol=1e-6 * np.abs(fd_tau).max()
+    )
 
 
 def test_delta_e_gradient_from_the_jacobian():
@@ -162,28 +186,40 @@ def test_delta_e_gradient_from_the_jacobian():
     grad = delta_e_gradient(sens.release_state[0], ORBIT) @ sens.jacobian[0]
 
     def energy(th, ts):
-        return delta_e(hill_arc.hill_release_states([th], [[ts]], v0, tau, t_final, OMEGA)[0], ORBIT)
+        return delta_e(
+            hill_arc.hill_release_states([th], [[ts]], v0, tau, t_final, OMEGA)[0], ORBIT
+        )
 
-    fd = [(energy(theta0 + 1e-6, switches[0]) - energy(theta0 - 1e-6, switches[0])) / 2e-6,
-          (energy(theta0, switches[0] + 1e-3) - energy(theta0, switches[0] - 1e-3)) / 2e-3]
+    fd = [
+        (energy(theta0 + 1e-6, switches[0]) - energy(theta0 - 1e-6, switches[0])) / 2e-6,
+        (energy(theta0, switches[0] + 1e-3) - energy(theta0, switches[0] - 1e-3)) / 2e-3,
+    ]
     np.testing.assert_allclose(grad, fd, rtol=1e-6)
 
 
 def reference_metrics(theta0, switches, v0, tau, t_final):
     """Extremes of one plan on solve_ivp's dense output: dense samples, then brentq on d(r^2)/dt and
-    d(r_dot)/dt between samples where they change sign."""
-    arcs, starts, sols = integrate_plan(theta0, switches, v0, tau, t_final, OMEGA, model="hill", rtol=REF_RTOL,
-                                        atol=REF_ATOL)
+    d(r_dot)/dt between samples where they change sign.
+    """
+    arcs, starts, sols = integrate_plan(
+        theta0, switches, v0, tau, t_final, OMEGA, model="hill", rtol=REF_RTOL, atol=REF_ATOL
+    )
 
     def r_rdot(t, sol):
         x = sol(t)
         return x[0] * x[2] + x[1] * x[3]
 
-    def r_rddot(t, sol):   # r d(r_dot)/dt = |v|^2 + r.a - r_dot^2
+    def r_rddot(t, sol):  # r d(r_dot)/dt = |v|^2 + r.a - r_dot^2
         x = sol(t)
         a = hill_rhs(x, tau, OMEGA)[2:]
         r2 = x[0] ** 2 + x[1] ** 2
-        return x[2] ** 2 + x[3] ** 2 + x[0] * a[0] + x[1] * a[1] - (x[0] * x[2] + x[1] * x[3]) ** 2 / r2
+        return (
+            x[2] ** 2
+            + x[3] ** 2
+            + x[0] * a[0]
+            + x[1] * a[1]
+            - (x[0] * x[2] + x[1] * x[3]) ** 2 / r2
+        )
 
     r_max, r_min, reel = 0.0, math.inf, (-math.inf, 0.0, 0.0)
     for arc, sol in zip(arcs, sols):
@@ -202,8 +238,14 @@ def reference_metrics(theta0, switches, v0, tau, t_final):
             speed = -(x[0] * x[2] + x[1] * x[3]) / r
             if speed > reel[0]:
                 reel = (speed, tc, r)
-    return {"release_state": starts[-1], "max_tension_r": r_max, "min_separation_under_tension": r_min,
-            "max_reel_in_speed": max(reel[0], 0.0), "peak_reel_in_time": reel[1], "peak_reel_in_radius": reel[2]}
+    return {
+        "release_state": starts[-1],
+        "max_tension_r": r_max,
+        "min_separation_under_tension": r_min,
+        "max_reel_in_speed": max(reel[0], 0.0),
+        "peak_reel_in_time": reel[1],
+        "peak_reel_in_radius": reel[2],
+    }
 
 
 ISSUE_CASE = {"v0": 4.419, "tau": 9.002, "t_final": 4143.7, "switches": [2185.6]}
@@ -212,12 +254,21 @@ ISSUE_CASE = {"v0": 4.419, "tau": 9.002, "t_final": 4143.7, "switches": [2185.6]
 ISSUE_THETA0 = -2.0944
 
 
-@pytest.mark.parametrize("theta0, switches, v0, tau, t_final", [
-    (ISSUE_THETA0, ISSUE_CASE["switches"], ISSUE_CASE["v0"], ISSUE_CASE["tau"], ISSUE_CASE["t_final"]),
-    (0.3, [2800.0], 10.0, 2.0, 3600.0),
-    (-2.9, [900.0, 1700.0, 3300.0], 10.0, 2.0, 3600.0),
-    (-3.0, [1500.0], 10.0, 5.0, 5400.0),   # a long tension arc: several shuttle oscillations
-])
+@pytest.mark.parametrize(
+    "theta0, switches, v0, tau, t_final",
+    [
+        (
+            ISSUE_THETA0,
+            ISSUE_CASE["switches"],
+            ISSUE_CASE["v0"],
+            ISSUE_CASE["tau"],
+            ISSUE_CASE["t_final"],
+        ),
+        (0.3, [2800.0], 10.0, 2.0, 3600.0),
+        (-2.9, [900.0, 1700.0, 3300.0], 10.0, 2.0, 3600.0),
+        (-3.0, [1500.0], 10.0, 5.0, 5400.0),  # a long tension arc: several shuttle oscillations
+    ],
+)
 def test_extremes_match_dense_solve_ivp_with_brentq(theta0, switches, v0, tau, t_final):
     m = hill_arc.hill_plan_metrics([theta0], [switches], v0, tau, t_final, ORBIT)
     ref = reference_metrics(theta0, switches, v0, tau, t_final)
@@ -231,9 +282,13 @@ def test_extremes_match_dense_solve_ivp_with_brentq(theta0, switches, v0, tau, t
 def test_issue_case_sampled_estimate_was_off():
     """The case of issue 13: the 2001-sample estimate was off by ~1e-4 relative, the root-found one is not."""
     c = ISSUE_CASE
-    m = hill_arc.hill_plan_metrics([ISSUE_THETA0], [c["switches"]], c["v0"], c["tau"], c["t_final"], ORBIT)
+    m = hill_arc.hill_plan_metrics(
+        [ISSUE_THETA0], [c["switches"]], c["v0"], c["tau"], c["t_final"], ORBIT
+    )
     ref = reference_metrics(ISSUE_THETA0, c["switches"], c["v0"], c["tau"], c["t_final"])
-    arcs, _, sols = integrate_plan(ISSUE_THETA0, c["switches"], c["v0"], c["tau"], c["t_final"], OMEGA, model="hill")
+    arcs, _, sols = integrate_plan(
+        ISSUE_THETA0, c["switches"], c["v0"], c["tau"], c["t_final"], OMEGA, model="hill"
+    )
     arc, sol = arcs[1], sols[1]
     x = sol(np.linspace(arc.t_start, arc.t_end, 2001))
     sampled = np.max(-(x[0] * x[2] + x[1] * x[3]) / np.hypot(x[0], x[1]))
@@ -241,26 +296,44 @@ def test_issue_case_sampled_estimate_was_off():
     assert abs(m["max_reel_in_speed"][0] / ref["max_reel_in_speed"] - 1.0) < 1e-10
 
 
-@pytest.mark.parametrize("tau, t_final", [(2.0, 1800.0), (2.0, 3600.0), (5.0, 3600.0), (10.0, 5400.0)])
+@pytest.mark.parametrize(
+    "tau, t_final", [(2.0, 1800.0), (2.0, 3600.0), (5.0, 3600.0), (10.0, 5400.0)]
+)
 def test_paper_optima_re_evaluated_in_hill_match_solve_ivp(tau, t_final):
     ev = plan(LoftingProblem(v0=10.0, tau_max=tau, t_final=t_final)).evaluation
-    hill = hill_arc.hill_plan_metrics([ev.theta0], [list(ev.switch_times)], 10.0, tau, t_final, ORBIT)
-    ref = integrate_plan(ev.theta0, ev.switch_times, 10.0, tau, t_final, OMEGA, model="hill", rtol=REF_RTOL,
-                         atol=REF_ATOL)[1][-1]
+    hill = hill_arc.hill_plan_metrics(
+        [ev.theta0], [list(ev.switch_times)], 10.0, tau, t_final, ORBIT
+    )
+    ref = integrate_plan(
+        ev.theta0,
+        ev.switch_times,
+        10.0,
+        tau,
+        t_final,
+        OMEGA,
+        model="hill",
+        rtol=REF_RTOL,
+        atol=REF_ATOL,
+    )[1][-1]
     assert hill["delta_e"][0] == pytest.approx(delta_e(ref, ORBIT), rel=1e-10)
-    assert hill["delta_e"][0] != pytest.approx(ev.delta_e, rel=1e-6)   # a different model
+    assert hill["delta_e"][0] != pytest.approx(ev.delta_e, rel=1e-6)  # a different model
 
 
 def test_batch_rows_are_independent_plans_and_keys_mirror_plan_metrics():
-    theta0, switches = [0.3, -2.9, 1.0], [[900.0, 1700.0, 3300.0], [1000.0, 1800.0, 3400.0], [3600.0] * 3]
+    theta0, switches = (
+        [0.3, -2.9, 1.0],
+        [[900.0, 1700.0, 3300.0], [1000.0, 1800.0, 3400.0], [3600.0] * 3],
+    )
     batch = hill_arc.hill_plan_metrics(theta0, switches, 10.0, 2.0, 3600.0, ORBIT)
     assert batch.keys() == plan_metrics(theta0, switches, 10.0, 2.0, 3600.0, ORBIT).keys()
     for j in range(3):
         one = hill_arc.hill_plan_metrics([theta0[j]], [switches[j]], 10.0, 2.0, 3600.0, ORBIT)
         for key, value in batch.items():
             np.testing.assert_array_equal(value[j], one[key][0], err_msg=key)
-    np.testing.assert_array_equal(batch["release_state"],
-                                  hill_arc.hill_release_states(theta0, switches, 10.0, 2.0, 3600.0, OMEGA))
+    np.testing.assert_array_equal(
+        batch["release_state"],
+        hill_arc.hill_release_states(theta0, switches, 10.0, 2.0, 3600.0, OMEGA),
+    )
     # No tension before release (a zero-length tension arc at T_f): the same numbers as the paper's model.
     free = plan_metrics([1.0], [[3600.0] * 3], 10.0, 2.0, 3600.0, ORBIT)
     for key, value in free.items():
@@ -271,20 +344,27 @@ def test_evaluate_hill_uses_the_compiled_path():
     ev = evaluate(-2.93, [3359.0], v0=10.0, tau_max=5.0, t_final=3600.0, model="hill")
     m = hill_arc.hill_plan_metrics([-2.93], [[3359.0]], 10.0, 5.0, 3600.0, ORBIT)
     assert ev.delta_e == m["delta_e"][0] and ev.max_reel_in_speed == m["max_reel_in_speed"][0]
-    assert ev.time_under_tension == sum(a.t_end - a.t_start for a in arc_schedule([3359.0], 3600.0) if a.tension)
+    assert ev.time_under_tension == sum(
+        a.t_end - a.t_start for a in arc_schedule([3359.0], 3600.0) if a.tension
+    )
 
 
 def test_importing_evaluation_does_not_import_scipy_integrate():
     code = "import sys, tether_planner.evaluation; print('scipy.integrate' in sys.modules)"
-    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    out = subprocess.run(
+        [sys.executable, "-c", code], capture_output=True, text=True, check=True
+    ).stdout
     assert out.strip() == "False"
 
 
 def test_a_tension_arc_collapsing_onto_the_orbiter_fails_within_max_steps():
     """Pulled from 1 m at rest, the payload falls through r = 0 again and again (the tension's direction
-    flips there): the arc fails after MAX_STEPS steps, like a plan through the orbiter, instead of running on."""
+    flips there): the arc fails after MAX_STEPS steps, like a plan through the orbiter, instead of running on.
+    """
     with pytest.raises(ArithmeticError, match="MAX_STEPS"):
         hill_arc.propagate_hill_tension([[1.0, 0.5, 0.0, 0.0]], [1000.0], 10.0, OMEGA)
     # In a plan: NaN, the other rows of the batch unaffected.
-    release = hill_arc.hill_release_states([0.0, 0.3], [[10.0], [1000.0]], 0.01, 10.0, 1000.0, OMEGA)
+    release = hill_arc.hill_release_states(
+        [0.0, 0.3], [[10.0], [1000.0]], 0.01, 10.0, 1000.0, OMEGA
+    )
     assert np.isnan(release[0]).all() and np.isfinite(release[1]).all()

@@ -19,8 +19,14 @@ OMEGA = ORBIT.omega
 def eq3(x, tau, omega):
     """Eq. 3 transcribed here independently."""
     r = math.hypot(x[0], x[1])
-    return np.array([x[2], x[3], 2 * omega * x[3] + 3 * omega**2 * x[0] - x[0] / r * tau,
-                     -2 * omega * x[2] - x[1] / r * tau])
+    return np.array(
+        [
+            x[2],
+            x[3],
+            2 * omega * x[3] + 3 * omega**2 * x[0] - x[0] / r * tau,
+            -2 * omega * x[2] - x[1] / r * tau,
+        ]
+    )
 
 
 @pytest.mark.parametrize("x", [[3.0, 4.0, 1.0, -2.0], [-1e4, 2e3, 30.0, 5.0]])
@@ -29,9 +35,10 @@ def test_hill_rhs_is_eq3_and_splits_into_the_arc_models(x):
     np.testing.assert_allclose(hill_rhs(x, 2.0, OMEGA), eq3(x, 2.0, OMEGA), rtol=1e-14)
     np.testing.assert_allclose(hill_rhs(x, 0.0, OMEGA), free_arc_rhs(x, OMEGA), rtol=1e-14)
     # The paper's tension model is Eq. 3 minus the gravity gradient (2 Omega^2 rho, -Omega^2 eta).
-    gradient = np.array([0.0, 0.0, 2 * OMEGA**2 * x[0], -OMEGA**2 * x[1]])
-    np.testing.assert_allclose(hill_rhs(x, 2.0, OMEGA) - tension_arc_rhs(x, 2.0, OMEGA), gradient,
-                               rtol=1e-9, atol=1e-15)
+    gradient = np.array([0.0, 0.0, 2 * OMEGA**2 * x[0], -(OMEGA**2) * x[1]])
+    np.testing.assert_allclose(
+        hill_rhs(x, 2.0, OMEGA) - tension_arc_rhs(x, 2.0, OMEGA), gradient, rtol=1e-9, atol=1e-15
+    )
 
 
 def test_free_arcs_agree_between_models():
@@ -65,13 +72,15 @@ def test_report_paper_model_drift_from_full_hill_model(t_final):
     bound_v = 2.0 * (2.0 * OMEGA**2 * paper.max_tether_length * t_tension)
     bound_r = bound_v * t_tension / 2.0
     d_e = hill.delta_e - paper.delta_e
-    print(f"\npaper vs Hill over T_f={t_final:g} s, T_sw={t_sw:.2f} s (tension {t_tension:.1f} s), "
-          f"max r {paper.max_tether_length:.0f} m:\n"
-          f"  release position difference {np.hypot(dx[0], dx[1]):.3f} m (bound {bound_r:.0f} m)\n"
-          f"  release velocity difference {np.hypot(dx[2], dx[3]):.4f} m/s (bound {bound_v:.2f} m/s), "
-          f"release speed {paper.release_speed:.2f} m/s\n"
-          f"  Delta E paper {paper.delta_e:.1f} J/kg, Hill {hill.delta_e:.1f} J/kg, "
-          f"difference {d_e:.2f} J/kg ({d_e / paper.delta_e:.2e} relative)")
+    print(
+        f"\npaper vs Hill over T_f={t_final:g} s, T_sw={t_sw:.2f} s (tension {t_tension:.1f} s), "
+        f"max r {paper.max_tether_length:.0f} m:\n"
+        f"  release position difference {np.hypot(dx[0], dx[1]):.3f} m (bound {bound_r:.0f} m)\n"
+        f"  release velocity difference {np.hypot(dx[2], dx[3]):.4f} m/s (bound {bound_v:.2f} m/s), "
+        f"release speed {paper.release_speed:.2f} m/s\n"
+        f"  Delta E paper {paper.delta_e:.1f} J/kg, Hill {hill.delta_e:.1f} J/kg, "
+        f"difference {d_e:.2f} J/kg ({d_e / paper.delta_e:.2e} relative)"
+    )
     assert 0.0 < np.hypot(dx[0], dx[1]) <= bound_r
     assert 0.0 < np.hypot(dx[2], dx[3]) <= bound_v
     # Delta E responds to the velocity change mostly through V0 * d(eta_dot + Omega rho) (Eq. 25).
@@ -79,13 +88,17 @@ def test_report_paper_model_drift_from_full_hill_model(t_final):
 
 
 def test_integrate_plan_paper_model_release_matches_analytic():
-    _, starts, _ = integrate_plan(0.2, [3000.0], 10.0, 2.0, 3600.0, OMEGA, model="paper", atol=1e-12)
+    _, starts, _ = integrate_plan(
+        0.2, [3000.0], 10.0, 2.0, 3600.0, OMEGA, model="paper", atol=1e-12
+    )
     analytic = release_states([0.2], [[3000.0]], 10.0, 2.0, 3600.0, OMEGA)[0]
     np.testing.assert_allclose(starts[-1], analytic, rtol=0, atol=1e-9 * np.abs(analytic).max())
 
 
 def test_integrate_plan_zero_length_arc_keeps_the_state():
-    arcs, starts, sols = integrate_plan(0.0, [1000.0, 1000.0, 2000.0], 10.0, 2.0, 3000.0, OMEGA, model="hill")
+    arcs, starts, sols = integrate_plan(
+        0.0, [1000.0, 1000.0, 2000.0], 10.0, 2.0, 3000.0, OMEGA, model="hill"
+    )
     assert arcs[1].t_start == arcs[1].t_end
     assert np.array_equal(starts[1], starts[2])
     assert np.array_equal(np.asarray(sols[1](1000.0)), starts[1])

@@ -16,7 +16,9 @@ from tether_planner.optimizer import plan
 from tether_planner.problem import DEFAULT_KEEP_OUT_RADIUS, LoftingProblem, SideConditions
 
 V0 = 10.0
-PAPER_CASES = tuple((tau, 60.0 * minutes) for tau in (2.0, 5.0, 10.0) for minutes in (15, 30, 45, 60, 75, 90, 105))
+PAPER_CASES = tuple(
+    (tau, 60.0 * minutes) for tau in (2.0, 5.0, 10.0) for minutes in (15, 30, 45, 60, 75, 90, 105)
+)
 """The 21 paper cases: tau_max (m/s^2), T_f (s), v0 10 m/s, 90-min orbit."""
 
 PLANS = [
@@ -32,13 +34,17 @@ def central_gradient(model, z, steps):
     for i, h in enumerate(steps):
         e = np.zeros(z.size)
         e[i] = h
-        out[i] = (model.energy_gain((z + e)[None])[0] - model.energy_gain((z - e)[None])[0]) / (2.0 * h)
+        out[i] = (model.energy_gain((z + e)[None])[0] - model.energy_gain((z - e)[None])[0]) / (
+            2.0 * h
+        )
     return out
 
 
 @pytest.mark.parametrize("tau, t_final, z", PLANS)
 def test_hill_gradient_matches_central_differences(tau, t_final, z):
-    model = PlanModel(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2))
+    model = PlanModel(
+        LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2)
+    )
     z = np.array(z)
     assert model.exact_gradient
     value, grad = model.energy_gradient(z[None])
@@ -50,7 +56,9 @@ def test_hill_gradient_matches_central_differences(tau, t_final, z):
 @pytest.mark.parametrize("tau, t_final, z", PLANS[:2])
 def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
     """The Newton solver's Hessian from differences of exact gradients, against second differences of Delta E."""
-    model = PlanModel(LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2))
+    model = PlanModel(
+        LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2)
+    )
     z = np.array(z)
     f, grad, hess, _ = stencil_derivatives(model, 1.0, z[None])
     n, h = z.size, np.r_[1e-5, np.full(z.size - 1, 1e-6)]
@@ -80,19 +88,28 @@ def paper_and_hill_optima():
 def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill_optima):
     """On the 21 paper cases the Hill-model plan is worth at least what the paper-model plan delivers when
     flown in the Hill model (the truth model the winch flies) wherever that flight keeps out of the default
-    100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every Hill plan is OK."""
+    100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every Hill plan is OK.
+    """
     compared = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
         ev = paper.evaluation
-        flown = evaluate(ev.theta0, ev.switch_times, v0=V0, tau_max=tau, t_final=t_final, model="hill")
+        flown = evaluate(
+            ev.theta0, ev.switch_times, v0=V0, tau_max=tau, t_final=t_final, model="hill"
+        )
         assert hill.status == "OK", (tau, t_final, hill.message)
         assert hill.evaluation.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
         if flown.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS:
             compared += 1
             assert hill.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12), (tau, t_final)
         # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives them back.
-        again = evaluate(hill.evaluation.theta0, hill.evaluation.switch_times, v0=V0, tau_max=tau, t_final=t_final,
-                         model="hill")
+        again = evaluate(
+            hill.evaluation.theta0,
+            hill.evaluation.switch_times,
+            v0=V0,
+            tau_max=tau,
+            t_final=t_final,
+            model="hill",
+        )
         assert again.delta_e == pytest.approx(hill.evaluation.delta_e, rel=1e-12)
     assert compared >= 20
 
@@ -100,10 +117,14 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
 def test_hill_plans_are_certified_where_the_paper_plans_are(paper_and_hill_optima):
     """The certificate of a Hill plan uses the Hill costates (compiled transition matrices): where the
     paper-model single arc is certified in its model and no side condition is active at the Hill plan,
-    the Hill single arc is certified in the Hill model."""
+    the Hill single arc is certified in the Hill model.
+    """
     checked = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
-        if paper.certificate.get("pmp_certified") and not hill.certificate["pmp_side_conditions_active"]:
+        if (
+            paper.certificate.get("pmp_certified")
+            and not hill.certificate["pmp_side_conditions_active"]
+        ):
             checked += 1
             assert hill.certificate["pmp_certified"], (tau, t_final, hill.certificate)
     assert checked >= 10
@@ -117,22 +138,39 @@ def test_plan_json_says_which_model_made_it(model):
 
 def test_hill_auto_starts_from_every_structure():
     """With tension_arcs 'auto' the Hill refinement starts from each structure's paper-model plan and keeps
-    the best in the Hill model: never below the refinement of the paper-model choice alone."""
-    problem = LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs="auto", model="hill",
-                             side=SideConditions(max_tether_length=1.0e5))
+    the best in the Hill model: never below the refinement of the paper-model choice alone.
+    """
+    problem = LoftingProblem(
+        v0=V0,
+        tau_max=2.0,
+        t_final=1800.0,
+        tension_arcs="auto",
+        model="hill",
+        side=SideConditions(max_tether_length=1.0e5),
+    )
     sol = plan(problem)
     assert sol.status == "OK", sol.message
     assert "refined under the full Hill model from" in sol.message
-    paper = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs="auto",
-                                side=SideConditions(max_tether_length=1.0e5))).evaluation
-    flown = evaluate(paper.theta0, paper.switch_times, v0=V0, tau_max=2.0, t_final=1800.0, model="hill")
+    paper = plan(
+        LoftingProblem(
+            v0=V0,
+            tau_max=2.0,
+            t_final=1800.0,
+            tension_arcs="auto",
+            side=SideConditions(max_tether_length=1.0e5),
+        )
+    ).evaluation
+    flown = evaluate(
+        paper.theta0, paper.switch_times, v0=V0, tau_max=2.0, t_final=1800.0, model="hill"
+    )
     assert sol.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12)
     assert sol.evaluation.max_tether_length <= 1.0e5 * (1.0 + 1e-6)
 
 
 def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structures():
     """The Hill refinement's starts: the paper-model choice first, then the structures from the best paper
-    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no duplicates."""
+    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no duplicates.
+    """
     from tether_planner.optimize.decision import MIN_ARC_FRACTION
     from tether_planner.optimize.local import LocalResult
     from tether_planner.optimize.planning import _hill_starts
@@ -140,15 +178,24 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
 
     def outcome(z, value):
         z = np.array(z, dtype=float)
-        return StructureOutcome(z.size // 2, LocalResult(z, value, np.zeros(z.size), np.zeros((z.size, z.size)), 1,
-                                                         True, "", {}), "", 0.0)
+        return StructureOutcome(
+            z.size // 2,
+            LocalResult(z, value, np.zeros(z.size), np.zeros((z.size, z.size)), 1, True, "", {}),
+            "",
+            0.0,
+        )
 
     one = outcome([0.1, 0.9], 1.0e6)
     two = outcome([0.2, 0.3, 0.5, 0.8], 3.0e6)
-    collapsed = outcome([0.3, 0.2, 0.4, 0.4 + MIN_ARC_FRACTION, 0.6, 0.7], 2.0e6)   # arc 3 collapsed: a 2-arc plan
+    collapsed = outcome(
+        [0.3, 0.2, 0.4, 0.4 + MIN_ARC_FRACTION, 0.6, 0.7], 2.0e6
+    )  # arc 3 collapsed: a 2-arc plan
     problem = LoftingProblem(model="hill", tension_arcs="auto")
     starts = _hill_starts(problem, one, [one, two, collapsed])
-    assert list(starts) == [1, 2]   # the choice, then the best paper value (the 3-arc plan is a 2-arc one)
+    assert list(starts) == [
+        1,
+        2,
+    ]  # the choice, then the best paper value (the 3-arc plan is a 2-arc one)
     assert len(starts[1]) == 1 and len(starts[2]) == 2
     np.testing.assert_array_equal(starts[2][0], two.result.z)
     np.testing.assert_allclose(starts[2][1], [0.3, 0.2, 0.6, 0.7])

@@ -27,6 +27,7 @@ N_STATES = 300
 
 # --- scalar references (no code under test) ------------------------------------------------
 
+
 def ref_elements(r, rdot, h, tau):
     """(epsilon, alpha, beta, delta, m, 1 - m) of Eq. 12-14, trigonometric cubic roots."""
     eps = 0.5 * (rdot**2 + (h / r) ** 2) + tau * r
@@ -41,14 +42,17 @@ def ref_elements(r, rdot, h, tau):
 
 
 def ref_time(phi, el, tau):
-    """t - T_o (s) at phi in [0, pi]: beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored."""
+    """T - T_o (s) at phi in [0, pi]: beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored."""
     _, alpha, beta, delta, m, mc = el
     scale = math.sqrt(2.0) / math.sqrt(tau * (alpha - delta))
 
     def half(x):
         s, c2 = math.sin(x), math.cos(x) ** 2
         d2 = c2 + mc * s * s
-        return scale * (beta * s * elliprf(c2, d2, 1.0) + m * (beta - delta) * s**3 * elliprd(c2, 1.0, d2) / 3.0)
+        return scale * (
+            beta * s * elliprf(c2, d2, 1.0)
+            + m * (beta - delta) * s**3 * elliprd(c2, 1.0, d2) / 3.0
+        )
 
     period = 2.0 * half(0.5 * math.pi)
     return (period - half(math.pi - phi)) if phi > 0.5 * math.pi else half(phi), period
@@ -63,18 +67,22 @@ def ref_rate(phi, el, tau):
 
 
 def ref_phase(r, rdot, el, tau):
-    """phi in [0, pi) of a state, from the distances to both apses."""
+    """Phi in [0, pi) of a state, from the distances to both apses."""
     _, alpha, beta, delta, _, _ = el
     width = alpha - beta
     product = min(max(rdot**2 * r**2 / (2.0 * tau * (r - delta)), 0.0), 0.25 * width**2)
-    small = 2.0 * product / (width + math.sqrt(max(width**2 - 4.0 * product, 0.0))) if width > 0.0 else 0.0
+    small = (
+        2.0 * product / (width + math.sqrt(max(width**2 - 4.0 * product, 0.0)))
+        if width > 0.0
+        else 0.0
+    )
     d_peri, d_apo = (small, width - small) if r <= 0.5 * (alpha + beta) else (width - small, small)
     phi = math.atan2(math.sqrt(d_peri * (alpha - delta)), math.sqrt(d_apo * (beta - delta)))
     return math.pi - phi if rdot < 0.0 else phi
 
 
 def ref_solve(target, el, tau):
-    """phi in [0, pi] with t(phi) = target: Newton inside a bisection bracket, to rounding."""
+    """Phi in [0, pi] with t(phi) = target: Newton inside a bisection bracket, to rounding."""
     lo, hi = 0.0, math.pi
     period = ref_time(math.pi, el, tau)[1]
     phi = math.pi * target / period
@@ -93,7 +101,7 @@ def ref_solve(target, el, tau):
 
 
 def ref_angle(phi, el, h, tau):
-    """theta - theta_o at phi in [0, pi], Eq. 20 with the factor h (rad)."""
+    """Theta - theta_o at phi in [0, pi], Eq. 20 with the factor h (rad)."""
     _, alpha, beta, delta, m, mc = el
     n = delta * m / beta
     coef = math.sqrt(2.0) / (math.sqrt(tau * (alpha - delta)) * beta * delta)
@@ -102,7 +110,9 @@ def ref_angle(phi, el, h, tau):
         s, c2 = math.sin(x), math.cos(x) ** 2
         d2 = c2 + mc * s * s
         f = s * elliprf(c2, d2, 1.0)
-        return beta * f + (delta - beta) * (f + n / 3.0 * s**3 * elliprj(c2, d2, 1.0, 1.0 - n * s * s))
+        return beta * f + (delta - beta) * (
+            f + n / 3.0 * s**3 * elliprj(c2, d2, 1.0, 1.0 - n * s * s)
+        )
 
     k = elliprf(0.0, mc, 1.0)
     complete = beta * k + (delta - beta) * (k + n / 3.0 * elliprj(0.0, mc, 1.0, 1.0 - n))
@@ -124,15 +134,23 @@ def ref_tension(x, dt, tau, omega):
     revolutions = math.floor((t0 + dt) / period)
     target = min(max(t0 + dt - revolutions * period, 0.0), period)
     phi = ref_solve(target, el, tau)
-    theta = (math.atan2(py, px) - ref_angle(phi0, el, h, tau) + revolutions * ref_angle(math.pi, el, h, tau)
-             + ref_angle(phi, el, h, tau))
+    theta = (
+        math.atan2(py, px)
+        - ref_angle(phi0, el, h, tau)
+        + revolutions * ref_angle(math.pi, el, h, tau)
+        + ref_angle(phi, el, h, tau)
+    )
     d2 = math.cos(phi) ** 2 + mc * math.sin(phi) ** 2
     radius = (beta - m * delta * math.sin(phi) ** 2) / d2
     radial_speed = m * (beta - delta) * math.sin(2.0 * phi) / d2**2 / ref_rate(phi, el, tau)
     transverse = h / radius
     pos = np.array([radius * math.cos(theta), radius * math.sin(theta)])
-    vel = np.array([radial_speed * math.cos(theta) - transverse * math.sin(theta),
-                    radial_speed * math.sin(theta) + transverse * math.cos(theta)])
+    vel = np.array(
+        [
+            radial_speed * math.cos(theta) - transverse * math.sin(theta),
+            radial_speed * math.sin(theta) + transverse * math.cos(theta),
+        ]
+    )
     c, s = math.cos(-omega * dt), math.sin(-omega * dt)
     rot = np.array([[c, -s], [s, c]])
     p, v = rot @ pos, rot @ vel
@@ -143,16 +161,19 @@ def ref_cw(x, dt, omega):
     """Eq. 9's transition matrix times the state."""
     psi = omega * dt
     s, c = math.sin(psi), math.cos(psi)
-    phi = np.array([
-        [4.0 - 3.0 * c, 0.0, s / omega, 2.0 * (1.0 - c) / omega],
-        [6.0 * (s - psi), 1.0, 2.0 * (c - 1.0) / omega, (4.0 * s - 3.0 * psi) / omega],
-        [3.0 * omega * s, 0.0, c, 2.0 * s],
-        [6.0 * omega * (c - 1.0), 0.0, -2.0 * s, 4.0 * c - 3.0],
-    ])
+    phi = np.array(
+        [
+            [4.0 - 3.0 * c, 0.0, s / omega, 2.0 * (1.0 - c) / omega],
+            [6.0 * (s - psi), 1.0, 2.0 * (c - 1.0) / omega, (4.0 * s - 3.0 * psi) / omega],
+            [3.0 * omega * s, 0.0, c, 2.0 * s],
+            [6.0 * omega * (c - 1.0), 0.0, -2.0 * s, 4.0 * c - 3.0],
+        ]
+    )
     return phi @ np.asarray(x, dtype=float)
 
 
 # --- random cases --------------------------------------------------------------------------
+
 
 def random_states(seed, n=N_STATES):
     """Rotating-frame states, tau and omega over the planner's range (as test_tension_arc.arc_cases)."""
@@ -176,7 +197,9 @@ def test_tension_propagation_matches_scalar_reference(tau):
     for xi, dti, gi in zip(x, dt, got):
         want, el, _ = ref_tension(xi, float(dti), tau, omega)
         length, speed = el[1], math.sqrt(2.0 * el[0]) + omega * el[1]
-        err = max(np.abs(gi[:2] - want[:2]).max() / length, np.abs(gi[2:] - want[2:]).max() / speed)
+        err = max(
+            np.abs(gi[:2] - want[:2]).max() / length, np.abs(gi[2:] - want[2:]).max() / speed
+        )
         worst = max(worst, err)
     assert worst < TOL, worst
 

@@ -24,28 +24,30 @@ import threading
 import time
 
 import pytest
-
+from ros_helpers import LatchedCollector, RosSession, call_service, console_process, domain_id
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
-
-from ros_helpers import LatchedCollector, RosSession, call_service, console_process, domain_id
 
 pytestmark = pytest.mark.ros
 
 ETH_P_ALL = 0x0003
-DDS_PORT_BASE, DDS_DOMAIN_GAIN = 7400, 250   # RTPS well-known port mapping (PB, DG)
-LINK_HEADER = {1: 14, 772: 14}               # ARPHRD_ETHER, ARPHRD_LOOPBACK: 14-byte Ethernet header
-CAPTURE_AFTER_S = 1.0                        # keep capturing this long after the exchange (late discovery)
+DDS_PORT_BASE, DDS_DOMAIN_GAIN = 7400, 250  # RTPS well-known port mapping (PB, DG)
+LINK_HEADER = {1: 14, 772: 14}  # ARPHRD_ETHER, ARPHRD_LOOPBACK: 14-byte Ethernet header
+CAPTURE_AFTER_S = 1.0  # keep capturing this long after the exchange (late discovery)
 
 
 def rtps_domain(frame: bytes, link_type: int):
     """The DDS domain of an RTPS-over-UDP frame (from its destination port), else None."""
-    ip = frame[LINK_HEADER.get(link_type, 0):]
+    ip = frame[LINK_HEADER.get(link_type, 0) :]
     if len(ip) < 20:
         return None
     version = ip[0] >> 4
     if version == 4:
-        header, protocol, fragment = (ip[0] & 0x0F) * 4, ip[9], struct.unpack("!H", ip[6:8])[0] & 0x1FFF
+        header, protocol, fragment = (
+            (ip[0] & 0x0F) * 4,
+            ip[9],
+            struct.unpack("!H", ip[6:8])[0] & 0x1FFF,
+        )
         if fragment:  # a later fragment has no UDP header
             return None
     elif version == 6:
@@ -99,17 +101,30 @@ def test_dds_traffic_stays_on_loopback():
     domain = domain_id()
     capture = open_capture(domain)
     try:
-        with console_process("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger,
-                             args=["--ros-args", "-p", "t_final:=600.0", "-p", "profile_rate:=0.05"]):
+        with console_process(
+            "planner_node",
+            "tether_planner.nodes.planner_node",
+            "/tether_planner/plan",
+            Trigger,
+            args=["--ros-args", "-p", "t_final:=600.0", "-p", "profile_rate:=0.05"],
+        ):
             with RosSession() as ros:
                 client = ros.node("loopback_client")
-                profile = LatchedCollector(client, JointTrajectory, "/tether_planner/winch_profile")
+                profile = LatchedCollector(
+                    client, JointTrajectory, "/tether_planner/winch_profile"
+                )
                 assert call_service(client, Trigger, "/tether_planner/plan", timeout=60.0).success
                 profile.wait(timeout=30.0)
-                time.sleep(CAPTURE_AFTER_S)  # periodic discovery announcements keep flowing meanwhile
+                time.sleep(
+                    CAPTURE_AFTER_S
+                )  # periodic discovery announcements keep flowing meanwhile
     finally:
         counts = capture.stop()
     print(f"RTPS frames of domain {domain} per interface: {counts}")
-    assert counts.get("lo", 0) > 0, f"the capture saw no RTPS on lo, so it proves nothing: {counts}"
+    assert counts.get("lo", 0) > 0, (
+        f"the capture saw no RTPS on lo, so it proves nothing: {counts}"
+    )
     elsewhere = {name: n for name, n in counts.items() if name != "lo"}
-    assert not elsewhere, f"RTPS frames of domain {domain} left the loopback interface: {elsewhere}"
+    assert not elsewhere, (
+        f"RTPS frames of domain {domain} left the loopback interface: {elsewhere}"
+    )

@@ -6,7 +6,6 @@ from decimal import ROUND_HALF_EVEN, Decimal
 
 import numpy as np
 import pytest
-
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from geometry_msgs.msg import Point, Pose, PoseStamped, Quaternion
@@ -19,13 +18,29 @@ from msg_adapters import time as mt
 from msg_adapters.cdr import same_message
 from msg_adapters.payload_path import from_path, serialize_path, to_path
 from msg_adapters.plan_report import STATUS_NAME, from_diagnostic_array, to_diagnostic_array
-from msg_adapters.plan_response import compact_json, error_for_status, error_message, parse_response, success_message
-from msg_adapters.winch_profile import (from_joint_trajectory, serialize_joint_trajectory, setpoint_to_joint_state,
-                                        to_joint_trajectory)
+from msg_adapters.plan_response import (
+    compact_json,
+    error_for_status,
+    error_message,
+    parse_response,
+    success_message,
+)
+from msg_adapters.winch_profile import (
+    from_joint_trajectory,
+    serialize_joint_trajectory,
+    setpoint_to_joint_state,
+    to_joint_trajectory,
+)
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
-from tether_planner.winch_profile import PayloadPath, WinchProfile, build_winch_profile, reduced_mass, sample_plan
+from tether_planner.winch_profile import (
+    PayloadPath,
+    WinchProfile,
+    build_winch_profile,
+    reduced_mass,
+    sample_plan,
+)
 
 pytestmark = pytest.mark.ros
 
@@ -37,7 +52,14 @@ def _exact_ns(seconds: float) -> int:
 
 # ---- time -------------------------------------------------------------------
 
-STAMPS_NS = [0, 1, 999_999_999, 1_000_000_000, 1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
+STAMPS_NS = [
+    0,
+    1,
+    999_999_999,
+    1_000_000_000,
+    1_700_000_000_123_456_789,
+    (2**31 - 1) * 10**9 + 999_999_999,
+]
 
 
 @pytest.mark.parametrize("ns", STAMPS_NS)
@@ -62,15 +84,29 @@ def test_negative_duration_convention():
     assert mt.duration_to_seconds(msg) == -0.25
 
 
-@pytest.mark.parametrize("seconds", [1e9 + 0.123456789, 1_700_000_000.5, 0.1, 2.0 / 3.0, 3599.999999999,
-                                     123456.000000001, 2**31 - 1 + 0.999999999])
+@pytest.mark.parametrize(
+    "seconds",
+    [
+        1e9 + 0.123456789,
+        1_700_000_000.5,
+        0.1,
+        2.0 / 3.0,
+        3599.999999999,
+        123456.000000001,
+        2**31 - 1 + 0.999999999,
+    ],
+)
 def test_seconds_to_ns_rounds_exactly(seconds):
     assert mt.seconds_to_ns(seconds) == _exact_ns(seconds)
     # Back to float: the float nearest to the exact ns value.
-    assert mt.ns_to_seconds(mt.seconds_to_ns(seconds)) == float(Decimal(_exact_ns(seconds)) / Decimal(10**9))
+    assert mt.ns_to_seconds(mt.seconds_to_ns(seconds)) == float(
+        Decimal(_exact_ns(seconds)) / Decimal(10**9)
+    )
 
 
-@pytest.mark.parametrize("seconds", [1e9 + 0.123456789, 1_700_000_000.5, 4.6e6 + 1e-3, 2**31 - 1.5])
+@pytest.mark.parametrize(
+    "seconds", [1e9 + 0.123456789, 1_700_000_000.5, 4.6e6 + 1e-3, 2**31 - 1.5]
+)
 def test_float_seconds_round_trip_where_float_is_coarser_than_ns(seconds):
     # Above ~4.5e6 s a float's spacing exceeds 1 ns, so no information is lost.
     assert mt.time_to_seconds(mt.time_from_seconds(seconds)) == seconds
@@ -86,7 +122,16 @@ def test_seconds_to_ns_rejects_non_numbers(bad):
 def _near_ties():
     """Floats whose exact value times 1e9 is at or next to a half nanosecond, at several magnitudes."""
     out = []
-    for whole_ns in (0, 1, 2, 7, 999_999_999, 3_599_999_999_999, 86_400 * 10**9, 4_500_000 * 10**9):
+    for whole_ns in (
+        0,
+        1,
+        2,
+        7,
+        999_999_999,
+        3_599_999_999_999,
+        86_400 * 10**9,
+        4_500_000 * 10**9,
+    ):
         center = (whole_ns + 0.5) / 1e9
         out += [center, np.nextafter(center, 0.0), np.nextafter(center, 1e30), whole_ns / 1e9]
     return out
@@ -94,9 +139,27 @@ def _near_ties():
 
 def test_seconds_to_ns_array_equals_the_exact_rounding():
     rng = np.random.default_rng(7)
-    values = np.concatenate([rng.uniform(0, 1, 200), rng.uniform(0, 86_400, 200), rng.uniform(-3e9, 3e9, 200),
-                             np.arange(0, 3600, 0.7), -np.asarray(_near_ties()), _near_ties(),
-                             [0.0, -0.0, 1e-12, 0.5e-9, 1.5e-9, 2.5e-9, 2.0**32, -(2.0**32), 2**31 - 1 + 0.999999999]])
+    values = np.concatenate(
+        [
+            rng.uniform(0, 1, 200),
+            rng.uniform(0, 86_400, 200),
+            rng.uniform(-3e9, 3e9, 200),
+            np.arange(0, 3600, 0.7),
+            -np.asarray(_near_ties()),
+            _near_ties(),
+            [
+                0.0,
+                -0.0,
+                1e-12,
+                0.5e-9,
+                1.5e-9,
+                2.5e-9,
+                2.0**32,
+                -(2.0**32),
+                2**31 - 1 + 0.999999999,
+            ],
+        ]
+    )
     got = mt.seconds_to_ns_array(values)
     assert got.dtype == np.int64
     assert got.tolist() == [_exact_ns(x) for x in values.tolist()]
@@ -112,11 +175,14 @@ def test_seconds_to_ns_array_rejects_non_finite_and_huge(bad):
 def test_split_ns_array_equals_the_scalar_messages():
     ns = [0, 1, 999_999_999, 10**9, 1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
     sec, nanosec = mt.split_ns_array(np.array(ns), "time")
-    assert list(zip(sec.tolist(), nanosec.tolist())) == [(m.sec, m.nanosec) for m in map(mt.time_from_ns, ns)]
+    assert list(zip(sec.tolist(), nanosec.tolist())) == [
+        (m.sec, m.nanosec) for m in map(mt.time_from_ns, ns)
+    ]
     durations = [-1, -250_000_000, -(2**31) * 10**9, *ns]
     sec, nanosec = mt.split_ns_array(np.array(durations), "duration")
-    assert list(zip(sec.tolist(), nanosec.tolist())) == [(m.sec, m.nanosec)
-                                                         for m in map(mt.duration_from_ns, durations)]
+    assert list(zip(sec.tolist(), nanosec.tolist())) == [
+        (m.sec, m.nanosec) for m in map(mt.duration_from_ns, durations)
+    ]
     with pytest.raises(ValueError, match="a Time stamp must be >= 0 ns"):
         mt.split_ns_array(np.array([0, -1]), "time")
     with pytest.raises(ValueError, match="outside the message's int32 seconds range"):
@@ -133,6 +199,7 @@ def test_out_of_range_stamps_are_rejected():
 
 
 # ---- winch profile <-> JointTrajectory --------------------------------------
+
 
 @pytest.fixture(scope="module")
 def profile():
@@ -160,7 +227,9 @@ def test_profile_to_joint_trajectory_fields(profile):
 
 
 def test_profile_joint_trajectory_round_trip(profile):
-    back = from_joint_trajectory(to_joint_trajectory(profile, "tether_winch", "f"), profile.reduced_mass)
+    back = from_joint_trajectory(
+        to_joint_trajectory(profile, "tether_winch", "f"), profile.reduced_mass
+    )
     np.testing.assert_allclose(back.times, profile.times, rtol=0, atol=5e-10)
     for name in ("tether_length", "cable_rate", "cable_accel", "tension", "tau"):
         np.testing.assert_array_equal(getattr(back, name), getattr(profile, name), err_msg=name)
@@ -171,24 +240,34 @@ def test_profile_joint_trajectory_round_trip(profile):
 
 def test_zero_stamp_round_trip():
     t = np.array([0.0, 0.5, 1.0])
-    p = WinchProfile(times=t, tether_length=t, cable_rate=t + 1, cable_accel=-t, tension=2 * t, reduced_mass=3.0)
+    p = WinchProfile(
+        times=t, tether_length=t, cable_rate=t + 1, cable_accel=-t, tension=2 * t, reduced_mass=3.0
+    )
     msg = to_joint_trajectory(p, "j", "f")
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (0, 0)
     assert from_joint_trajectory(msg, 3.0, "j").ejection_time == 0.0
 
 
 def _point(t, n=1):
-    return JointTrajectoryPoint(positions=[1.0] * n, velocities=[1.0] * n, accelerations=[0.0] * n,
-                                effort=[1.0] * n, time_from_start=mt.duration_from_seconds(t))
+    return JointTrajectoryPoint(
+        positions=[1.0] * n,
+        velocities=[1.0] * n,
+        accelerations=[0.0] * n,
+        effort=[1.0] * n,
+        time_from_start=mt.duration_from_seconds(t),
+    )
 
 
-@pytest.mark.parametrize("names, points, joint, match", [
-    (["a"], [], "", "points must not be empty"),
-    (["a", "b"], [_point(0.0, 2)], "", "exactly one joint"),
-    (["a"], [_point(0.0)], "b", "joint 'b' is not in joint_names"),
-    (["a"], [JointTrajectoryPoint(positions=[1.0])], "", r"points\[0\] must have positions"),
-    (["a"], [_point(0.0), _point(0.0)], "", "strictly increasing"),
-])
+@pytest.mark.parametrize(
+    "names, points, joint, match",
+    [
+        (["a"], [], "", "points must not be empty"),
+        (["a", "b"], [_point(0.0, 2)], "", "exactly one joint"),
+        (["a"], [_point(0.0)], "b", "joint 'b' is not in joint_names"),
+        (["a"], [JointTrajectoryPoint(positions=[1.0])], "", r"points\[0\] must have positions"),
+        (["a"], [_point(0.0), _point(0.0)], "", "strictly increasing"),
+    ],
+)
 def test_bad_joint_trajectories_are_rejected(names, points, joint, match):
     msg = JointTrajectory(joint_names=names, points=points)
     with pytest.raises(ValueError, match=match):
@@ -196,10 +275,20 @@ def test_bad_joint_trajectories_are_rejected(names, points, joint, match):
 
 
 def test_two_joint_message_reads_the_named_joint():
-    p = JointTrajectoryPoint(positions=[1.0, 2.0], velocities=[3.0, 4.0], accelerations=[5.0, 6.0],
-                             effort=[7.0, 8.0], time_from_start=Duration(sec=0))
+    p = JointTrajectoryPoint(
+        positions=[1.0, 2.0],
+        velocities=[3.0, 4.0],
+        accelerations=[5.0, 6.0],
+        effort=[7.0, 8.0],
+        time_from_start=Duration(sec=0),
+    )
     back = from_joint_trajectory(JointTrajectory(joint_names=["x", "w"], points=[p]), 2.0, "w")
-    assert (back.tether_length[0], back.cable_rate[0], back.cable_accel[0], back.tension[0]) == (2, 4, 6, 8)
+    assert (back.tether_length[0], back.cable_rate[0], back.cable_accel[0], back.tension[0]) == (
+        2,
+        4,
+        6,
+        8,
+    )
 
 
 def test_setpoint_joint_state():
@@ -211,16 +300,22 @@ def test_setpoint_joint_state():
 
 # ---- payload path <-> nav_msgs/Path -------------------------------------------
 
+
 def test_payload_path_round_trip_and_stamps():
     t = np.array([0.0, 0.1, 1800.000000001, 3600.0])
-    path = PayloadPath(times=t, rho=[0.0, 1.5, -2.0, 3.25], eta=[0.0, -0.5, 7.0, 1e5], ejection_time=1.7e9 + 0.5)
+    path = PayloadPath(
+        times=t, rho=[0.0, 1.5, -2.0, 3.25], eta=[0.0, -0.5, 7.0, 1e5], ejection_time=1.7e9 + 0.5
+    )
     msg = to_path(path, "orbiter_lvlh")
     assert msg.header.frame_id == "orbiter_lvlh"
     start = mt.time_to_ns(msg.header.stamp)
     assert start == 1_700_000_000_500_000_000
-    assert [mt.time_to_ns(p.header.stamp) - start for p in msg.poses] == [_exact_ns(x) for x in t.tolist()]
+    assert [mt.time_to_ns(p.header.stamp) - start for p in msg.poses] == [
+        _exact_ns(x) for x in t.tolist()
+    ]
     assert [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in msg.poses] == list(
-        zip(path.rho.tolist(), path.eta.tolist(), [0.0] * 4))
+        zip(path.rho.tolist(), path.eta.tolist(), [0.0] * 4)
+    )
     assert all(p.pose.orientation.w == 1.0 for p in msg.poses)
     back = from_path(msg)
     np.testing.assert_allclose(back.times, t, rtol=0, atol=5e-10)
@@ -233,38 +328,64 @@ def test_payload_path_round_trip_and_stamps():
 
 #: (joint, frame): the string lengths put the first trajectory point and the first pose
 #: at both alignments (0 and 4 bytes past an 8-byte boundary); one is not ASCII, one empty.
-NAMES = [("tether_winch", "orbiter_lvlh"), ("j", "f"), ("joint_7", "abc"), ("winch_\u00e9", ""), ("jt", "frame_4")]
+NAMES = [
+    ("tether_winch", "orbiter_lvlh"),
+    ("j", "f"),
+    ("joint_7", "abc"),
+    ("winch_\u00e9", ""),
+    ("jt", "frame_4"),
+]
 
 
 @pytest.fixture(scope="module")
 def real_plan_samples():
     """The paper's case (60-min plan at 1 Hz, about 3600 samples), stamped off the epoch."""
-    return sample_plan(plan(LoftingProblem()), 1.0, reduced_mass(100.0, 1.0e5), ejection_time=1.7e9 + 0.25)
+    return sample_plan(
+        plan(LoftingProblem()), 1.0, reduced_mass(100.0, 1.0e5), ejection_time=1.7e9 + 0.25
+    )
 
 
 def reference_joint_trajectory(profile, joint, frame):
     """Independent reference: the message built field by field, one point at a time."""
-    points = [JointTrajectoryPoint(positions=[float(profile.tether_length[i])],
-                                   velocities=[float(profile.cable_rate[i])],
-                                   accelerations=[float(profile.cable_accel[i])], effort=[float(profile.tension[i])],
-                                   time_from_start=mt.duration_from_ns(_exact_ns(float(profile.times[i]))))
-              for i in range(profile.times.size)]
-    return JointTrajectory(header=Header(stamp=mt.time_from_ns(_exact_ns(profile.ejection_time)), frame_id=frame),
-                           joint_names=[joint], points=points)
+    points = [
+        JointTrajectoryPoint(
+            positions=[float(profile.tether_length[i])],
+            velocities=[float(profile.cable_rate[i])],
+            accelerations=[float(profile.cable_accel[i])],
+            effort=[float(profile.tension[i])],
+            time_from_start=mt.duration_from_ns(_exact_ns(float(profile.times[i]))),
+        )
+        for i in range(profile.times.size)
+    ]
+    return JointTrajectory(
+        header=Header(stamp=mt.time_from_ns(_exact_ns(profile.ejection_time)), frame_id=frame),
+        joint_names=[joint],
+        points=points,
+    )
 
 
 def reference_path(path, frame):
     """Independent reference: the message built field by field, one pose at a time."""
     start = _exact_ns(path.ejection_time)
-    poses = [PoseStamped(header=Header(stamp=mt.time_from_ns(start + _exact_ns(float(path.times[i]))), frame_id=frame),
-                         pose=Pose(position=Point(x=float(path.rho[i]), y=float(path.eta[i]), z=0.0),
-                                   orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0)))
-             for i in range(path.times.size)]
+    poses = [
+        PoseStamped(
+            header=Header(
+                stamp=mt.time_from_ns(start + _exact_ns(float(path.times[i]))), frame_id=frame
+            ),
+            pose=Pose(
+                position=Point(x=float(path.rho[i]), y=float(path.eta[i]), z=0.0),
+                orientation=Quaternion(x=0.0, y=0.0, z=0.0, w=1.0),
+            ),
+        )
+        for i in range(path.times.size)
+    ]
     return Path(header=Header(stamp=mt.time_from_ns(start), frame_id=frame), poses=poses)
 
 
 @pytest.mark.parametrize("joint, frame", NAMES)
-def test_serialized_joint_trajectory_is_the_message_built_field_by_field(real_plan_samples, joint, frame):
+def test_serialized_joint_trajectory_is_the_message_built_field_by_field(
+    real_plan_samples, joint, frame
+):
     profile = real_plan_samples[0]
     expected = reference_joint_trajectory(profile, joint, frame)
     data = serialize_joint_trajectory(profile, joint, frame)
@@ -288,18 +409,32 @@ def test_serialized_path_is_the_message_built_field_by_field(real_plan_samples, 
 def test_serialized_messages_of_short_and_zero_stamped_samples():
     for n in (1, 2, 3):
         t = np.arange(n) * 0.25
-        p = WinchProfile(times=t, tether_length=t, cable_rate=t + 1, cable_accel=-t, tension=2 * t, reduced_mass=3.0)
+        p = WinchProfile(
+            times=t,
+            tether_length=t,
+            cable_rate=t + 1,
+            cable_accel=-t,
+            tension=2 * t,
+            reduced_mass=3.0,
+        )
         q = PayloadPath(times=t, rho=t, eta=-t)
-        assert deserialize_message(serialize_joint_trajectory(p, "j", "f"), JointTrajectory) == \
-            reference_joint_trajectory(p, "j", "f")
-        assert deserialize_message(serialize_path(q, "frame_4"), Path) == reference_path(q, "frame_4")
+        assert deserialize_message(
+            serialize_joint_trajectory(p, "j", "f"), JointTrajectory
+        ) == reference_joint_trajectory(p, "j", "f")
+        assert deserialize_message(serialize_path(q, "frame_4"), Path) == reference_path(
+            q, "frame_4"
+        )
 
 
 def test_same_message_tells_other_messages_apart(real_plan_samples):
     profile, path = real_plan_samples
     other = build_winch_profile(plan(LoftingProblem(t_final=1800.0)), 1.0, profile.reduced_mass)
-    assert not same_message(to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(other, "j", "f"))
-    assert not same_message(to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(profile, "k", "f"))
+    assert not same_message(
+        to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(other, "j", "f")
+    )
+    assert not same_message(
+        to_joint_trajectory(profile, "j", "f"), serialize_joint_trajectory(profile, "k", "f")
+    )
     assert not same_message(to_path(path, "f"), serialize_path(path, "g"))
 
 
@@ -314,6 +449,7 @@ def test_serialized_messages_refuse_out_of_range_stamps():
 
 # ---- plan report <-> DiagnosticArray -----------------------------------------
 
+
 @pytest.fixture(scope="module")
 def plan_json():
     return plan(LoftingProblem(t_final=1800.0)).to_json_dict()
@@ -324,7 +460,11 @@ def test_plan_report_round_trip(plan_json):
     msg = to_diagnostic_array(values, "tether_winch", 1.7e9)
     assert len(msg.status) == 1
     status = msg.status[0]
-    assert (status.name, status.hardware_id, status.message) == (STATUS_NAME, "tether_winch", plan_json["message"])
+    assert (status.name, status.hardware_id, status.message) == (
+        STATUS_NAME,
+        "tether_winch",
+        plan_json["message"],
+    )
     assert status.level == DiagnosticStatus.OK
     raw = {kv.key: kv.value for kv in status.values}
     assert raw["model"] == "paper" and raw["apogee_radius_m"] == "null"
@@ -334,10 +474,20 @@ def test_plan_report_round_trip(plan_json):
     assert back == values  # floats survive json.dumps/loads exactly (repr round trip)
 
 
-@pytest.mark.parametrize("change", [{"local_optimum": False}, {"status": "INFEASIBLE"}, {"model_valid": False},
-                                    {"pmp_certified": False}])
+@pytest.mark.parametrize(
+    "change",
+    [
+        {"local_optimum": False},
+        {"status": "INFEASIBLE"},
+        {"model_valid": False},
+        {"pmp_certified": False},
+    ],
+)
 def test_plan_report_warns_when_not_certified(plan_json, change):
-    assert to_diagnostic_array(dict(plan_json, **change), "j", 0.0).status[0].level == DiagnosticStatus.WARN
+    assert (
+        to_diagnostic_array(dict(plan_json, **change), "j", 0.0).status[0].level
+        == DiagnosticStatus.WARN
+    )
 
 
 def test_plan_report_needs_its_status():
@@ -347,12 +497,15 @@ def test_plan_report_needs_its_status():
 
 # ---- service response ----------------------------------------------------------
 
+
 def test_success_response_round_trip(plan_json):
     text = success_message(plan_json, "id-1")
     assert " " not in text.replace(plan_json["message"], "")
     assert json.loads(text) == dict(plan_json, plan_id="id-1")
     parsed = parse_response(True, text)
-    assert parsed.success and parsed.plan == dict(plan_json, plan_id="id-1") and parsed.error is None
+    assert (
+        parsed.success and parsed.plan == dict(plan_json, plan_id="id-1") and parsed.error is None
+    )
     assert parsed.message == plan_json["message"]
 
 
@@ -374,4 +527,8 @@ def test_response_errors():
     with pytest.raises(ValueError):
         compact_json({"x": math.nan})
     assert [error_for_status(s) for s in ("OK", "INFEASIBLE", "NOT_CONVERGED", "??")] == [
-        None, "INFEASIBLE", "NOT_CONVERGED", "NOT_CONVERGED"]
+        None,
+        "INFEASIBLE",
+        "NOT_CONVERGED",
+        "NOT_CONVERGED",
+    ]

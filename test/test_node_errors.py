@@ -30,12 +30,19 @@ def call_plan(ros):
     return response.success, json.loads(response.message)
 
 
-@pytest.mark.parametrize("exc, code, text", [
-    (NumericalFailure("adjoint integration failed"), "NOT_CONVERGED", "adjoint integration"),
-    (InvalidProblem("v0 must be in [0.01, 1000], got 5000.0"), "INVALID_PARAMETERS", "v0 must"),
-    (RuntimeError("a bug"), "NOT_CONVERGED", "internal error: RuntimeError: a bug"),
-    (KeyError("missing"), "NOT_CONVERGED", "internal error: KeyError"),
-])
+@pytest.mark.parametrize(
+    "exc, code, text",
+    [
+        (NumericalFailure("adjoint integration failed"), "NOT_CONVERGED", "adjoint integration"),
+        (
+            InvalidProblem("v0 must be in [0.01, 1000], got 5000.0"),
+            "INVALID_PARAMETERS",
+            "v0 must",
+        ),
+        (RuntimeError("a bug"), "NOT_CONVERGED", "internal error: RuntimeError: a bug"),
+        (KeyError("missing"), "NOT_CONVERGED", "internal error: KeyError"),
+    ],
+)
 def test_errors_map_to_codes_and_the_node_survives(session, monkeypatch, exc, code, text):
     def failing_plan(problem, should_stop=None):
         raise exc
@@ -44,5 +51,5 @@ def test_errors_map_to_codes_and_the_node_survives(session, monkeypatch, exc, co
     ok, body = call_plan(session)
     assert not ok and body["error"] == code and text in body["message"]
     monkeypatch.undo()
-    ok, body = call_plan(session)   # the same node plans again
+    ok, body = call_plan(session)  # the same node plans again
     assert ok and body["status"] == "OK"

@@ -29,8 +29,11 @@ ROUNDING = 1e-12
 def solve(v0, tau, t_final, objective="loft", **side):
     """The plan of the paper's problem (no keep-out sphere unless asked) with the given side conditions."""
     side.setdefault("keep_out_radius", 0.0)
-    return plan(LoftingProblem(v0=v0, tau_max=tau, t_final=t_final, objective=objective,
-                               side=SideConditions(**side)))
+    return plan(
+        LoftingProblem(
+            v0=v0, tau_max=tau, t_final=t_final, objective=objective, side=SideConditions(**side)
+        )
+    )
 
 
 def delta_e_at(sol, params):
@@ -45,12 +48,15 @@ def optimum_params(sol):
 
 def steps(sol):
     """Independent perturbation sizes: 1 mrad in theta0, 1 % of the time under tension in each t_i."""
-    return np.r_[1e-3, np.full(len(sol.evaluation.switch_times), 1e-2 * sol.evaluation.time_under_tension)]
+    return np.r_[
+        1e-3, np.full(len(sol.evaluation.switch_times), 1e-2 * sol.evaluation.time_under_tension)
+    ]
 
 
 def fd_steps(sol):
     """Difference steps, a tenth of the perturbations: near the perishuttle pass Delta E's
-    curvature changes within a second of T_sw, so larger steps bias the cross derivative."""
+    curvature changes within a second of T_sw, so larger steps bias the cross derivative.
+    """
     return 0.1 * steps(sol)
 
 
@@ -62,8 +68,12 @@ def central_hessian(f, x, h):
     for i in range(n):
         hess[i, i] = (f(x + eye[i]) - 2 * f0 + f(x - eye[i])) / h[i] ** 2
         for j in range(i + 1, n):
-            hess[i, j] = hess[j, i] = (f(x + eye[i] + eye[j]) - f(x + eye[i] - eye[j]) - f(x - eye[i] + eye[j])
-                                       + f(x - eye[i] - eye[j])) / (4 * h[i] * h[j])
+            hess[i, j] = hess[j, i] = (
+                f(x + eye[i] + eye[j])
+                - f(x + eye[i] - eye[j])
+                - f(x - eye[i] + eye[j])
+                + f(x - eye[i] - eye[j])
+            ) / (4 * h[i] * h[j])
     return hess
 
 
@@ -75,17 +85,25 @@ def richardson_hessian(f, x, h):
 def richardson_gradient(f, x, h):
     def central(step):
         return np.array([(f(x + e) - f(x - e)) / (2 * e[i]) for i, e in enumerate(np.diag(step))])
+
     return (4.0 * central(0.5 * h) - central(h)) / 3.0
 
 
-OPTIMA = [(10.0, 2.0, 900.0, "loft"), (10.0, 2.0, 3600.0, "loft"), (10.0, 5.0, 5400.0, "loft"),
-          (10.0, 2.0, 3600.0, "deorbit"), (10.0, 10.0, 2700.0, "deorbit")]
+OPTIMA = [
+    (10.0, 2.0, 900.0, "loft"),
+    (10.0, 2.0, 3600.0, "loft"),
+    (10.0, 5.0, 5400.0, "loft"),
+    (10.0, 2.0, 3600.0, "deorbit"),
+    (10.0, 10.0, 2700.0, "deorbit"),
+]
 """Smooth optima. The gravity-free limit (v0 = 1, tau = 20, T_f = 60 s) is not among them:
 there the payload is released as it reaches the orbiter, where the tension direction flips
 and Delta E has a ridge, so Hessian checks do not apply (see the Eq. 29 test)."""
 
 
-@pytest.mark.parametrize("case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}")
+@pytest.mark.parametrize(
+    "case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}"
+)
 def test_no_small_perturbation_improves_the_optimum(case):
     sol = solve(*case)
     assert sol.status == "OK", sol.message
@@ -99,8 +117,11 @@ def test_no_small_perturbation_improves_the_optimum(case):
         assert value <= best + ROUNDING * abs(best), f"direction {d}: {value - best:+.3e} J/kg"
 
 
-@pytest.mark.parametrize("case", [c for c in OPTIMA if c[3] == "loft"],
-                         ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}")
+@pytest.mark.parametrize(
+    "case",
+    [c for c in OPTIMA if c[3] == "loft"],
+    ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}",
+)
 def test_reported_hessian_matches_an_independent_richardson_hessian(case):
     sol = solve(*case)
     x = optimum_params(sol)
@@ -114,25 +135,37 @@ def test_reported_hessian_matches_an_independent_richardson_hessian(case):
     assert sol.local_optimum
 
 
-@pytest.mark.parametrize("case", [c for c in OPTIMA if c[3] == "deorbit"],
-                         ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}")
+@pytest.mark.parametrize(
+    "case",
+    [c for c in OPTIMA if c[3] == "deorbit"],
+    ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}",
+)
 def test_deorbit_optimum_is_an_independently_verified_local_minimum(case):
     sol = solve(*case)
-    hess = richardson_hessian(functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol))
+    hess = richardson_hessian(
+        functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol)
+    )
     assert np.all(np.linalg.eigvalsh(hess) > 0)
     assert sol.local_optimum
 
 
 def test_deorbit_reported_eigenvalues_are_those_of_delta_e():
     sol = solve(10.0, 2.0, 3600.0, "deorbit")
-    hess = richardson_hessian(functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol))
-    np.testing.assert_allclose(np.sort(sol.hessian_eigenvalues), np.linalg.eigvalsh(hess), rtol=5e-2)
+    hess = richardson_hessian(
+        functools.partial(delta_e_at, sol), optimum_params(sol), fd_steps(sol)
+    )
+    np.testing.assert_allclose(
+        np.sort(sol.hessian_eigenvalues), np.linalg.eigvalsh(hess), rtol=5e-2
+    )
 
 
-@pytest.mark.parametrize("case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}")
+@pytest.mark.parametrize(
+    "case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}"
+)
 def test_result_is_stationary_by_an_independent_newton_step(case):
     """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f, and would
-    gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E| per rad or s."""
+    gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E| per rad or s.
+    """
     sol = solve(*case)
     e = sol.evaluation
     f, x = functools.partial(delta_e_at, sol), optimum_params(sol)
@@ -198,7 +231,9 @@ def test_side_conditions_hold_at_the_result(t_final, side):
     r_max, reel_max, r_min_tension = sampled_extremes(again)
     slack = 1e-6  # the optimizer's constraint tolerance, relative to each limit (m or m/s scale 1)
     checks = {
-        "zero_release_cable_rate": lambda v: abs((rho * rho_dot + eta * eta_dot) / math.hypot(rho, eta)) <= slack,
+        "zero_release_cable_rate": lambda v: (
+            abs((rho * rho_dot + eta * eta_dot) / math.hypot(rho, eta)) <= slack
+        ),
         "release_tangent": lambda v: abs(rho_dot) <= slack,
         "min_release_separation": lambda v: math.hypot(rho, eta) >= v * (1 - slack),
         "max_tether_length": lambda v: r_max <= v * (1 + slack),
@@ -214,18 +249,28 @@ def test_side_conditions_hold_at_the_result(t_final, side):
 def _tangent_witness():
     """A single-arc plan with rho_dot(T_f) = 0 found by a grid search: theta0 = 98.5 deg, T_sw root near 5230 s."""
     theta0 = math.radians(98.5)
-    rho_dot = lambda t: evaluate(theta0, [t], v0=10.0, tau_max=2.0, t_final=5400.0).release_state[2]
-    return evaluate(theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0)
+    rho_dot = lambda t: evaluate(theta0, [t], v0=10.0, tau_max=2.0, t_final=5400.0).release_state[
+        2
+    ]
+    return evaluate(
+        theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0
+    )
 
 
 WITNESSES = [
     # (T_f, side, feasible witness plan found by a 721 x 1000 grid search over (theta0, T_sw))
-    pytest.param(3600.0, {"max_tether_length": 80000.0},
-                 lambda: evaluate(math.radians(141.0), [3291.5935], v0=10.0, tau_max=2.0, t_final=3600.0),
-                 id="tether80km"),
-    pytest.param(3600.0, {"max_reel_speed": 400.0},
-                 lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
-                 id="reel400"),
+    pytest.param(
+        3600.0,
+        {"max_tether_length": 80000.0},
+        lambda: evaluate(math.radians(141.0), [3291.5935], v0=10.0, tau_max=2.0, t_final=3600.0),
+        id="tether80km",
+    ),
+    pytest.param(
+        3600.0,
+        {"max_reel_speed": 400.0},
+        lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
+        id="reel400",
+    ),
     pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min"),
 ]
 
@@ -234,7 +279,9 @@ WITNESSES = [
 def test_constrained_plan_is_no_worse_than_a_feasible_grid_witness(t_final, side, witness):
     ref = witness()
     r_max, reel_max, _ = sampled_extremes(ref)
-    assert r_max <= side.get("max_tether_length", math.inf) and reel_max <= side.get("max_reel_speed", math.inf)
+    assert r_max <= side.get("max_tether_length", math.inf) and reel_max <= side.get(
+        "max_reel_speed", math.inf
+    )
     assert abs(ref.release_state[2]) <= 1e-6 or not side.get("release_tangent")
     sol = solve(10.0, 2.0, t_final, **side)
     assert sol.evaluation.delta_e >= ref.delta_e * (1 - 1e-6)
@@ -266,10 +313,14 @@ def test_converges_to_a_verified_local_maximum_over_the_stated_ranges(t_final, t
     """
     sol = solve(v0, tau, t_final)
     assert sol.status == "OK" and sol.success, sol.message
-    at_orbiter = sol.evaluation.min_separation_under_tension < near_pass_distance(sol.evaluation.max_tether_length)
+    at_orbiter = sol.evaluation.min_separation_under_tension < near_pass_distance(
+        sol.evaluation.max_tether_length
+    )
     if at_orbiter:
         # Either verified as a corner by its stencil neighbours, or honestly not verified.
-        assert "passes" in sol.message and (sol.local_optimum == ("corner" in sol.message)), sol.message
+        assert "passes" in sol.message and (sol.local_optimum == ("corner" in sol.message)), (
+            sol.message
+        )
         if not sol.local_optimum:
             return
     else:
@@ -282,8 +333,12 @@ def test_converges_to_a_verified_local_maximum_over_the_stated_ranges(t_final, t
 
 # State evaluations at the time of writing, with a 30 % allowance (scipy-style pins):
 # exceeding them is a performance regression to look at, not noise.
-NFEV_LIMITS = [((10.0, 2.0, 3600.0, "loft"), 750), ((10.0, 2.0, 900.0, "loft"), 1250),
-               ((10.0, 2.0, 3600.0, "deorbit"), 720), ((1.0, 20.0, 60.0, "loft"), 11400)]
+NFEV_LIMITS = [
+    ((10.0, 2.0, 3600.0, "loft"), 750),
+    ((10.0, 2.0, 900.0, "loft"), 1250),
+    ((10.0, 2.0, 3600.0, "deorbit"), 720),
+    ((1.0, 20.0, 60.0, "loft"), 11400),
+]
 
 
 @pytest.mark.parametrize("case, limit", NFEV_LIMITS, ids=lambda v: str(v))

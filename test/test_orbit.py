@@ -18,7 +18,9 @@ from tether_planner.orbit import (
 
 ORBIT = ReferenceOrbit.from_period(5400.0)
 
-directions = st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda d: max(map(abs, d)) > 0.1).map(np.array)
+directions = (
+    st.tuples(*[st.floats(-1.0, 1.0)] * 4).filter(lambda d: max(map(abs, d)) > 0.1).map(np.array)
+)
 
 
 @settings(max_examples=30, deadline=None)
@@ -27,7 +29,9 @@ def test_eq25_is_eq24_to_second_order(d):
     """Scaling a state by s, Eq. 24 - E_circ - Eq. 25 scales like s^3 (difference third order)."""
     base = d * np.array([1e4, 1e4, 10.0, 10.0])  # (m, m, m/s, m/s)
     scales = np.array([1.0, 2.0, 4.0])
-    diffs = np.array([float(delta_e_exact(s * base, ORBIT) - delta_e(s * base, ORBIT)) for s in scales])
+    diffs = np.array(
+        [float(delta_e_exact(s * base, ORBIT) - delta_e(s * base, ORBIT)) for s in scales]
+    )
     # Position third-order term ~ mu rho^3 / R0^4 ~ 1e-3 J/kg here, far above the roundoff of
     # Eq. 24 (~1e-16 * V0^2 ~ 1e-8 J/kg), unless rho is tiny; then only the bound applies.
     bound = 2.0 * MU_EARTH * (4.0 * np.abs(base[:2]).max()) ** 3 / ORBIT.radius**4 + 1e-7
@@ -49,8 +53,12 @@ def test_gradient_vs_central_differences(d):
     # Eq. 25 is quadratic, so central differences are exact for any step; large steps keep
     # the roundoff (~1e-16 |Delta E| / h) far below the tolerance.
     steps = np.array([1.0, 1.0, 1e-2, 1e-2])
-    fd = np.array([(delta_e(x + h * e, ORBIT) - delta_e(x - h * e, ORBIT)) / (2 * h)
-                   for h, e in zip(steps, np.eye(4))])
+    fd = np.array(
+        [
+            (delta_e(x + h * e, ORBIT) - delta_e(x - h * e, ORBIT)) / (2 * h)
+            for h, e in zip(steps, np.eye(4))
+        ]
+    )
     np.testing.assert_allclose(delta_e_gradient(x, ORBIT), fd, rtol=1e-6, atol=1e-6)
 
 
@@ -75,8 +83,15 @@ def cartesian_apsides(state, orbit):
     return energy, a * (1 + e), a * (1 - e), h
 
 
-@pytest.mark.parametrize("state", [[0.0, 0.0, 0.0, 0.0], [1e4, -5e4, 30.0, 200.0], [-2e3, 1e5, -80.0, -150.0],
-                                   [5e3, 0.0, 400.0, 0.0]])
+@pytest.mark.parametrize(
+    "state",
+    [
+        [0.0, 0.0, 0.0, 0.0],
+        [1e4, -5e4, 30.0, 200.0],
+        [-2e3, 1e5, -80.0, -150.0],
+        [5e3, 0.0, 400.0, 0.0],
+    ],
+)
 def test_released_orbit_vs_cartesian_elements(state):
     got = released_orbit(np.array(state), ORBIT)
     energy, apo, peri, _ = cartesian_apsides(np.array(state), ORBIT)

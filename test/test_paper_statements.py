@@ -32,9 +32,16 @@ def loft():
 @pytest.fixture(scope="module")
 def deorbit():
     """The deorbit family for tau_max = 2 m/s^2 (list of PlanSolution)."""
-    return family(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=PAPER_T_FINALS[0], objective="deorbit",
-                                 side=PAPER_SIDE),
-                  PAPER_T_FINALS)
+    return family(
+        LoftingProblem(
+            v0=PAPER_V0,
+            tau_max=2.0,
+            t_final=PAPER_T_FINALS[0],
+            objective="deorbit",
+            side=PAPER_SIDE,
+        ),
+        PAPER_T_FINALS,
+    )
 
 
 def column(cases, attribute):
@@ -44,12 +51,16 @@ def column(cases, attribute):
 def test_every_family_member_is_a_verified_local_maximum(loft):
     for tau, cases in loft.items():
         for c in cases:
-            assert c.solution.status == "OK" and c.solution.local_optimum, (tau, c.evaluation.t_final)
+            assert c.solution.status == "OK" and c.solution.local_optimum, (
+                tau,
+                c.evaluation.t_final,
+            )
 
 
 def test_release_speed_is_closely_tracked_by_the_max_reel_in_speed(loft):
-    """"Closely tracked": the max reel-in speed stays between 60 % and 100 % of the release
-    speed at every T_f and tau_max, and the two curves move together (correlation > 0.9)."""
+    """ "Closely tracked": the max reel-in speed stays between 60 % and 100 % of the release
+    speed at every T_f and tau_max, and the two curves move together (correlation > 0.9).
+    """
     for tau, cases in loft.items():
         v_f, reel = column(cases, "release_speed"), column(cases, "max_reel_in_speed")
         ratio = reel / v_f
@@ -69,7 +80,8 @@ def test_release_cable_rate_changes_sign_along_t_final(loft):
     (small T_f) through positive and back to negative. We find one sign change only: negative for
     T_f <= 60 min, positive for 75-105 min (and still positive up to 180 min), at every tau_max; and
     |r_dot_f| reaches about half the release speed at T_f = 30 min (0.52 for tau_max = 2), so it is
-    smaller than the release speed but not "much" smaller everywhere."""
+    smaller than the release speed but not "much" smaller everywhere.
+    """
     for tau, cases in loft.items():
         t_min = column(cases, "t_final") / 60.0
         rate, v_f = column(cases, "release_cable_rate"), column(cases, "release_speed")
@@ -105,7 +117,11 @@ def test_ejection_is_rearward_for_short_t_final():
         sol = plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=t_final, side=PAPER_SIDE))
         up, forward = ejection_direction(sol.evaluation.theta0)
         assert forward < 0.0 and up > 0.0, (t_final, up, forward)
-    up, forward = ejection_direction(plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=300.0, side=PAPER_SIDE)).evaluation.theta0)
+    up, forward = ejection_direction(
+        plan(
+            LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=300.0, side=PAPER_SIDE)
+        ).evaluation.theta0
+    )
     assert forward < -0.9
 
 
@@ -113,9 +129,13 @@ def test_ejection_for_long_t_final_is_forward_and_slightly_upward(loft):
     """Paper says: for large T_f the payload is ejected "upward and slightly forward". We find that
     only near T_f = 30 min (upward component 0.86, forward 0.51 for tau_max = 2); theta0 keeps
     rotating with T_f, so for T_f >= 60 min the ejection is forward and at most slightly upward
-    (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min."""
+    (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min.
+    """
     for tau, cases in loft.items():
-        directions = {round(c.evaluation.t_final / 60.0): ejection_direction(c.evaluation.theta0) for c in cases}
+        directions = {
+            round(c.evaluation.t_final / 60.0): ejection_direction(c.evaluation.theta0)
+            for c in cases
+        }
         up, forward = directions[30]
         assert up > 0.8 and 0.0 < forward < 0.6, (tau, up, forward)
         for t_min in (60, 75, 90, 105):
@@ -132,15 +152,20 @@ def test_no_released_orbit_intersects_the_earth(loft):
 def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deorbit):
     """Reflection x -> -x of the whole path: theta0 differs by pi within 2 deg, T_sw within 1 % of
     the time under tension, every sampled position within 2 % of the path's size, and the energy
-    loss is 85-100 % of the loft's gain."""
+    loss is 85-100 % of the loft's gain.
+    """
     for up, down in zip(loft[2.0], deorbit):
         a, b = up.evaluation, down.evaluation
         assert down.status == "OK" and down.local_optimum
         assert abs(math.remainder(b.theta0 - a.theta0 - math.pi, 2 * math.pi)) <= math.radians(2.0)
         assert abs(b.switch_times[0] - a.switch_times[0]) <= 0.01 * a.time_under_tension
         times = np.linspace(0.0, a.t_final, 500)
-        pa = sample_states(a.theta0, a.switch_times, a.v0, a.tau_max, a.t_final, OMEGA, times)[:, :2]
-        pb = sample_states(b.theta0, b.switch_times, b.v0, b.tau_max, b.t_final, OMEGA, times)[:, :2]
+        pa = sample_states(a.theta0, a.switch_times, a.v0, a.tau_max, a.t_final, OMEGA, times)[
+            :, :2
+        ]
+        pb = sample_states(b.theta0, b.switch_times, b.v0, b.tau_max, b.t_final, OMEGA, times)[
+            :, :2
+        ]
         assert np.max(np.hypot(*(pa + pb).T)) <= 0.02 * np.max(np.hypot(*pa.T))
         assert 0.85 <= -b.delta_e / a.delta_e <= 1.0
 
@@ -148,7 +173,10 @@ def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deo
 def test_neglected_gravity_gradient_matters_less_as_tau_max_grows(loft):
     """The paper drops the Omega^2 terms on tension arcs as small against tau_max: under the full
     Hill model the same plans' Delta E differs by at most 3 % (tau_max = 2) and the worst
-    difference shrinks as tau_max grows."""
-    worst = [max(abs(c.delta_e_hill - c.evaluation.delta_e) / c.evaluation.delta_e for c in loft[tau])
-             for tau in (2.0, 5.0, 10.0)]
+    difference shrinks as tau_max grows.
+    """
+    worst = [
+        max(abs(c.delta_e_hill - c.evaluation.delta_e) / c.evaluation.delta_e for c in loft[tau])
+        for tau in (2.0, 5.0, 10.0)
+    ]
     assert worst[0] <= 0.03 and worst[0] > worst[1] > worst[2]

@@ -37,8 +37,10 @@ def bounds(values) -> Bounds:
     return Bounds(values["low"], values["high"])
 
 
-SPECS = (ParameterSpec("low", 0.0, "lower bound [m]", (0.0, 100.0)),
-         ParameterSpec("high", 10.0, "upper bound [m]", (0.0, 100.0)))
+SPECS = (
+    ParameterSpec("low", 0.0, "lower bound [m]", (0.0, 100.0)),
+    ParameterSpec("high", 10.0, "upper bound [m]", (0.0, 100.0)),
+)
 
 
 @pytest.fixture
@@ -46,8 +48,9 @@ def layered():
     with RosSession() as ros:
         node = ros.add(rclpy.create_node("layer_test", context=ros.context))
         applied = []
-        layer = ParameterLayer(node, SPECS, bounds,
-                               lambda prev, snap, changed: applied.append((prev, snap, changed)))
+        layer = ParameterLayer(
+            node, SPECS, bounds, lambda prev, snap, changed: applied.append((prev, snap, changed))
+        )
         yield node, layer, applied
 
 
@@ -85,8 +88,10 @@ def test_concurrent_changes_never_combine_into_an_invalid_set(layered):
         for value in values:
             node.set_parameters([Parameter(name, value=value)])
 
-    threads = [threading.Thread(target=change, args=("low", [1.0, 9.0] * 50)),
-               threading.Thread(target=change, args=("high", [9.5, 2.0] * 50))]
+    threads = [
+        threading.Thread(target=change, args=("low", [1.0, 9.0] * 50)),
+        threading.Thread(target=change, args=("high", [9.5, 2.0] * 50)),
+    ]
     for t in threads:
         t.start()
     for t in threads:

@@ -7,9 +7,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tether_planner import pmp
+from tether_planner.free_arc import free_arc_rhs
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
-from tether_planner.free_arc import free_arc_rhs
 from tether_planner.orbit import ReferenceOrbit, delta_e, delta_e_gradient
 from tether_planner.problem import LoftingProblem
 from tether_planner.tension_arc import tension_arc_rhs
@@ -33,7 +33,9 @@ def _release_from(state, t, switch_times, tau, t_final):
     for arc in arc_schedule(switch_times, t_final):
         if arc.t_end <= t:
             continue
-        x = propagate_arc(x[None], np.array([arc.t_end - max(arc.t_start, t)]), arc.tension, tau, OMEGA)[0]
+        x = propagate_arc(
+            x[None], np.array([arc.t_end - max(arc.t_start, t)]), arc.tension, tau, OMEGA
+        )[0]
     return x
 
 
@@ -43,16 +45,24 @@ def _fd_costate(state, t, switch_times, tau, t_final, release):
     for j, h in enumerate((1.0, 1.0, 1e-3, 1e-3)):
         e = np.zeros(4)
         e[j] = h
-        out[j] = (delta_e(release(state + e, t), ORBIT) - delta_e(release(state - e, t), ORBIT)) / (2 * h)
+        out[j] = (
+            delta_e(release(state + e, t), ORBIT) - delta_e(release(state - e, t), ORBIT)
+        ) / (2 * h)
     return out
 
 
 @pytest.mark.parametrize("theta0, switches, tau, t_final", PLANS)
 def test_costates_match_finite_differences_of_delta_e_paper_model(theta0, switches, tau, t_final):
     times = np.array([0.1, 0.35, 0.6, 0.8, 0.97]) * t_final
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=times)
-    np.testing.assert_allclose(c.states, sample_states(theta0, switches, V0, tau, t_final, OMEGA, times),
-                               rtol=1e-8, atol=1e-4)
+    c = pmp.costates(
+        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=times
+    )
+    np.testing.assert_allclose(
+        c.states,
+        sample_states(theta0, switches, V0, tau, t_final, OMEGA, times),
+        rtol=1e-8,
+        atol=1e-4,
+    )
     release = lambda x, t: _release_from(x, t, switches, tau, t_final)  # noqa: E731
     for t, x, lam in zip(times, c.states, c.costates):
         fd = _fd_costate(x, t, switches, tau, t_final, release)
@@ -72,13 +82,33 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
 
                 def rhs(_, s, level=level):
                     r = math.hypot(s[0], s[1])
-                    return [s[2], s[3], 2 * OMEGA * s[3] + 3 * OMEGA**2 * s[0] - level * s[0] / r,
-                            -2 * OMEGA * s[2] - level * s[1] / r]
-                y = solve_ivp(rhs, (max(arc.t_start, t), arc.t_end), y, method="DOP853",
-                              rtol=1e-13, atol=1e-10).y[:, -1]
+                    return [
+                        s[2],
+                        s[3],
+                        2 * OMEGA * s[3] + 3 * OMEGA**2 * s[0] - level * s[0] / r,
+                        -2 * OMEGA * s[2] - level * s[1] / r,
+                    ]
+
+                y = solve_ivp(
+                    rhs,
+                    (max(arc.t_start, t), arc.t_end),
+                    y,
+                    method="DOP853",
+                    rtol=1e-13,
+                    atol=1e-10,
+                ).y[:, -1]
         return y
 
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model="hill", times=times)
+    c = pmp.costates(
+        theta0,
+        switches,
+        v0=V0,
+        tau_max=tau,
+        t_final=t_final,
+        orbit=ORBIT,
+        model="hill",
+        times=times,
+    )
     _, _, sols = integrate_plan(theta0, switches, V0, tau, t_final, OMEGA, model="hill")
     for t, x, lam in zip(times, c.states, c.costates):
         np.testing.assert_allclose(x, sols[1 if t >= switches[0] else 0](t), rtol=1e-7, atol=1e-3)
@@ -88,28 +118,52 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
 
 def _hill_adjoint_rhs(tau: float):
     """[x, lambda]_dot on a Hill-model tension arc (Eq. 3) and its adjoint -(df/dx)^T lambda, for solve_ivp."""
+
     def rhs(_, y):
         rho, eta, vr, ve, l1, l2, l3, l4 = y
         r = math.hypot(rho, eta)
-        k, ur, ue = (tau / r**3, rho / r, eta / r) if tau else (0.0, 0.0, 0.0)   # a free arc: tau = 0
+        k, ur, ue = (
+            (tau / r**3, rho / r, eta / r) if tau else (0.0, 0.0, 0.0)
+        )  # a free arc: tau = 0
         a_rr, a_re, a_ee = 3.0 * OMEGA**2 - k * eta * eta, k * rho * eta, -k * rho * rho
-        return [vr, ve, 2.0 * OMEGA * ve + 3.0 * OMEGA**2 * rho - tau * ur, -2.0 * OMEGA * vr - tau * ue,
-                -(a_rr * l3 + a_re * l4), -(a_re * l3 + a_ee * l4), -(l1 - 2.0 * OMEGA * l4), -(l2 + 2.0 * OMEGA * l3)]
+        return [
+            vr,
+            ve,
+            2.0 * OMEGA * ve + 3.0 * OMEGA**2 * rho - tau * ur,
+            -2.0 * OMEGA * vr - tau * ue,
+            -(a_rr * l3 + a_re * l4),
+            -(a_re * l3 + a_ee * l4),
+            -(l1 - 2.0 * OMEGA * l4),
+            -(l2 + 2.0 * OMEGA * l3),
+        ]
+
     return rhs
 
 
 @pytest.mark.parametrize("theta0, switches, tau, t_final", PLANS)
 def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, tau, t_final):
     """Hill-model costates on the default 400 samples (compiled transition matrices) against [x, lambda]
-    integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc by arc."""
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model="hill")
-    _, starts, _ = integrate_plan(theta0, switches, V0, tau, t_final, OMEGA, model="hill", rtol=1e-13, atol=1e-10)
+    integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc by arc.
+    """
+    c = pmp.costates(
+        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model="hill"
+    )
+    _, starts, _ = integrate_plan(
+        theta0, switches, V0, tau, t_final, OMEGA, model="hill", rtol=1e-13, atol=1e-10
+    )
     lam = delta_e_gradient(starts[-1], ORBIT)
     arcs = arc_schedule(switches, t_final)
     for i in range(len(arcs) - 1, -1, -1):
         arc = arcs[i]
-        res = solve_ivp(_hill_adjoint_rhs(tau if arc.tension else 0.0), (arc.t_end, arc.t_start),
-                        np.r_[starts[i + 1], lam], method="DOP853", rtol=1e-13, atol=1e-12, dense_output=True)
+        res = solve_ivp(
+            _hill_adjoint_rhs(tau if arc.tension else 0.0),
+            (arc.t_end, arc.t_start),
+            np.r_[starts[i + 1], lam],
+            method="DOP853",
+            rtol=1e-13,
+            atol=1e-12,
+            dense_output=True,
+        )
         sel = (c.times >= arc.t_start) & (c.times < arc.t_end)
         y = res.sol(c.times[sel]).T
         np.testing.assert_allclose(c.states[sel], y[:, :4], rtol=1e-8, atol=1e-6)
@@ -124,13 +178,27 @@ def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, ta
 def test_switching_quantity_is_the_switch_time_derivative(model):
     """dDeltaE/dt_on = -tau D(t_on), dDeltaE/dt_off = +tau D(t_off): checks D's drift term for 'paper'."""
     theta0, switches, tau, t_final = PLANS[2]
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model=model,
-                     times=np.array(switches))
+    c = pmp.costates(
+        theta0,
+        switches,
+        v0=V0,
+        tau_max=tau,
+        t_final=t_final,
+        orbit=ORBIT,
+        model=model,
+        times=np.array(switches),
+    )
 
     def de(sw):
         if model == "paper":
-            return float(delta_e(release_states([theta0], [list(sw)], V0, tau, t_final, OMEGA)[0], ORBIT))
-        return float(delta_e(integrate_plan(theta0, sw, V0, tau, t_final, OMEGA, model="hill")[1][-1], ORBIT))
+            return float(
+                delta_e(release_states([theta0], [list(sw)], V0, tau, t_final, OMEGA)[0], ORBIT)
+            )
+        return float(
+            delta_e(
+                integrate_plan(theta0, sw, V0, tau, t_final, OMEGA, model="hill")[1][-1], ORBIT
+            )
+        )
 
     h = 1e-2
     for i, t_i in enumerate(switches):
@@ -144,10 +212,14 @@ def test_switching_quantity_is_the_switch_time_derivative(model):
 
 def test_theta0_residual_is_the_normalised_angle_derivative():
     theta0, switches, tau, t_final = PLANS[0]
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=[0.0])
+    c = pmp.costates(
+        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=[0.0]
+    )
     h = 1e-6
-    de = [float(delta_e(release_states([th], [list(switches)], V0, tau, t_final, OMEGA)[0], ORBIT))
-          for th in (theta0 + h, theta0 - h)]
+    de = [
+        float(delta_e(release_states([th], [list(switches)], V0, tau, t_final, OMEGA)[0], ORBIT))
+        for th in (theta0 + h, theta0 - h)
+    ]
     fd = (de[0] - de[1]) / (2 * h)
     residual = pmp.theta0_residual(theta0, V0, c.initial_costate)
     assert residual == pytest.approx(fd / (V0 * math.hypot(*c.initial_costate[2:])), rel=1e-5)
@@ -168,7 +240,10 @@ def test_certificate_passes_for_single_arc_optima_up_to_60_min(tau, minutes):
     assert cert["pmp_certified"] is True
     assert cert["pmp_consistent_fraction"] == 1.0
     assert abs(cert["theta0_transversality_residual"]) <= pmp.THETA0_TOLERANCE
-    assert abs(cert["pmp_switch_offsets_s"][0]) <= pmp.SWITCH_OFFSET_TOLERANCE * sol.evaluation.t_final
+    assert (
+        abs(cert["pmp_switch_offsets_s"][0])
+        <= pmp.SWITCH_OFFSET_TOLERANCE * sol.evaluation.t_final
+    )
     assert sol.to_json_dict()["pmp_certified"] is True
 
 
@@ -179,9 +254,18 @@ def test_certificate_fails_for_single_arc_at_90_min(tau):
     assert cert["pmp_certified"] is False
     assert cert["pmp_consistent_fraction"] < 0.9
     # The disagreement is on the coast: S > 0 there, so a tension arc would pay.
-    bad = pmp.disagreements(sol.evaluation.theta0, sol.evaluation.switch_times, v0=V0, tau_max=tau,
-                            t_final=sol.evaluation.t_final, orbit=ORBIT)
-    assert bad and all(not inside_tension and end <= sol.evaluation.switch_times[0] for _, end, inside_tension in bad)
+    bad = pmp.disagreements(
+        sol.evaluation.theta0,
+        sol.evaluation.switch_times,
+        v0=V0,
+        tau_max=tau,
+        t_final=sol.evaluation.t_final,
+        orbit=ORBIT,
+    )
+    assert bad and all(
+        not inside_tension and end <= sol.evaluation.switch_times[0]
+        for _, end, inside_tension in bad
+    )
 
 
 def _reference_costates(theta0, switches, tau, t_final, times):
@@ -206,12 +290,22 @@ def _reference_costates(theta0, switches, tau, t_final, times):
         x_dot = tension_arc_rhs(x, tau, OMEGA) if tension else free_arc_rhs(x, OMEGA)
         return np.r_[x_dot, -jacobian(x, tension).T @ lam]
 
-    y = np.r_[release_states([theta0], [list(switches)], V0, tau, t_final, OMEGA)[0], 0.0, 0.0, 0.0, 0.0]
+    y = np.r_[
+        release_states([theta0], [list(switches)], V0, tau, t_final, OMEGA)[0], 0.0, 0.0, 0.0, 0.0
+    ]
     y[4:] = delta_e_gradient(y[:4], ORBIT)
     out = np.full((len(times), 4), np.nan)
     for arc in reversed(arc_schedule(switches, t_final)):
-        sol = solve_ivp(rhs, (arc.t_end, arc.t_start), y, method="DOP853", rtol=1e-12, atol=1e-12,
-                        dense_output=True, args=(arc.tension,))
+        sol = solve_ivp(
+            rhs,
+            (arc.t_end, arc.t_start),
+            y,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-12,
+            dense_output=True,
+            args=(arc.tension,),
+        )
         inside = (times >= arc.t_start) & (times < arc.t_end)
         out[inside] = sol.sol(times[inside]).T[:, 4:]
         y = sol.y[:, -1]

@@ -14,42 +14,54 @@ PoseStamped a Header (stamp 8 + frame_id string) and a Pose (7 float64).
 import json
 
 import pytest
-
 from diagnostic_msgs.msg import DiagnosticArray
 from nav_msgs.msg import Path
 from rclpy.parameter import Parameter
 from rclpy.serialization import serialize_message
+from ros_helpers import LatchedCollector, RosSession, call_service
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectory
 
 from msg_adapters.plan_report import from_diagnostic_array
 from msg_adapters.time import duration_to_ns, ns_to_seconds
-from ros_helpers import LatchedCollector, RosSession, call_service
 from tether_planner.nodes.planner_node import PlannerNode
 
 pytestmark = pytest.mark.ros
 
-T_FINAL = 7200.0             # s: a 120-min plan
-HIGH_RATE = 100.0            # Hz: the largest profile_rate, 720 001 grid points asked for
-DOCUMENTED_CAP = 20000       # points, the documented decimation cap
+T_FINAL = 7200.0  # s: a 120-min plan
+HIGH_RATE = 100.0  # Hz: the largest profile_rate, 720 001 grid points asked for
+DOCUMENTED_CAP = 20000  # points, the documented decimation cap
 FRAME = "orbiter_lvlh"
-POINT_BYTES = 4 * 16 + 8     # CDR upper estimate per JointTrajectoryPoint (see the module docstring)
-POSE_BYTES = 8 + 4 + len(FRAME) + 1 + 7 + 7 * 8   # stamp, frame_id (length, text, NUL, padding), pose
-OVERHEAD_BYTES = 1024        # headers, joint name, sequence lengths
+POINT_BYTES = 4 * 16 + 8  # CDR upper estimate per JointTrajectoryPoint (see the module docstring)
+POSE_BYTES = (
+    8 + 4 + len(FRAME) + 1 + 7 + 7 * 8
+)  # stamp, frame_id (length, text, NUL, padding), pose
+OVERHEAD_BYTES = 1024  # headers, joint name, sequence lengths
 
 
 def plan_and_collect(rate: float):
     with RosSession() as ros:
-        ros.add(PlannerNode(context=ros.context, parameter_overrides=[
-            Parameter("t_final", value=T_FINAL), Parameter("profile_rate", value=rate)]))
+        ros.add(
+            PlannerNode(
+                context=ros.context,
+                parameter_overrides=[
+                    Parameter("t_final", value=T_FINAL),
+                    Parameter("profile_rate", value=rate),
+                ],
+            )
+        )
         client = ros.node("size_client")
         profile = LatchedCollector(client, JointTrajectory, "/tether_planner/winch_profile")
         path = LatchedCollector(client, Path, "/tether_planner/payload_path")
         report = LatchedCollector(client, DiagnosticArray, "/tether_planner/plan_report")
         response = call_service(client, Trigger, "/tether_planner/plan", timeout=120.0)
         assert response.success, response.message
-        return (json.loads(response.message), profile.wait(timeout=60.0), path.wait(timeout=60.0),
-                from_diagnostic_array(report.wait(timeout=60.0)))
+        return (
+            json.loads(response.message),
+            profile.wait(timeout=60.0),
+            path.wait(timeout=60.0),
+            from_diagnostic_array(report.wait(timeout=60.0)),
+        )
 
 
 @pytest.fixture(scope="module")
@@ -69,8 +81,10 @@ def test_profile_at_100_hz_is_decimated_to_the_cap_and_stays_small(high_rate_pla
     assert n >= DOCUMENTED_CAP - 2 * len(body["switch_times_s"]) - 4
     profile_bytes = len(serialize_message(profile))
     path_bytes = len(serialize_message(path))
-    print(f"120-min plan at {HIGH_RATE:g} Hz: {n} points at {report['profile_rate_hz']:.6g} Hz, "
-          f"JointTrajectory {profile_bytes} B, Path {path_bytes} B")
+    print(
+        f"120-min plan at {HIGH_RATE:g} Hz: {n} points at {report['profile_rate_hz']:.6g} Hz, "
+        f"JointTrajectory {profile_bytes} B, Path {path_bytes} B"
+    )
     assert profile_bytes <= DOCUMENTED_CAP * POINT_BYTES + OVERHEAD_BYTES
     assert path_bytes <= DOCUMENTED_CAP * POSE_BYTES + OVERHEAD_BYTES
 
@@ -89,4 +103,8 @@ def test_low_rate_profile_is_not_decimated():
     assert report["profile_decimated"] is False
     assert report["profile_rate_hz"] == 1.0
     # Grid 0, 1, ..., 7200 s plus the switches and the peak reel-in instant not already on the grid.
-    assert int(T_FINAL) + 1 <= len(profile.points) <= int(T_FINAL) + 1 + len(body["switch_times_s"]) + 1
+    assert (
+        int(T_FINAL) + 1
+        <= len(profile.points)
+        <= int(T_FINAL) + 1 + len(body["switch_times_s"]) + 1
+    )

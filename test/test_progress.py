@@ -35,7 +35,9 @@ def test_terminal_gets_one_live_line():
     bar.close(detail="short")
     out = tty.getvalue()
     assert out.count("\n") == 1 and out.endswith("\n") and out.count("\r") == 5
-    assert out.split("\r")[2].startswith("[") and out.split("\r")[2].endswith(" ")  # the longer line blanked out
+    assert out.split("\r")[2].startswith("[") and out.split("\r")[2].endswith(
+        " "
+    )  # the longer line blanked out
 
 
 def test_disabled_prints_nothing_and_close_is_final():

@@ -12,5 +12,7 @@ from readme_numbers import README_SECTIONS, benchmark_sections, readme_block, re
 def test_readme_numbers_are_the_committed_benchmarks():
     benchmarks = (REPO_ROOT / "BENCHMARKS.md").read_text(encoding="utf-8")
     _, block, _ = readme_parts((REPO_ROOT / "README.md").read_text(encoding="utf-8"))
-    assert block == readme_block(benchmarks), "README.md's numbers differ: run .venv/bin/python bench/readme_numbers.py"
+    assert block == readme_block(benchmarks), (
+        "README.md's numbers differ: run .venv/bin/python bench/readme_numbers.py"
+    )
     assert README_SECTIONS[0] in benchmark_sections(benchmarks)

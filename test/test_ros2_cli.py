@@ -32,8 +32,11 @@ from tether_planner.problem import LoftingProblem
 ROS2 = Path(sys.executable).parent / "ros2"
 pytestmark = [
     pytest.mark.ros,
-    pytest.mark.skipif(not ROS2.exists(), reason=f"the ros2 command line is not installed ({ROS2} is missing; "
-                                                 "make installs it from ../shared/tools/ros2cli when present)"),
+    pytest.mark.skipif(
+        not ROS2.exists(),
+        reason=f"the ros2 command line is not installed ({ROS2} is missing; "
+        "make installs it from ../shared/tools/ros2cli when present)",
+    ),
 ]
 COMMAND_TIMEOUT = 60.0
 """Seconds one ros2 command may take (they take about 1.5 s)."""
@@ -53,11 +56,20 @@ def readme_commands() -> list:
 
 def ros2(args, env, check=True) -> str:
     """Run ``ros2 args`` in the repository root (the README's paths are relative to it); stdout + stderr."""
-    done = subprocess.run([str(ROS2), *args], cwd=REPO_ROOT, env=env, capture_output=True, text=True,
-                          timeout=COMMAND_TIMEOUT, check=False)
+    done = subprocess.run(
+        [str(ROS2), *args],
+        cwd=REPO_ROOT,
+        env=env,
+        capture_output=True,
+        text=True,
+        timeout=COMMAND_TIMEOUT,
+        check=False,
+    )
     out = done.stdout + done.stderr
     if check:
-        assert done.returncode == 0, f"ros2 {shlex.join(args)} exited with {done.returncode}:\n{out[-3000:]}"
+        assert done.returncode == 0, (
+            f"ros2 {shlex.join(args)} exited with {done.returncode}:\n{out[-3000:]}"
+        )
     return out
 
 
@@ -83,13 +95,17 @@ def wait_for_graph(env, check, what: str):
     deadline = time.monotonic() + GRAPH_TIMEOUT
     while what not in (out := ros2(check, env, check=False)):
         if time.monotonic() > deadline:
-            raise TimeoutError(f"ros2 {' '.join(check)} did not show {what} within {GRAPH_TIMEOUT} s:\n{out}")
+            raise TimeoutError(
+                f"ros2 {' '.join(check)} did not show {what} within {GRAPH_TIMEOUT} s:\n{out}"
+            )
         time.sleep(0.2)
 
 
 def response(out: str):
     """(success, message) of a printed std_srvs/Trigger response."""
-    match = re.search(r"Trigger_Response\(success=(True|False), message=(.*)\)\s*$", out, re.DOTALL)
+    match = re.search(
+        r"Trigger_Response\(success=(True|False), message=(.*)\)\s*$", out, re.DOTALL
+    )
     assert match, out
     return match.group(1) == "True", ast.literal_eval(match.group(2))
 
@@ -103,8 +119,13 @@ def session():
     env = ros_environment()
     domain = int(env["ROS_DOMAIN_ID"])
     before = daemon_pids(domain)
-    with console_process("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger,
-                         args=run[4:]):
+    with console_process(
+        "planner_node",
+        "tether_planner.nodes.planner_node",
+        "/tether_planner/plan",
+        Trigger,
+        args=run[4:],
+    ):
         try:
             ros2(["daemon", "start"], env)
             wait_for_graph(env, ["node", "list"], "/tether_planner")
@@ -113,7 +134,9 @@ def session():
             yield env, [c for c in commands if c[1] != "run"]
         finally:
             ros2(["daemon", "stop"], env, check=False)
-            for pid in daemon_pids(domain) - before:  # one `daemon stop` did not end: ours, by its PID
+            for pid in (
+                daemon_pids(domain) - before
+            ):  # one `daemon stop` did not end: ours, by its PID
                 os.kill(pid, 15)
 
 
@@ -133,7 +156,10 @@ def test_readme_commands(session):
             echoed[topic] = ros2([*cmd[1:3], "--once", *cmd[3:]], env)
         elif verb == ["param", "set"] and cmd[4:] == ["v0", "5000.0"]:
             out = ros2(cmd[1:], env)
-            assert "Setting parameter failed: Parameter v0 out of range Min: 0.01, Max: 1000.0, value: 5000.0" in out
+            assert (
+                "Setting parameter failed: Parameter v0 out of range Min: 0.01, Max: 1000.0, value: 5000.0"
+                in out
+            )
         elif verb == ["param", "set"]:
             assert "Set parameter successful" in ros2(cmd[1:], env)
         elif verb == ["param", "describe"]:
@@ -143,7 +169,9 @@ def test_readme_commands(session):
         elif verb == ["param", "load"]:
             assert cmd[4] == "config/planner_runtime.yaml", cmd
             lines = ros2(cmd[1:], env).strip().splitlines()
-            assert sorted(lines) == sorted(f"Set parameter {name} successful" for name in runtime), lines
+            assert sorted(lines) == sorted(
+                f"Set parameter {name} successful" for name in runtime
+            ), lines
         else:
             pytest.fail(f"README command not covered by this test: {shlex.join(cmd)}")
 
@@ -156,7 +184,9 @@ def test_readme_commands(session):
     assert "- tether_winch" in echoed["setpoint"]
     # The last plan, after `param load` of the runtime file, is the paper's case again, planned in the
     # runtime file's model (the node's default, the Hill model the winch flies).
-    paper = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, model=runtime["model"])).to_json_dict()
+    paper = plan(
+        LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, model=runtime["model"])
+    ).to_json_dict()
     for got in (first, last):
         assert got["status"] == "OK"
         assert got["delta_e_j_kg"] == pytest.approx(paper["delta_e_j_kg"], rel=1e-9)
@@ -166,7 +196,11 @@ def test_readme_commands(session):
 def test_startup_file_is_refused_at_runtime(session):
     # Why there are two files: loading the start-up one into a running node fails for each read-only parameter.
     env, _ = session
-    startup = yaml.safe_load((REPO_ROOT / "config" / "planner.yaml").read_text())["tether_planner"]["ros__parameters"]
+    startup = yaml.safe_load((REPO_ROOT / "config" / "planner.yaml").read_text())[
+        "tether_planner"
+    ]["ros__parameters"]
     out = ros2(["param", "load", "/tether_planner", "config/planner.yaml"], env)
     for name in startup:
-        assert f"Set parameter {name} failed: Trying to set a read-only parameter: {name}." in out, out
+        assert (
+            f"Set parameter {name} failed: Trying to set a read-only parameter: {name}." in out
+        ), out

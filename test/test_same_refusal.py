@@ -22,8 +22,10 @@ from tether_planner.problem import (
 pytestmark = pytest.mark.ros
 
 CROSS_FIELD = {"max_tether_length": 100.0, "min_release_separation": 500.0}
-CROSS_FIELD_MESSAGE = ("min_release_separation must be in [0, max_tether_length = 100] m "
-                       "when max_tether_length is set, got 500.0")
+CROSS_FIELD_MESSAGE = (
+    "min_release_separation must be in [0, max_tether_length = 100] m "
+    "when max_tether_length is set, got 500.0"
+)
 STAMP = {"t_final": 3600.0, "ejection_time": float(STAMP_MAX_S - 100)}
 
 
@@ -41,7 +43,7 @@ def cli_refusal(capsys, options: dict) -> str:
     err = capsys.readouterr().err
     prefix = "tether-plan optimize: error: "
     assert err.startswith(prefix) and err.endswith("\n") and err.count("\n") == 1
-    return err[len(prefix):-1]
+    return err[len(prefix) : -1]
 
 
 @pytest.fixture(scope="module")

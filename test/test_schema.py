@@ -20,17 +20,28 @@ from tether_planner.solution import PlanEvaluation, PlanSolution
 from tether_planner.trajectory_follower import PlannedValues
 
 DOC = Path(__file__).resolve().parent.parent / "docs" / "interfaces.md"
-UNIT_SUFFIXES = {"s": "_s", "m": "_m", "m/s": "_m_s", "m/s^2": "_m_s2", "rad": "_rad",
-                 "J/kg": "_j_kg", "kg": "_kg", "Hz": "_hz", "ns": "_ns"}
+UNIT_SUFFIXES = {
+    "s": "_s",
+    "m": "_m",
+    "m/s": "_m_s",
+    "m/s^2": "_m_s2",
+    "rad": "_rad",
+    "J/kg": "_j_kg",
+    "kg": "_kg",
+    "Hz": "_hz",
+    "ns": "_ns",
+}
 
 
 def doc_rows():
     """(key, unit, meaning) of every row of docs/interfaces.md's "JSON and report keys" tables."""
     text = DOC.read_text()
-    section = text[text.index("### JSON and report keys"):]
-    section = section[:section.index("\nLatched topics")]
-    return [tuple(cell.strip() for cell in m.groups())
-            for m in re.finditer(r"^\| `([^`]+)` \|([^|]*)\|([^|]*)\|$", section, re.M)]
+    section = text[text.index("### JSON and report keys") :]
+    section = section[: section.index("\nLatched topics")]
+    return [
+        tuple(cell.strip() for cell in m.groups())
+        for m in re.finditer(r"^\| `([^`]+)` \|([^|]*)\|([^|]*)\|$", section, re.M)
+    ]
 
 
 def test_docs_table_is_the_schema():
@@ -54,8 +65,14 @@ def _evaluation():
 def test_plan_json_writes_exactly_the_schema_keys_in_order():
     evaluation = _evaluation()
     assert list(evaluation.to_json_dict()) == [k.name for k in schema.EVALUATION_KEYS]
-    solution = PlanSolution(evaluation=evaluation, objective="loft", success=True, feasible=True,
-                            status="OK", message="ok")
+    solution = PlanSolution(
+        evaluation=evaluation,
+        objective="loft",
+        success=True,
+        feasible=True,
+        status="OK",
+        message="ok",
+    )
     expected = schema.EVALUATION_KEYS + schema.EVALUATION_EXTRA_KEYS + schema.SOLUTION_KEYS
     assert list(solution.to_json_dict()) == [k.name for k in expected]
     for key in schema.EVALUATION_KEYS + schema.EVALUATION_EXTRA_KEYS:

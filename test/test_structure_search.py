@@ -16,14 +16,24 @@ from tether_planner.trajectory import separation
 
 V0 = 10.0
 CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
-    (2.0, 1800.0, 1.0e5), (2.0, 1800.0, 0.0), (5.0, 3600.0, 1.0e5), (10.0, 5400.0, 2.0e4), (5.0, 5400.0, 2.0e4),
+    (2.0, 1800.0, 1.0e5),
+    (2.0, 1800.0, 0.0),
+    (5.0, 3600.0, 1.0e5),
+    (10.0, 5400.0, 2.0e4),
+    (5.0, 5400.0, 2.0e4),
 ]
 
 
 def _problem(tau, t_f, limit, arcs="auto", **side):
     # A budget far above the search's few seconds: the results must not depend on the machine's load.
-    return LoftingProblem(v0=V0, tau_max=tau, t_final=t_f, tension_arcs=arcs, max_solve_time=600.0,
-                          side=SideConditions(max_tether_length=limit, **side))
+    return LoftingProblem(
+        v0=V0,
+        tau_max=tau,
+        t_final=t_f,
+        tension_arcs=arcs,
+        max_solve_time=600.0,
+        side=SideConditions(max_tether_length=limit, **side),
+    )
 
 
 @pytest.fixture(scope="module")
@@ -34,10 +44,21 @@ def auto_plans():
 def _dense_separation(sol, problem):
     """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan (paper model), and r at release."""
     ev = sol.evaluation
-    arcs, starts, solutions = integrate_plan(ev.theta0, ev.switch_times, V0, problem.tau_max, problem.t_final,
-                                             problem.orbit.omega, model="paper")
-    r = np.concatenate([separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
-                        for a, s in zip(arcs, solutions)])
+    arcs, starts, solutions = integrate_plan(
+        ev.theta0,
+        ev.switch_times,
+        V0,
+        problem.tau_max,
+        problem.t_final,
+        problem.orbit.omega,
+        model="paper",
+    )
+    r = np.concatenate(
+        [
+            separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
+            for a, s in zip(arcs, solutions)
+        ]
+    )
     return r, starts[-1]
 
 
@@ -66,15 +87,23 @@ def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
         assert auto.evaluation.delta_e >= fixed.evaluation.delta_e * (1 - 1e-9)
     assert [s["tension_arcs"] for s in auto.structures_tried] == [1, 2, 3, 4, 5]
     for s in auto.structures_tried:
-        assert {"delta_e_j_kg", "feasible", "converged", "certified", "max_tether_length_m",
-                "max_reel_in_speed_m_s", "solve_time_s"} <= set(s)
+        assert {
+            "delta_e_j_kg",
+            "feasible",
+            "converged",
+            "certified",
+            "max_tether_length_m",
+            "max_reel_in_speed_m_s",
+            "solve_time_s",
+        } <= set(s)
         assert isinstance(s["feasible"], bool) and isinstance(s["certified"], bool)
         assert 1 <= s["tension_arcs_in_use"] <= s["tension_arcs"]
 
 
 def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plans):
-    """tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs; each is
-    worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses 2 arcs."""
+    """Tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs; each is
+    worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses 2 arcs.
+    """
     tried = auto_plans[(2.0, 1800.0, 1.0e5)].structures_tried
     two = plan(_problem(2.0, 1800.0, 1.0e5, arcs=2))
     assert two.tension_arcs == 2
@@ -84,7 +113,7 @@ def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plan
 
 
 def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):
-    """tau 2, 30 min, tether <= 100 km: the single arc is Pontryagin-certified, yet two arcs are worth 2x."""
+    """Tau 2, 30 min, tether <= 100 km: the single arc is Pontryagin-certified, yet two arcs are worth 2x."""
     sol = auto_plans[(2.0, 1800.0, 1.0e5)]
     single = sol.structures_tried[0]
     assert single["certified"] is True
@@ -94,18 +123,31 @@ def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):
 def test_default_keep_out_leaves_the_paper_single_arc_unchanged():
     for t_f in (1800.0, 3600.0, 5400.0):
         with_sphere = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=t_f))
-        without = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=t_f, side=SideConditions(keep_out_radius=0.0)))
-        assert with_sphere.status == "OK" and with_sphere.certificate["kkt_active_conditions"] == []
-        assert with_sphere.evaluation.delta_e == pytest.approx(without.evaluation.delta_e, rel=1e-12)
+        without = plan(
+            LoftingProblem(
+                v0=V0, tau_max=2.0, t_final=t_f, side=SideConditions(keep_out_radius=0.0)
+            )
+        )
+        assert (
+            with_sphere.status == "OK" and with_sphere.certificate["kkt_active_conditions"] == []
+        )
+        assert with_sphere.evaluation.delta_e == pytest.approx(
+            without.evaluation.delta_e, rel=1e-12
+        )
 
 
 def test_an_active_keep_out_moves_a_close_pass_onto_the_sphere():
-    """tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter; with the sphere it touches it."""
-    free = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=900.0, side=SideConditions(keep_out_radius=0.0)))
+    """Tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter; with the sphere it touches it."""
+    free = plan(
+        LoftingProblem(
+            v0=V0, tau_max=10.0, t_final=900.0, side=SideConditions(keep_out_radius=0.0)
+        )
+    )
     kept = plan(LoftingProblem(v0=V0, tau_max=10.0, t_final=900.0))
     assert free.evaluation.min_separation_after_exit < DEFAULT_KEEP_OUT_RADIUS
-    assert kept.feasible and kept.evaluation.min_separation_after_exit == pytest.approx(DEFAULT_KEEP_OUT_RADIUS,
-                                                                                         rel=1e-5)
+    assert kept.feasible and kept.evaluation.min_separation_after_exit == pytest.approx(
+        DEFAULT_KEEP_OUT_RADIUS, rel=1e-5
+    )
     assert "keep_out_radius" in kept.certificate["kkt_active_conditions"]
     assert kept.evaluation.delta_e <= free.evaluation.delta_e
 
@@ -118,20 +160,35 @@ def test_constrained_optimum_passes_the_feasible_direction_perturbation_test():
     assert sol.certificate["kkt_satisfied"] is True
     assert all(mu >= 0.0 for mu in sol.certificate["kkt_multipliers"].values())
     from tether_planner.evaluation import plan_metrics
+
     ev, orbit = sol.evaluation, problem.orbit
     rng = np.random.default_rng(12)
     base = np.r_[ev.theta0, ev.switch_times]
-    steps = rng.normal(size=(4000, base.size)) * np.r_[1e-4, 0.5][None, :] * rng.uniform(0.1, 3, (4000, 1))
+    steps = (
+        rng.normal(size=(4000, base.size))
+        * np.r_[1e-4, 0.5][None, :]
+        * rng.uniform(0.1, 3, (4000, 1))
+    )
     trial = base + steps
     m = plan_metrics(trial[:, 0], trial[:, 1:], V0, 2.0, 3600.0, orbit)
-    ok = (m["max_tether_length"] <= 1.0e5) & (m["min_separation_after_exit"] >= DEFAULT_KEEP_OUT_RADIUS)
+    ok = (m["max_tether_length"] <= 1.0e5) & (
+        m["min_separation_after_exit"] >= DEFAULT_KEEP_OUT_RADIUS
+    )
     assert ok.sum() > 100
     assert m["delta_e"][ok].max() <= ev.delta_e * (1 + 1e-9)
 
 
 def test_time_budget_ends_the_search_with_the_best_plan_so_far():
-    sol = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=3600.0, tension_arcs="auto", max_solve_time=0.01,
-                              side=SideConditions(max_tether_length=1.0e5)))
+    sol = plan(
+        LoftingProblem(
+            v0=V0,
+            tau_max=5.0,
+            t_final=3600.0,
+            tension_arcs="auto",
+            max_solve_time=0.01,
+            side=SideConditions(max_tether_length=1.0e5),
+        )
+    )
     assert sol.feasible and len(sol.structures_tried) < 5
     assert "time budget" in sol.message
 
@@ -154,8 +211,17 @@ def test_bad_time_budget_is_refused_naming_it():
 
 def test_time_budget_bounds_the_hill_refinement_too():
     """A budget spent during the Hill refinement returns the paper-model plan flown in the Hill model."""
-    sol = plan(LoftingProblem(v0=V0, tau_max=5.0, t_final=5400.0, tension_arcs="auto", model="hill",
-                              max_solve_time=0.05, side=SideConditions(max_tether_length=2.0e4)))
+    sol = plan(
+        LoftingProblem(
+            v0=V0,
+            tau_max=5.0,
+            t_final=5400.0,
+            tension_arcs="auto",
+            model="hill",
+            max_solve_time=0.05,
+            side=SideConditions(max_tether_length=2.0e4),
+        )
+    )
     assert "time budget" in sol.message
     assert sol.evaluation.model == "hill"
     assert sol.status in ("OK", "INFEASIBLE", "NOT_CONVERGED") and sol.message
@@ -165,10 +231,13 @@ def test_time_budget_bounds_the_hill_refinement_too():
 def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
     """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
     plan is worth at least every structure's converged feasible plan; OK when its own solver converged,
-    FEASIBLE (and the message says so) when it did not."""
+    FEASIBLE (and the message says so) when it did not.
+    """
     sol = auto_plans[case]
     assert sol.feasible and sol.status in ("OK", "FEASIBLE")
     assert (sol.status == "OK") == sol.success
     assert ("not converged" in sol.message) == (sol.status == "FEASIBLE")
-    verified = [s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]]
+    verified = [
+        s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]
+    ]
     assert sol.evaluation.delta_e >= max(verified) * (1 - 1e-9)

@@ -37,6 +37,7 @@ RTOL_ODE = 1e-12
 
 # --- independent helpers (no code under test) ---------------------------------------------
 
+
 def inertial(x, omega):
     """Rotating state -> (position, inertial velocity) at an instant when the axes coincide."""
     x = np.asarray(x, dtype=float)
@@ -45,11 +46,18 @@ def inertial(x, omega):
 
 def rotating_state(position, velocity, omega):
     """Inverse of :func:`inertial` at the instant the axes coincide."""
-    return np.array([position[0], position[1], velocity[0] + omega * position[1], velocity[1] - omega * position[0]])
+    return np.array(
+        [
+            position[0],
+            position[1],
+            velocity[0] + omega * position[1],
+            velocity[1] - omega * position[0],
+        ]
+    )
 
 
 def integrals(x, tau, omega):
-    """epsilon (Eq. 12, m^2/s^2) and h (Eq. 13, m^2/s) of rotating-frame states (..., 4)."""
+    """Epsilon (Eq. 12, m^2/s^2) and h (Eq. 13, m^2/s) of rotating-frame states (..., 4)."""
     x = np.asarray(x, dtype=float)
     vx, vy = x[..., 2] - omega * x[..., 1], x[..., 3] + omega * x[..., 0]
     r = np.hypot(x[..., 0], x[..., 1])
@@ -59,9 +67,11 @@ def integrals(x, tau, omega):
 def scales(x0, tau, omega):
     """(L, V): aposhuttle radius (m) and rotating-frame speed bound (m/s); see module doc."""
     eps, h = integrals(x0, tau, omega)
-    roots = np.roots([-2.0 * tau, 2.0 * eps, 0.0, -h**2])
-    alpha = max(float(np.max(roots[np.abs(roots.imag) <= 1e-9 * abs(roots).max()].real)),
-                float(np.hypot(x0[0], x0[1])))
+    roots = np.roots([-2.0 * tau, 2.0 * eps, 0.0, -(h**2)])
+    alpha = max(
+        float(np.max(roots[np.abs(roots.imag) <= 1e-9 * abs(roots).max()].real)),
+        float(np.hypot(x0[0], x0[1])),
+    )
     return alpha, math.sqrt(2.0 * eps) + omega * alpha
 
 
@@ -69,9 +79,17 @@ def ode(x0, tau, omega, t_end, t_eval=None, events=None):
     """DOP853 of the paper's rotating-frame tension model from x0 over [0, t_end]."""
     length, speed = scales(x0, tau, omega)
     atol = 1e-15 * np.array([length, length, speed, speed])
-    return solve_ivp(lambda t, x: tension_arc_rhs(x, tau, omega), (0.0, t_end), np.asarray(x0, float),
-                     method="DOP853", rtol=RTOL_ODE, atol=atol, t_eval=t_eval, events=events,
-                     dense_output=events is not None)
+    return solve_ivp(
+        lambda t, x: tension_arc_rhs(x, tau, omega),
+        (0.0, t_end),
+        np.asarray(x0, float),
+        method="DOP853",
+        rtol=RTOL_ODE,
+        atol=atol,
+        t_eval=t_eval,
+        events=events,
+        dense_output=events is not None,
+    )
 
 
 def relative_errors(analytic, reference, x0, tau, omega):
@@ -106,6 +124,7 @@ def compare_with_ode(x0, tau, omega, t_end, samples=9):
 
 # --- random states -------------------------------------------------------------------------
 
+
 @st.composite
 def arc_cases(draw):
     """A rotating-frame state, tau (m/s^2) and orbit rate (rad/s) spanning the planner's range."""
@@ -133,8 +152,10 @@ def test_matches_ode_for_random_states(case, periods):
 
 def test_report_max_random_error():
     """Prints the worst relative errors of the hypothesis run above (run with -s to see)."""
-    print(f"\ntension arc vs DOP853, worst relative error: position {MAX_ERRORS['position']:.2e}, "
-          f"velocity {MAX_ERRORS['velocity']:.2e}")
+    print(
+        f"\ntension arc vs DOP853, worst relative error: position {MAX_ERRORS['position']:.2e}, "
+        f"velocity {MAX_ERRORS['velocity']:.2e}"
+    )
 
 
 @settings(max_examples=30, deadline=None)
@@ -152,7 +173,7 @@ def test_conserves_epsilon_and_h(case, fractions):
 
 
 def perishuttle_event(t, x):
-    """r r_dot; crosses zero upward at each perishuttle (r_dot is frame independent)."""
+    """R r_dot; crosses zero upward at each perishuttle (r_dot is frame independent)."""
     return x[0] * x[2] + x[1] * x[3]
 
 
@@ -173,11 +194,14 @@ def test_period_eq19_matches_measured_perishuttle_passages(case):
 
 def radial_acceleration_event(tau, omega):
     """d(r_dot)/dt from the ODE's own rhs; crosses zero upward where -r_dot peaks."""
+
     def event(t, x):
         a = tension_arc_rhs(x, tau, omega)
         r2 = x[0] ** 2 + x[1] ** 2
-        return (x[2] ** 2 + x[3] ** 2 + x[0] * a[2] + x[1] * a[3]) / math.sqrt(r2) \
-            - (x[0] * x[2] + x[1] * x[3]) ** 2 / r2**1.5
+        return (x[2] ** 2 + x[3] ** 2 + x[0] * a[2] + x[1] * a[3]) / math.sqrt(r2) - (
+            x[0] * x[2] + x[1] * x[3]
+        ) ** 2 / r2**1.5
+
     event.direction = 1.0
     return event
 
@@ -199,7 +223,10 @@ def test_peak_reel_in_radius_eq30_matches_numerical_peak(case):
         # r is not stationary at the event, so the ODE's phase error (~ rtol * elapsed time)
         # moves the numerical r by |r_dot| times it; that matters only for tiny h.
         rdot = (y[0] * y[2] + y[1] * y[3]) / math.hypot(y[0], y[1])
-        assert abs(math.hypot(y[0], y[1]) - expected) <= 1e-8 * expected + abs(rdot) * 10 * RTOL_ODE * t_event
+        assert (
+            abs(math.hypot(y[0], y[1]) - expected)
+            <= 1e-8 * expected + abs(rdot) * 10 * RTOL_ODE * t_event
+        )
     # The extremes routine reports the same peak when the arc passes it inward.
     t_peak = float(res.t_events[0][0])
     ext = tension_arc_extremes(x0[None], [t_peak + 0.01 * period], tau, omega)
@@ -212,6 +239,7 @@ def test_peak_reel_in_radius_eq30_matches_numerical_peak(case):
 
 
 # --- edge cases ------------------------------------------------------------------------------
+
 
 def bounce_reference(s0, sdot0, tau, t):
     """Exact 1-D motion s_ddot = -tau sign(s), stepped from one origin crossing to the next."""
@@ -249,9 +277,11 @@ def test_h_zero_is_the_exact_bouncing_line(s0, sdot0):
 
 def origin_event(direction):
     """Signed distance along the fixed inertial line, in rotating coordinates at time t."""
+
     def event(t, x):
         c, s = math.cos(OMEGA * t), math.sin(OMEGA * t)
         return (c * x[0] - s * x[1]) * direction[0] + (s * x[0] + c * x[1]) * direction[1]
+
     return event
 
 
@@ -283,7 +313,7 @@ def test_h_zero_matches_ode_integrated_piecewise_between_origin_passages():
 
 @pytest.mark.parametrize("h_relative", [1e-6, 1e-8, 1e-10])
 def test_tiny_h_matches_ode(h_relative):
-    """h = h_relative * r * v: the payload swings past the orbiter almost on a line."""
+    """H = h_relative * r * v: the payload swings past the orbiter almost on a line."""
     tau, r, v = 2.0, 3000.0, 40.0
     x0 = state_from_polar(r, 0.7, -v * math.sqrt(1.0 - h_relative**2), v * h_relative, OMEGA)
     ep, ev = compare_with_ode(x0, tau, OMEGA, 3.0 * shuttle_period(x0, tau, OMEGA))
@@ -294,7 +324,9 @@ def test_tiny_h_matches_ode(h_relative):
 def test_start_exactly_at_an_apsis(apsis):
     tau, r = 2.0, 800.0
     v_circ = math.sqrt(tau * r)
-    x0 = state_from_polar(r, -2.0, 0.0, {"perishuttle": 2.5, "aposhuttle": 0.3}[apsis] * v_circ, OMEGA)
+    x0 = state_from_polar(
+        r, -2.0, 0.0, {"perishuttle": 2.5, "aposhuttle": 0.3}[apsis] * v_circ, OMEGA
+    )
     ep, ev = compare_with_ode(x0, tau, OMEGA, 3.0 * shuttle_period(x0, tau, OMEGA))
     assert ep < TOL and ev < TOL, (ep, ev)
 
@@ -344,8 +376,15 @@ def test_at_rest_at_the_orbiter_stays_there():
     assert np.array_equal(out, np.zeros(4))
 
 
-@pytest.mark.parametrize("x0", [[100.0, 0.0, 0.0, 0.0], [0.0, 0.0, 3.0, 4.0], [-250.0, 4e3, 12.0, -7.0],
-                                [1e-9, 0.0, 3.0, 4.0]])
+@pytest.mark.parametrize(
+    "x0",
+    [
+        [100.0, 0.0, 0.0, 0.0],
+        [0.0, 0.0, 3.0, 4.0],
+        [-250.0, 4e3, 12.0, -7.0],
+        [1e-9, 0.0, 3.0, 4.0],
+    ],
+)
 def test_zero_duration_returns_the_state_unchanged(x0):
     x0 = np.array(x0)
     assert np.array_equal(propagate_tension(x0, 0.0, 2.0, OMEGA), x0)

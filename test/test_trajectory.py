@@ -49,7 +49,8 @@ def test_arc_schedule_alternates_and_ends_with_tension(n_arcs):
     assert [a.t_start for a in arcs[1:]] == switches
     assert all(a.t_end == b.t_start for a, b in zip(arcs, arcs[1:]))
     assert sum(a.t_end - a.t_start for a in arcs if a.tension) == pytest.approx(
-        sum(switches[1::2]) + 1000.0 - sum(switches[0::2]))
+        sum(switches[1::2]) + 1000.0 - sum(switches[0::2])
+    )
 
 
 def test_ejection_state_is_eq23():
@@ -100,10 +101,13 @@ def test_sample_states_continuous_at_switches(theta0, switches, t_final):
 
 @pytest.mark.parametrize("theta0, switches, t_final", PLANS)
 def test_whole_plan_analytic_vs_numerical_paper_model(theta0, switches, t_final):
-    arcs, starts, solutions = integrate_plan(theta0, switches, V0, TAU, t_final, OMEGA, model="paper",
-                                             rtol=1e-12, atol=1e-12)
+    arcs, starts, solutions = integrate_plan(
+        theta0, switches, V0, TAU, t_final, OMEGA, model="paper", rtol=1e-12, atol=1e-12
+    )
     times = np.concatenate([np.linspace(a.t_start, a.t_end, 25)[1:-1] for a in arcs])
-    index = np.array([next(i for i, a in enumerate(arcs) if a.t_start <= t <= a.t_end) for t in times])
+    index = np.array(
+        [next(i for i, a in enumerate(arcs) if a.t_start <= t <= a.t_end) for t in times]
+    )
     ref = np.array([np.asarray(solutions[i](t)) for i, t in zip(index, times)])
     got = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, times)
     length = np.hypot(ref[:, 0], ref[:, 1]).max()
@@ -126,10 +130,12 @@ def test_cable_rate_and_separation():
 
 # --- plan_metrics against dense sampling of the numerical reference ---------------------------
 
+
 def dense_extremes(theta0, switches, t_final, samples=40001):
     """Extremes over a dense grid of the DOP853 solution (independent of the analytic code)."""
-    arcs, _, solutions = integrate_plan(theta0, switches, V0, TAU, t_final, OMEGA, model="paper",
-                                        rtol=1e-12, atol=1e-12)
+    arcs, _, solutions = integrate_plan(
+        theta0, switches, V0, TAU, t_final, OMEGA, model="paper", rtol=1e-12, atol=1e-12
+    )
     r_max, reel, reel_t, reel_r, r_min, r_min_slack = 0.0, -math.inf, 0.0, 0.0, math.inf, 0.0
     for arc, sol in zip(arcs, solutions):
         t = np.linspace(arc.t_start, arc.t_end, samples)
@@ -140,7 +146,9 @@ def dense_extremes(theta0, switches, t_final, samples=40001):
             j = int(np.argmin(r))
             if r[j] < r_min:
                 # A grid over-estimates a minimum of r by <= r_ddot step^2 / 8 with r_ddot <= v^2 / r.
-                speed2 = np.max(y[max(j - 1, 0):j + 2, 2:] ** 2 @ np.ones(2)) + (OMEGA * r[j]) ** 2
+                speed2 = (
+                    np.max(y[max(j - 1, 0) : j + 2, 2:] ** 2 @ np.ones(2)) + (OMEGA * r[j]) ** 2
+                )
                 r_min, r_min_slack = r[j], 2.0 * speed2 * (t[1] - t[0]) ** 2 / (8.0 * r[j])
             speed = -(y[:, 0] * y[:, 2] + y[:, 1] * y[:, 3]) / r
             j = int(np.argmax(speed))
@@ -157,7 +165,11 @@ def test_plan_metrics_extremes_vs_dense_sampling(theta0, switches, t_final):
     # analytic extremes must be >= the grid's and within that slack (1e-6 relative here).
     assert r_max * (1 - 1e-9) <= m["max_tether_length"] <= r_max * (1 + 1e-6)
     assert reel * (1 - 1e-9) <= m["max_reel_in_speed"] <= reel * (1 + 1e-6)
-    assert r_min - r_min_slack - 1e-9 * r_min <= m["min_separation_under_tension"] <= r_min * (1 + 1e-9)
+    assert (
+        r_min - r_min_slack - 1e-9 * r_min
+        <= m["min_separation_under_tension"]
+        <= r_min * (1 + 1e-9)
+    )
     # Where the peak is: time within a few grid steps, radius within the corresponding r_dot * dt.
     step = max(a.t_end - a.t_start for a in arc_schedule(switches, t_final)) / 40000
     assert abs(m["peak_reel_in_time"] - reel_t) <= 50 * step
@@ -171,6 +183,6 @@ def test_plan_metrics_batch_matches_single(theta0, frac):
     switches = np.array([[frac * T_F], [frac * T_F * 0.99]])
     batch = plan_metrics(thetas, switches, V0, TAU, T_F, ORBIT)
     for k in range(2):
-        single = plan_metrics(thetas[k:k + 1], switches[k:k + 1], V0, TAU, T_F, ORBIT)
+        single = plan_metrics(thetas[k : k + 1], switches[k : k + 1], V0, TAU, T_F, ORBIT)
         for key, value in single.items():
             np.testing.assert_allclose(batch[key][k], value[0], rtol=1e-11, atol=1e-9)

@@ -26,7 +26,13 @@ from tether_planner.trajectory_follower import (
     sample,
     validate_profile,
 )
-from tether_planner.winch_dynamics import MODE_FOLLOW, MODE_HOLD, MODE_TENSION, Chunk, WinchParameters
+from tether_planner.winch_dynamics import (
+    MODE_FOLLOW,
+    MODE_HOLD,
+    MODE_TENSION,
+    Chunk,
+    WinchParameters,
+)
 from tether_planner.winch_profile import WinchProfile
 
 MASS = 99.9
@@ -40,9 +46,14 @@ def cubic(t):
 def make_profile(times, length=None, rate=None, accel=None, tension=None):
     t = np.asarray(times, dtype=float)
     zeros = np.zeros_like(t)
-    return WinchProfile(times=t, tether_length=zeros if length is None else length,
-                        cable_rate=zeros if rate is None else rate, cable_accel=zeros if accel is None else accel,
-                        tension=zeros if tension is None else tension, reduced_mass=MASS)
+    return WinchProfile(
+        times=t,
+        tether_length=zeros if length is None else length,
+        cable_rate=zeros if rate is None else rate,
+        cable_accel=zeros if accel is None else accel,
+        tension=zeros if tension is None else tension,
+        reduced_mass=MASS,
+    )
 
 
 def free_profile(duration=60.0, v0=2.0):
@@ -52,12 +63,23 @@ def free_profile(duration=60.0, v0=2.0):
 
 
 def planned_for(profile, v0=2.0, theta0=-math.pi / 2, plan_id="p"):
-    return PlannedValues(plan_id=plan_id, v0=v0, theta0=theta0, reduced_mass=MASS, orbit_period=5400.0,
-                         t_final=profile.duration, delta_e=1.0, delta_e_exact=1.0, release_speed=v0,
-                         max_reel_in_speed=0.0, release_separation=float(profile.tether_length[-1]))
+    return PlannedValues(
+        plan_id=plan_id,
+        v0=v0,
+        theta0=theta0,
+        reduced_mass=MASS,
+        orbit_period=5400.0,
+        t_final=profile.duration,
+        delta_e=1.0,
+        delta_e_exact=1.0,
+        release_speed=v0,
+        max_reel_in_speed=0.0,
+        release_separation=float(profile.tether_length[-1]),
+    )
 
 
 # ---- sampling ---------------------------------------------------------------------------------------
+
 
 def test_sampling_is_cubic_hermite_for_position_and_velocity_linear_for_effort():
     knots = np.array([0.0, 1.0, 2.5, 4.0])
@@ -66,7 +88,7 @@ def test_sampling_is_cubic_hermite_for_position_and_velocity_linear_for_effort()
     for t in np.linspace(0.05, 3.95, 27):
         s = sample(profile, t)
         want_p, want_v, _ = cubic(t)
-        assert s.position == pytest.approx(want_p, rel=1e-12)     # a cubic is reproduced exactly
+        assert s.position == pytest.approx(want_p, rel=1e-12)  # a cubic is reproduced exactly
         assert s.velocity == pytest.approx(want_v, rel=1e-12)
         assert s.effort == pytest.approx(10.0 + 4.0 * t, rel=1e-12)
         assert s.acceleration == pytest.approx(np.interp(t, knots, a), rel=1e-12)
@@ -74,7 +96,9 @@ def test_sampling_is_cubic_hermite_for_position_and_velocity_linear_for_effort()
 
 
 def test_after_the_end_the_winch_holds_the_last_position():
-    profile = make_profile([0.0, 1.0, 2.0], length=[0.0, 1.0, 3.0], rate=[1.0, 1.5, 2.5], tension=[0, 5, 5])
+    profile = make_profile(
+        [0.0, 1.0, 2.0], length=[0.0, 1.0, 3.0], rate=[1.0, 1.5, 2.5], tension=[0, 5, 5]
+    )
     s = sample(profile, 7.0)
     assert s.after_end and s.position == 3.0 and s.velocity == 0.0
     assert reference(profile, 7.0).mode == MODE_HOLD
@@ -84,36 +108,46 @@ def test_after_the_end_the_winch_holds_the_last_position():
 
 # ---- validation -------------------------------------------------------------------------------------
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"times": [0.0]}, "at least 2 points"),
-    ({"times": [0.5, 1.0]}, r"points\[0\].time_from_start must be 0 s"),
-    ({"times": [0.0, 1.0], "length": [2.0, 3.0]}, r"points\[0\].positions"),
-    ({"times": [0.0, 1.0, 2.0], "tension": [0.0, -1.0, 0.0]}, r"points\[1\].effort \(tension\) must be >= 0 N"),
-])
+
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"times": [0.0]}, "at least 2 points"),
+        ({"times": [0.5, 1.0]}, r"points\[0\].time_from_start must be 0 s"),
+        ({"times": [0.0, 1.0], "length": [2.0, 3.0]}, r"points\[0\].positions"),
+        (
+            {"times": [0.0, 1.0, 2.0], "tension": [0.0, -1.0, 0.0]},
+            r"points\[1\].effort \(tension\) must be >= 0 N",
+        ),
+    ],
+)
 def test_validate_profile_rejects_with_a_reason(kwargs, match):
     with pytest.raises(ProfileRejected, match=match):
         validate_profile(make_profile(**kwargs))
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"times": [0.0, 2.0, 1.0]}, "strictly increasing"),
-    ({"times": [0.0, 1.0], "rate": [0.0, math.nan]}, "finite"),
-    ({"times": [0.0, 1.0], "tension": [0.0, 1.0, 2.0]}, "samples like times"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"times": [0.0, 2.0, 1.0]}, "strictly increasing"),
+        ({"times": [0.0, 1.0], "rate": [0.0, math.nan]}, "finite"),
+        ({"times": [0.0, 1.0], "tension": [0.0, 1.0, 2.0]}, "samples like times"),
+    ],
+)
 def test_bad_arrays_never_make_a_profile(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_profile(**kwargs)
 
 
 def test_a_profile_that_ended_in_the_past_is_rejected():
-    check_not_ended(100.0, 600.0, 105.0, 60.0)          # ends at 110 s: fine
+    check_not_ended(100.0, 600.0, 105.0, 60.0)  # ends at 110 s: fine
     with pytest.raises(ProfileRejected, match="ended in the past"):
         check_not_ended(100.0, 600.0, 111.0, 60.0)
 
 
 def test_a_profile_whose_ejection_is_already_past_is_refused():
     """A winch restarted mid-profile did not eject the payload: it must not fly (or release) it."""
-    check_not_started_late(100.0, 100.0 + LATE_START_GRACE)           # delivery delay within the grace
+    check_not_started_late(100.0, 100.0 + LATE_START_GRACE)  # delivery delay within the grace
     with pytest.raises(ProfileRejected, match="did not eject the payload"):
         check_not_started_late(100.0, 100.0 + LATE_START_GRACE + 1e-3)
 
@@ -121,17 +155,28 @@ def test_a_profile_whose_ejection_is_already_past_is_refused():
 def test_a_start_on_receipt_plan_published_before_the_winch_started_is_refused():
     """header.stamp 0 plans latched from before a restart were flown (ejected) by the winch running then."""
     started = 1_000_000_000_000
-    check_not_published_before_start(0, started)                           # unknown: accepted
-    check_not_published_before_start(started - int(0.5e9), started)        # within the grace
+    check_not_published_before_start(0, started)  # unknown: accepted
+    check_not_published_before_start(started - int(0.5e9), started)  # within the grace
     with pytest.raises(ProfileRejected, match="before this winch started"):
         check_not_published_before_start(started - int(2e9), started)
 
 
 def test_planned_values_need_every_key_and_match_their_profile():
     profile = free_profile()
-    values = {"plan_id": "a", "v0_m_s": 2.0, "theta0_rad": 0.1, "reduced_mass_kg": MASS, "orbit_period_s": 5400.0,
-              "t_final_s": 60.0, "delta_e_j_kg": 1.0, "delta_e_exact_j_kg": 1.0, "release_speed_m_s": 2.0,
-              "max_reel_in_speed_m_s": 0.0, "release_separation_m": 120.0, "tau_max_m_s2": 2.0}
+    values = {
+        "plan_id": "a",
+        "v0_m_s": 2.0,
+        "theta0_rad": 0.1,
+        "reduced_mass_kg": MASS,
+        "orbit_period_s": 5400.0,
+        "t_final_s": 60.0,
+        "delta_e_j_kg": 1.0,
+        "delta_e_exact_j_kg": 1.0,
+        "release_speed_m_s": 2.0,
+        "max_reel_in_speed_m_s": 0.0,
+        "release_separation_m": 120.0,
+        "tau_max_m_s2": 2.0,
+    }
     planned = PlannedValues.from_report(values)
     assert planned.matches(profile)
     assert not PlannedValues.from_report(dict(values, t_final_s=61.0)).matches(profile)
@@ -141,13 +186,21 @@ def test_planned_values_need_every_key_and_match_their_profile():
 
 # ---- statistics -------------------------------------------------------------------------------------
 
+
 def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
     profile = make_profile([0.0, 4.0], length=[0.0, 0.0], tension=[10.0, 10.0])
     n = 4
-    chunk = Chunk(times=np.array([1.0, 2.0, 3.0, 4.0]), payload=np.zeros((n, 4)), length=np.zeros(n),
-                  length_rate=np.array([0.0, -3.0, 0.0, 50.0]), tension=np.array([12.0, 10.0, 6.0, 0.0]),
-                  torque=np.zeros(n), torque_limited=np.array([False, True, False, True]),
-                  speed_limited=np.array([False, True, True, False]), nfev=0)
+    chunk = Chunk(
+        times=np.array([1.0, 2.0, 3.0, 4.0]),
+        payload=np.zeros((n, 4)),
+        length=np.zeros(n),
+        length_rate=np.array([0.0, -3.0, 0.0, 50.0]),
+        tension=np.array([12.0, 10.0, 6.0, 0.0]),
+        torque=np.zeros(n),
+        torque_limited=np.array([False, True, False, True]),
+        speed_limited=np.array([False, True, True, False]),
+        nfev=0,
+    )
     stats = TrackingStats()
     stats.add(chunk, profile)
     s = stats.summary
@@ -156,10 +209,15 @@ def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
     assert s.tension_error_max == 4.0
     assert s.reel_speed_error_rms == pytest.approx(math.sqrt(9.0 / 3.0))
     assert s.peak_reel_in_speed == 3.0
-    assert (s.time_at_torque_limit, s.time_at_speed_limit, s.time_at_motor_limit) == (1.0, 2.0, 2.0)
+    assert (s.time_at_torque_limit, s.time_at_speed_limit, s.time_at_motor_limit) == (
+        1.0,
+        2.0,
+        2.0,
+    )
 
 
 # ---- replace, stop, tolerance -----------------------------------------------------------------------
+
 
 def test_new_profile_releases_the_payload_in_flight_and_ejects_a_fresh_one():
     first, second = free_profile(), free_profile(duration=40.0, v0=3.0)
@@ -192,9 +250,9 @@ def test_stop_releases_where_it_is_and_the_drum_brakes_to_rest():
     follower.advance_to(40.0)
     _, rate, tension = follower.measured()
     assert tension == 0.0
-    assert abs(rate) < 1e-3 * 2.0               # braked from 2 m/s to rest
+    assert abs(rate) < 1e-3 * 2.0  # braked from 2 m/s to rest
     assert follower.report().status == STATUS_STOPPED
-    assert follower.stop().release.time == 10.0     # stopping again changes nothing
+    assert follower.stop().release.time == 10.0  # stopping again changes nothing
 
 
 def test_trajectory_tolerance_violation_stops_the_flight():

@@ -18,8 +18,16 @@ from tether_planner.orbit import ReferenceOrbit
 from tether_planner.problem import LoftingProblem
 from tether_planner.trajectory import ejection_state
 from tether_planner.trajectory_follower import Follower, PlannedValues, reference
-from tether_planner.winch_dynamics import (MODE_TENSION, SPEED_LIMIT_BAND, Reference, WinchParameters,
-                                           WinchSimulation, control, motor_envelope, tether_tension)
+from tether_planner.winch_dynamics import (
+    MODE_TENSION,
+    SPEED_LIMIT_BAND,
+    Reference,
+    WinchParameters,
+    WinchSimulation,
+    control,
+    motor_envelope,
+    tether_tension,
+)
 from tether_planner.winch_profile import reduced_mass, sample_plan
 
 T_FINAL = 900.0
@@ -29,9 +37,9 @@ CHUNK = 10.0
 MASS = reduced_mass(100.0, 1.0e5)
 
 #: Stated tracking tolerances with generous limits and a stiff tether.
-TENSION_RMS_FRACTION = 0.02      # RMS tension error / commanded tension
-DELTA_E_VS_HILL = 2e-4           # |achieved - Hill evaluation| / |Delta E|
-STRETCH_FRACTION = 0.005         # |r - L| / r while taut (r > 1 km)
+TENSION_RMS_FRACTION = 0.02  # RMS tension error / commanded tension
+DELTA_E_VS_HILL = 2e-4  # |achieved - Hill evaluation| / |Delta E|
+STRETCH_FRACTION = 0.005  # |r - L| / r while taut (r > 1 km)
 
 
 @pytest.fixture(scope="module")
@@ -39,9 +47,13 @@ def flight_plan():
     solution = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=T_FINAL))
     assert solution.status == "OK"
     ev = solution.evaluation
-    hill = evaluate(ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill")
+    hill = evaluate(
+        ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill"
+    )
     profile, _ = sample_plan(solution, 1.0, MASS)
-    planned = PlannedValues.from_report(dict(solution.to_json_dict(), plan_id="test", reduced_mass_kg=MASS))
+    planned = PlannedValues.from_report(
+        dict(solution.to_json_dict(), plan_id="test", reduced_mass_kg=MASS)
+    )
     return solution, hill, profile, planned
 
 
@@ -54,14 +66,20 @@ def fly(profile, planned, **params):
 
 # ---- tether and motor -----------------------------------------------------------------------------
 
-@pytest.mark.parametrize("r, r_dot, length, rate, expected", [
-    (100.0, 5.0, 101.0, 0.0, 0.0),            # slack: no force whatever the rates
-    (100.0, 5.0, 100.0, 0.0, 0.0),            # just straight: still no force
-    (100.0, 0.0, 98.0, 0.0, 2.0 * 300.0),     # stretched 2 m at rest: k s
-    (100.0, 3.0, 98.0, 1.0, 2.0 * 300.0 + 2.0 * 40.0),   # plus c (r_dot - L_dot)
-    (100.0, -30.0, 99.0, 0.0, 0.0),           # closing fast: damping cannot push
-])
-def test_tether_tension_is_kelvin_voigt_when_taut_and_zero_when_slack(r, r_dot, length, rate, expected):
+
+@pytest.mark.parametrize(
+    "r, r_dot, length, rate, expected",
+    [
+        (100.0, 5.0, 101.0, 0.0, 0.0),  # slack: no force whatever the rates
+        (100.0, 5.0, 100.0, 0.0, 0.0),  # just straight: still no force
+        (100.0, 0.0, 98.0, 0.0, 2.0 * 300.0),  # stretched 2 m at rest: k s
+        (100.0, 3.0, 98.0, 1.0, 2.0 * 300.0 + 2.0 * 40.0),  # plus c (r_dot - L_dot)
+        (100.0, -30.0, 99.0, 0.0, 0.0),  # closing fast: damping cannot push
+    ],
+)
+def test_tether_tension_is_kelvin_voigt_when_taut_and_zero_when_slack(
+    r, r_dot, length, rate, expected
+):
     p = WinchParameters(stiffness=300.0, damping=40.0)
     assert tether_tension(r, r_dot, length, rate, p) == pytest.approx(expected, rel=1e-12)
 
@@ -73,7 +91,7 @@ def test_motor_envelope_fades_driving_torque_at_the_speed_limit():
     assert motor_envelope(100.0 - band, p) == pytest.approx((-50.0, 50.0))
     assert motor_envelope(100.0 - band / 2, p) == pytest.approx((-50.0, 25.0))
     assert motor_envelope(100.0, p) == pytest.approx((-50.0, 0.0))
-    low, high = motor_envelope(100.0 + band / 2, p)        # beyond the limit it can only brake
+    low, high = motor_envelope(100.0 + band / 2, p)  # beyond the limit it can only brake
     assert low == -50.0 and high == pytest.approx(-25.0)
     assert motor_envelope(-100.0, p) == pytest.approx((0.0, 50.0))
 
@@ -96,13 +114,16 @@ def test_torque_limit_clips_and_freezes_the_integrator():
     assert out.integral_rate == 0.0
 
 
-@pytest.mark.parametrize("name, value", [("stiffness", 0.0), ("drum_radius", -1.0), ("speed_limit", math.nan)])
+@pytest.mark.parametrize(
+    "name, value", [("stiffness", 0.0), ("drum_radius", -1.0), ("speed_limit", math.nan)]
+)
 def test_parameters_out_of_range_name_the_parameter(name, value):
     with pytest.raises(ValueError, match=name):
         WinchParameters(**{name: value})
 
 
 # ---- whole flights --------------------------------------------------------------------------------
+
 
 def test_free_arc_is_unforced_cw_motion_with_no_spurious_tension(flight_plan):
     solution, _, profile, planned = flight_plan
@@ -115,7 +136,9 @@ def test_free_arc_is_unforced_cw_motion_with_no_spurious_tension(flight_plan):
         chunk = sim.advance(min(sim.t + CHUNK, t_end), lambda t: reference(profile, t))
         tensions.append(chunk.tension)
     omega = ReferenceOrbit.from_period(ev.orbit_period).omega
-    expected = propagate_free(ejection_state(ev.v0, np.array([ev.theta0])), np.array([t_end]), omega)[0]
+    expected = propagate_free(
+        ejection_state(ev.v0, np.array([ev.theta0])), np.array([t_end]), omega
+    )[0]
     np.testing.assert_allclose(sim.y[:2], expected[:2], rtol=0, atol=1e-4)
     np.testing.assert_allclose(sim.y[2:4], expected[2:], rtol=0, atol=1e-7)
     assert np.max(np.concatenate(tensions)) == 0.0

@@ -15,8 +15,17 @@ from tether_planner.hill_model import integrate_plan
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.trajectory import arc_schedule, cable_rate, separation
 from tether_planner.winch_profile import (
-    MAX_PROFILE_POINTS, MERGE_TOLERANCE, PayloadPath, WinchProfile, build_payload_path,
-    build_winch_profile, plan_kinematics, reduced_mass, sample_plan, sample_times)
+    MAX_PROFILE_POINTS,
+    MERGE_TOLERANCE,
+    PayloadPath,
+    WinchProfile,
+    build_payload_path,
+    build_winch_profile,
+    plan_kinematics,
+    reduced_mass,
+    sample_plan,
+    sample_times,
+)
 
 M_PAYLOAD, M_ORBITER = 100.0, 1.0e5
 
@@ -39,12 +48,16 @@ def _numeric_reference(ev):
     """Dense numerical solution of the plan's own model: t -> state (4,) per arc."""
     omega = ReferenceOrbit.from_period(ev.orbit_period).omega
     model = "hill" if ev.model == "hill" else "paper"
-    arcs, _, sols = integrate_plan(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model=model)
+    arcs, _, sols = integrate_plan(
+        ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model=model
+    )
     return arcs, sols
 
 
 def test_reduced_mass_matches_harmonic_form():
-    assert reduced_mass(M_PAYLOAD, M_ORBITER) == pytest.approx(1.0 / (1.0 / M_PAYLOAD + 1.0 / M_ORBITER), rel=1e-15)
+    assert reduced_mass(M_PAYLOAD, M_ORBITER) == pytest.approx(
+        1.0 / (1.0 / M_PAYLOAD + 1.0 / M_ORBITER), rel=1e-15
+    )
     with pytest.raises(ValueError, match=r"payload_mass must be a finite mass > 0 kg, got 0"):
         reduced_mass(0, 1.0)
     with pytest.raises(ValueError, match=r"orbiter_mass must be a finite mass > 0 kg, got nan"):
@@ -88,7 +101,11 @@ def test_profile_matches_numerical_reference(case, model):
     m = reduced_mass(M_PAYLOAD, M_ORBITER)
     profile = build_winch_profile(ev, 0.05, m)
     arcs, sols = _numeric_reference(ev)
-    index = np.clip(np.searchsorted([a.t_start for a in arcs], profile.times, side="right") - 1, 0, len(arcs) - 1)
+    index = np.clip(
+        np.searchsorted([a.t_start for a in arcs], profile.times, side="right") - 1,
+        0,
+        len(arcs) - 1,
+    )
     h = 1e-3
     for k, (t, i) in enumerate(zip(profile.times, index)):
         arc, sol = arcs[i], sols[i]
@@ -128,12 +145,14 @@ def test_switch_sample_takes_the_starting_arc():
         rho, r = path_rho(ev, arc.t_start), profile.tether_length[k]
         w2 = ReferenceOrbit.from_period(ev.orbit_period).omega ** 2
         jump = -ev.tau_max + w2 * r - 3 * w2 * rho**2 / r
-        assert profile.cable_accel[k] - before == pytest.approx(jump if arc.tension else -jump, rel=1e-5)
+        assert profile.cable_accel[k] - before == pytest.approx(
+            jump if arc.tension else -jump, rel=1e-5
+        )
     assert profile.tension[-1] == 2.0 * ev.tau_max  # release belongs to the last (tension) arc
 
 
 def path_rho(ev, t):
-    """rho (m) at time t from the numerical reference."""
+    """Rho (m) at time t from the numerical reference."""
     arcs, sols = _numeric_reference(ev)
     i = int(np.searchsorted([a.t_start for a in arcs], t, side="right")) - 1
     return float(sols[i](t)[0])

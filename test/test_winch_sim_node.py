@@ -4,19 +4,18 @@ import copy
 import math
 
 import pytest
-
-from ros_helpers import LatchedCollector, RosSession  # noqa: I100 (test helper, sets the environment)
-
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from ros_helpers import LatchedCollector, RosSession  # noqa: I100 (test helper, sets the environment)
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from msg_adapters.plan_report import to_diagnostic_array as plan_report  # noqa: E402
 from msg_adapters.time import duration_from_seconds  # noqa: E402
-from msg_adapters.tracking import STATUS_NAME, from_diagnostic_array as tracking_values  # noqa: E402
+from msg_adapters.tracking import STATUS_NAME  # noqa: E402
+from msg_adapters.tracking import from_diagnostic_array as tracking_values
 from msg_adapters.winch_profile import to_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.nodes.winch_sim_node import WinchSimNode  # noqa: E402
@@ -33,24 +32,39 @@ DELTA_E_VS_HILL = 2e-4
 WAIT = 60.0
 #: Several tracking reports can follow each other closely (a replaced flight, then the new one):
 #: a deeper subscriber queue than the publisher's keeps all of them.
-TRACKING_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=20, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-JOINT_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.VOLATILE)
+TRACKING_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=20,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+JOINT_STATE_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 
 
 @pytest.fixture(scope="module")
 def flight():
     solution = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0))
     ev = solution.evaluation
-    hill = evaluate(ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill")
+    hill = evaluate(
+        ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill"
+    )
     profile, _ = sample_plan(solution, 1.0, MASS)
     return solution, hill, to_joint_trajectory(profile, JOINT, "orbiter_lvlh")
 
 
 def report_msg(solution, plan_id):
-    values = dict(solution.to_json_dict(), plan_id=plan_id, reduced_mass_kg=MASS, payload_mass_kg=100.0,
-                  orbiter_mass_kg=1.0e5)
+    values = dict(
+        solution.to_json_dict(),
+        plan_id=plan_id,
+        reduced_mass_kg=MASS,
+        payload_mass_kg=100.0,
+        orbiter_mass_kg=1.0e5,
+    )
     return plan_report(values, JOINT, 0.0)
 
 
@@ -61,13 +75,25 @@ class Harness:
         overrides = [Parameter(k, value=v) for k, v in params.items()]
         self.node = ros.add(WinchSimNode(context=ros.context, parameter_overrides=overrides))
         planner = ros.node("fake_planner")
-        latched = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
-        self.profile_pub = planner.create_publisher(JointTrajectory, "/tether_planner/winch_profile", latched)
-        self.report_pub = planner.create_publisher(DiagnosticArray, "/tether_planner/plan_report", latched)
+        latched = QoSProfile(
+            history=HistoryPolicy.KEEP_LAST,
+            depth=1,
+            reliability=ReliabilityPolicy.RELIABLE,
+            durability=DurabilityPolicy.TRANSIENT_LOCAL,
+        )
+        self.profile_pub = planner.create_publisher(
+            JointTrajectory, "/tether_planner/winch_profile", latched
+        )
+        self.report_pub = planner.create_publisher(
+            DiagnosticArray, "/tether_planner/plan_report", latched
+        )
         probe = ros.node("probe")
-        self.tracking = LatchedCollector(probe, DiagnosticArray, "/winch_sim/tracking", TRACKING_QOS)
-        self.joint_states = LatchedCollector(probe, JointState, "/winch_sim/joint_states", JOINT_STATE_QOS)
+        self.tracking = LatchedCollector(
+            probe, DiagnosticArray, "/winch_sim/tracking", TRACKING_QOS
+        )
+        self.joint_states = LatchedCollector(
+            probe, JointState, "/winch_sim/joint_states", JOINT_STATE_QOS
+        )
         self.joint_states.wait_for_publishers()  # VOLATILE: the flight's first samples must not go unheard
 
     def publish(self, solution, profile_msg, plan_id):
@@ -75,7 +101,9 @@ class Harness:
         self.profile_pub.publish(profile_msg)
 
     def wait_tracking(self, predicate, timeout=WAIT):
-        msg = self.tracking.wait(predicate=lambda m: predicate(tracking_values(m)), timeout=timeout)
+        msg = self.tracking.wait(
+            predicate=lambda m: predicate(tracking_values(m)), timeout=timeout
+        )
         return tracking_values(msg), msg.status[0]
 
 
@@ -86,16 +114,22 @@ def test_follows_the_profile_to_release(flight, limited):
     params = dict(time_scale=600.0, drum_radius=radius)
     if limited:
         params["motor_speed_limit"] = 0.7 * solution.evaluation.max_reel_in_speed / radius
-    else:   # the stiff tether of the Delta E comparison
+    else:  # the stiff tether of the Delta E comparison
         params.update(tether_stiffness=1000.0, tether_damping=200.0)
     with RosSession() as ros:
         h = Harness(ros, **params)
         h.publish(solution, profile_msg, "p1")
-        values, status = h.wait_tracking(lambda v: v.get("plan_id") == "p1" and v.get("release_reason"))
+        values, status = h.wait_tracking(
+            lambda v: v.get("plan_id") == "p1" and v.get("release_reason")
+        )
         # After the cut the drum brakes to rest with the tether paid out, at zero tension
         # (published every update, so this does not depend on a burst being delivered whole).
-        resting = h.joint_states.wait(timeout=WAIT, predicate=lambda m: (
-            m.position[0] > 100.0 and abs(m.velocity[0]) < 0.5 and m.effort[0] == 0.0))
+        resting = h.joint_states.wait(
+            timeout=WAIT,
+            predicate=lambda m: (
+                m.position[0] > 100.0 and abs(m.velocity[0]) < 0.5 and m.effort[0] == 0.0
+            ),
+        )
         states = list(h.joint_states.messages)
     assert values["release_reason"] == "end" and values["release_executed"] is True
     assert status.hardware_id == JOINT and status.name == STATUS_NAME
@@ -109,7 +143,9 @@ def test_follows_the_profile_to_release(flight, limited):
         assert values["time_at_motor_limit_s"] == 0.0
         assert status.level == DiagnosticStatus.OK
         assert abs(achieved - hill.delta_e) < DELTA_E_VS_HILL * abs(hill.delta_e)
-        assert values["achieved_delta_e_exact_j_kg"] == pytest.approx(hill.delta_e_exact, rel=DELTA_E_VS_HILL)
+        assert values["achieved_delta_e_exact_j_kg"] == pytest.approx(
+            hill.delta_e_exact, rel=DELTA_E_VS_HILL
+        )
         assert values["tension_error_rms_n"] < 0.02 * MASS * solution.evaluation.tau_max
     assert len(values["release_state"]) == 4
     assert states and all(list(m.name) == [JOINT] for m in states)
@@ -123,8 +159,10 @@ def _nan_position(msg):
 
 
 def _swap_times(msg):
-    msg.points[2].time_from_start, msg.points[3].time_from_start = (msg.points[3].time_from_start,
-                                                                    msg.points[2].time_from_start)
+    msg.points[2].time_from_start, msg.points[3].time_from_start = (
+        msg.points[3].time_from_start,
+        msg.points[2].time_from_start,
+    )
 
 
 def _short_velocities(msg):
@@ -143,10 +181,14 @@ def _late_start(msg):
     msg.points[0].time_from_start = duration_from_seconds(0.5)
 
 
-BAD_PROFILES = [(_nan_position, "finite"), (_swap_times, "strictly increasing"),
-                (_short_velocities, "must have positions, velocities"),
-                (_negative_tension, r"effort (tension) must be >= 0 N"), (_unknown_joint, "unknown joint"),
-                (_late_start, "must be 0 s (the ejection)")]
+BAD_PROFILES = [
+    (_nan_position, "finite"),
+    (_swap_times, "strictly increasing"),
+    (_short_velocities, "must have positions, velocities"),
+    (_negative_tension, r"effort (tension) must be >= 0 N"),
+    (_unknown_joint, "unknown joint"),
+    (_late_start, "must be 0 s (the ejection)"),
+]
 
 
 def test_bad_profiles_are_rejected_then_replacement_and_stop(flight):
@@ -165,28 +207,39 @@ def test_bad_profiles_are_rejected_then_replacement_and_stop(flight):
             assert values["status"] == "flying" and values["plan_id"] == "first", reason
 
         h.publish(solution, profile_msg, "second")
-        old, status = h.wait_tracking(lambda v: v.get("plan_id") == "first" and v.get("release_reason"))
+        old, status = h.wait_tracking(
+            lambda v: v.get("plan_id") == "first" and v.get("release_reason")
+        )
         assert old["release_reason"] == "replaced" and old["release_executed"] is False
         assert status.level == DiagnosticStatus.WARN
         assert 0.0 < old["release_time_s"] < solution.evaluation.switch_times[0]
         h.wait_tracking(lambda v: v.get("plan_id") == "second" and v.get("status") == "flying")
 
-        h.profile_pub.publish(JointTrajectory(joint_names=[JOINT]))       # empty: stop
-        stopped, _ = h.wait_tracking(lambda v: v.get("plan_id") == "second" and v.get("status") == "stopped")
+        h.profile_pub.publish(JointTrajectory(joint_names=[JOINT]))  # empty: stop
+        stopped, _ = h.wait_tracking(
+            lambda v: v.get("plan_id") == "second" and v.get("status") == "stopped"
+        )
         assert stopped["release_reason"] == "stopped"
         latest = h.joint_states.wait(count=len(h.joint_states.messages) + 2, timeout=WAIT)
-        assert latest.effort[0] == 0.0      # no payload on the tether: zero tension, measured
+        assert latest.effort[0] == 0.0  # no payload on the tether: zero tension, measured
 
 
 def test_parameters_have_ranges_and_reject_bad_values():
     with RosSession() as ros:
         node = ros.add(WinchSimNode(context=ros.context))
-        for name in ("tether_stiffness", "motor_speed_limit", "time_scale", "constraints.tether_winch.goal"):
+        for name in (
+            "tether_stiffness",
+            "motor_speed_limit",
+            "time_scale",
+            "constraints.tether_winch.goal",
+        ):
             descriptor = node.describe_parameter(name)
             assert descriptor.type == ParameterType.PARAMETER_DOUBLE
             assert descriptor.description and descriptor.floating_point_range
             rng = descriptor.floating_point_range[0]
-            assert math.isfinite(rng.from_value) and math.isfinite(rng.to_value) and rng.step == 0.0
+            assert (
+                math.isfinite(rng.from_value) and math.isfinite(rng.to_value) and rng.step == 0.0
+            )
         for name in ("joint_name", "update_rate", "profile_topic", "plan_report_topic"):
             assert node.describe_parameter(name).read_only
         assert not node.set_parameters([Parameter("tether_stiffness", value=-5.0)])[0].successful

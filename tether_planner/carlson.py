@@ -52,8 +52,15 @@ def _rd_rj_series(dx, dy, dz, dp):
     e3 = dx * dy * dz + 2.0 * e2 * dp + 4.0 * dp * dp * dp
     e4 = (2.0 * dx * dy * dz + e2 * dp + 3.0 * dp * dp * dp) * dp
     e5 = dx * dy * dz * dp * dp
-    return (1.0 - 3.0 * e2 / 14.0 + e3 / 6.0 + 9.0 * e2 * e2 / 88.0 - 3.0 * e4 / 22.0
-            - 9.0 * e2 * e3 / 52.0 + 3.0 * e5 / 26.0)
+    return (
+        1.0
+        - 3.0 * e2 / 14.0
+        + e3 / 6.0
+        + 9.0 * e2 * e2 / 88.0
+        - 3.0 * e4 / 22.0
+        - 9.0 * e2 * e3 / 52.0
+        + 3.0 * e5 / 26.0
+    )
 
 
 @jit
@@ -108,8 +115,13 @@ def elliprj(x, y, z, p):
         lam = sx * sy + sy * sz + sz * sx
         d = (sp + sx) * (sp + sy) * (sp + sz)
         total += scale * _rc_one(scale * scale * scale * delta / (d * d)) / d
-        x, y, z, p, a = (0.25 * (x + lam), 0.25 * (y + lam), 0.25 * (z + lam), 0.25 * (p + lam),
-                         0.25 * (a + lam))
+        x, y, z, p, a = (
+            0.25 * (x + lam),
+            0.25 * (y + lam),
+            0.25 * (z + lam),
+            0.25 * (p + lam),
+            0.25 * (a + lam),
+        )
         scale *= 0.25
     dx = (a0 - x0) * scale / a
     dy = (a0 - y0) * scale / a

@@ -42,21 +42,26 @@ class ArgumentParser(argparse.ArgumentParser):
 
 def ranged_float(name: str, low: float, high: float):
     """Argparse type: a finite float in [low, high]; the error names ``name`` and the range."""
+
     def parse(text: str) -> float:
         try:
             value = float(text)
         except ValueError:
-            raise argparse.ArgumentTypeError(f"{name} must be a number in [{low:g}, {high:g}], got {text!r}")
+            raise argparse.ArgumentTypeError(
+                f"{name} must be a number in [{low:g}, {high:g}], got {text!r}"
+            )
         try:
             return check_range(name, value, low, high)
         except ValueError as exc:
             raise argparse.ArgumentTypeError(str(exc))
+
     parse.__name__ = name  # argparse names the type in its own messages
     return parse
 
 
 def finite_float(name: str, what: str):
     """Argparse type: a finite float; ``what`` describes the valid range in the error."""
+
     def parse(text: str) -> float:
         try:
             value = float(text)
@@ -65,46 +70,86 @@ def finite_float(name: str, what: str):
         if not math.isfinite(value):
             raise argparse.ArgumentTypeError(f"{name} must be {what}, got {text!r}")
         return value
+
     parse.__name__ = name
     return parse
 
 
 def add_mission_arguments(parser: argparse.ArgumentParser, t_final: bool = True) -> None:
     """--v0, --tau-max, --t-final (unless ``t_final`` is False), --orbit-period and --model."""
-    parser.add_argument("--v0", required=True, type=ranged_float("v0", *RANGES["v0"]),
-                        help="ejection speed v0 (m/s), in [%g, %g]" % RANGES["v0"])
-    parser.add_argument("--tau-max", required=True, type=ranged_float("tau_max", *RANGES["tau_max"]),
-                        help="tether acceleration tau_max (m/s^2), in [%g, %g]" % RANGES["tau_max"])
+    parser.add_argument(
+        "--v0",
+        required=True,
+        type=ranged_float("v0", *RANGES["v0"]),
+        help="ejection speed v0 (m/s), in [%g, %g]" % RANGES["v0"],
+    )
+    parser.add_argument(
+        "--tau-max",
+        required=True,
+        type=ranged_float("tau_max", *RANGES["tau_max"]),
+        help="tether acceleration tau_max (m/s^2), in [%g, %g]" % RANGES["tau_max"],
+    )
     if t_final:
-        parser.add_argument("--t-final", required=True, type=ranged_float("t_final", *RANGES["t_final"]),
-                            help="release time T_f (s), in [%g, %g]" % RANGES["t_final"])
-    parser.add_argument("--orbit-period", default=5400.0,
-                        type=ranged_float("orbit_period", *RANGES["orbit_period"]),
-                        help="reference orbit period (s), in [%g, %g] (default 5400)" % RANGES["orbit_period"])
-    parser.add_argument("--model", default="paper", choices=MODELS,
-                        help="'paper': analytic arcs; 'hill': Eq. 3 integrated numerically (default paper)")
+        parser.add_argument(
+            "--t-final",
+            required=True,
+            type=ranged_float("t_final", *RANGES["t_final"]),
+            help="release time T_f (s), in [%g, %g]" % RANGES["t_final"],
+        )
+    parser.add_argument(
+        "--orbit-period",
+        default=5400.0,
+        type=ranged_float("orbit_period", *RANGES["orbit_period"]),
+        help="reference orbit period (s), in [%g, %g] (default 5400)" % RANGES["orbit_period"],
+    )
+    parser.add_argument(
+        "--model",
+        default="paper",
+        choices=MODELS,
+        help="'paper': analytic arcs; 'hill': Eq. 3 integrated numerically (default paper)",
+    )
 
 
 def register_evaluate(subparsers) -> None:
     """``tether-plan evaluate``: propagate one given plan to release and print its metrics."""
-    p = subparsers.add_parser("evaluate", help="evaluate one plan (ejection angle and switching times)",
-                              description="Propagate a plan to release and print its release state and metrics.")
+    p = subparsers.add_parser(
+        "evaluate",
+        help="evaluate one plan (ejection angle and switching times)",
+        description="Propagate a plan to release and print its release state and metrics.",
+    )
     add_mission_arguments(p)
-    p.add_argument("--theta0", required=True, type=ranged_float("theta0", *THETA0_RANGE),
-                   help="ejection angle theta0 (rad), Eq. 23; 0 = rearward, -pi/2 = upward")
-    p.add_argument("--switch-times", required=True, nargs="+",
-                   type=finite_float("switch_times", "finite numbers in (0, t_final] s"),
-                   help="switching times (s), strictly increasing in (0, T_f]; tension on at the 1st, off at "
-                        "the 2nd, ... (2N - 1 times for N tension arcs ending at release)")
-    p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of a table")
+    p.add_argument(
+        "--theta0",
+        required=True,
+        type=ranged_float("theta0", *THETA0_RANGE),
+        help="ejection angle theta0 (rad), Eq. 23; 0 = rearward, -pi/2 = upward",
+    )
+    p.add_argument(
+        "--switch-times",
+        required=True,
+        nargs="+",
+        type=finite_float("switch_times", "finite numbers in (0, t_final] s"),
+        help="switching times (s), strictly increasing in (0, T_f]; tension on at the 1st, off at "
+        "the 2nd, ... (2N - 1 times for N tension arcs ending at release)",
+    )
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (SI units) instead of a table"
+    )
     p.set_defaults(handler=run_evaluate, prog=p.prog)
 
 
 def run_evaluate(args) -> int:
     """Handler of ``evaluate``; ValueError from the core becomes a one-line error (status 2)."""
     try:
-        result = evaluate(args.theta0, args.switch_times, v0=args.v0, tau_max=args.tau_max,
-                          t_final=args.t_final, orbit_period=args.orbit_period, model=args.model)
+        result = evaluate(
+            args.theta0,
+            args.switch_times,
+            v0=args.v0,
+            tau_max=args.tau_max,
+            t_final=args.t_final,
+            orbit_period=args.orbit_period,
+            model=args.model,
+        )
     except ValueError as exc:
         prefix = "argument --switch-times: " if str(exc).startswith("switch_times") else ""
         return usage_error(args, prefix + str(exc))
@@ -137,7 +182,11 @@ def evaluation_table(ev) -> str:
         ("ejection speed v0", _number(ev.v0, 4), "m/s"),
         ("tether acceleration tau_max", _number(ev.tau_max, 4), "m/s^2"),
         ("release time T_f", _number(ev.t_final, 3), "s"),
-        ("ejection angle theta0", _number(ev.theta0, 6), f"rad  ({math.degrees(ev.theta0):.3f} deg)"),
+        (
+            "ejection angle theta0",
+            _number(ev.theta0, 6),
+            f"rad  ({math.degrees(ev.theta0):.3f} deg)",
+        ),
         ("switching times", ", ".join(_number(t, 3) for t in ev.switch_times), "s"),
         ("time under tension", _number(ev.time_under_tension, 3), "s"),
         ("release rho (radial, up)", _number(rho, 3), "m"),
@@ -148,14 +197,20 @@ def evaluation_table(ev) -> str:
         ("energy gain exact (Eq. 24)", _number(ev.delta_e_exact, 3), "J/kg"),
         ("release speed", _number(ev.release_speed, 4), "m/s"),
         ("max reel-in speed", _number(ev.max_reel_in_speed, 4), "m/s"),
-        ("cable rate at release", _number(ev.release_cable_rate, 4), "m/s (negative = reeling in)"),
+        (
+            "cable rate at release",
+            _number(ev.release_cable_rate, 4),
+            "m/s (negative = reeling in)",
+        ),
         ("max tether length", _number(ev.max_tether_length, 3), "m"),
         ("apogee radius", apogee, "m"),
         ("perigee radius", _number(ev.perigee_radius, 0), "m"),
     ]
     width = max(len(name) for name, _, _ in rows)
     value_width = max(len(value) for _, value, _ in rows)
-    return "\n".join(f"{name:<{width}}  {value:>{value_width}}  {unit}".rstrip() for name, value, unit in rows)
+    return "\n".join(
+        f"{name:<{width}}  {value:>{value_width}}  {unit}".rstrip() for name, value, unit in rows
+    )
 
 
 def tension_arcs_type(text: str):
@@ -164,48 +219,77 @@ def tension_arcs_type(text: str):
         return check_tension_arcs("auto" if text == "auto" else int(text))
     except ValueError:
         raise argparse.ArgumentTypeError(
-            f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {text!r}")
+            f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {text!r}"
+        )
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     """--objective, --tension-arcs and the side conditions (``optimize`` and ``family``)."""
-    parser.add_argument("--objective", default="loft", choices=OBJECTIVES,
-                        help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)")
-    parser.add_argument("--tension-arcs", default=1, type=tension_arcs_type,
-                        help=f"the best plan with at most N tension arcs, "
-                             f"N in [1, {MAX_TENSION_ARCS}]; 'auto' searches "
-                             f"N = 1..{MAX_TENSION_ARCS} (default 1)")
-    parser.add_argument("--zero-release-cable-rate", action="store_true",
-                        help="impose r_dot(T_f) = 0 (no incoming cable after release)")
+    parser.add_argument(
+        "--objective",
+        default="loft",
+        choices=OBJECTIVES,
+        help="'loft' maximises Delta E (Eq. 25), 'deorbit' minimises it (default loft)",
+    )
+    parser.add_argument(
+        "--tension-arcs",
+        default=1,
+        type=tension_arcs_type,
+        help=f"the best plan with at most N tension arcs, "
+        f"N in [1, {MAX_TENSION_ARCS}]; 'auto' searches "
+        f"N = 1..{MAX_TENSION_ARCS} (default 1)",
+    )
+    parser.add_argument(
+        "--zero-release-cable-rate",
+        action="store_true",
+        help="impose r_dot(T_f) = 0 (no incoming cable after release)",
+    )
     parser.add_argument("--release-tangent", action="store_true", help="impose rho_dot(T_f) = 0")
-    limits = (("min_release_separation", "m", "minimum payload-orbiter distance at release"),
-              ("max_tether_length", "m", "maximum tether length over the plan; 0 = unlimited"),
-              ("max_reel_speed", "m/s", "maximum reel-in speed at the winch; 0 = unlimited"),
-              ("min_tension_separation", "m", "minimum separation while under tension"))
+    limits = (
+        ("min_release_separation", "m", "minimum payload-orbiter distance at release"),
+        ("max_tether_length", "m", "maximum tether length over the plan; 0 = unlimited"),
+        ("max_reel_speed", "m/s", "maximum reel-in speed at the winch; 0 = unlimited"),
+        ("min_tension_separation", "m", "minimum separation while under tension"),
+    )
     for name, unit, what in limits:
-        parser.add_argument("--" + name.replace("_", "-"), default=0.0, type=ranged_float(name, *RANGES[name]),
-                            help=f"{what} ({unit}), in [%g, %g] (default 0)" % RANGES[name])
-    parser.add_argument("--keep-out-radius", default=DEFAULT_KEEP_OUT_RADIUS,
-                        type=ranged_float("keep_out_radius", *RANGES["keep_out_radius"]),
-                        help="radius of the sphere around the orbiter the payload never re-enters once it has left "
-                             "it (m), in [%g, %g]; 0 = none (default %g)" % (*RANGES["keep_out_radius"],
-                                                                              DEFAULT_KEEP_OUT_RADIUS))
-    parser.add_argument("--max-solve-time", default=DEFAULT_MAX_SOLVE_TIME,
-                        type=ranged_float("max_solve_time", *RANGES["max_solve_time"]),
-                        help="planning time budget per plan (s), in [%g, %g]: the structure search returns the best "
-                             "feasible plan found within it (default %g)" % (*RANGES["max_solve_time"],
-                                                                              DEFAULT_MAX_SOLVE_TIME))
+        parser.add_argument(
+            "--" + name.replace("_", "-"),
+            default=0.0,
+            type=ranged_float(name, *RANGES[name]),
+            help=f"{what} ({unit}), in [%g, %g] (default 0)" % RANGES[name],
+        )
+    parser.add_argument(
+        "--keep-out-radius",
+        default=DEFAULT_KEEP_OUT_RADIUS,
+        type=ranged_float("keep_out_radius", *RANGES["keep_out_radius"]),
+        help="radius of the sphere around the orbiter the payload never re-enters once it has left "
+        "it (m), in [%g, %g]; 0 = none (default %g)"
+        % (*RANGES["keep_out_radius"], DEFAULT_KEEP_OUT_RADIUS),
+    )
+    parser.add_argument(
+        "--max-solve-time",
+        default=DEFAULT_MAX_SOLVE_TIME,
+        type=ranged_float("max_solve_time", *RANGES["max_solve_time"]),
+        help="planning time budget per plan (s), in [%g, %g]: the structure search returns the best "
+        "feasible plan found within it (default %g)"
+        % (*RANGES["max_solve_time"], DEFAULT_MAX_SOLVE_TIME),
+    )
 
 
 def register_optimize(subparsers) -> None:
     """``tether-plan optimize``: the optimal plan for one mission."""
-    p = subparsers.add_parser("optimize", help="optimal ejection angle and switching times for one mission",
-                              description="Optimize the plan (Delta E, Eq. 25) and print it with its metrics. "
-                                          "Exit status 0 for a feasible plan (status OK, or FEASIBLE: the best "
-                                          "plan found, its local solver not converged), 1 otherwise.")
+    p = subparsers.add_parser(
+        "optimize",
+        help="optimal ejection angle and switching times for one mission",
+        description="Optimize the plan (Delta E, Eq. 25) and print it with its metrics. "
+        "Exit status 0 for a feasible plan (status OK, or FEASIBLE: the best "
+        "plan found, its local solver not converged), 1 otherwise.",
+    )
     add_mission_arguments(p)
     add_planning_arguments(p)
-    p.add_argument("--json", action="store_true", help="print one JSON object (SI units) instead of a table")
+    p.add_argument(
+        "--json", action="store_true", help="print one JSON object (SI units) instead of a table"
+    )
     p.set_defaults(handler=run_optimize, prog=p.prog)
 
 
@@ -227,14 +311,18 @@ def solution_table(solution) -> str:
     """The plan's metrics (:func:`evaluation_table`) followed by the optimizer's report."""
     eig = ", ".join(f"{v:.4g}" for v in solution.hessian_eigenvalues) or "none"
     rows = [
-        ("objective", solution.objective), ("status", solution.status),
-        ("converged", str(solution.converged).lower()), ("feasible", str(solution.feasible).lower()),
+        ("objective", solution.objective),
+        ("status", solution.status),
+        ("converged", str(solution.converged).lower()),
+        ("feasible", str(solution.feasible).lower()),
         ("verified local optimum", str(solution.local_optimum).lower()),
-        ("tension arcs", str(solution.tension_arcs)), ("iterations", str(solution.nit)),
+        ("tension arcs", str(solution.tension_arcs)),
+        ("iterations", str(solution.nit)),
         ("state evaluations", str(solution.nfev)),
         ("gradient norm", f"{solution.gradient_norm:.3g} (J/kg; parameters in rad and s)"),
         ("Hessian eigenvalues", eig + " (J/kg; parameters in rad and s)"),
-        ("solve time", f"{solution.solve_time:.4f} s"), ("message", solution.message),
+        ("solve time", f"{solution.solve_time:.4f} s"),
+        ("message", solution.message),
     ]
     width = max(len(name) for name, _ in rows)
     report = "\n".join(f"{n:<{width}}  {v}" for n, v in rows)
@@ -245,18 +333,32 @@ def solution_table(solution) -> str:
 
 T_FINAL_MIN_RANGE = tuple(t / 60.0 for t in RANGES["t_final"])
 """Accepted release times of ``family`` (min)."""
+
+
 def register_family(subparsers) -> None:
     """``tether-plan family``: optimal plans along T_f by continuation."""
-    p = subparsers.add_parser("family", help="optimal plans for several release times (continuation in T_f)",
-                              description="One optimal plan per T_f, each warm-started from the previous "
-                                          "(the paper's continuation). Progress bar on stderr. Exit status 0 "
-                                          "when every plan is feasible (OK or FEASIBLE), 1 otherwise.")
+    p = subparsers.add_parser(
+        "family",
+        help="optimal plans for several release times (continuation in T_f)",
+        description="One optimal plan per T_f, each warm-started from the previous "
+        "(the paper's continuation). Progress bar on stderr. Exit status 0 "
+        "when every plan is feasible (OK or FEASIBLE), 1 otherwise.",
+    )
     add_mission_arguments(p, t_final=False)
-    p.add_argument("--t-final-min", required=True, nargs="+", type=ranged_float("t_final_min", *T_FINAL_MIN_RANGE),
-                   help="release times T_f (min), in [%g, %g], visited in the given order" % T_FINAL_MIN_RANGE)
+    p.add_argument(
+        "--t-final-min",
+        required=True,
+        nargs="+",
+        type=ranged_float("t_final_min", *T_FINAL_MIN_RANGE),
+        help="release times T_f (min), in [%g, %g], visited in the given order"
+        % T_FINAL_MIN_RANGE,
+    )
     add_planning_arguments(p)
-    p.add_argument("--json", action="store_true",
-                   help="JSON Lines: one `optimize --json` object per T_f, one per line, in order")
+    p.add_argument(
+        "--json",
+        action="store_true",
+        help="JSON Lines: one `optimize --json` object per T_f, one per line, in order",
+    )
     p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
     p.set_defaults(handler=run_family, prog=p.prog)
 
@@ -301,9 +403,12 @@ FAMILY_COLUMNS = (
 
 def family_table(solutions, t_finals) -> str:
     """One aligned row per solution, its T_f (s) first, then the FAMILY_COLUMNS."""
+
     def row(s, t_f):
-        cells = [fmt(s) if s.evaluation is not None or name == "status" else "-"
-                 for name, fmt in FAMILY_COLUMNS]
+        cells = [
+            fmt(s) if s.evaluation is not None or name == "status" else "-"
+            for name, fmt in FAMILY_COLUMNS
+        ]
         return [f"{t_f / 60:g}", *cells]
 
     header = ["T_f(min)", *(name for name, _ in FAMILY_COLUMNS)]
@@ -314,10 +419,13 @@ def family_table(solutions, t_finals) -> str:
 
 def register_figures(subparsers) -> None:
     """``tether-plan figures``: the paper's Figures 3-6 as PNGs with their CSVs."""
-    p = subparsers.add_parser("figures", help="reproduce the paper's Figures 3-6 (PNG) and their numbers (CSV)",
-                              description="v0 = 10 m/s, tau_max = 2 (and 5, 10 for Figs. 5, 6) m/s^2, 90-min "
-                                          "orbit, T_f = 15, 30, ..., 105 min; also each plan's Delta E under "
-                                          "the full Hill model. Progress bar on stderr.")
+    p = subparsers.add_parser(
+        "figures",
+        help="reproduce the paper's Figures 3-6 (PNG) and their numbers (CSV)",
+        description="v0 = 10 m/s, tau_max = 2 (and 5, 10 for Figs. 5, 6) m/s^2, 90-min "
+        "orbit, T_f = 15, 30, ..., 105 min; also each plan's Delta E under "
+        "the full Hill model. Progress bar on stderr.",
+    )
     p.add_argument("--out", required=True, help="output directory (created if missing)")
     p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
     p.set_defaults(handler=run_figures, prog=p.prog)
@@ -354,32 +462,54 @@ def chunk_size_type(text: str):
     except ValueError:
         value = 0
     if not 1 <= value <= 100000:
-        raise argparse.ArgumentTypeError(f"chunk_size must be an integer in [1, 100000] or 'auto', got {text!r}")
+        raise argparse.ArgumentTypeError(
+            f"chunk_size must be an integer in [1, 100000] or 'auto', got {text!r}"
+        )
     return value
 
 
 def register_sweep(subparsers) -> None:
     """``tether-plan sweep``: a trade study, one plan per case of a SPEC, resumable, on Dask."""
-    p = subparsers.add_parser("sweep", help="trade study: one plan per case of a SPEC (YAML/TOML), on Dask",
-                              description="Plan every case of SPEC (fixed values and swept axes of any problem "
-                                          "field, SI units; see tether_planner/sweep/spec.py and config/"
-                                          "trade_study.yaml) into DIR: sweep.parquet and sweep.csv, one row per "
-                                          "plan, written as chunks finish; rerun to resume (rows present are "
-                                          "skipped). Then the Pareto fronts and plots (as `pareto DIR`). "
-                                          "Progress with plans/s and ETA on stderr. Exit status 0 when every "
-                                          "case has its row (whatever the plans' status), 1 when interrupted "
-                                          "or a chunk failed for good (rerun to resume), 2 for a bad SPEC.")
+    p = subparsers.add_parser(
+        "sweep",
+        help="trade study: one plan per case of a SPEC (YAML/TOML), on Dask",
+        description="Plan every case of SPEC (fixed values and swept axes of any problem "
+        "field, SI units; see tether_planner/sweep/spec.py and config/"
+        "trade_study.yaml) into DIR: sweep.parquet and sweep.csv, one row per "
+        "plan, written as chunks finish; rerun to resume (rows present are "
+        "skipped). Then the Pareto fronts and plots (as `pareto DIR`). "
+        "Progress with plans/s and ETA on stderr. Exit status 0 when every "
+        "case has its row (whatever the plans' status), 1 when interrupted "
+        "or a chunk failed for good (rerun to resume), 2 for a bad SPEC.",
+    )
     p.add_argument("spec", metavar="SPEC", help="sweep specification (.yaml, .yml or .toml)")
-    p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if missing)")
-    p.add_argument("--scheduler", metavar="ADDRESS",
-                   help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster of "
-                        "worker processes on 127.0.0.1")
-    p.add_argument("--workers", type=int, default=None, metavar="N",
-                   help="worker processes of the local cluster (default: one per core); 0 = plan in this "
-                        "process, no Dask")
-    p.add_argument("--chunk-size", type=chunk_size_type, default=None, metavar="N",
-                   help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of work)")
-    p.add_argument("--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)")
+    p.add_argument(
+        "--out", required=True, metavar="DIR", help="output directory (created if missing)"
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster of "
+        "worker processes on 127.0.0.1",
+    )
+    p.add_argument(
+        "--workers",
+        type=int,
+        default=None,
+        metavar="N",
+        help="worker processes of the local cluster (default: one per core); 0 = plan in this "
+        "process, no Dask",
+    )
+    p.add_argument(
+        "--chunk-size",
+        type=chunk_size_type,
+        default=None,
+        metavar="N",
+        help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of work)",
+    )
+    p.add_argument(
+        "--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)"
+    )
     p.add_argument("--no-progress", action="store_true", help="do not draw the progress bar")
     p.set_defaults(handler=run_sweep_command, prog=p.prog)
 
@@ -394,7 +524,10 @@ def run_sweep_command(args) -> int:
     from .sweep.study import write_report
 
     if args.workers is not None and not 0 <= args.workers <= 4096:
-        return usage_error(args, f"argument --workers: workers must be an integer in [0, 4096], got {args.workers}")
+        return usage_error(
+            args,
+            f"argument --workers: workers must be an integer in [0, 4096], got {args.workers}",
+        )
     try:
         spec = load_spec(args.spec)
     except SpecError as exc:
@@ -405,8 +538,11 @@ def run_sweep_command(args) -> int:
         try:
             import distributed  # noqa: F401
         except ImportError:
-            return usage_error(args, "Dask distributed is not installed (pip install dask distributed); "
-                                     "--workers 0 plans in this process without it")
+            return usage_error(
+                args,
+                "Dask distributed is not installed (pip install dask distributed); "
+                "--workers 0 plans in this process without it",
+            )
         engine = DaskEngine(args.scheduler, args.workers, args.chunk_size)
     try:
         result = run_sweep(spec, args.out, engine, show_progress=not args.no_progress)
@@ -417,19 +553,24 @@ def run_sweep_command(args) -> int:
         reason = str(exc) or "interrupted; the rows written so far are kept, and a rerun resumes"
         print(f"{args.prog}: {reason}", file=sys.stderr)
         return 1
-    print(f"{result.rows} rows in {args.out} ({result.planned} planned in {result.seconds:.1f} s, "
-          f"{result.plans_per_second:.1f} plans/s; {result.skipped} already there)")
+    print(
+        f"{result.rows} rows in {args.out} ({result.planned} planned in {result.seconds:.1f} s, "
+        f"{result.plans_per_second:.1f} plans/s; {result.skipped} already there)"
+    )
     print("\n".join([str(Path(args.out) / name) for name in (PARQUET_NAME, CSV_NAME)] + paths))
     return 0
 
 
 def register_pareto(subparsers) -> None:
     """``tether-plan pareto``: Pareto fronts and plots of a sweep's output directory."""
-    p = subparsers.add_parser("pareto", help="Pareto fronts and plots of a sweep's output directory",
-                              description="Non-dominated plans (Delta E up; tether length, peak reel-in speed, "
-                                          "tension down) per (v0, T_f) into DIR/pareto.csv and .parquet, counts "
-                                          "per status in DIR/pareto_summary.json, and the plots: Delta E vs an "
-                                          "axis per series, and a heatmap over two axes (non-OK cells marked).")
+    p = subparsers.add_parser(
+        "pareto",
+        help="Pareto fronts and plots of a sweep's output directory",
+        description="Non-dominated plans (Delta E up; tether length, peak reel-in speed, "
+        "tension down) per (v0, T_f) into DIR/pareto.csv and .parquet, counts "
+        "per status in DIR/pareto_summary.json, and the plots: Delta E vs an "
+        "axis per series, and a heatmap over two axes (non-OK cells marked).",
+    )
     p.add_argument("dir", metavar="DIR", help="output directory of `tether-plan sweep`")
     p.add_argument("--line-x", metavar="FIELD", help="x axis of the line plot (a swept field)")
     p.add_argument("--series", metavar="FIELD", help="one line per value of this swept field")
@@ -452,14 +593,22 @@ def run_pareto(args) -> int:
     return 0
 
 
-SUBCOMMANDS = (register_evaluate, register_optimize, register_family, register_figures, register_sweep,
-               register_pareto)
+SUBCOMMANDS = (
+    register_evaluate,
+    register_optimize,
+    register_family,
+    register_figures,
+    register_sweep,
+    register_pareto,
+)
 """Registration functions, one per subcommand, called in order by :func:`build_parser`."""
 
 
 def build_parser() -> ArgumentParser:
     """The ``tether-plan`` parser with every subcommand of :data:`SUBCOMMANDS`."""
-    parser = ArgumentParser(prog="tether-plan", description="Optimal tether-lofting plans (SI units).")
+    parser = ArgumentParser(
+        prog="tether-plan", description="Optimal tether-lofting plans (SI units)."
+    )
     subparsers = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for register in SUBCOMMANDS:
         register(subparsers)
@@ -473,7 +622,10 @@ def main(argv=None) -> int:
     for arg in argv:
         # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [], unchecked.
         if arg.startswith("--") and arg.endswith("=--"):
-            print(f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'", file=sys.stderr)
+            print(
+                f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'",
+                file=sys.stderr,
+            )
             return 2
     try:
         args = parser.parse_args(argv)

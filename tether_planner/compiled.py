@@ -79,7 +79,10 @@ def _load_aot():
         stale = manifest["digest"] != source_digest(manifest["modules"])
         reason = "the kernel sources changed since the ahead-of-time build" if stale else None
     except FileNotFoundError:
-        manifest, reason = None, "no ahead-of-time build (python -m tether_planner.warm_up makes it)"
+        manifest, reason = (
+            None,
+            "no ahead-of-time build (python -m tether_planner.warm_up makes it)",
+        )
     except (OSError, ValueError, KeyError, TypeError) as exc:
         manifest, reason = None, f"unreadable {MANIFEST_PATH}: {exc}"
     module = None
@@ -195,7 +198,9 @@ def build_aot(output_dir: str = PACKAGE_DIR, verbose: bool = False) -> dict:
     cc = CC(AOT_MODULE)
     cc.verbose = verbose
     for key, dispatcher in _bound.items():
-        if len(dispatcher.signatures) != 1 or not _kernels[key].__module__.startswith(_PACKAGE + "."):
+        if len(dispatcher.signatures) != 1 or not _kernels[key].__module__.startswith(
+            _PACKAGE + "."
+        ):
             continue
         symbol = key.replace(".", "__")
         cc.export(symbol, dispatcher.overloads[dispatcher.signatures[0]].signature)(_kernels[key])
@@ -203,15 +208,21 @@ def build_aot(output_dir: str = PACKAGE_DIR, verbose: bool = False) -> dict:
 
     class NumpyErrorModelFlags(Flags):
         """pycc compiles its exports with the default 'python' error model (x/0 raises); the kernels
-        rely on IEEE division, as their dispatchers do (OPTIONS)."""
+        rely on IEEE division, as their dispatchers do (OPTIONS).
+        """
 
         def __init__(self, *args, **kwargs):
             super().__init__(*args, **kwargs)
             self.error_model = OPTIONS["error_model"]
 
     # Every module that defines a kernel: an exported kernel has its callees compiled in.
-    modules = sorted({f.__module__ for f in _kernels.values() if f.__module__.startswith(_PACKAGE + ".")} | {__name__})
-    digest = source_digest(modules)  # of the sources these kernels were compiled from, before any later edit
+    modules = sorted(
+        {f.__module__ for f in _kernels.values() if f.__module__.startswith(_PACKAGE + ".")}
+        | {__name__}
+    )
+    digest = source_digest(
+        modules
+    )  # of the sources these kernels were compiled from, before any later edit
     build_dir = os.path.join(output_dir, f".{AOT_MODULE}.build-{os.getpid()}")
     os.makedirs(build_dir, exist_ok=True)
     saved = pycc_compiler.Flags

@@ -67,7 +67,9 @@ def tableau() -> tuple:
     by the tests). The nodes C are not needed: the systems are autonomous.
     """
     c = dop853_tableau
-    return tuple(contiguous(np.array(a, dtype=float)) for a in (c.A, c.B, c.E3, c.E5, c.A_EXTRA, c.D))
+    return tuple(
+        contiguous(np.array(a, dtype=float)) for a in (c.A, c.B, c.E3, c.E5, c.A_EXTRA, c.D)
+    )
 
 
 @generic
@@ -87,7 +89,8 @@ def _rms(x, scale, n):
 @generic
 def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage, f1, scale):
     """First step size (s): Hairer, Norsett and Wanner, Sec. II.4 (scipy's ``select_initial_step``),
-    with the norm taken over the first n_err components."""
+    with the norm taken over the first n_err components.
+    """
     for i in range(n_err):
         scale[i] = atol + abs(y[i]) * rtol
     d0, d1 = _rms(y, scale, n_err), _rms(f0, scale, n_err)
@@ -99,13 +102,17 @@ def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage,
     for i in range(n_err):
         stage[i] = f1[i] - f0[i]
     d2 = _rms(stage, scale, n_err) / h0
-    h1 = max(1e-6, h0 * 1e-3) if d1 <= 1e-15 and d2 <= 1e-15 else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    h1 = (
+        max(1e-6, h0 * 1e-3)
+        if d1 <= 1e-15 and d2 <= 1e-15
+        else (0.01 / max(d1, d2)) ** (1.0 / 8.0)
+    )
     return min(100.0 * h0, h1, span)
 
 
 @generic
 def _error_norm(y, y_new, k, h_abs, rtol, atol, n_err, e3, e5):
-    """scipy's DOP853 error norm of a step over the first n_err components (dimensionless; < 1 accepts)."""
+    """Scipy's DOP853 error norm of a step over the first n_err components (dimensionless; < 1 accepts)."""
     err5, err3 = 0.0, 0.0
     for i in range(n_err):
         sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
@@ -121,7 +128,9 @@ def _error_norm(y, y_new, k, h_abs, rtol, atol, n_err, e3, e5):
 
 
 @generic
-def integrate(rhs, monitor, params, work, y0, t_start, t_end, rtol, atol, n_err, max_steps, tableau):
+def integrate(
+    rhs, monitor, params, work, y0, t_start, t_end, rtol, atol, n_err, max_steps, tableau
+):
     """Integrate dy/dt = rhs(y) from t_start to t_end (s) with DOP853.
 
     Parameters
@@ -155,10 +164,12 @@ def integrate(rhs, monitor, params, work, y0, t_start, t_end, rtol, atol, n_err,
     y, y_new, stage, scale = y0.copy(), np.empty(n), np.empty(n), np.empty(n)
     direction = 1.0 if t_end >= t_start else -1.0
     span = abs(t_end - t_start)
-    if span == 0.0:   # (the initial step would be 0/0)
+    if span == 0.0:  # (the initial step would be 0/0)
         return y, SUCCESS, t_start
     rhs(y, params, k[0])
-    h_abs = _initial_step(rhs, params, y, k[0], span, direction, rtol, atol, n_err, stage, k[1], scale)
+    h_abs = _initial_step(
+        rhs, params, y, k[0], span, direction, rtol, atol, n_err, stage, k[1], scale
+    )
 
     t, steps = t_start, 0
     while direction * (t - t_end) < 0.0:
@@ -168,7 +179,7 @@ def integrate(rhs, monitor, params, work, y0, t_start, t_end, rtol, atol, n_err,
         min_step = 10.0 * abs(np.nextafter(t, direction * np.inf) - t)
         rejected = False
         while True:
-            if not h_abs >= min_step:   # also for NaN (from a non-finite right-hand side)
+            if not h_abs >= min_step:  # also for NaN (from a non-finite right-hand side)
                 return y, STEP_TOO_SMALL, t
             t_new = t + h_abs * direction
             if direction * (t_new - t_end) > 0.0:
@@ -189,17 +200,23 @@ def integrate(rhs, monitor, params, work, y0, t_start, t_end, rtol, atol, n_err,
                 y_new[i] = y[i] + h * acc
             rhs(y_new, params, k[N_STAGES])
             error = _error_norm(y, y_new, k, h_abs, rtol, atol, n_err, e3, e5)
-            if error < 1.0:   # accepted (never for NaN)
-                factor = _MAX_FACTOR if error == 0.0 else min(_MAX_FACTOR, _SAFETY * error ** _ERROR_EXPONENT)
+            if error < 1.0:  # accepted (never for NaN)
+                factor = (
+                    _MAX_FACTOR
+                    if error == 0.0
+                    else min(_MAX_FACTOR, _SAFETY * error**_ERROR_EXPONENT)
+                )
                 h_abs *= min(1.0, factor) if rejected else factor
                 break
-            factor = _SAFETY * error ** _ERROR_EXPONENT
-            h_abs *= _MIN_FACTOR if not factor > _MIN_FACTOR else factor   # the minimum also for NaN
+            factor = _SAFETY * error**_ERROR_EXPONENT
+            h_abs *= (
+                _MIN_FACTOR if not factor > _MIN_FACTOR else factor
+            )  # the minimum also for NaN
             rejected = True
         monitor(params, t, h, y, y_new, k, tableau, work)
         t = t_new
         y[:] = y_new
-        k[0, :] = k[N_STAGES]   # first same as last
+        k[0, :] = k[N_STAGES]  # first same as last
     return y, SUCCESS, t
 
 

@@ -68,9 +68,14 @@ class FamilyCase:
         return self.solution.evaluation
 
 
-def paper_families(taus=PAPER_TAUS, t_finals=PAPER_T_FINALS, v0: float = PAPER_V0,
-                   orbit_period: float = PAPER_ORBIT_PERIOD, objective: str = "loft",
-                   progress: Callable = None) -> dict:
+def paper_families(
+    taus=PAPER_TAUS,
+    t_finals=PAPER_T_FINALS,
+    v0: float = PAPER_V0,
+    orbit_period: float = PAPER_ORBIT_PERIOD,
+    objective: str = "loft",
+    progress: Callable = None,
+) -> dict:
     """Optimal one-tension-arc families for each tau_max, with Hill re-evaluations.
 
     Parameters
@@ -95,13 +100,23 @@ def paper_families(taus=PAPER_TAUS, t_finals=PAPER_T_FINALS, v0: float = PAPER_V
     t_finals = [float(t) for t in t_finals]
     total, out = len(taus) * len(t_finals), {}
     for k, tau in enumerate(taus):
-        problem = LoftingProblem(v0=v0, tau_max=float(tau), t_final=t_finals[0], orbit_period=orbit_period,
-                                 objective=objective, side=PAPER_SIDE)
-        step = None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
+        problem = LoftingProblem(
+            v0=v0,
+            tau_max=float(tau),
+            t_final=t_finals[0],
+            orbit_period=orbit_period,
+            objective=objective,
+            side=PAPER_SIDE,
+        )
+        step = (
+            None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
+        )
         solutions = family(problem, t_finals, progress=step)
         for t_f, s in zip(t_finals, solutions):
             if s.evaluation is None:  # a figure cannot plot a plan the optimizer did not find
-                raise NumericalFailure(f"no plan for tau_max = {tau:g} m/s^2, T_f = {t_f:g} s: {s.message}")
+                raise NumericalFailure(
+                    f"no plan for tau_max = {tau:g} m/s^2, T_f = {t_f:g} s: {s.message}"
+                )
         out[float(tau)] = [FamilyCase(s, hill_delta_e(s)) for s in solutions]
     return out
 
@@ -109,26 +124,61 @@ def paper_families(taus=PAPER_TAUS, t_finals=PAPER_T_FINALS, v0: float = PAPER_V
 def hill_delta_e(solution) -> float:
     """Delta E (J/kg) of a solution's plan propagated under the full Hill model (Eq. 3)."""
     e = solution.evaluation
-    return evaluate(e.theta0, e.switch_times, v0=e.v0, tau_max=e.tau_max, t_final=e.t_final,
-                    orbit_period=e.orbit_period, model="hill").delta_e
+    return evaluate(
+        e.theta0,
+        e.switch_times,
+        v0=e.v0,
+        tau_max=e.tau_max,
+        t_final=e.t_final,
+        orbit_period=e.orbit_period,
+        model="hill",
+    ).delta_e
 
 
 def trajectory(evaluation, samples: int = TRAJECTORY_SAMPLES):
     """Sampled path of one plan: times (s), states (n, 4) and the states at the switches."""
     omega = 2.0 * np.pi / evaluation.orbit_period
-    args = (evaluation.theta0, evaluation.switch_times, evaluation.v0, evaluation.tau_max,
-            evaluation.t_final, omega)
+    args = (
+        evaluation.theta0,
+        evaluation.switch_times,
+        evaluation.v0,
+        evaluation.tau_max,
+        evaluation.t_final,
+        omega,
+    )
     times = np.linspace(0.0, evaluation.t_final, samples)
-    return times, sample_states(*args, times), sample_states(*args, np.asarray(evaluation.switch_times))
+    return (
+        times,
+        sample_states(*args, times),
+        sample_states(*args, np.asarray(evaluation.switch_times)),
+    )
 
 
 SUMMARY_COLUMNS = (
-    "tau_max_m_s2", "t_final_s", "status", "theta0_rad", "theta0_deg", "switch_time_s",
-    "time_under_tension_s", "delta_e_j_kg", "delta_e_hill_j_kg", "delta_e_hill_minus_paper_j_kg",
-    "delta_e_hill_relative_difference", "release_speed_m_s", "max_reel_in_speed_m_s",
-    "release_cable_rate_m_s", "apogee_radius_m", "apogee_radius_earth_radii", "perigee_radius_m",
-    "max_tether_length_m", "pmp_consistent_fraction", "pmp_switch_offset_s", "theta0_transversality_residual",
-    "pmp_certified", "linear_model_error", "linear_model_valid",
+    "tau_max_m_s2",
+    "t_final_s",
+    "status",
+    "theta0_rad",
+    "theta0_deg",
+    "switch_time_s",
+    "time_under_tension_s",
+    "delta_e_j_kg",
+    "delta_e_hill_j_kg",
+    "delta_e_hill_minus_paper_j_kg",
+    "delta_e_hill_relative_difference",
+    "release_speed_m_s",
+    "max_reel_in_speed_m_s",
+    "release_cable_rate_m_s",
+    "apogee_radius_m",
+    "apogee_radius_earth_radii",
+    "perigee_radius_m",
+    "max_tether_length_m",
+    "pmp_consistent_fraction",
+    "pmp_switch_offset_s",
+    "theta0_transversality_residual",
+    "pmp_certified",
+    "linear_model_error",
+    "linear_model_valid",
 )
 
 
@@ -138,24 +188,37 @@ def summary_rows(families: dict) -> list:
     for tau, cases in families.items():
         for case in cases:
             e, s = case.evaluation, case.solution
-            rows.append({
-                "tau_max_m_s2": tau, "t_final_s": e.t_final, "status": s.status,
-                "theta0_rad": e.theta0, "theta0_deg": float(np.degrees(e.theta0)),
-                "switch_time_s": e.switch_times[0], "time_under_tension_s": e.time_under_tension,
-                "delta_e_j_kg": e.delta_e, "delta_e_hill_j_kg": case.delta_e_hill,
-                "delta_e_hill_minus_paper_j_kg": case.delta_e_hill - e.delta_e,
-                "delta_e_hill_relative_difference": (case.delta_e_hill - e.delta_e) / abs(e.delta_e),
-                "release_speed_m_s": e.release_speed, "max_reel_in_speed_m_s": e.max_reel_in_speed,
-                "release_cable_rate_m_s": e.release_cable_rate, "apogee_radius_m": e.apogee_radius,
-                "apogee_radius_earth_radii": e.apogee_radius / EARTH_RADIUS,
-                "perigee_radius_m": e.perigee_radius, "max_tether_length_m": e.max_tether_length,
-                "pmp_consistent_fraction": s.certificate.get("pmp_consistent_fraction"),
-                "pmp_switch_offset_s": _first(s.certificate.get("pmp_switch_offsets_s")),
-                "theta0_transversality_residual": s.certificate.get("theta0_transversality_residual"),
-                "pmp_certified": s.certificate.get("pmp_certified"),
-                "linear_model_error": s.extra.get("linear_model_error"),
-                "linear_model_valid": s.extra.get("linear_model_valid"),
-            })
+            rows.append(
+                {
+                    "tau_max_m_s2": tau,
+                    "t_final_s": e.t_final,
+                    "status": s.status,
+                    "theta0_rad": e.theta0,
+                    "theta0_deg": float(np.degrees(e.theta0)),
+                    "switch_time_s": e.switch_times[0],
+                    "time_under_tension_s": e.time_under_tension,
+                    "delta_e_j_kg": e.delta_e,
+                    "delta_e_hill_j_kg": case.delta_e_hill,
+                    "delta_e_hill_minus_paper_j_kg": case.delta_e_hill - e.delta_e,
+                    "delta_e_hill_relative_difference": (case.delta_e_hill - e.delta_e)
+                    / abs(e.delta_e),
+                    "release_speed_m_s": e.release_speed,
+                    "max_reel_in_speed_m_s": e.max_reel_in_speed,
+                    "release_cable_rate_m_s": e.release_cable_rate,
+                    "apogee_radius_m": e.apogee_radius,
+                    "apogee_radius_earth_radii": e.apogee_radius / EARTH_RADIUS,
+                    "perigee_radius_m": e.perigee_radius,
+                    "max_tether_length_m": e.max_tether_length,
+                    "pmp_consistent_fraction": s.certificate.get("pmp_consistent_fraction"),
+                    "pmp_switch_offset_s": _first(s.certificate.get("pmp_switch_offsets_s")),
+                    "theta0_transversality_residual": s.certificate.get(
+                        "theta0_transversality_residual"
+                    ),
+                    "pmp_certified": s.certificate.get("pmp_certified"),
+                    "linear_model_error": s.extra.get("linear_model_error"),
+                    "linear_model_valid": s.extra.get("linear_model_valid"),
+                }
+            )
     return rows
 
 
@@ -174,8 +237,10 @@ def _write_csv(path: str, columns, rows) -> None:
 def _pyplot():
     # Agg: the figures are files; no display is assumed.
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -195,20 +260,38 @@ def plot_fig3(cases, path: str) -> list:
         e = case.evaluation
         times, states, switches = trajectory(e)
         label = f"T_f = {e.t_final / 60:.0f} min"
-        line, = ax.plot(states[:, 1] / 1e3, states[:, 0] / 1e3, lw=1.2, label=label)
+        (line,) = ax.plot(states[:, 1] / 1e3, states[:, 0] / 1e3, lw=1.2, label=label)
         ax.plot(switches[:, 1] / 1e3, switches[:, 0] / 1e3, "o", color=line.get_color(), ms=5)
-        ax.annotate(f"{e.t_final / 60:.0f}", (states[-1, 1] / 1e3, states[-1, 0] / 1e3), fontsize=8,
-                    xytext=(3, 3), textcoords="offset points", color=line.get_color())
+        ax.annotate(
+            f"{e.t_final / 60:.0f}",
+            (states[-1, 1] / 1e3, states[-1, 0] / 1e3),
+            fontsize=8,
+            xytext=(3, 3),
+            textcoords="offset points",
+            color=line.get_color(),
+        )
         for flag, ts, xs in ((0, times, states), (1, e.switch_times, switches)):
-            rows += [{"tau_max_m_s2": e.tau_max, "t_final_s": e.t_final, "t_s": float(t),
-                      "eta_km": x[1] / 1e3, "rho_km": x[0] / 1e3, "switch_point": flag} for t, x in zip(ts, xs)]
+            rows += [
+                {
+                    "tau_max_m_s2": e.tau_max,
+                    "t_final_s": e.t_final,
+                    "t_s": float(t),
+                    "eta_km": x[1] / 1e3,
+                    "rho_km": x[0] / 1e3,
+                    "switch_point": flag,
+                }
+                for t, x in zip(ts, xs)
+            ]
     ax.plot([0], [0], "k+", ms=10)
     ax.set_aspect(2.0)  # the paper doubles the vertical scale
     ax.set_xlabel("eta, along-track (km)")
     ax.set_ylabel("rho, radial up (km)  [vertical scale x2]")
     tau = cases[0].evaluation.tau_max
-    ax.set_title(f"Fig. 3: optimal trajectories, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {tau:g} m/s^2 "
-                 "(dots: switching points, +: orbiter)", fontsize=10)
+    ax.set_title(
+        f"Fig. 3: optimal trajectories, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {tau:g} m/s^2 "
+        "(dots: switching points, +: orbiter)",
+        fontsize=10,
+    )
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8, loc="best")
     fig.tight_layout()
@@ -223,12 +306,23 @@ def plot_fig4(cases, path: str) -> None:
     t = _minutes(cases)
     fig, ax = plt.subplots(figsize=(7, 5))
     ax.plot(t, [c.evaluation.release_speed / 1e3 for c in cases], "o-", label="release speed V_f")
-    ax.plot(t, [c.evaluation.max_reel_in_speed / 1e3 for c in cases], "s-", label="max reel-in speed |r_dot_max|")
-    ax.plot(t, [abs(c.evaluation.release_cable_rate) / 1e3 for c in cases], "^-",
-            label="cable speed at release |r_dot_f|")
+    ax.plot(
+        t,
+        [c.evaluation.max_reel_in_speed / 1e3 for c in cases],
+        "s-",
+        label="max reel-in speed |r_dot_max|",
+    )
+    ax.plot(
+        t,
+        [abs(c.evaluation.release_cable_rate) / 1e3 for c in cases],
+        "^-",
+        label="cable speed at release |r_dot_f|",
+    )
     ax.set_xlabel("final time T_f (min)")
     ax.set_ylabel("speed (km/s)")
-    ax.set_title(f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {cases[0].evaluation.tau_max:g} m/s^2")
+    ax.set_title(
+        f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {cases[0].evaluation.tau_max:g} m/s^2"
+    )
     ax.grid(True, alpha=0.3)
     ax.legend()
     fig.tight_layout()
@@ -240,7 +334,12 @@ def _plot_vs_t_final(families: dict, path: str, value: Callable, ylabel: str, ti
     plt = _pyplot()
     fig, ax = plt.subplots(figsize=(7, 5))
     for tau, cases in families.items():
-        ax.plot(_minutes(cases), [value(c.evaluation) for c in cases], "o-", label=f"tau+ = {tau:g} m/s^2")
+        ax.plot(
+            _minutes(cases),
+            [value(c.evaluation) for c in cases],
+            "o-",
+            label=f"tau+ = {tau:g} m/s^2",
+        )
     ax.set_xlabel("final time T_f (min)")
     ax.set_ylabel(ylabel)
     ax.set_title(title)
@@ -272,20 +371,48 @@ def write_figures(out_dir: str, families: dict = None, progress: Callable = None
     if families is None:
         families = paper_families(progress=progress)
     first = families[min(families)]
-    paths = {name: os.path.join(out_dir, name) for name in (
-        "fig3_trajectories.png", "fig4_speeds.png", "fig5_apogee.png", "fig6_time_under_tension.png",
-        "figures.csv", "fig3_trajectories.csv")}
+    paths = {
+        name: os.path.join(out_dir, name)
+        for name in (
+            "fig3_trajectories.png",
+            "fig4_speeds.png",
+            "fig5_apogee.png",
+            "fig6_time_under_tension.png",
+            "figures.csv",
+            "fig3_trajectories.csv",
+        )
+    }
     traj_rows = plot_fig3(first, paths["fig3_trajectories.png"])
     plot_fig4(first, paths["fig4_speeds.png"])
     v0 = first[0].evaluation.v0
-    _plot_vs_t_final(families, paths["fig5_apogee.png"], lambda e: e.apogee_radius / EARTH_RADIUS,
-                     "apogee radius R_a (Earth radii)", f"Fig. 5: apogee radius, v0 = {v0:g} m/s")
-    _plot_vs_t_final(families, paths["fig6_time_under_tension.png"], lambda e: e.time_under_tension / 60.0,
-                     "time under acceleration T_f - T_sw (min)", f"Fig. 6: time under tension, v0 = {v0:g} m/s")
+    _plot_vs_t_final(
+        families,
+        paths["fig5_apogee.png"],
+        lambda e: e.apogee_radius / EARTH_RADIUS,
+        "apogee radius R_a (Earth radii)",
+        f"Fig. 5: apogee radius, v0 = {v0:g} m/s",
+    )
+    _plot_vs_t_final(
+        families,
+        paths["fig6_time_under_tension.png"],
+        lambda e: e.time_under_tension / 60.0,
+        "time under acceleration T_f - T_sw (min)",
+        f"Fig. 6: time under tension, v0 = {v0:g} m/s",
+    )
     _write_csv(paths["figures.csv"], SUMMARY_COLUMNS, summary_rows(families))
-    _write_csv(paths["fig3_trajectories.csv"], ("tau_max_m_s2", "t_final_s", "t_s", "eta_km", "rho_km",
-                                                "switch_point"), traj_rows)
+    _write_csv(
+        paths["fig3_trajectories.csv"],
+        ("tau_max_m_s2", "t_final_s", "t_s", "eta_km", "rho_km", "switch_point"),
+        traj_rows,
+    )
     return list(paths.values())
 
 
-__all__ = ["FamilyCase", "paper_families", "hill_delta_e", "trajectory", "summary_rows", "write_figures"]
+__all__ = [
+    "FamilyCase",
+    "paper_families",
+    "hill_delta_e",
+    "trajectory",
+    "summary_rows",
+    "write_figures",
+]

@@ -57,7 +57,12 @@ def free_arc_step(x, dt, omega, out):
     s, c = math.sin(psi), math.cos(psi)
     rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
     out[0] = (4.0 - 3.0 * c) * rho + s / omega * rho_dot + 2.0 * (1.0 - c) / omega * eta_dot
-    out[1] = 6.0 * (s - psi) * rho + eta + 2.0 * (c - 1.0) / omega * rho_dot + (4.0 * s - 3.0 * psi) / omega * eta_dot
+    out[1] = (
+        6.0 * (s - psi) * rho
+        + eta
+        + 2.0 * (c - 1.0) / omega * rho_dot
+        + (4.0 * s - 3.0 * psi) / omega * eta_dot
+    )
     out[2] = 3.0 * omega * s * rho + c * rho_dot + 2.0 * s * eta_dot
     out[3] = 6.0 * omega * (c - 1.0) * rho - 2.0 * s * rho_dot + (4.0 * c - 3.0) * eta_dot
 
@@ -97,12 +102,15 @@ def propagate_free(state, dt, omega: float):
 def free_arc_rhs(state, omega: float):
     """Right-hand side of Eq. 7 as a first-order system, shape like ``state``."""
     x = np.asarray(state, dtype=float)
-    return np.stack([
-        x[..., 2],
-        x[..., 3],
-        2.0 * omega * x[..., 3] + 3.0 * omega**2 * x[..., 0],
-        -2.0 * omega * x[..., 2],
-    ], axis=-1)
+    return np.stack(
+        [
+            x[..., 2],
+            x[..., 3],
+            2.0 * omega * x[..., 3] + 3.0 * omega**2 * x[..., 0],
+            -2.0 * omega * x[..., 2],
+        ],
+        axis=-1,
+    )
 
 
 def free_arc_extremes(state, dt, omega: float, from_ejection: bool = False):
@@ -140,7 +148,7 @@ the shortest reference orbit; longer arcs only come from an optimizer's wild tri
 
 @jit
 def _radial_rate(x, t, omega, y):
-    """g = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x; state into y."""
+    """G = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x; state into y."""
     free_arc_step(x, t, omega, y)
     return y[0] * y[2] + y[1] * y[3]
 
@@ -160,8 +168,12 @@ def _bracketed_extremum(x, a, b, omega, y):
             a, g_a = t, g
         else:
             b = t
-        gp = y[2] * y[2] + y[3] * y[3] + y[0] * (2.0 * omega * y[3] + 3.0 * omega * omega * y[0]) \
+        gp = (
+            y[2] * y[2]
+            + y[3] * y[3]
+            + y[0] * (2.0 * omega * y[3] + 3.0 * omega * omega * y[0])
             - 2.0 * omega * y[1] * y[2]
+        )
         t_new = t - g / gp if gp != 0.0 else 0.5 * (a + b)
         if not (a < t_new < b):
             t_new = 0.5 * (a + b)
@@ -182,7 +194,9 @@ def free_arc_extremes_step(x, dt, omega, from_ejection, out):
     start point only unless ``from_ejection`` (the first arc starts at the orbiter, r = 0,
     and the keep-out sphere counts from the payload's first exit of it).
     """
-    orbits = min(omega * dt / (2.0 * math.pi), _MAX_ORBITS) if dt > 0.0 else 0.0  # False for NaN too
+    orbits = (
+        min(omega * dt / (2.0 * math.pi), _MAX_ORBITS) if dt > 0.0 else 0.0
+    )  # False for NaN too
     samples = max(_MIN_EXTREME_SAMPLES, int(math.ceil(_SAMPLES_PER_ORBIT * orbits)) + 1)
     y = np.empty(4)
     free_arc_step(x, dt, omega, y)

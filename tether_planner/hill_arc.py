@@ -70,8 +70,10 @@ MAX_STEPS = 20_000
 about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the tension
 pulls the payload back through r = 0 again and again, where its direction flips) takes steps without end.
 Such a plan fails like a plan through the orbiter (NaN), after about 10 ms instead of seconds."""
-_FAILED = ("DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than MAX_STEPS "
-           "steps: a plan through or onto the orbiter)")
+_FAILED = (
+    "DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than MAX_STEPS "
+    "steps: a plan through or onto the orbiter)"
+)
 
 
 @jit
@@ -113,8 +115,17 @@ def _residual(kind, x, tau, omega):
         return radial
     r2 = rho * rho + eta * eta
     # r r_ddot = |v|^2 + r.a - r_dot^2, with r.a from Eq. 3.
-    r_dot_a = 2.0 * omega * (rho * eta_dot - eta * rho_dot) + 3.0 * omega * omega * rho * rho - tau * math.sqrt(r2)
-    return rho_dot * rho_dot + eta_dot * eta_dot + r_dot_a - (radial * radial / r2 if r2 > 0.0 else 0.0)
+    r_dot_a = (
+        2.0 * omega * (rho * eta_dot - eta * rho_dot)
+        + 3.0 * omega * omega * rho * rho
+        - tau * math.sqrt(r2)
+    )
+    return (
+        rho_dot * rho_dot
+        + eta_dot * eta_dot
+        + r_dot_a
+        - (radial * radial / r2 if r2 > 0.0 else 0.0)
+    )
 
 
 @jit
@@ -134,7 +145,8 @@ def _record(kind, t, x, ext):
 @jit
 def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
     """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois method);
-    ``point`` is left holding the interpolated state there."""
+    ``point`` is left holding the interpolated state there.
+    """
     lo, hi, side, x = 0.0, 1.0, 0, 0.5
     for _ in range(_ROOT_MAX_ITERATIONS):
         x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
@@ -173,7 +185,9 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
             _record(kind, t_old + h, y_new, ext)
         elif g_old != 0.0 and (g_old < 0.0) != (g_new < 0.0):
             if not dense:
-                dop853.dense_coefficients(_hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients)
+                dop853.dense_coefficients(
+                    _hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
+                )
                 dense = True
             x = _root(kind, coefficients, y_old, g_old, g_new, tau, omega, point)
             _record(kind, t_old + x * h, point, ext)
@@ -190,13 +204,25 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
     y0[:_STATE] = x
     if variations:
         for c in range(_STATE):
-            y0[_STATE + 5 * c] = 1.0   # Phi(t_start) = I
+            y0[_STATE + 5 * c] = 1.0  # Phi(t_start) = I
     ext = work[0]
     if ext.size:
         for kind in range(2):
             _record(kind, t_start, x, ext)
-    y, status, _ = dop853.integrate(_hill_rhs, _extremes_monitor, params, work, y0, t_start, t_end, RTOL, ATOL,
-                                    _STATE, MAX_STEPS, tableau)
+    y, status, _ = dop853.integrate(
+        _hill_rhs,
+        _extremes_monitor,
+        params,
+        work,
+        y0,
+        t_start,
+        t_end,
+        RTOL,
+        ATOL,
+        _STATE,
+        MAX_STEPS,
+        tableau,
+    )
     if ext.size and status == dop853.SUCCESS:
         for kind in range(2):
             _record(kind, t_end, y, ext)
@@ -213,17 +239,20 @@ def _workspace(with_extremes):
 @jit
 def _arcs(states, dts, params, variations, with_extremes, tableau):
     """Tension arcs from states (n, 4) over dts (n,) (s): ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4),
-    extremes (n, 5) (times from the arc start), status (n,)."""
+    extremes (n, 5) (times from the arc start), status (n,).
+    """
     n = states.shape[0]
     ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
     extremes, status = np.zeros((n, 5)), np.zeros(n, dtype=np.int64)
     for j in range(n):
         work = _workspace(with_extremes)
-        y, status[j] = _tension_arc(states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work)
+        y, status[j] = _tension_arc(
+            states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work
+        )
         ends[j] = y[:_STATE]
         if variations:
             for c in range(_STATE):
-                phi[j, :, c] = y[_STATE + 4 * c:_STATE + 4 * c + 4]
+                phi[j, :, c] = y[_STATE + 4 * c : _STATE + 4 * c + 4]
             d_tau[j] = y[_TAU_COLUMN:]
         if with_extremes:
             extremes[j] = work[0]
@@ -262,7 +291,9 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                 jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
             if i % 2:
                 work = _workspace(with_extremes)
-                y, status[j] = _tension_arc(x, arc_start, arc_start + dt, params, with_jacobian, tableau, work)
+                y, status[j] = _tension_arc(
+                    x, arc_start, arc_start + dt, params, with_jacobian, tableau, work
+                )
                 if status[j] != dop853.SUCCESS:
                     break
                 states[i + 1, j] = y[:_STATE]
@@ -312,7 +343,7 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
         if status != dop853.SUCCESS:
             return states, maps, y, status
         for c in range(_STATE):
-            segments[s, :, c] = out[_STATE + 4 * c:_STATE + 4 * c + 4]
+            segments[s, :, c] = out[_STATE + 4 * c : _STATE + 4 * c + 4]
         y = out[:_STATE].copy()
         if s < m:
             states[s] = y
@@ -373,7 +404,9 @@ class ReleaseSensitivity:
 def _batch_arcs(state, dt, tau: float, omega: float, variations: bool, with_extremes: bool):
     x = contiguous(np.atleast_2d(np.asarray(state, dtype=float)))
     dts = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1]))
-    out = _arcs(x, dts, np.array([float(tau), float(omega)]), variations, with_extremes, dop853.tableau())
+    out = _arcs(
+        x, dts, np.array([float(tau), float(omega)]), variations, with_extremes, dop853.tableau()
+    )
     if (out[-1] != dop853.SUCCESS).any():
         raise ArithmeticError(_FAILED)
     return out
@@ -405,7 +438,8 @@ def propagate_hill_tension(state, dt, tau: float, omega: float):
 
 def hill_tension_transition(state, dt, tau: float, omega: float) -> TensionArcSensitivity:
     """End states, transition matrices and tau derivatives of Hill-model tension arcs (arguments as
-    :func:`propagate_hill_tension`), from one integration of Eq. 3 with its variational equations."""
+    :func:`propagate_hill_tension`), from one integration of Eq. 3 with its variational equations.
+    """
     ends, phi, d_tau, _, _ = _batch_arcs(state, dt, tau, omega, True, False)
     return TensionArcSensitivity(ends, phi, d_tau)
 
@@ -424,24 +458,45 @@ def hill_tension_arc_extremes(state, dt, tau: float, omega: float) -> dict:
     return {name: extremes[:, j] for j, name in enumerate(_EXTREMES)}
 
 
-def _run_plans(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float, with_extremes: bool,
-               with_jacobian: bool):
+def _run_plans(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    with_extremes: bool,
+    with_jacobian: bool,
+):
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
     d_start = np.zeros((th.size, _STATE))
-    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)   # d(Eq. 23)/d theta0
-    return _plans(contiguous(ejection_state(v0, th)), d_start, switches, float(t_final),
-                  np.array([float(tau), float(omega)]), with_extremes, with_jacobian, dop853.tableau())
+    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)  # d(Eq. 23)/d theta0
+    return _plans(
+        contiguous(ejection_state(v0, th)),
+        d_start,
+        switches,
+        float(t_final),
+        np.array([float(tau), float(omega)]),
+        with_extremes,
+        with_jacobian,
+        dop853.tableau(),
+    )
 
 
-def hill_arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+def hill_arc_start_states(
+    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
+):
     """States at the start of every arc and at release of plans flown in the Hill model (arguments as
     :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the paper's model;
-    NaN from the failing arc on for a plan through the orbiter."""
+    NaN from the failing arc on for a plan through the orbiter.
+    """
     return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
 
 
-def hill_tension_sample_maps(state, t_start: float, t_end: float, times, tau: float, omega: float) -> tuple:
+def hill_tension_sample_maps(
+    state, t_start: float, t_end: float, times, tau: float, omega: float
+) -> tuple:
     """States and transition matrices to the arc end at sample times inside one Hill-model tension arc.
 
     Parameters
@@ -472,9 +527,14 @@ def hill_tension_sample_maps(state, t_start: float, t_end: float, times, tau: fl
     """
     t = np.asarray(times, dtype=float).ravel()
     order = np.argsort(t, kind="stable")
-    states, maps, end, status = _sampled_arc(contiguous(np.asarray(state, dtype=float)), float(t_start),
-                                             float(t_end), contiguous(t[order]),
-                                             np.array([float(tau), float(omega)]), dop853.tableau())
+    states, maps, end, status = _sampled_arc(
+        contiguous(np.asarray(state, dtype=float)),
+        float(t_start),
+        float(t_end),
+        contiguous(t[order]),
+        np.array([float(tau), float(omega)]),
+        dop853.tableau(),
+    )
     if status != dop853.SUCCESS:
         raise ArithmeticError(_FAILED)
     back = np.empty_like(order)
@@ -503,16 +563,21 @@ def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: fl
     return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0][-1]
 
 
-def hill_release_sensitivity(theta0, switch_times, v0: float, tau: float, t_final: float,
-                             omega: float) -> ReleaseSensitivity:
+def hill_release_sensitivity(
+    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
+) -> ReleaseSensitivity:
     """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau), one integration
     per tension arc (arguments as :func:`hill_release_states`); NaN for a plan through the orbiter.
     """
     states, _, jac, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
-    return ReleaseSensitivity(states[-1], np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1)), jac[:, -1])
+    return ReleaseSensitivity(
+        states[-1], np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1)), jac[:, -1]
+    )
 
 
-def hill_plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit) -> dict:
+def hill_plan_metrics(
+    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+) -> dict:
     """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
 
     The same arguments and keys as ``evaluation.plan_metrics`` (the paper's model): ``release_state``
@@ -547,7 +612,8 @@ def hill_plan_metrics(theta0, switch_times, v0: float, tau: float, t_final: floa
         "peak_reel_in_radius": peak[:, _REEL_RADIUS],
         "min_separation_under_tension": tension[:, :, _R_MIN].min(axis=1),
         "min_separation_after_exit": per_arc[..., 1].min(axis=1),
-        "arc_max_separation": per_arc[..., 0], "arc_min_separation": per_arc[..., 1],
+        "arc_max_separation": per_arc[..., 0],
+        "arc_min_separation": per_arc[..., 1],
         "arc_max_reel_in_speed": per_arc[..., 2],
         "release_cable_rate": cable_rate(release),
         "release_separation": separation(release),

@@ -27,7 +27,7 @@ def hill_rhs(state, tau: float, omega: float):
     x = np.asarray(state, dtype=float)
     gradient = np.zeros_like(x)
     gradient[..., 2] = 2.0 * omega**2 * x[..., 0]
-    gradient[..., 3] = -omega**2 * x[..., 1]
+    gradient[..., 3] = -(omega**2) * x[..., 1]
     return tension_arc_rhs(x, tau, omega) + gradient
 
 
@@ -41,18 +41,44 @@ def arc_rhs(model: str, tension: bool, tau: float, omega: float):
     return lambda t, x: free_arc_rhs(x, omega)
 
 
-def integrate_arc(state, t_start: float, t_end: float, model: str, tension: bool, tau: float, omega: float,
-                  rtol: float = RTOL, atol: float = ATOL_POSITION, dense: bool = False):
+def integrate_arc(
+    state,
+    t_start: float,
+    t_end: float,
+    model: str,
+    tension: bool,
+    tau: float,
+    omega: float,
+    rtol: float = RTOL,
+    atol: float = ATOL_POSITION,
+    dense: bool = False,
+):
     """Integrate one arc with DOP853; returns scipy's OdeResult (``sol`` when dense)."""
     # Imported here: scipy.integrate costs about 0.3 s to import, and paper-model plans never integrate.
     from scipy.integrate import solve_ivp
 
-    return solve_ivp(arc_rhs(model, tension, tau, omega), (t_start, t_end), np.asarray(state, dtype=float),
-                     method="DOP853", rtol=rtol, atol=atol, dense_output=dense)
+    return solve_ivp(
+        arc_rhs(model, tension, tau, omega),
+        (t_start, t_end),
+        np.asarray(state, dtype=float),
+        method="DOP853",
+        rtol=rtol,
+        atol=atol,
+        dense_output=dense,
+    )
 
 
-def integrate_plan(theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float,
-                   model: str = "hill", rtol: float = RTOL, atol: float = ATOL_POSITION):
+def integrate_plan(
+    theta0: float,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    model: str = "hill",
+    rtol: float = RTOL,
+    atol: float = ATOL_POSITION,
+):
     """Integrate a whole plan numerically.
 
     Returns
@@ -68,10 +94,23 @@ def integrate_plan(theta0: float, switch_times, v0: float, tau: float, t_final: 
     starts, solutions = [state], []
     for arc in arcs:
         if arc.t_end > arc.t_start:
-            res = integrate_arc(state, arc.t_start, arc.t_end, model, arc.tension, tau, omega, rtol, atol, dense=True)
+            res = integrate_arc(
+                state,
+                arc.t_start,
+                arc.t_end,
+                model,
+                arc.tension,
+                tau,
+                omega,
+                rtol,
+                atol,
+                dense=True,
+            )
             state = res.y[:, -1]
             solutions.append(res.sol)
         else:
-            solutions.append(lambda t, s=state.copy(): np.multiply.outer(s, np.ones_like(np.asarray(t, float))))
+            solutions.append(
+                lambda t, s=state.copy(): np.multiply.outer(s, np.ones_like(np.asarray(t, float)))
+            )
         starts.append(state)
     return arcs, np.array(starts), solutions

@@ -110,8 +110,13 @@ def delta_e(state, orbit: ReferenceOrbit):
     x = np.asarray(state, dtype=float)
     w = inertial_relative_velocity(x, orbit.omega)
     mu, r0 = orbit.mu, orbit.radius
-    return (0.5 * w[..., 0] ** 2 + orbit.speed * w[..., 1] + 0.5 * w[..., 1] ** 2
-            + mu * x[..., 0] / r0**2 - mu * x[..., 0] ** 2 / r0**3)
+    return (
+        0.5 * w[..., 0] ** 2
+        + orbit.speed * w[..., 1]
+        + 0.5 * w[..., 1] ** 2
+        + mu * x[..., 0] / r0**2
+        - mu * x[..., 0] ** 2 / r0**3
+    )
 
 
 def delta_e_gradient(state, orbit: ReferenceOrbit):
@@ -125,12 +130,15 @@ def delta_e_gradient(state, orbit: ReferenceOrbit):
     w = inertial_relative_velocity(x, om)
     mu, r0 = orbit.mu, orbit.radius
     d_wrad, d_wtan = w[..., 0], orbit.speed + w[..., 1]
-    return np.stack([
-        om * d_wtan + mu / r0**2 - 2.0 * mu * x[..., 0] / r0**3,
-        -om * d_wrad,
-        d_wrad,
-        d_wtan,
-    ], axis=-1)
+    return np.stack(
+        [
+            om * d_wtan + mu / r0**2 - 2.0 * mu * x[..., 0] / r0**3,
+            -om * d_wrad,
+            d_wrad,
+            d_wtan,
+        ],
+        axis=-1,
+    )
 
 
 @dataclass(frozen=True)

@@ -189,21 +189,36 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
         return {}, {}, 0.0
     sels = [index == i for i in arcs_in]
     # First call: the states at the samples, each propagated from its arc's start.
-    first = propagate_tension(np.concatenate([np.broadcast_to(starts[i], (np.count_nonzero(q), 4))
-                                              for i, q in zip(arcs_in, sels)]),
-                              np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels)]), tau, omega)
+    first = propagate_tension(
+        np.concatenate(
+            [np.broadcast_to(starts[i], (np.count_nonzero(q), 4)) for i, q in zip(arcs_in, sels)]
+        ),
+        np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels)]),
+        tau,
+        omega,
+    )
     counts = np.cumsum([0] + [np.count_nonzero(q) for q in sels])
-    states = {i: first[counts[k]:counts[k + 1]] for k, i in enumerate(arcs_in)}
+    states = {i: first[counts[k] : counts[k + 1]] for k, i in enumerate(arcs_in)}
     # Second call: from every sample and every arc start, the point itself and its 8 perturbations to t_end.
     base = np.concatenate([np.vstack([states[i], starts[i]]) for i in arcs_in])
-    to_end = np.concatenate([np.r_[arcs[i].t_end - t[q], arcs[i].t_end - arcs[i].t_start]
-                             for i, q in zip(arcs_in, sels)])
-    size = np.maximum(np.stack([np.linalg.norm(base[:, :2], axis=1), np.linalg.norm(base[:, 2:], axis=1)], axis=1),
-                      FD_MIN_SCALE)
+    to_end = np.concatenate(
+        [
+            np.r_[arcs[i].t_end - t[q], arcs[i].t_end - arcs[i].t_start]
+            for i, q in zip(arcs_in, sels)
+        ]
+    )
+    size = np.maximum(
+        np.stack(
+            [np.linalg.norm(base[:, :2], axis=1), np.linalg.norm(base[:, 2:], axis=1)], axis=1
+        ),
+        FD_MIN_SCALE,
+    )
     step = FD_RELATIVE_STEP * np.repeat(size, 2, axis=1)
     offsets = np.concatenate([np.zeros((1, 4)), np.eye(4), -np.eye(4)])
     perturbed = base[:, None, :] + offsets[None, :, :] * step[:, None, :]
-    ends = propagate_tension(perturbed.reshape(-1, 4), np.repeat(to_end, 9), tau, omega).reshape(-1, 9, 4)
+    ends = propagate_tension(perturbed.reshape(-1, 4), np.repeat(to_end, 9), tau, omega).reshape(
+        -1, 9, 4
+    )
     # phi[n, :, j] = dx(t_end)/dx_j(t).
     phi = np.swapaxes((ends[:, 1:5] - ends[:, 5:]) / (2.0 * step[:, :, None]), 1, 2)
     if not np.isfinite(phi).all():
@@ -212,8 +227,8 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     bounds = np.cumsum([0] + [np.count_nonzero(q) + 1 for q in sels])
     maps, closure = {}, 0.0
     for k, i in enumerate(arcs_in):
-        maps[i] = phi[bounds[k]:bounds[k + 1]]
-        miss = np.linalg.norm(ends[bounds[k]:bounds[k + 1], 0] - starts[i + 1], axis=1)
+        maps[i] = phi[bounds[k] : bounds[k + 1]]
+        miss = np.linalg.norm(ends[bounds[k] : bounds[k + 1], 0] - starts[i + 1], axis=1)
         closure = max(closure, float(miss.max() / max(np.linalg.norm(starts[i + 1]), 1.0)))
     return states, maps, closure
 
@@ -221,27 +236,43 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
 def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
     """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3): each arc integrated once through
     its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure`` is the
-    largest mismatch between that integration's end and the arc's end from the plan's own integration."""
+    largest mismatch between that integration's end and the arc's end from the plan's own integration.
+    """
     states, maps, closure = {}, {}, 0.0
     for i, arc in enumerate(arcs):
         if not arc.tension or arc.t_end <= arc.t_start:
             continue
-        states[i], maps[i], end = hill_tension_sample_maps(starts[i], arc.t_start, arc.t_end, t[index == i], tau,
-                                                           omega)
-        closure = max(closure, float(np.linalg.norm(end - starts[i + 1]) / max(np.linalg.norm(starts[i + 1]), 1.0)))
+        states[i], maps[i], end = hill_tension_sample_maps(
+            starts[i], arc.t_start, arc.t_end, t[index == i], tau, omega
+        )
+        closure = max(
+            closure,
+            float(np.linalg.norm(end - starts[i + 1]) / max(np.linalg.norm(starts[i + 1]), 1.0)),
+        )
     return states, maps, closure
 
 
 def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
     starts = (arc_start_states if model == "paper" else hill_arc_start_states)(
-        [theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
+        [theta0], [list(switch_times)], v0, tau, t_final, omega
+    )[:, 0, :]
     if not np.isfinite(starts).all():
         raise NumericalFailure("a Hill-model tension arc of the plan runs into the orbiter")
     return starts
 
 
-def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
-             model: str = "paper", sign: float = 1.0, times=None) -> Costates:
+def costates(
+    theta0: float,
+    switch_times,
+    *,
+    v0: float,
+    tau_max: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    model: str = "paper",
+    sign: float = 1.0,
+    times=None,
+) -> Costates:
     """Solve the adjoint equations of a plan backward from release, arc by arc.
 
     Parameters
@@ -265,23 +296,31 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
     Costates
     """
     omega = orbit.omega
-    t = (np.arange(CERTIFICATE_SAMPLES) + 0.5) * t_final / CERTIFICATE_SAMPLES if times is None \
+    t = (
+        (np.arange(CERTIFICATE_SAMPLES) + 0.5) * t_final / CERTIFICATE_SAMPLES
+        if times is None
         else np.asarray(times, dtype=float)
+    )
     arcs = arc_schedule(switch_times, t_final)
     starts = _arc_starts(theta0, switch_times, v0, tau_max, t_final, omega, model)
     edges = np.array([a.t_start for a in arcs])
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
     x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
     lam_end = sign * delta_e_gradient(starts[-1], orbit)
-    tension_states, tension_maps, closure = (_paper_tension_maps if model == "paper" else _hill_tension_maps)(
-        arcs, starts, t, index, tau_max, omega)
+    tension_states, tension_maps, closure = (
+        _paper_tension_maps if model == "paper" else _hill_tension_maps
+    )(arcs, starts, t, index, tau_max, omega)
     for i in range(len(arcs) - 1, -1, -1):
         arc = arcs[i]
         sel = index == i
         if not arc.tension:
             if np.any(sel):
-                x_out[sel] = np.einsum("nij,j->ni", cw_transition_matrix(omega, t[sel] - arc.t_start), starts[i])
-                lam_out[sel] = np.einsum("nji,j->ni", cw_transition_matrix(omega, arc.t_end - t[sel]), lam_end)
+                x_out[sel] = np.einsum(
+                    "nij,j->ni", cw_transition_matrix(omega, t[sel] - arc.t_start), starts[i]
+                )
+                lam_out[sel] = np.einsum(
+                    "nji,j->ni", cw_transition_matrix(omega, arc.t_end - t[sel]), lam_end
+                )
             lam_end = cw_transition_matrix(omega, arc.t_end - arc.t_start).T @ lam_end
             continue
         if arc.t_end <= arc.t_start:
@@ -291,9 +330,15 @@ def costates(theta0: float, switch_times, *, v0: float, tau_max: float, t_final:
         lam_out[sel] = np.einsum("nji,j->ni", maps[:-1], lam_end)
         lam_end = maps[-1].T @ lam_end
     tension = np.array([arcs[j].tension for j in index], dtype=bool)
-    return Costates(times=t, states=x_out, costates=lam_out, tension=tension,
-                    switching=switching_quantity(x_out, lam_out, tau_max, omega, model),
-                    initial_costate=lam_end, state_closure=closure)
+    return Costates(
+        times=t,
+        states=x_out,
+        costates=lam_out,
+        tension=tension,
+        switching=switching_quantity(x_out, lam_out, tau_max, omega, model),
+        initial_costate=lam_end,
+        state_closure=closure,
+    )
 
 
 def _zero_crossings(t, d) -> np.ndarray:
@@ -306,7 +351,9 @@ def _near_switch(times, switch_times, t_final: float):
     """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around the switches."""
     if switch_times.size == 0:
         return np.zeros(times.size, dtype=bool)
-    return np.any(np.abs(times[:, None] - switch_times[None, :]) < 0.5 * SWITCH_WINDOW * t_final, axis=1)
+    return np.any(
+        np.abs(times[:, None] - switch_times[None, :]) < 0.5 * SWITCH_WINDOW * t_final, axis=1
+    )
 
 
 def theta0_residual(theta0: float, v0: float, initial_costate) -> float:
@@ -317,9 +364,18 @@ def theta0_residual(theta0: float, v0: float, initial_costate) -> float:
     return float(lam @ dx0 / scale) if scale > 0.0 else 0.0
 
 
-def certificate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,
-                orbit: ReferenceOrbit, model: str = "paper", sign: float = 1.0,
-                side_conditions_active: bool = False) -> dict:
+def certificate(
+    theta0: float,
+    switch_times,
+    *,
+    v0: float,
+    tau_max: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    model: str = "paper",
+    sign: float = 1.0,
+    side_conditions_active: bool = False,
+) -> dict:
     """The Pontryagin certificate of one plan (keys as in the JSON; see the module docstring).
 
     Returns
@@ -329,18 +385,33 @@ def certificate(theta0: float, switch_times, *, v0: float, tau_max: float, t_fin
         float or None, s), ``theta0_transversality_residual`` (dimensionless),
         ``pmp_side_conditions_active`` (bool), ``pmp_certified`` (bool).
     """
-    c = costates(theta0, switch_times, v0=v0, tau_max=tau_max, t_final=t_final, orbit=orbit,
-                 model=model, sign=sign)
+    c = costates(
+        theta0,
+        switch_times,
+        v0=v0,
+        tau_max=tau_max,
+        t_final=t_final,
+        orbit=orbit,
+        model=model,
+        sign=sign,
+    )
     sw = np.asarray(switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     agree = (c.switching > 0.0) == c.tension
     kept = ~excluded
     fraction = float(np.mean(agree[kept])) if np.any(kept) else 1.0
     crossings = _zero_crossings(c.times, c.switching)
-    offsets = [float(crossings[np.argmin(np.abs(crossings - s))] - s) if crossings.size else None for s in sw]
+    offsets = [
+        float(crossings[np.argmin(np.abs(crossings - s))] - s) if crossings.size else None
+        for s in sw
+    ]
     residual = theta0_residual(theta0, v0, c.initial_costate)
-    certified = (fraction == 1.0 and abs(residual) <= THETA0_TOLERANCE and not side_conditions_active
-                 and all(o is not None and abs(o) <= SWITCH_OFFSET_TOLERANCE * t_final for o in offsets))
+    certified = (
+        fraction == 1.0
+        and abs(residual) <= THETA0_TOLERANCE
+        and not side_conditions_active
+        and all(o is not None and abs(o) <= SWITCH_OFFSET_TOLERANCE * t_final for o in offsets)
+    )
     return {
         "pmp_consistent_fraction": fraction,
         "pmp_switch_offsets_s": offsets,
@@ -350,8 +421,17 @@ def certificate(theta0: float, switch_times, *, v0: float, tau_max: float, t_fin
     }
 
 
-def disagreements(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float,
-                  orbit: ReferenceOrbit, model: str = "paper", sign: float = 1.0) -> list:
+def disagreements(
+    theta0: float,
+    switch_times,
+    *,
+    v0: float,
+    tau_max: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    model: str = "paper",
+    sign: float = 1.0,
+) -> list:
     """Intervals where sign(D) disagrees with the arc, outside the switch windows.
 
     Returns
@@ -361,8 +441,16 @@ def disagreements(theta0: float, switch_times, *, v0: float, tau_max: float, t_f
         arc pays where ``inside_tension_arc`` is False, a coast inside a tension
         arc where it is True.
     """
-    c = costates(theta0, switch_times, v0=v0, tau_max=tau_max, t_final=t_final, orbit=orbit,
-                 model=model, sign=sign)
+    c = costates(
+        theta0,
+        switch_times,
+        v0=v0,
+        tau_max=tau_max,
+        t_final=t_final,
+        orbit=orbit,
+        model=model,
+        sign=sign,
+    )
     sw = np.asarray(switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     bad = ((c.switching > 0.0) != c.tension) & ~excluded
@@ -370,6 +458,8 @@ def disagreements(theta0: float, switch_times, *, v0: float, tau_max: float, t_f
     # Runs of consecutive disagreeing samples on the same kind of arc.
     key = np.where(bad, 1 + c.tension.astype(int), 0)
     edges = np.flatnonzero(np.diff(np.r_[0, key, 0]) != 0)
-    return [(float(c.times[a] - half), float(c.times[b - 1] + half), bool(c.tension[a]))
-            for a, b in itertools.pairwise(edges) if key[a]]
-
+    return [
+        (float(c.times[a] - half), float(c.times[b - 1] + half), bool(c.tension[a]))
+        for a, b in itertools.pairwise(edges)
+        if key[a]
+    ]

@@ -23,19 +23,19 @@ MAX_TENSION_ARCS = 5
 
 # Valid ranges, shared by the API, the CLI and the ROS parameter descriptors.
 RANGES = {
-    "v0": (0.01, 1000.0),                 # ejection speed (m/s)
-    "tau_max": (1e-4, 1000.0),            # tether acceleration limit (m/s^2)
-    "t_final": (1.0, 86400.0),            # release time (s)
-    "orbit_period": ORBIT_PERIOD_RANGE,   # reference orbit period (s)
-    "min_release_separation": (0.0, 1.0e8),   # (m)
-    "max_tether_length": (0.0, 1.0e9),        # (m); 0 = unlimited
-    "max_reel_speed": (0.0, 1.0e5),           # (m/s); 0 = unlimited
-    "min_tension_separation": (0.0, 1.0e8),   # (m)
-    "keep_out_radius": (0.0, 1.0e6),          # (m); 0 = no keep-out sphere
-    "max_solve_time": (0.01, 86400.0),        # planning time budget (s)
-    "payload_mass": (1e-3, 1e7),              # (kg)
-    "orbiter_mass": (1e-3, 1e9),              # (kg)
-    "ejection_time": (0.0, 1e10),             # (s since the epoch); 0 = not stamped
+    "v0": (0.01, 1000.0),  # ejection speed (m/s)
+    "tau_max": (1e-4, 1000.0),  # tether acceleration limit (m/s^2)
+    "t_final": (1.0, 86400.0),  # release time (s)
+    "orbit_period": ORBIT_PERIOD_RANGE,  # reference orbit period (s)
+    "min_release_separation": (0.0, 1.0e8),  # (m)
+    "max_tether_length": (0.0, 1.0e9),  # (m); 0 = unlimited
+    "max_reel_speed": (0.0, 1.0e5),  # (m/s); 0 = unlimited
+    "min_tension_separation": (0.0, 1.0e8),  # (m)
+    "keep_out_radius": (0.0, 1.0e6),  # (m); 0 = no keep-out sphere
+    "max_solve_time": (0.01, 86400.0),  # planning time budget (s)
+    "payload_mass": (1e-3, 1e7),  # (kg)
+    "orbiter_mass": (1e-3, 1e9),  # (kg)
+    "ejection_time": (0.0, 1e10),  # (s since the epoch); 0 = not stamped
 }
 STAMP_MAX_S = 2**31 - 1
 """Latest header stamp (s since the epoch): builtin_interfaces/Time.sec is an int32."""
@@ -62,8 +62,9 @@ def check_range(name: str, value, low: float, high: float) -> float:
 def check_choice(name: str, value, choices) -> str:
     """Return ``value`` or raise InvalidProblem naming the parameter and its valid choices."""
     if value not in choices:
-        raise InvalidProblem(f"{name} must be one of {', '.join(map(str, choices))}, "
-                             f"got {value!r}")
+        raise InvalidProblem(
+            f"{name} must be one of {', '.join(map(str, choices))}, got {value!r}"
+        )
     return value
 
 
@@ -72,8 +73,9 @@ def check_tension_arcs(value):
     if value == "auto":
         return value
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TENSION_ARCS:
-        raise InvalidProblem(f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] "
-                             f"or 'auto', got {value!r}")
+        raise InvalidProblem(
+            f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {value!r}"
+        )
     return value
 
 
@@ -112,8 +114,13 @@ class SideConditions:
     keep_out_radius: float = DEFAULT_KEEP_OUT_RADIUS
 
     def __post_init__(self):
-        for name in ("min_release_separation", "max_tether_length", "max_reel_speed",
-                     "min_tension_separation", "keep_out_radius"):
+        for name in (
+            "min_release_separation",
+            "max_tether_length",
+            "max_reel_speed",
+            "min_tension_separation",
+            "keep_out_radius",
+        ):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         for name in ("zero_release_cable_rate", "release_tangent"):
             if not isinstance(getattr(self, name), bool):
@@ -122,9 +129,11 @@ class SideConditions:
         limit = self.max_tether_length
         for name in ("min_release_separation", "min_tension_separation"):
             if limit > 0.0 and getattr(self, name) > limit:
-                raise InvalidProblem(f"{name} must be in [0, max_tether_length = {limit:g}] m "
-                                     f"when max_tether_length is set, "
-                                     f"got {getattr(self, name)!r}")
+                raise InvalidProblem(
+                    f"{name} must be in [0, max_tether_length = {limit:g}] m "
+                    f"when max_tether_length is set, "
+                    f"got {getattr(self, name)!r}"
+                )
 
 
 @dataclass(frozen=True)
@@ -175,8 +184,16 @@ class LoftingProblem:
     ejection_time: float = 0.0
 
     def __post_init__(self):
-        for name in ("v0", "tau_max", "t_final", "orbit_period", "max_solve_time", "payload_mass",
-                     "orbiter_mass", "ejection_time"):
+        for name in (
+            "v0",
+            "tau_max",
+            "t_final",
+            "orbit_period",
+            "max_solve_time",
+            "payload_mass",
+            "orbiter_mass",
+            "ejection_time",
+        ):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
         check_choice("objective", self.objective, OBJECTIVES)
         check_choice("model", self.model, MODELS)
@@ -187,10 +204,12 @@ class LoftingProblem:
         # seconds, or a plan would be computed and then fail to publish.
         latest = STAMP_MAX_S - self.t_final
         if self.ejection_time > latest:
-            raise InvalidProblem(f"ejection_time must be in [0, {latest:.0f}] s (the release "
-                                 f"stamp ejection_time + t_final must fit "
-                                 f"builtin_interfaces/Time, at most {STAMP_MAX_S} s), "
-                                 f"got {self.ejection_time!r}")
+            raise InvalidProblem(
+                f"ejection_time must be in [0, {latest:.0f}] s (the release "
+                f"stamp ejection_time + t_final must fit "
+                f"builtin_interfaces/Time, at most {STAMP_MAX_S} s), "
+                f"got {self.ejection_time!r}"
+            )
 
     @property
     def reduced_mass(self) -> float:

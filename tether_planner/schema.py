@@ -45,41 +45,72 @@ class Key:
 
 EVALUATION_KEYS = (
     Key("theta0_rad", "rad", "ejection angle theta0 (Eq. 23)", "theta0"),
-    Key("switch_times_s", "s", "switching times after ejection: tension on, off, ...",
-        "switch_times"),
+    Key(
+        "switch_times_s",
+        "s",
+        "switching times after ejection: tension on, off, ...",
+        "switch_times",
+    ),
     Key("t_final_s", "s", "release time T_f after ejection", "t_final"),
     Key("tau_max_m_s2", "m/s^2", "tether acceleration on the tension arcs", "tau_max"),
     Key("v0_m_s", "m/s", "ejection speed", "v0"),
     Key("model", "", "paper or hill", "model"),
-    Key("release_state", "", "[rho m, eta m, rho_dot m/s, eta_dot m/s] at release",
-        "release_state"),
+    Key(
+        "release_state", "", "[rho m, eta m, rho_dot m/s, eta_dot m/s] at release", "release_state"
+    ),
     Key("delta_e_j_kg", "J/kg", "energy gain Delta E (Eq. 25)", "delta_e"),
     Key("delta_e_exact_j_kg", "J/kg", "energy gain from Eq. 24", "delta_e_exact"),
-    Key("release_speed_m_s", "m/s", "payload speed relative to the orbiter at release",
-        "release_speed"),
-    Key("max_reel_in_speed_m_s", "m/s", "largest reel-in speed -r_dot on the tension arcs",
-        "max_reel_in_speed"),
-    Key("release_cable_rate_m_s", "m/s", "cable rate r_dot at release (negative: reeling in)",
-        "release_cable_rate"),
+    Key(
+        "release_speed_m_s",
+        "m/s",
+        "payload speed relative to the orbiter at release",
+        "release_speed",
+    ),
+    Key(
+        "max_reel_in_speed_m_s",
+        "m/s",
+        "largest reel-in speed -r_dot on the tension arcs",
+        "max_reel_in_speed",
+    ),
+    Key(
+        "release_cable_rate_m_s",
+        "m/s",
+        "cable rate r_dot at release (negative: reeling in)",
+        "release_cable_rate",
+    ),
     Key("max_tether_length_m", "m", "largest separation r over the plan", "max_tether_length"),
     Key("time_under_tension_s", "s", "total duration of the tension arcs", "time_under_tension"),
-    Key("apogee_radius_m", "m", "apogee radius of the released payload (null: it escapes)",
-        "apogee_radius"),
+    Key(
+        "apogee_radius_m",
+        "m",
+        "apogee radius of the released payload (null: it escapes)",
+        "apogee_radius",
+    ),
     Key("perigee_radius_m", "m", "perigee radius of the released payload", "perigee_radius"),
 )
 """``tether-plan evaluate --json``: a PlanEvaluation."""
 
 EVALUATION_EXTRA_KEYS = (
     Key("orbit_period_s", "s", "period of the reference orbit", "orbit_period"),
-    Key("peak_reel_in_time_s", "s", "time of the peak reel-in speed (Eq. 30)",
-        "peak_reel_in_time"),
-    Key("peak_reel_in_radius_m", "m", "separation at the peak reel-in speed",
-        "peak_reel_in_radius"),
+    Key(
+        "peak_reel_in_time_s", "s", "time of the peak reel-in speed (Eq. 30)", "peak_reel_in_time"
+    ),
+    Key(
+        "peak_reel_in_radius_m", "m", "separation at the peak reel-in speed", "peak_reel_in_radius"
+    ),
     Key("release_separation_m", "m", "separation r at release", "release_separation"),
-    Key("min_separation_under_tension_m", "m", "smallest separation on the tension arcs",
-        "min_separation_under_tension"),
-    Key("min_separation_after_exit_m", "m", "smallest separation after ejection",
-        "min_separation_after_exit"),
+    Key(
+        "min_separation_under_tension_m",
+        "m",
+        "smallest separation on the tension arcs",
+        "min_separation_under_tension",
+    ),
+    Key(
+        "min_separation_after_exit_m",
+        "m",
+        "smallest separation after ejection",
+        "min_separation_after_exit",
+    ),
 )
 """The PlanEvaluation keys that ``optimize --json`` adds to those of ``evaluate --json``."""
 
@@ -90,17 +121,26 @@ SOLUTION_KEYS = (
     Key("status", "", "OK, FEASIBLE, INFEASIBLE or NOT_CONVERGED", "status"),
     Key("iterations", "", "optimizer iterations", "nit"),
     Key("evaluations", "", "plans propagated", "nfev"),
-    Key("gradient_norm", "", "norm of the projected gradient (J/kg per unit parameter)",
-        "gradient_norm"),
-    Key("hessian_eigenvalues", "", "eigenvalues of the reduced Hessian of Delta E",
-        "hessian_eigenvalues"),
+    Key(
+        "gradient_norm",
+        "",
+        "norm of the projected gradient (J/kg per unit parameter)",
+        "gradient_norm",
+    ),
+    Key(
+        "hessian_eigenvalues",
+        "",
+        "eigenvalues of the reduced Hessian of Delta E",
+        "hessian_eigenvalues",
+    ),
     Key("local_optimum", "", "the eigenvalues confirm a local optimum", "local_optimum"),
     Key("solve_time_s", "s", "wall time of the optimization", "solve_time"),
     Key("message", "", "outcome, naming a violated condition", "message"),
     Key("violated", "", "names of the violated side conditions", "violated"),
     Key("tension_arcs", "", "number of tension arcs N of the plan", "tension_arcs"),
-    Key("structures_tried", "", "one record per arc structure the search tried",
-        "structures_tried"),
+    Key(
+        "structures_tried", "", "one record per arc structure the search tried", "structures_tried"
+    ),
 )
 """The PlanSolution keys of ``optimize --json`` (after the evaluation's)."""
 

@@ -209,24 +209,26 @@ class PlanSolution:
             out = dict.fromkeys(keys.values())
         else:
             out = self.evaluation.to_json_dict(extras=True)
-        out.update({
-            "objective": self.objective,
-            "converged": bool(self.success),
-            "feasible": bool(self.feasible),
-            "status": self.status.value,
-            "iterations": int(self.nit),
-            "evaluations": int(self.nfev),
-            "gradient_norm": _json_number(self.gradient_norm),
-            "hessian_eigenvalues": [_json_number(v) for v in self.hessian_eigenvalues],
-            "local_optimum": bool(self.local_optimum),
-            "solve_time_s": float(self.solve_time),
-            "message": self.message,
-            "violated": list(self.violated),
-            "tension_arcs": int(self.tension_arcs),
-            "structures_tried": [{k: _json_value(v) for k, v in s.items()}
-                                 for s in self.structures_tried],
-        })
+        out.update(
+            {
+                "objective": self.objective,
+                "converged": bool(self.success),
+                "feasible": bool(self.feasible),
+                "status": self.status.value,
+                "iterations": int(self.nit),
+                "evaluations": int(self.nfev),
+                "gradient_norm": _json_number(self.gradient_norm),
+                "hessian_eigenvalues": [_json_number(v) for v in self.hessian_eigenvalues],
+                "local_optimum": bool(self.local_optimum),
+                "solve_time_s": float(self.solve_time),
+                "message": self.message,
+                "violated": list(self.violated),
+                "tension_arcs": int(self.tension_arcs),
+                "structures_tried": [
+                    {k: _json_value(v) for k, v in s.items()} for s in self.structures_tried
+                ],
+            }
+        )
         out.update({k: _json_value(v) for k, v in self.certificate.items()})
         out.update({k: _json_value(v) for k, v in self.extra.items()})
         return out
-

@@ -87,6 +87,7 @@ class ShuttleElements:
 
 # --- one arc at a time (compiled) -------------------------------------------------------------
 
+
 @jit
 def _cubic_roots(p, q):
     """Roots alpha >= beta >= 0 >= delta (m) of -2 tau r^3 + 2 epsilon r^2 - h^2 from
@@ -133,7 +134,7 @@ def _time_scale(el, tau):
 
 @jit
 def _time_integral(x, el, scale):
-    """t - T_o (s) at phi = x in [0, pi/2] in a cancellation-free form of Eq. 16.
+    """T - T_o (s) at phi = x in [0, pi/2] in a cancellation-free form of Eq. 16.
 
     Eq. 16's terms c1 E and c2 sin(2 phi)/Delta nearly cancel when 1 - m is small
     (small h), which costs a relative precision alpha/beta in t and in the
@@ -153,7 +154,7 @@ def _time_integral(x, el, scale):
 
 @jit
 def _time_of_phase(phi, el, scale):
-    """t - T_o (s) for phi in [0, pi]: Eq. 16 on [0, pi/2] and t(pi - phi) = T - t(phi) beyond."""
+    """T - T_o (s) for phi in [0, pi]: Eq. 16 on [0, pi/2] and t(pi - phi) = T - t(phi) beyond."""
     if phi > _HALF_PI:
         return el[_PERIOD] - _time_integral(math.pi - phi, el, scale)
     return _time_integral(phi, el, scale)
@@ -161,7 +162,7 @@ def _time_of_phase(phi, el, scale):
 
 @jit
 def _solve_reduced(target, el, scale):
-    """phi in [0, pi/2] (rad) with t(phi) = target in [0, period/2] (s), Eq. 16.
+    """Phi in [0, pi/2] (rad) with t(phi) = target in [0, period/2] (s), Eq. 16.
 
     t(phi) is strictly increasing. A 5-point table of t(phi) brackets the root
     (eccentric arcs make t(phi) far from linear, which would cost a plain Newton
@@ -254,7 +255,11 @@ def _phase(r, rdot, el, tau):
     alpha, beta, delta = el[_ALPHA], el[_BETA], el[_DELTA]
     width = alpha - beta
     product = min(max(rdot**2 * r**2 / (2.0 * tau * (r - delta)), 0.0), 0.25 * width**2)
-    small = 2.0 * product / (width + math.sqrt(max(width**2 - 4.0 * product, 0.0))) if width > 0.0 else 0.0
+    small = (
+        2.0 * product / (width + math.sqrt(max(width**2 - 4.0 * product, 0.0)))
+        if width > 0.0
+        else 0.0
+    )
     if r <= 0.5 * (alpha + beta):
         d_peri, d_apo = small, width - small
     else:
@@ -296,7 +301,9 @@ def _elliptic_end(theta, dt, el, tau, omega, phi0, t0, out):
     numerator = el[_BETA] - el[_M] * el[_DELTA] * s2
     radius = numerator / d2
     # r_dot = (dr/dphi) / (dt/dphi) with Eq. 15 and Eq. 22.
-    radial_speed = 2.0 * el[_M] * (el[_BETA] - el[_DELTA]) * s * c / (scale * numerator * math.sqrt(d2))
+    radial_speed = (
+        2.0 * el[_M] * (el[_BETA] - el[_DELTA]) * s * c / (scale * numerator * math.sqrt(d2))
+    )
     # The frame turns at omega: the rotating-frame transverse speed is h/r - omega r.
     transverse = h / radius - omega * radius
     ct, st = math.cos(theta_rot), math.sin(theta_rot)
@@ -343,7 +350,9 @@ def _extremes(x0, end, dt, el, tau, r0, rdot0, t0, radial, out):
         bounce = 4.0 * v_c / tau
         tp0 = (v_c - rdot0) / tau
         to_peri = min(_first_after(0.0, tp0, bounce), _first_after(0.5 * bounce, tp0, bounce))
-        to_apo = min(_first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce))
+        to_apo = min(
+            _first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce)
+        )
         # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next arrival.
         to_peak = to_peri if to_peri > 0.0 else 0.5 * bounce
         r_star, v_star, apo, peri = 0.0, v_c, el[_EPSILON] / tau, 0.0
@@ -388,7 +397,9 @@ def tension_arc_step(x, dt, tau, omega, end, el, extremes):
         phi0 = _phase(r, rdot, el, tau)
         t0 = _time_of_phase(phi0, el, _time_scale(el, tau))
     if dt == 0.0:
-        end[:] = x  # the frame round trip is not exact in floating point; a zero-length arc must be
+        end[:] = (
+            x  # the frame round trip is not exact in floating point; a zero-length arc must be
+        )
     elif radial:
         _radial_end(x, vx, vy, r, rdot, dt, tau, omega, end)
     else:
@@ -414,6 +425,7 @@ def _tension_arcs(states, dts, tau, omega, with_extremes):
 
 
 # --- batches (public) -------------------------------------------------------------------------
+
 
 @jit
 def _element_rows(r, rdot, h, tau):
@@ -449,7 +461,9 @@ def _per_arc_loop(kind, values, rdot, rows, tau):
 def _flat(*arrays):
     """Float arrays broadcast together and flattened, and their common shape."""
     shape = np.broadcast_shapes(*(np.shape(a) for a in arrays))
-    return [contiguous(np.broadcast_to(np.asarray(a, dtype=float), shape)).ravel() for a in arrays], shape
+    return [
+        contiguous(np.broadcast_to(np.asarray(a, dtype=float), shape)).ravel() for a in arrays
+    ], shape
 
 
 def shuttle_elements(radius, radial_speed, h, tau: float) -> ShuttleElements:
@@ -467,7 +481,7 @@ def _per_arc(kind: int, values, el: ShuttleElements, rdot=0.0):
 
 
 def time_since_perishuttle(phi, el: ShuttleElements):
-    """t - T_o as a function of the auxiliary angle phi in [0, pi], Eq. 16 (s).
+    """T - T_o as a function of the auxiliary angle phi in [0, pi], Eq. 16 (s).
 
     Evaluated in a cancellation-free form on [0, pi/2] and by the symmetry
     t(pi - phi) = T - t(phi) beyond, with T the period of Eq. 19.
@@ -476,7 +490,7 @@ def time_since_perishuttle(phi, el: ShuttleElements):
 
 
 def angle_since_perishuttle(phi, el: ShuttleElements):
-    """theta - theta_o for phi in [0, pi], Eq. 20 (rad).
+    """Theta - theta_o for phi in [0, pi], Eq. 20 (rad).
 
     Eq. 20 as printed omits the factor h that comes from theta_dot = h/r^2; with it
     the angle is signed like h (counterclockwise positive).
@@ -514,7 +528,9 @@ def radius_of_phi(phi, el: ShuttleElements):
 
 
 def _run(state, dt, tau: float, omega: float, with_extremes: bool):
-    return _tension_arcs(contiguous(state), contiguous(dt), float(tau), float(omega), with_extremes)
+    return _tension_arcs(
+        contiguous(state), contiguous(dt), float(tau), float(omega), with_extremes
+    )
 
 
 def propagate_tension_inertial(position, velocity, dt, tau: float):
@@ -564,8 +580,13 @@ def propagate_tension(state, dt, tau: float, omega: float):
     if x.ndim == 2 and dt_arr.shape == x.shape[:1]:
         return _run(x, dt_arr, tau, omega, False)[0]
     n = max(np.atleast_2d(x).shape[0], dt_arr.size)
-    out = _run(np.broadcast_to(np.atleast_2d(x), (n, 4)), np.broadcast_to(dt_arr.reshape(-1), (n,)),
-               tau, omega, False)[0]
+    out = _run(
+        np.broadcast_to(np.atleast_2d(x), (n, 4)),
+        np.broadcast_to(dt_arr.reshape(-1), (n,)),
+        tau,
+        omega,
+        False,
+    )[0]
     return out[0] if (x.ndim == 1 and dt_arr.ndim == 0) else out
 
 
@@ -580,12 +601,15 @@ def tension_arc_rhs(state, tau: float, omega: float):
     with np.errstate(divide="ignore", invalid="ignore"):
         ux = np.where(r > 0, x[..., 0] / r, 0.0)
         uy = np.where(r > 0, x[..., 1] / r, 0.0)
-    return np.stack([
-        x[..., 2],
-        x[..., 3],
-        2.0 * omega * x[..., 3] + omega**2 * x[..., 0] - tau * ux,
-        -2.0 * omega * x[..., 2] + omega**2 * x[..., 1] - tau * uy,
-    ], axis=-1)
+    return np.stack(
+        [
+            x[..., 2],
+            x[..., 3],
+            2.0 * omega * x[..., 3] + omega**2 * x[..., 0] - tau * ux,
+            -2.0 * omega * x[..., 2] + omega**2 * x[..., 1] - tau * uy,
+        ],
+        axis=-1,
+    )
 
 
 def peak_reel_in_radius(h, tau: float):

@@ -41,7 +41,9 @@ def ejection_state(v0: float, theta0):
 def arc_schedule(switch_times, t_final: float) -> tuple:
     """The arcs of one plan, starting with a free arc at t = 0 (s)."""
     bounds = [0.0, *map(float, switch_times), float(t_final)]
-    return tuple(Arc(bounds[i], bounds[i + 1], tension=bool(i % 2)) for i in range(len(bounds) - 1))
+    return tuple(
+        Arc(bounds[i], bounds[i + 1], tension=bool(i % 2)) for i in range(len(bounds) - 1)
+    )
 
 
 def propagate_arc(state, dt, tension: bool, tau: float, omega: float):
@@ -68,7 +70,9 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
     ndarray, shape (k + 2, n, 4)
         Entry i is the state at the start of arc i; the last entry is the release state.
     """
-    return _arc_states(*_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega))
+    return _arc_states(
+        *_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega)
+    )
 
 
 def _kernel_inputs(theta0, switch_times, v0: float) -> tuple:
@@ -110,8 +114,14 @@ def _arc_states(start, switch_times, t_final, tau, omega):
 
 
 # Columns of the rows that :func:`plan_extremes` returns.
-EXTREME_COLUMNS = ("max_tether_length", "max_reel_in_speed", "peak_reel_in_time", "peak_reel_in_radius",
-                   "min_separation_under_tension", "min_separation_after_exit")
+EXTREME_COLUMNS = (
+    "max_tether_length",
+    "max_reel_in_speed",
+    "peak_reel_in_time",
+    "peak_reel_in_radius",
+    "min_separation_under_tension",
+    "min_separation_after_exit",
+)
 
 
 def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
@@ -135,7 +145,9 @@ def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, o
         function of the plan where the whole-plan extremes (their maxima and minima over the
         arcs) have kinks, so the optimizer constrains the arcs one by one.
     """
-    return _plan_extremes(*_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega))
+    return _plan_extremes(
+        *_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega)
+    )
 
 
 @jit
@@ -148,24 +160,43 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
     state, end = np.empty(4), np.empty(4)
     for j in range(n):
         state[:] = start[j]
-        r_max, reel, reel_time, reel_radius, r_min_tension, r_min = 0.0, -np.inf, 0.0, 0.0, np.inf, np.inf
+        r_max, reel, reel_time, reel_radius, r_min_tension, r_min = (
+            0.0,
+            -np.inf,
+            0.0,
+            0.0,
+            np.inf,
+            np.inf,
+        )
         arc_start = 0.0
         for i in range(k + 1):
             arc_end = _arc_end(switch_times, j, i, arc_start, t_final)
             dt = arc_end - arc_start
             if i % 2:
                 tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
-                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = tension_ext[0], tension_ext[1], tension_ext[2]
+                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = (
+                    tension_ext[0],
+                    tension_ext[1],
+                    tension_ext[2],
+                )
                 r_max = max(r_max, tension_ext[0])
                 r_min_tension = min(r_min_tension, tension_ext[1])
                 r_min = min(r_min, tension_ext[1])
                 if tension_ext[2] > reel:
                     # Tension arc i starts at switching time i - 1.
-                    reel, reel_time, reel_radius = tension_ext[2], arc_start + tension_ext[3], tension_ext[4]
+                    reel, reel_time, reel_radius = (
+                        tension_ext[2],
+                        arc_start + tension_ext[3],
+                        tension_ext[4],
+                    )
             else:
                 free_arc_step(state, dt, omega, end)
                 free_arc_extremes_step(state, dt, omega, i == 0, free_ext)
-                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = free_ext[0], free_ext[1], -np.inf
+                per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = (
+                    free_ext[0],
+                    free_ext[1],
+                    -np.inf,
+                )
                 r_max = max(r_max, free_ext[0])
                 r_min = min(r_min, free_ext[1])
             state[:] = end
@@ -185,7 +216,9 @@ def arc_durations(theta0, switch_times, t_final: float):
     """
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     sw = np.minimum(np.asarray(switch_times, dtype=float).reshape(th.size, -1), float(t_final))
-    bounds = np.concatenate([np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1)
+    bounds = np.concatenate(
+        [np.zeros((th.size, 1)), sw, np.full((th.size, 1), float(t_final))], axis=1
+    )
     bounds = np.maximum.accumulate(np.nan_to_num(bounds, nan=-np.inf), axis=1)
     # Rows are contiguous per arc, as the propagators take them.
     return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
@@ -196,7 +229,9 @@ def release_states(theta0, switch_times, v0: float, tau: float, t_final: float, 
     return arc_start_states(theta0, switch_times, v0, tau, t_final, omega)[-1]
 
 
-def sample_states(theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float, times):
+def sample_states(
+    theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float, times
+):
     """States of one plan at the given times (s), shape (len(times), 4).
 
     Each sample is propagated from the start of its own arc, so the error does

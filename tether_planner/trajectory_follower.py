@@ -37,7 +37,15 @@ from .errors import InvalidProblem, ProfileRejected
 from .orbit import ReferenceOrbit
 from .problem import RANGES, STAMP_MAX_S
 from .schema import json_key
-from .winch_dynamics import HOLD, MODE_FOLLOW, MODE_TENSION, Reference, ReleaseState, WinchParameters, WinchSimulation
+from .winch_dynamics import (
+    HOLD,
+    MODE_FOLLOW,
+    MODE_TENSION,
+    Reference,
+    ReleaseState,
+    WinchParameters,
+    WinchSimulation,
+)
 from .winch_profile import MAX_PROFILE_POINTS, WinchProfile
 
 EJECTION_LENGTH_TOLERANCE = 1e-3
@@ -87,19 +95,37 @@ def validate_profile(profile: WinchProfile, params: WinchParameters = None) -> W
         raise ProfileRejected(f"a profile to follow needs at least 2 points, got {n}")
     check_profile_size(n)
     if profile.times[0] != 0.0:
-        raise ProfileRejected(f"points[0].time_from_start must be 0 s (the ejection), got {profile.times[0]!r}")
+        raise ProfileRejected(
+            f"points[0].time_from_start must be 0 s (the ejection), got {profile.times[0]!r}"
+        )
     if abs(profile.tether_length[0]) > EJECTION_LENGTH_TOLERANCE:
-        raise ProfileRejected(f"points[0].positions must be the tether length at ejection, 0 m "
-                              f"(within {EJECTION_LENGTH_TOLERANCE} m), got {profile.tether_length[0]!r}")
+        raise ProfileRejected(
+            f"points[0].positions must be the tether length at ejection, 0 m "
+            f"(within {EJECTION_LENGTH_TOLERANCE} m), got {profile.tether_length[0]!r}"
+        )
     negative = np.flatnonzero(~(profile.tension >= 0.0))
     if negative.size:
         i = int(negative[0])
-        raise ProfileRejected(f"points[{i}].effort (tension) must be >= 0 N, got {float(profile.tension[i])!r}")
+        raise ProfileRejected(
+            f"points[{i}].effort (tension) must be >= 0 N, got {float(profile.tension[i])!r}"
+        )
     if params is not None:
-        _check_within("effort (tension)", profile.tension, 0.0, params.max_tension, "N",
-                      " (motor_torque_limit / drum_radius)")
-        _check_within("positions (tether length)", profile.tether_length, -EJECTION_LENGTH_TOLERANCE,
-                      params.tether_capacity, "m", " (tether_capacity)")
+        _check_within(
+            "effort (tension)",
+            profile.tension,
+            0.0,
+            params.max_tension,
+            "N",
+            " (motor_torque_limit / drum_radius)",
+        )
+        _check_within(
+            "positions (tether length)",
+            profile.tether_length,
+            -EJECTION_LENGTH_TOLERANCE,
+            params.tether_capacity,
+            "m",
+            " (tether_capacity)",
+        )
         _check_velocities(profile)
     return profile
 
@@ -107,16 +133,22 @@ def validate_profile(profile: WinchProfile, params: WinchParameters = None) -> W
 def check_profile_size(points: int) -> None:
     """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it whole)."""
     if points > MAX_FOLLOWED_POINTS:
-        raise ProfileRejected(f"the profile has {points} points, more than the {MAX_FOLLOWED_POINTS} this winch "
-                              f"follows (5 x the planner's cap of {MAX_PROFILE_POINTS})")
+        raise ProfileRejected(
+            f"the profile has {points} points, more than the {MAX_FOLLOWED_POINTS} this winch "
+            f"follows (5 x the planner's cap of {MAX_PROFILE_POINTS})"
+        )
 
 
-def _check_within(what: str, values: np.ndarray, low: float, high: float, unit: str, why: str = "") -> None:
+def _check_within(
+    what: str, values: np.ndarray, low: float, high: float, unit: str, why: str = ""
+) -> None:
     bad = np.flatnonzero((values < low) | (values > high))
     if bad.size:
         i = int(bad[0])
-        raise ProfileRejected(f"points[{i}].{what} must be in [{low:g}, {high:g}] {unit}{why}, "
-                              f"got {float(values[i])!r}")
+        raise ProfileRejected(
+            f"points[{i}].{what} must be in [{low:g}, {high:g}] {unit}{why}, "
+            f"got {float(values[i])!r}"
+        )
 
 
 def _check_velocities(profile: WinchProfile) -> None:
@@ -126,9 +158,11 @@ def _check_velocities(profile: WinchProfile) -> None:
     implied = np.diff(p) / h
     mean = 0.5 * (v[1:] + v[:-1])
     speed = np.maximum(np.abs(v[1:]), np.abs(v[:-1]))
-    tolerance = (FD_ACCEL_FACTOR * h * np.maximum(np.abs(a[1:]), np.abs(a[:-1])) + FD_RTOL * speed + FD_ATOL)
+    tolerance = (
+        FD_ACCEL_FACTOR * h * np.maximum(np.abs(a[1:]), np.abs(a[:-1])) + FD_RTOL * speed + FD_ATOL
+    )
     error = np.abs(implied - mean)
-    bad = np.flatnonzero(~(error <= tolerance))   # also catches an overflow to inf or NaN
+    bad = np.flatnonzero(~(error <= tolerance))  # also catches an overflow to inf or NaN
     if bad.size:
         i = int(bad[0])
         raise ProfileRejected(
@@ -136,7 +170,8 @@ def _check_velocities(profile: WinchProfile) -> None:
             f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over {float(h[i])!r} s "
             f"(mean rate {float(implied[i])!r} m/s, error "
             f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| + "
-            f"{FD_RTOL:g} max|v| + {FD_ATOL:g})")
+            f"{FD_RTOL:g} max|v| + {FD_ATOL:g})"
+        )
 
 
 def speed_bound(profile: WinchProfile, v0: float, omega: float, reduced_mass: float) -> float:
@@ -172,9 +207,15 @@ def check_kinematics(profile: WinchProfile, v0: float, omega: float, reduced_mas
     bound = speed_bound(profile, v0, omega, reduced_mass)
     r, v, a = profile.tether_length, profile.cable_rate, profile.cable_accel
     tau = profile.tension / reduced_mass
-    _check_within("velocities", np.abs(v), 0.0, KINEMATIC_FACTOR * bound, "m/s (absolute value)",
-                  f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and the "
-                  "gravity gradient)")
+    _check_within(
+        "velocities",
+        np.abs(v),
+        0.0,
+        KINEMATIC_FACTOR * bound,
+        "m/s (absolute value)",
+        f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and the "
+        "gravity gradient)",
+    )
     r_pos = np.maximum(r, 0.0)
     with np.errstate(divide="ignore", invalid="ignore"):
         centripetal = np.where(r_pos > 0.0, bound**2 / r_pos, 0.0)
@@ -183,8 +224,10 @@ def check_kinematics(profile: WinchProfile, v0: float, omega: float, reduced_mas
     bad = np.flatnonzero(~((a >= lower) & (a <= upper)))
     if bad.size:
         i = int(bad[0])
-        raise ProfileRejected(f"points[{i}].accelerations must be in [{lower[i]:.6g}, {upper[i]:.6g}] m/s^2 "
-                              f"at tether length {float(r[i])!r} m (kinematic bound), got {float(a[i])!r}")
+        raise ProfileRejected(
+            f"points[{i}].accelerations must be in [{lower[i]:.6g}, {upper[i]:.6g}] m/s^2 "
+            f"at tether length {float(r[i])!r} m (kinematic bound), got {float(a[i])!r}"
+        )
 
 
 def check_not_ended(start_time: float, duration: float, now: float, time_scale: float) -> None:
@@ -203,9 +246,11 @@ def check_not_ended(start_time: float, duration: float, now: float, time_scale: 
     """
     end = start_time + duration / time_scale
     if end < now:
-        raise ProfileRejected(f"the profile ended in the past: it starts at header.stamp {start_time:.9f} s and "
-                              f"ends at {end:.9f} s (duration {duration:g} s at time scale {time_scale:g}), "
-                              f"now is {now:.9f} s")
+        raise ProfileRejected(
+            f"the profile ended in the past: it starts at header.stamp {start_time:.9f} s and "
+            f"ends at {end:.9f} s (duration {duration:g} s at time scale {time_scale:g}), "
+            f"now is {now:.9f} s"
+        )
 
 
 LATE_START_GRACE = 1.0
@@ -213,7 +258,9 @@ LATE_START_GRACE = 1.0
 past when it arrives is refused: this winch was not following at ejection."""
 
 
-def check_not_published_before_start(published_ns: int, started_ns: int, grace: float = LATE_START_GRACE) -> None:
+def check_not_published_before_start(
+    published_ns: int, started_ns: int, grace: float = LATE_START_GRACE
+) -> None:
     """Reject a start-on-receipt plan (header.stamp 0) published before this winch started.
 
     Such a plan is a latched one from before a restart: its payload was ejected (by
@@ -230,9 +277,11 @@ def check_not_published_before_start(published_ns: int, started_ns: int, grace: 
         Accepted clock difference (s).
     """
     if published_ns and published_ns < started_ns - int(grace * 1e9):
-        raise ProfileRejected(f"the plan was published {(started_ns - published_ns) / 1e9:.3f} s before this winch "
-                              "started: its payload was ejected by the winch running then, so this one does not fly "
-                              "it and its release is not executed; plan again to fly")
+        raise ProfileRejected(
+            f"the plan was published {(started_ns - published_ns) / 1e9:.3f} s before this winch "
+            "started: its payload was ejected by the winch running then, so this one does not fly "
+            "it and its release is not executed; plan again to fly"
+        )
 
 
 def check_not_started_late(start_time: float, now: float, grace: float = LATE_START_GRACE) -> None:
@@ -252,9 +301,11 @@ def check_not_started_late(start_time: float, now: float, grace: float = LATE_ST
         Accepted delivery delay (s).
     """
     if now - start_time > grace:
-        raise ProfileRejected(f"the profile's ejection at header.stamp {start_time:.9f} s was {now - start_time:.3f} s "
-                              f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not fly "
-                              "this profile and its release is not executed; plan again with a future ejection_time")
+        raise ProfileRejected(
+            f"the profile's ejection at header.stamp {start_time:.9f} s was {now - start_time:.3f} s "
+            f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not fly "
+            "this profile and its release is not executed; plan again with a future ejection_time"
+        )
 
 
 @dataclass(frozen=True)
@@ -323,16 +374,16 @@ MATCH_RTOL = 1e-9
 #: otherwise. A report outside them is rejected, naming the key.
 REPORT_RANGES = {
     "v0_m_s": RANGES["v0"],
-    "theta0_rad": (-2.0 * math.pi, 2.0 * math.pi),   # an angle: at most one turn either way
-    "reduced_mass_kg": (5e-4, 1e7),            # M of masses in the planner's ranges
+    "theta0_rad": (-2.0 * math.pi, 2.0 * math.pi),  # an angle: at most one turn either way
+    "reduced_mass_kg": (5e-4, 1e7),  # M of masses in the planner's ranges
     "orbit_period_s": RANGES["orbit_period"],
     "t_final_s": RANGES["t_final"],
     "tau_max_m_s2": RANGES["tau_max"],
-    "delta_e_j_kg": (-1e12, 1e12),             # |Delta E| <= 1e12 J/kg: a 1.4e6 m/s speed change
+    "delta_e_j_kg": (-1e12, 1e12),  # |Delta E| <= 1e12 J/kg: a 1.4e6 m/s speed change
     "delta_e_exact_j_kg": (-1e12, 1e12),
     "release_speed_m_s": (0.0, 1e7),
     "max_reel_in_speed_m_s": (0.0, 1e7),
-    "release_separation_m": (0.0, 1e10),       # the largest tether_capacity
+    "release_separation_m": (0.0, 1e10),  # the largest tether_capacity
 }
 PUBLISHED_TIME_MAX_NS = STAMP_MAX_S * 1_000_000_000
 """Latest ``published_time_ns`` (the int32 seconds of builtin_interfaces/Time)."""
@@ -385,9 +436,22 @@ class PlannedValues:
     published_time_ns: int = 0
     tau_max: float = math.nan
 
-    _KEYS: ClassVar[dict] = {attr: json_key(attr) for attr in (
-        "v0", "theta0", "reduced_mass", "orbit_period", "t_final", "delta_e", "delta_e_exact",
-        "release_speed", "max_reel_in_speed", "release_separation", "tau_max")}
+    _KEYS: ClassVar[dict] = {
+        attr: json_key(attr)
+        for attr in (
+            "v0",
+            "theta0",
+            "reduced_mass",
+            "orbit_period",
+            "t_final",
+            "delta_e",
+            "delta_e_exact",
+            "release_speed",
+            "max_reel_in_speed",
+            "release_separation",
+            "tau_max",
+        )
+    }
     """The report keys read (tether_planner.schema): attribute -> key."""
 
     @classmethod
@@ -408,17 +472,30 @@ class PlannedValues:
         for attr, key in cls._KEYS.items():
             low, high = REPORT_RANGES[key]
             value = values.get(key)
-            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-                raise ProfileRejected(f"plan report key {key!r} must be a finite number in [{low:g}, {high:g}], "
-                                 f"got {value!r}")
+            if (
+                isinstance(value, bool)
+                or not isinstance(value, (int, float))
+                or not math.isfinite(value)
+            ):
+                raise ProfileRejected(
+                    f"plan report key {key!r} must be a finite number in [{low:g}, {high:g}], "
+                    f"got {value!r}"
+                )
             if not low <= value <= high:
-                raise ProfileRejected(f"plan report key {key!r} must be in [{low:g}, {high:g}], got {value!r}")
+                raise ProfileRejected(
+                    f"plan report key {key!r} must be in [{low:g}, {high:g}], got {value!r}"
+                )
             out[attr] = float(value)
         published = values.get("published_time_ns", 0)
-        if isinstance(published, bool) or not isinstance(published, int) or not (
-                0 <= published <= PUBLISHED_TIME_MAX_NS):
-            raise ProfileRejected(f"plan report key 'published_time_ns' must be an integer in [0, "
-                             f"{PUBLISHED_TIME_MAX_NS}] ns since the epoch, got {published!r}")
+        if (
+            isinstance(published, bool)
+            or not isinstance(published, int)
+            or not (0 <= published <= PUBLISHED_TIME_MAX_NS)
+        ):
+            raise ProfileRejected(
+                f"plan report key 'published_time_ns' must be an integer in [0, "
+                f"{PUBLISHED_TIME_MAX_NS}] ns since the epoch, got {published!r}"
+            )
         out["published_time_ns"] = published
         return cls(**out)
 
@@ -432,23 +509,44 @@ class PlannedValues:
         (:func:`check_kinematics`); the planned peak reel-in and release speeds within
         those bounds too.
         """
+
         def close(a, b):
             return abs(a - b) <= MATCH_RTOL * max(1.0, abs(a), abs(b))
+
         for key, planned, actual, what in (
-                ("t_final_s", self.t_final, profile.duration, "the profile's duration (last time_from_start)"),
-                ("v0_m_s", self.v0, float(profile.cable_rate[0]), "the profile's ejection rate points[0].velocities"),
-                ("release_separation_m", self.release_separation, float(profile.tether_length[-1]),
-                 "the profile's release length (last positions)")):
+            (
+                "t_final_s",
+                self.t_final,
+                profile.duration,
+                "the profile's duration (last time_from_start)",
+            ),
+            (
+                "v0_m_s",
+                self.v0,
+                float(profile.cable_rate[0]),
+                "the profile's ejection rate points[0].velocities",
+            ),
+            (
+                "release_separation_m",
+                self.release_separation,
+                float(profile.tether_length[-1]),
+                "the profile's release length (last positions)",
+            ),
+        ):
             if not close(planned, actual):
                 return f"plan report {key} {planned!r} does not match {what} {actual!r}"
         if math.isfinite(self.tau_max):
             tension = self.reduced_mass * self.tau_max
-            off = np.flatnonzero((profile.tension != 0.0) & ~(np.abs(profile.tension - tension)
-                                                               <= MATCH_RTOL * tension))
+            off = np.flatnonzero(
+                (profile.tension != 0.0)
+                & ~(np.abs(profile.tension - tension) <= MATCH_RTOL * tension)
+            )
             if off.size:
                 i = int(off[0])
-                return (f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the plan report's tension "
-                        f"reduced_mass_kg x tau_max_m_s2 = {tension!r} N")
+                return (
+                    f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the plan report's tension "
+                    f"reduced_mass_kg x tau_max_m_s2 = {tension!r} N"
+                )
         omega = 2.0 * math.pi / self.orbit_period
         try:
             check_kinematics(profile, self.v0, omega, self.reduced_mass)
@@ -456,11 +554,15 @@ class PlannedValues:
             return str(exc)
         bound = KINEMATIC_FACTOR * speed_bound(profile, self.v0, omega, self.reduced_mass)
         r_max = float(np.max(profile.tether_length))
-        for key, value, limit in (("max_reel_in_speed_m_s", self.max_reel_in_speed, bound),
-                                  ("release_speed_m_s", self.release_speed, bound + omega * r_max)):
+        for key, value, limit in (
+            ("max_reel_in_speed_m_s", self.max_reel_in_speed, bound),
+            ("release_speed_m_s", self.release_speed, bound + omega * r_max),
+        ):
             if value > limit:
-                return (f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile allows "
-                        f"({KINEMATIC_FACTOR:g} x its speed bound)")
+                return (
+                    f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile allows "
+                    f"({KINEMATIC_FACTOR:g} x its speed bound)"
+                )
         return ""
 
     def matches(self, profile: WinchProfile) -> bool:
@@ -535,7 +637,10 @@ class TrackingStats:
             time_at_torque_limit=old.time_at_torque_limit + float(np.dot(torque, dt)),
             time_at_speed_limit=old.time_at_speed_limit + float(np.dot(speed, dt)),
             time_at_motor_limit=old.time_at_motor_limit + float(np.dot(torque | speed, dt)),
-            peak_reel_in_speed=max(old.peak_reel_in_speed, float(np.max(-chunk.length_rate[sel])), 0.0))
+            peak_reel_in_speed=max(
+                old.peak_reel_in_speed, float(np.max(-chunk.length_rate[sel])), 0.0
+            ),
+        )
 
     @property
     def summary(self) -> TrackingSummary:
@@ -567,8 +672,10 @@ class Tolerances:
             value = getattr(self, name)
             low, high = TOLERANCE_RANGE
             if not (math.isfinite(value) and low <= value <= high):
-                raise InvalidProblem(f"tolerance {name} must be in [{low:g}, {high:g}] m (0 = not enforced), "
-                                     f"got {value!r}")
+                raise InvalidProblem(
+                    f"tolerance {name} must be in [{low:g}, {high:g}] m (0 = not enforced), "
+                    f"got {value!r}"
+                )
 
 
 @dataclass(frozen=True)
@@ -612,13 +719,18 @@ class FlightReport:
 
     def to_dict(self) -> dict:
         """JSON-ready values with SI unit suffixes (the ``~/tracking`` key/values); NaN becomes None."""
+
         def num(v):
             return float(v) if v is not None and math.isfinite(v) else None
+
         tr = self.tracking
         out = {
-            "status": self.status, "plan_id": self.plan_id, "plan_time_s": num(self.plan_time),
+            "status": self.status,
+            "plan_id": self.plan_id,
+            "plan_time_s": num(self.plan_time),
             "duration_s": num(self.duration),
-            "tension_error_rms_n": num(tr.tension_error_rms), "tension_error_max_n": num(tr.tension_error_max),
+            "tension_error_rms_n": num(tr.tension_error_rms),
+            "tension_error_max_n": num(tr.tension_error_max),
             "reel_speed_error_rms_m_s": num(tr.reel_speed_error_rms),
             "reel_speed_error_max_m_s": num(tr.reel_speed_error_max),
             "length_error_max_m": num(tr.length_error_max),
@@ -626,22 +738,34 @@ class FlightReport:
             "time_at_speed_limit_s": num(tr.time_at_speed_limit),
             "time_at_motor_limit_s": num(tr.time_at_motor_limit),
             "achieved_peak_reel_in_speed_m_s": num(tr.peak_reel_in_speed),
-            "release_executed": self.release_executed, "release_reason": self.release_reason,
+            "release_executed": self.release_executed,
+            "release_reason": self.release_reason,
             "goal_violated": self.goal_violated,
         }
         if self.planned is not None:
             p = self.planned
-            out.update({"planned_delta_e_j_kg": num(p.delta_e), "planned_delta_e_exact_j_kg": num(p.delta_e_exact),
-                        "planned_release_speed_m_s": num(p.release_speed),
-                        "planned_peak_reel_in_speed_m_s": num(p.max_reel_in_speed),
-                        "planned_release_separation_m": num(p.release_separation)})
+            out.update(
+                {
+                    "planned_delta_e_j_kg": num(p.delta_e),
+                    "planned_delta_e_exact_j_kg": num(p.delta_e_exact),
+                    "planned_release_speed_m_s": num(p.release_speed),
+                    "planned_peak_reel_in_speed_m_s": num(p.max_reel_in_speed),
+                    "planned_release_separation_m": num(p.release_separation),
+                }
+            )
         if self.release is not None:
             r = self.release
-            out.update({"release_time_s": num(r.time), "release_state": [num(v) for v in r.state],
-                        "achieved_delta_e_j_kg": num(r.delta_e), "achieved_delta_e_exact_j_kg": num(r.delta_e_exact),
-                        "achieved_release_speed_m_s": num(r.release_speed),
-                        "achieved_release_separation_m": num(r.separation),
-                        "achieved_release_cable_rate_m_s": num(r.cable_rate)})
+            out.update(
+                {
+                    "release_time_s": num(r.time),
+                    "release_state": [num(v) for v in r.state],
+                    "achieved_delta_e_j_kg": num(r.delta_e),
+                    "achieved_delta_e_exact_j_kg": num(r.delta_e_exact),
+                    "achieved_release_speed_m_s": num(r.release_speed),
+                    "achieved_release_separation_m": num(r.separation),
+                    "achieved_release_cable_rate_m_s": num(r.cable_rate),
+                }
+            )
         return out
 
 
@@ -658,8 +782,13 @@ class Follower:
         ``solve_ivp`` method of the truth model.
     """
 
-    def __init__(self, params: WinchParameters, chunk: float, tolerances: Tolerances = Tolerances(),
-                 method: str = "Radau"):
+    def __init__(
+        self,
+        params: WinchParameters,
+        chunk: float,
+        tolerances: Tolerances = Tolerances(),
+        method: str = "Radau",
+    ):
         if not (math.isfinite(chunk) and chunk > 0.0):
             raise ValueError(f"chunk must be a finite time > 0 s, got {chunk!r}")
         self.params = params
@@ -682,8 +811,12 @@ class Follower:
         replaced = self._cut(REASON_REPLACED) if self.status == STATUS_FLYING else None
         self.profile = profile
         self.planned = planned
-        self.sim = WinchSimulation(self.params, ReferenceOrbit.from_period(planned.orbit_period),
-                                   planned.reduced_mass, method=self.method)
+        self.sim = WinchSimulation(
+            self.params,
+            ReferenceOrbit.from_period(planned.orbit_period),
+            planned.reduced_mass,
+            method=self.method,
+        )
         self.sim.eject(planned.v0, planned.theta0)
         self.stats = TrackingStats()
         self._release, self._reason, self._goal_violated = None, "", False
@@ -753,8 +886,14 @@ class Follower:
             plan_time = self._release.time
         else:
             plan_time = self.sim.t if self.sim else 0.0
-        return FlightReport(status=self.status, plan_id=self.planned.plan_id if self.planned else "",
-                            plan_time=plan_time,
-                            duration=self.profile.duration if self.profile is not None else 0.0,
-                            planned=self.planned, tracking=self.stats.summary, release=self._release,
-                            release_reason=self._reason, goal_violated=self._goal_violated)
+        return FlightReport(
+            status=self.status,
+            plan_id=self.planned.plan_id if self.planned else "",
+            plan_time=plan_time,
+            duration=self.profile.duration if self.profile is not None else 0.0,
+            planned=self.planned,
+            tracking=self.stats.summary,
+            release=self._release,
+            release_reason=self._reason,
+            goal_violated=self._goal_violated,
+        )

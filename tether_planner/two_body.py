@@ -76,8 +76,10 @@ def _stumpff(psi):
     |psi| < 0.01 uses the Taylor series (truncation < 1e-20) where the closed forms cancel.
     """
     if abs(psi) < 1e-2:
-        return (0.5 + psi * (-1 / 24 + psi * (1 / 720 + psi * (-1 / 40320 + psi / 3628800))),
-                1 / 6 + psi * (-1 / 120 + psi * (1 / 5040 + psi * (-1 / 362880 + psi / 39916800))))
+        return (
+            0.5 + psi * (-1 / 24 + psi * (1 / 720 + psi * (-1 / 40320 + psi / 3628800))),
+            1 / 6 + psi * (-1 / 120 + psi * (1 / 5040 + psi * (-1 / 362880 + psi / 39916800))),
+        )
     s = math.sqrt(abs(psi))
     if psi > 0.0:
         # Elliptic: 2 sin^2(s/2) is 1 - cos s without its cancellation.
@@ -89,24 +91,29 @@ def _stumpff(psi):
 @jit
 def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
     """:func:`kepler_propagate` into r_out, v_out (n, 2); the index of the first body whose Newton
-    solve did not converge in max_iterations, or -1."""
+    solve did not converge in max_iterations, or -1.
+    """
     sqrt_mu = math.sqrt(mu)
     for body in range(r0.shape[0]):
         x, y, vx, vy = r0[body, 0], r0[body, 1], v0[body, 0], v0[body, 1]
         r0n = math.hypot(x, y)
         sigma0 = (x * vx + y * vy) / sqrt_mu
-        alpha = 2.0 / r0n - (vx * vx + vy * vy) / mu   # 1/a (1/m)
+        alpha = 2.0 / r0n - (vx * vx + vy * vy) / mu  # 1/a (1/m)
         # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
         chi = sqrt_mu * dt * alpha if alpha * r0n > 1e-6 else sqrt_mu * dt / r0n
         for _ in range(max_iterations):
             psi = chi * chi * alpha
             c2, c3 = _stumpff(psi)
             chi2 = chi * chi
-            r = chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)   # = |r(t)| (m)
-            t_chi = chi2 * chi * c3 + sigma0 * chi2 * c2 + r0n * chi * (1.0 - psi * c3)   # = sqrt(mu) t(chi)
+            r = (
+                chi2 * c2 + sigma0 * chi * (1.0 - psi * c3) + r0n * (1.0 - psi * c2)
+            )  # = |r(t)| (m)
+            t_chi = (
+                chi2 * chi * c3 + sigma0 * chi2 * c2 + r0n * chi * (1.0 - psi * c3)
+            )  # = sqrt(mu) t(chi)
             step = (sqrt_mu * dt - t_chi) / r
             chi += step
-            if abs(step) <= 1e-13 * max(abs(chi), 1e-300):   # False for NaN
+            if abs(step) <= 1e-13 * max(abs(chi), 1e-300):  # False for NaN
                 break
         else:
             return body
@@ -154,16 +161,19 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
     failed = _kepler_bodies(r0, v0, float(dt), float(mu), KEPLER_MAX_ITERATIONS, r, v)
     if failed >= 0:
         alpha = 2.0 / math.hypot(*r0[failed]) - float(v0[failed] @ v0[failed]) / mu
-        raise NumericalFailure(f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
-                              f"iterations (body {failed}, alpha = {alpha:g} 1/m)")
+        raise NumericalFailure(
+            f"Kepler solve over dt = {dt:g} s did not converge in {KEPLER_MAX_ITERATIONS} "
+            f"iterations (body {failed}, alpha = {alpha:g} 1/m)"
+        )
     return r, v
 
 
 @jit
 def _accelerations(y, params, out):
-    """out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
+    """Out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
     and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2)
-    towards each other (no pull when they coincide)."""
+    towards each other (no pull when they coincide).
+    """
     mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]
     gp = mu / math.hypot(xp, yp) ** 3
@@ -181,9 +191,22 @@ def _accelerations(y, params, out):
 def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
     """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s), by the shared DOP853
     (error norm over all 8 components, as ``solve_ivp``); returns (y, status, t reached) of
-    ``dop853.integrate``."""
-    return dop853.integrate(_accelerations, dop853.no_monitor, params, 0.0, y0, t_start, t_end, rtol, atol,
-                            y0.size, max_steps, tableau)
+    ``dop853.integrate``.
+    """
+    return dop853.integrate(
+        _accelerations,
+        dop853.no_monitor,
+        params,
+        0.0,
+        y0,
+        t_start,
+        t_end,
+        rtol,
+        atol,
+        y0.size,
+        max_steps,
+        tableau,
+    )
 
 
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
@@ -193,18 +216,39 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
     or the arc needs more than _MAX_STEPS steps.
     """
     params = np.array([mu, tau * payload_share, tau * orbiter_share])
-    y_end, status, t_fail = _dop853_arc(np.ascontiguousarray(y, dtype=float), arc.t_start, arc.t_end, params,
-                                        RTOL, ATOL, _MAX_STEPS, dop853.tableau())
+    y_end, status, t_fail = _dop853_arc(
+        np.ascontiguousarray(y, dtype=float),
+        arc.t_start,
+        arc.t_end,
+        params,
+        RTOL,
+        ATOL,
+        _MAX_STEPS,
+        dop853.tableau(),
+    )
     if status != dop853.SUCCESS:
-        reason = ("the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
-                  if status == dop853.STEP_TOO_SMALL else f"more than {_MAX_STEPS} steps needed")
-        raise NumericalFailure(f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
-                              f"at t = {t_fail:g} s: {reason}")
+        reason = (
+            "the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
+            if status == dop853.STEP_TOO_SMALL
+            else f"more than {_MAX_STEPS} steps needed"
+        )
+        raise NumericalFailure(
+            f"two-body integration failed on arc [{arc.t_start:g}, {arc.t_end:g}] s "
+            f"at t = {t_fail:g} s: {reason}"
+        )
     return y_end
 
 
-def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final: float, orbit: ReferenceOrbit,
-              mass_ratio: float = 0.0) -> dict:
+def propagate(
+    theta0: float,
+    switch_times,
+    *,
+    v0: float,
+    tau_max: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    mass_ratio: float = 0.0,
+) -> dict:
     """Fly a plan in the two-body problem and return the payload at release.
 
     Parameters
@@ -228,16 +272,30 @@ def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final
     payload_share, orbiter_share = 1.0 / (1.0 + mass_ratio), mass_ratio / (1.0 + mass_ratio)
     rel_v = ejection_state(v0, float(theta0))[2:]
     vc = orbit.speed
-    y = np.array([orbit.radius, 0.0, payload_share * rel_v[0], vc + payload_share * rel_v[1],
-                  orbit.radius, 0.0, -orbiter_share * rel_v[0], vc - orbiter_share * rel_v[1]])
+    y = np.array(
+        [
+            orbit.radius,
+            0.0,
+            payload_share * rel_v[0],
+            vc + payload_share * rel_v[1],
+            orbit.radius,
+            0.0,
+            -orbiter_share * rel_v[0],
+            vc - orbiter_share * rel_v[1],
+        ]
+    )
     for arc in arc_schedule(switch_times, t_final):
         if arc.t_end <= arc.t_start:
             continue
         if arc.tension:
             y = _integrate_tension(y, arc, orbit.mu, tau_max, payload_share, orbiter_share)
         else:
-            r, v = kepler_propagate(y.reshape(2, 2, 2)[:, 0], y.reshape(2, 2, 2)[:, 1], arc.t_end - arc.t_start,
-                                    orbit.mu)
+            r, v = kepler_propagate(
+                y.reshape(2, 2, 2)[:, 0],
+                y.reshape(2, 2, 2)[:, 1],
+                arc.t_end - arc.t_start,
+                orbit.mu,
+            )
             y = np.stack([r, v], axis=1).ravel()
     payload, orbiter = y[:4], y[4:]
     omega = orbit.omega
@@ -248,7 +306,12 @@ def propagate(theta0: float, switch_times, *, v0: float, tau_max: float, t_final
     # Rotating-frame rates: inertial relative velocity minus Omega x d.
     release = np.array([rho, eta, float(w @ e_rho) + omega * eta, float(w @ e_eta) - omega * rho])
     energy = 0.5 * float(payload[2:] @ payload[2:]) - orbit.mu / math.hypot(payload[0], payload[1])
-    return {"payload": payload, "orbiter": orbiter, "release_state": release, "delta_e": energy - orbit.energy}
+    return {
+        "payload": payload,
+        "orbiter": orbiter,
+        "release_state": release,
+        "delta_e": energy - orbit.energy,
+    }
 
 
 def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
@@ -264,8 +327,15 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
     """
     orbit = ReferenceOrbit.from_period(evaluation.orbit_period)
     try:
-        out = propagate(evaluation.theta0, evaluation.switch_times, v0=evaluation.v0, tau_max=evaluation.tau_max,
-                        t_final=evaluation.t_final, orbit=orbit, mass_ratio=mass_ratio)
+        out = propagate(
+            evaluation.theta0,
+            evaluation.switch_times,
+            v0=evaluation.v0,
+            tau_max=evaluation.tau_max,
+            t_final=evaluation.t_final,
+            orbit=orbit,
+            mass_ratio=mass_ratio,
+        )
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as unchecked.
         return {"linear_model_valid": False, "two_body_error": str(exc)}

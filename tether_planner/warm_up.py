@@ -35,7 +35,9 @@ def discard_stale_kernels() -> bool:
     keeps running the old code after an edit of that other module. One hash over every module
     of the package decides instead. Returns True when caches were dropped.
     """
-    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sorted(_PACKAGE.glob("*.py")))).hexdigest()
+    digest = hashlib.sha256(
+        b"".join(p.read_bytes() for p in sorted(_PACKAGE.glob("*.py")))
+    ).hexdigest()
     if _SOURCES_STAMP.exists() and _SOURCES_STAMP.read_text() == digest:
         return False
     for cached in (_PACKAGE / "__pycache__").glob("*.nb[ic]"):
@@ -86,7 +88,14 @@ def warm_up() -> float:
     angle_since_perishuttle(phi, el)
     phase_of_state(np.array([1000.0]), np.array([7.0]), el)
     solve_phase(np.array([10.0]), el)
-    propagate(0.0, [3000.0], v0=10.0, tau_max=2.0, t_final=3600.0, orbit=ReferenceOrbit.from_period(5400.0))
+    propagate(
+        0.0,
+        [3000.0],
+        v0=10.0,
+        tau_max=2.0,
+        t_final=3600.0,
+        orbit=ReferenceOrbit.from_period(5400.0),
+    )
     propagate_hill_tension(state, dt, 2.0, omega)
     hill_tension_transition(state, dt, 2.0, omega)
     hill_tension_arc_extremes(state, dt, 2.0, omega)
@@ -115,7 +124,9 @@ def main(argv=None) -> int:
         return _build()
     seconds = warm_up()
     if seconds > 1.0:
-        print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+        print(
+            f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)"
+        )
     # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches to JIT,
     # or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below refills them.
     if compiled.kernel_source() == "aot" and not dropped:
@@ -125,7 +136,9 @@ def main(argv=None) -> int:
     # A fresh interpreter: this one may have called some kernels through the (stale) extension, and the
     # build needs every entry point compiled by numba with the signature Python calls it with.
     env = dict(os.environ, **{compiled.KERNELS_ENV: "jit"})
-    return subprocess.run([sys.executable, "-m", __spec__.name, BUILD_FLAG], env=env, check=False).returncode
+    return subprocess.run(
+        [sys.executable, "-m", __spec__.name, BUILD_FLAG], env=env, check=False
+    ).returncode
 
 
 def _build() -> int:
@@ -133,16 +146,23 @@ def _build() -> int:
 
     seconds = warm_up()
     if seconds > 1.0:
-        print(f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)")
+        print(
+            f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)"
+        )
     start = time.perf_counter()
     try:
         exports = compiled.build_aot()
     except Exception as exc:  # noqa: BLE001 - any failure leaves the working JIT kernels; say why
-        print(f"tether_planner: WARNING: the ahead-of-time kernel build failed ({type(exc).__name__}: {exc}); "
-              "processes use the JIT kernels (about 0.4 s more to start)", file=sys.stderr)
+        print(
+            f"tether_planner: WARNING: the ahead-of-time kernel build failed ({type(exc).__name__}: {exc}); "
+            "processes use the JIT kernels (about 0.4 s more to start)",
+            file=sys.stderr,
+        )
         return 0
-    print(f"tether_planner: built the ahead-of-time kernels ({len(exports)} entry points) in "
-          f"{time.perf_counter() - start:.1f} s")
+    print(
+        f"tether_planner: built the ahead-of-time kernels ({len(exports)} entry points) in "
+        f"{time.perf_counter() - start:.1f} s"
+    )
     return 0
 
 

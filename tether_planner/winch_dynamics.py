@@ -190,7 +190,9 @@ def range_and_rate(x):
     return 0.0, math.hypot(x[2], x[3])
 
 
-def tether_tension(r: float, r_dot: float, length: float, length_rate: float, p: WinchParameters) -> float:
+def tether_tension(
+    r: float, r_dot: float, length: float, length_rate: float, p: WinchParameters
+) -> float:
     """Kelvin-Voigt tension of the tether (N): zero when slack, never negative."""
     stretch = r - length
     if stretch <= 0.0:
@@ -230,16 +232,28 @@ class ControlOutput:
     speed_limited: bool
 
 
-def control(ref: Reference, tension: float, r: float, r_dot: float, length: float, length_rate: float,
-            integral: float, p: WinchParameters) -> ControlOutput:
+def control(
+    ref: Reference,
+    tension: float,
+    r: float,
+    r_dot: float,
+    length: float,
+    length_rate: float,
+    integral: float,
+    p: WinchParameters,
+) -> ControlOutput:
     """The tension controller (see the module docstring); forces in N, torques in N m."""
     m_d = p.drum_mass
     w = p.follow_bandwidth
     if ref.mode == MODE_HOLD:
         force, integral_rate, error = -2.0 * w * m_d * length_rate, -w * integral, 0.0
     elif ref.mode == MODE_FOLLOW:
-        force = (m_d * ref.accel + m_d * (2.0 * w * (r_dot - length_rate) + w * w * (r + FOLLOW_SLACK - length))
-                 + p.tension_kp * tension + integral)
+        force = (
+            m_d * ref.accel
+            + m_d * (2.0 * w * (r_dot - length_rate) + w * w * (r + FOLLOW_SLACK - length))
+            + p.tension_kp * tension
+            + integral
+        )
         integral_rate, error = -w * integral, 0.0
     else:
         error = tension - ref.tension
@@ -253,9 +267,16 @@ def control(ref: Reference, tension: float, r: float, r_dot: float, length: floa
     if clipped and error != 0.0 and (command > torque) == (error > 0.0):
         integral_rate = 0.0
     speed_limited = clipped and (
-        (command > torque and high < p.torque_limit) or (command < torque and low > -p.torque_limit))
-    return ControlOutput(torque=torque, torque_command=command, integral_rate=integral_rate,
-                         torque_limited=clipped and not speed_limited, speed_limited=speed_limited)
+        (command > torque and high < p.torque_limit)
+        or (command < torque and low > -p.torque_limit)
+    )
+    return ControlOutput(
+        torque=torque,
+        torque_command=command,
+        integral_rate=integral_rate,
+        torque_limited=clipped and not speed_limited,
+        speed_limited=speed_limited,
+    )
 
 
 @dataclass(frozen=True)
@@ -327,9 +348,15 @@ def release_state(time: float, state, orbit: ReferenceOrbit) -> ReleaseState:
     x = np.asarray(state, dtype=float)
     r, r_dot = range_and_rate(x)
     w = inertial_relative_velocity(x, orbit.omega)
-    return ReleaseState(time=float(time), state=tuple(float(v) for v in x),
-                        delta_e=float(delta_e(x, orbit)), delta_e_exact=float(delta_e_exact(x, orbit)),
-                        release_speed=float(math.hypot(w[0], w[1])), separation=r, cable_rate=r_dot)
+    return ReleaseState(
+        time=float(time),
+        state=tuple(float(v) for v in x),
+        delta_e=float(delta_e(x, orbit)),
+        delta_e_exact=float(delta_e_exact(x, orbit)),
+        release_speed=float(math.hypot(w[0], w[1])),
+        separation=r,
+        cable_rate=r_dot,
+    )
 
 
 class WinchSimulation:
@@ -352,8 +379,13 @@ class WinchSimulation:
         fewer right-hand-side calls than LSODA or RK45 over a 900 s plan).
     """
 
-    def __init__(self, params: WinchParameters, orbit: ReferenceOrbit, reduced_mass: float,
-                 method: str = "Radau"):
+    def __init__(
+        self,
+        params: WinchParameters,
+        orbit: ReferenceOrbit,
+        reduced_mass: float,
+        method: str = "Radau",
+    ):
         self.params = params
         self.orbit = orbit
         self.reduced_mass = check_range("reduced_mass", reduced_mass, 1e-6, 1e12)
@@ -446,11 +478,22 @@ class WinchSimulation:
         # components the right-hand side ignores (the payload after release) until
         # the product overflows; harmless, as those columns are zero.
         with np.errstate(over="ignore"):
-            sol = solve_ivp(self._rhs, (t0, t_end), y0, method=self.method, t_eval=t_eval, rtol=RTOL,
-                            atol=ATOL, max_step=max_step, args=(reference,))
+            sol = solve_ivp(
+                self._rhs,
+                (t0, t_end),
+                y0,
+                method=self.method,
+                t_eval=t_eval,
+                rtol=RTOL,
+                atol=ATOL,
+                max_step=max_step,
+                args=(reference,),
+            )
         if sol.status != 0:
-            raise NumericalFailure(f"winch simulation failed at t={sol.t[-1] if sol.t.size else t0:g} s: "
-                                   f"{sol.message}")
+            raise NumericalFailure(
+                f"winch simulation failed at t={sol.t[-1] if sol.t.size else t0:g} s: "
+                f"{sol.message}"
+            )
         ys = sol.y.T
         self.t = float(t_end)
         self.y = ys[-1].copy()
@@ -459,7 +502,14 @@ class WinchSimulation:
         if not self.attached:
             payload[:] = np.nan
             self.y[:4] = np.nan
-        return Chunk(times=sol.t.copy(), payload=payload, length=ys[:, 4].copy(), length_rate=ys[:, 5].copy(),
-                     tension=np.array([o[0] for o in outs]), torque=np.array([o[1].torque for o in outs]),
-                     torque_limited=np.array([o[1].torque_limited for o in outs]),
-                     speed_limited=np.array([o[1].speed_limited for o in outs]), nfev=int(sol.nfev))
+        return Chunk(
+            times=sol.t.copy(),
+            payload=payload,
+            length=ys[:, 4].copy(),
+            length_rate=ys[:, 5].copy(),
+            tension=np.array([o[0] for o in outs]),
+            torque=np.array([o[1].torque for o in outs]),
+            torque_limited=np.array([o[1].torque_limited for o in outs]),
+            speed_limited=np.array([o[1].speed_limited for o in outs]),
+            nfev=int(sol.nfev),
+        )

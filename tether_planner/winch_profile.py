@@ -65,8 +65,11 @@ def reduced_mass(payload_mass: float, orbiter_mass: float) -> float:
         When a mass is not a finite positive number.
     """
     for name, value in (("payload_mass", payload_mass), ("orbiter_mass", orbiter_mass)):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not (
-                math.isfinite(value) and value > 0.0):
+        if (
+            isinstance(value, bool)
+            or not isinstance(value, (int, float))
+            or not (math.isfinite(value) and value > 0.0)
+        ):
             raise InvalidProblem(f"{name} must be a finite mass > 0 kg, got {value!r}")
     return float(payload_mass) * float(orbiter_mass) / (float(payload_mass) + float(orbiter_mass))
 
@@ -135,11 +138,13 @@ class WinchProfile:
         for name in ("tether_length", "cable_rate", "cable_accel", "tension"):
             object.__setattr__(self, name, _frozen_array(name, getattr(self, name), t.size))
         if not (math.isfinite(self.reduced_mass) and self.reduced_mass > 0.0):
-            raise ValueError(f"reduced_mass must be a finite mass > 0 kg, "
-                             f"got {self.reduced_mass!r}")
+            raise ValueError(
+                f"reduced_mass must be a finite mass > 0 kg, got {self.reduced_mass!r}"
+            )
         if not (math.isfinite(self.ejection_time) and self.ejection_time >= 0.0):
-            raise ValueError(f"ejection_time must be >= 0 s since the epoch, "
-                             f"got {self.ejection_time!r}")
+            raise ValueError(
+                f"ejection_time must be >= 0 s since the epoch, got {self.ejection_time!r}"
+            )
 
     @property
     def tau(self) -> np.ndarray:
@@ -163,17 +168,28 @@ class WinchProfile:
         if t <= self.times[0]:
             return float(self.tether_length[0]), float(self.cable_rate[0]), float(self.tension[0])
         if t >= self.times[-1]:
-            return (float(self.tether_length[-1]), float(self.cable_rate[-1]),
-                    float(self.tension[-1]))
+            return (
+                float(self.tether_length[-1]),
+                float(self.cable_rate[-1]),
+                float(self.tension[-1]),
+            )
         i = int(np.searchsorted(self.times, t, side="right")) - 1
         h = self.times[i + 1] - self.times[i]
         s = (t - self.times[i]) / h
         p0, p1 = self.tether_length[i], self.tether_length[i + 1]
         m0, m1 = self.cable_rate[i] * h, self.cable_rate[i + 1] * h
-        pos = ((2 * s**3 - 3 * s**2 + 1) * p0 + (s**3 - 2 * s**2 + s) * m0
-               + (-2 * s**3 + 3 * s**2) * p1 + (s**3 - s**2) * m1)
-        vel = ((6 * s**2 - 6 * s) * p0 + (3 * s**2 - 4 * s + 1) * m0
-               + (-6 * s**2 + 6 * s) * p1 + (3 * s**2 - 2 * s) * m1) / h
+        pos = (
+            (2 * s**3 - 3 * s**2 + 1) * p0
+            + (s**3 - 2 * s**2 + s) * m0
+            + (-2 * s**3 + 3 * s**2) * p1
+            + (s**3 - s**2) * m1
+        )
+        vel = (
+            (6 * s**2 - 6 * s) * p0
+            + (3 * s**2 - 4 * s + 1) * m0
+            + (-6 * s**2 + 6 * s) * p1
+            + (3 * s**2 - 2 * s) * m1
+        ) / h
         return float(pos), float(vel), float(self.tension[i])
 
 
@@ -204,8 +220,9 @@ class PayloadPath:
         for name in ("rho", "eta"):
             object.__setattr__(self, name, _frozen_array(name, getattr(self, name), t.size))
         if not (math.isfinite(self.ejection_time) and self.ejection_time >= 0.0):
-            raise ValueError(f"ejection_time must be >= 0 s since the epoch, "
-                             f"got {self.ejection_time!r}")
+            raise ValueError(
+                f"ejection_time must be >= 0 s since the epoch, got {self.ejection_time!r}"
+            )
 
 
 def _evaluation(plan) -> PlanEvaluation:
@@ -214,14 +231,18 @@ def _evaluation(plan) -> PlanEvaluation:
     if ev is None:  # a failed plan (tether_planner.solution.PlanSolution) carries no evaluation
         raise InvalidProblem(f"the plan failed and has nothing to sample: {plan.message}")
     if not isinstance(ev, PlanEvaluation):
-        raise ValueError(f"plan must be a PlanSolution or PlanEvaluation, "
-                         f"got {type(plan).__name__}")
+        raise ValueError(
+            f"plan must be a PlanSolution or PlanEvaluation, got {type(plan).__name__}"
+        )
     return ev
 
 
 def _check_rate(rate_hz) -> float:
-    if isinstance(rate_hz, bool) or not isinstance(rate_hz, (int, float)) or not (
-            math.isfinite(rate_hz) and rate_hz > 0.0):
+    if (
+        isinstance(rate_hz, bool)
+        or not isinstance(rate_hz, (int, float))
+        or not (math.isfinite(rate_hz) and rate_hz > 0.0)
+    ):
         raise InvalidProblem(f"rate_hz must be a finite rate > 0 Hz, got {rate_hz!r}")
     return float(rate_hz)
 
@@ -267,8 +288,9 @@ def sample_times(plan, rate_hz: float):
 
 def _hill_states(ev: PlanEvaluation, omega: float, times) -> np.ndarray:
     """States of a 'hill' plan at ``times`` from the dense numerical solution."""
-    arcs, _, solutions = integrate_plan(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final,
-                                        omega, model="hill")
+    arcs, _, solutions = integrate_plan(
+        ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model="hill"
+    )
     index = _arc_index(arcs, times)
     out = np.empty((times.size, 4))
     for i, sol in enumerate(solutions):
@@ -327,12 +349,18 @@ def plan_kinematics(plan, times):
     speed = np.hypot(vel[:, 0], vel[:, 1])
     at_origin = r == 0.0
     with np.errstate(divide="ignore", invalid="ignore"):
-        direction = np.where(at_origin[:, None], vel / np.where(speed > 0, speed, 1.0)[:, None],
-                             pos / np.where(at_origin, 1.0, r)[:, None])
+        direction = np.where(
+            at_origin[:, None],
+            vel / np.where(speed > 0, speed, 1.0)[:, None],
+            pos / np.where(at_origin, 1.0, r)[:, None],
+        )
         r_dot = np.einsum("ij,ij->i", direction, vel)
-        r_ddot = np.where(at_origin, np.einsum("ij,ij->i", direction, a),
-                          (np.einsum("ij,ij->i", vel, vel) + np.einsum("ij,ij->i", pos, a)
-                           - r_dot**2) / np.where(at_origin, 1.0, r))
+        r_ddot = np.where(
+            at_origin,
+            np.einsum("ij,ij->i", direction, a),
+            (np.einsum("ij,ij->i", vel, vel) + np.einsum("ij,ij->i", pos, a) - r_dot**2)
+            / np.where(at_origin, 1.0, r),
+        )
     return x, r, r_dot, r_ddot, tau
 
 
@@ -361,16 +389,25 @@ def sample_plan(plan, rate_hz: float, reduced_mass: float, ejection_time: float 
     """
     times, rate_used, decimated = sample_times(plan, rate_hz)
     x, r, r_dot, r_ddot, tau = plan_kinematics(plan, times)
-    profile = WinchProfile(times=times, tether_length=r, cable_rate=r_dot, cable_accel=r_ddot,
-                           tension=float(reduced_mass) * tau, reduced_mass=float(reduced_mass),
-                           ejection_time=float(ejection_time), rate_hz=rate_used,
-                           requested_rate_hz=float(rate_hz), decimated=bool(decimated))
+    profile = WinchProfile(
+        times=times,
+        tether_length=r,
+        cable_rate=r_dot,
+        cable_accel=r_ddot,
+        tension=float(reduced_mass) * tau,
+        reduced_mass=float(reduced_mass),
+        ejection_time=float(ejection_time),
+        rate_hz=rate_used,
+        requested_rate_hz=float(rate_hz),
+        decimated=bool(decimated),
+    )
     path = PayloadPath(times=times, rho=x[:, 0], eta=x[:, 1], ejection_time=float(ejection_time))
     return profile, path
 
 
-def build_winch_profile(plan, rate_hz: float, reduced_mass: float,
-                        ejection_time: float = 0.0) -> WinchProfile:
+def build_winch_profile(
+    plan, rate_hz: float, reduced_mass: float, ejection_time: float = 0.0
+) -> WinchProfile:
     """The winch profile of a plan; see :func:`sample_plan`."""
     return sample_plan(plan, rate_hz, reduced_mass, ejection_time)[0]
 

@@ -29,16 +29,17 @@ from pathlib import Path
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # before rclpy is imported
 
 import matplotlib  # noqa: E402
+
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import rclpy  # noqa: E402
+from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
+from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
-from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
-from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -48,8 +49,13 @@ from msg_adapters.time import time_to_ns  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
-from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, console_command, finish, params_file_args  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
+from tether_planner.nodes.processes import (
+    PLANNER_PARAMS_FILES,
+    console_command,
+    finish,
+    params_file_args,
+)  # noqa: E402
 from tether_planner.optimizer import plan as optimize  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
@@ -88,15 +94,23 @@ class Children:
         log = open(self.log_dir / f"{name}.log", "w")
         # Own process group, so a Ctrl-C in the terminal reaches only the demo,
         # which then stops the children in order.
-        proc = subprocess.Popen(command, env=env, cwd=str(REPO_ROOT), stdout=log, stderr=subprocess.STDOUT,
-                                start_new_session=True)
+        proc = subprocess.Popen(
+            command,
+            env=env,
+            cwd=str(REPO_ROOT),
+            stdout=log,
+            stderr=subprocess.STDOUT,
+            start_new_session=True,
+        )
         self.procs.append((name, proc, log))
         return proc
 
     def check(self) -> None:
         for name, proc, _ in self.procs:
             if proc.poll() is not None:
-                raise RuntimeError(f"{name} exited with code {proc.returncode}; see {self.log_dir / name}.log")
+                raise RuntimeError(
+                    f"{name} exited with code {proc.returncode}; see {self.log_dir / name}.log"
+                )
 
     def stop_all(self) -> None:
         for _, proc, _ in reversed(self.procs):
@@ -110,15 +124,33 @@ class Children:
 
 def parse_args(argv):
     parser = argparse.ArgumentParser(prog="tether-demo", description=__doc__.split("\n\n")[0])
-    parser.add_argument("--output", default="out/demo", help="folder for the plots (default: %(default)s)")
-    parser.add_argument("--time-scale", type=float, default=100.0,
-                        help="simulated seconds per wall second (default: %(default)s)")
-    parser.add_argument("--t-final", type=float, default=None,
-                        help="override the plan's release time T_f (s); default: config/planner_runtime.yaml")
-    parser.add_argument("--domain-id", type=int, default=None,
-                        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else one derived from the pid)")
-    parser.add_argument("--timeout", type=float, default=110.0,
-                        help="give up after this many wall seconds (default: %(default)s)")
+    parser.add_argument(
+        "--output", default="out/demo", help="folder for the plots (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--time-scale",
+        type=float,
+        default=100.0,
+        help="simulated seconds per wall second (default: %(default)s)",
+    )
+    parser.add_argument(
+        "--t-final",
+        type=float,
+        default=None,
+        help="override the plan's release time T_f (s); default: config/planner_runtime.yaml",
+    )
+    parser.add_argument(
+        "--domain-id",
+        type=int,
+        default=None,
+        help="ROS_DOMAIN_ID (default: $ROS_DOMAIN_ID, else one derived from the pid)",
+    )
+    parser.add_argument(
+        "--timeout",
+        type=float,
+        default=110.0,
+        help="give up after this many wall seconds (default: %(default)s)",
+    )
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
     return parser.parse_args(argv)
 
@@ -156,12 +188,22 @@ def main(argv=None) -> int:
 def _run(args, output: Path, children: Children) -> int:
     env = dict(os.environ, PYTHONUNBUFFERED="1")
     planner_overrides = {} if args.t_final is None else {"t_final": float(args.t_final)}
-    children.start("planner_node", console_command("planner_node", "tether_planner.nodes.planner_node")
-                   + ros_args([config_file(name) for name in PLANNER_PARAMS_FILES], planner_overrides), env)
-    children.start("winch_sim_node", console_command("winch_sim_node", "tether_planner.nodes.winch_sim_node")
-                   + ros_args([config_file("winch_sim.yaml")], {"time_scale": float(args.time_scale)}), env)
-    print(f"tether-demo: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (localhost only); "
-          f"node logs in {children.log_dir}")
+    children.start(
+        "planner_node",
+        console_command("planner_node", "tether_planner.nodes.planner_node")
+        + ros_args([config_file(name) for name in PLANNER_PARAMS_FILES], planner_overrides),
+        env,
+    )
+    children.start(
+        "winch_sim_node",
+        console_command("winch_sim_node", "tether_planner.nodes.winch_sim_node")
+        + ros_args([config_file("winch_sim.yaml")], {"time_scale": float(args.time_scale)}),
+        env,
+    )
+    print(
+        f"tether-demo: ROS_DOMAIN_ID={os.environ['ROS_DOMAIN_ID']} (localhost only); "
+        f"node logs in {children.log_dir}"
+    )
     deadline = time.monotonic() + args.timeout
     with DemoSession(int(os.environ["ROS_DOMAIN_ID"])) as session:
         session.wait_ready(children, deadline)
@@ -172,14 +214,21 @@ def _run(args, output: Path, children: Children) -> int:
     return 0 if result.tracking.get("release_executed") else 1
 
 
-
 # ---- the ROS side: one node in this process -------------------------------------------------------
 
 JOINT = "tether_winch"
-LATCHED = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
-STREAM = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.VOLATILE)
+LATCHED = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+STREAM = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=100,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 POLL = 0.25
 """Seconds between progress updates and liveness checks of the children."""
 
@@ -215,7 +264,11 @@ class DemoSession:
     def __init__(self, domain_id: int):
         self.context = Context()
         # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt so the demo stops its children.
-        rclpy.init(context=self.context, domain_id=domain_id, signal_handler_options=SignalHandlerOptions.NO)
+        rclpy.init(
+            context=self.context,
+            domain_id=domain_id,
+            signal_handler_options=SignalHandlerOptions.NO,
+        )
         self.node = rclpy.create_node("tether_demo", context=self.context)
         self._lock = threading.Lock()
         self._changed = threading.Condition(self._lock)
@@ -223,8 +276,12 @@ class DemoSession:
         self.tracking = []
         self.joint_states = []
         n = self.node
-        n.create_subscription(JointTrajectory, "/tether_planner/winch_profile", self._keep("profile_msg"), LATCHED)
-        n.create_subscription(PathMsg, "/tether_planner/payload_path", self._keep("path_msg"), LATCHED)
+        n.create_subscription(
+            JointTrajectory, "/tether_planner/winch_profile", self._keep("profile_msg"), LATCHED
+        )
+        n.create_subscription(
+            PathMsg, "/tether_planner/payload_path", self._keep("path_msg"), LATCHED
+        )
         n.create_subscription(DiagnosticArray, "/winch_sim/tracking", self._on_tracking, LATCHED)
         n.create_subscription(JointState, "/winch_sim/joint_states", self._on_joint_state, STREAM)
         self.client = n.create_client(Trigger, "/tether_planner/plan")
@@ -242,6 +299,7 @@ class DemoSession:
             with self._changed:
                 setattr(self, attr, msg)
                 self._changed.notify_all()
+
         return store
 
     def _on_tracking(self, msg):
@@ -315,54 +373,97 @@ class DemoSession:
         bar = Progress(plan["t_final_s"], enabled=progress, width=40)
 
         def tick():
-            ours = [t for t in self.tracking if t.get("plan_id") == plan_id and "ejection_stamp_ns" in t]
+            ours = [
+                t
+                for t in self.tracking
+                if t.get("plan_id") == plan_id and "ejection_stamp_ns" in t
+            ]
             if ours and self.joint_states:
                 stamp, length, _, tension = self.joint_states[-1]
                 t = (stamp - ours[-1]["ejection_stamp_ns"]) / 1e9 * ours[-1]["time_scale"]
-                bar.update(t, f"t={min(t, bar.total):7.1f}/{bar.total:.0f} s  tether {length:9.1f} m  "
-                              f"tension {tension:6.1f} N")
+                bar.update(
+                    t,
+                    f"t={min(t, bar.total):7.1f}/{bar.total:.0f} s  tether {length:9.1f} m  "
+                    f"tension {tension:6.1f} N",
+                )
 
         tracking = self._wait(final, children, deadline, f"the release of plan {plan_id}", tick)
         released = tracking.get("release_time_s", plan["t_final_s"])
         bar.close(released, f"t={released:7.1f}/{bar.total:.0f} s  released")
         with self._lock:
-            profile_msg, path_msg, states = self.profile_msg, self.path_msg, list(self.joint_states)
+            profile_msg, path_msg, states = (
+                self.profile_msg,
+                self.path_msg,
+                list(self.joint_states),
+            )
         if profile_msg is None or path_msg is None:
             raise RuntimeError("the winch profile or payload path was not received")
         start, scale = tracking["ejection_stamp_ns"], tracking["time_scale"]
-        followed = np.array([((s - start) / 1e9 * scale, p, v, e) for s, p, v, e in states
-                             if s >= start], dtype=float).reshape(-1, 4)
-        path = np.array([(p.pose.position.x, p.pose.position.y) for p in path_msg.poses], dtype=float)
-        return DemoResult(plan=plan, tracking=tracking, profile=from_joint_trajectory(profile_msg, 1.0, JOINT),
-                          path=path, followed=followed[followed[:, 0] <= tracking.get("release_time_s", math.inf)])
+        followed = np.array(
+            [((s - start) / 1e9 * scale, p, v, e) for s, p, v, e in states if s >= start],
+            dtype=float,
+        ).reshape(-1, 4)
+        path = np.array(
+            [(p.pose.position.x, p.pose.position.y) for p in path_msg.poses], dtype=float
+        )
+        return DemoResult(
+            plan=plan,
+            tracking=tracking,
+            profile=from_joint_trajectory(profile_msg, 1.0, JOINT),
+            path=path,
+            followed=followed[followed[:, 0] <= tracking.get("release_time_s", math.inf)],
+        )
 
 
 # ---- report: table and plots ----------------------------------------------------------------------
 
+
 def hill_reference(plan: dict):
     """The numerical Hill-model (Eq. 3) evaluation of the same plan (theta0, switching times)."""
-    return evaluate(plan["theta0_rad"], plan["switch_times_s"], v0=plan["v0_m_s"], tau_max=plan["tau_max_m_s2"],
-                    t_final=plan["t_final_s"], orbit_period=plan["orbit_period_s"], model="hill")
+    return evaluate(
+        plan["theta0_rad"],
+        plan["switch_times_s"],
+        v0=plan["v0_m_s"],
+        tau_max=plan["tau_max_m_s2"],
+        t_final=plan["t_final_s"],
+        orbit_period=plan["orbit_period_s"],
+        model="hill",
+    )
 
 
 def paper_model_plan(plan: dict):
     """The plan the paper's model makes of the same mission (same N), for comparison with a Hill-model plan."""
-    return optimize(LoftingProblem(v0=plan["v0_m_s"], tau_max=plan["tau_max_m_s2"], t_final=plan["t_final_s"],
-                                   orbit_period=plan["orbit_period_s"], tension_arcs=plan["tension_arcs"],
-                                   model="paper")).evaluation
+    return optimize(
+        LoftingProblem(
+            v0=plan["v0_m_s"],
+            tau_max=plan["tau_max_m_s2"],
+            t_final=plan["t_final_s"],
+            orbit_period=plan["orbit_period_s"],
+            tension_arcs=plan["tension_arcs"],
+            model="paper",
+        )
+    ).evaluation
 
 
 def comparison_columns(plan: dict) -> list:
     """(title, PlanEvaluation) columns of the summary next to the plan: for a paper-model plan the same plan
     flown in the Hill model; for a Hill-model plan the paper-model plan of the same mission, as planned
-    and as flown in the Hill model (what planning in the paper's model would have promised and delivered)."""
+    and as flown in the Hill model (what planning in the paper's model would have promised and delivered).
+    """
     if plan["model"] == "paper":
         return [("Hill, same plan", hill_reference(plan))]
     paper = paper_model_plan(plan)
     if paper is None:  # the paper-model optimizer failed: a failed plan has no numbers to show
         return []
-    flown = evaluate(paper.theta0, paper.switch_times, v0=paper.v0, tau_max=paper.tau_max, t_final=paper.t_final,
-                     orbit_period=plan["orbit_period_s"], model="hill")
+    flown = evaluate(
+        paper.theta0,
+        paper.switch_times,
+        v0=paper.v0,
+        tau_max=paper.tau_max,
+        t_final=paper.t_final,
+        orbit_period=plan["orbit_period_s"],
+        model="hill",
+    )
     return [("paper-model plan", paper), ("paper plan, Hill", flown)]
 
 
@@ -374,39 +475,87 @@ def _fmt(value, digits=6):
 
 SUMMARY_ROWS = (
     ("Delta E, Eq. 25 (J/kg)", "delta_e_j_kg", "delta_e", "achieved_delta_e_j_kg"),
-    ("Delta E, exact (J/kg)", "delta_e_exact_j_kg", "delta_e_exact", "achieved_delta_e_exact_j_kg"),
+    (
+        "Delta E, exact (J/kg)",
+        "delta_e_exact_j_kg",
+        "delta_e_exact",
+        "achieved_delta_e_exact_j_kg",
+    ),
     ("release speed (m/s)", "release_speed_m_s", "release_speed", "achieved_release_speed_m_s"),
-    ("peak reel-in speed (m/s)", "max_reel_in_speed_m_s", "max_reel_in_speed", "achieved_peak_reel_in_speed_m_s"),
-    ("release separation (m)", "release_separation_m", "release_separation", "achieved_release_separation_m"),
-    ("release cable rate (m/s)", "release_cable_rate_m_s", "release_cable_rate", "achieved_release_cable_rate_m_s"),
+    (
+        "peak reel-in speed (m/s)",
+        "max_reel_in_speed_m_s",
+        "max_reel_in_speed",
+        "achieved_peak_reel_in_speed_m_s",
+    ),
+    (
+        "release separation (m)",
+        "release_separation_m",
+        "release_separation",
+        "achieved_release_separation_m",
+    ),
+    (
+        "release cable rate (m/s)",
+        "release_cable_rate_m_s",
+        "release_cable_rate",
+        "achieved_release_cable_rate_m_s",
+    ),
 )
 """Rows of the summary: label, key of the plan JSON, PlanEvaluation attribute, key of ~/tracking."""
 
 
 def summary_table(plan: dict, columns, tracking: dict) -> str:
     """The demo's summary: planned, the comparison ``columns`` ((title, PlanEvaluation), from
-    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and tracking."""
-    head = ("quantity", f"planned ({plan['model']})", *(title for title, _ in columns), "achieved (sim)")
+    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and tracking.
+    """
+    head = (
+        "quantity",
+        f"planned ({plan['model']})",
+        *(title for title, _ in columns),
+        "achieved (sim)",
+    )
     widths = (26,) + (16,) * (len(head) - 1)
     line = "+".join("-" * (w + 2) for w in widths)
-    out = [line, " | ".join(h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(head, widths))),
-           line]
+    out = [
+        line,
+        " | ".join(
+            h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(head, widths))
+        ),
+        line,
+    ]
     for name, key, attribute, achieved_key in SUMMARY_ROWS:
-        values = [plan[key], *(getattr(ev, attribute) for _, ev in columns), tracking.get(achieved_key)]
-        out.append(" | ".join([name.ljust(widths[0])] + [_fmt(v).rjust(w) for v, w in zip(values, widths[1:])]))
+        values = [
+            plan[key],
+            *(getattr(ev, attribute) for _, ev in columns),
+            tracking.get(achieved_key),
+        ]
+        out.append(
+            " | ".join(
+                [name.ljust(widths[0])] + [_fmt(v).rjust(w) for v, w in zip(values, widths[1:])]
+            )
+        )
     out.append(line)
     achieved, planned = tracking.get("achieved_delta_e_j_kg"), plan["delta_e_j_kg"]
     if achieved is not None:
-        others = ", ".join(f"{title}: {100 * (ev.delta_e - planned) / abs(planned):+.3f} %" for title, ev in columns)
-        out.append(f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % ({others})")
-    out.append(f"tension error: RMS {_fmt(tracking.get('tension_error_rms_n'), 4)} N, "
-               f"max {_fmt(tracking.get('tension_error_max_n'), 4)} N; "
-               f"reel-speed error: RMS {_fmt(tracking.get('reel_speed_error_rms_m_s'), 4)} m/s, "
-               f"max {_fmt(tracking.get('reel_speed_error_max_m_s'), 4)} m/s")
-    out.append(f"time at a motor limit: {_fmt(tracking.get('time_at_motor_limit_s'), 4)} s "
-               f"(torque {_fmt(tracking.get('time_at_torque_limit_s'), 4)} s, "
-               f"speed {_fmt(tracking.get('time_at_speed_limit_s'), 4)} s); "
-               f"release executed: {tracking.get('release_executed')} ({tracking.get('release_reason')})")
+        others = ", ".join(
+            f"{title}: {100 * (ev.delta_e - planned) / abs(planned):+.3f} %"
+            for title, ev in columns
+        )
+        out.append(
+            f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % ({others})"
+        )
+    out.append(
+        f"tension error: RMS {_fmt(tracking.get('tension_error_rms_n'), 4)} N, "
+        f"max {_fmt(tracking.get('tension_error_max_n'), 4)} N; "
+        f"reel-speed error: RMS {_fmt(tracking.get('reel_speed_error_rms_m_s'), 4)} m/s, "
+        f"max {_fmt(tracking.get('reel_speed_error_max_m_s'), 4)} m/s"
+    )
+    out.append(
+        f"time at a motor limit: {_fmt(tracking.get('time_at_motor_limit_s'), 4)} s "
+        f"(torque {_fmt(tracking.get('time_at_torque_limit_s'), 4)} s, "
+        f"speed {_fmt(tracking.get('time_at_speed_limit_s'), 4)} s); "
+        f"release executed: {tracking.get('release_executed')} ({tracking.get('release_reason')})"
+    )
     return "\n".join(out)
 
 
@@ -441,20 +590,54 @@ def plot_path(result: DemoResult, path: Path) -> None:
     """Payload path in the rotating frame: planned (the plan's model), Hill model of the plan, achieved release."""
     plan = result.plan
     omega = ReferenceOrbit.from_period(plan["orbit_period_s"]).omega
-    arcs, _, solutions = integrate_plan(plan["theta0_rad"], plan["switch_times_s"], plan["v0_m_s"],
-                                        plan["tau_max_m_s2"], plan["t_final_s"], omega, model="hill")
+    arcs, _, solutions = integrate_plan(
+        plan["theta0_rad"],
+        plan["switch_times_s"],
+        plan["v0_m_s"],
+        plan["tau_max_m_s2"],
+        plan["t_final_s"],
+        omega,
+        model="hill",
+    )
     fig, ax = plt.subplots(figsize=(9, 6))
-    ax.plot(result.path[:, 1] / 1e3, result.path[:, 0] / 1e3, color="C0", lw=2,
-            label=f"planned ({plan['model']} model)")
+    ax.plot(
+        result.path[:, 1] / 1e3,
+        result.path[:, 0] / 1e3,
+        color="C0",
+        lw=2,
+        label=f"planned ({plan['model']} model)",
+    )
     for i, (arc, sol) in enumerate(zip(arcs, solutions)):
         y = np.asarray(sol(np.linspace(arc.t_start, arc.t_end, 400)))
-        ax.plot(y[1] / 1e3, y[0] / 1e3, "--", color="C2" if arc.tension else "C7", lw=1.2,
-                label=("Hill model, tension arc" if arc.tension else "Hill model, free arc") if i < 2 else None)
+        ax.plot(
+            y[1] / 1e3,
+            y[0] / 1e3,
+            "--",
+            color="C2" if arc.tension else "C7",
+            lw=1.2,
+            label=("Hill model, tension arc" if arc.tension else "Hill model, free arc")
+            if i < 2
+            else None,
+        )
     release = result.tracking.get("release_state")
     if release and None not in release:
-        ax.plot(release[1] / 1e3, release[0] / 1e3, "o", color="C3", ms=8, label="achieved release (sim)")
-    ax.plot(result.path[-1, 1] / 1e3, result.path[-1, 0] / 1e3, "x", color="C0", ms=10, mew=2,
-            label="planned release")
+        ax.plot(
+            release[1] / 1e3,
+            release[0] / 1e3,
+            "o",
+            color="C3",
+            ms=8,
+            label="achieved release (sim)",
+        )
+    ax.plot(
+        result.path[-1, 1] / 1e3,
+        result.path[-1, 0] / 1e3,
+        "x",
+        color="C0",
+        ms=10,
+        mew=2,
+        label="planned release",
+    )
     ax.plot(0, 0, "k*", ms=12, label="orbiter")
     ax.set_xlabel("eta, along-track (km)")
     ax.set_ylabel("rho, radial up (km)")

@@ -49,13 +49,19 @@ from tether_planner.trajectory_follower import TOLERANCE_RANGE, Tolerances
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import MAX_PROFILE_POINTS
 
-LATCHED_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
-                         reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LATCHED_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 """The plan's topics (profile, path, report) and ~/tracking: a late subscriber gets the last."""
-STREAM_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                        reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.VOLATILE)
+STREAM_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 """Streams (~/setpoint, ~/joint_states): only what is published after a subscriber joins."""
 
 
@@ -72,14 +78,22 @@ class ParameterSpec:
 
     def descriptor(self) -> ParameterDescriptor:
         """Return the ParameterDescriptor (a float or integer range, by the default's type)."""
-        d = ParameterDescriptor(name=self.name, description=self.description,
-                                read_only=self.read_only, additional_constraints=self.constraints)
+        d = ParameterDescriptor(
+            name=self.name,
+            description=self.description,
+            read_only=self.read_only,
+            additional_constraints=self.constraints,
+        )
         if self.range is not None and isinstance(self.default, float):
-            d.floating_point_range = [FloatingPointRange(from_value=float(self.range[0]),
-                                                         to_value=float(self.range[1]), step=0.0)]
+            d.floating_point_range = [
+                FloatingPointRange(
+                    from_value=float(self.range[0]), to_value=float(self.range[1]), step=0.0
+                )
+            ]
         elif self.range is not None:
-            d.integer_range = [IntegerRange(from_value=int(self.range[0]),
-                                            to_value=int(self.range[1]), step=0)]
+            d.integer_range = [
+                IntegerRange(from_value=int(self.range[0]), to_value=int(self.range[1]), step=0)
+            ]
         return d
 
 
@@ -166,54 +180,109 @@ class ParameterLayer:
 
 PLANNER_PARAMETERS = (
     ParameterSpec("v0", 10.0, "ejection speed v0 [m/s]", RANGES["v0"]),
-    ParameterSpec("tau_max", 2.0, "tether acceleration limit tau_max = T_max / M [m/s^2]",
-                  RANGES["tau_max"]),
+    ParameterSpec(
+        "tau_max", 2.0, "tether acceleration limit tau_max = T_max / M [m/s^2]", RANGES["tau_max"]
+    ),
     ParameterSpec("t_final", 3600.0, "release time T_f after ejection [s]", RANGES["t_final"]),
-    ParameterSpec("orbit_period", 5400.0, "period of the circular reference orbit [s]",
-                  RANGES["orbit_period"]),
-    ParameterSpec("tension_arcs", 1, "number of tension arcs N (2N - 1 switches); "
-                  f"0 = auto (searches N = 1..{MAX_TENSION_ARCS})", (0, MAX_TENSION_ARCS)),
-    ParameterSpec("objective", "loft",
-                  "loft maximises the energy gain Delta E, deorbit minimises it",
-                  constraints="one of: " + ", ".join(OBJECTIVES)),
-    ParameterSpec("model", "hill",
-                  "hill: Eq. 3 (the truth model the winch flies); paper: the paper's analytic arcs",
-                  constraints="one of: " + ", ".join(MODELS)),
+    ParameterSpec(
+        "orbit_period",
+        5400.0,
+        "period of the circular reference orbit [s]",
+        RANGES["orbit_period"],
+    ),
+    ParameterSpec(
+        "tension_arcs",
+        1,
+        "number of tension arcs N (2N - 1 switches); "
+        f"0 = auto (searches N = 1..{MAX_TENSION_ARCS})",
+        (0, MAX_TENSION_ARCS),
+    ),
+    ParameterSpec(
+        "objective",
+        "loft",
+        "loft maximises the energy gain Delta E, deorbit minimises it",
+        constraints="one of: " + ", ".join(OBJECTIVES),
+    ),
+    ParameterSpec(
+        "model",
+        "hill",
+        "hill: Eq. 3 (the truth model the winch flies); paper: the paper's analytic arcs",
+        constraints="one of: " + ", ".join(MODELS),
+    ),
     ParameterSpec("zero_release_cable_rate", False, "side condition r_dot(T_f) = 0"),
     ParameterSpec("release_tangent", False, "side condition rho_dot(T_f) = 0"),
-    ParameterSpec("min_release_separation", 0.0, "minimum payload-orbiter distance at release [m]",
-                  RANGES["min_release_separation"]),
-    ParameterSpec("max_tether_length", 0.0,
-                  "maximum tether length over the plan [m]; 0 = unlimited",
-                  RANGES["max_tether_length"]),
-    ParameterSpec("max_reel_speed", 0.0,
-                  "maximum reel-in speed on tension arcs [m/s]; 0 = unlimited",
-                  RANGES["max_reel_speed"]),
-    ParameterSpec("min_tension_separation", 0.0, "minimum separation while under tension [m]",
-                  RANGES["min_tension_separation"]),
-    ParameterSpec("keep_out_radius", DEFAULT_KEEP_OUT_RADIUS,
-                  "radius of the sphere around the orbiter the payload never re-enters once it "
-                  "has left it [m]; 0 = none", RANGES["keep_out_radius"]),
-    ParameterSpec("max_solve_time", DEFAULT_MAX_SOLVE_TIME,
-                  "planning time budget [s]: the best feasible plan found within it is returned",
-                  RANGES["max_solve_time"]),
-    ParameterSpec("payload_mass", DEFAULT_PAYLOAD_MASS, "payload mass [kg]",
-                  RANGES["payload_mass"]),
-    ParameterSpec("orbiter_mass", DEFAULT_ORBITER_MASS, "orbiter mass [kg]",
-                  RANGES["orbiter_mass"]),
-    ParameterSpec("profile_rate", 1.0, "winch-profile points per second of plan time [Hz] "
-                  f"(reduced to fit {MAX_PROFILE_POINTS} points)", (0.001, 100.0)),
+    ParameterSpec(
+        "min_release_separation",
+        0.0,
+        "minimum payload-orbiter distance at release [m]",
+        RANGES["min_release_separation"],
+    ),
+    ParameterSpec(
+        "max_tether_length",
+        0.0,
+        "maximum tether length over the plan [m]; 0 = unlimited",
+        RANGES["max_tether_length"],
+    ),
+    ParameterSpec(
+        "max_reel_speed",
+        0.0,
+        "maximum reel-in speed on tension arcs [m/s]; 0 = unlimited",
+        RANGES["max_reel_speed"],
+    ),
+    ParameterSpec(
+        "min_tension_separation",
+        0.0,
+        "minimum separation while under tension [m]",
+        RANGES["min_tension_separation"],
+    ),
+    ParameterSpec(
+        "keep_out_radius",
+        DEFAULT_KEEP_OUT_RADIUS,
+        "radius of the sphere around the orbiter the payload never re-enters once it "
+        "has left it [m]; 0 = none",
+        RANGES["keep_out_radius"],
+    ),
+    ParameterSpec(
+        "max_solve_time",
+        DEFAULT_MAX_SOLVE_TIME,
+        "planning time budget [s]: the best feasible plan found within it is returned",
+        RANGES["max_solve_time"],
+    ),
+    ParameterSpec(
+        "payload_mass", DEFAULT_PAYLOAD_MASS, "payload mass [kg]", RANGES["payload_mass"]
+    ),
+    ParameterSpec(
+        "orbiter_mass", DEFAULT_ORBITER_MASS, "orbiter mass [kg]", RANGES["orbiter_mass"]
+    ),
+    ParameterSpec(
+        "profile_rate",
+        1.0,
+        "winch-profile points per second of plan time [Hz] "
+        f"(reduced to fit {MAX_PROFILE_POINTS} points)",
+        (0.001, 100.0),
+    ),
     ParameterSpec("joint_name", "tether_winch", "name of the winch joint", read_only=True),
-    ParameterSpec("frame_id", "orbiter_lvlh",
-                  "frame of payload_path: x = rho radial up, y = eta along-track [m]",
-                  read_only=True),
-    ParameterSpec("ejection_time", 0.0,
-                  "planned ejection time [s since the epoch]; 0 = start at the first sample",
-                  RANGES["ejection_time"]),
-    ParameterSpec("stream_rate", 10.0, "setpoint stream rate [Hz, wall time]", (0.1, 100.0),
-                  read_only=True),
-    ParameterSpec("stream_time_scale", 60.0,
-                  "plan seconds per wall second when streaming setpoints [s/s]", (0.01, 1e4)),
+    ParameterSpec(
+        "frame_id",
+        "orbiter_lvlh",
+        "frame of payload_path: x = rho radial up, y = eta along-track [m]",
+        read_only=True,
+    ),
+    ParameterSpec(
+        "ejection_time",
+        0.0,
+        "planned ejection time [s since the epoch]; 0 = start at the first sample",
+        RANGES["ejection_time"],
+    ),
+    ParameterSpec(
+        "stream_rate", 10.0, "setpoint stream rate [Hz, wall time]", (0.1, 100.0), read_only=True
+    ),
+    ParameterSpec(
+        "stream_time_scale",
+        60.0,
+        "plan seconds per wall second when streaming setpoints [s/s]",
+        (0.01, 1e4),
+    ),
 )
 PLANNER_NONEMPTY = ("joint_name", "frame_id")
 """Planner string parameters that name something (a joint, a frame) and so must not be empty."""
@@ -248,10 +317,14 @@ class PlannerSettings:
 def planner_settings(values: Mapping) -> PlannerSettings:
     """The PlannerSettings of a full parameter set (raises ValueError naming the parameter)."""
     check_nonempty_strings(values, PLANNER_NONEMPTY)
-    return PlannerSettings(problem=problem_from_mapping(values),
-                           profile_rate=values["profile_rate"], stream_rate=values["stream_rate"],
-                           stream_time_scale=values["stream_time_scale"],
-                           joint_name=values["joint_name"], frame_id=values["frame_id"])
+    return PlannerSettings(
+        problem=problem_from_mapping(values),
+        profile_rate=values["profile_rate"],
+        stream_rate=values["stream_rate"],
+        stream_time_scale=values["stream_time_scale"],
+        joint_name=values["joint_name"],
+        frame_id=values["frame_id"],
+    )
 
 
 # ---- the winch_sim node -------------------------------------------------------------
@@ -265,15 +338,20 @@ WINCH_PHYSICS = {
     "motor_speed_limit": ("speed_limit", "motor (drum) speed limit [rad/s]"),
     "tension_kp": ("tension_kp", "tension loop proportional gain [N/N]"),
     "tension_ki": ("tension_ki", "tension loop integral gain [1/s]"),
-    "follow_bandwidth": ("follow_bandwidth",
-                         "free-arc follow loop and hold brake bandwidth [rad/s]"),
-    "tether_capacity": ("tether_capacity",
-                        "tether on the drum: the longest tether length a profile may ask for [m]"),
+    "follow_bandwidth": (
+        "follow_bandwidth",
+        "free-arc follow loop and hold brake bandwidth [rad/s]",
+    ),
+    "tether_capacity": (
+        "tether_capacity",
+        "tether on the drum: the longest tether length a profile may ask for [m]",
+    ),
 }
 """winch_sim parameter -> (WinchParameters field, description)."""
 WINCH_DEFAULT_JOINT = "tether_winch"
-WINCH_JOINT_SPEC = ParameterSpec("joint_name", WINCH_DEFAULT_JOINT, "name of the winch joint",
-                                 read_only=True)
+WINCH_JOINT_SPEC = ParameterSpec(
+    "joint_name", WINCH_DEFAULT_JOINT, "name of the winch joint", read_only=True
+)
 """Declared first: the tolerance parameters are named after the joint."""
 WINCH_NONEMPTY = ("joint_name", "profile_topic", "plan_report_topic")
 
@@ -281,28 +359,57 @@ WINCH_NONEMPTY = ("joint_name", "profile_topic", "plan_report_topic")
 def winch_sim_parameters(joint_name: str) -> tuple:
     """Return the winch_sim parameters; the tolerances are named after the joint (ros2_control)."""
     defaults = WinchParameters()
-    physics = tuple(ParameterSpec(name, float(getattr(defaults, field)), text,
-                                  PARAMETER_RANGES[field])
-                    for name, (field, text) in WINCH_PHYSICS.items())
+    physics = tuple(
+        ParameterSpec(name, float(getattr(defaults, field)), text, PARAMETER_RANGES[field])
+        for name, (field, text) in WINCH_PHYSICS.items()
+    )
     return physics + (
-        ParameterSpec("time_scale", 1.0,
-                      "simulated seconds per clock second [s/s]; 1 = real time", (0.01, 1e4)),
-        ParameterSpec("update_rate", 50.0,
-                      "simulation update and joint_states rate [Hz, clock time]", (1.0, 1000.0),
-                      read_only=True),
-        ParameterSpec("tracking_rate", 1.0, "~/tracking publication rate [Hz, clock time]",
-                      (0.1, 100.0), read_only=True),
+        ParameterSpec(
+            "time_scale",
+            1.0,
+            "simulated seconds per clock second [s/s]; 1 = real time",
+            (0.01, 1e4),
+        ),
+        ParameterSpec(
+            "update_rate",
+            50.0,
+            "simulation update and joint_states rate [Hz, clock time]",
+            (1.0, 1000.0),
+            read_only=True,
+        ),
+        ParameterSpec(
+            "tracking_rate",
+            1.0,
+            "~/tracking publication rate [Hz, clock time]",
+            (0.1, 100.0),
+            read_only=True,
+        ),
         WINCH_JOINT_SPEC,
-        ParameterSpec("profile_topic", "/tether_planner/winch_profile",
-                      "winch profile topic (JointTrajectory)", read_only=True),
-        ParameterSpec("plan_report_topic", "/tether_planner/plan_report",
-                      "plan report topic (DiagnosticArray)", read_only=True),
-        ParameterSpec(f"constraints.{joint_name}.trajectory", 0.0,
-                      "largest tether length error during the flight [m]; 0 = not enforced; "
-                      "a violation stops the flight", TOLERANCE_RANGE),
-        ParameterSpec(f"constraints.{joint_name}.goal", 0.0,
-                      "largest tether length error at release [m]; 0 = not enforced; "
-                      "a violation is flagged", TOLERANCE_RANGE),
+        ParameterSpec(
+            "profile_topic",
+            "/tether_planner/winch_profile",
+            "winch profile topic (JointTrajectory)",
+            read_only=True,
+        ),
+        ParameterSpec(
+            "plan_report_topic",
+            "/tether_planner/plan_report",
+            "plan report topic (DiagnosticArray)",
+            read_only=True,
+        ),
+        ParameterSpec(
+            f"constraints.{joint_name}.trajectory",
+            0.0,
+            "largest tether length error during the flight [m]; 0 = not enforced; "
+            "a violation stops the flight",
+            TOLERANCE_RANGE,
+        ),
+        ParameterSpec(
+            f"constraints.{joint_name}.goal",
+            0.0,
+            "largest tether length error at release [m]; 0 = not enforced; a violation is flagged",
+            TOLERANCE_RANGE,
+        ),
     )
 
 
@@ -343,10 +450,17 @@ def winch_sim_settings(values: Mapping) -> WinchSimSettings:
     check_nonempty_strings(values, WINCH_NONEMPTY)
     joint = values["joint_name"]
     return WinchSimSettings(
-        winch=WinchParameters(**{field: values[name]
-                                 for name, (field, _) in WINCH_PHYSICS.items()}),
-        tolerances=Tolerances(trajectory=values[f"constraints.{joint}.trajectory"],
-                              goal=values[f"constraints.{joint}.goal"]),
-        time_scale=values["time_scale"], update_rate=values["update_rate"],
-        tracking_rate=values["tracking_rate"], joint_name=joint,
-        profile_topic=values["profile_topic"], plan_report_topic=values["plan_report_topic"])
+        winch=WinchParameters(
+            **{field: values[name] for name, (field, _) in WINCH_PHYSICS.items()}
+        ),
+        tolerances=Tolerances(
+            trajectory=values[f"constraints.{joint}.trajectory"],
+            goal=values[f"constraints.{joint}.goal"],
+        ),
+        time_scale=values["time_scale"],
+        update_rate=values["update_rate"],
+        tracking_rate=values["tracking_rate"],
+        joint_name=joint,
+        profile_topic=values["profile_topic"],
+        plan_report_topic=values["plan_report_topic"],
+    )

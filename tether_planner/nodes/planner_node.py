@@ -94,13 +94,21 @@ def serialized_messages_ok(joint_name: str, frame_id: str) -> bool:
     through the rmw's (de)serialization (msg_adapters.cdr.same_message).
     """
     t = np.array([0.0, 0.5, 1.25])
-    profile = WinchProfile(times=t, tether_length=1.5 * t, cable_rate=t - 0.75, cable_accel=-t,
-                           tension=t + 2.0, reduced_mass=1.0, ejection_time=1.25)
+    profile = WinchProfile(
+        times=t,
+        tether_length=1.5 * t,
+        cable_rate=t - 0.75,
+        cable_accel=-t,
+        tension=t + 2.0,
+        reduced_mass=1.0,
+        ejection_time=1.25,
+    )
     path = PayloadPath(times=t, rho=t - 1.0, eta=2.0 * t, ejection_time=1.25)
     try:
-        return (same_message(to_joint_trajectory(profile, joint_name, frame_id),
-                             serialize_joint_trajectory(profile, joint_name, frame_id))
-                and same_message(to_path(path, frame_id), serialize_path(path, frame_id)))
+        return same_message(
+            to_joint_trajectory(profile, joint_name, frame_id),
+            serialize_joint_trajectory(profile, joint_name, frame_id),
+        ) and same_message(to_path(path, frame_id), serialize_path(path, frame_id))
     except (ValueError, TypeError, AssertionError, RuntimeError):
         # What building (rosidl's setters assert), serializing (RCLError is a RuntimeError) or
         # decoding can raise: any of them means publish message objects.
@@ -113,9 +121,9 @@ class _Stream:
 
     profile: WinchProfile
     joint_name: str
-    started: float          # time.monotonic() at publication (s)
-    time_scale: float       # plan seconds per wall second
-    ejection_ns: int        # planned ejection time (ns since the epoch); 0 = use the node clock
+    started: float  # time.monotonic() at publication (s)
+    time_scale: float  # plan seconds per wall second
+    ejection_ns: int  # planned ejection time (ns since the epoch); 0 = use the node clock
 
 
 class PlannerNode(NamedParameterReasons, Node):
@@ -125,8 +133,9 @@ class PlannerNode(NamedParameterReasons, Node):
         super().__init__(NODE_NAME, **kwargs)
         # The parameter layer's lock is the one the service's snapshot is read under
         # (nav2 planner_server's dynamic_params_lock_), so a plan never sees half an update.
-        self._param_layer = ParameterLayer(self, PARAMETERS, planner_settings,
-                                           self._after_set_parameters)
+        self._param_layer = ParameterLayer(
+            self, PARAMETERS, planner_settings, self._after_set_parameters
+        )
         settings = self._param_layer.snapshot
         self._output_lock = threading.Lock()
         self._stream = None
@@ -136,8 +145,10 @@ class PlannerNode(NamedParameterReasons, Node):
         self._frame_id = settings.frame_id
         self._serialized = serialized_messages_ok(self._joint_name, self._frame_id)
         if not self._serialized:
-            self.get_logger().warning("serialized profile and path do not match this rmw's "
-                                      "serialization: publishing message objects (slower)")
+            self.get_logger().warning(
+                "serialized profile and path do not match this rmw's "
+                "serialization: publishing message objects (slower)"
+            )
         guard_parameter_services(self)
 
         self._profile_pub = self.create_publisher(JointTrajectory, "~/winch_profile", LATCHED_QOS)
@@ -149,15 +160,18 @@ class PlannerNode(NamedParameterReasons, Node):
         # a cache).
         seconds = warm_up()
         if seconds > 1.0:
-            self.get_logger().info(f"compiled the arc kernels in {seconds:.1f} s "
-                                   "(cached for later starts)")
+            self.get_logger().info(
+                f"compiled the arc kernels in {seconds:.1f} s (cached for later starts)"
+            )
 
         self._service_group = MutuallyExclusiveCallbackGroup()
         self._timer_group = MutuallyExclusiveCallbackGroup()
-        self._plan_srv = self.create_service(Trigger, "~/plan", self._on_plan,
-                                             callback_group=self._service_group)
-        self._stream_timer = self.create_timer(1.0 / settings.stream_rate, self._on_stream_tick,
-                                               callback_group=self._timer_group)
+        self._plan_srv = self.create_service(
+            Trigger, "~/plan", self._on_plan, callback_group=self._service_group
+        )
+        self._stream_timer = self.create_timer(
+            1.0 / settings.stream_rate, self._on_stream_tick, callback_group=self._timer_group
+        )
         self.get_logger().info("ready: call ~/plan (std_srvs/srv/Trigger) to plan")
 
     # ---- parameters -----------------------------------------------------------------
@@ -182,8 +196,9 @@ class PlannerNode(NamedParameterReasons, Node):
         self._stopping.set()
 
     def _on_plan(self, request, response):
-        response.success, response.message = self._abandonable(self.plan_and_publish,
-                                                               self.settings())
+        response.success, response.message = self._abandonable(
+            self.plan_and_publish, self.settings()
+        )
         return response
 
     def _abandonable(self, work, settings: PlannerSettings):
@@ -218,8 +233,10 @@ class PlannerNode(NamedParameterReasons, Node):
         It is logged with its traceback and nothing is published, so the last good plan stays
         latched and the node keeps serving.
         """
-        self.get_logger().error("plan request failed with an internal error:\n"
-                                + "".join(traceback.format_exception(exc)))
+        self.get_logger().error(
+            "plan request failed with an internal error:\n"
+            + "".join(traceback.format_exception(exc))
+        )
         return False, error_message(NOT_CONVERGED, f"internal error: {type(exc).__name__}: {exc}")
 
     def plan_and_publish(self, settings: PlannerSettings):
@@ -259,26 +276,36 @@ class PlannerNode(NamedParameterReasons, Node):
         profile, path = sample_plan(solution, settings.profile_rate, mass, ejection_time)
         plan_json = solution.to_json_dict()
         response = success_message(plan_json, plan_id)
-        report = report_values(plan_json, plan_id, problem, profile,
-                               self.get_clock().now().nanoseconds)
+        report = report_values(
+            plan_json, plan_id, problem, profile, self.get_clock().now().nanoseconds
+        )
         if self._serialized:  # the same messages, as bytes for Publisher.publish
-            large = (serialize_joint_trajectory(profile, self._joint_name, self._frame_id),
-                     serialize_path(path, self._frame_id))
+            large = (
+                serialize_joint_trajectory(profile, self._joint_name, self._frame_id),
+                serialize_path(path, self._frame_id),
+            )
         else:
-            large = (to_joint_trajectory(profile, self._joint_name, self._frame_id),
-                     to_path(path, self._frame_id))
+            large = (
+                to_joint_trajectory(profile, self._joint_name, self._frame_id),
+                to_path(path, self._frame_id),
+            )
         messages = (*large, to_diagnostic_array(report, self._joint_name, ejection_time))
         if profile.decimated:
-            self.get_logger().warning(f"winch profile decimated to {profile.rate_hz:.6g} Hz "
-                                      f"({MAX_PROFILE_POINTS} points at most)")
+            self.get_logger().warning(
+                f"winch profile decimated to {profile.rate_hz:.6g} Hz "
+                f"({MAX_PROFILE_POINTS} points at most)"
+            )
         with self._output_lock:
             self._profile_pub.publish(messages[0])
             self._path_pub.publish(messages[1])
             self._report_pub.publish(messages[2])
-            self._stream = _Stream(profile=profile, joint_name=self._joint_name,
-                                   started=time.monotonic(),
-                                   time_scale=settings.stream_time_scale,
-                                   ejection_ns=seconds_to_ns(ejection_time))
+            self._stream = _Stream(
+                profile=profile,
+                joint_name=self._joint_name,
+                started=time.monotonic(),
+                time_scale=settings.stream_time_scale,
+                ejection_ns=seconds_to_ns(ejection_time),
+            )
         self.get_logger().info(f"plan {plan_id}: {solution.message}")
         return response
 
@@ -297,8 +324,9 @@ class PlannerNode(NamedParameterReasons, Node):
             stamp_ns = stream.ejection_ns + seconds_to_ns(plan_time)
         else:
             stamp_ns = self.get_clock().now().nanoseconds
-        self._setpoint_pub.publish(setpoint_to_joint_state(stream.joint_name, stamp_ns, position,
-                                                           velocity, effort))
+        self._setpoint_pub.publish(
+            setpoint_to_joint_state(stream.joint_name, stamp_ns, position, velocity, effort)
+        )
         if released:
             # The release setpoint is the last one; a newer plan may have replaced it meanwhile.
             with self._output_lock:

@@ -35,8 +35,10 @@ def _type_error(msg):
     """Reason to refuse an rcl_interfaces/Parameter message of an unknown type code, else None."""
     if msg.value.type in _PARAMETER_TYPES:
         return None
-    return (f"{msg.name}: unknown parameter type code {msg.value.type} "
-            f"(rcl_interfaces/msg/ParameterType)")
+    return (
+        f"{msg.name}: unknown parameter type code {msg.value.type} "
+        f"(rcl_interfaces/msg/ParameterType)"
+    )
 
 
 def guard_parameter_services(node: Node) -> None:
@@ -46,6 +48,7 @@ def guard_parameter_services(node: Node) -> None:
     services: a parameter with an unknown type code is refused with a reason naming it
     (per parameter for set_parameters; the whole request for the atomic service).
     """
+
     def per_parameter(callback):
         def guarded(request, response):
             reasons = [_type_error(p) for p in request.parameters]
@@ -54,9 +57,12 @@ def guard_parameter_services(node: Node) -> None:
             pairs = zip(request.parameters, reasons, strict=True)
             valid = SetParameters.Request(parameters=[p for p, r in pairs if r is None])
             results = iter(callback(valid, SetParameters.Response()).results)
-            response.results = [SetParametersResult(successful=False, reason=r) if r
-                                else next(results) for r in reasons]
+            response.results = [
+                SetParametersResult(successful=False, reason=r) if r else next(results)
+                for r in reasons
+            ]
             return response
+
         return guarded
 
     def atomic(callback):
@@ -66,6 +72,7 @@ def guard_parameter_services(node: Node) -> None:
                 return callback(request, response)
             response.result = SetParametersResult(successful=False, reason=reason)
             return response
+
         return guarded
 
     for service in node.services:
@@ -85,8 +92,7 @@ class NamedParameterReasons:
         """Node.set_parameters, with every rejection reason naming its parameter."""
         self._check_declared(parameter_list)
         results = super().set_parameters(parameter_list)
-        return [self._name_in_reason([p], r)
-                for p, r in zip(parameter_list, results, strict=True)]
+        return [self._name_in_reason([p], r) for p, r in zip(parameter_list, results, strict=True)]
 
     def set_parameters_atomically(self, parameter_list):
         """Node.set_parameters_atomically (also behind the services), the reason naming it."""

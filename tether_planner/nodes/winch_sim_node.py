@@ -82,12 +82,13 @@ INPUT_OK = "ok"
 INPUT_REJECTED = "rejected"
 INPUT_MISMATCH = "mismatch"
 
+
 @dataclass(frozen=True)
 class _Pending:
     """An accepted profile waiting for its plan report or its start time."""
 
     profile: WinchProfile
-    stamp_ns: int       # header.stamp (ns); 0 = start when matched
+    stamp_ns: int  # header.stamp (ns); 0 = start when matched
 
 
 @dataclass(frozen=True)
@@ -109,8 +110,10 @@ def summary_message(report) -> str:
     """One-line human summary of a FlightReport for the tracking status."""
     if report.release is not None:
         planned = f" (planned {report.planned.delta_e:.6g})" if report.planned else ""
-        return (f"{report.status} ({report.release_reason}) at t={report.release.time:.1f} s: "
-                f"Delta E {report.release.delta_e:.6g} J/kg{planned}")
+        return (
+            f"{report.status} ({report.release_reason}) at t={report.release.time:.1f} s: "
+            f"Delta E {report.release.delta_e:.6g} J/kg{planned}"
+        )
     if report.status == STATUS_FLYING:
         return f"flying t={report.plan_time:.1f} of {report.duration:.1f} s"
     return report.status
@@ -125,6 +128,7 @@ def guarded(what: str):
     ``last_rejection`` on ~/tracking. Reporting it publishes, which fails only when the
     node is shutting down (rclpy's RCLError, a RuntimeError): that is logged too.
     """
+
     def decorate(callback):
         @functools.wraps(callback)
         def wrapper(self, *args):
@@ -132,8 +136,9 @@ def guarded(what: str):
                 return callback(self, *args)
             except Exception as exc:  # noqa: BLE001 -- the node's outermost guard: it outlives any one message
                 reason = f"internal error handling the {what}: {type(exc).__name__}: {exc}"
-                self.get_logger().error(f"{reason}\n{traceback.format_exc()}",
-                                        throttle_duration_sec=5.0)
+                self.get_logger().error(
+                    f"{reason}\n{traceback.format_exc()}", throttle_duration_sec=5.0
+                )
             if what == "update":
                 return None
             try:
@@ -141,7 +146,9 @@ def guarded(what: str):
             except RuntimeError as inner:
                 self.get_logger().error(f"could not report it on ~/tracking: {inner!r}")
             return None
+
         return wrapper
+
     return decorate
 
 
@@ -158,18 +165,19 @@ class WinchSimNode(NamedParameterReasons, Node):
         # One lock for the follower and the input state: the inputs and the control loop run
         # in separate callback groups (a big profile is parsed while the loop keeps running).
         self._lock = threading.RLock()
-        self._param_layer = ParameterLayer(self, winch_sim_parameters(self._joint),
-                                           winch_sim_settings, self._after_set_parameters)
+        self._param_layer = ParameterLayer(
+            self, winch_sim_parameters(self._joint), winch_sim_settings, self._after_set_parameters
+        )
         settings = self._param_layer.snapshot
         self._follower = Follower(settings.winch, settings.chunk, settings.tolerances)
         self._period = 1.0 / settings.update_rate
         self._sim_clock = None
         self._pending = None
-        self._planned = None        # (stamp_ns, PlannedValues) of the latest unused plan report
-        self._scheduled = None      # (_Pending, PlannedValues) accepted, start time in the future
+        self._planned = None  # (stamp_ns, PlannedValues) of the latest unused plan report
+        self._scheduled = None  # (_Pending, PlannedValues) accepted, start time in the future
         self._last_rejection = ""
         self._input_status = INPUT_OK
-        self._reported_mismatch = None   # the (profile, report) pair whose mismatch was reported
+        self._reported_mismatch = None  # the (profile, report) pair whose mismatch was reported
         guard_parameter_services(self)
 
         control = MutuallyExclusiveCallbackGroup()
@@ -178,16 +186,30 @@ class WinchSimNode(NamedParameterReasons, Node):
         self._tracking_pub = self.create_publisher(DiagnosticArray, "~/tracking", LATCHED_QOS)
         # raw=True: the serialized bytes. rclpy's conversion to message objects of a 200000-point
         # trajectory takes seconds, holding the GIL, before any callback could look at its size.
-        self.create_subscription(JointTrajectory, settings.profile_topic, self._on_profile,
-                                 LATCHED_QOS, callback_group=inputs, raw=True)
-        self.create_subscription(DiagnosticArray, settings.plan_report_topic, self._on_report,
-                                 LATCHED_QOS, callback_group=inputs, raw=True)
+        self.create_subscription(
+            JointTrajectory,
+            settings.profile_topic,
+            self._on_profile,
+            LATCHED_QOS,
+            callback_group=inputs,
+            raw=True,
+        )
+        self.create_subscription(
+            DiagnosticArray,
+            settings.plan_report_topic,
+            self._on_report,
+            LATCHED_QOS,
+            callback_group=inputs,
+            raw=True,
+        )
         self.create_timer(self._period, self._on_update, callback_group=control)
-        self.create_timer(1.0 / settings.tracking_rate, self._on_tracking_timer,
-                          callback_group=control)
+        self.create_timer(
+            1.0 / settings.tracking_rate, self._on_tracking_timer, callback_group=control
+        )
         self._publish_tracking()
-        self.get_logger().info(f"ready: following {settings.profile_topic} "
-                               f"at time scale {settings.time_scale:g}")
+        self.get_logger().info(
+            f"ready: following {settings.profile_topic} at time scale {settings.time_scale:g}"
+        )
 
     # ---- parameters -----------------------------------------------------------------
 
@@ -195,8 +217,9 @@ class WinchSimNode(NamedParameterReasons, Node):
         """The typed snapshot of the current parameters (as PlannerNode.settings)."""
         return self._param_layer.snapshot
 
-    def _after_set_parameters(self, previous: WinchSimSettings, settings: WinchSimSettings,
-                              changed) -> None:
+    def _after_set_parameters(
+        self, previous: WinchSimSettings, settings: WinchSimSettings, changed
+    ) -> None:
         with self._lock:
             now = self._now_ns()
             if self._sim_clock is not None:
@@ -206,8 +229,9 @@ class WinchSimNode(NamedParameterReasons, Node):
             self._follower.params = settings.winch
             self._follower.tolerances = settings.tolerances
         text = ", ".join(f"{k}={v!r}" for k, v in changed.items())
-        self.get_logger().info(f"parameters set ({text}); "
-                               "winch physics apply from the next profile")
+        self.get_logger().info(
+            f"parameters set ({text}); winch physics apply from the next profile"
+        )
 
     # ---- inputs ---------------------------------------------------------------------
 
@@ -230,8 +254,10 @@ class WinchSimNode(NamedParameterReasons, Node):
             return
         names = head.joint_names
         if names and self._joint not in names:
-            self._reject(f"winch profile rejected: unknown joint: joint_names {names} "
-                         f"do not contain {self._joint!r}")
+            self._reject(
+                f"winch profile rejected: unknown joint: joint_names {names} "
+                f"do not contain {self._joint!r}"
+            )
             return
         if head.points <= 1:
             self._stop(f"{'an empty' if not head.points else 'a one-point (hold)'} profile")
@@ -239,12 +265,14 @@ class WinchSimNode(NamedParameterReasons, Node):
         try:
             check_profile_size(head.points)
             # The reduced mass is the plan report's; 1 kg only serves the validation here.
-            profile = validate_profile(profile_from_serialized(head, 1.0, self._joint),
-                                       self._follower.params)
+            profile = validate_profile(
+                profile_from_serialized(head, 1.0, self._joint), self._follower.params
+            )
             if head.stamp_ns:
                 now = self._now_ns() / NS_PER_S
-                check_not_ended(head.stamp_ns / NS_PER_S, profile.duration, now,
-                                self.settings().time_scale)
+                check_not_ended(
+                    head.stamp_ns / NS_PER_S, profile.duration, now, self.settings().time_scale
+                )
                 check_not_started_late(head.stamp_ns / NS_PER_S, now)
         except ValueError as exc:  # ProfileRejected included
             self._reject(f"winch profile rejected: {exc}")
@@ -256,18 +284,23 @@ class WinchSimNode(NamedParameterReasons, Node):
     @guarded("plan report")
     def _on_report(self, data: bytes) -> None:
         if len(data) > MAX_REPORT_BYTES:
-            self._reject(f"plan report rejected: {len(data)} bytes, "
-                         f"more than the {MAX_REPORT_BYTES} taken")
+            self._reject(
+                f"plan report rejected: {len(data)} bytes, more than the {MAX_REPORT_BYTES} taken"
+            )
             return
         msg = deserialize_message(data, DiagnosticArray)
         ours = [s for s in msg.status if s.name == PLAN_STATUS_NAME]
         if not ours:
-            self._reject(f"plan report rejected: no DiagnosticStatus named {PLAN_STATUS_NAME!r} "
-                         f"(got {[s.name for s in msg.status]})")
+            self._reject(
+                f"plan report rejected: no DiagnosticStatus named {PLAN_STATUS_NAME!r} "
+                f"(got {[s.name for s in msg.status]})"
+            )
             return
         if ours[0].hardware_id != self._joint:
-            self._reject(f"plan report rejected: hardware_id {ours[0].hardware_id!r} "
-                         f"is not this winch's joint {self._joint!r}")
+            self._reject(
+                f"plan report rejected: hardware_id {ours[0].hardware_id!r} "
+                f"is not this winch's joint {self._joint!r}"
+            )
             return
         try:
             planned = PlannedValues.from_report(plan_report_values(msg))
@@ -282,14 +315,19 @@ class WinchSimNode(NamedParameterReasons, Node):
         """Start the pending profile when the latest report is its own (called under the lock)."""
         pending, planned = self._pending, self._planned
         if pending is None or planned is None:
-            got, waiting = (("plan report", "winch profile") if pending is None
-                            else ("winch profile", "plan report"))
+            got, waiting = (
+                ("plan report", "winch profile")
+                if pending is None
+                else ("winch profile", "plan report")
+            )
             self.get_logger().info(f"{got} accepted; waiting for its {waiting}")
             return
         stamp_ns, values = planned
         if stamp_ns != pending.stamp_ns:
-            reason = (f"plan report header.stamp {stamp_ns} ns does not match the winch profile's "
-                      f"{pending.stamp_ns} ns")
+            reason = (
+                f"plan report header.stamp {stamp_ns} ns does not match the winch profile's "
+                f"{pending.stamp_ns} ns"
+            )
         else:
             reason = values.mismatch(replace(pending.profile, reduced_mass=values.reduced_mass))
         if reason:
@@ -297,8 +335,10 @@ class WinchSimNode(NamedParameterReasons, Node):
             # report arrive separately). Reported once per pair, not at every later message.
             if self._reported_mismatch != (pending, planned):
                 self._reported_mismatch = (pending, planned)
-                self._reject(f"plan report {values.plan_id!r} and winch profile do not match: "
-                             f"{reason}", INPUT_MISMATCH)
+                self._reject(
+                    f"plan report {values.plan_id!r} and winch profile do not match: {reason}",
+                    INPUT_MISMATCH,
+                )
             return
         # Each report starts one flight: a re-plan's profile may arrive before its
         # report and must not start with the previous (possibly identical) plan's.
@@ -330,13 +370,16 @@ class WinchSimNode(NamedParameterReasons, Node):
             # An accepted profile clears the previous rejection (it is still in the log).
             self._last_rejection, self._input_status = "", INPUT_OK
             if replaced is not None:
-                self.get_logger().warning(f"plan {replaced.plan_id} replaced in flight: "
-                                          f"{summary_message(replaced)}")
+                self.get_logger().warning(
+                    f"plan {replaced.plan_id} replaced in flight: {summary_message(replaced)}"
+                )
                 self._publish_tracking(replaced)
             self._sim_clock = _Clock(start_ns, 0.0, self.settings().time_scale)
-        self.get_logger().info(f"plan {planned.plan_id}: ejected at v0={planned.v0:g} m/s, "
-                               f"theta0={planned.theta0:g} rad; "
-                               f"release in {pending.profile.duration:g} s")
+        self.get_logger().info(
+            f"plan {planned.plan_id}: ejected at v0={planned.v0:g} m/s, "
+            f"theta0={planned.theta0:g} rad; "
+            f"release in {pending.profile.duration:g} s"
+        )
         self._publish_tracking()
 
     def _stop(self, what: str) -> None:
@@ -358,8 +401,9 @@ class WinchSimNode(NamedParameterReasons, Node):
                 return
             status = self._follower.status
             try:
-                chunks = self._follower.advance_to(clock.sim_time(self._now_ns()),
-                                                   UPDATE_BUDGET * self._period)
+                chunks = self._follower.advance_to(
+                    clock.sim_time(self._now_ns()), UPDATE_BUDGET * self._period
+                )
             except NumericalFailure as exc:  # stop rather than take the node down
                 self.get_logger().error(f"simulation failed, stopping: {exc}")
                 self._follower.stop()
@@ -368,8 +412,15 @@ class WinchSimNode(NamedParameterReasons, Node):
         # One joint state per simulated update, so a lagging update still yields every sample.
         for chunk in chunks:
             stamp_ns = clock.clock_time_ns(float(chunk.times[-1]))
-            self._joint_pub.publish(to_joint_state(self._joint, stamp_ns, chunk.length[-1],
-                                                   chunk.length_rate[-1], chunk.tension[-1]))
+            self._joint_pub.publish(
+                to_joint_state(
+                    self._joint,
+                    stamp_ns,
+                    chunk.length[-1],
+                    chunk.length_rate[-1],
+                    chunk.tension[-1],
+                )
+            )
         if changed:
             report = self._follower.report()
             log = self.get_logger().info if report.release_executed else self.get_logger().warning
@@ -387,15 +438,20 @@ class WinchSimNode(NamedParameterReasons, Node):
     def _publish_tracking(self, report=None) -> None:
         with self._lock:
             report = self._follower.report() if report is None else report
-            values = dict(report.to_dict(), time_scale=self.settings().time_scale,
-                          last_rejection=self._last_rejection, input_status=self._input_status)
+            values = dict(
+                report.to_dict(),
+                time_scale=self.settings().time_scale,
+                last_rejection=self._last_rejection,
+                input_status=self._input_status,
+            )
             if self._sim_clock is not None:
                 values["ejection_stamp_ns"] = self._sim_clock.clock_ns
         message = summary_message(report)
         if values["last_rejection"]:
             message = f"{message}; last input {values['input_status']}: {values['last_rejection']}"
-        self._tracking_pub.publish(to_diagnostic_array(values, self._joint, self._now_ns(),
-                                                       message))
+        self._tracking_pub.publish(
+            to_diagnostic_array(values, self._joint, self._now_ns(), message)
+        )
 
 
 def main(args=None):

@@ -24,7 +24,7 @@ def split(z):
 
 
 def to_z(theta0: float, switch_times, t_final: float) -> np.ndarray:
-    """z of a plan given in physical units: theta0 (rad), switching times (s), T_f (s)."""
+    """Z of a plan given in physical units: theta0 (rad), switching times (s), T_f (s)."""
     return np.r_[float(theta0), np.asarray(switch_times, dtype=float) / float(t_final)]
 
 

@@ -18,7 +18,14 @@ from typing import Callable
 import numpy as np
 
 from ..problem import LoftingProblem
-from .decision import MIN_ARC_FRACTION, arc_fractions, degenerate, ordering_ok, project_order, project_rows
+from .decision import (
+    MIN_ARC_FRACTION,
+    arc_fractions,
+    degenerate,
+    ordering_ok,
+    project_order,
+    project_rows,
+)
 from .model import PlanModel, needs_extremes, side_conditions, violations
 
 STEP_THETA = 1e-4
@@ -91,7 +98,8 @@ def _gradient_stencil(z, scale: float = 1.0):
 @functools.lru_cache(maxsize=None)
 def _hessian_pattern(n: int):
     """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the four corners of each
-    pair i < j) as an (m, n) array, and the pairs as index arrays (i, j)."""
+    pair i < j) as an (m, n) array, and the pairs as index arrays (i, j).
+    """
     eye = np.eye(n)
     i, j = np.triu_indices(n, 1)
     corners = [eye[i] + eye[j], eye[i] - eye[j], -eye[i] + eye[j], -eye[i] - eye[j]]
@@ -112,13 +120,13 @@ def _derivatives(values, n, h, pairs):
     ``values`` (..., m) and the steps ``h`` (..., n) may carry leading batch axes
     (one stencil per start); the outputs then have them too: (..., n) and (..., n, n).
     """
-    f0, fp, fm = values[..., :1], values[..., 1:n + 1], values[..., n + 1:2 * n + 1]
+    f0, fp, fm = values[..., :1], values[..., 1 : n + 1], values[..., n + 1 : 2 * n + 1]
     grad = (fp - fm) / (2.0 * h)
     hess = np.zeros(values.shape[:-1] + (n, n))
     diagonal = np.arange(n)
     hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
     i, j = pairs
-    corners = values[..., 2 * n + 1:].reshape(values.shape[:-1] + (-1, 4))
+    corners = values[..., 2 * n + 1 :].reshape(values.shape[:-1] + (-1, 4))
     mixed = corners @ np.array([1.0, -1.0, -1.0, 1.0]) / (4.0 * h[..., i] * h[..., j])
     hess[..., i, j] = mixed
     hess[..., j, i] = mixed
@@ -170,31 +178,34 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     sign * Delta E come back as a fifth output.
     """
     k, n = z_batch.shape
-    h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(n)
+    h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(
+        n
+    )
     if getattr(model, "exact_gradient", False):
         return _gradient_stencil_derivatives(model, sign, z_batch, h, points)
     pattern, pairs = _hessian_pattern(n)
     pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
     extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
     values = sign * model.energy_gain(np.vstack([pts, extra]))
-    f = values[:pts.shape[0]].reshape(k, -1)
+    f = values[: pts.shape[0]].reshape(k, -1)
     grads, hessians = _derivatives(f, n, h, pairs)
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
     result = (f[:, 0], grads, hessians, peak)
-    return result if points is None else result + (values[pts.shape[0]:],)
+    return result if points is None else result + (values[pts.shape[0] :],)
 
 
 def _gradient_stencil_derivatives(model: PlanModel, sign: float, z_batch, h, points=None):
     """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``): the gradient at each
     row, the Hessian by central differences of the gradients at z +/- h_j e_j (2n + 1 plans per row
     instead of the 2n^2 + 1 of the value stencil), symmetrised; ``peak`` compares the value with the 2n
-    neighbours."""
+    neighbours.
+    """
     k, n = z_batch.shape
     offsets = np.vstack([np.zeros((1, n)), np.eye(n), -np.eye(n)])
     pts = (z_batch[:, None, :] + offsets[None, :, :] * h[:, None, :]).reshape(-1, n)
     values, grads = model.energy_gradient(pts)
     f, g = sign * values.reshape(k, 2 * n + 1), sign * grads.reshape(k, 2 * n + 1, n)
-    hess = np.swapaxes((g[:, 1:n + 1] - g[:, n + 1:]) / (2.0 * h[:, :, None]), 1, 2)
+    hess = np.swapaxes((g[:, 1 : n + 1] - g[:, n + 1 :]) / (2.0 * h[:, :, None]), 1, 2)
     hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
     peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
     result = (f[:, 0], g[:, 0], hess, peak)
@@ -252,7 +263,17 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
             # The quadratic model's predicted gain is below the rounding of Delta E:
             # the finite-difference gradient is noise, further steps cannot gain.
             if 0.5 * abs(float(grads[i] @ steps[i])) <= ROUNDING_GAIN * (abs(f0[i]) + 1.0):
-                _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "predicted gain below rounding")
+                _stop_at_noise(
+                    i,
+                    f0,
+                    grads,
+                    peak,
+                    active,
+                    success,
+                    corner,
+                    message,
+                    "predicted gain below rounding",
+                )
                 del steps[i]
         idx = np.array(sorted(steps), dtype=int)
         if idx.size == 0:
@@ -262,7 +283,9 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
         # The first backtracking lengths ride along with the full step's stencil, so a
         # rejected step needs no extra evaluation unless all of them fail too.
         lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
-        shorter = project_rows((z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
+        shorter = project_rows(
+            (z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n)
+        )
         ft, gt, ht, pt, f_short = stencil_derivatives(model, sign, trials, scales[idx], shorter)
         f_short = f_short.reshape(len(idx), lengths.size)
         shorter = shorter.reshape(len(idx), lengths.size, n)
@@ -278,7 +301,11 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
             else:
                 scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
                 radius[i] = max(0.25 * radius[i], 1e-6)
-                ok = [q for q in range(lengths.size) if _armijo(f_short[j, q], f0[i], grads[i], shorter[j, q] - z[i])]
+                ok = [
+                    q
+                    for q in range(lengths.size)
+                    if _armijo(f_short[j, q], f0[i], grads[i], shorter[j, q] - z[i])
+                ]
                 if ok:
                     _accept(z, i, shorter[j, ok[0]], active, success, message)
                     moved.append(i)
@@ -292,12 +319,20 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
             # the longest step with sufficient ascent wins.
             lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
             step_rows = np.array([steps[i] for i in pending])
-            trials = project_rows((z[pending, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n))
+            trials = project_rows(
+                (z[pending, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(
+                    -1, n
+                )
+            )
             ft = (sign * model.energy_gain(trials)).reshape(len(pending), -1)
             trials = trials.reshape(len(pending), lengths.size, n)
             still = []
             for j, i in enumerate(pending):
-                ok = [q for q in range(lengths.size) if _armijo(ft[j, q], f0[i], grads[i], trials[j, q] - z[i])]
+                ok = [
+                    q
+                    for q in range(lengths.size)
+                    if _armijo(ft[j, q], f0[i], grads[i], trials[j, q] - z[i])
+                ]
                 if ok:
                     _accept(z, i, trials[j, ok[0]], active, success, message)
                     moved.append(i)
@@ -305,15 +340,33 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
                     still.append(i)
             pending = still
         for i in pending:
-            _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "line search failed")
+            _stop_at_noise(
+                i, f0, grads, peak, active, success, corner, message, "line search failed"
+            )
         if moved:
             fm, gm, hm, pm = stencil_derivatives(model, sign, z[moved], scales[moved])
             for j, i in enumerate(moved):
                 f0[i], grads[i], hessians[i], peak[i] = fm[j], gm[j], hm[j], pm[j]
     for i in np.flatnonzero(active):
-        _stop_at_noise(i, f0, grads, peak, active, success, corner, message, "maximum iterations reached")
-    return [LocalResult(z[i], sign * f0[i], grads[i], hessians[i], int(nit[i]), bool(success[i]), message[i], {},
-                    np.zeros((0, n)), float(scales[i]), bool(corner[i])) for i in range(k)]
+        _stop_at_noise(
+            i, f0, grads, peak, active, success, corner, message, "maximum iterations reached"
+        )
+    return [
+        LocalResult(
+            z[i],
+            sign * f0[i],
+            grads[i],
+            hessians[i],
+            int(nit[i]),
+            bool(success[i]),
+            message[i],
+            {},
+            np.zeros((0, n)),
+            float(scales[i]),
+            bool(corner[i]),
+        )
+        for i in range(k)
+    ]
 
 
 def _stop_at_noise(i, f0, grads, peak, active, success, corner, message, why):
@@ -338,7 +391,10 @@ def _stop_at_noise(i, f0, grads, peak, active, success, corner, message, why):
 
 def _armijo(f_trial, f_old, grad, step) -> bool:
     """Sufficient ascent, with an allowance for rounding in Delta E."""
-    return bool(np.isfinite(f_trial) and f_trial >= f_old + 1e-4 * float(grad @ step) - 1e-12 * (abs(f_old) + 1.0))
+    return bool(
+        np.isfinite(f_trial)
+        and f_trial >= f_old + 1e-4 * float(grad @ step) - 1e-12 * (abs(f_old) + 1.0)
+    )
 
 
 def _accept(z, i, trial, active, success, message):
@@ -364,9 +420,16 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
             pts, h = _gradient_stencil(np.asarray(z, dtype=float))
             m = model.metrics(pts, need_all=extremes)
             f = -sign * m["delta_e"]
-            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(len(conditions), pts.shape[0])
+            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(
+                len(conditions), pts.shape[0]
+            )
             cache.clear()
-            cache[key] = (f[0], _central(f, n, h), cons[:, 0], np.array([_central(c, n, h) for c in cons]))
+            cache[key] = (
+                f[0],
+                _central(f, n, h),
+                cons[:, 0],
+                np.array([_central(c, n, h) for c in cons]),
+            )
         return cache[key]
 
     # SLSQP starts its quasi-Newton model from the identity: work in y = d * z
@@ -383,15 +446,29 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
         # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python calls
         # cost far more than the evaluations themselves.
-        constraints = [{"type": "ineq",
-                        "fun": lambda y: np.r_[_order_values(y / d), evaluate_at(y / d)[2][ineq]],
-                        "jac": lambda y: np.vstack([_order_jac(n), evaluate_at(y / d)[3][ineq]]) / d}]
+        constraints = [
+            {
+                "type": "ineq",
+                "fun": lambda y: np.r_[_order_values(y / d), evaluate_at(y / d)[2][ineq]],
+                "jac": lambda y: np.vstack([_order_jac(n), evaluate_at(y / d)[3][ineq]]) / d,
+            }
+        ]
         if eq.size:
-            constraints.append({"type": "eq", "fun": lambda y: evaluate_at(y / d)[2][eq],
-                                "jac": lambda y: evaluate_at(y / d)[3][eq] / d})
-        res = minimize(lambda y: evaluate_at(y / d)[0] / scale, z * d,
-                       jac=lambda y: evaluate_at(y / d)[1] / scale / d, method="SLSQP", constraints=constraints,
-                       options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14})
+            constraints.append(
+                {
+                    "type": "eq",
+                    "fun": lambda y: evaluate_at(y / d)[2][eq],
+                    "jac": lambda y: evaluate_at(y / d)[3][eq] / d,
+                }
+            )
+        res = minimize(
+            lambda y: evaluate_at(y / d)[0] / scale,
+            z * d,
+            jac=lambda y: evaluate_at(y / d)[1] / scale / d,
+            method="SLSQP",
+            constraints=constraints,
+            options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
+        )
         moved = np.abs(res.x / d - z).max()
         z, nit = res.x / d, nit + int(res.nit)
         if res.success and moved < 1e-9:
@@ -406,13 +483,24 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     order_active = np.flatnonzero(order <= 1e-9)
     jac_active = np.vstack([cjac[active].reshape(-1, n), _order_jac(n)[order_active]])
     hess, grad_l = _lagrangian_hessian(model, sign, z, conditions, active, -grad, jac_active)
-    return LocalResult(z, -sign * f0, grad_l, hess, int(res.nit), bool(res.success), str(res.message), violation,
-                       jac_active, solver="slsqp")
+    return LocalResult(
+        z,
+        -sign * f0,
+        grad_l,
+        hess,
+        int(res.nit),
+        bool(res.success),
+        str(res.message),
+        violation,
+        jac_active,
+        solver="slsqp",
+    )
 
 
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
     """F = sign * Delta E and every constraint (side conditions, then arc order) with
-    gradients and Hessians, from one batched evaluation of the Hessian stencil."""
+    gradients and Hessians, from one batched evaluation of the Hessian stencil.
+    """
     n = z.size
     pts, h, pairs = _hessian_stencil(z, scale)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
@@ -429,7 +517,9 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     return f, g, hess, np.array(values), np.array(grads), np.array(hessians)
 
 
-def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITERATIONS) -> LocalResult:
+def _sqp(
+    model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_ITERATIONS
+) -> LocalResult:
     """Maximise sign * Delta E under the side conditions by active-set Lagrange-Newton steps.
 
     Exact (finite-difference) Hessians of the objective and of every constraint
@@ -471,7 +561,9 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
         lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
         trials = project_rows(z + lengths[:, None] * step)
         mt = model.metrics(trials, need_all=needs_extremes(conditions))
-        ct = np.column_stack([cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)])
+        ct = np.column_stack(
+            [cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)]
+        )
         merits = sign * mt["delta_e"] - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
@@ -497,23 +589,38 @@ def _sqp(model: PlanModel, sign: float, z0, conditions, max_iter: int = SQP_MAX_
             success, message = violation <= 1e-8, "step below tolerance"
             break
     names = [cd.label for cd in conditions] + [f"arc {i} length" for i in range(n)]
-    violation = violations(conditions, c[:len(conditions)])
+    violation = violations(conditions, c[: len(conditions)])
     lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
     grad_l = g + a[working].T @ lam[working]
     multipliers = {names[i]: float(lam[i]) for i in np.flatnonzero(working)}
-    return LocalResult(z, sign * f, grad_l, lagrangian_hess, nit, success, message, violation, a[working],
-                       solver="sqp", multipliers=multipliers)
+    return LocalResult(
+        z,
+        sign * f,
+        grad_l,
+        lagrangian_hess,
+        nit,
+        success,
+        message,
+        violation,
+        a[working],
+        solver="sqp",
+        multipliers=multipliers,
+    )
 
 
 def _passes_orbiter(model: PlanModel, z) -> bool:
     """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
     m = model.metrics(np.asarray(z)[None], need_all=True)
-    return bool(m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0]))
+    return bool(
+        m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0])
+    )
 
 
 def _violation(c, is_eq):
     """l1 violation of constraint values c (..., k) (equalities where ``is_eq``), per leading row."""
-    return np.sum(np.abs(c[..., is_eq]), axis=-1) + np.sum(np.maximum(-c[..., ~is_eq], 0.0), axis=-1)
+    return np.sum(np.abs(c[..., is_eq]), axis=-1) + np.sum(
+        np.maximum(-c[..., ~is_eq], 0.0), axis=-1
+    )
 
 
 def _kkt_step(g, hess, a, c):
@@ -544,7 +651,7 @@ def _kkt_step(g, hess, a, c):
 
 
 def _central(values, n, h):
-    return (values[1:n + 1] - values[n + 1:2 * n + 1]) / (2.0 * h)
+    return (values[1 : n + 1] - values[n + 1 : 2 * n + 1]) / (2.0 * h)
 
 
 def _order_values(z):
@@ -566,7 +673,9 @@ def _order_jac(n):
     return jac
 
 
-def _lagrangian_hessian(model: PlanModel, sign: float, z, conditions, active, grad_obj, jac_active):
+def _lagrangian_hessian(
+    model: PlanModel, sign: float, z, conditions, active, grad_obj, jac_active
+):
     """Gradient and Hessian of the Lagrangian of sign * Delta E (multipliers by least squares).
 
     Returns the Lagrangian's gradient and its full Hessian in z; the certificate
@@ -595,7 +704,11 @@ def physical_derivatives(result: LocalResult, t_final: float):
     d = np.r_[1.0, np.full(n - 1, 1.0 / t_final)]
     grad = result.grad * d
     hess = result.hess * np.outer(d, d)
-    jac = result.active_jacobian / d if result.active_jacobian is not None and result.active_jacobian.size else None
+    jac = (
+        result.active_jacobian / d
+        if result.active_jacobian is not None and result.active_jacobian.size
+        else None
+    )
     if jac is not None:
         _, sv, vt = np.linalg.svd(jac)
         rank = int(np.sum(sv > 1e-10 * sv.max()))
@@ -610,8 +723,13 @@ def _is_local_max(eig, value) -> bool:
     return bool(eig.size == 0 or np.all(eig < -1e-9 * (abs(value) + 1.0)))
 
 
-def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
-           spent: Callable[[], bool] = None) -> LocalResult:
+def refine(
+    model: PlanModel,
+    problem: LoftingProblem,
+    z0,
+    sqp_starts: int = 2,
+    spent: Callable[[], bool] = None,
+) -> LocalResult:
     """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
 
     Batched Newton from every start first. Without side conditions that is the answer
@@ -623,6 +741,7 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
     with SLSQP as a fallback when none ends feasible. ``spent`` (optional) is polled before
     each constrained run after the first: once it returns True no further run starts.
     """
+
     def may_run(results) -> bool:
         return not (spent is not None and len(results) > len(free) and spent())
 
@@ -635,13 +754,18 @@ def refine(model: PlanModel, problem: LoftingProblem, z0, sqp_starts: int = 2,
             return ranked[0]
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
-        return best_of(problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]])
+        return best_of(
+            problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]]
+        )
     free = with_violations(model, conditions, free)
     ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
     # A feasible Newton optimum settles it only when no infeasible one is worth more: otherwise the
     # best feasible plan may lie on the boundary next to that better one.
-    outside = [r.z for r in sorted(free, key=lambda r: problem.sign * r.value, reverse=True)
-               if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value][:sqp_starts]
+    outside = [
+        r.z
+        for r in sorted(free, key=lambda r: problem.sign * r.value, reverse=True)
+        if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value
+    ][:sqp_starts]
     if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
@@ -686,12 +810,15 @@ def with_violations(model: PlanModel, conditions, results) -> list:
 
 def verified(problem: LoftingProblem, result: LocalResult) -> bool:
     """Reduced Hessian negative definite, or a corner maximum checked on the stencil."""
-    return result.corner or _is_local_max(physical_derivatives(result, problem.t_final)[1], result.value)
+    return result.corner or _is_local_max(
+        physical_derivatives(result, problem.t_final)[1], result.value
+    )
 
 
 def rank(problem: LoftingProblem, result: LocalResult) -> tuple:
     """Feasible first, then the larger sign * Delta E, then converged: a feasible plan worth more is a
-    better plan whatever the optimality evidence says (that is reported, not ranked)."""
+    better plan whatever the optimality evidence says (that is reported, not ranked).
+    """
     return (feasible(result), problem.sign * result.value, acceptable(result))
 
 
@@ -713,5 +840,6 @@ def acceptable(result: LocalResult) -> bool:
 
 
 def feasible(result: LocalResult) -> bool:
-    return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(result.z)
-
+    return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(
+        result.z
+    )

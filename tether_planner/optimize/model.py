@@ -50,11 +50,18 @@ class PlanModel:
         self._count(theta0.size)
         hill = p.model == "hill"
         if need_all:
-            return (hill_plan_metrics if hill else plan_metrics)(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
-        release = (hill_release_states if hill else release_states)(theta0, u * t_f, p.v0, p.tau_max, t_f,
-                                                                     self.orbit.omega)
-        return {"release_state": release, "delta_e": delta_e(release, self.orbit),
-                "release_cable_rate": cable_rate(release), "release_separation": separation(release)}
+            return (hill_plan_metrics if hill else plan_metrics)(
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit
+            )
+        release = (hill_release_states if hill else release_states)(
+            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
+        )
+        return {
+            "release_state": release,
+            "delta_e": delta_e(release, self.orbit),
+            "release_cable_rate": cable_rate(release),
+            "release_separation": separation(release),
+        }
 
     def energy_gain(self, z):
         """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
@@ -63,13 +70,15 @@ class PlanModel:
             return self.metrics(z, need_all=False)["delta_e"]
         theta0, u = split(z)
         self._count(theta0.size)
-        return delta_e(release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit)
-
+        return delta_e(
+            release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit
+        )
 
     @property
     def exact_gradient(self) -> bool:
         """True when :meth:`energy_gradient` is available: the Hill model, whose tension arcs integrate
-        their variational equations (the paper model's gradient is taken by finite differences)."""
+        their variational equations (the paper model's gradient is taken by finite differences).
+        """
         return self.problem.model == "hill"
 
     def energy_gradient(self, z):
@@ -84,7 +93,9 @@ class PlanModel:
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
-        sensitivity = hill_release_sensitivity(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        sensitivity = hill_release_sensitivity(
+            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
+        )
         release = sensitivity.release_state
         grad = np.einsum("mi,mij->mj", delta_e_gradient(release, self.orbit), sensitivity.jacobian)
         grad[:, 1:] *= t_f
@@ -116,10 +127,15 @@ class Condition:
         return self.name if self.arc is None else f"{self.name} (arc {self.arc})"
 
 
-def _per_arc(name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False) -> list:
+def _per_arc(
+    name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False
+) -> list:
     """One condition per arc (per tension arc when ``tension_only``): value(m, i) >= 0 for arc i."""
-    return [Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
-            for i in range(2 * n_arcs) if i % 2 or not tension_only]
+    return [
+        Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
+        for i in range(2 * n_arcs)
+        if i % 2 or not tension_only
+    ]
 
 
 def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
@@ -127,25 +143,50 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
     s = problem.side
     out = []
     if s.zero_release_cable_rate:
-        out.append(Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0))
+        out.append(
+            Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0)
+        )
     if s.release_tangent:
         out.append(Condition("release_tangent", "eq", lambda m: m["release_state"][:, 2], 1.0))
     if s.min_release_separation > 0:
-        out.append(Condition("min_release_separation", "ineq",
-                             lambda m: m["release_separation"] - s.min_release_separation, s.min_release_separation))
+        out.append(
+            Condition(
+                "min_release_separation",
+                "ineq",
+                lambda m: m["release_separation"] - s.min_release_separation,
+                s.min_release_separation,
+            )
+        )
     if s.max_tether_length > 0:
-        out += _per_arc("max_tether_length", n_arcs, lambda m, i: s.max_tether_length - m["arc_max_separation"][:, i],
-                        s.max_tether_length)
+        out += _per_arc(
+            "max_tether_length",
+            n_arcs,
+            lambda m, i: s.max_tether_length - m["arc_max_separation"][:, i],
+            s.max_tether_length,
+        )
     if s.max_reel_speed > 0:
-        out += _per_arc("max_reel_speed", n_arcs, lambda m, i: s.max_reel_speed - m["arc_max_reel_in_speed"][:, i],
-                        s.max_reel_speed, tension_only=True)
+        out += _per_arc(
+            "max_reel_speed",
+            n_arcs,
+            lambda m, i: s.max_reel_speed - m["arc_max_reel_in_speed"][:, i],
+            s.max_reel_speed,
+            tension_only=True,
+        )
     if s.min_tension_separation > 0:
-        out += _per_arc("min_tension_separation", n_arcs,
-                        lambda m, i: m["arc_min_separation"][:, i] - s.min_tension_separation,
-                        s.min_tension_separation, tension_only=True)
+        out += _per_arc(
+            "min_tension_separation",
+            n_arcs,
+            lambda m, i: m["arc_min_separation"][:, i] - s.min_tension_separation,
+            s.min_tension_separation,
+            tension_only=True,
+        )
     if s.keep_out_radius > 0:
-        out += _per_arc("keep_out_radius", n_arcs, lambda m, i: m["arc_min_separation"][:, i] - s.keep_out_radius,
-                        s.keep_out_radius)
+        out += _per_arc(
+            "keep_out_radius",
+            n_arcs,
+            lambda m, i: m["arc_min_separation"][:, i] - s.keep_out_radius,
+            s.keep_out_radius,
+        )
     return tuple(out)
 
 

@@ -23,9 +23,21 @@ from ..problem import MAX_TENSION_ARCS, LoftingProblem
 from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
-from .local import (ACTIVE_TOLERANCE, CONSTRAINT_TOLERANCE, KKT_GRADIENT_TOLERANCE, LocalResult, acceptable,
-                    best_of, feasible, near_pass_distance, physical_derivatives, rank, refine, verified,
-                    with_violations)
+from .local import (
+    ACTIVE_TOLERANCE,
+    CONSTRAINT_TOLERANCE,
+    KKT_GRADIENT_TOLERANCE,
+    LocalResult,
+    acceptable,
+    best_of,
+    feasible,
+    near_pass_distance,
+    physical_derivatives,
+    rank,
+    refine,
+    verified,
+    with_violations,
+)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
 
@@ -35,12 +47,22 @@ def certify(problem: LoftingProblem, z, metrics) -> dict:
 
     ``metrics`` are the batched metrics of z (``plan_metrics`` keys, leading axis of length 1).
     """
-    active = any(float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
-                 for c in side_conditions(problem, len(z) // 2))
+    active = any(
+        float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
+        for c in side_conditions(problem, len(z) // 2)
+    )
     try:
-        return pmp.certificate(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]), v0=problem.v0,
-                               tau_max=problem.tau_max, t_final=problem.t_final, orbit=problem.orbit,
-                               model=problem.model, sign=problem.sign, side_conditions_active=active)
+        return pmp.certificate(
+            float(z[0]),
+            tuple(float(u) * problem.t_final for u in z[1:]),
+            v0=problem.v0,
+            tau_max=problem.tau_max,
+            t_final=problem.t_final,
+            orbit=problem.orbit,
+            model=problem.model,
+            sign=problem.sign,
+            side_conditions_active=active,
+        )
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as uncertified.
         return {"pmp_certified": False, "pmp_error": str(exc)}
@@ -57,73 +79,117 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
     """
     conditions = side_conditions(problem, result.z.size // 2)
     multipliers = result.multipliers or {}
-    active = [c for c in conditions if c.kind == "eq" or c.label in multipliers
-              or float(np.ravel(c.value(metrics))[0]) <= CONSTRAINT_TOLERANCE * c.scale]
+    active = [
+        c
+        for c in conditions
+        if c.kind == "eq"
+        or c.label in multipliers
+        or float(np.ravel(c.value(metrics))[0]) <= CONSTRAINT_TOLERANCE * c.scale
+    ]
     kinds = {c.label: c.kind for c in conditions}
-    signs = all(mu >= -1e-6 * (abs(result.value) + 1.0) for label, mu in multipliers.items()
-                if kinds.get(label, "ineq") == "ineq")
+    signs = all(
+        mu >= -1e-6 * (abs(result.value) + 1.0)
+        for label, mu in multipliers.items()
+        if kinds.get(label, "ineq") == "ineq"
+    )
     grad = float(np.linalg.norm(result.grad))
-    return {"kkt_active_conditions": sorted({c.name for c in active}),
-            "kkt_multipliers": {label: float(mu) for label, mu in multipliers.items()},
-            "kkt_projected_gradient": grad,
-            "kkt_satisfied": bool(signs and grad <= KKT_GRADIENT_TOLERANCE * (abs(result.value) + 1.0))}
+    return {
+        "kkt_active_conditions": sorted({c.name for c in active}),
+        "kkt_multipliers": {label: float(mu) for label, mu in multipliers.items()},
+        "kkt_projected_gradient": grad,
+        "kkt_satisfied": bool(
+            signs and grad <= KKT_GRADIENT_TOLERANCE * (abs(result.value) + 1.0)
+        ),
+    }
 
 
 def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome) -> dict:
     """What ``structures_tried`` reports of one structure: value, feasibility, convergence, certificate
-    and what the winch must do for it."""
+    and what the winch must do for it.
+    """
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
-    return {"tension_arcs": outcome.tension_arcs, "tension_arcs_in_use": drop_collapsed_arcs(r.z).size // 2,
-            "delta_e_j_kg": float(r.value),
-            "feasible": feasible(r), "converged": acceptable(r),
-            "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
-            "max_tether_length_m": float(m["max_tether_length"][0]),
-            "max_reel_in_speed_m_s": float(np.maximum(m["max_reel_in_speed"][0], 0.0)),
-            "solve_time_s": float(outcome.solve_time)}
+    return {
+        "tension_arcs": outcome.tension_arcs,
+        "tension_arcs_in_use": drop_collapsed_arcs(r.z).size // 2,
+        "delta_e_j_kg": float(r.value),
+        "feasible": feasible(r),
+        "converged": acceptable(r),
+        "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
+        "max_tether_length_m": float(m["max_tether_length"][0]),
+        "max_reel_in_speed_m_s": float(np.maximum(m["max_reel_in_speed"][0], 0.0)),
+        "solve_time_s": float(outcome.solve_time),
+    }
 
 
-def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_arcs: int, note: str,
-              tried, t0: float) -> PlanSolution:
+def _assemble(
+    problem: LoftingProblem,
+    result: LocalResult,
+    model: PlanModel,
+    n_arcs: int,
+    note: str,
+    tried,
+    t0: float,
+) -> PlanSolution:
     t_f = problem.t_final
     theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
     switch = tuple(float(u * t_f) for u in result.z[1:])
     metrics = model.metrics(result.z[None], need_all=True)
     m = {k: v[0] for k, v in metrics.items()}
-    evaluation = build_evaluation(theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m)
+    evaluation = build_evaluation(
+        theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m
+    )
     grad_norm, eig = physical_derivatives(result, t_f)
     violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
     is_feasible = not violated and ordering_ok(result.z)
     kind = "maximum" if problem.objective == "loft" else "minimum"
-    near_pass = evaluation.min_separation_under_tension < near_pass_distance(evaluation.max_tether_length)
+    near_pass = evaluation.min_separation_under_tension < near_pass_distance(
+        evaluation.max_tether_length
+    )
     local = verified(problem, result) and (result.corner or not near_pass)
     kkt = kkt_evidence(problem, result, metrics)
     verdict = f"verified local {kind}" if local else f"not a verified local {kind}"
     if kkt["kkt_active_conditions"]:
-        verdict += (f" under the active {', '.join(kkt['kkt_active_conditions'])} "
-                    f"(KKT {'satisfied' if kkt['kkt_satisfied'] else 'not satisfied'})")
+        verdict += (
+            f" under the active {', '.join(kkt['kkt_active_conditions'])} "
+            f"(KKT {'satisfied' if kkt['kkt_satisfied'] else 'not satisfied'})"
+        )
     if near_pass and result.corner:
-        verdict += (f" by its neighbours: a corner where the payload passes "
-                    f"{evaluation.min_separation_under_tension:.3g} m from the orbiter")
+        verdict += (
+            f" by its neighbours: a corner where the payload passes "
+            f"{evaluation.min_separation_under_tension:.3g} m from the orbiter"
+        )
     elif near_pass:
-        verdict += (f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
-                    "Delta E is not smooth there; keep_out_radius avoids it)")
+        verdict += (
+            f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
+            "Delta E is not smooth there; keep_out_radius avoids it)"
+        )
     # A feasible plan is a plan the winch can fly: it is returned whatever the local solver's
     # convergence, as FEASIBLE when that did not converge (so status and 'converged' agree).
     if not is_feasible:
         status = PlanStatus.INFEASIBLE
-        message = "infeasible: " + ", ".join(
-            f"{name} violated by {result.violation[name]:.3g} of its limit" for name in violated) if violated \
+        message = (
+            "infeasible: "
+            + ", ".join(
+                f"{name} violated by {result.violation[name]:.3g} of its limit"
+                for name in violated
+            )
+            if violated
             else "infeasible: switching times out of order"
+        )
         message += f" ({note})"
     elif degenerate(result.z):
         status = PlanStatus.FEASIBLE
-        message = (f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
-                   f"length (a structure with fewer arcs does about as well) ({note}); {verdict}")
+        message = (
+            f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
+            f"length (a structure with fewer arcs does about as well) ({note}); {verdict}"
+        )
     elif not result.success:
         status = PlanStatus.FEASIBLE
-        message = (f"feasible, not converged ({result.message}): the best plan found, without a converged "
-                   f"local solver's evidence ({note}); {verdict}")
+        message = (
+            f"feasible, not converged ({result.message}): the best plan found, without a converged "
+            f"local solver's evidence ({note}); {verdict}"
+        )
     else:
         status = PlanStatus.OK
         message = f"converged ({note}); {verdict}"
@@ -131,13 +197,23 @@ def _assemble(problem: LoftingProblem, result: LocalResult, model: PlanModel, n_
     return PlanSolution(
         # A collapsed arc is no convergence in this structure, whatever the solver said (status and
         # 'converged' agree).
-        evaluation=evaluation, objective=problem.objective, success=bool(result.success) and status != PlanStatus.FEASIBLE,
+        evaluation=evaluation,
+        objective=problem.objective,
+        success=bool(result.success) and status != PlanStatus.FEASIBLE,
         feasible=is_feasible,
-        status=status, message=message, violated=violated, nit=result.nit, nfev=model.nfev,
-        gradient_norm=grad_norm, hessian_eigenvalues=tuple(problem.sign * float(e) for e in eig),
+        status=status,
+        message=message,
+        violated=violated,
+        nit=result.nit,
+        nfev=model.nfev,
+        gradient_norm=grad_norm,
+        hessian_eigenvalues=tuple(problem.sign * float(e) for e in eig),
         local_optimum=local,
-        solve_time=time.perf_counter() - t0, tension_arcs=n_arcs, structures_tried=tuple(tried),
-        certificate=certificate, extra=model_validity(evaluation),
+        solve_time=time.perf_counter() - t0,
+        tension_arcs=n_arcs,
+        structures_tried=tuple(tried),
+        certificate=certificate,
+        extra=model_validity(evaluation),
     )
 
 
@@ -170,9 +246,16 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
 def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str) -> PlanSolution:
     # No evaluation: the search has no plan to report, and the Eq. 29 start's numbers
     # would read as a plan to fly.
-    return PlanSolution(evaluation=None, objective=problem.objective, success=False, feasible=False,
-                        status=PlanStatus.NOT_CONVERGED, message=message, nfev=model.nfev,
-                        solve_time=time.perf_counter() - t0)
+    return PlanSolution(
+        evaluation=None,
+        objective=problem.objective,
+        success=False,
+        feasible=False,
+        status=PlanStatus.NOT_CONVERGED,
+        message=message,
+        nfev=model.nfev,
+        solve_time=time.perf_counter() - t0,
+    )
 
 
 STRUCTURE_TIE = 1e-6
@@ -184,8 +267,11 @@ def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutco
     """The outcome with the fewest tension arcs among those as good as the best (feasible first)."""
     best = best_of(problem, [o.result for o in outcomes])
     floor = problem.sign * best.value - STRUCTURE_TIE * (abs(best.value) + 1.0)
-    return next(o for o in outcomes
-                if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor)
+    return next(
+        o
+        for o in outcomes
+        if feasible(o.result) == feasible(best) and problem.sign * o.result.value >= floor
+    )
 
 
 def _flyable(result: LocalResult) -> bool:
@@ -200,12 +286,16 @@ def _flyable(result: LocalResult) -> bool:
 
 def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
     """The best flyable plan over the structures (fewest arcs among equals, a converged one among
-    near-equals), whatever its optimality evidence says: that is reported, not ranked."""
-    return _fewest_arcs_among_best(problem, [o for o in outcomes if _flyable(o.result)] or outcomes)
+    near-equals), whatever its optimality evidence says: that is reported, not ranked.
+    """
+    return _fewest_arcs_among_best(
+        problem, [o for o in outcomes if _flyable(o.result)] or outcomes
+    )
 
 
-def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome,
-                            budget: Budget) -> StructureOutcome:
+def _without_collapsed_arcs(
+    problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome, budget: Budget
+) -> StructureOutcome:
     """The best plan with an arc collapsed to the minimum length, re-solved without that arc.
 
     Such a plan is a plan with fewer arcs (up to the collapsed arc's few tenths of a second);
@@ -219,8 +309,12 @@ def _without_collapsed_arcs(problem: LoftingProblem, model: PlanModel, outcome: 
     result = refine(model, problem, z, spent=budget.spent)
     if best_of(problem, [outcome.result, result]) is not result:
         return outcome
-    return StructureOutcome(z.size // 2, result, outcome.note + "; its collapsed arcs removed",
-                            outcome.solve_time + time.perf_counter() - t0)
+    return StructureOutcome(
+        z.size // 2,
+        result,
+        outcome.note + "; its collapsed arcs removed",
+        outcome.solve_time + time.perf_counter() - t0,
+    )
 
 
 HILL_NOT_DONE = "Hill refinement not done"
@@ -234,7 +328,8 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
     """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
     choice, then each structure's best plan from the best (feasible first, then Delta E in the paper model)
     down, with arcs collapsed to the minimum length removed (such a plan belongs to the structure with fewer
-    arcs), distinct rows only."""
+    arcs), distinct rows only.
+    """
     starts = {}
     ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
     for z in [chosen.result.z] + [o.result.z for o in ranked]:
@@ -245,8 +340,9 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
     return starts
 
 
-def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes,
-                     budget: Budget) -> tuple:
+def _hill_refinement(
+    problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes, budget: Budget
+) -> tuple:
     """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
 
     The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
@@ -266,7 +362,9 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
         # Each structure gets an equal share of what is left (the first, the paper-model choice, all of it when
         # it is the only one): once the share is used its evaluations raise BudgetSpent, so a slow structure
         # cannot starve the next; a structure cut short is dropped (the plan flown below is the safety net).
-        share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (len(starts) - i)
+        share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (
+            len(starts) - i
+        )
 
         def share_spent(share_end=share_end) -> bool:
             return budget.spent() or time.perf_counter() >= share_end
@@ -280,30 +378,48 @@ def _hill_refinement(problem: LoftingProblem, model: PlanModel, chosen: Structur
             continue
         finally:
             model.spent = None
-        if math.isfinite(result.value):   # not a plan whose flight in Eq. 3 fails (NaN)
+        if math.isfinite(result.value):  # not a plan whose flight in Eq. 3 fails (NaN)
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
-    paper, why = chosen.result, budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
+    paper, why = (
+        chosen.result,
+        budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3",
+    )
     flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
-    flown = replace(flown, value=float(model.energy_gain(paper.z[None])[0]), success=False,
-                    message=f"{HILL_NOT_DONE}: {why}" if not done else
-                    "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)")
+    flown = replace(
+        flown,
+        value=float(model.energy_gain(paper.z[None])[0]),
+        success=False,
+        message=f"{HILL_NOT_DONE}: {why}"
+        if not done
+        else "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)",
+    )
     if not done:
-        return flown, paper.z.size // 2, \
-            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill model"
+        return (
+            flown,
+            paper.z.size // 2,
+            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill model",
+        )
     done.sort(key=lambda o: o.tension_arcs)
     # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is reported.
     best = _choice(problem, done + [StructureOutcome(paper.z.size // 2, flown, "", 0.0)])
     if best.result is flown:
-        return flown, best.tension_arcs, "; its Hill refinements all ended lower: the paper-model plan flown in " \
-                                         "the Hill model"
+        return (
+            flown,
+            best.tension_arcs,
+            "; its Hill refinements all ended lower: the paper-model plan flown in the Hill model",
+        )
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
     if len(done) > 1:
-        note += f" with {', '.join(str(o.tension_arcs) for o in done)} " \
-                f"tension arcs (best in the Hill model: {best.tension_arcs})"
+        note += (
+            f" with {', '.join(str(o.tension_arcs) for o in done)} "
+            f"tension arcs (best in the Hill model: {best.tension_arcs})"
+        )
     if cut:
-        note += f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by its share of the " \
-                "time budget"
+        note += (
+            f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by its share of the "
+            "time budget"
+        )
     if budget.reason:
         note += f"; the Hill refinement stopped: {budget.reason}"
     return best.result, best.tension_arcs, note
@@ -313,8 +429,11 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     paper_problem = replace(problem, model="paper")
     paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
-    search_budget = Budget(HILL_SEARCH_SHARE * problem.max_solve_time, budget.should_stop) \
-        if problem.model == "hill" else budget
+    search_budget = (
+        Budget(HILL_SEARCH_SHARE * problem.max_solve_time, budget.should_stop)
+        if problem.model == "hill"
+        else budget
+    )
     outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
     chosen = _choice(paper_problem, outcomes)
     if degenerate(chosen.result.z) and not search_budget.spent():
@@ -323,7 +442,9 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     tried = [_record(paper_problem, paper_model, o) for o in outcomes]
     note = chosen.note
     if len(outcomes) > 1:
-        note = f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
+        note = (
+            f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
+        )
     if len(outcomes) < max_arcs:
         note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {search_budget.reason}"
     elif search_budget.reason:
@@ -374,10 +495,15 @@ def _plan_from(problem: LoftingProblem, previous: PlanSolution) -> PlanSolution:
     model = PlanModel(problem)
     ev = previous.evaluation
     try:
-        result = refine(model, problem, warm_start(to_z(ev.theta0, ev.switch_times, ev.t_final), ev.t_final,
-                                                   problem.t_final))
+        result = refine(
+            model,
+            problem,
+            warm_start(to_z(ev.theta0, ev.switch_times, ev.t_final), ev.t_final, problem.t_final),
+        )
         if not acceptable(result):
             return plan(problem)
-        return _assemble(problem, result, model, previous.tension_arcs, "continuation in T_f", (), t0)
+        return _assemble(
+            problem, result, model, previous.tension_arcs, "continuation in T_f", (), t0
+        )
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")

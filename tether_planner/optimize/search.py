@@ -81,7 +81,9 @@ def _continuation_schedule(t_final: float) -> np.ndarray:
     return np.linspace(start, t_final, steps + 1)
 
 
-def continue_family(problem: LoftingProblem, z, t_from: float, schedule, counter: PlanModel) -> LocalResult:
+def continue_family(
+    problem: LoftingProblem, z, t_from: float, schedule, counter: PlanModel
+) -> LocalResult:
     """Follow the family from T_f = t_from (s) along ``schedule`` (s); returns the last result."""
     result, t_prev = None, t_from
     for t_f in schedule:
@@ -111,15 +113,24 @@ def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple
         return direct, f"{why} (the time budget ended the rest of the single-arc search)"
 
 
-def _improve_one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget, direct: LocalResult,
-                     why: str) -> tuple:
+def _improve_one_arc(
+    problem: LoftingProblem, model: PlanModel, budget: Budget, direct: LocalResult, why: str
+) -> tuple:
     """The screening and continuation stages of :func:`_one_arc` from its first result ``direct``."""
     unconstrained_optimum = settled(problem, direct) and direct.solver == "newton"
     if not unconstrained_optimum and side_conditions(problem, 1):
-        screened = refine(model, problem, screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
-                          sqp_starts=SCREENED_SQP_STARTS[1], spent=budget.spent)
+        screened = refine(
+            model,
+            problem,
+            screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
+            sqp_starts=SCREENED_SQP_STARTS[1],
+            spent=budget.spent,
+        )
         if best_of(problem, [direct, screened]) is screened:
-            direct, why = screened, "best of Eq. 29, grid and sampled starts screened for the side conditions"
+            direct, why = (
+                screened,
+                "best of Eq. 29, grid and sampled starts screened for the side conditions",
+            )
     if settled(problem, direct) or not feasible(direct) or budget.spent():
         # Continuation helps convergence, not feasibility.
         return direct, why
@@ -128,18 +139,30 @@ def _improve_one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget, 
     first_model = PlanModel(first)
     seed = refine(first_model, first, grid_starts(first, first_model))
     model.nfev += first_model.nfev
-    cont = continue_family(problem, seed.z, float(schedule[0]), schedule[1:], model) if schedule.size > 1 else seed
+    cont = (
+        continue_family(problem, seed.z, float(schedule[0]), schedule[1:], model)
+        if schedule.size > 1
+        else seed
+    )
     best = best_of(problem, [direct, cont])
-    note = why if best is direct else f"continuation in T_f from {schedule[0]:.0f} s in {schedule.size - 1} steps"
+    note = (
+        why
+        if best is direct
+        else f"continuation in T_f from {schedule[0]:.0f} s in {schedule.size - 1} steps"
+    )
     return best, note
 
 
-def _more_arcs(problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget) -> tuple:
+def _more_arcs(
+    problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget
+) -> tuple:
     """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened in it."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
-    return (refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs], spent=budget.spent),
-            f"best of sampled and inserted starts for {n_arcs} tension arcs")
+    return (
+        refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs], spent=budget.spent),
+        f"best of sampled and inserted starts for {n_arcs} tension arcs",
+    )
 
 
 def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Budget) -> list:

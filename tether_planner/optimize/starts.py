@@ -65,8 +65,12 @@ def grid_starts(problem: LoftingProblem, model: PlanModel, count: int = 2) -> np
     theta, duration, z = single_arc_grid(problem)
     values = (problem.sign * model.energy_gain(z)).reshape(theta.size, duration.size)
     best_per_theta = np.nanmax(values, axis=1)
-    peaks = [i for i in range(theta.size) if best_per_theta[i] >= best_per_theta[i - 1]
-             and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]]
+    peaks = [
+        i
+        for i in range(theta.size)
+        if best_per_theta[i] >= best_per_theta[i - 1]
+        and best_per_theta[i] >= best_per_theta[(i + 1) % theta.size]
+    ]
     peaks = sorted(peaks, key=lambda i: -best_per_theta[i])[:count]
     starts = [gravity_free_start(problem)]
     starts += [np.array([theta[i], 1.0 - duration[int(np.nanargmax(values[i]))]]) for i in peaks]
@@ -88,7 +92,8 @@ def distinct_best(z, scores, count: int, separation: float = 0.05) -> np.ndarray
 
 def insertion_starts(z_fewer) -> np.ndarray:
     """Plans with one more tension arc than z_fewer: a tension arc opened in each coast, a coast in each
-    tension arc, at INSERTION_POSITIONS and INSERTION_WIDTHS (the narrowest is z_fewer itself, nearly)."""
+    tension arc, at INSERTION_POSITIONS and INSERTION_WIDTHS (the narrowest is z_fewer itself, nearly).
+    """
     z_fewer = np.asarray(z_fewer, dtype=float)
     bounds = np.r_[0.0, z_fewer[1:], 1.0]
     out = []
@@ -97,11 +102,16 @@ def insertion_starts(z_fewer) -> np.ndarray:
             w = max(width * length, 2.5 * MIN_ARC_FRACTION)
             if length <= w + 2.0 * MIN_ARC_FRACTION:
                 continue
-            out += [insert_arc_pair(z_fewer, bounds[i] + f * (length - w), w) for f in INSERTION_POSITIONS[i % 2 == 0]]
+            out += [
+                insert_arc_pair(z_fewer, bounds[i] + f * (length - w), w)
+                for f in INSERTION_POSITIONS[i % 2 == 0]
+            ]
     return np.array(out).reshape(-1, z_fewer.size + 2)
 
 
-def screened_starts(problem: LoftingProblem, model: PlanModel, n_arcs: int, extra=(), count: int = 6) -> np.ndarray:
+def screened_starts(
+    problem: LoftingProblem, model: PlanModel, n_arcs: int, extra=(), count: int = 6
+) -> np.ndarray:
     """The ``count`` best distinct starts for N tension arcs, feasible first.
 
     The quasi-random sample of N-arc plans and the ``extra`` candidates (grid or insertion
