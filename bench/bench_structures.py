@@ -42,7 +42,7 @@ for tau, t_f, limit in json.loads(sys.argv[1]):
                             side=SideConditions(max_tether_length=limit)))
     e = s.evaluation
     r_min = getattr(e, "min_separation_after_exit", e.min_separation_under_tension)
-    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs,
+    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs, "nfev": s.nfev,
                       "time": time.perf_counter() - t0, "tether": e.max_tether_length, "r_min": r_min,
                       "per_n": {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}}),
           flush=True)
@@ -102,8 +102,12 @@ def markdown(cases, ours, base, rev) -> str:
         "",
         f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} s "
         f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max {max(base_times):.3f} s); "
-        f"{sum(o['status'] == 'OK' for o in ours)}/{len(ours)} OK "
-        f"(baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)}).",
+        f"{sum(o['status'] in ('OK', 'FEASIBLE') for o in ours)}/{len(ours)} feasible plans returned "
+        f"({sum(o['status'] == 'OK' for o in ours)} OK: converged, "
+        f"{sum(o['status'] == 'FEASIBLE' for o in ours)} FEASIBLE: the best found, solver not converged); "
+        f"baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)} OK.",
+        f"auto evaluations (plans) per cell: median {statistics.median(o['nfev'] for o in ours):.0f}, "
+        f"max {max(o['nfev'] for o in ours)}.",
     ]
     return "\n".join(lines)
 
