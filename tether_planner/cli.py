@@ -75,33 +75,28 @@ def finite_float(name: str, what: str):
     return parse
 
 
+def add_ranged_argument(parser, name: str, text: str, after: str = "", **kwargs) -> None:
+    """``--name`` (underscores as dashes) parsed by :func:`ranged_float` over ``RANGES[name]``.
+
+    Its help is ``text``, the range, ``after`` and the default when there is one.
+    """
+    low, high = RANGES[name]
+    default = kwargs.get("default")
+    help_text = f"{text}, in [{low:g}, {high:g}]{after}"
+    if default is not None:
+        help_text += f" (default {default:g})"
+    parser.add_argument(
+        "--" + name.replace("_", "-"), type=ranged_float(name, low, high), help=help_text, **kwargs
+    )
+
+
 def add_mission_arguments(parser: argparse.ArgumentParser, t_final: bool = True) -> None:
     """--v0, --tau-max, --t-final (unless ``t_final`` is False), --orbit-period and --model."""
-    parser.add_argument(
-        "--v0",
-        required=True,
-        type=ranged_float("v0", *RANGES["v0"]),
-        help="ejection speed v0 (m/s), in [%g, %g]" % RANGES["v0"],
-    )
-    parser.add_argument(
-        "--tau-max",
-        required=True,
-        type=ranged_float("tau_max", *RANGES["tau_max"]),
-        help="tether acceleration tau_max (m/s^2), in [%g, %g]" % RANGES["tau_max"],
-    )
+    add_ranged_argument(parser, "v0", "ejection speed v0 (m/s)", required=True)
+    add_ranged_argument(parser, "tau_max", "tether acceleration tau_max (m/s^2)", required=True)
     if t_final:
-        parser.add_argument(
-            "--t-final",
-            required=True,
-            type=ranged_float("t_final", *RANGES["t_final"]),
-            help="release time T_f (s), in [%g, %g]" % RANGES["t_final"],
-        )
-    parser.add_argument(
-        "--orbit-period",
-        default=5400.0,
-        type=ranged_float("orbit_period", *RANGES["orbit_period"]),
-        help="reference orbit period (s), in [%g, %g] (default 5400)" % RANGES["orbit_period"],
-    )
+        add_ranged_argument(parser, "t_final", "release time T_f (s)", required=True)
+    add_ranged_argument(parser, "orbit_period", "reference orbit period (s)", default=5400.0)
     parser.add_argument(
         "--model",
         default="paper",
@@ -252,27 +247,20 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         ("min_tension_separation", "m", "minimum separation while under tension"),
     )
     for name, unit, what in limits:
-        parser.add_argument(
-            "--" + name.replace("_", "-"),
-            default=0.0,
-            type=ranged_float(name, *RANGES[name]),
-            help=f"{what} ({unit}), in [%g, %g] (default 0)" % RANGES[name],
-        )
-    parser.add_argument(
-        "--keep-out-radius",
+        add_ranged_argument(parser, name, f"{what} ({unit})", default=0.0)
+    add_ranged_argument(
+        parser,
+        "keep_out_radius",
+        "radius of the sphere around the orbiter the payload never re-enters once it has left it (m)",
+        after="; 0 = none",
         default=DEFAULT_KEEP_OUT_RADIUS,
-        type=ranged_float("keep_out_radius", *RANGES["keep_out_radius"]),
-        help="radius of the sphere around the orbiter the payload never re-enters once it has left "
-        "it (m), in [%g, %g]; 0 = none (default %g)"
-        % (*RANGES["keep_out_radius"], DEFAULT_KEEP_OUT_RADIUS),
     )
-    parser.add_argument(
-        "--max-solve-time",
+    add_ranged_argument(
+        parser,
+        "max_solve_time",
+        "planning time budget per plan (s)",
+        after=": the structure search returns the best feasible plan found within it",
         default=DEFAULT_MAX_SOLVE_TIME,
-        type=ranged_float("max_solve_time", *RANGES["max_solve_time"]),
-        help="planning time budget per plan (s), in [%g, %g]: the structure search returns the best "
-        "feasible plan found within it (default %g)"
-        % (*RANGES["max_solve_time"], DEFAULT_MAX_SOLVE_TIME),
     )
 
 
