@@ -346,3 +346,38 @@ def test_evaluation_counts_are_pinned(case, limit):
     sol = solve(*case)
     assert 0 < sol.nfev <= limit
     assert 0 < sol.nit <= 60
+
+
+class _Quadratic:
+    """A PlanModel stand-in: a known cubic-plus-quadratic function of z, evaluated in batches."""
+
+    exact_gradient = False
+
+    def __init__(self, n, seed=3):
+        rng = np.random.default_rng(seed)
+        a = rng.normal(size=(n, n))
+        self.hess = a + a.T
+        self.cubic = rng.normal(size=n)
+
+    def energy_gain(self, z):
+        z = np.atleast_2d(z)
+        return 0.5 * np.einsum("ki,ij,kj->k", z, self.hess, z) + (z**3) @ self.cubic
+
+    def exact(self, z):
+        return self.hess @ z + 3.0 * self.cubic * z**2, self.hess + np.diag(6.0 * self.cubic * z)
+
+
+@pytest.mark.parametrize("n", [2, 4, 10])
+def test_hessian_stencil_matches_the_exact_derivatives(n):
+    """The two-corner Hessian stencil (1 + 2n + n(n - 1) plans) against exact derivatives of a cubic."""
+    from tether_planner.optimize.local import _hessian_pattern, stencil_derivatives
+
+    model = _Quadratic(n)
+    z = np.linspace(0.2, 0.8, n)
+    f, grad, hess, _ = stencil_derivatives(model, 1.0, z[None])
+    g_exact, h_exact = model.exact(z)
+    assert _hessian_pattern(n)[0].shape[0] == 1 + 2 * n + n * (n - 1)
+    assert f[0] == pytest.approx(model.energy_gain(z)[0], rel=1e-15)
+    # Steps 1e-4 (theta0) and 1e-5: truncation O(h^2) of a cubic, rounding ~1e-16 / h^2.
+    np.testing.assert_allclose(grad[0], g_exact, rtol=0, atol=1e-7)
+    np.testing.assert_allclose(hess[0], h_exact, rtol=0, atol=1e-4 * np.abs(h_exact).max())

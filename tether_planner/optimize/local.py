@@ -4,9 +4,14 @@ Derivatives are central finite differences of the analytic state solutions,
 evaluated as one vectorised batch per stencil (the paper also differentiates
 numerically, Eq. 26; the batch makes it cheap). Unconstrained problems use a
 modified Newton method with a backtracking line search, all starts iterated
-together; side conditions use active-set Lagrange-Newton steps (SQP) with
-exact finite-difference Hessians, SLSQP as a fallback. The reduced Hessian of
-the Lagrangian and the signs of the multipliers certify the result (KKT).
+together. Under side conditions SLSQP runs from each start (quasi-Newton, the
+gradients by central differences): from the same starts it reaches the feasible
+set and better optima far more often than Newton-type steps do, since the keep-out
+and tether-length constraints are strongly curved where a tension arc passes near
+the orbiter. Active-set Lagrange-Newton steps (SQP) with exact finite-difference
+Hessians then polish the best result (quadratic convergence, KKT multipliers). The
+reduced Hessian of the Lagrangian and the signs of the multipliers certify the
+result (KKT).
 """
 
 from __future__ import annotations
@@ -97,12 +102,16 @@ def _gradient_stencil(z, scale: float = 1.0):
 
 @functools.lru_cache(maxsize=None)
 def _hessian_pattern(n: int):
-    """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the four corners of each
-    pair i < j) as an (m, n) array, and the pairs as index arrays (i, j).
+    """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the corners +(e_i + e_j) and
+    -(e_i + e_j) of each pair i < j) as an (m, n) array, and the pairs as index arrays (i, j).
+
+    Two corners per pair, not four: with the axis points already in the stencil they give the
+    mixed derivative to the same second order (``_derivatives``) at 1 + 2n + n(n - 1) plans
+    instead of 1 + 2n^2 (111 instead of 201 for five tension arcs).
     """
     eye = np.eye(n)
     i, j = np.triu_indices(n, 1)
-    corners = [eye[i] + eye[j], eye[i] - eye[j], -eye[i] + eye[j], -eye[i] - eye[j]]
+    corners = [eye[i] + eye[j], -eye[i] - eye[j]]
     rows = np.vstack([np.zeros((1, n)), eye, -eye, np.stack(corners, axis=1).reshape(-1, n)])
     return rows, (i, j)
 
@@ -126,8 +135,10 @@ def _derivatives(values, n, h, pairs):
     diagonal = np.arange(n)
     hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
     i, j = pairs
-    corners = values[..., 2 * n + 1 :].reshape(values.shape[:-1] + (-1, 4))
-    mixed = corners @ np.array([1.0, -1.0, -1.0, 1.0]) / (4.0 * h[..., i] * h[..., j])
+    # f(z + h_i + h_j) + f(z - h_i - h_j) - f(z +- h_i) - f(z +- h_j) + 2 f(z) = 2 h_i h_j f_ij + O(h^4).
+    corners = values[..., 2 * n + 1 :].reshape(values.shape[:-1] + (-1, 2))
+    axes = fp[..., i] + fm[..., i] + fp[..., j] + fm[..., j]
+    mixed = (corners.sum(axis=-1) - axes + 2.0 * f0) / (2.0 * h[..., i] * h[..., j])
     hess[..., i, j] = mixed
     hess[..., j, i] = mixed
     return grad, hess
@@ -406,31 +417,40 @@ def _accept(z, i, trial, active, success, message):
 
 def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
-    # Imported here: scipy.optimize costs a quarter of a second of start-up, and SLSQP is only the
-    # constrained solver's fallback.
+    # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without side
+    # conditions never needs.
     from scipy.optimize import minimize
 
     n = len(z0)
-    cache = {}
     extremes = any(c.needs_extremes for c in conditions)
+    values, slopes = {}, {}
 
     def evaluate_at(z):
+        """Objective and constraint values at z: one plan (SLSQP's line search asks for many)."""
         key = np.asarray(z, dtype=float).tobytes()
-        if key not in cache:
+        if key not in values:
+            m = model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes)
+            values.clear()
+            values[key] = (
+                -sign * m["delta_e"][0],
+                np.array([c.value(m)[0] / c.scale for c in conditions]),
+            )
+        return values[key]
+
+    def slopes_at(z):
+        """Central-difference gradients of the objective and the constraints at z (2n plans)."""
+        key = np.asarray(z, dtype=float).tobytes()
+        if key not in slopes:
             pts, h = _gradient_stencil(np.asarray(z, dtype=float))
-            m = model.metrics(pts, need_all=extremes)
+            m = model.metrics(pts[1:], need_all=extremes)
             f = -sign * m["delta_e"]
-            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(
-                len(conditions), pts.shape[0]
+            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
+            slopes.clear()
+            slopes[key] = (
+                (f[:n] - f[n:]) / (2.0 * h),
+                (cons[:, :n] - cons[:, n:]) / (2.0 * h),
             )
-            cache.clear()
-            cache[key] = (
-                f[0],
-                _central(f, n, h),
-                cons[:, 0],
-                np.array([_central(c, n, h) for c in cons]),
-            )
-        return cache[key]
+        return slopes[key]
 
     # SLSQP starts its quasi-Newton model from the identity: work in y = d * z
     # with d from the objective's curvature so all directions have comparable
@@ -441,30 +461,31 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     eq = np.array([i for i, c in enumerate(conditions) if c.kind == "eq"], dtype=int)
     ineq = np.array([i for i, c in enumerate(conditions) if c.kind != "eq"], dtype=int)
     for _ in range(SLSQP_RESTARTS):
-        _, _, hess, _ = stencil_derivatives(model, sign, z[None])
         scale = abs(evaluate_at(z)[0]) + 1.0
-        d = np.sqrt(np.maximum(np.abs(np.diag(hess[0])) / scale, 1.0))
+        d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
         # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python calls
         # cost far more than the evaluations themselves.
         constraints = [
             {
                 "type": "ineq",
-                "fun": lambda y: np.r_[_order_values(y / d), evaluate_at(y / d)[2][ineq]],
-                "jac": lambda y: np.vstack([_order_jac(n), evaluate_at(y / d)[3][ineq]]) / d,
+                "fun": lambda y: np.concatenate(
+                    [_order_values(y / d), evaluate_at(y / d)[1][ineq]]
+                ),
+                "jac": lambda y: np.vstack([_order_jac(n), slopes_at(y / d)[1][ineq]]) / d,
             }
         ]
         if eq.size:
             constraints.append(
                 {
                     "type": "eq",
-                    "fun": lambda y: evaluate_at(y / d)[2][eq],
-                    "jac": lambda y: evaluate_at(y / d)[3][eq] / d,
+                    "fun": lambda y: evaluate_at(y / d)[1][eq],
+                    "jac": lambda y: slopes_at(y / d)[1][eq] / d,
                 }
             )
         res = minimize(
             lambda y: evaluate_at(y / d)[0] / scale,
             z * d,
-            jac=lambda y: evaluate_at(y / d)[1] / scale / d,
+            jac=lambda y: slopes_at(y / d)[0] / scale / d,
             method="SLSQP",
             constraints=constraints,
             options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
@@ -476,7 +497,8 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # SLSQP can end outside the order constraints when it fails; the plan it reports must be ordered.
     z = project_order(z)
     res.nit = nit
-    f0, grad, cons, cjac = evaluate_at(z)
+    f0, cons = evaluate_at(z)
+    grad, cjac = slopes_at(z)
     violation = violations(conditions, cons)
     active = [i for i, c in enumerate(conditions) if c.kind == "eq" or cons[i] <= 1e-6]
     order = _order_values(z)
@@ -495,6 +517,14 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         jac_active,
         solver="slsqp",
     )
+
+
+def _diagonal_curvature(model: PlanModel, sign: float, z):
+    """Second derivatives d^2 (sign * Delta E) / dz_i^2 at z by central differences (2n + 1 plans)."""
+    pts, h = _gradient_stencil(z)
+    f = sign * model.energy_gain(pts)
+    n = z.size
+    return (f[1 : n + 1] - 2.0 * f[0] + f[n + 1 :]) / h**2
 
 
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
@@ -727,7 +757,7 @@ def refine(
     model: PlanModel,
     problem: LoftingProblem,
     z0,
-    sqp_starts: int = 2,
+    constrained_starts: int = 2,
     spent: Callable[[], bool] = None,
 ) -> LocalResult:
     """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
@@ -736,10 +766,12 @@ def refine(
     (SQP only where Newton stalls at the arc-order bounds). With them, a Newton optimum
     that satisfies every condition is a constrained local optimum too (the conditions are
     inactive there) and, when no infeasible Newton optimum is worth more, the answer; otherwise
-    Lagrange-Newton (SQP) runs from the best ``sqp_starts`` infeasible Newton optima worth more
-    and from the first ``sqp_starts`` starts themselves (the caller ranks them feasible-first),
-    with SLSQP as a fallback when none ends feasible. ``spent`` (optional) is polled before
-    each constrained run after the first: once it returns True no further run starts.
+    SLSQP runs from the best ``constrained_starts`` infeasible Newton optima worth more and from
+    the first ``constrained_starts`` starts themselves (the caller ranks them feasible-first); SLSQP
+    runs again from the best result when none is feasible, and Lagrange-Newton (SQP) steps polish
+    the best result when it is feasible but not converged (SLSQP once more when they do not
+    converge either). ``spent`` (optional) is polled before each constrained run after the first:
+    once it returns True no further run starts.
     """
 
     def may_run(results) -> bool:
@@ -755,7 +787,8 @@ def refine(
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
         return best_of(
-            problem, free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:sqp_starts]]
+            problem,
+            free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:constrained_starts]],
         )
     free = with_violations(model, conditions, free)
     ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
@@ -765,16 +798,16 @@ def refine(
         r.z
         for r in sorted(free, key=lambda r: problem.sign * r.value, reverse=True)
         if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value
-    ][:sqp_starts]
+    ][:constrained_starts]
     if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
-    for z in outside + list(starts[:sqp_starts]):
+    for z in outside + list(starts[:constrained_starts]):
         if may_run(results):
-            results.append(_sqp(model, problem.sign, z, conditions))
+            results.append(_slsqp(model, problem.sign, z, conditions))
     best = best_of(problem, results)
     if not feasible(best) and may_run(results):
-        # SLSQP's merit function sometimes finds the feasible set where the SQP steps did not.
+        # A second SLSQP run from where the best one stopped often reaches the feasible set.
         results.append(_slsqp(model, problem.sign, best.z, conditions))
         best = best_of(problem, results)
     if feasible(best) and not converged(best) and may_run(results):

@@ -36,12 +36,13 @@ CONTINUATION_STEP = 600.0
 """Largest T_f increment (s) of one continuation step."""
 
 
-SCREENED_SQP_STARTS = {1: 6, 2: 3, 3: 2, 4: 2, 5: 2}
-"""Screened starts (of six) from which the constrained solver runs, per number of tension arcs: the
-penalty ranks feasible points first but not always the best basin first (an equality such as
-release_tangent is met by few samples), so a single arc tries them all; with more arcs each SQP
-run costs more (a Hessian stencil of 2n^2 + 1 plans in n = 2N dimensions) and the insertion
-starts already begin at the best plan with one arc fewer."""
+CONSTRAINED_STARTS = {1: 6, 2: 6, 3: 4, 4: 3, 5: 3}
+"""Screened starts (of six) from which the constrained solver (SLSQP) runs, per number of tension
+arcs: the penalty ranks feasible points first but not always the best basin first (an equality such
+as release_tangent is met by few samples), so one and two arcs try them all; with more arcs each
+run costs more (its gradients take 2n plans in n = 2N dimensions, and it needs more iterations) and
+the insertion starts already begin at the best plan with one arc fewer. Measured on the issue-12
+grid: 6 starts for two arcs instead of 3 found better two-arc plans in 3 of 27 cells."""
 
 
 class Budget:
@@ -123,7 +124,7 @@ def _improve_one_arc(
             model,
             problem,
             screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
-            sqp_starts=SCREENED_SQP_STARTS[1],
+            constrained_starts=CONSTRAINED_STARTS[1],
             spent=budget.spent,
         )
         if best_of(problem, [direct, screened]) is screened:
@@ -160,7 +161,13 @@ def _more_arcs(
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
     return (
-        refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs], spent=budget.spent),
+        refine(
+            model,
+            problem,
+            starts,
+            constrained_starts=CONSTRAINED_STARTS[n_arcs],
+            spent=budget.spent,
+        ),
         f"best of sampled and inserted starts for {n_arcs} tension arcs",
     )
 
