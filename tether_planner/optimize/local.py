@@ -759,6 +759,7 @@ def refine(
     z0,
     constrained_starts: int = 2,
     spent: Callable[[], bool] = None,
+    near_optimum: bool = False,
 ) -> LocalResult:
     """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
 
@@ -770,8 +771,11 @@ def refine(
     the first ``constrained_starts`` starts themselves (the caller ranks them feasible-first); SLSQP
     runs again from the best result when none is feasible, and Lagrange-Newton (SQP) steps polish
     the best result when it is feasible but not converged (SLSQP once more when they do not
-    converge either). ``spent`` (optional) is polled before each constrained run after the first:
-    once it returns True no further run starts.
+    converge either). With ``near_optimum`` the starts are optima of a nearby problem (the paper
+    model's plans refined under the Hill model): SQP runs from them instead of SLSQP, since Newton
+    steps converge there in a few iterations while SLSQP's quasi-Newton model needs tens of them,
+    each costing a compiled Hill integration per line-search point. ``spent`` (optional) is polled
+    before each constrained run after the first: once it returns True no further run starts.
     """
 
     def may_run(results) -> bool:
@@ -802,9 +806,10 @@ def refine(
     if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
+    solver = _sqp if near_optimum else _slsqp
     for z in outside + list(starts[:constrained_starts]):
         if may_run(results):
-            results.append(_slsqp(model, problem.sign, z, conditions))
+            results.append(solver(model, problem.sign, z, conditions))
     best = best_of(problem, results)
     if not feasible(best) and may_run(results):
         # A second SLSQP run from where the best one stopped often reaches the feasible set.

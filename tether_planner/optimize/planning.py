@@ -372,7 +372,9 @@ def _hill_refinement(
         t0 = time.perf_counter()
         model.spent = share_spent
         try:
-            result = refine(model, problem, np.array(starts[n_arcs]), spent=share_spent)
+            result = refine(
+                model, problem, np.array(starts[n_arcs]), spent=share_spent, near_optimum=True
+            )
         except BudgetSpent:
             cut.append(n_arcs)
             continue
