@@ -240,4 +240,5 @@ def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans,
     verified = [
         s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]
     ]
-    assert sol.evaluation.delta_e >= max(verified) * (1 - 1e-9)
+    # (Some cases have no converged structure: every structure's best plan is FEASIBLE.)
+    assert sol.evaluation.delta_e >= max(verified, default=-np.inf) * (1 - 1e-9)

@@ -423,18 +423,25 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
 
     n = len(z0)
     extremes = any(c.needs_extremes for c in conditions)
+    is_eq = np.array([c.kind == "eq" for c in conditions], dtype=bool)
     values, slopes = {}, {}
+    # SLSQP trades objective for feasibility along its way and need not end at the best feasible plan
+    # it visited (the start included): that one is kept, so a run never ends below a feasible start.
+    best_feasible = {"f": np.inf, "z": None}
 
     def evaluate_at(z):
         """Objective and constraint values at z: one plan (SLSQP's line search asks for many)."""
         key = np.asarray(z, dtype=float).tobytes()
         if key not in values:
             m = model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes)
+            f = -sign * m["delta_e"][0]
+            cons = np.array([c.value(m)[0] / c.scale for c in conditions])
+            violation = np.abs(cons[is_eq]).max(initial=0.0)
+            violation = max(violation, (-cons[~is_eq]).max(initial=0.0))
+            if violation <= CONSTRAINT_TOLERANCE and f < best_feasible["f"] and ordering_ok(z):
+                best_feasible.update(f=f, z=np.array(z, dtype=float))
             values.clear()
-            values[key] = (
-                -sign * m["delta_e"][0],
-                np.array([c.value(m)[0] / c.scale for c in conditions]),
-            )
+            values[key] = (f, cons)
         return values[key]
 
     def slopes_at(z):
@@ -498,6 +505,14 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     z = project_order(z)
     res.nit = nit
     f0, cons = evaluate_at(z)
+    end_feasible = ordering_ok(z) and all(
+        v <= CONSTRAINT_TOLERANCE for v in violations(conditions, cons).values()
+    )
+    if best_feasible["z"] is not None and (not end_feasible or best_feasible["f"] < f0):
+        z = best_feasible["z"]
+        f0, cons = evaluate_at(z)
+        res.success = False
+        res.message = f"{res.message}; ended at the best feasible plan it visited"
     grad, cjac = slopes_at(z)
     violation = violations(conditions, cons)
     active = [i for i, c in enumerate(conditions) if c.kind == "eq" or cons[i] <= 1e-6]

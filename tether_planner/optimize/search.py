@@ -2,12 +2,15 @@
 
 For each number of tension arcs N the search screens a quasi-random sample of
 N-arc plans together with the best (N-1)-arc plan with one more arc opened at
-several places (``starts``), refines the best distinct candidates with the local
-solvers under every side condition (``local.refine``), and keeps the best. Since
-an (N-1)-arc plan is an N-arc plan with an empty arc, and the insertion starts
-begin there, the best N-arc value falls below the best (N-1)-arc value by at most
-what the inserted arc's minimum length (MIN_ARC_FRACTION of T_f) costs (measured: up to
-1e-4 relative); ``tension_arcs = N`` (at most N arcs) is monotone in N.
+several places (``starts``), refines the best distinct candidates with the local solvers under every side
+condition (``local.refine``), and keeps the best. An (N-1)-arc plan is an N-arc
+plan with an arc of the minimum length (MIN_ARC_FRACTION of T_f) inserted, and the
+insertion starts begin there, but that arc is not empty: it changes the ejection
+velocity by up to tau_max x MIN_ARC_FRACTION x T_f (3.6 m/s at tau_max = 10 m/s^2 and
+T_f = 1 h, against v0 = 10 m/s), so the best N-arc plan can be worth less than the
+best (N-1)-arc plan (measured: tau_max 10, T_f 60 min, 20 km tether, N = 2 at 0.88x
+N = 1). ``tension_arcs = N`` therefore means at most N arcs: the plan is the best
+over the structures 1..N.
 
 The Pontryagin certificate of a single arc is a local, necessary condition, so
 the search never stops because a plan is certified: ``auto`` tries every N up to
