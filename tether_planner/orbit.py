@@ -108,12 +108,15 @@ def delta_e_exact(state, orbit: ReferenceOrbit):
 def delta_e(state, orbit: ReferenceOrbit):
     """Energy gain to second order in the relative coordinates, Eq. 25 (J/kg)."""
     x = np.asarray(state, dtype=float)
-    w = inertial_relative_velocity(x, orbit.omega)
+    # The components of inertial_relative_velocity, without stacking them: the optimizer's line
+    # searches call this for one plan at a time, where numpy's per-call overhead is the cost.
+    w0 = x[..., 2] - orbit.omega * x[..., 1]
+    w1 = x[..., 3] + orbit.omega * x[..., 0]
     mu, r0 = orbit.mu, orbit.radius
     return (
-        0.5 * w[..., 0] ** 2
-        + orbit.speed * w[..., 1]
-        + 0.5 * w[..., 1] ** 2
+        0.5 * w0**2
+        + orbit.speed * w1
+        + 0.5 * w1**2
         + mu * x[..., 0] / r0**2
         - mu * x[..., 0] ** 2 / r0**3
     )

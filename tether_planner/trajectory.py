@@ -255,8 +255,8 @@ def cable_rate(state):
     """r_dot = (rho rho_dot + eta eta_dot)/r (m/s); the frame rotation does not change it."""
     x = np.asarray(state, dtype=float)
     r = np.hypot(x[..., 0], x[..., 1])
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.where(r > 0.0, (x[..., 0] * x[..., 2] + x[..., 1] * x[..., 3]) / r, 0.0)
+    radial = x[..., 0] * x[..., 2] + x[..., 1] * x[..., 3]
+    return np.divide(radial, r, out=np.zeros_like(r), where=r > 0.0)
 
 
 def separation(state):
