@@ -13,6 +13,7 @@ for N arcs starts at least as high as the best (N-1)-arc plan.
 from __future__ import annotations
 
 import math
+from itertools import zip_longest
 
 import numpy as np
 
@@ -112,11 +113,15 @@ def insertion_starts(z_fewer) -> np.ndarray:
 def screened_starts(
     problem: LoftingProblem, model: PlanModel, n_arcs: int, extra=(), count: int = 6
 ) -> np.ndarray:
-    """The ``count`` best distinct starts for N tension arcs, feasible first.
+    """The ``count`` best distinct starts for N tension arcs, feasible first, half of them sampled.
 
     The quasi-random sample of N-arc plans and the ``extra`` candidates (grid or insertion
     starts) are evaluated in one batch and scored by sign * Delta E minus PENALTY x the
-    sample's Delta E spread x the scaled violation of the side conditions.
+    sample's Delta E spread x the scaled violation of the side conditions. The best of the
+    extra candidates and the best of the sample alternate (extra first), so the first few
+    starts, the ones the constrained solver runs from, hold both: the insertion starts all
+    lie at the (N-1)-arc plan, and when they are all taken the search for N arcs only finds
+    that plan again (measured: tau_max 10, T_f 60 min, unlimited tether, N = 3..5).
     """
     z = sample_plans(n_arcs, SAMPLES[n_arcs])
     extra = np.asarray(extra, dtype=float).reshape(-1, z.shape[1])
@@ -129,4 +134,11 @@ def screened_starts(
         score = value - PENALTY * spread * total_violation(conditions, m)
     else:
         score = problem.sign * model.energy_gain(z)
-    return distinct_best(z, np.where(np.isfinite(score), score, -np.inf), count)
+    score = np.where(np.isfinite(score), score, -np.inf)
+    k = len(extra)
+    from_extra = distinct_best(z[:k], score[:k], count)
+    from_sample = distinct_best(z[k:], score[k:], count)
+    alternating = [
+        row for pair in zip_longest(from_extra, from_sample) for row in pair if row is not None
+    ]
+    return distinct_best(np.array(alternating), -np.arange(len(alternating), dtype=float), count)
