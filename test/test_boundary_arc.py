@@ -206,3 +206,30 @@ def test_needle_gain_matches_finite_differences(t_star):
     rate = float(needle_gain_rate(c.states[0], c.costates[0], tension, 2.0, OMEGA))
     assert rate == pytest.approx(fd, rel=1e-4, abs=1e-6 * abs(base))
     assert abs(rate) > 1.0  # the test compares something
+
+
+def test_hold_at_the_aposhuttle_of_a_plan_at_the_length_limit_loses_to_first_order():
+    """The tau 2, T_f 30 min, 20 km plan: its tension arc's aposhuttle is at r = L = 20 km.
+
+    A hold there is admissible (h^2/L^3 within [0, tau_max]) and its first-order gain, negative,
+    matches finite differences with steps of milliseconds (longer steps see the curvature).
+    """
+    theta0, switch_times = -1.38920833076207, (1653.887552326273,)
+    problem = {"v0": 10.0, "tau_max": 2.0, "t_final": 1800.0}
+    c = costates(theta0, switch_times, **problem, orbit=ORBIT, times=[1658.4479200300498])
+    x = c.states[0]
+    assert np.hypot(*x[:2]) == pytest.approx(20e3, rel=1e-9)
+    assert abs(x[:2] @ x[2:]) / np.hypot(*x[:2]) < 1e-6  # r_dot = 0: the aposhuttle
+    assert 0.0 <= constant_rate_tension(x, OMEGA) <= 2.0
+    assert bool(c.tension[0])
+    rate = float(needle_gain_rate(x, c.costates[0], True, 2.0, OMEGA))
+
+    def value(d):
+        return fly_with_stretch(
+            theta0, switch_times, **problem, orbit=ORBIT, start=float(c.times[0]), duration=d
+        ).delta_e
+
+    base = value(0.0)
+    g1, g2 = ((value(d) - base) / d for d in (0.002, 0.004))
+    assert rate == pytest.approx(2.0 * g1 - g2, rel=1e-5)
+    assert rate < -80.0

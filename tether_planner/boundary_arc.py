@@ -169,6 +169,8 @@ class StretchFlight:
         Largest r (m) of each piece flown (the plan's arcs cut at the stretch, and the stretch).
     min_separation : ndarray, shape (pieces,)
         Smallest r (m) of each piece, the ejection instant excluded.
+    max_reel_in_speed : ndarray, shape (pieces,)
+        Largest -r_dot (m/s) of each piece under tension (the stretch's own); -inf on free arcs.
     pieces : tuple of (float, float, str)
         (start (s), end (s), kind) of each piece: 'free', 'tension' or 'stretch'.
     """
@@ -181,6 +183,7 @@ class StretchFlight:
     stretch_tension: tuple
     max_separation: np.ndarray
     min_separation: np.ndarray
+    max_reel_in_speed: np.ndarray
     pieces: tuple
 
 
@@ -221,7 +224,7 @@ def fly_with_stretch(
     end = min(start + max(duration, 0.0), t_final)
     x = ejection_state(v0, theta0)
     entry, tension = x, (np.nan, np.nan)
-    r_max, r_min, pieces = [], [], _pieces(switch_times, t_final, start, end)
+    r_max, r_min, reel, pieces = [], [], [], _pieces(switch_times, t_final, start, end)
     for a, b, kind in pieces:
         dt = b - a
         if kind == "stretch":
@@ -230,12 +233,15 @@ def fly_with_stretch(
             tension = tuple(float(t) for t in constant_rate_tension(np.stack([x, y]), omega))
             r_ends = np.hypot([x[0], y[0]], [x[1], y[1]])
             hi, lo = r_ends.max(), r_ends.min()
+            reel.append(float(-(x[:2] @ x[2:]) / r_ends[0]))
         elif kind == "tension":
             y = propagate_tension(x, dt, tau_max, omega)
             ext = tension_arc_extremes(x[None], [dt], tau_max, omega)
             hi, lo = ext["r_max"][0], ext["r_min"][0]
+            reel.append(float(ext["reel_max"][0]))
         else:
             y = propagate_free(x, dt, omega)
+            reel.append(-np.inf)
             hi, lo = (
                 e[0] for e in free_arc_extremes(x[None], [dt], omega, from_ejection=a == 0.0)
             )
@@ -251,5 +257,6 @@ def fly_with_stretch(
         stretch_tension=tension,
         max_separation=np.array(r_max),
         min_separation=np.array(r_min),
+        max_reel_in_speed=np.array(reel),
         pieces=tuple(pieces),
     )
