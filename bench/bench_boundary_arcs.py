@@ -36,6 +36,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.integrate import solve_ivp
 from scipy.optimize import brentq, minimize
 
 from tether_planner.boundary_arc import (
@@ -47,10 +48,16 @@ from tether_planner.boundary_arc import (
 from tether_planner.free_arc import free_arc_rhs
 from tether_planner.optimize.decision import MIN_ARC_FRACTION
 from tether_planner.optimizer import plan
+from tether_planner.orbit import delta_e
 from tether_planner.pmp import costates
 from tether_planner.problem import LoftingProblem, SideConditions
 from tether_planner.tension_arc import tension_arc_rhs
-from tether_planner.trajectory import arc_schedule, arc_start_states, propagate_arc
+from tether_planner.trajectory import (
+    arc_schedule,
+    arc_start_states,
+    ejection_state,
+    propagate_arc,
+)
 
 V0 = 10.0
 LENGTH_CELLS = [
@@ -70,6 +77,8 @@ START_SHIFTS = (0.0, -0.02, 0.02)
 """Shifts (fractions of T_f) of the host arc's start switch in the starts of the optimizations."""
 FEASIBLE = 1e-7
 """Largest scaled constraint violation of a plan counted as feasible."""
+PAYS = 1e-3
+"""Share of Delta E above which a stretch counts as paying (0.1 %)."""
 
 
 @dataclass(frozen=True)
@@ -256,7 +265,7 @@ def constraints(cell: Cell, y, stretch: Stretch = None) -> np.ndarray:
     out.append(np.diff(u) - MIN_ARC_FRACTION * (1.0 - 1e-6))
     if flight.end > flight.start:
         out.append([(cell.tau - max(flight.stretch_tension)) / cell.tau])
-    elif stretch is not None and stretch.kind == "hold":
+    elif stretch is not None:
         out.append([1.0])
     return np.concatenate([np.ravel(c) for c in out])
 
@@ -304,6 +313,44 @@ def _starts(cell: Cell, z, stretch: Stretch) -> list:
     return out
 
 
+def resimulate(cell: Cell, flight, theta0: float) -> tuple:
+    """Delta E (J/kg), largest r (m), smallest r after the first piece (m) of a flight by DOP853.
+
+    Independent of the closed forms: each piece integrated with scipy's DOP853 (rtol 1e-12) of
+    its equations, Eq. 7 on free arcs, the paper's tension model with tau_max on tension arcs and
+    with the tension h^2/r^3 (computed here from the state) on the stretch; r sampled densely.
+    """
+    omega = cell.problem.orbit.omega
+
+    def stretch_rhs(y):
+        vx, vy = y[2] - omega * y[1], y[3] + omega * y[0]
+        h = y[0] * vy - y[1] * vx
+        return tension_arc_rhs(y, h**2 / np.hypot(y[0], y[1]) ** 3, omega)
+
+    rhs = {
+        "free": lambda y: free_arc_rhs(y, omega),
+        "tension": lambda y: tension_arc_rhs(y, cell.tau, omega),
+        "stretch": stretch_rhs,
+    }
+    x, r_max, r_min = ejection_state(V0, theta0), 0.0, np.inf
+    for i, (a, b, kind) in enumerate(flight.pieces):
+        sol = solve_ivp(
+            lambda t, y, f=rhs[kind]: f(y),
+            (a, b),
+            x,
+            method="DOP853",
+            rtol=1e-12,
+            atol=1e-9,
+            dense_output=True,
+        )
+        r = np.hypot(*sol.sol(np.linspace(a, b, 2001))[:2])
+        r_max = max(r_max, r.max())
+        if i:
+            r_min = min(r_min, r.min())
+        x = sol.y[:, -1]
+    return float(delta_e(x, cell.problem.orbit)), float(r_max), float(r_min)
+
+
 @dataclass(frozen=True)
 class Row:
     """One row of the table."""
@@ -318,6 +365,8 @@ class Row:
     baseline: float
     with_stretch: float
     stretch_time: float
+    resimulated: tuple
+    """Delta E (J/kg), max r and min r (m) of the optimized plan with its stretch, by DOP853."""
     seconds: float
 
 
@@ -333,30 +382,14 @@ def analyse(cell: Cell, point: ActivePoint, z, sol_value: float) -> Row:
     admissible = (not at_release) and 0.0 <= paper_t <= cell.tau
     rate = fd = math.nan
     stretch_time = 0.0
+    mission = {"v0": V0, "tau_max": cell.tau, "t_final": cell.t_final, "orbit": p.orbit}
     if admissible:
-        c = costates(
-            theta0,
-            sw,
-            v0=V0,
-            tau_max=cell.tau,
-            t_final=cell.t_final,
-            orbit=p.orbit,
-            times=[point.time],
-        )
+        c = costates(theta0, sw, **mission, times=[point.time])
         # The needle replaces the dynamics after t*: the host arc's (at an arc end the next one's).
         rate = float(needle_gain_rate(x, c.costates[0], bool(c.tension[0]), cell.tau, omega))
 
         def value(d):
-            return fly_with_stretch(
-                theta0,
-                sw,
-                v0=V0,
-                tau_max=cell.tau,
-                t_final=cell.t_final,
-                orbit=p.orbit,
-                start=point.time,
-                duration=d,
-            ).delta_e
+            return fly_with_stretch(theta0, sw, **mission, start=point.time, duration=d).delta_e
 
         v0 = value(0.0)
         g1, g2 = ((value(d) - v0) / d for d in FD_STEPS)
@@ -367,13 +400,14 @@ def analyse(cell: Cell, point: ActivePoint, z, sol_value: float) -> Row:
     stretch = Stretch(kind, point.arc, point.time)
     starts = _starts(cell, z, stretch)
     base, _ = optimize(cell, starts)
-    hold_starts = (
-        [np.r_[y, d] for y in starts for d in (0.0, 1e-3, 1e-2)] if kind == "hold" else starts
-    )
+    hold_starts = [np.r_[y, d] for y in starts for d in (0.0, 1e-2)] if kind == "hold" else starts
     with_stretch, y = optimize(cell, hold_starts, stretch)
+    resimulated = (math.nan, math.nan, math.nan)
     if y is not None:
         flight = fly(cell, y, stretch)[0]
         stretch_time = flight.end - flight.start
+        if stretch_time > 0.0:
+            resimulated = resimulate(cell, flight, float(y[0]))
     return Row(
         cell,
         point,
@@ -385,6 +419,7 @@ def analyse(cell: Cell, point: ActivePoint, z, sol_value: float) -> Row:
         base,
         with_stretch,
         stretch_time,
+        resimulated,
         time.perf_counter() - t0,
     )
 
@@ -411,8 +446,9 @@ def markdown(rows, no_active, plans) -> str:
         "",
         "| cell | plan Delta E (J/kg) | limit | arc | t* (s) | where | T paper (m/s^2) "
         "| T Hill (m/s^2) | admissible | gain rate (J/kg/s) | FD check (J/kg/s) "
-        "| without (J/kg) | with (J/kg) | gain (J/kg) | gain (%) | stretch (s) |",
-        "|---|---:|---|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|",
+        "| without (J/kg) | with (J/kg) | gain (J/kg) | gain (%) | stretch (s) "
+        "| with, DOP853 (J/kg) | max r, DOP853 (m) |",
+        "|---|---:|---|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---:|---:|---:|---:|---:|",
     ]
     for r in rows:
         gain = r.with_stretch - r.baseline
@@ -422,7 +458,8 @@ def markdown(rows, no_active, plans) -> str:
             f"| {r.hill_tension:.4g} | {'yes' if r.admissible else 'no'} | {_g(r.gain_rate)} "
             f"| {_g(r.gain_rate_fd)} | {_g(r.baseline, '.7g')} | {_g(r.with_stretch, '.7g')} "
             f"| {_g(gain, '.3g')} | {_g(100.0 * gain / plans[r.cell], '.2g')} "
-            f"| {r.stretch_time:.3g} |"
+            f"| {r.stretch_time:.3g} | {_g(r.resimulated[0], '.7g')} "
+            f"| {_g(r.resimulated[1], '.7g')} |"
         )
     if no_active:
         lines += ["", "Cells where no limit is active at the best plan: " + ", ".join(no_active)]
@@ -443,7 +480,22 @@ def markdown(rows, no_active, plans) -> str:
             f"{worst:.2g}.",
         ]
     if gains:
-        lines.append(f"Optimized gains: largest {max(gains):.3g} % of the plan's Delta E.")
+        paying = [
+            r
+            for r in rows
+            if r.with_stretch - r.baseline > PAYS * plans[r.cell] and r.stretch_time
+        ]
+        lines.append(
+            f"Optimized gains: largest {max(gains):.3g} % of the plan's Delta E; "
+            f"{len(paying)} of {len(rows)} points gain more than {100 * PAYS:g} %"
+            + (
+                f", at which the Hill-model tension that would keep the cable rate "
+                f"constant is {', '.join(f'{r.hill_tension:.3g}' for r in paying)} m/s^2 "
+                "(negative: a push, no tether can hold there in the full dynamics of Eq. 3)."
+                if paying
+                else "."
+            )
+        )
     return "\n".join(lines) + "\n"
 
 
@@ -452,9 +504,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="write the markdown table here too")
     parser.add_argument("--quick", action="store_true", help="two cells only")
     args = parser.parse_args(argv)
+    # r_dot and the tension are 0/0 at the ejection instant (r = 0); those samples are not used.
+    np.seterr(invalid="ignore", divide="ignore")
     cells = [Cell(*c) for c in LENGTH_CELLS + SPEED_CELLS]
     if args.quick:
-        cells = [cells[1], cells[-2]]
+        cells = [cells[3], cells[-2]]
     rows, no_active, plans = [], [], {}
     for cell in cells:
         sol = plan(cell.problem)
