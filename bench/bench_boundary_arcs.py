@@ -98,8 +98,14 @@ class Cell:
     @property
     def problem(self) -> LoftingProblem:
         side = SideConditions(max_tether_length=self.length, max_reel_speed=self.speed)
+        # A budget the search never reaches (it takes < 5 s here): plans that do not depend on load.
         return LoftingProblem(
-            v0=V0, tau_max=self.tau, t_final=self.t_final, tension_arcs="auto", side=side
+            v0=V0,
+            tau_max=self.tau,
+            t_final=self.t_final,
+            tension_arcs="auto",
+            side=side,
+            max_solve_time=120.0,
         )
 
 
@@ -399,7 +405,9 @@ def analyse(cell: Cell, point: ActivePoint, z, sol_value: float) -> Row:
     kind = "hold" if point.limit == "length" else "reel"
     stretch = Stretch(kind, point.arc, point.time)
     starts = _starts(cell, z, stretch)
-    base, _ = optimize(cell, starts)
+    base, y_base = optimize(cell, starts)
+    # The optimum without the stretch starts the search with it too (with a zero-length hold).
+    starts = starts + ([y_base] if y_base is not None else [])
     hold_starts = [np.r_[y, d] for y in starts for d in (0.0, 1e-2)] if kind == "hold" else starts
     with_stretch, y = optimize(cell, hold_starts, stretch)
     resimulated = (math.nan, math.nan, math.nan)
