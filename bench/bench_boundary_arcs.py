@@ -98,7 +98,7 @@ class Cell:
     @property
     def problem(self) -> LoftingProblem:
         side = SideConditions(max_tether_length=self.length, max_reel_speed=self.speed)
-        # A budget the search never reaches (it takes < 5 s here): plans that do not depend on load.
+        # A budget the search never reaches (it takes < 5 s here): plans independent of the load.
         return LoftingProblem(
             v0=V0,
             tau_max=self.tau,
