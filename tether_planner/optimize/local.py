@@ -793,7 +793,8 @@ def refine(
     converge either). With ``near_optimum`` the starts are optima of a nearby problem (the paper
     model's plans refined under the Hill model): SQP runs from them instead of SLSQP, since Newton
     steps converge there in a few iterations while SLSQP's quasi-Newton model needs tens of them,
-    each costing a compiled Hill integration per line-search point. ``spent`` (optional) is polled
+    each costing a compiled Hill integration per line-search point (SLSQP then only runs when no
+    result is feasible). ``spent`` (optional) is polled
     before each constrained run after the first: once it returns True no further run starts.
     """
 
@@ -839,7 +840,7 @@ def refine(
         # on a ridge) usually converges when restarted from where it stopped; SLSQP's quasi-Newton
         # model is the last resort. Neither can end below the plan it starts from and be chosen.
         results.append(_sqp(model, problem.sign, best.z, conditions))
-        if not converged(results[-1]):
+        if not converged(results[-1]) and not near_optimum:
             results.append(_slsqp(model, problem.sign, best.z, conditions))
     return best_of(problem, results)
 

@@ -340,6 +340,26 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
     return starts
 
 
+def _flown(problem: LoftingProblem, model: PlanModel, z, template: LocalResult) -> LocalResult:
+    """Paper-model plan z flown in the Hill model: its Delta E there and its side conditions checked there."""
+    z = np.asarray(z, dtype=float)
+    # No derivatives: the plan was not refined in this model, so there is no optimality evidence.
+    result = replace(
+        template,
+        z=z,
+        grad=np.zeros(z.size),
+        hess=np.zeros((z.size, z.size)),
+        active_jacobian=None,
+        multipliers=None,
+        corner=False,
+        value=float(model.energy_gain(z[None])[0]),
+        success=False,
+        message="the paper-model plan flown in the Hill model (worth more there than its Hill "
+        "refinements)",
+    )
+    return with_violations(model, side_conditions(problem, result.z.size // 2), [result])[0]
+
+
 def _hill_refinement(
     problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes, budget: Budget
 ) -> tuple:
@@ -349,14 +369,25 @@ def _hill_refinement(
     basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
     its best plans (:func:`_hill_starts`), the paper-model choice first, and the best flyable Hill result is
     kept as :func:`_choice` keeps it (a better feasible plan is not traded for a converged one). Each
-    structure has an equal share of the time left. The paper-model choice as flown in the Hill model (its
-    side conditions checked there) is a candidate too, so no refinement that ends below it is reported; it
-    is also the plan when the budget ends the refinement before the first structure is done. Returns the
-    result, its number of tension arcs and a note.
+    structure has an equal share of the time left. Every start as flown in the Hill model (its side
+    conditions checked there) is a candidate too, so no refinement that ends below the best of them is
+    reported; that one is also the plan when the budget ends the refinement before the first structure is
+    done (the paper-model choice alone can break a limit in Eq. 3 where another structure's plan does
+    not). Returns the result, its number of tension arcs and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
+    # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer when the
+    # budget ends the refinement early, and a floor under the refined plans.
+    flown = [
+        StructureOutcome(n_arcs, _flown(problem, model, z, chosen.result), "", 0.0)
+        for n_arcs, rows in starts.items()
+        for z in rows
+    ]
     done, cut = [], []
-    for i, n_arcs in enumerate(starts):
+    # Fewest arcs first: a structure with few arcs refines in a fraction of its share and leaves the rest
+    # to the next ones (the shares are of what is left), while a many-arc structure first could use up its
+    # share and leave the cheap ones none.
+    for i, n_arcs in enumerate(sorted(starts)):
         if budget.spent():
             break
         # Each structure gets an equal share of what is left (the first, the paper-model choice, all of it when
@@ -382,33 +413,23 @@ def _hill_refinement(
             model.spent = None
         if math.isfinite(result.value):  # not a plan whose flight in Eq. 3 fails (NaN)
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
-    paper, why = (
-        chosen.result,
-        budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3",
-    )
-    flown = with_violations(model, side_conditions(problem, paper.z.size // 2), [paper])[0]
-    flown = replace(
-        flown,
-        value=float(model.energy_gain(paper.z[None])[0]),
-        success=False,
-        message=f"{HILL_NOT_DONE}: {why}"
-        if not done
-        else "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)",
-    )
     if not done:
+        best = _choice(problem, flown)
+        why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
+        result = replace(best.result, message=f"{HILL_NOT_DONE}: {why}")
         return (
-            flown,
-            paper.z.size // 2,
-            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill model",
+            result,
+            best.tension_arcs,
+            f"; the Hill refinement was cut short ({why}): the best paper-model plan flown in the "
+            "Hill model",
         )
     done.sort(key=lambda o: o.tension_arcs)
-    # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is reported.
-    best = _choice(problem, done + [StructureOutcome(paper.z.size // 2, flown, "", 0.0)])
-    if best.result is flown:
+    best = _choice(problem, done + flown)
+    if any(best is o for o in flown):
         return (
-            flown,
+            best.result,
             best.tension_arcs,
-            "; its Hill refinements all ended lower: the paper-model plan flown in the Hill model",
+            "; its Hill refinements all ended lower: a paper-model plan flown in the Hill model",
         )
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
