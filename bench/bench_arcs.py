@@ -40,7 +40,7 @@ from tether_planner.evaluation import evaluate, plan_metrics
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import release_states
 
 V0, TAU, T_F = 10.0, 2.0, 3600.0
@@ -94,6 +94,19 @@ def median_plan_time() -> float:
     return statistics.median(times)
 
 
+def evaluate_one():
+    """evaluate() of the Eq. 29 plan in the API of the tether_planner imported.
+
+    A Plan and its LoftingProblem since issue 15; loose arguments at the revisions before.
+    """
+    try:
+        from tether_planner.problem import Plan
+    except ImportError:
+        return lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F)
+    problem = LoftingProblem(v0=V0, tau_max=TAU, t_final=T_F)
+    return lambda: evaluate(Plan(0.0, (T_SW,)), problem)
+
+
 def measure_rows(repeat: int) -> dict:
     """Seconds per call of every row, measured with the tether_planner that is imported."""
     return {
@@ -103,9 +116,7 @@ def measure_rows(repeat: int) -> dict:
         "plan_metrics, 1 plan": mean_time(
             lambda: plan_metrics([0.0], [[T_SW]], V0, TAU, T_F, ORBIT), repeat
         ),
-        "evaluate(), 1 plan": mean_time(
-            lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F), repeat
-        ),
+        "evaluate(), 1 plan": mean_time(evaluate_one(), repeat),
         "plan(), median of 21 paper cases": median_plan_time(),
     }
 
@@ -171,7 +182,10 @@ def main():
     )
     baseline_repeat = max(1, repeat // 20)
     baseline = mean_time(
-        lambda: integrate_plan(0.0, [T_SW], V0, TAU, T_F, OMEGA, model="paper"), baseline_repeat
+        lambda: integrate_plan(
+            Plan(0.0, (T_SW,)), LoftingProblem(v0=V0, tau_max=TAU, t_final=T_F), model="paper"
+        ),
+        baseline_repeat,
     )
     befores = [(rev, measure_before(rev, repeat)) for rev in args.before]
     after = measure_rows(repeat)

@@ -10,7 +10,7 @@ where its tension arc starts. Rows, in microseconds, all measured in this run:
   ``hill_model.integrate_arc``, what the Hill evaluation used);
 * one plan's metrics: ``hill_plan_metrics`` (1 plan per call, and per plan in a batch of 9,
   an optimizer stencil) against the solve_ivp path it replaces (``integrate_plan`` and 2001
-  samples per arc, reproduced below as it was in ``evaluation._numeric_metrics``);
+  samples per arc, reproduced below as ``evaluate(model='hill')`` computed them before);
 * release state and its Jacobian: ``hill_release_sensitivity`` against central differences
   of ``hill_release_states`` (2 (k + 1) + 1 plans in one call);
 * ``plan(model='hill')``: median solve_time over the 21 cases (it starts from the paper-model
@@ -38,7 +38,7 @@ from tether_planner.hill_arc import (
 from tether_planner.hill_model import integrate_arc, integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit, delta_e
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import arc_start_states, cable_rate, separation
 
 ORBIT = ReferenceOrbit.from_period(5400.0)
@@ -51,11 +51,14 @@ SAMPLES_PER_ARC = 2001
 
 
 def solve_ivp_metrics(theta0, switch_times, tau, t_final):
-    """The Hill metrics as ``evaluation._numeric_metrics`` computed them before hill_arc: solve_ivp, then
-    the extremes sampled at 2001 points per arc.
+    """The Hill metrics as ``evaluate(model='hill')`` computed them before hill_arc.
+
+    solve_ivp, then the extremes sampled at 2001 points per arc.
     """
     arcs, starts, solutions = integrate_plan(
-        theta0, switch_times, V0, tau, t_final, OMEGA, model="hill"
+        Plan(theta0, switch_times),
+        LoftingProblem(v0=V0, tau_max=tau, t_final=t_final),
+        model="hill",
     )
     r_max, reel, reel_time, reel_radius, r_min_tension = 0.0, 0.0, 0.0, 0.0, math.inf
     for arc, sol in zip(arcs, solutions):

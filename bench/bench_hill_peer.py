@@ -37,7 +37,7 @@ from tether_planner.hill_arc import hill_release_states  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.orbit import ReferenceOrbit, delta_e  # noqa: E402
-from tether_planner.problem import LoftingProblem  # noqa: E402
+from tether_planner.problem import LoftingProblem, Plan  # noqa: E402
 
 V0 = 10.0
 ORBIT = ReferenceOrbit.from_period(5400.0)
@@ -116,12 +116,8 @@ class TwoPhasePeer:
     def guess(self, theta0: float, t_s: float) -> np.ndarray:
         """The plan (theta0, t_s) flown under Eq. 3, sampled at both phases' nodes and midpoints (scaled)."""
         arcs, _, solutions = integrate_plan(
-            theta0,
-            [t_s],
-            V0,
-            self.tau_max,
-            self.t_final,
-            ORBIT.omega,
+            Plan(theta0, (t_s,)),
+            LoftingProblem(v0=V0, tau_max=self.tau_max, t_final=self.t_final),
             model="hill",
             rtol=1e-10,
             atol=1e-8,

@@ -7,7 +7,7 @@ the optimal-control problem with no assumed arc structure.
   arc) with the tether acceleration tau(t) in [0, tau_max] a free control. The
   paper's arc models switch the drift between free (Eq. 7) and tension (Eq. 11) arcs,
   which has no meaning for a continuous tau, so the peer solves Eq. 3 and our plans
-  are compared with it after re-evaluation under Eq. 3 (``evaluate(..., model='hill')``).
+  are compared with it after re-evaluation under Eq. 3 (``evaluate`` with ``model='hill'``).
 * The direction r/|r| is smoothed as r = sqrt(rho^2 + eta^2 + eps^2), eps = EPS_SMOOTH,
   because the payload starts at the orbiter (r = 0).
 * Ejection angle theta0 free, speed fixed: rho_dot(0) = -v0 sin theta0,
@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 
 from tether_planner.hill_model import hill_rhs, integrate_plan
 from tether_planner.orbit import ReferenceOrbit, delta_e
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import ejection_state
 
 EPS_SMOOTH = 1.0
@@ -169,6 +170,7 @@ class CollocationPeer:
             float(t_final),
             int(n_intervals),
         )
+        self.orbit_period = float(orbit_period)
         self.orbit = ReferenceOrbit.from_period(orbit_period)
         om = self.orbit.omega
         self.length, self.speed = scales(v0, tau_max, t_final)
@@ -242,12 +244,13 @@ class CollocationPeer:
     def guess(self, theta0: float, switch_times) -> np.ndarray:
         """Initial guess: the bang-bang plan (theta0, switch_times) simulated under Eq. 3."""
         arcs, _, solutions = integrate_plan(
-            theta0,
-            switch_times,
-            self.v0,
-            self.tau_max,
-            self.t_final,
-            self.orbit.omega,
+            Plan(theta0, switch_times),
+            LoftingProblem(
+                v0=self.v0,
+                tau_max=self.tau_max,
+                t_final=self.t_final,
+                orbit_period=self.orbit_period,
+            ),
             model="hill",
             rtol=1e-8,
             atol=1e-6,

@@ -36,6 +36,7 @@ import statistics
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import casadi
@@ -152,7 +153,7 @@ def ours(v0: float, tau: float, t_f: float, arcs, repeat: int) -> dict:
     problem = LoftingProblem(v0=v0, tau_max=tau, t_final=t_f, tension_arcs=arcs)
     elapsed, sol = median_time(lambda: plan(problem), repeat)
     ev = sol.evaluation
-    hill = evaluate(ev.theta0, ev.switch_times, v0=v0, tau_max=tau, t_final=t_f, model="hill")
+    hill = evaluate(ev.plan, replace(problem, model="hill"))
     return {
         "method": f"ours, tension_arcs={arcs}",
         "n_intervals": "",
@@ -635,7 +636,7 @@ def document(
         "the drift between the free arc (Eq. 7) and the tension arc (Eq. 11, gravity gradient dropped), which has "
         "no single meaning for a continuous tau. So the peer solves Eq. 3, and our plans (optimized under the "
         "paper's model, as shipped) are compared after re-evaluation under Eq. 3 with "
-        "`evaluate(..., model='hill')` (column 'Delta E, Eq. 3' of our rows).",
+        "`evaluate` with `model='hill'` (column 'Delta E, Eq. 3' of our rows).",
         f"- Tether direction smoothed: r = sqrt(rho^2 + eta^2 + eps^2), eps = {EPS_SMOOTH:g} m (the payload "
         "starts at the orbiter, r = 0).",
         f"- Transcription: separated Hermite-Simpson on N uniform intervals; IPOPT (tol {IPOPT_TOL:g}, exact "

@@ -12,6 +12,7 @@ import pytest
 
 from tether_planner.cli import main
 from tether_planner.evaluation import evaluate
+from tether_planner.problem import LoftingProblem, Plan
 
 ROOT = Path(__file__).resolve().parents[1]
 T_SW = 900.0 - math.sqrt(2.0 * 10.0 * 900.0 / 2.0)  # Eq. 29
@@ -60,7 +61,9 @@ def test_json_has_exactly_the_issue_keys_and_the_core_values(capsys, model):
     assert code == 0 and err == ""
     data = json.loads(out)
     assert list(data) == KEYS
-    expected = evaluate(0.0, [T_SW], v0=10.0, tau_max=2.0, t_final=900.0, model=model)
+    expected = evaluate(
+        Plan(0.0, [T_SW]), LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0, model=model)
+    )
     assert data == json.loads(json.dumps(expected.to_json_dict()))
     assert data["model"] == model and data["switch_times_s"] == [T_SW]
     assert len(data["release_state"]) == 4

@@ -1,11 +1,18 @@
 """Smoke test of the end-to-end demo (``tether-demo``): a short plan at a high time scale."""
 
+import json
 import os
 import subprocess
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 from ros_helpers import console_command, ros_environment
+
+from tether_planner.evaluation import evaluate
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+from tether_planner.schema import json_key
 
 pytestmark = pytest.mark.ros
 
@@ -65,3 +72,19 @@ def test_demo_plans_flies_reports_and_cleans_up(tmp_path):
     assert (out / "summary.txt").read_text().strip() in text
     assert _processes_in_domain(domain) == [], "the demo left node processes running"
     assert os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] == "LOCALHOST"
+
+
+def test_demo_reads_the_plan_json_through_the_schema():
+    """The demo's report reads the plan JSON by the schema's keys (tether_planner.schema)."""
+    from tether_planner.nodes import demo
+
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=T_FINAL)
+    solution = plan(problem)
+    body = json.loads(json.dumps(solution.to_json_dict()))
+    flown, flown_problem = demo.plan_and_problem(body)
+    assert flown == solution.evaluation.plan
+    assert flown_problem == replace(problem, orbit_period=solution.evaluation.orbit_period)
+    [(_, hill)] = demo.comparison_columns(body)
+    assert hill == evaluate(flown, replace(flown_problem, model="hill"))
+    for _, attribute, _ in demo.SUMMARY_ROWS:
+        assert json_key(attribute) in body

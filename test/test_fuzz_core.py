@@ -17,7 +17,7 @@ from hypothesis import strategies as st
 
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import plan
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.solution import PlanEvaluation, PlanSolution
 
 #: docs/interfaces.md ranges (closed intervals), the independent reference.
@@ -174,7 +174,7 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
         # Fractions of T_f, sorted: valid switch times of a plan with len // 2 + 1 tension arcs.
         switch = sorted(v * numbers["t_final"] for v in switch)
     try:
-        ev = evaluate(theta0, switch, model="paper", **numbers)
+        ev = evaluate(Plan(theta0, switch), LoftingProblem(model="paper", **numbers))
     except ValueError as exc:
         message = str(exc)
         named = [n for n in (*PROBLEM_NUMBERS, "theta0", "switch_times") if n in message]

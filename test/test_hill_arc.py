@@ -7,6 +7,7 @@ dense output: dense sampling, then brentq on the derivative of the sampled
 quantity.
 """
 
+import dataclasses
 import math
 import subprocess
 import sys
@@ -17,11 +18,12 @@ from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 
 from tether_planner import hill_arc
+from tether_planner.errors import NumericalFailure
 from tether_planner.evaluation import evaluate, plan_metrics
 from tether_planner.hill_model import hill_rhs, integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit, delta_e
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import arc_schedule
 
 ORBIT = ReferenceOrbit.from_period(5400.0)
@@ -202,7 +204,11 @@ def reference_metrics(theta0, switches, v0, tau, t_final):
     d(r_dot)/dt between samples where they change sign.
     """
     arcs, starts, sols = integrate_plan(
-        theta0, switches, v0, tau, t_final, OMEGA, model="hill", rtol=REF_RTOL, atol=REF_ATOL
+        Plan(theta0, switches),
+        LoftingProblem(v0=v0, tau_max=tau, t_final=t_final),
+        model="hill",
+        rtol=REF_RTOL,
+        atol=REF_ATOL,
     )
 
     def r_rdot(t, sol):
@@ -272,11 +278,11 @@ ISSUE_THETA0 = -2.0944
 def test_extremes_match_dense_solve_ivp_with_brentq(theta0, switches, v0, tau, t_final):
     m = hill_arc.hill_plan_metrics([theta0], [switches], v0, tau, t_final, ORBIT)
     ref = reference_metrics(theta0, switches, v0, tau, t_final)
-    assert_state_close(m["release_state"][0], ref["release_state"], 3e-10)
+    assert_state_close(m.release_state[0], ref["release_state"], 3e-10)
     for key in ("max_reel_in_speed", "peak_reel_in_radius", "min_separation_under_tension"):
-        assert m[key][0] == pytest.approx(ref[key], rel=1e-9), key
-    assert m["peak_reel_in_time"][0] == pytest.approx(ref["peak_reel_in_time"], abs=1e-6 * t_final)
-    assert m["max_tether_length"][0] >= ref["max_tension_r"] * (1 - 1e-10)
+        assert getattr(m, key)[0] == pytest.approx(ref[key], rel=1e-9), key
+    assert m.peak_reel_in_time[0] == pytest.approx(ref["peak_reel_in_time"], abs=1e-6 * t_final)
+    assert m.max_tether_length[0] >= ref["max_tension_r"] * (1 - 1e-10)
 
 
 def test_issue_case_sampled_estimate_was_off():
@@ -287,13 +293,15 @@ def test_issue_case_sampled_estimate_was_off():
     )
     ref = reference_metrics(ISSUE_THETA0, c["switches"], c["v0"], c["tau"], c["t_final"])
     arcs, _, sols = integrate_plan(
-        ISSUE_THETA0, c["switches"], c["v0"], c["tau"], c["t_final"], OMEGA, model="hill"
+        Plan(ISSUE_THETA0, c["switches"]),
+        LoftingProblem(v0=c["v0"], tau_max=c["tau"], t_final=c["t_final"]),
+        model="hill",
     )
     arc, sol = arcs[1], sols[1]
     x = sol(np.linspace(arc.t_start, arc.t_end, 2001))
     sampled = np.max(-(x[0] * x[2] + x[1] * x[3]) / np.hypot(x[0], x[1]))
     assert abs(sampled / ref["max_reel_in_speed"] - 1.0) > 1e-5
-    assert abs(m["max_reel_in_speed"][0] / ref["max_reel_in_speed"] - 1.0) < 1e-10
+    assert abs(m.max_reel_in_speed[0] / ref["max_reel_in_speed"] - 1.0) < 1e-10
 
 
 @pytest.mark.parametrize(
@@ -304,46 +312,43 @@ def test_paper_optima_re_evaluated_in_hill_match_solve_ivp(tau, t_final):
     hill = hill_arc.hill_plan_metrics(
         [ev.theta0], [list(ev.switch_times)], 10.0, tau, t_final, ORBIT
     )
-    ref = integrate_plan(
-        ev.theta0,
-        ev.switch_times,
-        10.0,
-        tau,
-        t_final,
-        OMEGA,
-        model="hill",
-        rtol=REF_RTOL,
-        atol=REF_ATOL,
-    )[1][-1]
-    assert hill["delta_e"][0] == pytest.approx(delta_e(ref, ORBIT), rel=1e-10)
-    assert hill["delta_e"][0] != pytest.approx(ev.delta_e, rel=1e-6)  # a different model
+    ref = integrate_plan(ev.plan, ev.problem, model="hill", rtol=REF_RTOL, atol=REF_ATOL)[1][-1]
+    assert hill.delta_e[0] == pytest.approx(delta_e(ref, ORBIT), rel=1e-10)
+    assert hill.delta_e[0] != pytest.approx(ev.delta_e, rel=1e-6)  # a different model
 
 
-def test_batch_rows_are_independent_plans_and_keys_mirror_plan_metrics():
+def test_batch_rows_are_independent_plans_and_the_record_is_plan_metrics():
     theta0, switches = (
         [0.3, -2.9, 1.0],
         [[900.0, 1700.0, 3300.0], [1000.0, 1800.0, 3400.0], [3600.0] * 3],
     )
     batch = hill_arc.hill_plan_metrics(theta0, switches, 10.0, 2.0, 3600.0, ORBIT)
-    assert batch.keys() == plan_metrics(theta0, switches, 10.0, 2.0, 3600.0, ORBIT).keys()
+    assert type(batch) is type(plan_metrics(theta0, switches, 10.0, 2.0, 3600.0, ORBIT))
+    keys = [f.name for f in dataclasses.fields(batch)]
     for j in range(3):
         one = hill_arc.hill_plan_metrics([theta0[j]], [switches[j]], 10.0, 2.0, 3600.0, ORBIT)
-        for key, value in batch.items():
-            np.testing.assert_array_equal(value[j], one[key][0], err_msg=key)
+        for key in keys:
+            np.testing.assert_array_equal(
+                getattr(batch, key)[j], getattr(one, key)[0], err_msg=key
+            )
     np.testing.assert_array_equal(
-        batch["release_state"],
+        batch.release_state,
         hill_arc.hill_release_states(theta0, switches, 10.0, 2.0, 3600.0, OMEGA),
     )
-    # No tension before release (a zero-length tension arc at T_f): the same numbers as the paper's model.
+    # No tension before release (a zero-length tension arc at T_f): the paper model's numbers.
     free = plan_metrics([1.0], [[3600.0] * 3], 10.0, 2.0, 3600.0, ORBIT)
-    for key, value in free.items():
-        np.testing.assert_allclose(batch[key][2], value[0], rtol=1e-14, err_msg=key)
+    for key in keys:
+        np.testing.assert_allclose(
+            getattr(batch, key)[2], getattr(free, key)[0], rtol=1e-14, err_msg=key
+        )
 
 
 def test_evaluate_hill_uses_the_compiled_path():
-    ev = evaluate(-2.93, [3359.0], v0=10.0, tau_max=5.0, t_final=3600.0, model="hill")
+    ev = evaluate(
+        Plan(-2.93, [3359.0]), LoftingProblem(v0=10.0, tau_max=5.0, t_final=3600.0, model="hill")
+    )
     m = hill_arc.hill_plan_metrics([-2.93], [[3359.0]], 10.0, 5.0, 3600.0, ORBIT)
-    assert ev.delta_e == m["delta_e"][0] and ev.max_reel_in_speed == m["max_reel_in_speed"][0]
+    assert ev.delta_e == m.delta_e[0] and ev.max_reel_in_speed == m.max_reel_in_speed[0]
     assert ev.time_under_tension == sum(
         a.t_end - a.t_start for a in arc_schedule([3359.0], 3600.0) if a.tension
     )
@@ -361,7 +366,7 @@ def test_a_tension_arc_collapsing_onto_the_orbiter_fails_within_max_steps():
     """Pulled from 1 m at rest, the payload falls through r = 0 again and again (the tension's direction
     flips there): the arc fails after MAX_STEPS steps, like a plan through the orbiter, instead of running on.
     """
-    with pytest.raises(ArithmeticError, match="MAX_STEPS"):
+    with pytest.raises(NumericalFailure, match="MAX_STEPS"):
         hill_arc.propagate_hill_tension([[1.0, 0.5, 0.0, 0.0]], [1000.0], 10.0, OMEGA)
     # In a plan: NaN, the other rows of the batch unaffected.
     release = hill_arc.hill_release_states(

@@ -1,6 +1,7 @@
 """The full Hill model (Eq. 3) and how far the paper's tension-arc model drifts from it."""
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -9,6 +10,7 @@ from tether_planner.evaluation import evaluate
 from tether_planner.free_arc import free_arc_rhs
 from tether_planner.hill_model import hill_rhs, integrate_plan
 from tether_planner.orbit import ReferenceOrbit
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.tension_arc import tension_arc_rhs
 from tether_planner.trajectory import release_states
 
@@ -44,8 +46,8 @@ def test_hill_rhs_is_eq3_and_splits_into_the_arc_models(x):
 def test_free_arcs_agree_between_models():
     """With tension never on before release, both models reduce to Eq. 7 (no drift)."""
     kwargs = dict(v0=10.0, tau_max=2.0, t_final=3600.0)
-    paper = evaluate(0.3, [3600.0], **kwargs, model="paper")
-    hill = evaluate(0.3, [3600.0], **kwargs, model="hill")
+    paper = evaluate(Plan(0.3, [3600.0]), LoftingProblem(**kwargs, model="paper"))
+    hill = evaluate(Plan(0.3, [3600.0]), LoftingProblem(**kwargs, model="hill"))
     scale = np.abs(paper.release_state).max()
     np.testing.assert_allclose(hill.release_state, paper.release_state, rtol=0, atol=1e-9 * scale)
 
@@ -65,8 +67,9 @@ def test_report_paper_model_drift_from_full_hill_model(t_final):
     """
     v0, tau = 10.0, 2.0
     t_sw = t_final - math.sqrt(2.0 * v0 * t_final / tau)
-    paper = evaluate(0.0, [t_sw], v0=v0, tau_max=tau, t_final=t_final, model="paper")
-    hill = evaluate(0.0, [t_sw], v0=v0, tau_max=tau, t_final=t_final, model="hill")
+    problem = LoftingProblem(v0=v0, tau_max=tau, t_final=t_final)
+    paper = evaluate(Plan(0.0, [t_sw]), problem)
+    hill = evaluate(Plan(0.0, [t_sw]), replace(problem, model="hill"))
     dx = np.subtract(hill.release_state, paper.release_state)
     t_tension = t_final - t_sw
     bound_v = 2.0 * (2.0 * OMEGA**2 * paper.max_tether_length * t_tension)
@@ -89,7 +92,10 @@ def test_report_paper_model_drift_from_full_hill_model(t_final):
 
 def test_integrate_plan_paper_model_release_matches_analytic():
     _, starts, _ = integrate_plan(
-        0.2, [3000.0], 10.0, 2.0, 3600.0, OMEGA, model="paper", atol=1e-12
+        Plan(0.2, [3000.0]),
+        LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0),
+        model="paper",
+        atol=1e-12,
     )
     analytic = release_states([0.2], [[3000.0]], 10.0, 2.0, 3600.0, OMEGA)[0]
     np.testing.assert_allclose(starts[-1], analytic, rtol=0, atol=1e-9 * np.abs(analytic).max())
@@ -97,7 +103,9 @@ def test_integrate_plan_paper_model_release_matches_analytic():
 
 def test_integrate_plan_zero_length_arc_keeps_the_state():
     arcs, starts, sols = integrate_plan(
-        0.0, [1000.0, 1000.0, 2000.0], 10.0, 2.0, 3000.0, OMEGA, model="hill"
+        Plan(0.0, [1000.0, 1000.0, 2000.0]),
+        LoftingProblem(v0=10.0, tau_max=2.0, t_final=3000.0),
+        model="hill",
     )
     assert arcs[1].t_start == arcs[1].t_end
     assert np.array_equal(starts[1], starts[2])

@@ -93,23 +93,15 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
     compared = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
         ev = paper.evaluation
-        flown = evaluate(
-            ev.theta0, ev.switch_times, v0=V0, tau_max=tau, t_final=t_final, model="hill"
-        )
+        hill_problem = LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill")
+        flown = evaluate(ev.plan, hill_problem)
         assert hill.status == "OK", (tau, t_final, hill.message)
         assert hill.evaluation.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
         if flown.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS:
             compared += 1
             assert hill.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12), (tau, t_final)
         # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives them back.
-        again = evaluate(
-            hill.evaluation.theta0,
-            hill.evaluation.switch_times,
-            v0=V0,
-            tau_max=tau,
-            t_final=t_final,
-            model="hill",
-        )
+        again = evaluate(hill.evaluation.plan, hill_problem)
         assert again.delta_e == pytest.approx(hill.evaluation.delta_e, rel=1e-12)
     assert compared >= 20
 
@@ -160,9 +152,7 @@ def test_hill_auto_starts_from_every_structure():
             side=SideConditions(max_tether_length=1.0e5),
         )
     ).evaluation
-    flown = evaluate(
-        paper.theta0, paper.switch_times, v0=V0, tau_max=2.0, t_final=1800.0, model="hill"
-    )
+    flown = evaluate(paper.plan, LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, model="hill"))
     assert sol.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12)
     assert sol.evaluation.max_tether_length <= 1.0e5 * (1.0 + 1e-6)
 

@@ -264,7 +264,7 @@ def test_plan_metrics_release_state_matches_scalar_composition():
     n, v0, tau, t_final = 30, 10.0, 5.0, 3600.0
     theta0 = rng.uniform(-math.pi, math.pi, n)
     switches = np.sort(rng.uniform(0.0, t_final, (n, 3)), axis=1)
-    got = plan_metrics(theta0, switches, v0, tau, t_final, orbit)["release_state"]
+    got = plan_metrics(theta0, switches, v0, tau, t_final, orbit).release_state
     for th, sw, gi in zip(theta0, switches, got):
         x = np.array([0.0, 0.0, -v0 * math.sin(th), -v0 * math.cos(th)])
         bounds = [0.0, *sw, t_final]

@@ -33,7 +33,7 @@ from msg_adapters.winch_profile import (
 )
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import plan
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.winch_profile import (
     PayloadPath,
     WinchProfile,
@@ -204,7 +204,10 @@ def test_out_of_range_stamps_are_rejected():
 @pytest.fixture(scope="module")
 def profile():
     tf, v0, tau = 3600.0, 10.0, 2.0
-    ev = evaluate(0.0, [tf - math.sqrt(2 * v0 * tf / tau)], v0=v0, tau_max=tau, t_final=tf)
+    ev = evaluate(
+        Plan(0.0, [tf - math.sqrt(2 * v0 * tf / tau)]),
+        LoftingProblem(v0=v0, tau_max=tau, t_final=tf),
+    )
     return build_winch_profile(ev, 0.7, reduced_mass(100.0, 1.0e5), ejection_time=1.7e9 + 0.25)
 
 

@@ -17,7 +17,7 @@ from scipy.optimize import brentq
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import near_pass_distance, plan
 from tether_planner.orbit import ReferenceOrbit
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.trajectory import arc_schedule, cable_rate, sample_states, separation
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
@@ -39,7 +39,8 @@ def solve(v0, tau, t_final, objective="loft", **side):
 def delta_e_at(sol, params):
     """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] under the paper's model, via evaluate()."""
     e = sol.evaluation
-    return evaluate(params[0], params[1:], v0=e.v0, tau_max=e.tau_max, t_final=e.t_final).delta_e
+    problem = LoftingProblem(v0=e.v0, tau_max=e.tau_max, t_final=e.t_final)
+    return evaluate(Plan(params[0], params[1:]), problem).delta_e
 
 
 def optimum_params(sol):
@@ -201,7 +202,9 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
 def sampled_extremes(ev, samples=20001):
     """Max separation (m), max reel-in speed (m/s) and min separation under tension (m), by dense sampling."""
     times = np.linspace(0.0, ev.t_final, samples)
-    states = sample_states(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, OMEGA, times)
+    states = sample_states(
+        ev.plan, LoftingProblem(v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final), times
+    )
     tension = np.zeros(times.size, dtype=bool)
     for arc in arc_schedule(ev.switch_times, ev.t_final):
         if arc.tension:
@@ -226,7 +229,7 @@ def test_side_conditions_hold_at_the_result(t_final, side):
     sol = solve(10.0, 2.0, t_final, **side)
     assert sol.status == "OK" and sol.feasible, sol.message
     ev = sol.evaluation
-    again = evaluate(ev.theta0, ev.switch_times, v0=10.0, tau_max=2.0, t_final=t_final)
+    again = evaluate(ev.plan, LoftingProblem(v0=10.0, tau_max=2.0, t_final=t_final))
     rho, eta, rho_dot, eta_dot = again.release_state
     r_max, reel_max, r_min_tension = sampled_extremes(again)
     slack = 1e-6  # the optimizer's constraint tolerance, relative to each limit (m or m/s scale 1)
@@ -248,27 +251,27 @@ def test_side_conditions_hold_at_the_result(t_final, side):
 
 def _tangent_witness():
     """A single-arc plan with rho_dot(T_f) = 0 found by a grid search: theta0 = 98.5 deg, T_sw root near 5230 s."""
-    theta0 = math.radians(98.5)
-    rho_dot = lambda t: evaluate(theta0, [t], v0=10.0, tau_max=2.0, t_final=5400.0).release_state[
-        2
-    ]
-    return evaluate(
-        theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0
-    )
+    theta0, problem = math.radians(98.5), LoftingProblem(v0=10.0, tau_max=2.0, t_final=5400.0)
+
+    def rho_dot(t):
+        return evaluate(Plan(theta0, [t]), problem).release_state[2]
+
+    return evaluate(Plan(theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)]), problem)
 
 
+PROBLEM_1H = LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0)
 WITNESSES = [
     # (T_f, side, feasible witness plan found by a 721 x 1000 grid search over (theta0, T_sw))
     pytest.param(
         3600.0,
         {"max_tether_length": 80000.0},
-        lambda: evaluate(math.radians(141.0), [3291.5935], v0=10.0, tau_max=2.0, t_final=3600.0),
+        lambda: evaluate(Plan(math.radians(141.0), [3291.5935]), PROBLEM_1H),
         id="tether80km",
     ),
     pytest.param(
         3600.0,
         {"max_reel_speed": 400.0},
-        lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
+        lambda: evaluate(Plan(math.radians(-114.0), [3307.8065]), PROBLEM_1H),
         id="reel400",
     ),
     pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min"),

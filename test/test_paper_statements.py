@@ -20,8 +20,6 @@ from tether_planner.orbit import EARTH_RADIUS, ReferenceOrbit
 from tether_planner.problem import LoftingProblem
 from tether_planner.trajectory import sample_states
 
-OMEGA = ReferenceOrbit.from_period(5400.0).omega
-
 
 @pytest.fixture(scope="module")
 def loft():
@@ -160,12 +158,8 @@ def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deo
         assert abs(math.remainder(b.theta0 - a.theta0 - math.pi, 2 * math.pi)) <= math.radians(2.0)
         assert abs(b.switch_times[0] - a.switch_times[0]) <= 0.01 * a.time_under_tension
         times = np.linspace(0.0, a.t_final, 500)
-        pa = sample_states(a.theta0, a.switch_times, a.v0, a.tau_max, a.t_final, OMEGA, times)[
-            :, :2
-        ]
-        pb = sample_states(b.theta0, b.switch_times, b.v0, b.tau_max, b.t_final, OMEGA, times)[
-            :, :2
-        ]
+        pa = sample_states(a.plan, a.problem, times)[:, :2]
+        pb = sample_states(b.plan, b.problem, times)[:, :2]
         assert np.max(np.hypot(*(pa + pb).T)) <= 0.02 * np.max(np.hypot(*pa.T))
         assert 0.85 <= -b.delta_e / a.delta_e <= 1.0
 

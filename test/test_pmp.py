@@ -11,7 +11,7 @@ from tether_planner.free_arc import free_arc_rhs
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit, delta_e, delta_e_gradient
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.tension_arc import tension_arc_rhs
 from tether_planner.trajectory import arc_schedule, propagate_arc, release_states, sample_states
 
@@ -25,6 +25,11 @@ PLANS = [
     (-2.9, (3000.0,), 5.0, 3600.0),
     (3.1, (1200.0, 1700.0, 4300.0), 5.0, 5400.0),
 ]
+
+
+def _problem(tau, t_final, model="paper"):
+    """The LoftingProblem of a test plan: V0, ``tau``, ``t_final``, the 5400 s orbit (ORBIT)."""
+    return LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model=model)
 
 
 def _release_from(state, t, switch_times, tau, t_final):
@@ -54,12 +59,11 @@ def _fd_costate(state, t, switch_times, tau, t_final, release):
 @pytest.mark.parametrize("theta0, switches, tau, t_final", PLANS)
 def test_costates_match_finite_differences_of_delta_e_paper_model(theta0, switches, tau, t_final):
     times = np.array([0.1, 0.35, 0.6, 0.8, 0.97]) * t_final
-    c = pmp.costates(
-        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=times
-    )
+    problem = _problem(tau, t_final)
+    c = pmp.costates(Plan(theta0, switches), problem, times=times)
     np.testing.assert_allclose(
         c.states,
-        sample_states(theta0, switches, V0, tau, t_final, OMEGA, times),
+        sample_states(Plan(theta0, switches), problem, times),
         rtol=1e-8,
         atol=1e-4,
     )
@@ -99,17 +103,9 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
                 ).y[:, -1]
         return y
 
-    c = pmp.costates(
-        theta0,
-        switches,
-        v0=V0,
-        tau_max=tau,
-        t_final=t_final,
-        orbit=ORBIT,
-        model="hill",
-        times=times,
-    )
-    _, _, sols = integrate_plan(theta0, switches, V0, tau, t_final, OMEGA, model="hill")
+    problem = _problem(tau, t_final, model="hill")
+    c = pmp.costates(Plan(theta0, switches), problem, times=times)
+    _, _, sols = integrate_plan(Plan(theta0, switches), problem, model="hill")
     for t, x, lam in zip(times, c.states, c.costates):
         np.testing.assert_allclose(x, sols[1 if t >= switches[0] else 0](t), rtol=1e-7, atol=1e-3)
         fd = _fd_costate(x, t, switches, tau, t_final, release)
@@ -145,11 +141,10 @@ def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, ta
     """Hill-model costates on the default 400 samples (compiled transition matrices) against [x, lambda]
     integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc by arc.
     """
-    c = pmp.costates(
-        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, model="hill"
-    )
+    problem = _problem(tau, t_final, model="hill")
+    c = pmp.costates(Plan(theta0, switches), problem)
     _, starts, _ = integrate_plan(
-        theta0, switches, V0, tau, t_final, OMEGA, model="hill", rtol=1e-13, atol=1e-10
+        Plan(theta0, switches), problem, model="hill", rtol=1e-13, atol=1e-10
     )
     lam = delta_e_gradient(starts[-1], ORBIT)
     arcs = arc_schedule(switches, t_final)
@@ -178,16 +173,8 @@ def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, ta
 def test_switching_quantity_is_the_switch_time_derivative(model):
     """dDeltaE/dt_on = -tau D(t_on), dDeltaE/dt_off = +tau D(t_off): checks D's drift term for 'paper'."""
     theta0, switches, tau, t_final = PLANS[2]
-    c = pmp.costates(
-        theta0,
-        switches,
-        v0=V0,
-        tau_max=tau,
-        t_final=t_final,
-        orbit=ORBIT,
-        model=model,
-        times=np.array(switches),
-    )
+    problem = _problem(tau, t_final, model=model)
+    c = pmp.costates(Plan(theta0, switches), problem, times=np.array(switches))
 
     def de(sw):
         if model == "paper":
@@ -195,9 +182,7 @@ def test_switching_quantity_is_the_switch_time_derivative(model):
                 delta_e(release_states([theta0], [list(sw)], V0, tau, t_final, OMEGA)[0], ORBIT)
             )
         return float(
-            delta_e(
-                integrate_plan(theta0, sw, V0, tau, t_final, OMEGA, model="hill")[1][-1], ORBIT
-            )
+            delta_e(integrate_plan(Plan(theta0, sw), problem, model="hill")[1][-1], ORBIT)
         )
 
     h = 1e-2
@@ -212,9 +197,7 @@ def test_switching_quantity_is_the_switch_time_derivative(model):
 
 def test_theta0_residual_is_the_normalised_angle_derivative():
     theta0, switches, tau, t_final = PLANS[0]
-    c = pmp.costates(
-        theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT, times=[0.0]
-    )
+    c = pmp.costates(Plan(theta0, switches), _problem(tau, t_final), times=[0.0])
     h = 1e-6
     de = [
         float(delta_e(release_states([th], [list(switches)], V0, tau, t_final, OMEGA)[0], ORBIT))
@@ -254,14 +237,7 @@ def test_certificate_fails_for_single_arc_at_90_min(tau):
     assert cert["pmp_certified"] is False
     assert cert["pmp_consistent_fraction"] < 0.9
     # The disagreement is on the coast: S > 0 there, so a tension arc would pay.
-    bad = pmp.disagreements(
-        sol.evaluation.theta0,
-        sol.evaluation.switch_times,
-        v0=V0,
-        tau_max=tau,
-        t_final=sol.evaluation.t_final,
-        orbit=ORBIT,
-    )
+    bad = pmp.disagreements(sol.evaluation.plan, _problem(tau, sol.evaluation.t_final))
     assert bad and all(
         not inside_tension and end <= sol.evaluation.switch_times[0]
         for _, end, inside_tension in bad
@@ -319,7 +295,7 @@ def test_analytic_tension_arc_costates_match_adjoint_integration(case):
         e = plan(problem).evaluation
         case = (e.theta0, tuple(e.switch_times), problem.tau_max, e.t_final)
     theta0, switches, tau, t_final = case
-    c = pmp.costates(theta0, switches, v0=V0, tau_max=tau, t_final=t_final, orbit=ORBIT)
+    c = pmp.costates(Plan(theta0, switches), _problem(tau, t_final))
     ref, ref_initial = _reference_costates(theta0, switches, tau, t_final, c.times)
     # Relative to each component's largest magnitude: lambda_1, 2 and lambda_3, 4 differ in units.
     scale = np.abs(ref).max(axis=0)

@@ -44,15 +44,7 @@ def auto_plans():
 def _dense_separation(sol, problem):
     """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan (paper model), and r at release."""
     ev = sol.evaluation
-    arcs, starts, solutions = integrate_plan(
-        ev.theta0,
-        ev.switch_times,
-        V0,
-        problem.tau_max,
-        problem.t_final,
-        problem.orbit.omega,
-        model="paper",
-    )
+    arcs, starts, solutions = integrate_plan(ev.plan, problem, model="paper")
     r = np.concatenate(
         [
             separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
@@ -171,11 +163,9 @@ def test_constrained_optimum_passes_the_feasible_direction_perturbation_test():
     )
     trial = base + steps
     m = plan_metrics(trial[:, 0], trial[:, 1:], V0, 2.0, 3600.0, orbit)
-    ok = (m["max_tether_length"] <= 1.0e5) & (
-        m["min_separation_after_exit"] >= DEFAULT_KEEP_OUT_RADIUS
-    )
+    ok = (m.max_tether_length <= 1.0e5) & (m.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS)
     assert ok.sum() > 100
-    assert m["delta_e"][ok].max() <= ev.delta_e * (1 + 1e-9)
+    assert m.delta_e[ok].max() <= ev.delta_e * (1 + 1e-9)
 
 
 def test_time_budget_ends_the_search_with_the_best_plan_so_far():

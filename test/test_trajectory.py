@@ -4,6 +4,7 @@ Plan-level errors are relative to the plan's scale: position errors over the lar
 separation on the numerical reference, velocity errors over its largest speed.
 """
 
+import dataclasses
 import math
 
 import numpy as np
@@ -15,6 +16,7 @@ from tether_planner.evaluation import plan_metrics
 from tether_planner.free_arc import propagate_free
 from tether_planner.hill_model import integrate_plan
 from tether_planner.orbit import ReferenceOrbit
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.tension_arc import propagate_tension
 from tether_planner.trajectory import (
     arc_schedule,
@@ -37,6 +39,11 @@ PLANS = [  # (theta0 rad, switch times s, t_final s)
     (0.4, [600.0, 900.0, 2500.0], T_F),
     (-1.3, [400.0, 700.0, 1200.0, 1300.0, 2000.0], 2400.0),
 ]
+
+
+def _problem(t_final):
+    """The LoftingProblem of the test plans: V0, TAU, ``t_final`` and the 5400 s orbit (ORBIT)."""
+    return LoftingProblem(v0=V0, tau_max=TAU, t_final=t_final)
 
 
 @pytest.mark.parametrize("n_arcs", [1, 2, 3])
@@ -84,32 +91,32 @@ def test_batched_release_states_equal_single_plans():
 @pytest.mark.parametrize("theta0, switches, t_final", PLANS)
 def test_sample_states_continuous_at_switches(theta0, switches, t_final):
     starts = arc_start_states([theta0], [switches], V0, TAU, t_final, OMEGA)[:, 0, :]
-    at = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, switches)
+    plan, problem = Plan(theta0, switches), _problem(t_final)
+    at = sample_states(plan, problem, switches)
     # A switching instant belongs to the arc starting there: the sample is that arc's start state.
     assert np.array_equal(at, starts[1:-1])
     eps = 1e-6
-    before = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, np.array(switches) - eps)
-    after = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, np.array(switches) + eps)
+    before = sample_states(plan, problem, np.array(switches) - eps)
+    after = sample_states(plan, problem, np.array(switches) + eps)
     # Position is C1 across a switch and velocity C0 (the acceleration jumps by <= tau).
     speed = np.abs(starts[:, 2:]).max()
     assert np.abs(before[:, :2] - after[:, :2]).max() <= 2 * eps * speed * (1 + 1e-6)
     assert np.abs(before[:, 2:] - after[:, 2:]).max() <= 2 * eps * (TAU + 4 * OMEGA * speed + 1.0)
-    end = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, [0.0, t_final])
+    end = sample_states(plan, problem, [0.0, t_final])
     assert np.array_equal(end[0], starts[0])
     np.testing.assert_allclose(end[1], starts[-1], rtol=0, atol=1e-12 * np.abs(starts[-1]).max())
 
 
 @pytest.mark.parametrize("theta0, switches, t_final", PLANS)
 def test_whole_plan_analytic_vs_numerical_paper_model(theta0, switches, t_final):
-    arcs, starts, solutions = integrate_plan(
-        theta0, switches, V0, TAU, t_final, OMEGA, model="paper", rtol=1e-12, atol=1e-12
-    )
+    plan, problem = Plan(theta0, switches), _problem(t_final)
+    arcs, starts, solutions = integrate_plan(plan, problem, model="paper", rtol=1e-12, atol=1e-12)
     times = np.concatenate([np.linspace(a.t_start, a.t_end, 25)[1:-1] for a in arcs])
     index = np.array(
         [next(i for i, a in enumerate(arcs) if a.t_start <= t <= a.t_end) for t in times]
     )
     ref = np.array([np.asarray(solutions[i](t)) for i, t in zip(index, times)])
-    got = sample_states(theta0, switches, V0, TAU, t_final, OMEGA, times)
+    got = sample_states(plan, problem, times)
     length = np.hypot(ref[:, 0], ref[:, 1]).max()
     speed = np.hypot(ref[:, 2], ref[:, 3]).max()
     assert np.abs(got[:, :2] - ref[:, :2]).max() <= 1e-9 * length
@@ -134,7 +141,7 @@ def test_cable_rate_and_separation():
 def dense_extremes(theta0, switches, t_final, samples=40001):
     """Extremes over a dense grid of the DOP853 solution (independent of the analytic code)."""
     arcs, _, solutions = integrate_plan(
-        theta0, switches, V0, TAU, t_final, OMEGA, model="paper", rtol=1e-12, atol=1e-12
+        Plan(theta0, switches), _problem(t_final), model="paper", rtol=1e-12, atol=1e-12
     )
     r_max, reel, reel_t, reel_r, r_min, r_min_slack = 0.0, -math.inf, 0.0, 0.0, math.inf, 0.0
     for arc, sol in zip(arcs, solutions):
@@ -159,21 +166,19 @@ def dense_extremes(theta0, switches, t_final, samples=40001):
 
 @pytest.mark.parametrize("theta0, switches, t_final", PLANS)
 def test_plan_metrics_extremes_vs_dense_sampling(theta0, switches, t_final):
-    m = {k: v[0] for k, v in plan_metrics([theta0], [switches], V0, TAU, t_final, ORBIT).items()}
+    m = plan_metrics([theta0], [switches], V0, TAU, t_final, ORBIT).row(0)
     r_max, reel, reel_t, reel_r, r_min, r_min_slack = dense_extremes(theta0, switches, t_final)
     # A grid under-estimates a smooth maximum by ~ (step^2/8)|second derivative|; the
     # analytic extremes must be >= the grid's and within that slack (1e-6 relative here).
-    assert r_max * (1 - 1e-9) <= m["max_tether_length"] <= r_max * (1 + 1e-6)
-    assert reel * (1 - 1e-9) <= m["max_reel_in_speed"] <= reel * (1 + 1e-6)
+    assert r_max * (1 - 1e-9) <= m.max_tether_length <= r_max * (1 + 1e-6)
+    assert reel * (1 - 1e-9) <= m.max_reel_in_speed <= reel * (1 + 1e-6)
     assert (
-        r_min - r_min_slack - 1e-9 * r_min
-        <= m["min_separation_under_tension"]
-        <= r_min * (1 + 1e-9)
+        r_min - r_min_slack - 1e-9 * r_min <= m.min_separation_under_tension <= r_min * (1 + 1e-9)
     )
     # Where the peak is: time within a few grid steps, radius within the corresponding r_dot * dt.
     step = max(a.t_end - a.t_start for a in arc_schedule(switches, t_final)) / 40000
-    assert abs(m["peak_reel_in_time"] - reel_t) <= 50 * step
-    assert abs(m["peak_reel_in_radius"] - reel_r) <= 50 * step * abs(reel) + 1e-6 * reel_r
+    assert abs(m.peak_reel_in_time - reel_t) <= 50 * step
+    assert abs(m.peak_reel_in_radius - reel_r) <= 50 * step * abs(reel) + 1e-6 * reel_r
 
 
 @settings(max_examples=10, deadline=None)
@@ -184,5 +189,7 @@ def test_plan_metrics_batch_matches_single(theta0, frac):
     batch = plan_metrics(thetas, switches, V0, TAU, T_F, ORBIT)
     for k in range(2):
         single = plan_metrics(thetas[k : k + 1], switches[k : k + 1], V0, TAU, T_F, ORBIT)
-        for key, value in single.items():
-            np.testing.assert_allclose(batch[key][k], value[0], rtol=1e-11, atol=1e-9)
+        for f in dataclasses.fields(single):
+            np.testing.assert_allclose(
+                getattr(batch, f.name)[k], getattr(single, f.name)[0], rtol=1e-11, atol=1e-9
+            )

@@ -7,6 +7,7 @@ hand-written formulas for the tether and the motor envelope.
 """
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -44,12 +45,11 @@ STRETCH_FRACTION = 0.005  # |r - L| / r while taut (r > 1 km)
 
 @pytest.fixture(scope="module")
 def flight_plan():
-    solution = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=T_FINAL))
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=T_FINAL)
+    solution = plan(problem)
     assert solution.status == "OK"
     ev = solution.evaluation
-    hill = evaluate(
-        ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill"
-    )
+    hill = evaluate(ev.plan, replace(problem, model="hill"))
     profile, _ = sample_plan(solution, 1.0, MASS)
     planned = PlannedValues.from_report(
         dict(solution.to_json_dict(), plan_id="test", reduced_mass_kg=MASS)

@@ -13,6 +13,7 @@ import pytest
 from tether_planner.evaluation import evaluate
 from tether_planner.hill_model import integrate_plan
 from tether_planner.orbit import ReferenceOrbit
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import arc_schedule, cable_rate, separation
 from tether_planner.winch_profile import (
     MAX_PROFILE_POINTS,
@@ -41,16 +42,13 @@ CASES = {
 
 def _plan(case, model="paper"):
     theta0, sw, v0, tau, tf = CASES[case]
-    return evaluate(theta0, sw, v0=v0, tau_max=tau, t_final=tf, model=model)
+    return evaluate(Plan(theta0, sw), LoftingProblem(v0=v0, tau_max=tau, t_final=tf, model=model))
 
 
 def _numeric_reference(ev):
     """Dense numerical solution of the plan's own model: t -> state (4,) per arc."""
-    omega = ReferenceOrbit.from_period(ev.orbit_period).omega
     model = "hill" if ev.model == "hill" else "paper"
-    arcs, _, sols = integrate_plan(
-        ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model=model
-    )
+    arcs, _, sols = integrate_plan(ev.plan, ev.problem, model=model)
     return arcs, sols
 
 
@@ -82,7 +80,10 @@ def test_sample_times_hold_grid_and_events(case, rate):
 
 
 def test_decimation_caps_points_and_keeps_events():
-    ev = evaluate(0.0, (50000.0, 60000.0, 80000.0), v0=10.0, tau_max=0.01, t_final=86400.0)
+    ev = evaluate(
+        Plan(0.0, (50000.0, 60000.0, 80000.0)),
+        LoftingProblem(v0=10.0, tau_max=0.01, t_final=86400.0),
+    )
     times, used, decimated = sample_times(ev, 100.0)
     assert decimated and used < 100.0
     assert len(times) <= MAX_PROFILE_POINTS

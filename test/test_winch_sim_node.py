@@ -2,6 +2,7 @@
 
 import copy
 import math
+from dataclasses import replace
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -48,11 +49,10 @@ JOINT_STATE_QOS = QoSProfile(
 
 @pytest.fixture(scope="module")
 def flight():
-    solution = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0))
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0)
+    solution = plan(problem)
     ev = solution.evaluation
-    hill = evaluate(
-        ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill"
-    )
+    hill = evaluate(ev.plan, replace(problem, model="hill"))
     profile, _ = sample_plan(solution, 1.0, MASS)
     return solution, hill, to_joint_trajectory(profile, JOINT, "orbiter_lvlh")
 

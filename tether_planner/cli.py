@@ -23,6 +23,7 @@ from .problem import (
     MODELS,
     OBJECTIVES,
     RANGES,
+    Plan,
     check_range,
     check_tension_arcs,
     problem_from_mapping,
@@ -136,15 +137,7 @@ def register_evaluate(subparsers) -> None:
 def run_evaluate(args) -> int:
     """Handler of ``evaluate``; ValueError from the core becomes a one-line error (status 2)."""
     try:
-        result = evaluate(
-            args.theta0,
-            args.switch_times,
-            v0=args.v0,
-            tau_max=args.tau_max,
-            t_final=args.t_final,
-            orbit_period=args.orbit_period,
-            model=args.model,
-        )
+        result = evaluate(Plan(args.theta0, args.switch_times), problem_from_mapping(vars(args)))
     except ValueError as exc:
         prefix = "argument --switch-times: " if str(exc).startswith("switch_times") else ""
         return usage_error(args, prefix + str(exc))

@@ -21,7 +21,7 @@ from __future__ import annotations
 
 import csv
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -124,33 +124,17 @@ def paper_families(
 def hill_delta_e(solution) -> float:
     """Delta E (J/kg) of a solution's plan propagated under the full Hill model (Eq. 3)."""
     e = solution.evaluation
-    return evaluate(
-        e.theta0,
-        e.switch_times,
-        v0=e.v0,
-        tau_max=e.tau_max,
-        t_final=e.t_final,
-        orbit_period=e.orbit_period,
-        model="hill",
-    ).delta_e
+    return evaluate(e.plan, replace(e.problem, model="hill")).delta_e
 
 
 def trajectory(evaluation, samples: int = TRAJECTORY_SAMPLES):
     """Sampled path of one plan: times (s), states (n, 4) and the states at the switches."""
-    omega = 2.0 * np.pi / evaluation.orbit_period
-    args = (
-        evaluation.theta0,
-        evaluation.switch_times,
-        evaluation.v0,
-        evaluation.tau_max,
-        evaluation.t_final,
-        omega,
-    )
+    plan, problem = evaluation.plan, evaluation.problem
     times = np.linspace(0.0, evaluation.t_final, samples)
     return (
         times,
-        sample_states(*args, times),
-        sample_states(*args, np.asarray(evaluation.switch_times)),
+        sample_states(plan, problem, times),
+        sample_states(plan, problem, np.asarray(evaluation.switch_times)),
     )
 
 

@@ -46,7 +46,9 @@ import numpy as np
 
 from . import dop853
 from .compiled import contiguous, jit
+from .errors import NumericalFailure
 from .free_arc import free_arc_extremes, free_arc_step
+from .metrics import PlanMetrics
 from .orbit import ReferenceOrbit, delta_e
 from .trajectory import arc_durations, cable_rate, ejection_state, separation
 
@@ -408,7 +410,7 @@ def _batch_arcs(state, dt, tau: float, omega: float, variations: bool, with_extr
         x, dts, np.array([float(tau), float(omega)]), variations, with_extremes, dop853.tableau()
     )
     if (out[-1] != dop853.SUCCESS).any():
-        raise ArithmeticError(_FAILED)
+        raise NumericalFailure(_FAILED)
     return out
 
 
@@ -430,7 +432,7 @@ def propagate_hill_tension(state, dt, tau: float, omega: float):
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When an arc runs into the orbiter (r = 0, where Eq. 3 is singular).
     """
     return _batch_arcs(state, dt, tau, omega, False, False)[0]
@@ -522,7 +524,7 @@ def hill_tension_sample_maps(
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When the arc runs into the orbiter.
     """
     t = np.asarray(times, dtype=float).ravel()
@@ -536,7 +538,7 @@ def hill_tension_sample_maps(
         dop853.tableau(),
     )
     if status != dop853.SUCCESS:
-        raise ArithmeticError(_FAILED)
+        raise NumericalFailure(_FAILED)
     back = np.empty_like(order)
     back[order] = np.arange(order.size)
     return states[back], np.concatenate([maps[:-1][back], maps[-1:]]), end
@@ -577,15 +579,13 @@ def hill_release_sensitivity(
 
 def hill_plan_metrics(
     theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
-) -> dict:
+) -> PlanMetrics:
     """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
 
-    The same arguments and keys as ``evaluation.plan_metrics`` (the paper's model): ``release_state``
-    (n, 4); ``delta_e`` (J/kg, Eq. 25); ``max_tether_length`` (m); ``max_reel_in_speed`` (m/s),
-    ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m); ``min_separation_under_tension`` (m);
-    ``release_cable_rate`` (m/s); ``release_separation`` (m). Extremes on tension arcs are root-found
-    on the dense output, on free arcs as in the paper's model (the same Clohessy-Wiltshire motion).
-    A plan whose tension arc runs into the orbiter has NaN entries.
+    The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
+    (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
+    arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
+    arc runs into the orbiter has NaN entries.
     """
     omega = orbit.omega
     states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
@@ -603,18 +603,18 @@ def hill_plan_metrics(
     rows = np.arange(tension.shape[0])
     peak = tension[rows, np.argmax(np.nan_to_num(tension[:, :, _REEL], nan=-np.inf), axis=1)]
     release = states[-1]
-    return {
-        "release_state": release,
-        "delta_e": delta_e(release, orbit),
-        "max_tether_length": per_arc[..., 0].max(axis=1),
-        "max_reel_in_speed": np.maximum(peak[:, _REEL], 0.0),
-        "peak_reel_in_time": peak[:, _REEL_TIME],
-        "peak_reel_in_radius": peak[:, _REEL_RADIUS],
-        "min_separation_under_tension": tension[:, :, _R_MIN].min(axis=1),
-        "min_separation_after_exit": per_arc[..., 1].min(axis=1),
-        "arc_max_separation": per_arc[..., 0],
-        "arc_min_separation": per_arc[..., 1],
-        "arc_max_reel_in_speed": per_arc[..., 2],
-        "release_cable_rate": cable_rate(release),
-        "release_separation": separation(release),
-    }
+    return PlanMetrics(
+        release_state=release,
+        delta_e=delta_e(release, orbit),
+        max_tether_length=per_arc[..., 0].max(axis=1),
+        max_reel_in_speed=np.maximum(peak[:, _REEL], 0.0),
+        peak_reel_in_time=peak[:, _REEL_TIME],
+        peak_reel_in_radius=peak[:, _REEL_RADIUS],
+        min_separation_under_tension=tension[:, :, _R_MIN].min(axis=1),
+        min_separation_after_exit=per_arc[..., 1].min(axis=1),
+        arc_max_separation=per_arc[..., 0],
+        arc_min_separation=per_arc[..., 1],
+        arc_max_reel_in_speed=per_arc[..., 2],
+        release_cable_rate=cable_rate(release),
+        release_separation=separation(release),
+    )

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .free_arc import free_arc_rhs
+from .problem import LoftingProblem, Plan
 from .tension_arc import tension_arc_rhs
 from .trajectory import arc_schedule, ejection_state
 
@@ -69,17 +70,26 @@ def integrate_arc(
 
 
 def integrate_plan(
-    theta0: float,
-    switch_times,
-    v0: float,
-    tau: float,
-    t_final: float,
-    omega: float,
+    plan: Plan,
+    problem: LoftingProblem,
+    *,
     model: str = "hill",
     rtol: float = RTOL,
     atol: float = ATOL_POSITION,
 ):
     """Integrate a whole plan numerically.
+
+    Parameters
+    ----------
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s).
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2, on the tension arcs), ``t_final`` (s) and orbit.
+    model : {'hill', 'paper'}
+        The equations integrated: Eq. 3 (the truth model, whatever ``problem.model``), or the
+        paper's arc models (Eq. 7 and the rotating Eq. 11).
+    rtol, atol : float
+        DOP853 tolerances (relative; absolute in m and m/s).
 
     Returns
     -------
@@ -89,8 +99,9 @@ def integrate_plan(
     solutions : list of callables
         Dense output of each arc, ``sol(t)`` -> state (4,) or (4, len(t)).
     """
-    arcs = arc_schedule(switch_times, t_final)
-    state = ejection_state(v0, float(theta0))
+    arcs = arc_schedule(plan.switch_times, problem.t_final)
+    tau, omega = problem.tau_max, problem.orbit.omega
+    state = ejection_state(problem.v0, plan.theta0)
     starts, solutions = [state], []
     for arc in arcs:
         if arc.t_end > arc.t_start:

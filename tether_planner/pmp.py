@@ -81,7 +81,8 @@ import numpy as np
 from .errors import NumericalFailure
 from .free_arc import cw_transition_matrix
 from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
-from .orbit import ReferenceOrbit, delta_e_gradient
+from .orbit import delta_e_gradient
+from .problem import LoftingProblem, Plan, batch_of_one
 from .tension_arc import propagate_tension
 from .trajectory import arc_schedule, arc_start_states
 
@@ -252,42 +253,26 @@ def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tupl
     return states, maps, closure
 
 
-def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
-    starts = (arc_start_states if model == "paper" else hill_arc_start_states)(
-        [theta0], [list(switch_times)], v0, tau, t_final, omega
+def _arc_starts(plan: Plan, problem: LoftingProblem):
+    starts = (arc_start_states if problem.model == "paper" else hill_arc_start_states)(
+        *batch_of_one(plan, problem), problem.orbit.omega
     )[:, 0, :]
     if not np.isfinite(starts).all():
         raise NumericalFailure("a Hill-model tension arc of the plan runs into the orbiter")
     return starts
 
 
-def costates(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-    times=None,
-) -> Costates:
+def costates(plan: Plan, problem: LoftingProblem, *, times=None) -> Costates:
     """Solve the adjoint equations of a plan backward from release, arc by arc.
 
     Parameters
     ----------
-    theta0 : float
-        Ejection angle (rad), Eq. 23.
-    switch_times : sequence of float
-        Switching times (s), tension on at the first.
-    v0, tau_max, t_final : float
-        Ejection speed (m/s), tether acceleration (m/s^2), release time (s).
-    orbit : ReferenceOrbit
-    model : {'paper', 'hill'}
-        The model the plan is propagated in; the adjoint is that model's.
-    sign : float
-        +1 for sign * Delta E = Delta E (loft), -1 for deorbit.
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s), tension on at the first.
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2), ``t_final`` (s) and orbit; its ``model``, the
+        model the plan is propagated in (the adjoint is that model's); its ``sign``, +1 for
+        sign * Delta E = Delta E (loft), -1 for deorbit.
     times : array_like, optional
         Sample times (s) in [0, t_final]; default CERTIFICATE_SAMPLES midpoints.
 
@@ -295,18 +280,19 @@ def costates(
     -------
     Costates
     """
+    orbit, t_final, tau_max, model = problem.orbit, problem.t_final, problem.tau_max, problem.model
     omega = orbit.omega
     t = (
         (np.arange(CERTIFICATE_SAMPLES) + 0.5) * t_final / CERTIFICATE_SAMPLES
         if times is None
         else np.asarray(times, dtype=float)
     )
-    arcs = arc_schedule(switch_times, t_final)
-    starts = _arc_starts(theta0, switch_times, v0, tau_max, t_final, omega, model)
+    arcs = arc_schedule(plan.switch_times, t_final)
+    starts = _arc_starts(plan, problem)
     edges = np.array([a.t_start for a in arcs])
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
     x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
-    lam_end = sign * delta_e_gradient(starts[-1], orbit)
+    lam_end = problem.sign * delta_e_gradient(starts[-1], orbit)
     tension_states, tension_maps, closure = (
         _paper_tension_maps if model == "paper" else _hill_tension_maps
     )(arcs, starts, t, index, tau_max, omega)
@@ -365,18 +351,12 @@ def theta0_residual(theta0: float, v0: float, initial_costate) -> float:
 
 
 def certificate(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-    side_conditions_active: bool = False,
+    plan: Plan, problem: LoftingProblem, *, side_conditions_active: bool = False
 ) -> dict:
     """The Pontryagin certificate of one plan (keys as in the JSON; see the module docstring).
+
+    ``plan`` and ``problem`` as in :func:`costates`; ``side_conditions_active`` says that a side
+    condition holds the plan at its limit (the certificate then does not apply).
 
     Returns
     -------
@@ -385,17 +365,9 @@ def certificate(
         float or None, s), ``theta0_transversality_residual`` (dimensionless),
         ``pmp_side_conditions_active`` (bool), ``pmp_certified`` (bool).
     """
-    c = costates(
-        theta0,
-        switch_times,
-        v0=v0,
-        tau_max=tau_max,
-        t_final=t_final,
-        orbit=orbit,
-        model=model,
-        sign=sign,
-    )
-    sw = np.asarray(switch_times, dtype=float)
+    c = costates(plan, problem)
+    t_final = problem.t_final
+    sw = np.asarray(plan.switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     agree = (c.switching > 0.0) == c.tension
     kept = ~excluded
@@ -405,7 +377,7 @@ def certificate(
         float(crossings[np.argmin(np.abs(crossings - s))] - s) if crossings.size else None
         for s in sw
     ]
-    residual = theta0_residual(theta0, v0, c.initial_costate)
+    residual = theta0_residual(plan.theta0, problem.v0, c.initial_costate)
     certified = (
         fraction == 1.0
         and abs(residual) <= THETA0_TOLERANCE
@@ -421,18 +393,10 @@ def certificate(
     }
 
 
-def disagreements(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-) -> list:
+def disagreements(plan: Plan, problem: LoftingProblem) -> list:
     """Intervals where sign(D) disagrees with the arc, outside the switch windows.
+
+    ``plan`` and ``problem`` as in :func:`costates`.
 
     Returns
     -------
@@ -441,17 +405,9 @@ def disagreements(
         arc pays where ``inside_tension_arc`` is False, a coast inside a tension
         arc where it is True.
     """
-    c = costates(
-        theta0,
-        switch_times,
-        v0=v0,
-        tau_max=tau_max,
-        t_final=t_final,
-        orbit=orbit,
-        model=model,
-        sign=sign,
-    )
-    sw = np.asarray(switch_times, dtype=float)
+    c = costates(plan, problem)
+    t_final = problem.t_final
+    sw = np.asarray(plan.switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     bad = ((c.switching > 0.0) != c.tension) & ~excluded
     half = 0.5 * t_final / c.times.size

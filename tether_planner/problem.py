@@ -1,15 +1,19 @@
-"""The lofting problem: mission data, limits and side conditions, validated.
+"""The lofting problem (mission data, limits and side conditions, validated) and the plan.
 
 Every rule an input must satisfy lives here (ranges, choices, the cross-field rule of
 the separation limits, masses, the int32 release stamp), so the Python API, the
 ``tether-plan`` CLI and the planner node refuse the same input with the same
 :class:`~tether_planner.errors.InvalidProblem` message; :func:`problem_from_mapping`
 is the one reader of a flat parameter set (the CLI's arguments, the node's parameters).
+A :class:`Plan` (ejection angle and switching times) is what the planner decides for a problem;
+the single-plan functions (``evaluation.evaluate``, ``pmp.costates``, ``two_body.propagate``,
+``hill_model.integrate_plan``, ``trajectory.sample_states``) take the two together.
 """
 
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, field, fields
 from typing import Mapping
 
@@ -225,6 +229,70 @@ class LoftingProblem:
     def sign(self) -> float:
         """+1 to maximise Delta E (loft), -1 to minimise it (deorbit)."""
         return 1.0 if self.objective == "loft" else -1.0
+
+
+@dataclass(frozen=True)
+class Plan:
+    """A bang-bang plan: the ejection angle and the switching times of the tether tension.
+
+    The tension is 0 (free arc, Eq. 7) or the full tau+ (tension arc, Eq. 11), switching at
+    the zeros of the switching function (Eq. 6); the plan starts with a free arc at ejection.
+
+    Attributes
+    ----------
+    theta0 : float
+        Ejection angle theta_o of Eq. 23 (rad): the ejection velocity is
+        -v0 (sin theta0, cos theta0) in (rho, eta); 0 ejects rearward (-eta), -pi/2 upward.
+    switch_times : tuple of float
+        Switching times (s after ejection): tension on at the first, off at the second, and
+        so on; 2N - 1 times for N tension arcs ending at release at T_f, () for none.
+
+    Only the types are checked here (a real number; a sequence of real numbers, stored as a
+    tuple of float), so an optimizer's trial with its times out of order is still a Plan;
+    ``evaluation.evaluate`` checks a given plan against its problem (theta0 in [-100, 100]
+    rad, switching times strictly increasing in (0, T_f]).
+    """
+
+    theta0: float
+    switch_times: tuple = ()
+
+    def __post_init__(self):
+        if isinstance(self.theta0, bool) or not isinstance(self.theta0, numbers.Real):
+            raise InvalidProblem(f"theta0 must be a number (rad), got {self.theta0!r}")
+        # A string or bytes is iterable and float() accepts its characters ("12" -> 1, 2;
+        # b"1" -> 49): only a sequence of real numbers (not bools) is a list of times.
+        try:
+            items = (
+                None
+                if isinstance(self.switch_times, (str, bytes, bytearray, dict))
+                else tuple(self.switch_times)
+            )
+        except TypeError:
+            items = None
+        if items is None or not all(
+            isinstance(v, numbers.Real) and not isinstance(v, bool) for v in items
+        ):
+            raise InvalidProblem(
+                f"switch_times must be a sequence of numbers (s), got {self.switch_times!r}"
+            )
+        object.__setattr__(self, "theta0", float(self.theta0))
+        object.__setattr__(self, "switch_times", tuple(float(v) for v in items))
+
+
+def batch_of_one(plan: Plan, problem: LoftingProblem) -> tuple:
+    """The leading arguments of the batched kernels for ``plan`` alone.
+
+    ``([theta0], [switch_times], v0, tau_max, t_final)`` (rad, s, m/s, m/s^2, s), as
+    ``trajectory.arc_start_states`` and ``evaluation.plan_metrics`` take them; the orbit (or its
+    rate) follows.
+    """
+    return (
+        [plan.theta0],
+        [list(plan.switch_times)],
+        problem.v0,
+        problem.tau_max,
+        problem.t_final,
+    )
 
 
 _SIDE_FIELDS = tuple(f.name for f in fields(SideConditions))

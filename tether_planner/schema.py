@@ -3,9 +3,10 @@
 The ``tether-plan evaluate --json`` / ``optimize --json`` objects, the ``~/plan``
 response and the ``~/plan_report`` values all use these keys; the modules that write or
 read them take the names from here (``solution.PlanEvaluation``, the planner node's report,
-``trajectory_follower.PlannedValues``), and docs/interfaces.md's key table is checked
-against it (test/test_schema.py). Units are SI; the key of a quantity with a unit ends
-with it (``_s``, ``_m``, ``_m_s``, ``_m_s2``, ``_rad``, ``_j_kg``, ``_kg``, ``_hz``, ``_ns``).
+``trajectory_follower.PlannedValues``, the ``tether-demo`` report), and docs/interfaces.md's
+key table is checked against it (test/test_schema.py). Units are SI; the key of a quantity
+with a unit ends with it (``_s``, ``_m``, ``_m_s``, ``_m_s2``, ``_rad``, ``_j_kg``, ``_kg``,
+``_hz``, ``_ns``).
 
 Open-ended groups are not listed key by key: the Pontryagin certificate (``pmp_*``), the
 constrained-optimality evidence (``kkt_*``) and the model-validity check (``two_body_*``,
@@ -34,7 +35,7 @@ class Key:
         What it is.
     attr : str
         The attribute of the Python object it comes from (PlanEvaluation, PlanSolution,
-        the node's problem), '' when none.
+        the node's problem; ``plan_id`` the planner's id of the plan), '' when none.
     """
 
     name: str
@@ -145,7 +146,7 @@ SOLUTION_KEYS = (
 """The PlanSolution keys of ``optimize --json`` (after the evaluation's)."""
 
 REPORT_KEYS = (
-    Key("plan_id", "", "hex id of the plan (also in the ~/plan response)"),
+    Key("plan_id", "", "hex id of the plan (also in the ~/plan response)", "plan_id"),
     Key("reduced_mass_kg", "kg", "reduced mass M = m_p m_o / (m_p + m_o)", "reduced_mass"),
     Key("payload_mass_kg", "kg", "payload mass", "payload_mass"),
     Key("orbiter_mass_kg", "kg", "orbiter mass", "orbiter_mass"),
@@ -159,11 +160,15 @@ REPORT_KEYS = (
 KEYS = EVALUATION_KEYS + EVALUATION_EXTRA_KEYS + SOLUTION_KEYS + REPORT_KEYS
 """Every listed key, in document order."""
 
-_BY_ATTR = {k.attr: k.name for k in EVALUATION_KEYS + EVALUATION_EXTRA_KEYS + REPORT_KEYS}
+_BY_ATTR = {k.attr: k.name for k in KEYS if k.attr}
 
 
 def json_key(attr: str) -> str:
-    """The JSON key of a PlanEvaluation attribute (or of a report quantity: ``reduced_mass``)."""
+    """The JSON key of a PlanEvaluation or PlanSolution attribute, or of a report quantity.
+
+    For example ``theta0`` -> ``theta0_rad``, ``tension_arcs`` -> ``tension_arcs``,
+    ``reduced_mass`` -> ``reduced_mass_kg``.
+    """
     return _BY_ATTR[attr]
 
 

@@ -13,6 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .errors import PlanStatus
+from .problem import RANGES, LoftingProblem, Plan
 from .schema import EVALUATION_EXTRA_KEYS, EVALUATION_KEYS, key_map
 
 
@@ -118,6 +119,29 @@ class PlanEvaluation:
     # attribute -> JSON key (tether_planner.schema holds the names, units and descriptions).
     _JSON_KEYS: ClassVar[dict] = key_map(EVALUATION_KEYS)
     _EXTRA_KEYS: ClassVar[dict] = key_map(EVALUATION_EXTRA_KEYS)
+
+    @property
+    def plan(self) -> Plan:
+        """The evaluated plan: theta0 (rad) and the switching times (s)."""
+        return Plan(self.theta0, self.switch_times)
+
+    @property
+    def problem(self) -> LoftingProblem:
+        """The LoftingProblem the plan was evaluated in, as far as an evaluation records it.
+
+        Its v0, tau_max, t_final, orbit_period and model; the objective, side conditions and
+        masses, which an evaluation does not depend on, take their defaults.
+        """
+        # orbit_period is the orbit's own period, which rounding may put an ulp outside the
+        # range of the period the orbit was built from (ReferenceOrbit.from_period admits that).
+        low, high = RANGES["orbit_period"]
+        return LoftingProblem(
+            v0=self.v0,
+            tau_max=self.tau_max,
+            t_final=self.t_final,
+            orbit_period=min(max(self.orbit_period, low), high),
+            model=self.model,
+        )
 
     def to_json_dict(self, extras: bool = False) -> dict:
         """The ``tether-plan evaluate --json`` object; ``extras`` adds the report-only keys."""

@@ -14,6 +14,7 @@ import numpy as np
 
 from .compiled import contiguous, jit
 from .free_arc import free_arc_extremes_step, free_arc_step, propagate_free
+from .problem import LoftingProblem, Plan, batch_of_one
 from .tension_arc import ELEMENT_SCRATCH, propagate_tension, tension_arc_step
 
 
@@ -229,18 +230,20 @@ def release_states(theta0, switch_times, v0: float, tau: float, t_final: float, 
     return arc_start_states(theta0, switch_times, v0, tau, t_final, omega)[-1]
 
 
-def sample_states(
-    theta0: float, switch_times, v0: float, tau: float, t_final: float, omega: float, times
-):
+def sample_states(plan: Plan, problem: LoftingProblem, times):
     """States of one plan at the given times (s), shape (len(times), 4).
+
+    ``problem`` gives ``v0`` (m/s), ``tau_max`` (m/s^2), ``t_final`` (s) and the orbit; the
+    arcs are the paper's (Eq. 9 and 11-22).
 
     Each sample is propagated from the start of its own arc, so the error does
     not accumulate along the samples. A time equal to a switching instant
     belongs to the arc that starts there.
     """
     t = np.asarray(times, dtype=float)
-    starts = arc_start_states([theta0], [list(switch_times)], v0, tau, t_final, omega)[:, 0, :]
-    arcs = arc_schedule(switch_times, t_final)
+    tau, omega = problem.tau_max, problem.orbit.omega
+    starts = arc_start_states(*batch_of_one(plan, problem), omega)[:, 0, :]
+    arcs = arc_schedule(plan.switch_times, problem.t_final)
     edges = np.array([a.t_start for a in arcs])
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
     out = np.empty((t.size, 4))

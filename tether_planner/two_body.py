@@ -55,6 +55,7 @@ from . import dop853
 from .compiled import jit
 from .errors import InvalidProblem, NumericalFailure
 from .orbit import ReferenceOrbit
+from .problem import LoftingProblem, Plan
 from .trajectory import arc_schedule, ejection_state
 
 LINEAR_MODEL_TOLERANCE = 0.05
@@ -153,7 +154,7 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When Newton does not converge in KEPLER_MAX_ITERATIONS iterations.
     """
     r0, v0 = np.ascontiguousarray(r0, dtype=float), np.ascontiguousarray(v0, dtype=float)
@@ -212,7 +213,7 @@ def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
     """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start.
 
-    Raises ArithmeticError when the step size collapses (a singular or non-finite right-hand side)
+    Raises NumericalFailure when the step size collapses (a singular or non-finite right-hand side)
     or the arc needs more than _MAX_STEPS steps.
     """
     params = np.array([mu, tau * payload_share, tau * orbiter_share])
@@ -240,25 +241,21 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
 
 
 def propagate(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    mass_ratio: float = 0.0,
+    plan: Plan, problem: LoftingProblem, *, mass_ratio: float = 0.0, orbit: ReferenceOrbit = None
 ) -> dict:
     """Fly a plan in the two-body problem and return the payload at release.
 
     Parameters
     ----------
-    theta0, switch_times, v0, tau_max, t_final
-        The plan, as in ``evaluation.evaluate`` (rad, s, m/s, m/s^2 = T/M, s).
-    orbit : ReferenceOrbit
-        Circular orbit of the centre of mass at t = 0 (radius m, mu m^3/s^2).
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s).
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2 = T/M), ``t_final`` (s) and ``orbit``.
     mass_ratio : float
         m1/m2 (payload/orbiter), >= 0; 0 is the small-payload limit.
+    orbit : ReferenceOrbit, optional
+        Circular orbit of the centre of mass at t = 0 (radius m, mu m^3/s^2); default the
+        problem's (Earth's mu). Another mu (mu -> 0: the straight-line limit) checks the model.
 
     Returns
     -------
@@ -270,7 +267,8 @@ def propagate(
     if not (math.isfinite(mass_ratio) and 0.0 <= mass_ratio <= 1.0e6):
         raise InvalidProblem(f"mass_ratio must be in [0, 1e6], got {mass_ratio!r}")
     payload_share, orbiter_share = 1.0 / (1.0 + mass_ratio), mass_ratio / (1.0 + mass_ratio)
-    rel_v = ejection_state(v0, float(theta0))[2:]
+    orbit, t_final = orbit or problem.orbit, problem.t_final
+    rel_v = ejection_state(problem.v0, plan.theta0)[2:]
     vc = orbit.speed
     y = np.array(
         [
@@ -284,11 +282,11 @@ def propagate(
             vc - orbiter_share * rel_v[1],
         ]
     )
-    for arc in arc_schedule(switch_times, t_final):
+    for arc in arc_schedule(plan.switch_times, t_final):
         if arc.t_end <= arc.t_start:
             continue
         if arc.tension:
-            y = _integrate_tension(y, arc, orbit.mu, tau_max, payload_share, orbiter_share)
+            y = _integrate_tension(y, arc, orbit.mu, problem.tau_max, payload_share, orbiter_share)
         else:
             r, v = kepler_propagate(
                 y.reshape(2, 2, 2)[:, 0],
@@ -325,17 +323,8 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
         ``linear_model_valid`` (bool, error <= LINEAR_MODEL_TOLERANCE); when the
         integration fails, only ``linear_model_valid`` = False and ``two_body_error``.
     """
-    orbit = ReferenceOrbit.from_period(evaluation.orbit_period)
     try:
-        out = propagate(
-            evaluation.theta0,
-            evaluation.switch_times,
-            v0=evaluation.v0,
-            tau_max=evaluation.tau_max,
-            t_final=evaluation.t_final,
-            orbit=orbit,
-            mass_ratio=mass_ratio,
-        )
+        out = propagate(evaluation.plan, evaluation.problem, mass_ratio=mass_ratio)
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as unchecked.
         return {"linear_model_valid": False, "two_body_error": str(exc)}

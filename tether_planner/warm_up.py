@@ -61,6 +61,7 @@ def warm_up() -> float:
         propagate_hill_tension,
     )
     from .orbit import ReferenceOrbit
+    from .problem import LoftingProblem, Plan
     from .tension_arc import (
         angle_since_perishuttle,
         phase_of_state,
@@ -88,14 +89,7 @@ def warm_up() -> float:
     angle_since_perishuttle(phi, el)
     phase_of_state(np.array([1000.0]), np.array([7.0]), el)
     solve_phase(np.array([10.0]), el)
-    propagate(
-        0.0,
-        [3000.0],
-        v0=10.0,
-        tau_max=2.0,
-        t_final=3600.0,
-        orbit=ReferenceOrbit.from_period(5400.0),
-    )
+    propagate(Plan(0.0, (3000.0,)), LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0))
     propagate_hill_tension(state, dt, 2.0, omega)
     hill_tension_transition(state, dt, 2.0, omega)
     hill_tension_arc_extremes(state, dt, 2.0, omega)

@@ -40,7 +40,6 @@ import numpy as np
 
 from .errors import InvalidProblem
 from .hill_model import arc_rhs, integrate_plan
-from .orbit import ReferenceOrbit
 from .solution import PlanEvaluation
 from .trajectory import arc_schedule, sample_states
 
@@ -286,11 +285,9 @@ def sample_times(plan, rate_hz: float):
     return times, rate_used, rate_used < rate
 
 
-def _hill_states(ev: PlanEvaluation, omega: float, times) -> np.ndarray:
+def _hill_states(ev: PlanEvaluation, times) -> np.ndarray:
     """States of a 'hill' plan at ``times`` from the dense numerical solution."""
-    arcs, _, solutions = integrate_plan(
-        ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model="hill"
-    )
+    arcs, _, solutions = integrate_plan(ev.plan, ev.problem, model="hill")
     index = _arc_index(arcs, times)
     out = np.empty((times.size, 4))
     for i, sol in enumerate(solutions):
@@ -330,11 +327,12 @@ def plan_kinematics(plan, times):
     """
     ev = _evaluation(plan)
     t = np.asarray(times, dtype=float).reshape(-1)
-    omega = ReferenceOrbit.from_period(ev.orbit_period).omega
+    problem = ev.problem
+    omega = problem.orbit.omega
     if ev.model == "hill":
-        x = _hill_states(ev, omega, t)
+        x = _hill_states(ev, t)
     else:
-        x = sample_states(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, t)
+        x = sample_states(ev.plan, problem, t)
     arcs = arc_schedule(ev.switch_times, ev.t_final)
     index = _arc_index(arcs, t)
     acc = np.empty((t.size, 2))

@@ -23,7 +23,7 @@ import sys
 import tempfile
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"  # before rclpy is imported
@@ -38,7 +38,7 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.qos import QoSProfile  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -50,6 +50,7 @@ from msg_adapters.tracking import from_diagnostic_array as tracking_values  # no
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
+from tether_planner.nodes.parameters import LATCHED_QOS, STREAM_QOS  # noqa: E402
 from tether_planner.nodes.processes import (
     PLANNER_PARAMS_FILES,
     console_command,
@@ -57,9 +58,9 @@ from tether_planner.nodes.processes import (
     params_file_args,
 )  # noqa: E402
 from tether_planner.optimizer import plan as optimize  # noqa: E402
-from tether_planner.orbit import ReferenceOrbit  # noqa: E402
-from tether_planner.problem import LoftingProblem  # noqa: E402
+from tether_planner.problem import LoftingProblem, Plan  # noqa: E402
 from tether_planner.progress import Progress  # noqa: E402
+from tether_planner.schema import json_key  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 CONFIG_DIRS = (REPO_ROOT / "config", Path(sys.prefix) / "share" / "tether_planner" / "config")
@@ -208,7 +209,7 @@ def _run(args, output: Path, children: Children) -> int:
     with DemoSession(int(os.environ["ROS_DOMAIN_ID"])) as session:
         session.wait_ready(children, deadline)
         plan = session.plan(deadline)
-        print(f"plan {plan['plan_id']}: {plan['message']}")
+        print(f"plan {plan[json_key('plan_id')]}: {plan[json_key('message')]}")
         result = session.follow(plan, children, deadline, progress=not args.no_progress)
     print(render(result, output))
     return 0 if result.tracking.get("release_executed") else 1
@@ -217,18 +218,13 @@ def _run(args, output: Path, children: Children) -> int:
 # ---- the ROS side: one node in this process -------------------------------------------------------
 
 JOINT = "tether_winch"
-LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-STREAM = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
+RECORDING_QOS = QoSProfile(
+    history=STREAM_QOS.history,
     depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
+    reliability=STREAM_QOS.reliability,
+    durability=STREAM_QOS.durability,
 )
+"""The shared stream profile with a deeper queue: the demo records every joint state."""
 POLL = 0.25
 """Seconds between progress updates and liveness checks of the children."""
 
@@ -277,13 +273,20 @@ class DemoSession:
         self.joint_states = []
         n = self.node
         n.create_subscription(
-            JointTrajectory, "/tether_planner/winch_profile", self._keep("profile_msg"), LATCHED
+            JointTrajectory,
+            "/tether_planner/winch_profile",
+            self._keep("profile_msg"),
+            LATCHED_QOS,
         )
         n.create_subscription(
-            PathMsg, "/tether_planner/payload_path", self._keep("path_msg"), LATCHED
+            PathMsg, "/tether_planner/payload_path", self._keep("path_msg"), LATCHED_QOS
         )
-        n.create_subscription(DiagnosticArray, "/winch_sim/tracking", self._on_tracking, LATCHED)
-        n.create_subscription(JointState, "/winch_sim/joint_states", self._on_joint_state, STREAM)
+        n.create_subscription(
+            DiagnosticArray, "/winch_sim/tracking", self._on_tracking, LATCHED_QOS
+        )
+        n.create_subscription(
+            JointState, "/winch_sim/joint_states", self._on_joint_state, RECORDING_QOS
+        )
         self.client = n.create_client(Trigger, "/tether_planner/plan")
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
@@ -364,13 +367,13 @@ class DemoSession:
 
     def follow(self, plan: dict, children, deadline, progress: bool = True) -> DemoResult:
         """Wait for the flight of ``plan`` to end (release or stop) with a progress bar; collect the data."""
-        plan_id = plan["plan_id"]
+        plan_id = plan[json_key("plan_id")]
 
         def final():
             ours = [t for t in self.tracking if t.get("plan_id") == plan_id]
             return ours[-1] if ours and ours[-1].get("release_reason") else None
 
-        bar = Progress(plan["t_final_s"], enabled=progress, width=40)
+        bar = Progress(plan[json_key("t_final")], enabled=progress, width=40)
 
         def tick():
             ours = [
@@ -388,7 +391,7 @@ class DemoSession:
                 )
 
         tracking = self._wait(final, children, deadline, f"the release of plan {plan_id}", tick)
-        released = tracking.get("release_time_s", plan["t_final_s"])
+        released = tracking.get("release_time_s", plan[json_key("t_final")])
         bar.close(released, f"t={released:7.1f}/{bar.total:.0f} s  released")
         with self._lock:
             profile_msg, path_msg, states = (
@@ -418,52 +421,43 @@ class DemoSession:
 # ---- report: table and plots ----------------------------------------------------------------------
 
 
-def hill_reference(plan: dict):
-    """The numerical Hill-model (Eq. 3) evaluation of the same plan (theta0, switching times)."""
-    return evaluate(
-        plan["theta0_rad"],
-        plan["switch_times_s"],
-        v0=plan["v0_m_s"],
-        tau_max=plan["tau_max_m_s2"],
-        t_final=plan["t_final_s"],
-        orbit_period=plan["orbit_period_s"],
-        model="hill",
+def plan_and_problem(plan: dict) -> tuple:
+    """The Plan of a plan JSON and the LoftingProblem it was planned in, as far as the JSON says.
+
+    The problem's v0, tau_max, t_final, orbit_period and model (its other fields take the
+    defaults, as an evaluation does not depend on them).
+    """
+    values = {
+        attr: plan[json_key(attr)]
+        for attr in ("v0", "tau_max", "t_final", "orbit_period", "model")
+    }
+    return (
+        Plan(plan[json_key("theta0")], plan[json_key("switch_times")]),
+        LoftingProblem(**values),
     )
 
 
-def paper_model_plan(plan: dict):
-    """The plan the paper's model makes of the same mission (same N), for comparison with a Hill-model plan."""
-    return optimize(
-        LoftingProblem(
-            v0=plan["v0_m_s"],
-            tau_max=plan["tau_max_m_s2"],
-            t_final=plan["t_final_s"],
-            orbit_period=plan["orbit_period_s"],
-            tension_arcs=plan["tension_arcs"],
-            model="paper",
-        )
-    ).evaluation
+def hill_reference(plan: dict):
+    """The numerical Hill-model (Eq. 3) evaluation of the same plan (theta0, switching times)."""
+    flown, problem = plan_and_problem(plan)
+    return evaluate(flown, replace(problem, model="hill"))
 
 
 def comparison_columns(plan: dict) -> list:
-    """(title, PlanEvaluation) columns of the summary next to the plan: for a paper-model plan the same plan
-    flown in the Hill model; for a Hill-model plan the paper-model plan of the same mission, as planned
-    and as flown in the Hill model (what planning in the paper's model would have promised and delivered).
+    """(title, PlanEvaluation) columns of the summary next to the plan.
+
+    For a paper-model plan the same plan flown in the Hill model; for a Hill-model plan the
+    paper-model plan of the same mission (same N), as planned and as flown in the Hill model
+    (what planning in the paper's model would have promised and delivered).
     """
-    if plan["model"] == "paper":
+    if plan[json_key("model")] == "paper":
         return [("Hill, same plan", hill_reference(plan))]
-    paper = paper_model_plan(plan)
+    _, problem = plan_and_problem(plan)
+    tension_arcs = plan[json_key("tension_arcs")]
+    paper = optimize(replace(problem, tension_arcs=tension_arcs, model="paper")).evaluation
     if paper is None:  # the paper-model optimizer failed: a failed plan has no numbers to show
         return []
-    flown = evaluate(
-        paper.theta0,
-        paper.switch_times,
-        v0=paper.v0,
-        tau_max=paper.tau_max,
-        t_final=paper.t_final,
-        orbit_period=plan["orbit_period_s"],
-        model="hill",
-    )
+    flown = evaluate(paper.plan, replace(problem, model="hill"))
     return [("paper-model plan", paper), ("paper plan, Hill", flown)]
 
 
@@ -474,34 +468,15 @@ def _fmt(value, digits=6):
 
 
 SUMMARY_ROWS = (
-    ("Delta E, Eq. 25 (J/kg)", "delta_e_j_kg", "delta_e", "achieved_delta_e_j_kg"),
-    (
-        "Delta E, exact (J/kg)",
-        "delta_e_exact_j_kg",
-        "delta_e_exact",
-        "achieved_delta_e_exact_j_kg",
-    ),
-    ("release speed (m/s)", "release_speed_m_s", "release_speed", "achieved_release_speed_m_s"),
-    (
-        "peak reel-in speed (m/s)",
-        "max_reel_in_speed_m_s",
-        "max_reel_in_speed",
-        "achieved_peak_reel_in_speed_m_s",
-    ),
-    (
-        "release separation (m)",
-        "release_separation_m",
-        "release_separation",
-        "achieved_release_separation_m",
-    ),
-    (
-        "release cable rate (m/s)",
-        "release_cable_rate_m_s",
-        "release_cable_rate",
-        "achieved_release_cable_rate_m_s",
-    ),
+    ("Delta E, Eq. 25 (J/kg)", "delta_e", "achieved_delta_e_j_kg"),
+    ("Delta E, exact (J/kg)", "delta_e_exact", "achieved_delta_e_exact_j_kg"),
+    ("release speed (m/s)", "release_speed", "achieved_release_speed_m_s"),
+    ("peak reel-in speed (m/s)", "max_reel_in_speed", "achieved_peak_reel_in_speed_m_s"),
+    ("release separation (m)", "release_separation", "achieved_release_separation_m"),
+    ("release cable rate (m/s)", "release_cable_rate", "achieved_release_cable_rate_m_s"),
 )
-"""Rows of the summary: label, key of the plan JSON, PlanEvaluation attribute, key of ~/tracking."""
+"""Rows of the summary: label, PlanEvaluation attribute (its JSON key is the schema's), key of
+~/tracking."""
 
 
 def summary_table(plan: dict, columns, tracking: dict) -> str:
@@ -510,7 +485,7 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
     """
     head = (
         "quantity",
-        f"planned ({plan['model']})",
+        f"planned ({plan[json_key('model')]})",
         *(title for title, _ in columns),
         "achieved (sim)",
     )
@@ -523,9 +498,9 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
         ),
         line,
     ]
-    for name, key, attribute, achieved_key in SUMMARY_ROWS:
+    for name, attribute, achieved_key in SUMMARY_ROWS:
         values = [
-            plan[key],
+            plan[json_key(attribute)],
             *(getattr(ev, attribute) for _, ev in columns),
             tracking.get(achieved_key),
         ]
@@ -535,7 +510,7 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
             )
         )
     out.append(line)
-    achieved, planned = tracking.get("achieved_delta_e_j_kg"), plan["delta_e_j_kg"]
+    achieved, planned = tracking.get("achieved_delta_e_j_kg"), plan[json_key("delta_e")]
     if achieved is not None:
         others = ", ".join(
             f"{title}: {100 * (ev.delta_e - planned) / abs(planned):+.3f} %"
@@ -562,7 +537,7 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
 def plot_profile(result: DemoResult, path: Path) -> None:
     """Tension and reel speed, planned vs followed; full flight and the tension arcs."""
     prof, fol = result.profile, result.followed
-    switches = result.plan["switch_times_s"]
+    switches = result.plan[json_key("switch_times")]
     t_f = prof.duration
     zoom = (max(0.0, (switches[0] if switches else t_f) - 0.05 * t_f), t_f)
     fig, axes = plt.subplots(2, 2, figsize=(12, 7), sharex="col")
@@ -580,7 +555,7 @@ def plot_profile(result: DemoResult, path: Path) -> None:
     axes[0, 0].set_ylabel("tension (N)")
     axes[1, 0].set_ylabel("reel rate (m/s), + pays out")
     axes[0, 0].legend(loc="upper left")
-    fig.suptitle(f"Winch profile vs simulated winch (plan {result.plan['plan_id'][:8]})")
+    fig.suptitle(f"Winch profile vs simulated winch (plan {result.plan[json_key('plan_id')][:8]})")
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
@@ -589,23 +564,14 @@ def plot_profile(result: DemoResult, path: Path) -> None:
 def plot_path(result: DemoResult, path: Path) -> None:
     """Payload path in the rotating frame: planned (the plan's model), Hill model of the plan, achieved release."""
     plan = result.plan
-    omega = ReferenceOrbit.from_period(plan["orbit_period_s"]).omega
-    arcs, _, solutions = integrate_plan(
-        plan["theta0_rad"],
-        plan["switch_times_s"],
-        plan["v0_m_s"],
-        plan["tau_max_m_s2"],
-        plan["t_final_s"],
-        omega,
-        model="hill",
-    )
+    arcs, _, solutions = integrate_plan(*plan_and_problem(plan), model="hill")
     fig, ax = plt.subplots(figsize=(9, 6))
     ax.plot(
         result.path[:, 1] / 1e3,
         result.path[:, 0] / 1e3,
         color="C0",
         lw=2,
-        label=f"planned ({plan['model']} model)",
+        label=f"planned ({plan[json_key('model')]} model)",
     )
     for i, (arc, sol) in enumerate(zip(arcs, solutions)):
         y = np.asarray(sol(np.linspace(arc.t_start, arc.t_end, 400)))

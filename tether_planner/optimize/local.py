@@ -419,7 +419,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         if key not in cache:
             pts, h = _gradient_stencil(np.asarray(z, dtype=float))
             m = model.metrics(pts, need_all=extremes)
-            f = -sign * m["delta_e"]
+            f = -sign * m.delta_e
             cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(
                 len(conditions), pts.shape[0]
             )
@@ -504,7 +504,7 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     n = z.size
     pts, h, pairs = _hessian_stencil(z, scale)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
-    f, g, hess = sign * m["delta_e"][0], *_derivatives(sign * m["delta_e"], n, h, pairs)
+    f, g, hess = sign * m.delta_e[0], *_derivatives(sign * m.delta_e, n, h, pairs)
     values, grads, hessians = [], [], []
     for c in conditions:
         v = c.value(m) / c.scale
@@ -564,7 +564,7 @@ def _sqp(
         ct = np.column_stack(
             [cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)]
         )
-        merits = sign * mt["delta_e"] - mu * _violation(ct, is_eq)
+        merits = sign * mt.delta_e - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
             # As in the Newton iteration: a step the model predicts but the plan does not follow means
@@ -611,9 +611,7 @@ def _sqp(
 def _passes_orbiter(model: PlanModel, z) -> bool:
     """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
     m = model.metrics(np.asarray(z)[None], need_all=True)
-    return bool(
-        m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0])
-    )
+    return bool(m.min_separation_under_tension[0] <= near_pass_distance(m.max_tether_length[0]))
 
 
 def _violation(c, is_eq):
@@ -683,7 +681,7 @@ def _lagrangian_hessian(
     """
     pts, h, pairs = _hessian_stencil(z)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
-    lag = sign * m["delta_e"]
+    lag = sign * m.delta_e
     n = z.size
     if jac_active.size:
         mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)

@@ -15,6 +15,7 @@ import numpy as np
 
 from ..evaluation import plan_metrics
 from ..hill_arc import hill_plan_metrics, hill_release_sensitivity, hill_release_states
+from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
 from ..trajectory import cable_rate, release_states, separation
@@ -44,7 +45,11 @@ class PlanModel:
         self.nfev += n
 
     def metrics(self, z, need_all: bool):
-        """``evaluation.plan_metrics`` of the rows of z; only the release quantities unless ``need_all``."""
+        """The metrics of the rows of z.
+
+        A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
+        ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
+        """
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
@@ -56,18 +61,18 @@ class PlanModel:
         release = (hill_release_states if hill else release_states)(
             theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
         )
-        return {
-            "release_state": release,
-            "delta_e": delta_e(release, self.orbit),
-            "release_cable_rate": cable_rate(release),
-            "release_separation": separation(release),
-        }
+        return ReleaseMetrics(
+            release_state=release,
+            delta_e=delta_e(release, self.orbit),
+            release_cable_rate=cable_rate(release),
+            release_separation=separation(release),
+        )
 
     def energy_gain(self, z):
         """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
         p, t_f = self.problem, self.problem.t_final
         if p.model == "hill":
-            return self.metrics(z, need_all=False)["delta_e"]
+            return self.metrics(z, need_all=False).delta_e
         theta0, u = split(z)
         self._count(theta0.size)
         return delta_e(
@@ -143,17 +148,15 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
     s = problem.side
     out = []
     if s.zero_release_cable_rate:
-        out.append(
-            Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0)
-        )
+        out.append(Condition("zero_release_cable_rate", "eq", lambda m: m.release_cable_rate, 1.0))
     if s.release_tangent:
-        out.append(Condition("release_tangent", "eq", lambda m: m["release_state"][:, 2], 1.0))
+        out.append(Condition("release_tangent", "eq", lambda m: m.release_state[:, 2], 1.0))
     if s.min_release_separation > 0:
         out.append(
             Condition(
                 "min_release_separation",
                 "ineq",
-                lambda m: m["release_separation"] - s.min_release_separation,
+                lambda m: m.release_separation - s.min_release_separation,
                 s.min_release_separation,
             )
         )
@@ -161,14 +164,14 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "max_tether_length",
             n_arcs,
-            lambda m, i: s.max_tether_length - m["arc_max_separation"][:, i],
+            lambda m, i: s.max_tether_length - m.arc_max_separation[:, i],
             s.max_tether_length,
         )
     if s.max_reel_speed > 0:
         out += _per_arc(
             "max_reel_speed",
             n_arcs,
-            lambda m, i: s.max_reel_speed - m["arc_max_reel_in_speed"][:, i],
+            lambda m, i: s.max_reel_speed - m.arc_max_reel_in_speed[:, i],
             s.max_reel_speed,
             tension_only=True,
         )
@@ -176,7 +179,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "min_tension_separation",
             n_arcs,
-            lambda m, i: m["arc_min_separation"][:, i] - s.min_tension_separation,
+            lambda m, i: m.arc_min_separation[:, i] - s.min_tension_separation,
             s.min_tension_separation,
             tension_only=True,
         )
@@ -184,7 +187,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "keep_out_radius",
             n_arcs,
-            lambda m, i: m["arc_min_separation"][:, i] - s.keep_out_radius,
+            lambda m, i: m.arc_min_separation[:, i] - s.keep_out_radius,
             s.keep_out_radius,
         )
     return tuple(out)
@@ -212,4 +215,4 @@ def total_violation(conditions, metrics) -> np.ndarray:
     for c in conditions:
         v = c.value(metrics) / c.scale
         out = out + (np.abs(v) if c.kind == "eq" else np.maximum(-v, 0.0))
-    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics["delta_e"]))
+    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics.delta_e))

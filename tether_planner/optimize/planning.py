@@ -19,7 +19,7 @@ import numpy as np
 from .. import pmp
 from ..errors import PlanStatus
 from ..evaluation import build_evaluation
-from ..problem import MAX_TENSION_ARCS, LoftingProblem
+from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
 from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
@@ -45,7 +45,7 @@ from .search import Budget, StructureOutcome, search
 def certify(problem: LoftingProblem, z, metrics) -> dict:
     """Pontryagin certificate of the plan z (see ``pmp``), with the side conditions' activity.
 
-    ``metrics`` are the batched metrics of z (``plan_metrics`` keys, leading axis of length 1).
+    ``metrics`` are the batched metrics of z (a ``PlanMetrics``, leading axis of length 1).
     """
     active = any(
         float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
@@ -53,14 +53,8 @@ def certify(problem: LoftingProblem, z, metrics) -> dict:
     )
     try:
         return pmp.certificate(
-            float(z[0]),
-            tuple(float(u) * problem.t_final for u in z[1:]),
-            v0=problem.v0,
-            tau_max=problem.tau_max,
-            t_final=problem.t_final,
-            orbit=problem.orbit,
-            model=problem.model,
-            sign=problem.sign,
+            Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:])),
+            problem,
             side_conditions_active=active,
         )
     except ArithmeticError as exc:
@@ -116,8 +110,8 @@ def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome
         "feasible": feasible(r),
         "converged": acceptable(r),
         "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
-        "max_tether_length_m": float(m["max_tether_length"][0]),
-        "max_reel_in_speed_m_s": float(np.maximum(m["max_reel_in_speed"][0], 0.0)),
+        "max_tether_length_m": float(m.max_tether_length[0]),
+        "max_reel_in_speed_m_s": float(np.maximum(m.max_reel_in_speed[0], 0.0)),
         "solve_time_s": float(outcome.solve_time),
     }
 
@@ -135,10 +129,7 @@ def _assemble(
     theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
     switch = tuple(float(u * t_f) for u in result.z[1:])
     metrics = model.metrics(result.z[None], need_all=True)
-    m = {k: v[0] for k, v in metrics.items()}
-    evaluation = build_evaluation(
-        theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m
-    )
+    evaluation = build_evaluation(Plan(theta0, switch), problem, metrics.row(0))
     grad_norm, eig = physical_derivatives(result, t_f)
     violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
     is_feasible = not violated and ordering_ok(result.z)

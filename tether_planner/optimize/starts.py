@@ -124,7 +124,7 @@ def screened_starts(
     conditions = side_conditions(problem, n_arcs)
     if conditions:
         m = model.metrics(z, need_all=needs_extremes(conditions))
-        value = problem.sign * m["delta_e"]
+        value = problem.sign * m.delta_e
         spread = np.nanmax(value) - np.nanmin(value) + 1.0
         score = value - PENALTY * spread * total_violation(conditions, m)
     else:

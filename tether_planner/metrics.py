@@ -1,0 +1,80 @@
+"""Metrics records: what the batched evaluations of plans return, one array per quantity.
+
+``evaluation.plan_metrics`` (the paper's model) and ``hill_arc.hill_plan_metrics`` (Eq. 3)
+return a :class:`PlanMetrics`; the optimizer's release-only evaluation
+(``optimize.model.PlanModel.metrics`` without the extremes) a :class:`ReleaseMetrics`.
+Every field has the batch of n plans as its leading axis; :meth:`ReleaseMetrics.row` takes
+one plan out of a batch. SI units throughout.
+
+This module is part of the numeric core: no ROS.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class ReleaseMetrics:
+    """The release quantities of a batch of n plans.
+
+    Attributes
+    ----------
+    release_state : ndarray, shape (n, 4)
+        x(T_f) = [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s).
+    delta_e : ndarray, shape (n,)
+        Energy gain Delta E of Eq. 25 (J/kg).
+    release_cable_rate : ndarray, shape (n,)
+        r_dot at release (m/s), negative = reeling in.
+    release_separation : ndarray, shape (n,)
+        Separation r at release (m).
+    """
+
+    release_state: np.ndarray
+    delta_e: np.ndarray
+    release_cable_rate: np.ndarray
+    release_separation: np.ndarray
+
+    def row(self, j: int):
+        """The record of plan j alone: every field indexed by j on its leading axis."""
+        return type(self)(**{f.name: getattr(self, f.name)[j] for f in fields(self)})
+
+
+@dataclass(frozen=True)
+class PlanMetrics(ReleaseMetrics):
+    """The release quantities and the winch demands of a batch of n plans.
+
+    Attributes
+    ----------
+    release_state, delta_e, release_cable_rate, release_separation
+        As in :class:`ReleaseMetrics`.
+    max_tether_length : ndarray, shape (n,)
+        Largest separation r over the plan (m).
+    max_reel_in_speed : ndarray, shape (n,)
+        Largest reel-in speed -r_dot on the tension arcs (m/s), 0 when it never reels in.
+    peak_reel_in_time : ndarray, shape (n,)
+        When that peak occurs (s after ejection).
+    peak_reel_in_radius : ndarray, shape (n,)
+        Separation at that peak (m); Eq. 30's (h^2/tau)^(1/3) when it is interior.
+    min_separation_under_tension : ndarray, shape (n,)
+        Smallest r on the tension arcs (m; inf with none).
+    min_separation_after_exit : ndarray, shape (n,)
+        Smallest r once the payload has left the orbiter (m; the ejection instant excluded).
+    arc_max_separation, arc_min_separation : ndarray, shape (n, k + 1)
+        Per arc: its largest and smallest r (m; the first arc's smallest without the ejection
+        instant), see ``trajectory.plan_extremes``.
+    arc_max_reel_in_speed : ndarray, shape (n, k + 1)
+        Per arc: its largest -r_dot (m/s; -inf on free arcs).
+    """
+
+    max_tether_length: np.ndarray
+    max_reel_in_speed: np.ndarray
+    peak_reel_in_time: np.ndarray
+    peak_reel_in_radius: np.ndarray
+    min_separation_under_tension: np.ndarray
+    min_separation_after_exit: np.ndarray
+    arc_max_separation: np.ndarray
+    arc_min_separation: np.ndarray
+    arc_max_reel_in_speed: np.ndarray
