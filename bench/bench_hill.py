@@ -61,7 +61,7 @@ def solve_ivp_metrics(theta0, switch_times, tau, t_final):
         model="hill",
     )
     r_max, reel, reel_time, reel_radius, r_min_tension = 0.0, 0.0, 0.0, 0.0, math.inf
-    for arc, sol in zip(arcs, solutions):
+    for arc, sol in zip(arcs, solutions, strict=True):
         t = np.linspace(arc.t_start, arc.t_end, SAMPLES_PER_ARC)
         y = np.asarray(sol(t)).T
         r = separation(y)

@@ -124,7 +124,7 @@ class TwoPhasePeer:
         )
         scale = np.array([self.length, self.length, self.speed, self.speed])
         out = [[theta0, t_s / self.t_final]]
-        for arc, sol in zip(arcs, solutions):
+        for arc, sol in zip(arcs, solutions, strict=True):
             s = np.linspace(0.0, 1.0, 2 * self.n + 1)
             y = np.asarray(sol(arc.t_start + s * (arc.t_end - arc.t_start))).T / scale
             out += [y[0::2].ravel(), y[1::2].ravel()]

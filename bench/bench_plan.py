@@ -79,7 +79,7 @@ def main():
     for p in problems:
         times = []
         for _ in range(args.repeat):
-            dt, sol = timed(lambda: plan(p))
+            dt, sol = timed(lambda p=p: plan(p))
             times.append(dt)
         per_case.append(float(np.median(times)))
         nfev.append(sol.nfev)
@@ -91,8 +91,8 @@ def main():
         ]
     )
     nm_times, nm_nfev, nm_ratio = [], [], []
-    for p, best in zip(problems, values):
-        dt, (value, n) = timed(lambda: nelder_mead(p))
+    for p, best in zip(problems, values, strict=True):
+        dt, (value, n) = timed(lambda p=p: nelder_mead(p))
         nm_times.append(dt)
         nm_nfev.append(n)
         nm_ratio.append(value / best)

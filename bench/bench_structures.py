@@ -89,7 +89,7 @@ def markdown(cases, ours, base, rev) -> str:
         f"{rev} time (s) | gain |",
         "|" + "---:|" * 12,
     ]
-    for (tau, t_f, limit), o, b in zip(cases, ours, base):
+    for (tau, t_f, limit), o, b in zip(cases, ours, base, strict=True):
         per_n = " / ".join(f"{o['per_n'][k]:.3e}" for k in sorted(o["per_n"], key=int))
         lines.append(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "

@@ -435,7 +435,7 @@ def simulate(cell: Cell, theta0: float, breaks, u, omega: float, rtol: float, at
     Returns a list of (t_start, t_end, step times, dense solution) per piece of positive length.
     """
     state, pieces = ejection_state(cell.v0, theta0), []
-    for t_a, t_b, level in zip(breaks[:-1], breaks[1:], u):
+    for t_a, t_b, level in zip(breaks[:-1], breaks[1:], u, strict=False):
         if t_b <= t_a:
             continue
         tau = float(level) * cell.tau_max
@@ -804,7 +804,7 @@ def plot_controls(controls: list, path: Path) -> None:
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(controls), 1, figsize=(9, 3.2 * len(controls)), squeeze=False)
-    for ax, c in zip(axes[:, 0], controls):
+    for ax, c in zip(axes[:, 0], controls, strict=True):
         length = float(c["max_tether_length_m"])
         cell = Cell(c["tau_max"], c["t_final_s"], length)
         times, u = np.array(c["node_times_s"]), np.array(c["u"])

@@ -708,7 +708,7 @@ def document(
         "## Other bench scripts (same run)",
         "",
     ]
-    for name, command, text in others:
+    for _name, command, text in others:
         out += [f"### `{command}`", "", "```", text, "```", ""]
     out += [
         "## Commands",

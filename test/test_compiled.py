@@ -57,7 +57,7 @@ def test_aot_and_jit_plans_agree(aot_available):
     # Every kernel these plans call is exported (warm_up calls each entry point), so none switched to JIT.
     assert (aot["source"], aot["numba"]) == ("aot", False)
     assert (jit["source"], jit["numba"]) == ("jit", True)
-    for a, j in zip(aot["plans"], jit["plans"]):
+    for a, j in zip(aot["plans"], jit["plans"], strict=True):
         # Same LLVM IR through two compile pipelines: equal to rounding; the iterates may differ in
         # the last bits, so counts get an allowance of one iteration / one stencil.
         assert a["status"] == j["status"]

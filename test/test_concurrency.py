@@ -158,7 +158,7 @@ def test_concurrent_calls_with_interleaved_parameter_changes(tmp_path):
         assert planner.poll() is None, "the planner died under load"
 
     answers = []
-    for client, (out, err) in zip(clients, outputs):
+    for client, (out, err) in zip(clients, outputs, strict=True):
         assert client.returncode == 0, err[-2000:]
         answers += [json.loads(line) for line in out.splitlines()]
     assert len(answers) == CLIENTS * CALLS

@@ -8,6 +8,7 @@ must produce finite numbers (evaluate) or a PlanSolution with a known status
 and a reason (plan), even on problems too hard for anything feasible.
 """
 
+import itertools
 import math
 
 import numpy as np
@@ -153,7 +154,7 @@ def expected_switch_problem(switch, t_final):
     return bool(values) and not (
         0.0 < values[0]
         and values[-1] <= t_final
-        and all(b > a for a, b in zip(values, values[1:]))
+        and all(b > a for a, b in itertools.pairwise(values))
     )
 
 

@@ -67,7 +67,7 @@ def random_arcs(seed, n, r_max, v_max, dt_range):
 def test_tension_arcs_match_solve_ivp_on_random_states(seed):
     """Arcs of 1-30 min from states within 100 km and 100 m/s: the typical tension arcs of a plan."""
     states, dts, taus = random_arcs(seed, 8, 1e5, 100.0, (60.0, 1800.0))
-    for x0, dt, tau in zip(states, dts, taus):
+    for x0, dt, tau in zip(states, dts, taus, strict=True):
         end = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)[0]
         ref = reference_arc(x0, dt, tau).y[:, -1]
         assert_state_close(end, ref, 1e-10)
@@ -78,7 +78,7 @@ def test_tension_arcs_match_solve_ivp_on_random_states(seed):
 def test_long_tension_arcs_match_solve_ivp(orbits):
     """Arcs of several orbits, many shuttle oscillations each: the global error grows, to ~1e-9."""
     states, _, taus = random_arcs(7, 3, 5e4, 50.0, (1.0, 2.0))
-    for x0, tau in zip(states, taus):
+    for x0, tau in zip(states, taus, strict=True):
         dt = orbits * ORBIT.period
         end = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)[0]
         ref = reference_arc(x0, dt, tau).y[:, -1]
@@ -117,7 +117,7 @@ def test_near_radial_arcs_match_solve_ivp(miss):
 def test_variations_do_not_change_the_steps():
     """The error norm runs over the state only: with or without Phi the state is the same to the bit."""
     states, dts, taus = random_arcs(3, 4, 1e5, 100.0, (60.0, 3000.0))
-    for x0, dt, tau in zip(states, dts, taus):
+    for x0, dt, tau in zip(states, dts, taus, strict=True):
         plain = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)
         np.testing.assert_array_equal(
             hill_arc.hill_tension_transition(x0[None], [dt], tau, OMEGA).end, plain
@@ -126,7 +126,7 @@ def test_variations_do_not_change_the_steps():
 
 def test_transition_matrix_and_tau_derivative_match_central_differences():
     states, dts, taus = random_arcs(5, 4, 1e5, 100.0, (200.0, 3000.0))
-    for x0, dt, tau in zip(states, dts, taus):
+    for x0, dt, tau in zip(states, dts, taus, strict=True):
         sens = hill_arc.hill_tension_transition(x0[None], [dt], tau, OMEGA)
         # Steps ~1e-5 of the state's scale: the integration's own noise (~1e-13 relative) stays far below.
         steps = 1e-5 * state_scale(x0)
@@ -228,7 +228,7 @@ def reference_metrics(theta0, switches, v0, tau, t_final):
         )
 
     r_max, r_min, reel = 0.0, math.inf, (-math.inf, 0.0, 0.0)
-    for arc, sol in zip(arcs, sols):
+    for arc, sol in zip(arcs, sols, strict=True):
         if not arc.tension or arc.t_end <= arc.t_start:
             continue
         t = np.linspace(arc.t_start, arc.t_end, SAMPLES)

@@ -194,7 +194,7 @@ def test_tension_propagation_matches_scalar_reference(tau):
     dt = periods * rng.uniform(0.0, 5.0, x.shape[0])
     got = propagate_tension(x, dt, tau, omega)
     worst = 0.0
-    for xi, dti, gi in zip(x, dt, got):
+    for xi, dti, gi in zip(x, dt, got, strict=True):
         want, el, _ = ref_tension(xi, float(dti), tau, omega)
         length, speed = el[1], math.sqrt(2.0 * el[0]) + omega * el[1]
         err = max(
@@ -223,7 +223,7 @@ def test_free_propagation_matches_transition_matrix():
     x, rng = random_states(3)
     dt = rng.uniform(0.0, 20000.0, x.shape[0])
     got = propagate_free(x, dt, omega)
-    want = np.array([ref_cw(xi, ti, omega) for xi, ti in zip(x, dt)])
+    want = np.array([ref_cw(xi, ti, omega) for xi, ti in zip(x, dt, strict=True)])
     scale = np.abs(x).max(axis=1)[:, None] * (1.0 + omega * dt[:, None]) * 10.0
     assert np.all(np.abs(got - want) <= 1e-13 * scale)
 
@@ -234,7 +234,7 @@ def test_free_arc_max_separation_matches_dense_sampling():
     x, rng = random_states(5, n=40)
     dt = rng.uniform(0.0, 7000.0, x.shape[0])
     got = free_arc_extremes(x, dt, omega)[0]
-    for xi, ti, gi in zip(x, dt, got):
+    for xi, ti, gi in zip(x, dt, got, strict=True):
         t = np.linspace(0.0, ti, 20001)
         r = np.array([math.hypot(*ref_cw(xi, tt, omega)[:2]) for tt in t])
         j = int(np.argmax(r))
@@ -265,7 +265,7 @@ def test_plan_metrics_release_state_matches_scalar_composition():
     theta0 = rng.uniform(-math.pi, math.pi, n)
     switches = np.sort(rng.uniform(0.0, t_final, (n, 3)), axis=1)
     got = plan_metrics(theta0, switches, v0, tau, t_final, orbit).release_state
-    for th, sw, gi in zip(theta0, switches, got):
+    for th, sw, gi in zip(theta0, switches, got, strict=True):
         x = np.array([0.0, 0.0, -v0 * math.sin(th), -v0 * math.cos(th)])
         bounds = [0.0, *sw, t_final]
         for i in range(4):

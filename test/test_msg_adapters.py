@@ -1,5 +1,6 @@
 """msg_adapters round trips, without a ROS graph (message classes only)."""
 
+import itertools
 import json
 import math
 from decimal import ROUND_HALF_EVEN, Decimal
@@ -175,12 +176,12 @@ def test_seconds_to_ns_array_rejects_non_finite_and_huge(bad):
 def test_split_ns_array_equals_the_scalar_messages():
     ns = [0, 1, 999_999_999, 10**9, 1_700_000_000_123_456_789, (2**31 - 1) * 10**9 + 999_999_999]
     sec, nanosec = mt.split_ns_array(np.array(ns), "time")
-    assert list(zip(sec.tolist(), nanosec.tolist())) == [
+    assert list(zip(sec.tolist(), nanosec.tolist(), strict=True)) == [
         (m.sec, m.nanosec) for m in map(mt.time_from_ns, ns)
     ]
     durations = [-1, -250_000_000, -(2**31) * 10**9, *ns]
     sec, nanosec = mt.split_ns_array(np.array(durations), "duration")
-    assert list(zip(sec.tolist(), nanosec.tolist())) == [
+    assert list(zip(sec.tolist(), nanosec.tolist(), strict=True)) == [
         (m.sec, m.nanosec) for m in map(mt.duration_from_ns, durations)
     ]
     with pytest.raises(ValueError, match="a Time stamp must be >= 0 ns"):
@@ -218,7 +219,7 @@ def test_profile_to_joint_trajectory_fields(profile):
     assert (msg.header.stamp.sec, msg.header.stamp.nanosec) == (1_700_000_000, 250_000_000)
     assert len(msg.points) == profile.times.size
     ns = [mt.duration_to_ns(p.time_from_start) for p in msg.points]
-    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns[0] == 0 and all(b > a for a, b in itertools.pairwise(ns))
     assert ns == [_exact_ns(t) for t in profile.times.tolist()]
     k = len(msg.points) // 2
     p = msg.points[k]
@@ -317,7 +318,7 @@ def test_payload_path_round_trip_and_stamps():
         _exact_ns(x) for x in t.tolist()
     ]
     assert [(p.pose.position.x, p.pose.position.y, p.pose.position.z) for p in msg.poses] == list(
-        zip(path.rho.tolist(), path.eta.tolist(), [0.0] * 4)
+        zip(path.rho.tolist(), path.eta.tolist(), [0.0] * 4, strict=True)
     )
     assert all(p.pose.orientation.w == 1.0 for p in msg.poses)
     back = from_path(msg)

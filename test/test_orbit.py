@@ -56,7 +56,7 @@ def test_gradient_vs_central_differences(d):
     fd = np.array(
         [
             (delta_e(x + h * e, ORBIT) - delta_e(x - h * e, ORBIT)) / (2 * h)
-            for h, e in zip(steps, np.eye(4))
+            for h, e in zip(steps, np.eye(4), strict=True)
         ]
     )
     np.testing.assert_allclose(delta_e_gradient(x, ORBIT), fd, rtol=1e-6, atol=1e-6)

@@ -56,8 +56,10 @@ def test_every_family_member_is_a_verified_local_maximum(loft):
 
 
 def test_release_speed_is_closely_tracked_by_the_max_reel_in_speed(loft):
-    """ "Closely tracked": the max reel-in speed stays between 60 % and 100 % of the release
-    speed at every T_f and tau_max, and the two curves move together (correlation > 0.9).
+    """The release speed is "closely tracked" by the max reel-in speed.
+
+    It stays between 60 % and 100 % of the release speed at every T_f and tau_max, and the
+    two curves move together (correlation > 0.9).
     """
     for tau, cases in loft.items():
         v_f, reel = column(cases, "release_speed"), column(cases, "max_reel_in_speed")
@@ -152,7 +154,7 @@ def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deo
     the time under tension, every sampled position within 2 % of the path's size, and the energy
     loss is 85-100 % of the loft's gain.
     """
-    for up, down in zip(loft[2.0], deorbit):
+    for up, down in zip(loft[2.0], deorbit, strict=True):
         a, b = up.evaluation, down.evaluation
         assert down.status == "OK" and down.local_optimum
         assert abs(math.remainder(b.theta0 - a.theta0 - math.pi, 2 * math.pi)) <= math.radians(2.0)

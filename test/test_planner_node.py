@@ -6,6 +6,7 @@ parameter code). Topics are checked for content, latching (a late subscriber)
 and consistency between profile, path, report and service response.
 """
 
+import itertools
 import json
 import subprocess
 
@@ -135,7 +136,7 @@ def check_topics(
     assert list(profile.joint_names) == [joint] and profile.header.frame_id == frame
     assert profile.header.stamp == report_msg.header.stamp
     ns = [duration_to_ns(p.time_from_start) for p in profile.points]
-    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns[0] == 0 and all(b > a for a, b in itertools.pairwise(ns))
     assert ns_to_seconds(ns[-1]) == body["t_final_s"]
     for t in body["switch_times_s"]:
         assert min(abs(ns_to_seconds(n) - t) for n in ns) < 1e-9

@@ -68,7 +68,7 @@ def test_costates_match_finite_differences_of_delta_e_paper_model(theta0, switch
         atol=1e-4,
     )
     release = lambda x, t: _release_from(x, t, switches, tau, t_final)  # noqa: E731
-    for t, x, lam in zip(times, c.states, c.costates):
+    for t, x, lam in zip(times, c.states, c.costates, strict=True):
         fd = _fd_costate(x, t, switches, tau, t_final, release)
         np.testing.assert_allclose(lam, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
     assert c.state_closure < 1e-9
@@ -106,7 +106,7 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
     problem = _problem(tau, t_final, model="hill")
     c = pmp.costates(Plan(theta0, switches), problem, times=times)
     _, _, sols = integrate_plan(Plan(theta0, switches), problem, model="hill")
-    for t, x, lam in zip(times, c.states, c.costates):
+    for t, x, lam in zip(times, c.states, c.costates, strict=True):
         np.testing.assert_allclose(x, sols[1 if t >= switches[0] else 0](t), rtol=1e-7, atol=1e-3)
         fd = _fd_costate(x, t, switches, tau, t_final, release)
         np.testing.assert_allclose(lam, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

@@ -11,6 +11,7 @@ alignment, 8-byte value: at most 16 bytes each) and a Duration (8 bytes); per
 PoseStamped a Header (stamp 8 + frame_id string) and a Pose (7 float64).
 """
 
+import itertools
 import json
 
 import pytest
@@ -92,7 +93,7 @@ def test_profile_at_100_hz_is_decimated_to_the_cap_and_stays_small(high_rate_pla
 def test_decimated_profile_keeps_every_event_instant(high_rate_plan):
     body, profile, _, _ = high_rate_plan
     ns = [duration_to_ns(p.time_from_start) for p in profile.points]
-    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns[0] == 0 and all(b > a for a, b in itertools.pairwise(ns))
     assert ns_to_seconds(ns[-1]) == pytest.approx(T_FINAL, abs=1e-9)
     for t in body["switch_times_s"]:
         assert min(abs(ns_to_seconds(k) - t) for k in ns) < 1e-9, t

@@ -48,7 +48,7 @@ def _dense_separation(sol, problem):
     r = np.concatenate(
         [
             separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
-            for a, s in zip(arcs, solutions)
+            for a, s in zip(arcs, solutions, strict=True)
         ]
     )
     return r, starts[-1]

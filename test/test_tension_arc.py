@@ -219,7 +219,7 @@ def test_peak_reel_in_radius_eq30_matches_numerical_peak(case):
     # 316 m/s peaks 1.6 cm out); the tiny-h edge-case tests below cover those arcs.
     assume(expected > 1e-5 * scales(x0, tau, omega)[0])
     assert res.t_events[0].size >= 1
-    for t_event, y in zip(res.t_events[0], res.y_events[0]):
+    for t_event, y in zip(res.t_events[0], res.y_events[0], strict=True):
         # r is not stationary at the event, so the ODE's phase error (~ rtol * elapsed time)
         # moves the numerical r by |r_dot| times it; that matters only for tiny h.
         rdot = (y[0] * y[2] + y[1] * y[3]) / math.hypot(y[0], y[1])
@@ -416,6 +416,8 @@ def test_batch_equals_single_calls():
     states[0, :2] = 0.0
     dts = rng.uniform(0, 500, 6)
     batch = propagate_tension(states, dts, 2.0, OMEGA)
-    single = np.array([propagate_tension(s, d, 2.0, OMEGA) for s, d in zip(states, dts)])
+    single = np.array(
+        [propagate_tension(s, d, 2.0, OMEGA) for s, d in zip(states, dts, strict=True)]
+    )
     # Newton may take a different number of steps in a batch; the results agree to roundoff.
     np.testing.assert_allclose(batch, single, rtol=0, atol=1e-12 * np.abs(single).max())

@@ -5,6 +5,7 @@ separation on the numerical reference, velocity errors over its largest speed.
 """
 
 import dataclasses
+import itertools
 import math
 
 import numpy as np
@@ -54,7 +55,7 @@ def test_arc_schedule_alternates_and_ends_with_tension(n_arcs):
     assert [a.tension for a in arcs] == [False, True] * n_arcs
     assert arcs[0].t_start == 0.0 and arcs[-1].t_end == 1000.0 and arcs[-1].tension
     assert [a.t_start for a in arcs[1:]] == switches
-    assert all(a.t_end == b.t_start for a, b in zip(arcs, arcs[1:]))
+    assert all(a.t_end == b.t_start for a, b in itertools.pairwise(arcs))
     assert sum(a.t_end - a.t_start for a in arcs if a.tension) == pytest.approx(
         sum(switches[1::2]) + 1000.0 - sum(switches[0::2])
     )
@@ -115,7 +116,7 @@ def test_whole_plan_analytic_vs_numerical_paper_model(theta0, switches, t_final)
     index = np.array(
         [next(i for i, a in enumerate(arcs) if a.t_start <= t <= a.t_end) for t in times]
     )
-    ref = np.array([np.asarray(solutions[i](t)) for i, t in zip(index, times)])
+    ref = np.array([np.asarray(solutions[i](t)) for i, t in zip(index, times, strict=True)])
     got = sample_states(plan, problem, times)
     length = np.hypot(ref[:, 0], ref[:, 1]).max()
     speed = np.hypot(ref[:, 2], ref[:, 3]).max()
@@ -144,7 +145,7 @@ def dense_extremes(theta0, switches, t_final, samples=40001):
         Plan(theta0, switches), _problem(t_final), model="paper", rtol=1e-12, atol=1e-12
     )
     r_max, reel, reel_t, reel_r, r_min, r_min_slack = 0.0, -math.inf, 0.0, 0.0, math.inf, 0.0
-    for arc, sol in zip(arcs, solutions):
+    for arc, sol in zip(arcs, solutions, strict=True):
         t = np.linspace(arc.t_start, arc.t_end, samples)
         y = np.asarray(sol(t)).T
         r = np.hypot(y[:, 0], y[:, 1])

@@ -315,6 +315,6 @@ def test_dop853_tableau_is_scipy_s_public_one():
 
     from tether_planner import dop853, dop853_tableau
 
-    for name, ours in zip(dop853_tableau.NAMES, dop853.tableau()):
+    for name, ours in zip(dop853_tableau.NAMES, dop853.tableau(), strict=True):
         assert np.array_equal(ours, np.asarray(getattr(DOP853, name))), name
     assert dop853_tableau.source() == Path(dop853_tableau.__file__).read_text()

@@ -108,7 +108,7 @@ def test_profile_matches_numerical_reference(case, model):
         len(arcs) - 1,
     )
     h = 1e-3
-    for k, (t, i) in enumerate(zip(profile.times, index)):
+    for k, (t, i) in enumerate(zip(profile.times, index, strict=True)):
         arc, sol = arcs[i], sols[i]
         if t == 0.0:
             assert profile.tether_length[k] == 0.0
@@ -189,7 +189,7 @@ def test_setpoint_interpolates_between_samples():
     profile = build_winch_profile(ev, 1.0, 3.0)
     mids = profile.times[:-1] + 0.5 * np.diff(profile.times)
     _, r, r_dot, _, tau = plan_kinematics(ev, mids)
-    for t, r_ref, v_ref, tau_ref in zip(mids[::50], r[::50], r_dot[::50], tau[::50]):
+    for t, r_ref, v_ref, tau_ref in zip(mids[::50], r[::50], r_dot[::50], tau[::50], strict=True):
         pos, vel, eff = profile.setpoint(t)
         assert pos == pytest.approx(r_ref, rel=1e-6, abs=1e-4)
         assert vel == pytest.approx(v_ref, rel=1e-4, abs=1e-4)

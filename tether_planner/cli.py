@@ -38,6 +38,7 @@ class ArgumentParser(argparse.ArgumentParser):
     """argparse parser whose errors are one line on stderr and exit status 2."""
 
     def error(self, message):
+        """Exit with status 2 after ``prog: error: message`` on one line of stderr."""
         self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
 
 
@@ -50,11 +51,11 @@ def ranged_float(name: str, low: float, high: float):
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"{name} must be a number in [{low:g}, {high:g}], got {text!r}"
-            )
+            ) from None
         try:
             return check_range(name, value, low, high)
         except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc))
+            raise argparse.ArgumentTypeError(str(exc)) from exc
 
     parse.__name__ = name  # argparse names the type in its own messages
     return parse
@@ -208,7 +209,7 @@ def tension_arcs_type(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {text!r}"
-        )
+        ) from None
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:

@@ -112,7 +112,7 @@ def paper_families(
             None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
         )
         solutions = family(problem, t_finals, progress=step)
-        for t_f, s in zip(t_finals, solutions):
+        for t_f, s in zip(t_finals, solutions, strict=True):
             if s.evaluation is None:  # a figure cannot plot a plan the optimizer did not find
                 raise NumericalFailure(
                     f"no plan for tau_max = {tau:g} m/s^2, T_f = {t_f:g} s: {s.message}"
@@ -264,7 +264,7 @@ def plot_fig3(cases, path: str) -> list:
                     "rho_km": x[0] / 1e3,
                     "switch_point": flag,
                 }
-                for t, x in zip(ts, xs)
+                for t, x in zip(ts, xs, strict=True)
             ]
     ax.plot([0], [0], "k+", ms=10)
     ax.set_aspect(2.0)  # the paper doubles the vertical scale

@@ -69,6 +69,11 @@ def integrate_arc(
     )
 
 
+def _constant_solution(state):
+    """The dense output of a zero-length arc: ``state`` at every time, shape (4,) or (4, len(t))."""
+    return lambda t: np.multiply.outer(state, np.ones_like(np.asarray(t, float)))
+
+
 def integrate_plan(
     plan: Plan,
     problem: LoftingProblem,
@@ -120,8 +125,6 @@ def integrate_plan(
             state = res.y[:, -1]
             solutions.append(res.sol)
         else:
-            solutions.append(
-                lambda t, s=state.copy(): np.multiply.outer(s, np.ones_like(np.asarray(t, float)))
-            )
+            solutions.append(_constant_solution(state.copy()))
         starts.append(state)
     return arcs, np.array(starts), solutions

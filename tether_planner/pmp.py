@@ -192,9 +192,12 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     # First call: the states at the samples, each propagated from its arc's start.
     first = propagate_tension(
         np.concatenate(
-            [np.broadcast_to(starts[i], (np.count_nonzero(q), 4)) for i, q in zip(arcs_in, sels)]
+            [
+                np.broadcast_to(starts[i], (np.count_nonzero(q), 4))
+                for i, q in zip(arcs_in, sels, strict=True)
+            ]
         ),
-        np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels)]),
+        np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels, strict=True)]),
         tau,
         omega,
     )
@@ -205,7 +208,7 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     to_end = np.concatenate(
         [
             np.r_[arcs[i].t_end - t[q], arcs[i].t_end - arcs[i].t_start]
-            for i, q in zip(arcs_in, sels)
+            for i, q in zip(arcs_in, sels, strict=True)
         ]
     )
     size = np.maximum(

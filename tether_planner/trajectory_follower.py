@@ -644,6 +644,7 @@ class TrackingStats:
 
     @property
     def summary(self) -> TrackingSummary:
+        """The tracking summary so far (errors, time at the motor limits, peaks)."""
         return self._summary
 
 

@@ -106,6 +106,7 @@ BUILD_FLAG = "--build-aot"
 
 
 def main(argv=None) -> int:
+    """``python -m tether_planner.warm_up [--build-aot]``: warm the kernels; exit status."""
     from . import compiled
 
     argv = sys.argv[1:] if argv is None else list(argv)

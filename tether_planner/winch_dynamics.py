@@ -497,7 +497,7 @@ class WinchSimulation:
         ys = sol.y.T
         self.t = float(t_end)
         self.y = ys[-1].copy()
-        outs = [self._evaluate(t, y, reference) for t, y in zip(sol.t, ys)]
+        outs = [self._evaluate(t, y, reference) for t, y in zip(sol.t, ys, strict=True)]
         payload = ys[:, :4].copy()
         if not self.attached:
             payload[:] = np.nan

@@ -92,6 +92,7 @@ class Children:
         self.log_dir = log_dir
 
     def start(self, name: str, command: list, env: dict) -> subprocess.Popen:
+        """Start ``command`` as child ``name``, its output in ``log_dir/name.log``."""
         log = open(self.log_dir / f"{name}.log", "w")
         # Own process group, so a Ctrl-C in the terminal reaches only the demo,
         # which then stops the children in order.
@@ -107,6 +108,7 @@ class Children:
         return proc
 
     def check(self) -> None:
+        """Raise RuntimeError when a child has exited (naming it and its log)."""
         for name, proc, _ in self.procs:
             if proc.poll() is not None:
                 raise RuntimeError(
@@ -114,6 +116,7 @@ class Children:
                 )
 
     def stop_all(self) -> None:
+        """Stop the children, last started first: SIGINT, then SIGKILL after STOP_TIMEOUT."""
         for _, proc, _ in reversed(self.procs):
             if proc.poll() is None:
                 proc.send_signal(signal.SIGINT)
@@ -124,6 +127,7 @@ class Children:
 
 
 def parse_args(argv):
+    """The demo's command line."""
     parser = argparse.ArgumentParser(prog="tether-demo", description=__doc__.split("\n\n")[0])
     parser.add_argument(
         "--output", default="out/demo", help="folder for the plots (default: %(default)s)"
@@ -319,6 +323,7 @@ class DemoSession:
                 self.joint_states.append(sample)
 
     def close(self):
+        """Stop the executor, destroy the node and shut the context down."""
         self.executor.shutdown()
         self.node.destroy_node()
         rclpy.try_shutdown(context=self.context)
@@ -494,7 +499,8 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
     out = [
         line,
         " | ".join(
-            h.ljust(w) if i == 0 else h.rjust(w) for i, (h, w) in enumerate(zip(head, widths))
+            h.ljust(w) if i == 0 else h.rjust(w)
+            for i, (h, w) in enumerate(zip(head, widths, strict=True))
         ),
         line,
     ]
@@ -506,7 +512,8 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
         ]
         out.append(
             " | ".join(
-                [name.ljust(widths[0])] + [_fmt(v).rjust(w) for v, w in zip(values, widths[1:])]
+                [name.ljust(widths[0])]
+                + [_fmt(v).rjust(w) for v, w in zip(values, widths[1:], strict=True)]
             )
         )
     out.append(line)
@@ -573,7 +580,7 @@ def plot_path(result: DemoResult, path: Path) -> None:
         lw=2,
         label=f"planned ({plan[json_key('model')]} model)",
     )
-    for i, (arc, sol) in enumerate(zip(arcs, solutions)):
+    for i, (arc, sol) in enumerate(zip(arcs, solutions, strict=True)):
         y = np.asarray(sol(np.linspace(arc.t_start, arc.t_end, 400)))
         ax.plot(
             y[1] / 1e3,

@@ -9,6 +9,7 @@ so the arc order never flips while optimizing.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 
 import numpy as np
@@ -47,7 +48,7 @@ def project_order(z):
     """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
     z = np.array(z, dtype=float)
     bounds = [0.0, *z[1:].tolist(), 1.0]
-    if all(b - a >= MIN_ARC_FRACTION for a, b in zip(bounds, bounds[1:])):
+    if all(b - a >= MIN_ARC_FRACTION for a, b in itertools.pairwise(bounds)):
         return z
     k = z.size - 1
     lo = MIN_ARC_FRACTION * np.arange(1, k + 1)

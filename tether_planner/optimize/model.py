@@ -199,7 +199,7 @@ def violations(conditions, values) -> dict:
     ``values`` holds c / scale of each condition at one plan.
     """
     out = {}
-    for c, v in zip(conditions, values):
+    for c, v in zip(conditions, values, strict=True):
         out[c.name] = max(out.get(c.name, 0.0), float(-v if c.kind == "ineq" else abs(v)), 0.0)
     return out
 
