@@ -16,9 +16,9 @@ microseconds per call:
 The "before" columns time the same rows on the package as it was at each ``--before``
 revision (default: the last revision before the numpy hot-path work, 8c190df, and the
 last before the compiled kernels, ea9074d), extracted with ``git archive`` and run in a
-subprocess in the same run, so all columns share the machine's load. Each row is the mean over REPEAT calls after one warm-up call,
-with time.perf_counter.
-Usage:  .venv/bin/python bench/bench_arcs.py [--repeat 200] [--before REV [REV ...]]
+subprocess in the same run, so all columns share the machine's load. Each row is the mean over
+REPEAT calls after one warm-up call, with time.perf_counter. Usage:  .venv/bin/python
+bench/bench_arcs.py [--repeat 200] [--before REV [REV ...]]
 """
 
 import argparse
@@ -174,11 +174,13 @@ def main():
         return
     print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
     print(
-        f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average {os.getloadavg()[0]:.2f} "
+        f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average "
+        f"{os.getloadavg()[0]:.2f} "
         "(other processes on the machine inflate every row)"
     )
     print(
-        f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s (Eq. 29)"
+        f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s "
+        "(Eq. 29)"
     )
     baseline_repeat = max(1, repeat // 20)
     baseline = mean_time(
@@ -201,7 +203,8 @@ def main():
         print(f"{name:<34} {repeat:>7d}{cells} {seconds * 1e6:10.1f} {baseline / seconds:13.1f}")
     blank = " " * (24 * len(befores))
     print(
-        f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} {baseline * 1e6:10.1f} {1.0:13.1f}"
+        f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} "
+        f"{baseline * 1e6:10.1f} {1.0:13.1f}"
     )
     print("(plan() row: repeat does not apply, best of 3 per case)")
 

@@ -1,14 +1,16 @@
 """What a new process pays before and for its first plan: the ``tether-plan optimize`` wall time and its
 first plan's ``solve_time_s``, against ``python -c "import numpy"`` in the same run.
 
-Rows (each the median of REPEAT fresh processes, wall time by time.perf_counter around the process):
+Rows (each the median of REPEAT fresh processes, wall time by time.perf_counter around the
+process):
 
-* ``python -c "import numpy"``: the interpreter (with the venv's ROS bootstrap) and numpy, a floor no
-  numpy program starts below;
+* ``python -c "import numpy"``: the interpreter (with the venv's ROS bootstrap) and numpy, a
+  floor no numpy program starts below;
 * ``import tether_planner.cli``: everything the CLI imports, nothing run;
-* ``tether-plan optimize --v0 10 --tau-max 2 --t-final 1800 --json`` with the ahead-of-time kernels (the
-  default once ``warm_up`` has built them) and with ``TETHER_PLANNER_KERNELS=jit`` (numba's dispatchers,
-  loaded from its warm on-disk cache: numba's import and first dispatch, about 0.4 s);
+* ``tether-plan optimize --v0 10 --tau-max 2 --t-final 1800 --json`` with the ahead-of-time
+  kernels (the default once ``warm_up`` has built them) and with ``TETHER_PLANNER_KERNELS=jit``
+  (numba's dispatchers, loaded from its warm on-disk cache: numba's import and first dispatch,
+  about 0.4 s);
 * in one process, the first plan and the median of the next REPEAT (the warm cost).
 
 Usage:  .venv/bin/python bench/bench_cold_start.py [--repeat 7]

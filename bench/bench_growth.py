@@ -119,13 +119,15 @@ def growth_rows(repeat: int = 3, quick: bool = False) -> list:
 def markdown(rows) -> str:
     """The growth rows as a markdown table."""
     lines = [
-        "| case | plans | arcs | Delta E (J/kg) | median time (s) | per plan (ms) | evaluations | status |",
+        "| case | plans | arcs | Delta E (J/kg) | median time (s) | per plan (ms) | evaluations | "
+        "status |",
         "|---|---:|---:|---:|---:|---:|---:|---|",
     ]
     for r in rows:
         de = f"{r['delta_e_j_kg']:.6e}" if r["delta_e_j_kg"] != "" else ""
         lines.append(
-            f"| {r['case']} | {r['plans']} | {r['tension_arcs']} | {de} | {r['time_median_s']:.4f} | "
+            f"| {r['case']} | {r['plans']} | {r['tension_arcs']} | {de} | "
+            f"{r['time_median_s']:.4f} | "
             f"{1e3 * r['time_per_plan_s']:.2f} | {r['nfev']} | {r['status']} |"
         )
     return "\n".join(lines)

@@ -203,7 +203,8 @@ def main() -> None:
 
     print(
         f"bench_hill: {len(optima)} paper-model optima (v0 {V0:g} m/s), their tension arcs of "
-        f"{min(durations):.0f}-{max(durations):.0f} s flown in the Hill model; mean of {repeat} calls, "
+        f"{min(durations):.0f}-{max(durations):.0f} s flown in the Hill model; mean of {repeat} "
+        "calls, "
         "median over the cases\n"
     )
     print("| what | us |\n|---|---|")
@@ -215,7 +216,8 @@ def main() -> None:
         / rows["plan metrics: hill_plan_metrics, 1 plan"]
     )
     print(
-        f"\nsame-run ratios: one arc {arc_ratio:.0f}x, one plan's metrics {metrics_ratio:.0f}x faster than solve_ivp; "
+        f"\nsame-run ratios: one arc {arc_ratio:.0f}x, one plan's metrics {metrics_ratio:.0f}x "
+        "faster than solve_ivp; "
         f"the sampled reel-in speed was off by up to {reel_error:.1e} relative on these cases"
     )
 

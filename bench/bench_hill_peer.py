@@ -1,18 +1,19 @@
 """Hill-model single-arc plans against a CasADi + IPOPT two-phase collocation of the same problem (issue 13, item 3).
 
 The peer is what a user with a generic tool and our arc structure would write: Eq. 3 (full Hill
-equations) in two phases, a coast [0, t_s] (tau = 0) and a full-tension arc [t_s, T_f] (tau = tau_max),
-each on N uniform Hermite-Simpson intervals in its own scaled time (pieces from peer_collocation.py);
-decision variables theta0 (Eq. 23), t_s and the collocated states; maximise Delta E (Eq. 25) at T_f.
-It is given the start we use: the paper-model optimum (theta0, t_s) and its flight under Eq. 3 as the
-state guess. Its (theta0, t_s) is re-simulated by ``hill_arc.hill_release_states`` (compiled DOP853),
-so both sides' Delta E are of the same flight model.
+equations) in two phases, a coast [0, t_s] (tau = 0) and a full-tension arc [t_s, T_f] (tau =
+tau_max), each on N uniform Hermite-Simpson intervals in its own scaled time (pieces from
+peer_collocation.py); decision variables theta0 (Eq. 23), t_s and the collocated states; maximise
+Delta E (Eq. 25) at T_f. It is given the start we use: the paper-model optimum (theta0, t_s) and
+its flight under Eq. 3 as the state guess. Its (theta0, t_s) is re-simulated by
+``hill_arc.hill_release_states`` (compiled DOP853), so both sides' Delta E are of the same flight
+model.
 
-Per case, measured in this run: ours, the median wall time of ``plan(model='hill')`` (the whole plan:
-paper-model search, Hill refinement, certificate) over REPEAT calls; the peer, the median IPOPT solve
-time (building the NLP excluded) over PEER_REPEAT solves at the smallest N of GRID whose re-simulated
-Delta E is within EQUAL of ours ("equal Delta E"); the ratio of the two; and, for reference, the peer at
-REFERENCE_N intervals per phase.
+Per case, measured in this run: ours, the median wall time of ``plan(model='hill')`` (the whole
+plan: paper-model search, Hill refinement, certificate) over REPEAT calls; the peer, the median
+IPOPT solve time (building the NLP excluded) over PEER_REPEAT solves at the smallest N of GRID
+whose re-simulated Delta E is within EQUAL of ours ("equal Delta E"); the ratio of the two; and,
+for reference, the peer at REFERENCE_N intervals per phase.
 
 Usage:  .venv/bin/python bench/bench_hill_peer.py [--repeat 5] [--cases paper|all]
 Needs casadi (``make bench`` installs it).
@@ -169,7 +170,8 @@ def main() -> None:
     )
     plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, model="hill"))  # loads the kernels
     print(
-        "| tau_max | T_f (min) | ours Delta E (J/kg) | ours median (ms) | peer N | peer re-simulated Delta E (J/kg) "
+        "| tau_max | T_f (min) | ours Delta E (J/kg) | ours median (ms) | peer N | peer "
+        "re-simulated Delta E (J/kg) "
         "| peer / ours - 1 | peer IPOPT median (ms) | peer status | peer time / ours "
         f"| peer N = {REFERENCE_N}: IPOPT median (ms) | its peer / ours - 1 | its time / ours |"
     )
@@ -204,17 +206,21 @@ def main() -> None:
         fine_time = statistics.median(r[3] for r in runs)
         reference_ratios.append(fine_time / ours_time)
         print(
-            f"| {tau:g} | {t_final / 60:.0f} | {ours:.6e} | {ours_time * 1e3:.2f} | {n} | {value:.6e} | "
+            f"| {tau:g} | {t_final / 60:.0f} | {ours:.6e} | {ours_time * 1e3:.2f} | {n} | "
+            f"{value:.6e} | "
             f"{value / ours - 1.0:+.1e} | {peer_time * 1e3:.1f} | {status} | "
-            f"{ratio:.1f}x{'' if equal else ' (not equal)'} | {fine_time * 1e3:.1f} | {fine_value / ours - 1.0:+.1e} "
+            f"{ratio:.1f}x{'' if equal else ' (not equal)'} | {fine_time * 1e3:.1f} | "
+            f"{fine_value / ours - 1.0:+.1e} "
             f"| {fine_time / ours_time:.1f}x |",
             flush=True,
         )
     print(
-        f"\nours: median {statistics.median(ours_times) * 1e3:.2f} ms per plan over {len(cases)} cases; "
+        f"\nours: median {statistics.median(ours_times) * 1e3:.2f} ms per plan over {len(cases)} "
+        "cases; "
         f"peer time / ours at equal Delta E (within {EQUAL:g}): "
         + (
-            f"median {statistics.median(ratios):.1f}x, min {min(ratios):.1f}x over {len(ratios)} cases"
+            f"median {statistics.median(ratios):.1f}x, min {min(ratios):.1f}x over {len(ratios)} "
+            "cases"
             if ratios
             else "no case reached equal Delta E"
         )

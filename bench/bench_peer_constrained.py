@@ -28,8 +28,10 @@ def main():
     rows = list(csv.DictReader(PEER_CSV.open()))
     plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0, model="hill"))  # loads the kernels
     print(
-        "| tau_max | T_f (min) | tether | ours (Hill) Delta E (J/kg) | status | N | ours time (s) | "
-        "peer re-simulated Delta E (J/kg) | peer feasible | peer time per cell (s) | ours / peer Delta E | "
+        "| tau_max | T_f (min) | tether | ours (Hill) Delta E (J/kg) | status | N | ours time (s) "
+        "| "
+        "peer re-simulated Delta E (J/kg) | peer feasible | peer time per cell (s) | ours / peer "
+        "Delta E | "
         "peer time / ours |"
     )
     print("|" + "---:|" * 12)
@@ -61,8 +63,10 @@ def main():
         speed.append(peer_time / ours_time)
         print(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
-            f"{sol.evaluation.delta_e:.4e} | {sol.status} | {sol.tension_arcs} | {ours_time:.2f} | {peer:.4e} | "
-            f"{row['feasible_resimulation']} | {peer_time:.0f} | {ratio:.3f} | {peer_time / ours_time:.0f}x |",
+            f"{sol.evaluation.delta_e:.4e} | {sol.status} | {sol.tension_arcs} | {ours_time:.2f} "
+            f"| {peer:.4e} | "
+            f"{row['feasible_resimulation']} | {peer_time:.0f} | {ratio:.3f} | "
+            f"{peer_time / ours_time:.0f}x |",
             flush=True,
         )
     print(

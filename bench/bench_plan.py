@@ -99,10 +99,12 @@ def main():
     nm_ratio = np.array(nm_ratio)
     t_plan, t_nm = np.array(per_case), np.array(nm_times)
     print(
-        f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  scipy {scipy.__version__}"
+        f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  "
+        f"scipy {scipy.__version__}"
     )
     print(
-        f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat {args.repeat}"
+        f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat "
+        f"{args.repeat}"
     )
     print(f"{'method':<34}{'median ms':>10}{'p95 ms':>10}{'mean nfev':>11}{'total s':>9}")
     print(
@@ -119,7 +121,8 @@ def main():
         f"total time {t_nm.sum() / t_plan.sum():.2f}"
     )
     print(
-        f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median {np.median(nm_ratio):.6f}; "
+        f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median "
+        f"{np.median(nm_ratio):.6f}; "
         f"{int(np.sum(nm_ratio >= 1 - 1e-6))}/21 cases within 1e-6, "
         f"{int(np.sum(nm_ratio < 0.99))}/21 more than 1 % short"
     )

@@ -170,7 +170,8 @@ def main(argv=None):
     med_c = statistics.median(core)
     print(
         f"planner service ~/plan round trip over {len(service)} calls (node warm, paper's case, "
-        f"delta_e = {body['delta_e_j_kg']:.6g} J/kg{', topics subscribed' if opts.subscribe else ''}):"
+        f"delta_e = {body['delta_e_j_kg']:.6g} "
+        f"J/kg{', topics subscribed' if opts.subscribe else ''}):"
     )
     print(
         f"  median {med_s * 1e3:.1f} ms   p95 {p95_s * 1e3:.1f} ms   "
@@ -182,7 +183,8 @@ def main(argv=None):
     )
     print(f"ratio service/plan() medians: {med_s / med_c:.2f}")
     print(
-        f"breakdown of the callback after plan() (medians, in this process, {steps.pop('points')} points):"
+        f"breakdown of the callback after plan() (medians, in this process, {steps.pop('points')} "
+        "points):"
     )
     for name, ms in steps.items():
         print(f"  {name:<52} {ms:7.2f} ms")

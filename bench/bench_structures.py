@@ -94,19 +94,25 @@ def markdown(cases, ours, base, rev) -> str:
         lines.append(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
             f"{o['delta_e']:.4e} | {o['status']} | {o['arcs']} | {o['time']:.3f} | {per_n} | "
-            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | {o['delta_e'] / b['delta_e']:.2f}x |"
+            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | "
+            f"{o['delta_e'] / b['delta_e']:.2f}x |"
         )
     times = [o["time"] for o in ours]
     base_times = [b["time"] for b in base]
     lines += [
         "",
-        f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} s "
-        f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max {max(base_times):.3f} s); "
-        f"{sum(o['status'] in ('OK', 'FEASIBLE') for o in ours)}/{len(ours)} feasible plans returned "
+        f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} "
+        "s "
+        f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max "
+        f"{max(base_times):.3f} s); "
+        f"{sum(o['status'] in ('OK', 'FEASIBLE') for o in ours)}/{len(ours)} feasible plans "
+        "returned "
         f"({sum(o['status'] == 'OK' for o in ours)} OK: converged, "
-        f"{sum(o['status'] == 'FEASIBLE' for o in ours)} FEASIBLE: the best found, solver not converged); "
+        f"{sum(o['status'] == 'FEASIBLE' for o in ours)} FEASIBLE: the best found, solver not "
+        "converged); "
         f"baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)} OK.",
-        f"auto evaluations (plans) per cell: median {statistics.median(o['nfev'] for o in ours):.0f}, "
+        "auto evaluations (plans) per cell: median "
+        f"{statistics.median(o['nfev'] for o in ours):.0f}, "
         f"max {max(o['nfev'] for o in ours)}.",
     ]
     return "\n".join(lines)

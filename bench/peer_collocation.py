@@ -397,9 +397,11 @@ def main():
     peer = CollocationPeer(args.v0, args.tau, args.tf, args.n, max_tether_length=args.max_length)
     res = peer.solve(cold_guess(peer))
     print(
-        f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, {res.iterations} it, "
+        f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, "
+        f"{res.iterations} it, "
         f"solve {res.solve_time:.3f} s (build {res.build_time:.3f} s), structure {res.structure}, "
-        f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r {res.max_tether_length:.4g} m, "
+        f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r "
+        f"{res.max_tether_length:.4g} m, "
         f"max reel-in {res.max_reel_in_speed:.4g} m/s; control re-simulated under Eq. 3: "
         f"Delta E {resimulate(peer, res):.6e} J/kg"
     )

@@ -1,9 +1,10 @@
 """README.md's benchmark numbers: the headline sections of BENCHMARKS.md, copied between two markers.
 
-``bench/run_all.py`` calls :func:`update_readme` after it writes BENCHMARKS.md, so the README shows the
-committed run's numbers and cannot drift from them; test/test_readme_benchmarks.py fails when the two
-differ (after a hand edit, or a BENCHMARKS.md written without the copy). Standard library only, so the
-test and ``python bench/readme_numbers.py`` (the copy alone, no measurement) run without casadi.
+``bench/run_all.py`` calls :func:`update_readme` after it writes BENCHMARKS.md, so the README shows
+the committed run's numbers and cannot drift from them; test/test_readme_benchmarks.py fails when
+the two differ (after a hand edit, or a BENCHMARKS.md written without the copy). Standard library
+only, so the test and ``python bench/readme_numbers.py`` (the copy alone, no measurement) run
+without casadi.
 """
 
 from __future__ import annotations

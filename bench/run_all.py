@@ -12,13 +12,16 @@ Sections:
 3b. cold start (bench/bench_cold_start.py): the CLI's wall time and its first plan against
    ``python -c "import numpy"``, and a warm plan;
 4. a cProfile of one plan;
-5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py, bench_hill_peer.py,
-   bench_structures.py, bench_peer_constrained.py, bench_sweep.py) when present.
+5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py,
+   bench_hill_peer.py, bench_structures.py, bench_peer_constrained.py, bench_sweep.py) when
+   present.
 
-It then copies the headline sections of the new BENCHMARKS.md into README.md (bench/readme_numbers.py).
+It then copies the headline sections of the new BENCHMARKS.md into README.md
+(bench/readme_numbers.py).
 
 Usage:  .venv/bin/python bench/run_all.py [--quick]
-(--quick: fewer cases and repeats, for checking the script; prints instead of writing BENCHMARKS.md and the CSV.)
+(--quick: fewer cases and repeats, for checking the script; prints instead of writing BENCHMARKS.md
+and the CSV.)
 """
 
 from __future__ import annotations
@@ -141,7 +144,8 @@ def machine() -> dict:
         "cores": os.cpu_count(),
         "load": f"{load[0]:.2f} / {load[1]:.2f} / {load[2]:.2f} (1/5/15 min)",
         "versions": (
-            f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}, "
+            f"python {platform.python_version()}, numpy {np.__version__}, scipy "
+            f"{scipy.__version__}, "
             f"casadi {casadi.__version__} (IPOPT, MUMPS)"
         ),
         "commit": git_commit(),
@@ -252,7 +256,8 @@ def equal_delta_e(rows, ns=EQUAL_N) -> list:
     """Section 2b: per case and bounded peer variant, the coarsest N whose re-simulated Delta E reaches ours.
 
     Starts from the comparison's N = PEER_N row and refines through ``ns`` (one solve per N);
-    the row kept is the first that reaches, else the finest tried (the ratio is then a lower bound).
+    the row kept is the first that reaches, else the finest tried (the ratio is then a lower
+    bound).
     """
     out = []
     for one in (r for r in rows if r["method"] == "ours, tension_arcs=1"):
@@ -427,7 +432,10 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
 
     def ratios(group):
         values = [r["ratio_to_ours"] for r in group]
-        return f"min {min(values):.0f}x, median {statistics.median(values):.0f}x, max {max(values):.0f}x"
+        return (
+            f"min {min(values):.0f}x, median {statistics.median(values):.0f}x, max "
+            f"{max(values):.0f}x"
+        )
 
     def equal(group, key):
         hits = [r for r in group if r[key] >= r["_ours_eq3"] * (1 - 1e-3)]
@@ -454,32 +462,39 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
         equal_met_text = "yes"
     else:
         equal_met_text = (
-            f"yes, {'all' if not reached else f'{len(bounds)} of {len(equal_rows)}'} as lower bounds: "
+            f"yes, {'all' if not reached else f'{len(bounds)} of {len(equal_rows)}'} as lower "
+            "bounds: "
             "the peer's time to reach our Delta E exceeds its time at the finest N tried"
         )
     lines = [
         "| target | measured | met |",
         "|---|---|---|",
-        f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} cases of each "
+        f"| median single plan <= 5 ms | {1e3 * median_plan:.1f} ms (median over the {len(ours1)} "
+        "cases of each "
         f"case's median of {OURS_REPEAT}) | {'yes' if median_plan <= 5e-3 else 'no'} |",
-        f"| >= 100x faster than the peer at equal Delta E (section 'Equal Delta E': the bounded peer refined "
-        f"until its control, re-simulated under Eq. 3, gains our Delta E under Eq. 3) | {equal_text} | "
+        "| >= 100x faster than the peer at equal Delta E (section 'Equal Delta E': the bounded "
+        "peer refined "
+        "until its control, re-simulated under Eq. 3, gains our Delta E under Eq. 3) | "
+        f"{equal_text} | "
         f"{equal_met_text} |",
-        f"| (for reference) time ratio at the same grid, N = {PEER_N}, whatever Delta E the peer reaches | "
+        f"| (for reference) time ratio at the same grid, N = {PEER_N}, whatever Delta E the peer "
+        "reaches | "
         f"warm, r <= ours: {ratios(warm)}; cold, r <= ours: {ratios(cold)} | "
         f"{'yes' if min(r['ratio_to_ours'] for r in warm + cold) >= 100 else 'no'} |",
     ]
     if paper_family is not None:
         lines.append(
             f"| 21-case paper family <= 0.2 s | {paper_family['time_median_s']:.3f} s "
-            f"({paper_family['status']}) | {'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |"
+            f"({paper_family['status']}) | "
+            f"{'yes' if paper_family['time_median_s'] <= 0.2 else 'no'} |"
         )
     cli = next((r for r in cold_start if r["case"].startswith("tether-plan optimize")), None)
     if cli is not None:
         numpy_floor = next(r for r in cold_start if "import numpy" in r["case"])["time_median_s"]
         lines += [
             (
-                f"| `{cli['case'].split(' (')[0]}` <= {CLI_WALL_TARGET:g} s wall | {cli['time_median_s']:.2f} s "
+                f"| `{cli['case'].split(' (')[0]}` <= {CLI_WALL_TARGET:g} s wall | "
+                f"{cli['time_median_s']:.2f} s "
                 f"(`python -c 'import numpy'`: {numpy_floor:.2f} s, same run) | "
                 f"{'yes' if cli['time_median_s'] <= CLI_WALL_TARGET else 'no'} |"
             ),
@@ -492,7 +507,8 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
     lines += [
         "",
         "Equal Delta E: the peer's collocated Delta E is at least ours under Eq. 3 (-0.1 %) in "
-        f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded cases; its "
+        f"{equal(warm, 'delta_e_j_kg')} warm and {equal(cold, 'delta_e_j_kg')} cold bounded "
+        "cases; its "
         "control, re-simulated exactly under Eq. 3, in "
         f"{equal(warm, 'delta_e_eq3_j_kg')} warm and {equal(cold, 'delta_e_eq3_j_kg')}. "
         "The peer's 'Delta E' minus its 'Delta E, Eq. 3' is its discretization error.",
@@ -503,7 +519,8 @@ def summary(rows, growth, equal_rows, cold_start=()) -> str:
 def structures(rows) -> str:
     """What control structure the peer found, per variant (counted from the comparison rows)."""
     lines = [
-        "| peer variant | full-tension arcs (min..max) | cases with > 5 % of T_f at intermediate tau | "
+        "| peer variant | full-tension arcs (min..max) | cases with > 5 % of T_f at intermediate "
+        "tau | "
         "max r (km, min..max) | max reel-in (m/s, min..max) |",
         "|---|---|---|---|---|",
     ]
@@ -585,7 +602,8 @@ def main():
         (ROOT / "BENCHMARKS.md").write_text(text)
         update_readme()
         print(
-            f"wrote BENCHMARKS.md, bench/results.csv and README.md's numbers in {facts['elapsed']:.0f} s"
+            "wrote BENCHMARKS.md, bench/results.csv and README.md's numbers in "
+            f"{facts['elapsed']:.0f} s"
         )
 
 
@@ -597,8 +615,10 @@ def document(
     out = [
         "# Benchmarks",
         "",
-        "Generated by `make bench` (= `.venv/bin/python bench/run_all.py`, which first installs the optional "
-        "dependency casadi into the venv); do not edit by hand. Every number below comes from that one run; "
+        "Generated by `make bench` (= `.venv/bin/python bench/run_all.py`, which first installs "
+        "the optional "
+        "dependency casadi into the venv); do not edit by hand. Every number below comes from "
+        "that one run; "
         "the raw rows are in `bench/results.csv`.",
         "",
         "## Machine",
@@ -606,7 +626,8 @@ def document(
         f"- date: {facts['date']}; tree: {facts['commit']}",
         f"- CPU: {facts['cpu']}, {facts['cores']} logical CPUs",
         f"- {facts['versions']}",
-        f"- load average at start: {facts['load']}; at end: {facts['load_end']}. Other sessions may share "
+        f"- load average at start: {facts['load']}; at end: {facts['load_end']}. Other sessions "
+        "may share "
         "this machine: a load above the core count inflates every time below.",
         f"- whole run: {facts['elapsed']:.0f} s",
         "",
@@ -618,8 +639,10 @@ def document(
         "",
         (
             "`bench/bench_cold_start.py`: wall time of fresh processes (median of "
-            f"{cold_start[0]['repeats'] if cold_start else COLD_REPEAT}, after one unmeasured run), with the kernels' caches warm as `make` leaves them. A cold "
-            "plan (a new process) costs the CLI wall below; a warm one (a process that has planned before, e.g. the "
+            f"{cold_start[0]['repeats'] if cold_start else COLD_REPEAT}, after one unmeasured "
+            "run), with the kernels' caches warm as `make` leaves them. A cold "
+            "plan (a new process) costs the CLI wall below; a warm one (a process that has "
+            "planned before, e.g. the "
             "planner node) the last row."
         ),
         "",
@@ -627,78 +650,109 @@ def document(
         "",
         "## The peer",
         "",
-        "`bench/peer_collocation.py`: CasADi + IPOPT direct collocation of the same problem with no assumed arc "
-        "structure: tau(t) in [0, tau_max] free at every node and interval midpoint, theta0 free with the "
-        "ejection speed fixed (rho_dot(0) = -v0 sin theta0, eta_dot(0) = -v0 cos theta0), fixed T_f, maximise "
+        "`bench/peer_collocation.py`: CasADi + IPOPT direct collocation of the same problem with "
+        "no assumed arc "
+        "structure: tau(t) in [0, tau_max] free at every node and interval midpoint, theta0 free "
+        "with the "
+        "ejection speed fixed (rho_dot(0) = -v0 sin theta0, eta_dot(0) = -v0 cos theta0), fixed "
+        "T_f, maximise "
         "Delta E of Eq. 25.",
         "",
-        "- **Model: Eq. 3 (full Hill equations, gravity gradient kept on every arc).** The paper's model switches "
-        "the drift between the free arc (Eq. 7) and the tension arc (Eq. 11, gravity gradient dropped), which has "
-        "no single meaning for a continuous tau. So the peer solves Eq. 3, and our plans (optimized under the "
+        "- **Model: Eq. 3 (full Hill equations, gravity gradient kept on every arc).** The "
+        "paper's model switches "
+        "the drift between the free arc (Eq. 7) and the tension arc (Eq. 11, gravity gradient "
+        "dropped), which has "
+        "no single meaning for a continuous tau. So the peer solves Eq. 3, and our plans "
+        "(optimized under the "
         "paper's model, as shipped) are compared after re-evaluation under Eq. 3 with "
         "`evaluate` with `model='hill'` (column 'Delta E, Eq. 3' of our rows).",
-        f"- Tether direction smoothed: r = sqrt(rho^2 + eta^2 + eps^2), eps = {EPS_SMOOTH:g} m (the payload "
+        f"- Tether direction smoothed: r = sqrt(rho^2 + eta^2 + eps^2), eps = {EPS_SMOOTH:g} m "
+        "(the payload "
         "starts at the orbiter, r = 0).",
-        f"- Transcription: separated Hermite-Simpson on N uniform intervals; IPOPT (tol {IPOPT_TOL:g}, exact "
-        "Hessian by CasADi AD, MUMPS). States scaled by v0 T_f and sqrt(tau_max v0 T_f). Times are IPOPT's solve "
+        "- Transcription: separated Hermite-Simpson on N uniform intervals; IPOPT (tol "
+        f"{IPOPT_TOL:g}, exact "
+        "Hessian by CasADi AD, MUMPS). States scaled by v0 T_f and sqrt(tau_max v0 T_f). Times "
+        "are IPOPT's solve "
         "call only; building the NLP ('build time') is excluded.",
-        "- Starts: *cold* = the Eq. 29 guess (theta0 = 0, one switch at T_f - sqrt(2 v0 T_f / tau_max)), "
+        "- Starts: *cold* = the Eq. 29 guess (theta0 = 0, one switch at T_f - sqrt(2 v0 T_f / "
+        "tau_max)), "
         "simulated under Eq. 3 for the states; *warm* = our single-arc plan simulated under Eq. 3.",
-        "- Variants: *r free* (the problem as posed) and *r <= ours* (path constraint r <= our plan's largest "
-        "separation under Eq. 3, at every node and midpoint) so that plans needing the same tether are compared.",
-        f"- Control structure: each sample labelled F (tau <= {LOW:g} tau_max), T (>= {HIGH:g} tau_max) or I "
-        "(between); the string lists the runs. A run of at most two I samples between an F and a T run is the "
-        "switch falling inside an interval and is not listed; the t = 0 sample is ignored (no effect at r = 0).",
+        "- Variants: *r free* (the problem as posed) and *r <= ours* (path constraint r <= our "
+        "plan's largest "
+        "separation under Eq. 3, at every node and midpoint) so that plans needing the same "
+        "tether are compared.",
+        f"- Control structure: each sample labelled F (tau <= {LOW:g} tau_max), T (>= {HIGH:g} "
+        "tau_max) or I "
+        "(between); the string lists the runs. A run of at most two I samples between an F and a "
+        "T run is the "
+        "switch falling inside an interval and is not listed; the t = 0 sample is ignored (no "
+        "effect at r = 0).",
         "- 'Delta E, Eq. 3' of a peer row: the peer's control integrated under Eq. 3 "
-        "by DOP853 (rtol 1e-10), the control between samples being the quadratic Hermite-Simpson assumes; its gap to "
-        "the collocated 'Delta E' is the transcription's discretization error. The gap is large because the "
-        "single-arc optimum ends with the payload passing (nearly) through the orbiter, where the direction of "
-        "tau r/|r| flips within a fraction of one interval: a state error there is amplified, and the NLP can "
+        "by DOP853 (rtol 1e-10), the control between samples being the quadratic Hermite-Simpson "
+        "assumes; its gap to "
+        "the collocated 'Delta E' is the transcription's discretization error. The gap is large "
+        "because the "
+        "single-arc optimum ends with the payload passing (nearly) through the orbiter, where the "
+        "direction of "
+        "tau r/|r| flips within a fraction of one interval: a state error there is amplified, and "
+        "the NLP can "
         "exploit the coarse grid near r = 0 (e.g. 'FTF': stop pulling just before the passage).",
         "",
-        f"### Grid convergence (v0 = {v0:g} m/s, tau_max = {tau:g} m/s^2, T_f = {t_f / 60:g} min, one solve per row)",
+        f"### Grid convergence (v0 = {v0:g} m/s, tau_max = {tau:g} m/s^2, T_f = {t_f / 60:g} min, "
+        "one solve per row)",
         "",
         f"Ours (tension_arcs=1): Delta E {grid_ours['delta_e_j_kg']:.5e} J/kg (paper model), "
-        f"{grid_ours['delta_e_eq3_j_kg']:.5e} J/kg under Eq. 3, max r {grid_ours['max_tether_length_m'] / 1e3:.1f} km, "
+        f"{grid_ours['delta_e_eq3_j_kg']:.5e} J/kg under Eq. 3, max r "
+        f"{grid_ours['max_tether_length_m'] / 1e3:.1f} km, "
         f"max reel-in {grid_ours['max_reel_in_speed_m_s']:.0f} m/s.",
         "",
         table(grid, GRID_COLUMNS),
         "",
         "## Same-run comparison",
         "",
-        f"Paper grid (v0 = 10 m/s, 90-min orbit) and two off-paper cases. Ours: median of {OURS_REPEAT} plans "
-        f"(tension_arcs=1) and of {AUTO_REPEAT} (tension_arcs='auto'); peer: median of {PEER_REPEAT} IPOPT solves "
-        f"with N = {PEER_N}. 'vs ours Eq. 3' compares the row's Delta E with our single-arc plan's Delta E under "
+        "Paper grid (v0 = 10 m/s, 90-min orbit) and two off-paper cases. Ours: median of "
+        f"{OURS_REPEAT} plans "
+        f"(tension_arcs=1) and of {AUTO_REPEAT} (tension_arcs='auto'); peer: median of "
+        f"{PEER_REPEAT} IPOPT solves "
+        f"with N = {PEER_N}. 'vs ours Eq. 3' compares the row's Delta E with our single-arc "
+        "plan's Delta E under "
         "Eq. 3. 'time ratio to ours' = the row's median time / our single-arc median time.",
         "",
         table(rows, COMPARISON_COLUMNS),
         "",
-        "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan is F then T):".format(
-            PEER_N
-        ),
+        "Control structure the peer found (N = {}, all comparison cases; our tension_arcs=1 plan "
+        "is F then T):".format(PEER_N),
         "",
         structures(rows),
         "",
         "## Equal Delta E",
         "",
-        f"The comparison above times the peer at N = {PEER_N}, where its control, re-simulated under Eq. 3, "
-        "mostly gains far less than ours. Here each bounded variant (r <= ours) is refined, one solve per N, "
-        f"through N = {', '.join(str(n) for n in EQUAL_N)} until that re-simulated Delta E reaches our plan's "
-        f"Delta E under Eq. 3 (within {100 * EQUAL_TOLERANCE:g} %); the row is the first N that reaches (its "
-        "single solve time, not the sum over the refinement), else the finest N tried, whose time is then a "
-        "lower bound ('> x'). Our time: the comparison's median of our single-arc plan, optimized under the "
+        f"The comparison above times the peer at N = {PEER_N}, where its control, re-simulated "
+        "under Eq. 3, "
+        "mostly gains far less than ours. Here each bounded variant (r <= ours) is refined, one "
+        "solve per N, "
+        f"through N = {', '.join(str(n) for n in EQUAL_N)} until that re-simulated Delta E "
+        "reaches our plan's "
+        f"Delta E under Eq. 3 (within {100 * EQUAL_TOLERANCE:g} %); the row is the first N that "
+        "reaches (its "
+        "single solve time, not the sum over the refinement), else the finest N tried, whose time "
+        "is then a "
+        "lower bound ('> x'). Our time: the comparison's median of our single-arc plan, optimized "
+        "under the "
         "paper's model (our Delta E under Eq. 3 is that plan re-evaluated, not re-optimized).",
         "",
         table(equal_rows, EQUAL_COLUMNS),
         "",
         "## Growth of our planner's cost",
         "",
-        "`bench/bench_growth.py` (median of 3 runs per row; evaluations = `solution.nfev`, one per propagated "
+        "`bench/bench_growth.py` (median of 3 runs per row; evaluations = `solution.nfev`, one "
+        "per propagated "
         "plan, summed over a family).",
         "",
         growth_markdown(growth),
         "",
-        f"## Profile of one plan (v0 = {v0:g}, tau_max = {tau:g}, T_f = {t_f / 60:g} min, tension_arcs=1; "
+        f"## Profile of one plan (v0 = {v0:g}, tau_max = {tau:g}, T_f = {t_f / 60:g} min, "
+        "tension_arcs=1; "
         "cProfile, top 15 by cumulative time)",
         "",
         "```",
@@ -716,7 +770,8 @@ def document(
         "```",
         "make bench                       # everything below, then this file",
         ".venv/bin/python bench/run_all.py",
-        ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 [--max-length M]",
+        ".venv/bin/python bench/peer_collocation.py --v0 10 --tau 2 --tf 3600 --n 100 "
+        "[--max-length M]",
         ".venv/bin/python bench/bench_growth.py --repeat 3",
         ".venv/bin/python bench/bench_cold_start.py --repeat 7",
     ]

@@ -135,8 +135,10 @@ def use_tree(tree: str) -> None:
     import ros_helpers
 
     code = (
-        "import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in type(f).__module__]; "
-        f"sys.path.insert(0, {tree!r}); from tether_planner.nodes.winch_sim_node import main; sys.exit(main())"
+        "import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
+        "type(f).__module__]; "
+        f"sys.path.insert(0, {tree!r}); from tether_planner.nodes.winch_sim_node import main; "
+        "sys.exit(main())"
     )
     ros_helpers.console_command = lambda script, module: [sys.executable, "-c", code]
 

@@ -1,7 +1,7 @@
 """The two sources of the kernels' machine code (tether_planner.compiled): the ahead-of-time extension
-that ``warm_up`` builds, and numba's JIT dispatchers, give the same plans; a process that plans with the
-extension never imports numba; a call to a kernel the extension does not export switches to JIT and
-keeps working.
+that ``warm_up`` builds, and numba's JIT dispatchers, give the same plans; a process that plans
+with the extension never imports numba; a call to a kernel the extension does not export switches
+to JIT and keeps working.
 
 Each case runs in a fresh interpreter: the source is chosen once per process, at import.
 """
@@ -54,7 +54,8 @@ def aot_available():
 def test_aot_and_jit_plans_agree(aot_available):
     aot = run_python(PLAN_SCRIPT, "aot")
     jit = run_python(PLAN_SCRIPT, "jit")
-    # Every kernel these plans call is exported (warm_up calls each entry point), so none switched to JIT.
+    # Every kernel these plans call is exported (warm_up calls each entry point), so none switched
+    # to JIT.
     assert (aot["source"], aot["numba"]) == ("aot", False)
     assert (jit["source"], jit["numba"]) == ("jit", True)
     for a, j in zip(aot["plans"], jit["plans"], strict=True):
@@ -69,9 +70,10 @@ def test_aot_and_jit_plans_agree(aot_available):
 
 
 def test_unexported_kernel_switches_to_jit(aot_available):
-    # A kernel the extension does not export (here one defined after the build, outside the package; not
-    # cached: a -c script has no file) switches every kernel to JIT at its first call, and plans still work:
-    # the package's globals now hold dispatchers, which the JIT-compiled kernels need.
+    # A kernel the extension does not export (here one defined after the build, outside the
+    # package; not cached: a -c script has no file) switches every kernel to JIT at its first call,
+    # and plans still work: the package's globals now hold dispatchers, which the JIT-compiled
+    # kernels need.
     script = """
 import json
 from tether_planner import compiled
@@ -93,8 +95,8 @@ print(json.dumps({"before": before, "after": after, "value": value, "status": so
 
 
 def test_ieee_division_in_the_extension(aot_available):
-    # omega = 0 divides by zero inside the free-arc solution: pycc's default ('python') error model would
-    # raise ZeroDivisionError; build_aot compiles with the numpy one, as the dispatchers are.
+    # omega = 0 divides by zero inside the free-arc solution: pycc's default ('python') error model
+    # would raise ZeroDivisionError; build_aot compiles with the numpy one, as the dispatchers are.
     script = """
 import json
 import numpy as np
@@ -123,7 +125,8 @@ def test_bad_kernel_mode_is_refused():
 
 
 def test_nodes_use_the_gil_releasing_jit_kernels(aot_available):
-    # A plan runs beside signal handling and setpoint timers: the node's kernels must be numba's (nogil).
+    # A plan runs beside signal handling and setpoint timers: the node's kernels must be numba's
+    # (nogil).
     script = (
         "import json, tether_planner.nodes.planner_node\n"
         "from tether_planner import compiled\n"

@@ -32,8 +32,8 @@ from msg_adapters.tracking import from_diagnostic_array as tracking_values
 pytestmark = pytest.mark.ros
 
 TIME_SCALE = 100.0  # simulated s per wall s
-#: Slower for the restart test: the flight (15 s wall) outlasts a slow restart of the winch process, so the
-#: restarted winch meets a profile still in flight, not one that ended meanwhile.
+#: Slower for the restart test: the flight (15 s wall) outlasts a slow restart of the winch
+# process, so the : restarted winch meets a profile still in flight, not one that ended meanwhile.
 RESTART_TIME_SCALE = 40.0
 T_FINAL = 600.0  # s
 PLANNER = ("planner_node", "tether_planner.nodes.planner_node", "/tether_planner/plan", Trigger)
@@ -162,7 +162,8 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
         with console_process(*PLANNER, args=PLANNER_ARGS):
             with console_process(*WINCH, args=restart_args) as winch:
                 if planned_ejection:
-                    # A planned ejection (s since the epoch) just ahead, so the profile arrives before it.
+                    # A planned ejection (s since the epoch) just ahead, so the profile arrives
+                    # before it.
                     soon = SetParameters.Request(
                         parameters=[
                             Parameter(
@@ -188,9 +189,11 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
                 winch.wait(10.0)
             seen_before_restart = len(tracking.messages)
             with console_process(*WINCH, args=restart_args):
-                # The restarted winch picks up the latched profile and report of the plan in flight...
+                # The restarted winch picks up the latched profile and report of the plan in
+                # flight...
                 tracking.wait(count=seen_before_restart + 1, timeout=WAIT)
-                # Either it ends that flight somehow, or it refuses the profile (also "not executed").
+                # Either it ends that flight somehow, or it refuses the profile (also "not
+                # executed").
                 end = tracking_of(
                     tracking,
                     lambda v: (

@@ -196,15 +196,15 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
     assert math.isfinite(ev.delta_e)
 
 
-#: Valid but hard problems: release times too short for the arcs, extreme accelerations, side conditions
-#: that cannot all hold. plan() can take seconds on these, hence the small count.
+#: Valid but hard problems: release times too short for the arcs, extreme accelerations, side
+# conditions : that cannot all hold. plan() can take seconds on these, hence the small count.
 HARD = st.fixed_dictionaries(
     {
         "v0": st.sampled_from([0.01, 10.0, 1000.0]),
         "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
         "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
-        # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
-        # N = 1..5 itself, within max_solve_time.
+        # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto'
+        # searches N = 1..5 itself, within max_solve_time.
         "tension_arcs": st.sampled_from([1, "auto"]),
         "objective": st.sampled_from(["loft", "deorbit"]),
         # Separations the tether cannot reach are refused at construction (cross_field_violations).

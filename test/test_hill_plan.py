@@ -1,9 +1,9 @@
 """Planning in the Hill model (issue 13, items 1, 2 and 6): the exact Hill gradient, Hill optima against the
 paper's optima flown in the Hill model, and which model the plan JSON says made it.
 
-References: central differences of the Hill release (``hill_arc.hill_release_states``, itself tested against
-solve_ivp DOP853 in test_hill_arc.py), and the paper-model optimum re-evaluated in the Hill model by
-``evaluate(model='hill')``.
+References: central differences of the Hill release (``hill_arc.hill_release_states``, itself
+tested against solve_ivp DOP853 in test_hill_arc.py), and the paper-model optimum re-evaluated in
+the Hill model by ``evaluate(model='hill')``.
 """
 
 import numpy as np
@@ -69,7 +69,8 @@ def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
             corners = np.array([z + ei + ej, z + ei - ej, z - ei + ej, z - ei - ej])
             values = model.energy_gain(corners)
             ref[i, j] = (values[0] - values[1] - values[2] + values[3]) / (4.0 * h[i] * h[j])
-    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4 relative on the stiffest entry here.
+    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4 relative on the stiffest entry
+    # here.
     np.testing.assert_allclose(hess[0], ref, rtol=0, atol=2e-3 * np.abs(ref).max())
     np.testing.assert_allclose(grad[0], model.energy_gradient(z[None])[1][0], rtol=1e-14)
     assert f[0] == model.energy_gain(z[None])[0]
@@ -87,8 +88,9 @@ def paper_and_hill_optima():
 
 def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill_optima):
     """On the 21 paper cases the Hill-model plan is worth at least what the paper-model plan delivers when
-    flown in the Hill model (the truth model the winch flies) wherever that flight keeps out of the default
-    100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every Hill plan is OK.
+    flown in the Hill model (the truth model the winch flies) wherever that flight keeps out of the
+    default 100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every
+    Hill plan is OK.
     """
     compared = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
@@ -100,7 +102,8 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
         if flown.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS:
             compared += 1
             assert hill.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12), (tau, t_final)
-        # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives them back.
+        # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives
+        # them back.
         again = evaluate(hill.evaluation.plan, hill_problem)
         assert again.delta_e == pytest.approx(hill.evaluation.delta_e, rel=1e-12)
     assert compared >= 20
@@ -108,8 +111,8 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
 
 def test_hill_plans_are_certified_where_the_paper_plans_are(paper_and_hill_optima):
     """The certificate of a Hill plan uses the Hill costates (compiled transition matrices): where the
-    paper-model single arc is certified in its model and no side condition is active at the Hill plan,
-    the Hill single arc is certified in the Hill model.
+    paper-model single arc is certified in its model and no side condition is active at the Hill
+    plan, the Hill single arc is certified in the Hill model.
     """
     checked = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
@@ -159,7 +162,8 @@ def test_hill_auto_starts_from_every_structure():
 
 def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structures():
     """The Hill refinement's starts: the paper-model choice first, then the structures from the best paper
-    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no duplicates.
+    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no
+    duplicates.
     """
     from tether_planner.optimize.decision import MIN_ARC_FRACTION
     from tether_planner.optimize.local import LocalResult

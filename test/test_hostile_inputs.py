@@ -114,7 +114,8 @@ class Winch(Harness):
         )[0]
 
 
-# ---- deliverable 1: the plan report is validated; no message ends the node -------------------------------
+# ---- deliverable 1: the plan report is validated; no message ends the node
+# -------------------------------
 
 BAD_REPORTS = [  # (change to a valid report, the key the reason must name)
     ({"theta0_rad": 1e15}, "theta0_rad"),
@@ -225,7 +226,8 @@ def _get_parameters():
     return GetParameters
 
 
-# ---- deliverable 2: plausibility of the profile ---------------------------------------------------------
+# ---- deliverable 2: plausibility of the profile
+# ---------------------------------------------------------
 
 BAD_PROFILES = [  # (columns to spoil, words the reason must contain)
     ({"tension": (100, 1e12)}, "points[100].effort (tension) must be in [0, 2000] N"),
@@ -255,7 +257,8 @@ def test_an_implausible_profile_is_rejected_naming_the_point(flight, columns, ne
         assert rejected["status"] == "idle" and rejected["release_executed"] is False
 
 
-# ---- deliverable 3: plan_time_s stops at release ----------------------------------------------------------
+# ---- deliverable 3: plan_time_s stops at release
+# ----------------------------------------------------------
 
 
 def test_plan_time_stops_at_release(flight):
@@ -272,7 +275,8 @@ def test_plan_time_stops_at_release(flight):
     assert later["plan_time_s"] == released["plan_time_s"]
 
 
-# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served ------------------
+# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served
+# ------------------
 
 
 def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_served(flight):
@@ -313,7 +317,8 @@ def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_serv
 
 def test_serialized_intake_equals_the_message_objects_for_any_layout():
     """The numpy/point-by-point CDR reader against rclpy's own deserialization, random one- and multi-joint
-    messages (some with wrong array lengths), and truncated data never raising anything but ValueError.
+    messages (some with wrong array lengths), and truncated data never raising anything but
+    ValueError.
     """
     rng = np.random.default_rng(17)
     for _ in range(150):
@@ -363,7 +368,8 @@ def test_serialized_intake_equals_the_message_objects_for_any_layout():
                 pass
 
 
-# ---- deliverable 5 (planner side) -------------------------------------------------------------------------
+# ---- deliverable 5 (planner side)
+# -------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize("name", ["joint_name", "frame_id"])
@@ -447,7 +453,8 @@ def test_planner_stops_on_a_signal_mid_plan(signum):
         assert code in (0, -signum), code
 
 
-# ---- JSON ---------------------------------------------------------------------------------------------
+# ---- JSON
+# ---------------------------------------------------------------------------------------------
 
 
 def test_json_booleans_and_integers_keep_their_kind():

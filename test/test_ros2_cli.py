@@ -1,14 +1,15 @@
 """The README's ``ros2`` commands, as written there, with the real ros2 command line against a planner process.
 
-The official ros2cli (jazzy) is not on PyPI; ``make`` installs its wheels from ../shared/tools/ros2cli
-when they are there, and this module skips (saying why) when the venv has no ``ros2``.
+The official ros2cli (jazzy) is not on PyPI; ``make`` installs its wheels from
+../shared/tools/ros2cli when they are there, and this module skips (saying why) when the venv has
+no ``ros2``.
 
 The commands are read from the README's "Commands" block, so the README cannot drift from what is
-tested. Only two things differ from a user's session: ``ros2 run`` (it needs an ament index) is replaced
-by the same console script with the same arguments, and ``topic echo`` gets ``--once``. The commands use
-a ros2 daemon, as a user's would; the test starts it, waits until its graph shows the node and topics
-(a fresh daemon lags: "Node not found"), and stops it at the end, by its PID if ``daemon stop`` leaves
-it running.
+tested. Only two things differ from a user's session: ``ros2 run`` (it needs an ament index) is
+replaced by the same console script with the same arguments, and ``topic echo`` gets ``--once``.
+The commands use a ros2 daemon, as a user's would; the test starts it, waits until its graph shows
+the node and topics (a fresh daemon lags: "Node not found"), and stops it at the end, by its PID if
+``daemon stop`` leaves it running.
 """
 
 import ast
@@ -157,8 +158,8 @@ def test_readme_commands(session):
         elif verb == ["param", "set"] and cmd[4:] == ["v0", "5000.0"]:
             out = ros2(cmd[1:], env)
             assert (
-                "Setting parameter failed: Parameter v0 out of range Min: 0.01, Max: 1000.0, value: 5000.0"
-                in out
+                "Setting parameter failed: Parameter v0 out of range Min: 0.01, Max: 1000.0, "
+                "value: 5000.0" in out
             )
         elif verb == ["param", "set"]:
             assert "Set parameter successful" in ros2(cmd[1:], env)
@@ -175,15 +176,16 @@ def test_readme_commands(session):
         else:
             pytest.fail(f"README command not covered by this test: {shlex.join(cmd)}")
 
-    # The latched topics, echoed after the first plan, carry it; the setpoint stream is the same joint.
+    # The latched topics, echoed after the first plan, carry it; the setpoint stream is the same
+    # joint.
     first, last = plans[0], plans[-1]
     assert set(echoed) == {*LATCHED, "setpoint"}
     assert "- tether_winch" in echoed["winch_profile"]
     assert "frame_id: orbiter_lvlh" in echoed["payload_path"]
     assert first["plan_id"] in echoed["plan_report"]
     assert "- tether_winch" in echoed["setpoint"]
-    # The last plan, after `param load` of the runtime file, is the paper's case again, planned in the
-    # runtime file's model (the node's default, the Hill model the winch flies).
+    # The last plan, after `param load` of the runtime file, is the paper's case again, planned in
+    # the runtime file's model (the node's default, the Hill model the winch flies).
     paper = plan(
         LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, model=runtime["model"])
     ).to_json_dict()
@@ -194,7 +196,8 @@ def test_readme_commands(session):
 
 
 def test_startup_file_is_refused_at_runtime(session):
-    # Why there are two files: loading the start-up one into a running node fails for each read-only parameter.
+    # Why there are two files: loading the start-up one into a running node fails for each
+    # read-only parameter.
     env, _ = session
     startup = yaml.safe_load((REPO_ROOT / "config" / "planner.yaml").read_text())[
         "tether_planner"

@@ -25,7 +25,8 @@ CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
 
 
 def _problem(tau, t_f, limit, arcs="auto", **side):
-    # A budget far above the search's few seconds: the results must not depend on the machine's load.
+    # A budget far above the search's few seconds: the results must not depend on the machine's
+    # load.
     return LoftingProblem(
         v0=V0,
         tau_max=tau,
@@ -220,8 +221,8 @@ def test_time_budget_bounds_the_hill_refinement_too():
 @pytest.mark.parametrize("case", CASES)
 def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
     """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
-    plan is worth at least every structure's converged feasible plan; OK when its own solver converged,
-    FEASIBLE (and the message says so) when it did not.
+    plan is worth at least every structure's converged feasible plan; OK when its own solver
+    converged, FEASIBLE (and the message says so) when it did not.
     """
     sol = auto_plans[case]
     assert sol.feasible and sol.status in ("OK", "FEASIBLE")

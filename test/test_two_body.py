@@ -83,8 +83,8 @@ def test_mass_ratio_is_validated():
         )
 
 
-# The tightest DOP853 scipy allows: at the module's RTOL = 1e-12 the integrator itself drifts by ~1e-9
-# (relative) over 2.4 revolutions of an eccentric orbit, 300 times the closed form's error.
+# The tightest DOP853 scipy allows: at the module's RTOL = 1e-12 the integrator itself drifts by
+# ~1e-9 (relative) over 2.4 revolutions of an eccentric orbit, 300 times the closed form's error.
 REF_RTOL, REF_ATOL = 100 * np.finfo(float).eps, 1e-9
 
 
@@ -245,7 +245,8 @@ TENSION_ARCS = {
         2.0,
         0.5,
     ),
-    # Falls through the orbiter, within 0.5 m of it after 27 s: the tether's pull turns round in ~0.1 s.
+    # Falls through the orbiter, within 0.5 m of it after 27 s: the tether's pull turns round in
+    # ~0.1 s.
     "passing within 0.5 m of the orbiter": (
         [R0 + 1.0e3, 3.0, -10.0, VC, R0, 0.0, 0.0, VC],
         300.0,

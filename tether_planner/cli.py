@@ -245,7 +245,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     add_ranged_argument(
         parser,
         "keep_out_radius",
-        "radius of the sphere around the orbiter the payload never re-enters once it has left it (m)",
+        "radius of the sphere around the orbiter the payload never re-enters once it has left it "
+        "(m)",
         after="; 0 = none",
         default=DEFAULT_KEEP_OUT_RADIUS,
     )
@@ -471,7 +472,8 @@ def register_sweep(subparsers) -> None:
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster of "
+        help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster "
+        "of "
         "worker processes on 127.0.0.1",
     )
     p.add_argument(
@@ -487,7 +489,8 @@ def register_sweep(subparsers) -> None:
         type=chunk_size_type,
         default=None,
         metavar="N",
-        help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of work)",
+        help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of "
+        "work)",
     )
     p.add_argument(
         "--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)"
@@ -602,7 +605,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     for arg in argv:
-        # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [], unchecked.
+        # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [],
+        # unchecked.
         if arg.startswith("--") and arg.endswith("=--"):
             print(
                 f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'",

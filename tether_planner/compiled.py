@@ -6,21 +6,23 @@ integrals) to machine code: a finite-difference stencil of a few dozen plans
 then costs microseconds per plan instead of the hundreds of numpy calls, each a
 few microseconds of overhead, that the same formulas cost as array expressions.
 
-The machine code comes from one of two places, chosen once per process when this module is imported:
+The machine code comes from one of two places, chosen once per process when this module is
+imported:
 
 * **ahead of time** (the default when it is up to date): ``python -m tether_planner.warm_up`` (run
-  by ``make``) compiles the kernels called from Python (the entry points) with ``numba.pycc`` into one
-  extension module next to this file, ``_aot_kernels.*.so``, and writes ``_aot_kernels.json``: the
-  exported kernels and the SHA-256 of every module that defines a kernel (plus this one, numpy's
-  version and the interpreter's). When the digest matches, each entry point *is* the extension's
-  function: the process never imports numba (0.15 s) and never pays numba's first dispatch (0.25 s:
-  numba builds its typing and lowering registries before it can load even a cached kernel), which is
-  what made a one-plan process spend 0.3-0.4 s before its first 10-ms plan.
+  by ``make``) compiles the kernels called from Python (the entry points) with ``numba.pycc`` into
+  one extension module next to this file, ``_aot_kernels.*.so``, and writes ``_aot_kernels.json``:
+  the exported kernels and the SHA-256 of every module that defines a kernel (plus this one,
+  numpy's version and the interpreter's). When the digest matches, each entry point *is* the
+  extension's function: the process never imports numba (0.15 s) and never pays numba's first
+  dispatch (0.25 s: numba builds its typing and lowering registries before it can load even a
+  cached kernel), which is what made a one-plan process spend 0.3-0.4 s before its first 10-ms
+  plan.
 * **just in time** (``numba.njit``, cached on disk): when the extension is missing or stale (the
-  sources changed since the build), with ``TETHER_PLANNER_KERNELS=jit``, or as soon as Python calls a
-  kernel the extension does not export (an internal kernel called by a test, a kernel added after the
-  build): then every kernel switches to its JIT dispatcher at once, since a JIT-compiled kernel can only
-  call other dispatchers.
+  sources changed since the build), with ``TETHER_PLANNER_KERNELS=jit``, or as soon as Python calls
+  a kernel the extension does not export (an internal kernel called by a test, a kernel added after
+  the build): then every kernel switches to its JIT dispatcher at once, since a JIT-compiled kernel
+  can only call other dispatchers.
 
 The extension's functions hold the GIL (pycc has no ``nogil``); a kernel call is microseconds.
 """
@@ -135,9 +137,9 @@ class _LazyKernel:
 def switch_to_jit() -> dict:
     """Replace every kernel by its numba dispatcher, in the globals of every loaded module of this package.
 
-    Needed because a JIT-compiled kernel resolves the kernels it calls from its module's globals, and
-    numba can only call a dispatcher there. Objects handed out before (extension functions, lazy
-    kernels) keep working. Returns {key: dispatcher}.
+    Needed because a JIT-compiled kernel resolves the kernels it calls from its module's globals,
+    and numba can only call a dispatcher there. Objects handed out before (extension functions,
+    lazy kernels) keep working. Returns {key: dispatcher}.
     """
     global _aot, _exports
     with _lock:
@@ -160,8 +162,8 @@ def switch_to_jit() -> dict:
 def jit(func=None, **options):
     """Decorator of every kernel: the extension's compiled function when there is one, else a numba dispatcher.
 
-    ``@jit`` uses OPTIONS; ``jit(func, **options)`` overrides some of them (e.g. ``inline='always'``
-    for a function only kernels call, which is then never exported).
+    ``@jit`` uses OPTIONS; ``jit(func, **options)`` overrides some of them (e.g.
+    ``inline='always'`` for a function only kernels call, which is then never exported).
     """
     if func is None:
         return functools.partial(jit, **options)
@@ -183,10 +185,10 @@ def jit(func=None, **options):
 def build_aot(output_dir: str = PACKAGE_DIR, verbose: bool = False) -> dict:
     """Compile the entry points into the extension ``_aot_kernels`` and write its manifest.
 
-    Run in a JIT process after every entry point has been called once (``warm_up``): an entry point is
-    a kernel whose dispatcher has exactly one compiled signature (a kernel called only from other
-    kernels has none; one called with several signatures would need a dispatcher of its own, and stays
-    JIT). Returns {key: symbol} of the exports.
+    Run in a JIT process after every entry point has been called once (``warm_up``): an entry point
+    is a kernel whose dispatcher has exactly one compiled signature (a kernel called only from
+    other kernels has none; one called with several signatures would need a dispatcher of its own,
+    and stays JIT). Returns {key: symbol} of the exports.
     """
     if _aot is not None:
         raise RuntimeError("build_aot needs the JIT kernels (run with TETHER_PLANNER_KERNELS=jit)")

@@ -38,8 +38,9 @@ from .compiled import contiguous, jit
 
 generic = functools.partial(jit, cache=False, inline="always")
 """Options of the functions that take the right-hand side and the monitor as arguments: compiled
-inline into each caller, so the functions passed are compile-time constants there (passed as runtime
-values, numba would embed their addresses and refuse to cache the caller). Through ``compiled.jit``,
+inline into each caller, so the functions passed are compile-time constants there (passed as
+runtime values, numba would embed their addresses and refuse to cache the caller). Through
+``compiled.jit``,
 so that a process running the ahead-of-time kernels does not import numba for them."""
 
 SUCCESS, STEP_TOO_SMALL, TOO_MANY_STEPS = 0, 1, 2

@@ -7,7 +7,8 @@ tension arcs) so the tables report how much Delta E the paper's model misses.
 
 Outputs of :func:`write_figures` (all numbers in the units named in the headers):
 
-``fig3_trajectories.png``, ``fig4_speeds.png``, ``fig5_apogee.png``, ``fig6_time_under_tension.png``
+``fig3_trajectories.png``, ``fig4_speeds.png``, ``fig5_apogee.png``,
+``fig6_time_under_tension.png``
     The four figures (matplotlib, Agg backend: no display needed).
 ``figures.csv``
     One row per (tau_max, T_f): every number of Figs. 4-6 plus the plan, the
@@ -305,7 +306,8 @@ def plot_fig4(cases, path: str) -> None:
     ax.set_xlabel("final time T_f (min)")
     ax.set_ylabel("speed (km/s)")
     ax.set_title(
-        f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {cases[0].evaluation.tau_max:g} m/s^2"
+        f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = "
+        f"{cases[0].evaluation.tau_max:g} m/s^2"
     )
     ax.grid(True, alpha=0.3)
     ax.legend()

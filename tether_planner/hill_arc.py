@@ -69,11 +69,13 @@ _ROOT_TOLERANCE = 1e-14
 """Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
 MAX_STEPS = 20_000
 """Accepted DOP853 steps allowed per tension arc. A tension arc takes 30-40 steps on the paper's optima and
-about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the tension
-pulls the payload back through r = 0 again and again, where its direction flips) takes steps without end.
+about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the
+tension pulls the payload back through r = 0 again and again, where its direction flips) takes
+steps without end.
 Such a plan fails like a plan through the orbiter (NaN), after about 10 ms instead of seconds."""
 _FAILED = (
-    "DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than MAX_STEPS "
+    "DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than "
+    "MAX_STEPS "
     "steps: a plan through or onto the orbiter)"
 )
 
@@ -83,8 +85,8 @@ def _hill_rhs(y, params, out):
     """Eq. 3 under full tension tau = params[0] (m/s^2), Omega = params[1] (rad/s), into ``out``.
 
     For y of _AUGMENTED components also the variational equations: each transition-matrix column
-    p obeys p' = A p, the tau sensitivity s' = A s - (0, 0, rho/r, eta/r). At r = 0 the tension has no
-    direction and is taken as zero, as in ``hill_model.hill_rhs``.
+    p obeys p' = A p, the tau sensitivity s' = A s - (0, 0, rho/r, eta/r). At r = 0 the tension has
+    no direction and is taken as zero, as in ``hill_model.hill_rhs``.
     """
     tau, omega = params[0], params[1]
     rho, eta, rho_dot, eta_dot = y[0], y[1], y[2], y[3]
@@ -200,7 +202,8 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
     """One tension arc of Eq. 3 from the state x (4,) at t_start to t_end (s).
 
     Returns (y, status): y (4,) or, with ``variations``, (_AUGMENTED,) with Phi and d x/d tau;
-    status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it is empty.
+    status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it
+    is empty.
     """
     y0 = np.zeros(_AUGMENTED if variations else _STATE)
     y0[:_STATE] = x
@@ -265,10 +268,10 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
 def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
     """Plans from their ejection states (n, 4): see :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
 
-    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k + 1, 5)
-    (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian rows
-    d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's states from the
-    failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
+    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k
+    + 1, 5) (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian
+    rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's
+    states from the failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
     """
     n, k = switch_times.shape
     tau, omega = params[0], params[1]
@@ -287,7 +290,8 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
             dt = max(arc_end - arc_start, 0.0)
             x = states[i, j]
             if with_jacobian and i > 0:
-                # Switching time t_i: f_before - f_after = +tau u when tension turns on (odd i), -tau u when off.
+                # Switching time t_i: f_before - f_after = +tau u when tension turns on (odd i),
+                # -tau u when off.
                 r = math.hypot(x[0], x[1])
                 jump = (tau if i % 2 else -tau) / r if r > 0.0 else 0.0
                 jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
@@ -329,10 +333,10 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
 def _sampled_arc(x, t_start, t_end, times, params, tableau):
     """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted sample times (m,) inside it.
 
-    Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end from
-    each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the status: each
-    segment between samples is one integration with the variational equations, and the maps are their
-    products, composed backward from t_end.
+    Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end
+    from each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the
+    status: each segment between samples is one integration with the variational equations, and the
+    maps are their products, composed backward from t_end.
     """
     m = times.size
     states, maps = np.empty((m, _STATE)), np.empty((m + 1, _STATE, _STATE))
@@ -350,7 +354,8 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
         if s < m:
             states[s] = y
         t0 = t1
-    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1] for s >= 1, maps[m] for s = 0.
+    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1] for s >= 1, maps[m]
+    # for s = 0.
     product, left = segments[m].copy(), np.empty((_STATE, _STATE))
     for s in range(m, -1, -1):
         if s < m:
@@ -490,8 +495,8 @@ def hill_arc_start_states(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ):
     """States at the start of every arc and at release of plans flown in the Hill model (arguments as
-    :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the paper's model;
-    NaN from the failing arc on for a plan through the orbiter.
+    :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the
+    paper's model; NaN from the failing arc on for a plan through the orbiter.
     """
     return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
 
@@ -517,8 +522,8 @@ def hill_tension_sample_maps(
     states : ndarray, shape (m, 4)
         x(times).
     maps : ndarray, shape (m + 1, 4, 4)
-        Phi(t_end, t) = d x(t_end) / d x(t) at each sample, then at t_start (last entry): the adjoint of
-        the arc is lambda(t) = Phi(t_end, t)^T lambda(t_end).
+        Phi(t_end, t) = d x(t_end) / d x(t) at each sample, then at t_start (last entry): the
+        adjoint of the arc is lambda(t) = Phi(t_end, t)^T lambda(t_end).
     end : ndarray, shape (4,)
         x(t_end), integrated through the samples.
 
@@ -591,7 +596,8 @@ def hill_plan_metrics(
     states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
     _, durations = arc_durations(theta0, switch_times, t_final)
     # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
-    # without the ejection instant) and largest -r_dot (tension arcs only), from the one integration.
+    # without the ejection instant) and largest -r_dot (tension arcs only), from the one
+    # integration.
     per_arc = np.full((states.shape[1], durations.shape[0], 3), np.nan)
     for i in range(durations.shape[0]):
         if i % 2 == 0:

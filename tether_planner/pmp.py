@@ -203,7 +203,8 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     )
     counts = np.cumsum([0] + [np.count_nonzero(q) for q in sels])
     states = {i: first[counts[k] : counts[k + 1]] for k, i in enumerate(arcs_in)}
-    # Second call: from every sample and every arc start, the point itself and its 8 perturbations to t_end.
+    # Second call: from every sample and every arc start, the point itself and its 8 perturbations
+    # to t_end.
     base = np.concatenate([np.vstack([states[i], starts[i]]) for i in arcs_in])
     to_end = np.concatenate(
         [
@@ -239,8 +240,9 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
 
 def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
     """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3): each arc integrated once through
-    its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure`` is the
-    largest mismatch between that integration's end and the arc's end from the plan's own integration.
+    its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure``
+    is the largest mismatch between that integration's end and the arc's end from the plan's own
+    integration.
     """
     states, maps, closure = {}, {}, 0.0
     for i, arc in enumerate(arcs):

@@ -3,8 +3,8 @@ in a log.
 
 On a terminal the bar redraws in place (carriage return). Anywhere else (``make run > demo.log``, a
 pipe, CI) a redraw would pile up as thousands of carriage-return updates on one line, so the bar is
-printed as a plain line only each time progress crosses another tenth (at most 11 lines), and at the end.
-Standard library only: it is imported by the CLI, whose start-up time counts.
+printed as a plain line only each time progress crosses another tenth (at most 11 lines), and at
+the end. Standard library only: it is imported by the CLI, whose start-up time counts.
 """
 
 from __future__ import annotations

@@ -141,7 +141,8 @@ def _time_integral(x, el, scale):
     velocities near perishuttle. Integrating dt/dphi = sqrt(2) r / (sqrt(tau (alpha
     - delta)) Delta) with r/Delta = beta/Delta + m (beta - delta) sin^2/Delta^3 gives
     the same function as a sum of positive terms,
-    sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1, Delta^2)/3].
+    sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1,
+    Delta^2)/3].
     """
     s = math.sin(x)
     s2 = s * s
@@ -353,7 +354,8 @@ def _extremes(x0, end, dt, el, tau, r0, rdot0, t0, radial, out):
         to_apo = min(
             _first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce)
         )
-        # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next arrival.
+        # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next
+        # arrival.
         to_peak = to_peri if to_peri > 0.0 else 0.5 * bounce
         r_star, v_star, apo, peri = 0.0, v_c, el[_EPSILON] / tau, 0.0
     else:

@@ -166,10 +166,13 @@ def _check_velocities(profile: WinchProfile) -> None:
     if bad.size:
         i = int(bad[0])
         raise ProfileRejected(
-            f"points[{i}] and points[{i + 1}]: velocities {float(v[i])!r}, {float(v[i + 1])!r} m/s are "
-            f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over {float(h[i])!r} s "
+            f"points[{i}] and points[{i + 1}]: velocities {float(v[i])!r}, {float(v[i + 1])!r} "
+            "m/s are "
+            f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over "
+            f"{float(h[i])!r} s "
             f"(mean rate {float(implied[i])!r} m/s, error "
-            f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| + "
+            f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| "
+            "+ "
             f"{FD_RTOL:g} max|v| + {FD_ATOL:g})"
         )
 
@@ -213,7 +216,8 @@ def check_kinematics(profile: WinchProfile, v0: float, omega: float, reduced_mas
         0.0,
         KINEMATIC_FACTOR * bound,
         "m/s (absolute value)",
-        f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and the "
+        f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and "
+        "the "
         "gravity gradient)",
     )
     r_pos = np.maximum(r, 0.0)
@@ -302,8 +306,10 @@ def check_not_started_late(start_time: float, now: float, grace: float = LATE_ST
     """
     if now - start_time > grace:
         raise ProfileRejected(
-            f"the profile's ejection at header.stamp {start_time:.9f} s was {now - start_time:.3f} s "
-            f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not fly "
+            f"the profile's ejection at header.stamp {start_time:.9f} s was "
+            f"{now - start_time:.3f} s "
+            f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not "
+            "fly "
             "this profile and its release is not executed; plan again with a future ejection_time"
         )
 
@@ -354,7 +360,8 @@ def reference(profile: WinchProfile, t: float) -> Reference:
     return Reference(sp.position, sp.velocity, sp.acceleration, sp.effort, mode)
 
 
-# ---- missions ---------------------------------------------------------------------------------------
+# ---- missions
+# ---------------------------------------------------------------------------------------
 
 STATUS_IDLE = "idle"
 STATUS_FLYING = "flying"
@@ -544,7 +551,8 @@ class PlannedValues:
             if off.size:
                 i = int(off[0])
                 return (
-                    f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the plan report's tension "
+                    f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the "
+                    "plan report's tension "
                     f"reduced_mass_kg x tau_max_m_s2 = {tension!r} N"
                 )
         omega = 2.0 * math.pi / self.orbit_period
@@ -560,7 +568,8 @@ class PlannedValues:
         ):
             if value > limit:
                 return (
-                    f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile allows "
+                    f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile "
+                    "allows "
                     f"({KINEMATIC_FACTOR:g} x its speed bound)"
                 )
         return ""

@@ -100,7 +100,8 @@ def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
         r0n = math.hypot(x, y)
         sigma0 = (x * vx + y * vy) / sqrt_mu
         alpha = 2.0 / r0n - (vx * vx + vy * vy) / mu  # 1/a (1/m)
-        # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
+        # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt =
+        # sqrt(mu)/r at t = 0.
         chi = sqrt_mu * dt * alpha if alpha * r0n > 1e-6 else sqrt_mu * dt / r0n
         for _ in range(max_iterations):
             psi = chi * chi * alpha
@@ -172,8 +173,8 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 @jit
 def _accelerations(y, params, out):
     """Out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
-    and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2)
-    towards each other (no pull when they coincide).
+    and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2
+    (m/s^2) towards each other (no pull when they coincide).
     """
     mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]
@@ -229,7 +230,8 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
     )
     if status != dop853.SUCCESS:
         reason = (
-            "the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
+            "the step size fell below the spacing of t or is NaN (singular or non-finite "
+            "right-hand side)"
             if status == dop853.STEP_TOO_SMALL
             else f"more than {_MAX_STEPS} steps needed"
         )

@@ -122,14 +122,15 @@ def main(argv=None) -> int:
         print(
             f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)"
         )
-    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches to JIT,
-    # or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below refills them.
+    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches
+    # to JIT, or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below
+    # refills them.
     if compiled.kernel_source() == "aot" and not dropped:
         return 0
     if os.environ.get(compiled.KERNELS_ENV) == "jit":
         return 0
-    # A fresh interpreter: this one may have called some kernels through the (stale) extension, and the
-    # build needs every entry point compiled by numba with the signature Python calls it with.
+    # A fresh interpreter: this one may have called some kernels through the (stale) extension, and
+    # the build needs every entry point compiled by numba with the signature Python calls it with.
     env = dict(os.environ, **{compiled.KERNELS_ENV: "jit"})
     return subprocess.run(
         [sys.executable, "-m", __spec__.name, BUILD_FLAG], env=env, check=False
@@ -149,7 +150,8 @@ def _build() -> int:
         exports = compiled.build_aot()
     except Exception as exc:  # noqa: BLE001 - any failure leaves the working JIT kernels; say why
         print(
-            f"tether_planner: WARNING: the ahead-of-time kernel build failed ({type(exc).__name__}: {exc}); "
+            "tether_planner: WARNING: the ahead-of-time kernel build failed "
+            f"({type(exc).__name__}: {exc}); "
             "processes use the JIT kernels (about 0.4 s more to start)",
             file=sys.stderr,
         )

@@ -6,8 +6,8 @@ its own), calls ``/tether_planner/plan`` with the default configuration
 (config/planner_runtime.yaml), lets the winch fly the profile at an accelerated time
 scale with a progress bar, prints a summary table (planned; for a Hill-model plan the
 paper-model plan of the same mission, as planned and flown in the Hill model; for a
-paper-model plan the Hill model of the same plan; achieved) and writes PNG plots to the output folder. Every process it
-started is stopped at the end, on Ctrl-C and on errors.
+paper-model plan the Hill model of the same plan; achieved) and writes PNG plots to the output
+folder. Every process it started is stopped at the end, on Ctrl-C and on errors.
 """
 
 from __future__ import annotations
@@ -219,7 +219,8 @@ def _run(args, output: Path, children: Children) -> int:
     return 0 if result.tracking.get("release_executed") else 1
 
 
-# ---- the ROS side: one node in this process -------------------------------------------------------
+# ---- the ROS side: one node in this process
+# -------------------------------------------------------
 
 JOINT = "tether_winch"
 RECORDING_QOS = QoSProfile(
@@ -248,7 +249,8 @@ class DemoResult:
     path : ndarray, shape (n, 2)
         Planned payload path [rho, eta] (m).
     followed : ndarray, shape (m, 4)
-        Joint states during the flight: plan time (s), tether length (m), reel rate (m/s), tension (N).
+        Joint states during the flight: plan time (s), tether length (m), reel rate (m/s), tension
+        (N).
     """
 
     plan: dict
@@ -263,7 +265,8 @@ class DemoSession:
 
     def __init__(self, domain_id: int):
         self.context = Context()
-        # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt so the demo stops its children.
+        # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt so the demo stops its
+        # children.
         rclpy.init(
             context=self.context,
             domain_id=domain_id,
@@ -423,7 +426,8 @@ class DemoSession:
         )
 
 
-# ---- report: table and plots ----------------------------------------------------------------------
+# ---- report: table and plots
+# ----------------------------------------------------------------------
 
 
 def plan_and_problem(plan: dict) -> tuple:
@@ -486,7 +490,8 @@ SUMMARY_ROWS = (
 
 def summary_table(plan: dict, columns, tracking: dict) -> str:
     """The demo's summary: planned, the comparison ``columns`` ((title, PlanEvaluation), from
-    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and tracking.
+    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and
+    tracking.
     """
     head = (
         "quantity",
@@ -524,7 +529,8 @@ def summary_table(plan: dict, columns, tracking: dict) -> str:
             for title, ev in columns
         )
         out.append(
-            f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % ({others})"
+            f"achieved - planned Delta E: {100 * (achieved - planned) / abs(planned):+.3f} % "
+            f"({others})"
         )
     out.append(
         f"tension error: RMS {_fmt(tracking.get('tension_error_rms_n'), 4)} N, "

@@ -93,7 +93,8 @@ class PlanModel:
         ``orbit.delta_e_gradient``, the second the release Jacobian of
         ``hill_arc.hill_release_sensitivity`` (one integration of each tension arc with its
         variational equations); the switching columns are per s, so they are scaled by T_f for
-        z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of t/T_f).
+        z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of
+        t/T_f).
         """
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final

@@ -152,7 +152,8 @@ def _assemble(
         )
     elif near_pass:
         verdict += (
-            f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
+            f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the "
+            "orbiter: "
             "Delta E is not smooth there; keep_out_radius avoids it)"
         )
     # A feasible plan is a plan the winch can fly: it is returned whatever the local solver's
@@ -172,13 +173,15 @@ def _assemble(
     elif degenerate(result.z):
         status = PlanStatus.FEASIBLE
         message = (
-            f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
+            f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the "
+            "minimum "
             f"length (a structure with fewer arcs does about as well) ({note}); {verdict}"
         )
     elif not result.success:
         status = PlanStatus.FEASIBLE
         message = (
-            f"feasible, not converged ({result.message}): the best plan found, without a converged "
+            f"feasible, not converged ({result.message}): the best plan found, without a "
+            "converged "
             f"local solver's evidence ({note}); {verdict}"
         )
     else:
@@ -269,8 +272,8 @@ def _flyable(result: LocalResult) -> bool:
     """Feasible, and no collapsed arc left once the collapsed inner arcs are dropped.
 
     A collapsed last tension arc is a release after a long coast: in free flight the orbital energy
-    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of km
-    out, with an unlimited tether), not a better plan; the search does not choose such plans.
+    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of
+    km out, with an unlimited tether), not a better plan; the search does not choose such plans.
     """
     return feasible(result) and not degenerate(drop_collapsed_arcs(result.z))
 
@@ -317,9 +320,9 @@ the rest is the Hill refinement's (which always gets to start with at least the 
 
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
     """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
-    choice, then each structure's best plan from the best (feasible first, then Delta E in the paper model)
-    down, with arcs collapsed to the minimum length removed (such a plan belongs to the structure with fewer
-    arcs), distinct rows only.
+    choice, then each structure's best plan from the best (feasible first, then Delta E in the
+    paper model) down, with arcs collapsed to the minimum length removed (such a plan belongs to
+    the structure with fewer arcs), distinct rows only.
     """
     starts = {}
     ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
@@ -336,23 +339,25 @@ def _hill_refinement(
 ) -> tuple:
     """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
 
-    The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
-    basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
-    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best flyable Hill result is
-    kept as :func:`_choice` keeps it (a better feasible plan is not traded for a converged one). Each
-    structure has an equal share of the time left. The paper-model choice as flown in the Hill model (its
-    side conditions checked there) is a candidate too, so no refinement that ends below it is reported; it
-    is also the plan when the budget ends the refinement before the first structure is done. Returns the
-    result, its number of tension arcs and a note.
+    The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures
+    and basins need not be the Hill model's: every structure the search solved is refined under Eq.
+    3 from its best plans (:func:`_hill_starts`), the paper-model choice first, and the best
+    flyable Hill result is kept as :func:`_choice` keeps it (a better feasible plan is not traded
+    for a converged one). Each structure has an equal share of the time left. The paper-model
+    choice as flown in the Hill model (its side conditions checked there) is a candidate too, so no
+    refinement that ends below it is reported; it is also the plan when the budget ends the
+    refinement before the first structure is done. Returns the result, its number of tension arcs
+    and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
     done, cut = [], []
     for i, n_arcs in enumerate(starts):
         if budget.spent():
             break
-        # Each structure gets an equal share of what is left (the first, the paper-model choice, all of it when
-        # it is the only one): once the share is used its evaluations raise BudgetSpent, so a slow structure
-        # cannot starve the next; a structure cut short is dropped (the plan flown below is the safety net).
+        # Each structure gets an equal share of what is left (the first, the paper-model choice,
+        # all of it when it is the only one): once the share is used its evaluations raise
+        # BudgetSpent, so a slow structure cannot starve the next; a structure cut short is dropped
+        # (the plan flown below is the safety net).
         share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (
             len(starts) - i
         )
@@ -382,16 +387,19 @@ def _hill_refinement(
         success=False,
         message=f"{HILL_NOT_DONE}: {why}"
         if not done
-        else "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)",
+        else "the paper-model plan flown in the Hill model (worth more there than its Hill "
+        "refinements)",
     )
     if not done:
         return (
             flown,
             paper.z.size // 2,
-            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill model",
+            f"; the Hill refinement was cut short ({why}): the paper-model plan flown in the Hill "
+            "model",
         )
     done.sort(key=lambda o: o.tension_arcs)
-    # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is reported.
+    # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is
+    # reported.
     best = _choice(problem, done + [StructureOutcome(paper.z.size // 2, flown, "", 0.0)])
     if best.result is flown:
         return (
@@ -400,7 +408,10 @@ def _hill_refinement(
             "; its Hill refinements all ended lower: the paper-model plan flown in the Hill model",
         )
     count = sum(len(starts[o.tension_arcs]) for o in done)
-    note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
+    note = (
+        f"; refined under the full Hill model from {count} paper-model "
+        f"plan{'s' if count > 1 else ''}"
+    )
     if len(done) > 1:
         note += (
             f" with {', '.join(str(o.tension_arcs) for o in done)} "
@@ -408,7 +419,8 @@ def _hill_refinement(
         )
     if cut:
         note += (
-            f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by its share of the "
+            f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by "
+            "its share of the "
             "time budget"
         )
     if budget.reason:
@@ -437,7 +449,10 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
             f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
         )
     if len(outcomes) < max_arcs:
-        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {search_budget.reason}"
+        note += (
+            f"; the search stopped after {len(outcomes)} of {max_arcs} structures: "
+            f"{search_budget.reason}"
+        )
     elif search_budget.reason:
         note += f"; the last structure's search was cut short: {search_budget.reason}"
     n_arcs = chosen.tension_arcs

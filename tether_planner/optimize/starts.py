@@ -92,7 +92,8 @@ def distinct_best(z, scores, count: int, separation: float = 0.05) -> np.ndarray
 
 def insertion_starts(z_fewer) -> np.ndarray:
     """Plans with one more tension arc than z_fewer: a tension arc opened in each coast, a coast in each
-    tension arc, at INSERTION_POSITIONS and INSERTION_WIDTHS (the narrowest is z_fewer itself, nearly).
+    tension arc, at INSERTION_POSITIONS and INSERTION_WIDTHS (the narrowest is z_fewer itself,
+    nearly).
     """
     z_fewer = np.asarray(z_fewer, dtype=float)
     bounds = np.r_[0.0, z_fewer[1:], 1.0]
