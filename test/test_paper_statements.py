@@ -127,10 +127,11 @@ def test_ejection_is_rearward_for_short_t_final():
 
 
 def test_ejection_for_long_t_final_is_forward_and_slightly_upward(loft):
-    """Paper says: for large T_f the payload is ejected "upward and slightly forward". We find that
-    only near T_f = 30 min (upward component 0.86, forward 0.51 for tau_max = 2); theta0 keeps
-    rotating with T_f, so for T_f >= 60 min the ejection is forward and at most slightly upward
-    (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min.
+    """Paper says: for large T_f the payload is ejected "upward and slightly forward".
+
+    We find that only near T_f = 30 min (upward component 0.86, forward 0.51 for tau_max = 2);
+    theta0 keeps rotating with T_f, so for T_f >= 60 min the ejection is forward and at most
+    slightly upward (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min.
     """
     for tau, cases in loft.items():
         directions = {

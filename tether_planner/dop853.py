@@ -89,8 +89,9 @@ def _rms(x, scale, n):
 
 @generic
 def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage, f1, scale):
-    """First step size (s): Hairer, Norsett and Wanner, Sec. II.4 (scipy's ``select_initial_step``),
-    with the norm taken over the first n_err components.
+    """First step size (s): Hairer, Norsett and Wanner, Sec.
+
+    II.4 (scipy's ``select_initial_step``), with the norm taken over the first n_err components.
     """
     for i in range(n_err):
         scale[i] = atol + abs(y[i]) * rtol

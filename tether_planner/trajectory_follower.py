@@ -834,7 +834,10 @@ class Follower:
         return replaced
 
     def stop(self):
-        """Stop: release a payload in flight where it is; the drum brakes and holds. Returns the report."""
+        """Stop: release a payload in flight where it is; the drum brakes and holds.
+
+        Returns the report.
+        """
         if self.status == STATUS_FLYING:
             return self._cut(REASON_STOPPED)
         return self.report()
