@@ -122,7 +122,10 @@ def measure_rows(repeat: int) -> dict:
 
 
 def measure_before(rev: str, repeat: int):
-    """The rows at revision ``rev``, timed in a subprocess on its extracted package; None if unavailable."""
+    """The rows at revision ``rev``, timed in a subprocess on its extracted package.
+
+    None if unavailable.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         try:
             archive = subprocess.run(

@@ -1,5 +1,7 @@
-"""What a new process pays before and for its first plan: the ``tether-plan optimize`` wall time and its
-first plan's ``solve_time_s``, against ``python -c "import numpy"`` in the same run.
+"""What a new process pays before and for its first plan.
+
+The ``tether-plan optimize`` wall time and its first plan's ``solve_time_s``, against ``python -c
+"import numpy"`` in the same run.
 
 Rows (each the median of REPEAT fresh processes, wall time by time.perf_counter around the
 process):

@@ -47,7 +47,10 @@ def timed(call):
 
 
 def nelder_mead(problem):
-    """Maximise Delta E over (theta0, T_sw/T_f) with Nelder-Mead from Eq. 29; returns (Delta E, nfev)."""
+    """Maximise Delta E over (theta0, T_sw/T_f) with Nelder-Mead from Eq. 29.
+
+    Returns (Delta E, nfev).
+    """
     t_f, tau = problem.t_final, problem.tau_max
 
     def objective(z):

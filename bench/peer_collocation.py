@@ -100,7 +100,10 @@ class PeerResult:
 
 
 def scales(v0: float, tau_max: float, t_final: float):
-    """Position (m), velocity (m/s) scales: the free drift v0 T_f and the speed it gives under tau."""
+    """Position (m), velocity (m/s) scales.
+
+    The free drift v0 T_f and the speed it gives under tau.
+    """
     length = max(v0 * t_final, 1.0)
     return length, max(math.sqrt(tau_max * length), v0)
 
@@ -311,7 +314,10 @@ class CollocationPeer:
 
 
 def hs_control(times: np.ndarray, tau: np.ndarray, t: float) -> float:
-    """The Hermite-Simpson control at time t (s): the quadratic through node, midpoint, node of its interval."""
+    """The Hermite-Simpson control at time t (s).
+
+    The quadratic through node, midpoint, node of its interval.
+    """
     k = min(int(np.searchsorted(times[0::2], t, side="right")) - 1, (times.size - 1) // 2 - 1)
     k = max(k, 0)
     t0, t1 = times[2 * k], times[2 * k + 2]

@@ -1,4 +1,6 @@
-"""Constrained free-control peer: multistart collocation under tether-length and keep-out path constraints.
+"""Constrained free-control peer.
+
+Multistart collocation under tether-length and keep-out path constraints.
 
 The independent reference of issue 12, deliverable 6 (and the global check its tests
 need): the best Delta E a general optimal-control transcription, knowing nothing of arc
@@ -200,7 +202,10 @@ class Resimulated:
 
 
 def local_rate(rho, eta, rho_dot, eta_dot, u, tau_max, omega, keep_out, sqrt):
-    """1/s: how fast the motion is, Omega + |v| / r_s + u sqrt(tau_max / r_s); numpy or CasADi (``sqrt``)."""
+    """1/s: how fast the motion is, Omega + |v| / r_s + u sqrt(tau_max / r_s).
+
+    numpy or CasADi (``sqrt``).
+    """
     r_s = sqrt(rho**2 + eta**2 + keep_out**2)
     speed = sqrt(rho_dot**2 + eta_dot**2 + 1.0)
     return omega + speed / r_s + u * sqrt(tau_max / r_s)
@@ -232,7 +237,10 @@ class Layout:
         return slice(start, start + rows * cols)
 
     def get(self, w: np.ndarray, name: str) -> np.ndarray:
-        """Block ``name`` of the numeric vector w, shape (cols, rows): one row per node or interval."""
+        """Block ``name`` of the numeric vector w, shape (cols, rows).
+
+        One row per node or interval.
+        """
         _, rows, cols = self._blocks[name]
         return np.asarray(w[self.slice(name)]).reshape(cols, rows)
 
@@ -468,7 +476,9 @@ def evaluate_pieces(pieces, times) -> np.ndarray:
 
 
 def resimulate(peer: ConstrainedPeer, result: Collocated) -> Resimulated:
-    """DOP853 (rtol 1e-10) of the returned piecewise-constant tension; Delta E, max r, min r after t_exit.
+    """DOP853 (rtol 1e-10) of the returned piecewise-constant tension.
+
+    Delta E, max r, min r after t_exit.
 
     The separation is sampled at every step and at 8 points inside each step (dense output).
     """
@@ -632,7 +642,9 @@ def structure_summary(cell: Cell, res: Collocated, stretches: list) -> dict:
 
 
 def run_cell(cell: Cell, n_coarse: int, n_fine: int, starts: int, seed: int) -> dict:
-    """Multistart on one cell: coarse solves from every start, the best few refined, re-simulated, the best kept.
+    """Multistart on one cell.
+
+    Coarse solves from every start, the best few refined, re-simulated, the best kept.
 
     Stage 1: each start solved on the coarse grid (n_coarse main intervals).  Stage 2: the
     REFINE best converged coarse solutions, their piecewise-constant control re-simulated as

@@ -1,4 +1,6 @@
-"""README.md's benchmark numbers: the headline sections of BENCHMARKS.md, copied between two markers.
+"""README.md's benchmark numbers.
+
+The headline sections of BENCHMARKS.md, copied between two markers.
 
 ``bench/run_all.py`` calls :func:`update_readme` after it writes BENCHMARKS.md, so the README shows
 the committed run's numbers and cannot drift from them; test/test_readme_benchmarks.py fails when
@@ -44,7 +46,10 @@ def readme_block(benchmarks_text: str) -> str:
 
 
 def readme_parts(text: str):
-    """(before, generated block, after) of a README text; SystemExit unless each marker is there once."""
+    """(before, generated block, after) of a README text.
+
+    SystemExit unless each marker is there once.
+    """
     if text.count(README_BEGIN) != 1 or text.count(README_END) != 1:
         raise SystemExit(f"README.md: expected one {README_BEGIN!r} and one {README_END!r} line")
     head, rest = text.split(README_BEGIN)

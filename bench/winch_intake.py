@@ -1,4 +1,6 @@
-"""Winch profile intake under load (issue 17): accept/reject time of a large profile, peak RSS, joint_states gaps.
+"""Winch profile intake under load (issue 17).
+
+Accept/reject time of a large profile, peak RSS, joint_states gaps.
 
     .venv/bin/python bench/winch_intake.py POINTS [POINTS ...]
 
@@ -131,7 +133,10 @@ def measure(points: int, solution) -> None:
 
 
 def use_tree(tree: str) -> None:
-    """Start the node from ``tree``: drop the editable install's finder, which would win over sys.path."""
+    """Start the node from ``tree``.
+
+    Drop the editable install's finder, which would win over sys.path.
+    """
     import ros_helpers
 
     code = (

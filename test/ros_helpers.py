@@ -150,7 +150,10 @@ class LatchedCollector:
             self._new.notify_all()
 
     def wait_for_publishers(self, count: int = 1, timeout: float = 20.0) -> None:
-        """Block until ``count`` publishers are matched: a VOLATILE topic loses what is sent before."""
+        """Block until ``count`` publishers are matched.
+
+        A VOLATILE topic loses what is sent before.
+        """
         deadline = time.monotonic() + timeout
         while self.subscription.get_publisher_count() < count:
             if time.monotonic() > deadline:
@@ -161,7 +164,9 @@ class LatchedCollector:
             time.sleep(0.01)
 
     def wait(self, count: int = 1, timeout: float = 20.0, predicate=None):
-        """Wait until ``count`` messages (satisfying ``predicate``) arrived; return the last of them.
+        """Wait until ``count`` messages (satisfying ``predicate``) arrived.
+
+        Return the last of them.
 
         Raises
         ------

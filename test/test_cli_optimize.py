@@ -1,4 +1,7 @@
-"""``tether-plan optimize``, ``family`` and ``figures``: JSON against the API, tables, errors, files."""
+"""``tether-plan optimize``, ``family`` and ``figures``.
+
+JSON against the API, tables, errors, files.
+"""
 
 import csv
 import json

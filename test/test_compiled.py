@@ -1,7 +1,8 @@
-"""The two sources of the kernels' machine code (tether_planner.compiled): the ahead-of-time extension
-that ``warm_up`` builds, and numba's JIT dispatchers, give the same plans; a process that plans
-with the extension never imports numba; a call to a kernel the extension does not export switches
-to JIT and keeps working.
+"""The two sources of the kernels' machine code (tether_planner.compiled).
+
+The ahead-of-time extension that ``warm_up`` builds, and numba's JIT dispatchers, give the same
+plans; a process that plans with the extension never imports numba; a call to a kernel the
+extension does not export switches to JIT and keeps working.
 
 Each case runs in a fresh interpreter: the source is chosen once per process, at import.
 """

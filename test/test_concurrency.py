@@ -1,4 +1,6 @@
-"""Concurrent load on the planner node: 8 client processes x 25 ``~/plan`` calls, parameters flipping.
+"""Concurrent load on the planner node.
+
+8 client processes x 25 ``~/plan`` calls, parameters flipping.
 
 The planner runs as a separate process. Eight client processes (each its own
 rclpy context and DDS participant) call ``/tether_planner/plan`` 25 times each

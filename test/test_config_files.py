@@ -1,4 +1,6 @@
-"""The shipped parameter files: config/planner.yaml holds exactly the read-only (start-up-only) parameters,
+"""The shipped parameter files.
+
+config/planner.yaml holds exactly the read-only (start-up-only) parameters,
 config/planner_runtime.yaml exactly the others, each at its declared default, so ``ros2 param
 load`` of the runtime file sets every line and the start-up pair reproduces the node's defaults.
 """

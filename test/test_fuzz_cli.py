@@ -213,7 +213,10 @@ def test_switch_times_out_of_order_or_range_exit_2(capsys, switch):
 
 
 def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
-    """T_f = 1 s with a 1 m tether limit and zero release cable rate: valid arguments, no feasible plan."""
+    """T_f = 1 s with a 1 m tether limit and zero release cable rate.
+
+    Valid arguments, no feasible plan.
+    """
     status = main(
         [
             "optimize",
@@ -235,6 +238,9 @@ def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
     "command,option", [(c, o) for c, options in sorted(COMMANDS.items()) for o in options]
 )
 def test_a_double_dash_value_exits_2(capsys, command, option):
-    """Argparse hands ``--opt=--`` to the program as an unchecked empty list: it must still be a usage error."""
+    """Argparse hands ``--opt=--`` to the program as an unchecked empty list.
+
+    It must still be a usage error.
+    """
     status = main(argv(command, option, "--"))
     assert_one_line_usage_error(capsys, status, option)

@@ -1,4 +1,6 @@
-"""Fuzzed inputs to the core API: construction, evaluate() and plan() never raise except ValueError.
+"""Fuzzed inputs to the core API.
+
+Construction, evaluate() and plan() never raise except ValueError.
 
 The reference for "valid" is written here from the documented ranges of
 docs/interfaces.md (not imported from tether_planner.problem), so a range that
@@ -58,7 +60,10 @@ WILD = st.one_of(
 
 
 def in_range(name, value) -> bool:
-    """The documented acceptance rule: a real number (not bool), finite, inside the closed range."""
+    """The documented acceptance rule.
+
+    A real number (not bool), finite, inside the closed range.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
     low, high = DOC_RANGES[name]
@@ -66,7 +71,10 @@ def in_range(name, value) -> bool:
 
 
 def cross_field_violations(side) -> list:
-    """The documented cross-field rule: with max_tether_length > 0, neither minimum separation exceeds it."""
+    """The documented cross-field rule.
+
+    With max_tether_length > 0, neither minimum separation exceeds it.
+    """
     limit = side["max_tether_length"]
     return [
         n for n in ("min_release_separation", "min_tension_separation") if 0.0 < limit < side[n]
@@ -140,8 +148,10 @@ def switch_time_lists():
 
 
 def expected_switch_problem(switch, t_final):
-    """True when ``switch`` is not a valid switch-time list for t_final: a list or tuple of real numbers
-    (not bools), finite, strictly increasing in (0, t_final] s; empty = no tension arc.
+    """True when ``switch`` is not a valid switch-time list for t_final.
+
+    A list or tuple of real numbers (not bools), finite, strictly increasing in (0, t_final] s;
+    empty = no tension arc.
     """
     if not isinstance(switch, (list, tuple)):
         return True

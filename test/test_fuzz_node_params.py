@@ -282,7 +282,10 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
 
 
 def test_ejection_time_beyond_the_stamp_range_is_rejected_when_set(planner):
-    """builtin_interfaces/Time holds int32 seconds (until 2038-01-19): a later release stamp cannot be sent."""
+    """builtin_interfaces/Time holds int32 seconds (until 2038-01-19).
+
+    A later release stamp cannot be sent.
+    """
     _, node = planner
     t_final = node.get_parameter("t_final").value
     result = node.set_parameters([Parameter("ejection_time", value=2.0**31 - t_final + 1.0)])[0]

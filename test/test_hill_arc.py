@@ -50,7 +50,10 @@ def state_scale(x):
 
 
 def assert_state_close(actual, desired, rel):
-    """|actual - desired| <= rel * scale per component: positions against |r|, velocities against |v|."""
+    """|actual - desired| <= rel * scale per component.
+
+    Positions against |r|, velocities against |v|.
+    """
     error = np.abs(np.asarray(actual) - desired) / state_scale(desired)
     assert error.max() <= rel, f"relative error {error.max():.2e} > {rel:g}: {actual} vs {desired}"
 
@@ -65,7 +68,10 @@ def random_arcs(seed, n, r_max, v_max, dt_range):
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_tension_arcs_match_solve_ivp_on_random_states(seed):
-    """Arcs of 1-30 min from states within 100 km and 100 m/s: the typical tension arcs of a plan."""
+    """Arcs of 1-30 min from states within 100 km and 100 m/s.
+
+    The typical tension arcs of a plan.
+    """
     states, dts, taus = random_arcs(seed, 8, 1e5, 100.0, (60.0, 1800.0))
     for x0, dt, tau in zip(states, dts, taus, strict=True):
         end = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)[0]
@@ -116,7 +122,10 @@ def test_near_radial_arcs_match_solve_ivp(miss):
 
 
 def test_variations_do_not_change_the_steps():
-    """The error norm runs over the state only: with or without Phi the state is the same to the bit."""
+    """The error norm runs over the state only.
+
+    With or without Phi the state is the same to the bit.
+    """
     states, dts, taus = random_arcs(3, 4, 1e5, 100.0, (60.0, 3000.0))
     for x0, dt, tau in zip(states, dts, taus, strict=True):
         plain = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)
@@ -183,7 +192,10 @@ def test_release_jacobian_matches_central_differences(theta0, switches, t_final)
 
 
 def test_delta_e_gradient_from_the_jacobian():
-    """What the optimizer needs: dDeltaE/dz = (dDeltaE/dx)^T dx/dz, against central differences of Delta E."""
+    """What the optimizer needs.
+
+    dDeltaE/dz = (dDeltaE/dx)^T dx/dz, against central differences of Delta E.
+    """
     from tether_planner.orbit import delta_e_gradient
 
     v0, tau, t_final, theta0, switches = 10.0, 5.0, 3600.0, -2.93, [3359.0]
@@ -203,8 +215,9 @@ def test_delta_e_gradient_from_the_jacobian():
 
 
 def reference_metrics(theta0, switches, v0, tau, t_final):
-    """Extremes of one plan on solve_ivp's dense output: dense samples, then brentq on d(r^2)/dt and
-    d(r_dot)/dt between samples where they change sign.
+    """Extremes of one plan on solve_ivp's dense output.
+
+    Dense samples, then brentq on d(r^2)/dt and d(r_dot)/dt between samples where they change sign.
     """
     arcs, starts, sols = integrate_plan(
         Plan(theta0, switches),

@@ -1,5 +1,7 @@
-"""Planning in the Hill model (issue 13, items 1, 2 and 6): the exact Hill gradient, Hill optima against the
-paper's optima flown in the Hill model, and which model the plan JSON says made it.
+"""Planning in the Hill model (issue 13, items 1, 2 and 6).
+
+The exact Hill gradient, Hill optima against the paper's optima flown in the Hill model, and which
+model the plan JSON says made it.
 
 References: central differences of the Hill release (``hill_arc.hill_release_states``, itself
 tested against solve_ivp DOP853 in test_hill_arc.py), and the paper-model optimum re-evaluated in
@@ -110,9 +112,10 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
 
 
 def test_hill_plans_are_certified_where_the_paper_plans_are(paper_and_hill_optima):
-    """The certificate of a Hill plan uses the Hill costates (compiled transition matrices): where the
-    paper-model single arc is certified in its model and no side condition is active at the Hill
-    plan, the Hill single arc is certified in the Hill model.
+    """The certificate of a Hill plan uses the Hill costates (compiled transition matrices).
+
+    Where the paper-model single arc is certified in its model and no side condition is active at
+    the Hill plan, the Hill single arc is certified in the Hill model.
     """
     checked = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
@@ -161,9 +164,10 @@ def test_hill_auto_starts_from_every_structure():
 
 
 def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structures():
-    """The Hill refinement's starts: the paper-model choice first, then the structures from the best paper
-    value down; a plan with a collapsed inner arc joins the structure with one arc fewer; no
-    duplicates.
+    """The Hill refinement's starts.
+
+    The paper-model choice first, then the structures from the best paper value down; a plan with a
+    collapsed inner arc joins the structure with one arc fewer; no duplicates.
     """
     from tether_planner.optimize.decision import MIN_ARC_FRACTION
     from tether_planner.optimize.local import LocalResult

@@ -1,4 +1,6 @@
-"""Hostile and expensive inputs (issue 17): the winch never dies or flies garbage, the planner stops on signals.
+"""Hostile and expensive inputs (issue 17).
+
+The winch never dies or flies garbage, the planner stops on signals.
 
 Reliability tier: loopback only (conftest), every wait bounded by a timeout, every
 process stopped in a ``finally`` (``console_process``). The winch tests run the node
@@ -178,7 +180,10 @@ def test_a_report_for_another_joint_or_plan_is_visible_and_cleared_by_the_next_f
 
 
 def test_a_latched_bad_report_is_rejected_once_and_the_winch_survives_restarts(flight):
-    """The crash loop of issue 17: the bad latched report killed every restarted winch within 2 s."""
+    """The crash loop of issue 17.
+
+    The bad latched report killed every restarted winch within 2 s.
+    """
     solution, profile = flight
     with RosSession() as ros:
         fake = ros.node("latched_planner")

@@ -42,7 +42,10 @@ def ref_elements(r, rdot, h, tau):
 
 
 def ref_time(phi, el, tau):
-    """T - T_o (s) at phi in [0, pi]: beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored."""
+    """T - T_o (s) at phi in [0, pi].
+
+    Beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored.
+    """
     _, alpha, beta, delta, m, mc = el
     scale = math.sqrt(2.0) / math.sqrt(tau * (alpha - delta))
 
@@ -205,7 +208,10 @@ def test_tension_propagation_matches_scalar_reference(tau):
 
 
 def test_tension_extremes_match_reference_apses():
-    """r_max/r_min are alpha/beta once the arc passes the apsis; r_dot extremes at the end points otherwise."""
+    """r_max/r_min are alpha/beta once the arc passes the apsis.
+
+    r_dot extremes at the end points otherwise.
+    """
     tau, omega = 2.0, 2.0 * math.pi / 5400.0
     x, rng = random_states(7)
     refs = [ref_tension(xi, 0.0, tau, omega) for xi in x]

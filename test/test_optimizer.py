@@ -1,4 +1,6 @@
-"""The optimizer against independent checks: perturbations, Hessians, Eq. 29, side conditions, ranges.
+"""The optimizer against independent checks.
+
+Perturbations, Hessians, Eq. 29, side conditions, ranges.
 
 Every reference here is computed independently of the optimizer: Delta E comes
 from the public ``evaluate`` (or the batched ``plan_metrics``), Hessians and
@@ -48,15 +50,20 @@ def optimum_params(sol):
 
 
 def steps(sol):
-    """Independent perturbation sizes: 1 mrad in theta0, 1 % of the time under tension in each t_i."""
+    """Independent perturbation sizes.
+
+    1 mrad in theta0, 1 % of the time under tension in each t_i.
+    """
     return np.r_[
         1e-3, np.full(len(sol.evaluation.switch_times), 1e-2 * sol.evaluation.time_under_tension)
     ]
 
 
 def fd_steps(sol):
-    """Difference steps, a tenth of the perturbations: near the perishuttle pass Delta E's
-    curvature changes within a second of T_sw, so larger steps bias the cross derivative.
+    """Difference steps, a tenth of the perturbations.
+
+    Near the perishuttle pass Delta E's curvature changes within a second of T_sw, so larger steps
+    bias the cross derivative.
     """
     return 0.1 * steps(sol)
 
@@ -252,7 +259,10 @@ def test_side_conditions_hold_at_the_result(t_final, side):
 
 
 def _tangent_witness():
-    """A single-arc plan with rho_dot(T_f) = 0 found by a grid search: theta0 = 98.5 deg, T_sw root near 5230 s."""
+    """A single-arc plan with rho_dot(T_f) = 0 found by a grid search.
+
+    theta0 = 98.5 deg, T_sw root near 5230 s.
+    """
     theta0, problem = math.radians(98.5), LoftingProblem(v0=10.0, tau_max=2.0, t_final=5400.0)
 
     def rho_dot(t):

@@ -113,7 +113,10 @@ def ejection_direction(theta0):
 
 
 def test_ejection_is_rearward_for_short_t_final():
-    """Eq. 29's theta0 = 0 is rearward; gravity tilts it upward but it stays rearward up to 15 min."""
+    """Eq. 29's theta0 = 0 is rearward.
+
+    Gravity tilts it upward but it stays rearward up to 15 min.
+    """
     for t_final in (300.0, 900.0):
         sol = plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=t_final, side=PAPER_SIDE))
         up, forward = ejection_direction(sol.evaluation.theta0)
@@ -152,9 +155,10 @@ def test_no_released_orbit_intersects_the_earth(loft):
 
 
 def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deorbit):
-    """Reflection x -> -x of the whole path: theta0 differs by pi within 2 deg, T_sw within 1 % of
-    the time under tension, every sampled position within 2 % of the path's size, and the energy
-    loss is 85-100 % of the loft's gain.
+    """Reflection x -> -x of the whole path.
+
+    theta0 differs by pi within 2 deg, T_sw within 1 % of the time under tension, every sampled
+    position within 2 % of the path's size, and the energy loss is 85-100 % of the loft's gain.
     """
     for up, down in zip(loft[2.0], deorbit, strict=True):
         a, b = up.evaluation, down.evaluation
@@ -169,9 +173,10 @@ def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deo
 
 
 def test_neglected_gravity_gradient_matters_less_as_tau_max_grows(loft):
-    """The paper drops the Omega^2 terms on tension arcs as small against tau_max: under the full
-    Hill model the same plans' Delta E differs by at most 3 % (tau_max = 2) and the worst
-    difference shrinks as tau_max grows.
+    """The paper drops the Omega^2 terms on tension arcs as small against tau_max.
+
+    Under the full Hill model the same plans' Delta E differs by at most 3 % (tau_max = 2) and the
+    worst difference shrinks as tau_max grows.
     """
     worst = [
         max(abs(c.delta_e_hill - c.evaluation.delta_e) / c.evaluation.delta_e for c in loft[tau])

@@ -171,7 +171,10 @@ def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, ta
 
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_switching_quantity_is_the_switch_time_derivative(model):
-    """dDeltaE/dt_on = -tau D(t_on), dDeltaE/dt_off = +tau D(t_off): checks D's drift term for 'paper'."""
+    """dDeltaE/dt_on = -tau D(t_on), dDeltaE/dt_off = +tau D(t_off).
+
+    Checks D's drift term for 'paper'.
+    """
     theta0, switches, tau, t_final = PLANS[2]
     problem = _problem(tau, t_final, model=model)
     c = pmp.costates(Plan(theta0, switches), problem, times=np.array(switches))

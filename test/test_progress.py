@@ -1,4 +1,7 @@
-"""tether_planner.progress: a live bar on a terminal, at most LOG_STEPS + 1 plain lines elsewhere."""
+"""tether_planner.progress.
+
+A live bar on a terminal, at most LOG_STEPS + 1 plain lines elsewhere.
+"""
 
 import io
 

@@ -56,7 +56,10 @@ def readme_commands() -> list:
 
 
 def ros2(args, env, check=True) -> str:
-    """Run ``ros2 args`` in the repository root (the README's paths are relative to it); stdout + stderr."""
+    """Run ``ros2 args`` in the repository root (the README's paths are relative to it).
+
+    Stdout + stderr.
+    """
     done = subprocess.run(
         [str(ROS2), *args],
         cwd=REPO_ROOT,

@@ -94,8 +94,10 @@ def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
 
 
 def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plans):
-    """Tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs; each is
-    worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses 2 arcs.
+    """Tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs.
+
+    Each is worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses
+    2 arcs.
     """
     tried = auto_plans[(2.0, 1800.0, 1.0e5)].structures_tried
     two = plan(_problem(2.0, 1800.0, 1.0e5, arcs=2))
@@ -106,7 +108,10 @@ def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plan
 
 
 def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):
-    """Tau 2, 30 min, tether <= 100 km: the single arc is Pontryagin-certified, yet two arcs are worth 2x."""
+    """Tau 2, 30 min, tether <= 100 km.
+
+    The single arc is Pontryagin-certified, yet two arcs are worth 2x.
+    """
     sol = auto_plans[(2.0, 1800.0, 1.0e5)]
     single = sol.structures_tried[0]
     assert single["certified"] is True
@@ -130,7 +135,10 @@ def test_default_keep_out_leaves_the_paper_single_arc_unchanged():
 
 
 def test_an_active_keep_out_moves_a_close_pass_onto_the_sphere():
-    """Tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter; with the sphere it touches it."""
+    """Tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter.
+
+    With the sphere it touches it.
+    """
     free = plan(
         LoftingProblem(
             v0=V0, tau_max=10.0, t_final=900.0, side=SideConditions(keep_out_radius=0.0)

@@ -89,8 +89,10 @@ REF_RTOL, REF_ATOL = 100 * np.finfo(float).eps, 1e-9
 
 
 def _two_body_rhs(mu, payload_acc, orbiter_acc):
-    """[r_p, v_p, r_o, v_o]_dot written out independently of the module: inverse-square gravity on both
-    bodies, the tether pulling them together (payload by payload_acc, orbiter by orbiter_acc).
+    """[r_p, v_p, r_o, v_o]_dot written out independently of the module.
+
+    Inverse-square gravity on both bodies, the tether pulling them together (payload by
+    payload_acc, orbiter by orbiter_acc).
     """
 
     def rhs(t, y):
@@ -184,8 +186,9 @@ def test_kepler_flight_conserves_energy_and_angular_momentum(speed, gamma, perio
 
 @pytest.mark.parametrize("mass_ratio", [0.0, 0.5])
 def test_plan_propagation_is_at_least_as_accurate_as_dop853_everywhere(mass_ratio):
-    """Kepler free arcs + DOP853 tension arcs against a tight integration of every arc; no worse than the
-    former method (DOP853 at the module's tolerances on every arc).
+    """Kepler free arcs + DOP853 tension arcs against a tight integration of every arc.
+
+    No worse than the former method (DOP853 at the module's tolerances on every arc).
     """
     theta0, switches, v0, tau, t_f = -2.9, (1500.0, 1700.0, 3300.0), 10.0, 2.0, 3600.0
     out = two_body.propagate(

@@ -1,4 +1,7 @@
-"""The ``winch_sim`` node in-process with rclpy: following, saturation, rejection, replacement, stop."""
+"""The ``winch_sim`` node in-process with rclpy.
+
+Following, saturation, rejection, replacement, stop.
+"""
 
 import copy
 import math

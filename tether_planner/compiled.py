@@ -1,5 +1,6 @@
-"""What the compiled (numba) kernels share: the compile options, the array layout they take, and
-where their machine code comes from.
+"""What the compiled (numba) kernels share.
+
+The compile options, the array layout they take, and where their machine code comes from.
 
 numba compiles the per-arc solutions (free arcs, full-tension arcs, Carlson's
 integrals) to machine code: a finite-difference stencil of a few dozen plans
@@ -124,7 +125,10 @@ def _njit(func, key: str):
 
 
 class _LazyKernel:
-    """A kernel the extension does not export: the first call from Python switches the process to JIT."""
+    """A kernel the extension does not export.
+
+    The first call from Python switches the process to JIT.
+    """
 
     def __init__(self, func, key: str):
         functools.update_wrapper(self, func)
@@ -160,7 +164,9 @@ def switch_to_jit() -> dict:
 
 
 def jit(func=None, **options):
-    """Decorator of every kernel: the extension's compiled function when there is one, else a numba dispatcher.
+    """Decorator of every kernel.
+
+    The extension's compiled function when there is one, else a numba dispatcher.
 
     ``@jit`` uses OPTIONS; ``jit(func, **options)`` overrides some of them (e.g.
     ``inline='always'`` for a function only kernels call, which is then never exported).
@@ -209,8 +215,9 @@ def build_aot(output_dir: str = PACKAGE_DIR, verbose: bool = False) -> dict:
         exports[key] = symbol
 
     class NumpyErrorModelFlags(Flags):
-        """pycc compiles its exports with the default 'python' error model (x/0 raises); the kernels
-        rely on IEEE division, as their dispatchers do (OPTIONS).
+        """pycc compiles its exports with the default 'python' error model (x/0 raises).
+
+        The kernels rely on IEEE division, as their dispatchers do (OPTIONS).
         """
 
         def __init__(self, *args, **kwargs):

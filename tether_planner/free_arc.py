@@ -148,7 +148,10 @@ the shortest reference orbit; longer arcs only come from an optimizer's wild tri
 
 @jit
 def _radial_rate(x, t, omega, y):
-    """G = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x; state into y."""
+    """G = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x.
+
+    State into y.
+    """
     free_arc_step(x, t, omega, y)
     return y[0] * y[2] + y[1] * y[3]
 

@@ -1,4 +1,6 @@
-"""Plans under the full Hill model (Eq. 3), compiled: what ``evaluation.plan_metrics`` is for the paper's model.
+"""Plans under the full Hill model (Eq. 3), compiled.
+
+What ``evaluation.plan_metrics`` is for the paper's model.
 
 Free arcs are Clohessy-Wiltshire motion (Eq. 8), exact in the Hill model, so they
 stay closed form (``free_arc.free_arc_step``). Full-tension arcs follow Eq. 3 with
@@ -112,7 +114,10 @@ def _hill_rhs(y, params, out):
 
 @jit
 def _residual(kind, x, tau, omega):
-    """The function whose zeros are the extremes: r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak."""
+    """The function whose zeros are the extremes.
+
+    r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak.
+    """
     rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
     radial = rho * rho_dot + eta * eta_dot
     if kind == _R_EXTREME:
@@ -243,8 +248,10 @@ def _workspace(with_extremes):
 
 @jit
 def _arcs(states, dts, params, variations, with_extremes, tableau):
-    """Tension arcs from states (n, 4) over dts (n,) (s): ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4),
-    extremes (n, 5) (times from the arc start), status (n,).
+    """Tension arcs from states (n, 4) over dts (n,) (s).
+
+    Ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4), extremes (n, 5) (times from the arc start),
+    status (n,).
     """
     n = states.shape[0]
     ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
@@ -266,7 +273,9 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
 
 @jit
 def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
-    """Plans from their ejection states (n, 4): see :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
+    """Plans from their ejection states (n, 4).
+
+    See :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
 
     Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k
     + 1, 5) (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian

@@ -71,7 +71,10 @@ def integrate_arc(
 
 
 def _constant_solution(state):
-    """The dense output of a zero-length arc: ``state`` at every time, shape (4,) or (4, len(t))."""
+    """The dense output of a zero-length arc.
+
+    ``state`` at every time, shape (4,) or (4, len(t)).
+    """
     return lambda t: np.multiply.outer(state, np.ones_like(np.asarray(t, float)))
 
 

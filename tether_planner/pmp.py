@@ -146,7 +146,9 @@ class Costates:
 
 
 def switching_quantity(states, costates, tau: float, omega: float, model: str = "paper"):
-    """D = (H_tension - H_free)/tau (m/s); S of Eq. 6 divided by r, plus the drift term for 'paper'.
+    """D = (H_tension - H_free)/tau (m/s).
+
+    S of Eq. 6 divided by r, plus the drift term for 'paper'.
 
     Parameters
     ----------
@@ -239,10 +241,11 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
 
 
 def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
-    """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3): each arc integrated once through
-    its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure``
-    is the largest mismatch between that integration's end and the arc's end from the plan's own
-    integration.
+    """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3).
+
+    Each arc integrated once through its samples with the variational equations
+    (``hill_arc.hill_tension_sample_maps``); ``closure`` is the largest mismatch between that
+    integration's end and the arc's end from the plan's own integration.
     """
     states, maps, closure = {}, {}, 0.0
     for i, arc in enumerate(arcs):

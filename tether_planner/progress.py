@@ -1,5 +1,6 @@
-"""The one progress display of the command line and the demo: a live bar on a terminal, a few plain lines
-in a log.
+"""The one progress display of the command line and the demo.
+
+A live bar on a terminal, a few plain lines in a log.
 
 On a terminal the bar redraws in place (carriage return). Anywhere else (``make run > demo.log``, a
 pipe, CI) a redraw would pile up as thousands of carriage-return updates on one line, so the bar is
@@ -47,7 +48,10 @@ class Progress:
         return f"[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%  {detail}".rstrip()
 
     def update(self, done: float, detail: str = "") -> None:
-        """Progress is ``done`` of ``total``; ``detail`` follows the bar (e.g. ``2/7 T_f = 30 min``)."""
+        """Progress is ``done`` of ``total``.
+
+        ``detail`` follows the bar (e.g. ``2/7 T_f = 30 min``).
+        """
         if not self.enabled or self._closed:
             return
         fraction = min(max(done / self.total, 0.0), 1.0)

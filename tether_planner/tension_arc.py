@@ -239,7 +239,10 @@ def _half_turn_per_h(el, scale):
 
 @jit
 def _angle_of_phase(phi, el, scale, half_turn):
-    """(theta - theta_o)/h for phi in [0, pi]; beyond pi/2 by symmetry A(pi - x) = 2 A(pi/2) - A(x)."""
+    """(theta - theta_o)/h for phi in [0, pi].
+
+    Beyond pi/2 by symmetry A(pi - x) = 2 A(pi/2) - A(x).
+    """
     if phi > _HALF_PI:
         return 2.0 * half_turn - _angle_per_h(math.pi - phi, el, scale)
     return _angle_per_h(phi, el, scale)
@@ -442,7 +445,10 @@ _TIME, _ANGLE, _PHASE, _SOLVE = range(4)
 
 @jit
 def _per_arc_loop(kind, values, rdot, rows, tau):
-    """Loop behind the public phase functions; ``kind`` picks the function, row i is arc i's elements."""
+    """Loop behind the public phase functions.
+
+    ``kind`` picks the function, row i is arc i's elements.
+    """
     out = np.empty(values.size)
     for i in range(values.size):
         el = rows[i]

@@ -96,7 +96,10 @@ def _arc_end(switch_times, j, i, arc_start, t_final):
 
 @jit
 def _arc_states(start, switch_times, t_final, tau, omega):
-    """:func:`arc_start_states` from the ejection states (n, 4); arc lengths as in :func:`arc_durations`."""
+    """:func:`arc_start_states` from the ejection states (n, 4).
+
+    Arc lengths as in :func:`arc_durations`.
+    """
     n, k = switch_times.shape
     states = np.empty((k + 2, n, 4))
     el, no_extremes = np.empty(ELEMENT_SCRATCH), np.empty(0)

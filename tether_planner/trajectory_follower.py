@@ -352,7 +352,10 @@ def sample(profile: WinchProfile, t: float) -> Sample:
 
 
 def reference(profile: WinchProfile, t: float) -> Reference:
-    """The controller's reference at plan time t (s): tension arc, free arc, or hold after the end."""
+    """The controller's reference at plan time t (s).
+
+    Tension arc, free arc, or hold after the end.
+    """
     sp = sample(profile, t)
     if sp.after_end:
         return HOLD
@@ -663,7 +666,9 @@ TOLERANCE_RANGE = (0.0, 1e9)
 
 @dataclass(frozen=True)
 class Tolerances:
-    """Tracking tolerances (ros2_control's ``constraints.<joint>.trajectory`` / ``.goal``); 0 = not enforced.
+    """Tracking tolerances (ros2_control's ``constraints.<joint>.trajectory`` / ``.goal``).
+
+    0 = not enforced.
 
     Attributes
     ----------
@@ -728,7 +733,10 @@ class FlightReport:
         return self.release_reason == REASON_END
 
     def to_dict(self) -> dict:
-        """JSON-ready values with SI unit suffixes (the ``~/tracking`` key/values); NaN becomes None."""
+        """JSON-ready values with SI unit suffixes (the ``~/tracking`` key/values).
+
+        NaN becomes None.
+        """
 
         def num(v):
             return float(v) if v is not None and math.isfinite(v) else None
@@ -817,7 +825,10 @@ class Follower:
     # -- lifecycle --
 
     def start(self, profile: WinchProfile, planned: PlannedValues):
-        """Eject a payload for ``profile`` (already validated); returns the replaced flight's report or None."""
+        """Eject a payload for ``profile`` (already validated).
+
+        Returns the replaced flight's report or None.
+        """
         replaced = self._cut(REASON_REPLACED) if self.status == STATUS_FLYING else None
         self.profile = profile
         self.planned = planned

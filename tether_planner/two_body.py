@@ -91,8 +91,9 @@ def _stumpff(psi):
 
 @jit
 def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
-    """:func:`kepler_propagate` into r_out, v_out (n, 2); the index of the first body whose Newton
-    solve did not converge in max_iterations, or -1.
+    """:func:`kepler_propagate` into r_out, v_out (n, 2).
+
+    The index of the first body whose Newton solve did not converge in max_iterations, or -1.
     """
     sqrt_mu = math.sqrt(mu)
     for body in range(r0.shape[0]):
@@ -172,9 +173,11 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 
 @jit
 def _accelerations(y, params, out):
-    """Out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
-    and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2
-    (m/s^2) towards each other (no pull when they coincide).
+    """Out = d/dt [r_p, v_p, r_o, v_o].
+
+    Inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies, and the tether pulling the
+    payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2) towards each other (no
+    pull when they coincide).
     """
     mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]

@@ -1,4 +1,6 @@
-"""Compile every numba kernel once: into numba's on-disk cache and into the ahead-of-time extension.
+"""Compile every numba kernel once.
+
+Into numba's on-disk cache and into the ahead-of-time extension.
 
 A kernel compiles on its first call in a process with no valid cache entry
 (after an install or an edit of its module): about 9 s on these machines. make

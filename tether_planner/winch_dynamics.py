@@ -140,7 +140,10 @@ class WinchParameters:
 
     @property
     def max_tension(self) -> float:
-        """Largest tension the motor can hold at the rim, tau_max / R_d (N): the profile's effort limit."""
+        """Largest tension the motor can hold at the rim, tau_max / R_d (N).
+
+        The profile's effort limit.
+        """
         return self.torque_limit / self.drum_radius
 
     @property

@@ -85,7 +85,10 @@ def ros_args(params_files, overrides: dict) -> list:
 
 
 class Children:
-    """Processes started by the demo; :meth:`stop_all` ends each by its pid (SIGINT, then SIGKILL)."""
+    """Processes started by the demo.
+
+    :meth:`stop_all` ends each by its pid (SIGINT, then SIGKILL).
+    """
 
     def __init__(self, log_dir: Path):
         self.procs = []
@@ -361,7 +364,10 @@ class DemoSession:
         self._wait(lambda: self.tracking, children, deadline, "the winch simulator")
 
     def plan(self, deadline) -> dict:
-        """Call ``/tether_planner/plan``; returns the plan JSON (raises RuntimeError on failure)."""
+        """Call ``/tether_planner/plan``.
+
+        Returns the plan JSON (raises RuntimeError on failure).
+        """
         done = threading.Event()
         future = self.client.call_async(Trigger.Request())
         future.add_done_callback(lambda _: done.set())
@@ -374,7 +380,10 @@ class DemoSession:
         return body
 
     def follow(self, plan: dict, children, deadline, progress: bool = True) -> DemoResult:
-        """Wait for the flight of ``plan`` to end (release or stop) with a progress bar; collect the data."""
+        """Wait for the flight of ``plan`` to end (release or stop) with a progress bar.
+
+        Collect the data.
+        """
         plan_id = plan[json_key("plan_id")]
 
         def final():
@@ -575,7 +584,10 @@ def plot_profile(result: DemoResult, path: Path) -> None:
 
 
 def plot_path(result: DemoResult, path: Path) -> None:
-    """Payload path in the rotating frame: planned (the plan's model), Hill model of the plan, achieved release."""
+    """Payload path in the rotating frame.
+
+    Planned (the plan's model), Hill model of the plan, achieved release.
+    """
     plan = result.plan
     arcs, _, solutions = integrate_plan(*plan_and_problem(plan), model="hill")
     fig, ax = plt.subplots(figsize=(9, 6))

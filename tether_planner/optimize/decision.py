@@ -61,7 +61,10 @@ def project_order(z):
 
 
 def project_rows(z):
-    """:func:`project_order` of every row of z (m, n); rows already in order are not copied one by one."""
+    """:func:`project_order` of every row of z (m, n).
+
+    Rows already in order are not copied one by one.
+    """
     z = np.array(z, dtype=float, ndmin=2)
     for i in np.flatnonzero((arc_fractions(z) < MIN_ARC_FRACTION).any(axis=1)):
         z[i] = project_order(z[i])
@@ -113,7 +116,9 @@ _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31)
 
 @functools.lru_cache(maxsize=None)
 def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
-    """Quasi-random N-arc plans z, shape (samples, 2N): theta0 uniform, arc durations uniform on the simplex.
+    """Quasi-random N-arc plans z, shape (samples, 2N).
+
+    theta0 uniform, arc durations uniform on the simplex.
 
     A Halton sequence with a fixed random shift per dimension (seeded by N, so the sample
     and every plan found from it are reproducible) is low-discrepancy in the 2N dimensions;

@@ -81,8 +81,10 @@ class PlanModel:
 
     @property
     def exact_gradient(self) -> bool:
-        """True when :meth:`energy_gradient` is available: the Hill model, whose tension arcs integrate
-        their variational equations (the paper model's gradient is taken by finite differences).
+        """True when :meth:`energy_gradient` is available.
+
+        The Hill model, whose tension arcs integrate their variational equations (the paper model's
+        gradient is taken by finite differences).
         """
         return self.problem.model == "hill"
 
@@ -136,7 +138,10 @@ class Condition:
 def _per_arc(
     name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False
 ) -> list:
-    """One condition per arc (per tension arc when ``tension_only``): value(m, i) >= 0 for arc i."""
+    """One condition per arc (per tension arc when ``tension_only``).
+
+    value(m, i) >= 0 for arc i.
+    """
     return [
         Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
         for i in range(2 * n_arcs)

@@ -98,8 +98,9 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
 
 
 def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome) -> dict:
-    """What ``structures_tried`` reports of one structure: value, feasibility, convergence, certificate
-    and what the winch must do for it.
+    """What ``structures_tried`` reports of one structure.
+
+    Value, feasibility, convergence, certificate and what the winch must do for it.
     """
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
@@ -319,10 +320,11 @@ the rest is the Hill refinement's (which always gets to start with at least the 
 
 
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
-    """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
-    choice, then each structure's best plan from the best (feasible first, then Delta E in the
-    paper model) down, with arcs collapsed to the minimum length removed (such a plan belongs to
-    the structure with fewer arcs), distinct rows only.
+    """Starts of the Hill refinement by number of tension arcs, in the order to refine them.
+
+    The paper-model choice, then each structure's best plan from the best (feasible first, then
+    Delta E in the paper model) down, with arcs collapsed to the minimum length removed (such a
+    plan belongs to the structure with fewer arcs), distinct rows only.
     """
     starts = {}
     ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)

@@ -1,4 +1,6 @@
-"""Starting points for the local solvers: Eq. 29, a single-arc grid, quasi-random samples, insertions.
+"""Starting points for the local solvers.
+
+Eq. 29, a single-arc grid, quasi-random samples, insertions.
 
 Delta E has many local maxima in theta0 and the switching times, so the local
 solvers (``local``) run from several starts: for one tension arc the gravity-free
@@ -43,7 +45,9 @@ def gravity_free_start(problem: LoftingProblem) -> np.ndarray:
 
 
 def single_arc_grid(problem: LoftingProblem) -> tuple:
-    """Coarse single-arc grid: GRID_THETA theta0 values x 9 tension times log-spaced around Eq. 29's.
+    """Coarse single-arc grid.
+
+    GRID_THETA theta0 values x 9 tension times log-spaced around Eq. 29's.
 
     Returns the theta0 values (rad), the tension durations (fractions of T_f) and
     the grid as z vectors, shape (GRID_THETA * 9, 2), theta0-major.
@@ -91,9 +95,10 @@ def distinct_best(z, scores, count: int, separation: float = 0.05) -> np.ndarray
 
 
 def insertion_starts(z_fewer) -> np.ndarray:
-    """Plans with one more tension arc than z_fewer: a tension arc opened in each coast, a coast in each
-    tension arc, at INSERTION_POSITIONS and INSERTION_WIDTHS (the narrowest is z_fewer itself,
-    nearly).
+    """Plans with one more tension arc than z_fewer.
+
+    A tension arc opened in each coast, a coast in each tension arc, at INSERTION_POSITIONS and
+    INSERTION_WIDTHS (the narrowest is z_fewer itself, nearly).
     """
     z_fewer = np.asarray(z_fewer, dtype=float)
     bounds = np.r_[0.0, z_fewer[1:], 1.0]
