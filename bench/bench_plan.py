@@ -111,12 +111,14 @@ def main():
     )
     print(f"{'method':<34}{'median ms':>10}{'p95 ms':>10}{'mean nfev':>11}{'total s':>9}")
     print(
-        f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}{1e3 * np.percentile(t_plan, 95):>10.2f}"
+        f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}"
+        f"{1e3 * np.percentile(t_plan, 95):>10.2f}"
         f"{np.mean(nfev):>11.0f}{t_plan.sum():>9.3f}"
     )
     print(f"{'family() x 3 (21 plans)':<34}{'':>10}{'':>10}{'':>11}{fam_time:>9.3f}")
     print(
-        f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}{1e3 * np.percentile(t_nm, 95):>10.2f}"
+        f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}"
+        f"{1e3 * np.percentile(t_nm, 95):>10.2f}"
         f"{np.mean(nm_nfev):>11.0f}{t_nm.sum():>9.3f}"
     )
     print(

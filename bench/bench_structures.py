@@ -42,9 +42,10 @@ for tau, t_f, limit in json.loads(sys.argv[1]):
                             side=SideConditions(max_tether_length=limit)))
     e = s.evaluation
     r_min = getattr(e, "min_separation_after_exit", e.min_separation_under_tension)
-    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs, "nfev": s.nfev,
-                      "time": time.perf_counter() - t0, "tether": e.max_tether_length, "r_min": r_min,
-                      "per_n": {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}}),
+    per_n = {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}
+    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs,
+                      "nfev": s.nfev, "time": time.perf_counter() - t0,
+                      "tether": e.max_tether_length, "r_min": r_min, "per_n": per_n}),
           flush=True)
 """
 

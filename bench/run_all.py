@@ -676,7 +676,8 @@ def document(
         "call only; building the NLP ('build time') is excluded.",
         "- Starts: *cold* = the Eq. 29 guess (theta0 = 0, one switch at T_f - sqrt(2 v0 T_f / "
         "tau_max)), "
-        "simulated under Eq. 3 for the states; *warm* = our single-arc plan simulated under Eq. 3.",
+        "simulated under Eq. 3 for the states; *warm* = our single-arc plan simulated under "
+        "Eq. 3.",
         "- Variants: *r free* (the problem as posed) and *r <= ours* (path constraint r <= our "
         "plan's largest "
         "separation under Eq. 3, at every node and midpoint) so that plans needing the same "

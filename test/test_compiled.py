@@ -23,12 +23,15 @@ from tether_planner import compiled
 from tether_planner.optimizer import plan
 from tether_planner.problem import LoftingProblem
 out = []
-for kwargs in ({"t_final": 1800.0}, {"t_final": 5400.0, "tension_arcs": 2}, {"t_final": 1800.0, "model": "hill"}):
+keys = ("theta0_rad", "switch_times_s", "delta_e_j_kg", "max_reel_in_speed_m_s", "iterations",
+        "evaluations", "status")
+for kwargs in ({"t_final": 1800.0}, {"t_final": 5400.0, "tension_arcs": 2},
+               {"t_final": 1800.0, "model": "hill"}):
     sol = plan(LoftingProblem(v0=10.0, tau_max=2.0, **kwargs))
     d = sol.to_json_dict()
-    out.append({k: d[k] for k in ("theta0_rad", "switch_times_s", "delta_e_j_kg", "max_reel_in_speed_m_s",
-                                  "iterations", "evaluations", "status")})
-print(json.dumps({"source": compiled.kernel_source(), "numba": "numba" in sys.modules, "plans": out}))
+    out.append({k: d[k] for k in keys})
+numba = "numba" in sys.modules
+print(json.dumps({"source": compiled.kernel_source(), "numba": numba, "plans": out}))
 """
 
 

@@ -73,7 +73,8 @@ FLIPPER = textwrap.dedent("""
     stop_file, pairs = sys.argv[1], json.loads(sys.argv[2])
     rclpy.init()
     node = rclpy.create_node("load_flipper")
-    client = node.create_client(SetParametersAtomically, "/tether_planner/set_parameters_atomically")
+    client = node.create_client(
+        SetParametersAtomically, "/tether_planner/set_parameters_atomically")
     if not client.wait_for_service(timeout_sec=30.0):
         sys.exit(3)
     deadline = time.monotonic() + 120.0
@@ -89,7 +90,8 @@ FLIPPER = textwrap.dedent("""
         print(json.dumps({"flip": flips, "ok": bool(result and result.result.successful),
                           "reason": result.result.reason if result else "no answer"}), flush=True)
         flips += 1
-        time.sleep(0.05)  # pace the flips so they interleave with the calls instead of flooding the node
+        # Pace the flips so they interleave with the calls instead of flooding the node.
+        time.sleep(0.05)
     node.destroy_node()
     rclpy.shutdown()
 """)

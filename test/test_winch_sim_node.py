@@ -97,7 +97,8 @@ class Harness:
         self.joint_states = LatchedCollector(
             probe, JointState, "/winch_sim/joint_states", JOINT_STATE_QOS
         )
-        self.joint_states.wait_for_publishers()  # VOLATILE: the flight's first samples must not go unheard
+        # VOLATILE: the flight's first samples must not go unheard.
+        self.joint_states.wait_for_publishers()
 
     def publish(self, solution, profile_msg, plan_id):
         self.report_pub.publish(report_msg(solution, plan_id))

@@ -277,7 +277,10 @@ def register_optimize(subparsers) -> None:
 
 
 def run_optimize(args) -> int:
-    """Handle ``optimize``: 0 for a feasible plan (OK or FEASIBLE), 1 if infeasible or not converged, 2 if refused."""
+    """Handle ``optimize``: 0 for a feasible plan (OK or FEASIBLE), 1 if not, 2 if refused.
+
+    Not feasible: infeasible or not converged.
+    """
     try:
         problem = problem_from_mapping(vars(args))
     except InvalidProblem as exc:  # a rule across arguments (argparse checked each one alone)
@@ -500,7 +503,7 @@ def register_sweep(subparsers) -> None:
 
 
 def run_sweep_command(args) -> int:
-    """Handler of ``sweep``: bad SPEC or unusable DIR exit 2 with one line naming the field or the reason."""
+    """Handle ``sweep``; a bad SPEC or DIR exits 2 with one line naming the field or reason."""
     from pathlib import Path
 
     from .sweep import DaskEngine, SerialEngine, SpecError, StoreError, load_spec, run_sweep

@@ -41,10 +41,12 @@ import threading
 import numpy as np
 
 OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
-"""numba options of every kernel: cached on disk, GIL released, IEEE division (x/0 = inf, not an exception)."""
+"""numba options of every kernel: cached on disk, GIL released, IEEE division (x/0 = inf)."""
 KERNELS_ENV = "TETHER_PLANNER_KERNELS"
-"""Environment variable: ``auto`` (default: ahead-of-time when up to date, else JIT), ``aot`` (fail if the
-ahead-of-time build is not usable) or ``jit`` (never use it)."""
+"""Environment variable choosing the kernels.
+
+``auto`` (default: ahead-of-time when up to date, else JIT), ``aot`` (fail if the ahead-of-time
+build is not usable) or ``jit`` (never use it)."""
 AOT_MODULE = "_aot_kernels"
 """Name of the ahead-of-time extension module inside this package."""
 PACKAGE_DIR = os.path.dirname(os.path.abspath(__file__))
@@ -53,12 +55,12 @@ _PACKAGE = __name__.rpartition(".")[0]
 
 
 def module_path(module: str) -> str:
-    """Source file of a module of this package (``tether_planner.free_arc`` -> ``.../free_arc.py``)."""
+    """Source file of a module of this package (``tether_planner.free_arc``: ``free_arc.py``)."""
     return os.path.join(PACKAGE_DIR, *module.split(".")[1:]) + ".py"
 
 
 def source_digest(modules) -> str:
-    """SHA-256 over the sources of ``modules`` (names in this package), numpy's version and the interpreter's.
+    """SHA-256 over the sources of ``modules`` (of this package), numpy's and Python's versions.
 
     Raises OSError when a module's file is gone.
     """
@@ -139,7 +141,7 @@ class _LazyKernel:
 
 
 def switch_to_jit() -> dict:
-    """Replace every kernel by its numba dispatcher, in the globals of every loaded module of this package.
+    """Replace every kernel by its numba dispatcher in the globals of the package's modules.
 
     Needed because a JIT-compiled kernel resolves the kernels it calls from its module's globals,
     and numba can only call a dispatcher there. Objects handed out before (extension functions,

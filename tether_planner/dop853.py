@@ -1,4 +1,4 @@
-"""Dormand-Prince 8(5,3), compiled once and shared by every system the planner integrates numerically.
+"""Dormand-Prince 8(5,3), compiled once, shared by every system the planner integrates numerically.
 
 One implementation of the method, the step-size control and the dense output of
 scipy's ``solve_ivp(method='DOP853')`` (Hairer, Norsett and Wanner, Solving ODEs I,
@@ -114,7 +114,7 @@ def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage,
 
 @generic
 def _error_norm(y, y_new, k, h_abs, rtol, atol, n_err, e3, e5):
-    """Scipy's DOP853 error norm of a step over the first n_err components (dimensionless; < 1 accepts)."""
+    """Scipy's DOP853 error norm of a step over the first n_err components (< 1 accepts)."""
     err5, err3 = 0.0, 0.0
     for i in range(n_err):
         sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
@@ -253,7 +253,10 @@ def dense_coefficients(rhs, params, h, y_old, y_new, k, tableau, n, out):
 
 @generic
 def dense_value(coefficients, y_old, x, out):
-    """Interpolated state at the fraction x in [0, 1] of the step (scipy's ``Dop853DenseOutput``), into ``out``."""
+    """Interpolated state at the fraction x in [0, 1] of the step, into ``out``.
+
+    As scipy's ``Dop853DenseOutput``.
+    """
     for i in range(out.size):
         acc = 0.0
         for p in range(INTERPOLATOR_POWER - 1, -1, -1):

@@ -36,7 +36,7 @@ from .trajectory import sample_states
 
 PAPER_V0 = 10.0
 PAPER_SIDE = SideConditions(keep_out_radius=0.0)
-"""The paper's problem has no keep-out sphere: its short-T_f optima pass within 100 m of the orbiter."""
+"""The paper's problem has no keep-out sphere: its short-T_f optima pass within 100 m of it."""
 """Ejection speed of all the paper's results (m/s)."""
 PAPER_TAUS = (2.0, 5.0, 10.0)
 """Tether accelerations of Figs. 5 and 6 (m/s^2); Figs. 3 and 4 use the first."""

@@ -142,8 +142,10 @@ brief, is one sign change of g from - to +, which the samples see."""
 _MIN_EXTREME_SAMPLES = 5
 """Fewest samples of one free arc: a short arc has at most one extremum between two samples."""
 _MAX_ORBITS = 1000.0
-"""Orbits of one free arc beyond which the sampling stops growing (a plan lasts at most 144 orbits of
-the shortest reference orbit; longer arcs only come from an optimizer's wild trial point)."""
+"""Orbits of one free arc beyond which the sampling stops growing.
+
+A plan lasts at most 144 orbits of the shortest reference orbit; longer arcs only come from an
+optimizer's wild trial point."""
 
 
 @jit
@@ -190,7 +192,7 @@ def _bracketed_extremum(x, a, b, omega, y):
 
 @jit
 def free_arc_extremes_step(x, dt, omega, from_ejection, out):
-    """Largest r and smallest r of one free arc from state x (4,) over dt (s) into ``out`` (2,) (m).
+    """Largest and smallest r (m) of one free arc from state x (4,) over dt (s), into ``out`` (2,).
 
     Samples of g = d(r^2/2)/dt bracket every interior extremum (a sign change of g between
     two samples), refined by :func:`_bracketed_extremum`; the end points count too, the

@@ -56,11 +56,13 @@ from .trajectory import arc_durations, cable_rate, ejection_state, separation
 
 RTOL = 1e-13
 ATOL = 1e-10
-"""DOP853 tolerances on tension arcs: relative, and absolute in m and m/s. With them Delta E agrees with
-``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative (``test/test_hill_arc.py``)."""
+"""DOP853 tolerances on tension arcs: relative, and absolute in m and m/s.
+
+With them Delta E agrees with ``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative
+(``test/test_hill_arc.py``)."""
 _STATE = 4
 _AUGMENTED = _STATE + 4 * _STATE + _STATE
-"""State, then the transition matrix column by column (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
+"""State, then the transition matrix by columns (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
 _TAU_COLUMN = _STATE + 4 * _STATE
 _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
@@ -70,7 +72,9 @@ _ROOT_MAX_ITERATIONS = 100
 _ROOT_TOLERANCE = 1e-14
 """Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
 MAX_STEPS = 20_000
-"""Accepted DOP853 steps allowed per tension arc. A tension arc takes 30-40 steps on the paper's optima and
+"""Accepted DOP853 steps allowed per tension arc.
+
+A tension arc takes 30-40 steps on the paper's optima and
 about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the
 tension pulls the payload back through r = 0 again and again, where its direction flips) takes
 steps without end.
@@ -153,7 +157,8 @@ def _record(kind, t, x, ext):
 
 @jit
 def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
-    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois method);
+    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois).
+
     ``point`` is left holding the interpolated state there.
     """
     lo, hi, side, x = 0.0, 1.0, 0, 0.5
@@ -182,7 +187,7 @@ def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
 
 @jit
 def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
-    """DOP853 monitor: the extremes inside one accepted step, into work[0] (nothing when it is empty)."""
+    """DOP853 monitor: the extremes inside one accepted step, into work[0] (if it is not empty)."""
     ext, coefficients, point = work
     if ext.size == 0:
         return
@@ -241,7 +246,10 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
 
 @jit
 def _workspace(with_extremes):
-    """(extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)) for _tension_arc."""
+    """Scratch of _tension_arc.
+
+    (extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)).
+    """
     ext = np.array([0.0, np.inf, -np.inf, 0.0, 0.0]) if with_extremes else np.empty(0)
     return ext, np.empty((dop853.INTERPOLATOR_POWER, _STATE)), np.empty(_STATE)
 
@@ -340,7 +348,7 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
 
 @jit
 def _sampled_arc(x, t_start, t_end, times, params, tableau):
-    """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted sample times (m,) inside it.
+    """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted samples (m,).
 
     Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end
     from each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the
@@ -400,7 +408,7 @@ class TensionArcSensitivity:
 
 @dataclass(frozen=True)
 class ReleaseSensitivity:
-    """Release states of Hill-model plans and their Jacobian (batch of n plans with k switching times).
+    """Release states of Hill-model plans and their Jacobian (n plans, k switching times each).
 
     Attributes
     ----------
@@ -453,16 +461,19 @@ def propagate_hill_tension(state, dt, tau: float, omega: float):
 
 
 def hill_tension_transition(state, dt, tau: float, omega: float) -> TensionArcSensitivity:
-    """End states, transition matrices and tau derivatives of Hill-model tension arcs (arguments as
-    :func:`propagate_hill_tension`), from one integration of Eq. 3 with its variational equations.
+    """End states, transition matrices and tau derivatives of Hill-model tension arcs.
+
+    Arguments as :func:`propagate_hill_tension`; one integration of Eq. 3 with its variational
+    equations.
     """
     ends, phi, d_tau, _, _ = _batch_arcs(state, dt, tau, omega, True, False)
     return TensionArcSensitivity(ends, phi, d_tau)
 
 
 def hill_tension_arc_extremes(state, dt, tau: float, omega: float) -> dict:
-    """Extremes of r and of the reel-in speed -r_dot over Hill-model tension arcs (arguments as
-    :func:`propagate_hill_tension`).
+    """Extremes of r and of the reel-in speed -r_dot over Hill-model tension arcs.
+
+    Arguments as :func:`propagate_hill_tension`.
 
     Returns
     -------
@@ -503,9 +514,11 @@ def _run_plans(
 def hill_arc_start_states(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ):
-    """States at the start of every arc and at release of plans flown in the Hill model (arguments as
-    :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the
-    paper's model; NaN from the failing arc on for a plan through the orbiter.
+    """States at the start of every arc and at release of plans flown in the Hill model.
+
+    Arguments as :func:`hill_release_states`; shape (k + 2, n, 4), as
+    ``trajectory.arc_start_states`` for the paper's model; NaN from the failing arc on for a plan
+    through the orbiter.
     """
     return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
 
@@ -513,7 +526,7 @@ def hill_arc_start_states(
 def hill_tension_sample_maps(
     state, t_start: float, t_end: float, times, tau: float, omega: float
 ) -> tuple:
-    """States and transition matrices to the arc end at sample times inside one Hill-model tension arc.
+    """States and transition matrices to the arc end at samples inside one Hill-model tension arc.
 
     Parameters
     ----------
@@ -582,8 +595,10 @@ def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: fl
 def hill_release_sensitivity(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ) -> ReleaseSensitivity:
-    """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau), one integration
-    per tension arc (arguments as :func:`hill_release_states`); NaN for a plan through the orbiter.
+    """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau).
+
+    One integration per tension arc (arguments as :func:`hill_release_states`); NaN for a plan
+    through the orbiter.
     """
     states, _, jac, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
     return ReleaseSensitivity(

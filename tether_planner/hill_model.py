@@ -33,7 +33,7 @@ def hill_rhs(state, tau: float, omega: float):
 
 
 def arc_rhs(model: str, tension: bool, tau: float, omega: float):
-    """Right-hand side f(t, x) of one arc under 'hill' (Eq. 3) or 'paper' (Eq. 7 / rotating Eq. 11)."""
+    """Right-hand side f(t, x) of one arc: 'hill' (Eq. 3) or 'paper' (Eq. 7 / rotating Eq. 11)."""
     if model == "hill":
         level = tau if tension else 0.0
         return lambda t, x: hill_rhs(x, level, omega)

@@ -1,4 +1,4 @@
-"""Public entry points of the optimizer (``tether_planner.optimize``), under their historical name."""
+"""Public entry points of ``tether_planner.optimize`` under their historical module name."""
 
 from .optimize import family, near_pass_distance, plan
 

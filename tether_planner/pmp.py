@@ -87,7 +87,7 @@ from .tension_arc import propagate_tension
 from .trajectory import arc_schedule, arc_start_states
 
 FD_RELATIVE_STEP = 1e-5
-"""Central-difference step for Phi on paper-model tension arcs, relative to |position| (m) and |velocity| (m/s).
+"""Central-difference step for Phi on paper-model tension arcs, relative to |position|, |velocity|.
 
 A central difference errs by ~ C h^2 (truncation) plus ~ e/h (rounding), with
 e ~ 3e-14 the relative noise of the analytic propagation (elliptic integrals and
@@ -98,13 +98,13 @@ keeps it at most ~5e-9 relative to the largest costate component on all those
 plans (2e-5 gives 2.4e-8 on the long one, 5e-6 turns noisy), inside the 1e-8 wanted.
 """
 FD_MIN_SCALE = (1.0, 1.0)
-"""Smallest position (m) and velocity (m/s) magnitudes the relative step is taken of (for states near rest)."""
+"""Smallest position (m) and velocity (m/s) the relative step is taken of (states near rest)."""
 CERTIFICATE_SAMPLES = 400
 """Midpoint samples of the horizon on which the sign of D is checked."""
 SWITCH_WINDOW = 0.01
-"""Total width, as a fraction of T_f, of the window around each switch left out of the sign check."""
+"""Total width, as a fraction of T_f, of the window around a switch left out of the sign check."""
 THETA0_TOLERANCE = 1e-4
-"""Largest |theta0_transversality_residual| (dimensionless, sine of an angle) a certified plan may have."""
+"""Largest |theta0_transversality_residual| (sine of an angle) a certified plan may have."""
 SWITCH_OFFSET_TOLERANCE = 2e-3
 """Largest |zero crossing of D - switching time| of a certified plan, as a fraction of T_f."""
 ACTIVE_TOLERANCE = 1e-6
@@ -175,7 +175,7 @@ def switching_quantity(states, costates, tau: float, omega: float, model: str = 
 
 
 def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
-    """Sample states and transition matrices of all paper-model tension arcs, in two vectorised calls.
+    """Sample states and transition matrices of all paper-model tension arcs, in two calls.
 
     Returns
     -------
@@ -342,7 +342,7 @@ def _zero_crossings(t, d) -> np.ndarray:
 
 
 def _near_switch(times, switch_times, t_final: float):
-    """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around the switches."""
+    """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around switches."""
     if switch_times.size == 0:
         return np.zeros(times.size, dtype=bool)
     return np.any(

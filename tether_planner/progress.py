@@ -45,7 +45,8 @@ class Progress:
 
     def _line(self, fraction: float, detail: str) -> str:
         filled = round(fraction * self.width)
-        return f"[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%  {detail}".rstrip()
+        bar = "#" * filled + "." * (self.width - filled)
+        return f"[{bar}] {100 * fraction:5.1f}%  {detail}".rstrip()
 
     def update(self, done: float, detail: str = "") -> None:
         """Progress is ``done`` of ``total``.
@@ -68,7 +69,9 @@ class Progress:
         self.stream.flush()
 
     def close(self, done: float | None = None, detail: str | None = None) -> None:
-        """Show the final state (``done``, default ``total``; ``detail``, default the last one) and end the line.
+        """Show the final state and end the line.
+
+        ``done`` defaults to ``total``, ``detail`` to the last one.
 
         Later updates print nothing.
         """

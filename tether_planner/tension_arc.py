@@ -90,8 +90,9 @@ class ShuttleElements:
 
 @jit
 def _cubic_roots(p, q):
-    """Roots alpha >= beta >= 0 >= delta (m) of -2 tau r^3 + 2 epsilon r^2 - h^2 from
-    p = epsilon/tau (m) and q = h^2/(2 tau) (m^3).
+    """Roots alpha >= beta >= 0 >= delta (m) of -2 tau r^3 + 2 epsilon r^2 - h^2.
+
+    From p = epsilon/tau (m) and q = h^2/(2 tau) (m^3).
 
     The largest root comes from the trigonometric formula; beta and delta from
     the exact relations beta + delta = epsilon/tau - alpha and
@@ -110,7 +111,7 @@ def _cubic_roots(p, q):
 
 @jit
 def _elements(r, rdot, h, tau, out):
-    """Elements of Eq. 12-19 and K(m) of one arc from r (m), r_dot (m/s), h (m^2/s) into ``out``."""
+    """Elements of Eq. 12-19 and K(m) of an arc from r (m), r_dot (m/s), h (m^2/s) into out."""
     epsilon = 0.5 * (rdot**2 + (h / r) ** 2) + tau * r if r > 0.0 else 0.5 * rdot**2
     alpha, beta, delta = _cubic_roots(epsilon / tau, h * h / (2.0 * tau))
     span = alpha - delta
@@ -419,7 +420,7 @@ ELEMENT_SCRATCH = _N_ELEMENTS
 
 @jit
 def _tension_arcs(states, dts, tau, omega, with_extremes):
-    """End states (n, 4) and, if asked, extremes (n, 5) of full-tension arcs from rotating-frame states."""
+    """End states (n, 4) and, if asked, extremes (n, 5) of full-tension arcs from frame states."""
     n = states.shape[0]
     ends = np.empty((n, 4))
     extremes = np.zeros((n, 5) if with_extremes else (n, 0))
@@ -507,7 +508,7 @@ def angle_since_perishuttle(phi, el: ShuttleElements):
 
 
 def phase_of_state(radius, radial_speed, el: ShuttleElements):
-    """Auxiliary angle phi in [0, pi) (rad) of a state r (m), r_dot (m/s) on the arc, inverse of Eq. 15."""
+    """Auxiliary angle phi in [0, pi) (rad) of r (m), r_dot (m/s) on the arc: Eq. 15 inverted."""
     return _per_arc(_PHASE, radius, el, radial_speed)
 
 

@@ -131,7 +131,7 @@ def validate_profile(profile: WinchProfile, params: WinchParameters = None) -> W
 
 
 def check_profile_size(points: int) -> None:
-    """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it whole)."""
+    """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it)."""
     if points > MAX_FOLLOWED_POINTS:
         raise ProfileRejected(
             f"the profile has {points} points, more than the {MAX_FOLLOWED_POINTS} this winch "
@@ -152,7 +152,7 @@ def _check_within(
 
 
 def _check_velocities(profile: WinchProfile) -> None:
-    """Finite-difference check of the velocities against the positions (see :data:`FD_ACCEL_FACTOR`)."""
+    """Finite-difference check of the velocities against the positions; :data:`FD_ACCEL_FACTOR`."""
     t, p, v, a = profile.times, profile.tether_length, profile.cable_rate, profile.cable_accel
     h = np.diff(t)
     implied = np.diff(p) / h
@@ -624,7 +624,7 @@ class TrackingStats:
         self._summary = TrackingSummary()
 
     def add(self, chunk, profile: WinchProfile) -> None:
-        """Add a chunk's samples strictly before the profile's end (the release instant is excluded)."""
+        """Add a chunk's samples strictly before the profile's end (not the release instant)."""
         sel = chunk.times < profile.duration
         if not np.any(sel):
             return

@@ -62,12 +62,13 @@ LINEAR_MODEL_TOLERANCE = 0.05
 """Largest relative Delta E error (two-body vs Eq. 25) of a plan flagged as valid."""
 RTOL = 1e-13
 ATOL = 1e-10
-"""DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m, so ATOL
-bounds the velocities' error, RTOL the positions')."""
+"""DOP853 tolerances: relative; absolute in m and m/s.
+
+On Earth-centred coordinates of ~7e6 m ATOL bounds the velocities' error, RTOL the positions'."""
 _MAX_STEPS = dop853.MAX_STEPS
 """DOP853 step limit on one tension arc."""
 KEPLER_MAX_ITERATIONS = 50
-"""Newton iterations allowed for the universal anomaly (from Vallado's guess it converges in < 10)."""
+"""Newton iterations allowed for the universal anomaly (from Vallado's guess it takes < 10)."""
 
 
 @jit
@@ -194,9 +195,10 @@ def _accelerations(y, params, out):
 
 @jit
 def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
-    """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s), by the shared DOP853
-    (error norm over all 8 components, as ``solve_ivp``); returns (y, status, t reached) of
-    ``dop853.integrate``.
+    """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s).
+
+    By the shared DOP853 (error norm over all 8 components, as ``solve_ivp``); returns (y, status,
+    t reached) of ``dop853.integrate``.
     """
     return dop853.integrate(
         _accelerations,
@@ -215,7 +217,7 @@ def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
 
 
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
-    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start.
+    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from its start y.
 
     Raises NumericalFailure when the step size collapses (a singular or non-finite right-hand side)
     or the arc needs more than _MAX_STEPS steps.

@@ -104,7 +104,7 @@ def warm_up() -> float:
 
 
 BUILD_FLAG = "--build-aot"
-"""Argument of the child process that compiles the JIT kernels and builds the extension from them."""
+"""Argument of the child process that compiles the JIT kernels and builds the extension."""
 
 
 def main(argv=None) -> int:

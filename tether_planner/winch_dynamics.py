@@ -56,7 +56,7 @@ from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_vel
 from .problem import check_range
 
 FOLLOW_SLACK = 0.01
-"""Slack (m) the free-arc follow loop keeps in the tether, so it stays clear of taut-slack chatter."""
+"""Slack (m) the free-arc follow loop keeps in the tether, clear of taut-slack chatter."""
 
 SPEED_LIMIT_BAND = 0.01
 """Fraction of the speed limit over which the driving torque fades to zero (dimensionless)."""

@@ -77,7 +77,7 @@ def config_file(name: str):
 
 
 def ros_args(params_files, overrides: dict) -> list:
-    """``--ros-args`` with each existing file of ``params_files`` (None = absent) and ``-p`` overrides."""
+    """``--ros-args`` with each file of ``params_files`` (None = absent) and ``-p`` overrides."""
     args = ["--ros-args", *params_file_args(params_files)]
     for name, value in overrides.items():
         args += ["-p", f"{name}:={value}"]
@@ -264,7 +264,7 @@ class DemoResult:
 
 
 class DemoSession:
-    """A Context, one node with the demo's subscriptions and client, an executor in a daemon thread."""
+    """A Context, a node with the demo's subscriptions and client, its executor in a thread."""
 
     def __init__(self, domain_id: int):
         self.context = Context()
@@ -498,9 +498,10 @@ SUMMARY_ROWS = (
 
 
 def summary_table(plan: dict, columns, tracking: dict) -> str:
-    """The demo's summary: planned, the comparison ``columns`` ((title, PlanEvaluation), from
-    :func:`comparison_columns`), achieved (winch sim), then the achieved-vs-planned Delta E and
-    tracking.
+    """The demo's summary table, then the achieved-vs-planned Delta E and tracking.
+
+    Columns: planned, the comparison ``columns`` ((title, PlanEvaluation), from
+    :func:`comparison_columns`), achieved (winch sim).
     """
     head = (
         "quantity",

@@ -23,11 +23,11 @@ from .decision import split
 
 
 class BudgetSpent(Exception):
-    """Raised by a PlanModel evaluation once its ``spent`` callable says the time budget is used up."""
+    """Raised by a PlanModel evaluation once its ``spent`` callable says the budget is used up."""
 
 
 class PlanModel:
-    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of decision vectors z.
+    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of vectors z.
 
     ``spent`` (optional, settable) is polled before every batch: once it returns True each
     evaluation raises BudgetSpent, so a solver of any depth stops within one batch.
@@ -89,7 +89,7 @@ class PlanModel:
         return self.problem.model == "hill"
 
     def energy_gradient(self, z):
-        """Delta E (J/kg, Eq. 25) and its gradient with respect to z of every row of z (Hill model only).
+        """Delta E (J/kg, Eq. 25) and its gradient in z of every row of z (Hill model only).
 
         d Delta E / d z = (d Delta E / d x(T_f)) (d x(T_f) / d z): the first factor is
         ``orbit.delta_e_gradient``, the second the release Jacobian of
@@ -200,7 +200,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
 
 
 def violations(conditions, values) -> dict:
-    """Violation (>= 0, in units of the scale) of each side condition by name, the worst over its arcs.
+    """Violation (>= 0, in units of the scale) of each side condition, the worst over its arcs.
 
     ``values`` holds c / scale of each condition at one plan.
     """
@@ -211,7 +211,7 @@ def violations(conditions, values) -> dict:
 
 
 def needs_extremes(conditions) -> bool:
-    """True when any of the conditions needs the arcs' extremes (``PlanModel.metrics(need_all=True)``)."""
+    """True when a condition needs the arcs' extremes (``PlanModel.metrics(need_all=True)``)."""
     return any(c.needs_extremes for c in conditions)
 
 

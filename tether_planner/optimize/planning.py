@@ -254,12 +254,14 @@ def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str)
 
 
 STRUCTURE_TIE = 1e-6
-"""Relative Delta E within which a structure with fewer tension arcs is preferred (an N-arc plan with
-an arc shrunk to nothing is the (N-1)-arc plan, and the simpler plan is the one to fly)."""
+"""Relative Delta E within which a structure with fewer tension arcs is preferred.
+
+An N-arc plan with an arc shrunk to nothing is the (N-1)-arc plan, and the simpler plan is the
+one to fly."""
 
 
 def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutcome:
-    """The outcome with the fewest tension arcs among those as good as the best (feasible first)."""
+    """The outcome with the fewest tension arcs among those as good as the best, feasible first."""
     best = best_of(problem, [o.result for o in outcomes])
     floor = problem.sign * best.value - STRUCTURE_TIE * (abs(best.value) + 1.0)
     return next(
@@ -280,8 +282,10 @@ def _flyable(result: LocalResult) -> bool:
 
 
 def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
-    """The best flyable plan over the structures (fewest arcs among equals, a converged one among
-    near-equals), whatever its optimality evidence says: that is reported, not ranked.
+    """The best flyable plan over the structures, whatever its optimality evidence says.
+
+    Fewest arcs among equals, a converged one among near-equals; the evidence is reported, not
+    ranked.
     """
     return _fewest_arcs_among_best(
         problem, [o for o in outcomes if _flyable(o.result)] or outcomes
@@ -313,10 +317,12 @@ def _without_collapsed_arcs(
 
 
 HILL_NOT_DONE = "Hill refinement not done"
-"""Start of the message of a Hill-model plan that is the paper-model plan flown in the Hill model."""
+"""Start of the message of a Hill-model plan that is the paper-model plan flown in Hill."""
 HILL_SEARCH_SHARE = 0.6
-"""Share of the time budget the paper-model structure search may use when the plan is for the Hill model:
-the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
+"""Share of the time budget of the paper-model structure search in a Hill-model plan.
+
+The rest is the Hill refinement's (which always gets to start with at least the paper-model
+choice)."""
 
 
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
@@ -339,7 +345,9 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
 def _hill_refinement(
     problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes, budget: Budget
 ) -> tuple:
-    """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
+    """The best plan under the full Hill model (Eq. 3), refined from the paper-model plans.
+
+    Within the time budget.
 
     The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures
     and basins need not be the Hill model's: every structure the search solved is refined under Eq.
