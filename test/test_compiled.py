@@ -58,8 +58,8 @@ def aot_available():
 def test_aot_and_jit_plans_agree(aot_available):
     aot = run_python(PLAN_SCRIPT, "aot")
     jit = run_python(PLAN_SCRIPT, "jit")
-    # Every kernel these plans call is exported (warm_up calls each entry point), so none switched
-    # to JIT.
+    # Every kernel these plans call is exported (warm_up calls each entry
+    # point), so none switched to JIT.
     assert (aot["source"], aot["numba"]) == ("aot", False)
     assert (jit["source"], jit["numba"]) == ("jit", True)
     for a, j in zip(aot["plans"], jit["plans"], strict=True):
@@ -75,9 +75,9 @@ def test_aot_and_jit_plans_agree(aot_available):
 
 def test_unexported_kernel_switches_to_jit(aot_available):
     # A kernel the extension does not export (here one defined after the build, outside the
-    # package; not cached: a -c script has no file) switches every kernel to JIT at its first call,
-    # and plans still work: the package's globals now hold dispatchers, which the JIT-compiled
-    # kernels need.
+    # package; not cached: a -c script has no file) switches every kernel to JIT at its
+    # first call, and plans still work: the package's globals now hold dispatchers, which
+    # the JIT-compiled kernels need.
     script = """
 import json
 from tether_planner import compiled
@@ -129,8 +129,8 @@ def test_bad_kernel_mode_is_refused():
 
 
 def test_nodes_use_the_gil_releasing_jit_kernels(aot_available):
-    # A plan runs beside signal handling and setpoint timers: the node's kernels must be numba's
-    # (nogil).
+    # A plan runs beside signal handling and setpoint timers: the node's
+    # kernels must be numba's (nogil).
     script = (
         "import json, tether_planner.nodes.planner_node\n"
         "from tether_planner import compiled\n"

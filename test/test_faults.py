@@ -162,8 +162,8 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
         with console_process(*PLANNER, args=PLANNER_ARGS):
             with console_process(*WINCH, args=restart_args) as winch:
                 if planned_ejection:
-                    # A planned ejection (s since the epoch) just ahead, so the profile arrives
-                    # before it.
+                    # A planned ejection (s since the epoch) just ahead, so
+                    # the profile arrives before it.
                     soon = SetParameters.Request(
                         parameters=[
                             Parameter(
@@ -189,11 +189,11 @@ def test_winch_restarted_mid_profile_does_not_report_a_release_it_did_not_execut
                 winch.wait(10.0)
             seen_before_restart = len(tracking.messages)
             with console_process(*WINCH, args=restart_args):
-                # The restarted winch picks up the latched profile and report of the plan in
-                # flight...
+                # The restarted winch picks up the latched profile and
+                # report of the plan in flight...
                 tracking.wait(count=seen_before_restart + 1, timeout=WAIT)
-                # Either it ends that flight somehow, or it refuses the profile (also "not
-                # executed").
+                # Either it ends that flight somehow, or it refuses the
+                # profile (also "not executed").
                 end = tracking_of(
                     tracking,
                     lambda v: (

@@ -133,8 +133,8 @@ def is_valid(option: str, text: str) -> bool:
     if option == "--switch-times":
         return math.isfinite(value) and 0.0 < value <= float(VALID["--t-final"])
     low, high = NUMBERS[option][1]
-    # (evaluate with T_f < 300 s makes the valid switch time 300 s the bad argument: skipped as
-    # "valid")
+    # (evaluate with T_f < 300 s makes the valid switch time 300 s the
+    # bad argument: skipped as "valid")
     return math.isfinite(value) and low <= value <= high
 
 

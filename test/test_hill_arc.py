@@ -99,8 +99,8 @@ def test_near_radial_arcs_match_solve_ivp(miss):
     turns round within a fraction of a second.
     """
     v, r0, tau = 100.0, 2.0e4, 2.0
-    # Rotating-frame state with inertial velocity (-v, miss v/r0): along-track rate minus Omega
-    # rho.
+    # Rotating-frame state with inertial velocity (-v, miss v/r0):
+    # along-track rate minus Omega rho.
     x0 = np.array([r0, 0.0, -v, miss * v / r0 - OMEGA * r0])
     dt = 2.0 * r0 / v
     end = hill_arc.propagate_hill_tension(x0[None], [dt], tau, OMEGA)[0]
@@ -138,8 +138,8 @@ def test_transition_matrix_and_tau_derivative_match_central_differences():
     states, dts, taus = random_arcs(5, 4, 1e5, 100.0, (200.0, 3000.0))
     for x0, dt, tau in zip(states, dts, taus, strict=True):
         sens = hill_arc.hill_tension_transition(x0[None], [dt], tau, OMEGA)
-        # Steps ~1e-5 of the state's scale: the integration's own noise (~1e-13 relative) stays far
-        # below.
+        # Steps ~1e-5 of the state's scale: the integration's own noise
+        # (~1e-13 relative) stays far below.
         steps = 1e-5 * state_scale(x0)
         fd = np.empty((4, 5))
         for c in range(4):
@@ -155,8 +155,8 @@ def test_transition_matrix_and_tau_derivative_match_central_differences():
             - hill_arc.propagate_hill_tension(x0[None], [dt], tau - d, OMEGA)[0]
         ) / (2 * d)
         exact = np.column_stack([sens.transition[0], sens.tau_derivative[0]])
-        # Each column against its own size: the differences carry ~1e-7 relative truncation and
-        # rounding.
+        # Each column against its own size: the differences carry ~1e-7
+        # relative truncation and rounding.
         assert (np.abs(exact - fd) <= 1e-6 * np.abs(fd).max(axis=0)).all(), (exact, fd)
 
 

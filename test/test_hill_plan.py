@@ -71,8 +71,8 @@ def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
             corners = np.array([z + ei + ej, z + ei - ej, z - ei + ej, z - ei - ej])
             values = model.energy_gain(corners)
             ref[i, j] = (values[0] - values[1] - values[2] + values[3]) / (4.0 * h[i] * h[j])
-    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4 relative on the stiffest entry
-    # here.
+    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4
+    # relative on the stiffest entry here.
     np.testing.assert_allclose(hess[0], ref, rtol=0, atol=2e-3 * np.abs(ref).max())
     np.testing.assert_allclose(grad[0], model.energy_gradient(z[None])[1][0], rtol=1e-14)
     assert f[0] == model.energy_gain(z[None])[0]
@@ -104,8 +104,8 @@ def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill
         if flown.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS:
             compared += 1
             assert hill.evaluation.delta_e >= flown.delta_e * (1.0 - 1e-12), (tau, t_final)
-        # The plan's own numbers are the Hill model's: re-evaluating its controls in Hill gives
-        # them back.
+        # The plan's own numbers are the Hill model's: re-evaluating its
+        # controls in Hill gives them back.
         again = evaluate(hill.evaluation.plan, hill_problem)
         assert again.delta_e == pytest.approx(hill.evaluation.delta_e, rel=1e-12)
     assert compared >= 20

@@ -200,8 +200,8 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
     t_sw = t_f - t_under  # Eq. 29
     assert sol.status == "OK" and len(sol.evaluation.switch_times) == 1
     assert sol.evaluation.switch_times[0] == pytest.approx(t_sw, abs=(OMEGA * t_f) ** 2 * t_under)
-    # Released at the orbiter, Delta E is not smooth: the planner must not claim a Hessian
-    # verification.
+    # Released at the orbiter, Delta E is not smooth: the planner must
+    # not claim a Hessian verification.
     assert not sol.local_optimum and "passes" in sol.message
     assert abs(sol.evaluation.theta0) <= 2 * OMEGA * t_f
     # The payload is released as it comes back through the orbiter (r = 0 in Eq. 28).

@@ -96,8 +96,8 @@ def test_released_orbit_vs_cartesian_elements(state):
     got = released_orbit(np.array(state), ORBIT)
     energy, apo, peri, _ = cartesian_apsides(np.array(state), ORBIT)
     assert got.energy == pytest.approx(energy, rel=1e-12)
-    # Near-circular orbits make apo - peri ill-conditioned; compare against the semi-major axis
-    # scale.
+    # Near-circular orbits make apo - peri ill-conditioned; compare
+    # against the semi-major axis scale.
     a = 0.5 * (apo + peri)
     assert abs(got.apogee_radius - apo) <= 1e-9 * a
     assert abs(got.perigee_radius - peri) <= 1e-9 * a

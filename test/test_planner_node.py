@@ -192,8 +192,8 @@ def ros():
             ),
         )
         early = subscribe_all(client)
-        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it must not start before the
-        # match.
+        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it
+        # must not start before the match.
         setpoints.wait_for_publishers()
         ok, body = plan_via_service(client)
         session.planner, session.client, session.early, session.first = (
@@ -346,9 +346,9 @@ class TestInProcess:
         )
 
     def test_serialized_and_object_messages_publish_the_same_plan(self, ros):
-        # The node publishes profile and path serialized when its startup check passes (it does
-        # with this rmw); with the check failed it publishes message objects. A subscriber gets
-        # equal messages.
+        # The node publishes profile and path serialized when its startup check passes (it
+        # does with this rmw); with the check failed it publishes message objects. A
+        # subscriber gets equal messages.
         node = ros.planner
         assert serialized_messages_ok("tether_winch", "orbiter_lvlh")
         assert node._serialized

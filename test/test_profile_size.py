@@ -77,8 +77,8 @@ def test_profile_at_100_hz_is_decimated_to_the_cap_and_stays_small(high_rate_pla
     assert report["profile_decimated"] is True
     assert report["profile_points"] == n == len(path.poses)
     assert report["profile_rate_hz"] < HIGH_RATE
-    # "the largest rate that fits": the grid alone at that rate fills the cap up to the event
-    # instants.
+    # "the largest rate that fits": the grid alone at that rate fills
+    # the cap up to the event instants.
     assert report["profile_rate_hz"] * T_FINAL + 1 <= DOCUMENTED_CAP
     assert n >= DOCUMENTED_CAP - 2 * len(body["switch_times_s"]) - 4
     profile_bytes = len(serialize_message(profile))
@@ -104,8 +104,8 @@ def test_low_rate_profile_is_not_decimated():
     body, profile, _, report = plan_and_collect(1.0)
     assert report["profile_decimated"] is False
     assert report["profile_rate_hz"] == 1.0
-    # Grid 0, 1, ..., 7200 s plus the switches and the peak reel-in instant not already on the
-    # grid.
+    # Grid 0, 1, ..., 7200 s plus the switches and the peak reel-in
+    # instant not already on the grid.
     assert (
         int(T_FINAL) + 1
         <= len(profile.points)

@@ -179,8 +179,8 @@ def test_readme_commands(session):
         else:
             pytest.fail(f"README command not covered by this test: {shlex.join(cmd)}")
 
-    # The latched topics, echoed after the first plan, carry it; the setpoint stream is the same
-    # joint.
+    # The latched topics, echoed after the first plan, carry it; the
+    # setpoint stream is the same joint.
     first, last = plans[0], plans[-1]
     assert set(echoed) == {*LATCHED, "setpoint"}
     assert "- tether_winch" in echoed["winch_profile"]

@@ -25,8 +25,8 @@ CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
 
 
 def _problem(tau, t_f, limit, arcs="auto", **side):
-    # A budget far above the search's few seconds: the results must not depend on the machine's
-    # load.
+    # A budget far above the search's few seconds: the results must
+    # not depend on the machine's load.
     return LoftingProblem(
         v0=V0,
         tau_max=tau,

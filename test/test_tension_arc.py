@@ -357,8 +357,8 @@ def test_start_at_the_orbiter_moving(r0):
     tau = 2.0
     x0 = np.array([r0, 0.0, 3.0, 4.0])
     if r0 == 0.0:
-        # Radial from the origin: the bouncing line through the orbiter along the inertial
-        # velocity.
+        # Radial from the origin: the bouncing line through the
+        # orbiter along the inertial velocity.
         _, vel = inertial(x0, OMEGA)
         speed = float(np.hypot(*vel))
         t = 0.37 * 4.0 * speed / tau + 3.0 * 4.0 * speed / tau

@@ -153,8 +153,8 @@ def dense_extremes(theta0, switches, t_final, samples=40001):
         if arc.tension:
             j = int(np.argmin(r))
             if r[j] < r_min:
-                # A grid over-estimates a minimum of r by <= r_ddot step^2 / 8 with r_ddot <= v^2 /
-                # r.
+                # A grid over-estimates a minimum of r by <= r_ddot
+                # step^2 / 8 with r_ddot <= v^2 / r.
                 speed2 = (
                     np.max(y[max(j - 1, 0) : j + 2, 2:] ** 2 @ np.ones(2)) + (OMEGA * r[j]) ** 2
                 )

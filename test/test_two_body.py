@@ -248,8 +248,8 @@ TENSION_ARCS = {
         2.0,
         0.5,
     ),
-    # Falls through the orbiter, within 0.5 m of it after 27 s: the tether's pull turns round in
-    # ~0.1 s.
+    # Falls through the orbiter, within 0.5 m of it after 27 s: the
+    # tether's pull turns round in ~0.1 s.
     "passing within 0.5 m of the orbiter": (
         [R0 + 1.0e3, 3.0, -10.0, VC, R0, 0.0, 0.0, VC],
         300.0,

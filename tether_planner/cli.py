@@ -608,8 +608,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     for arg in argv:
-        # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [],
-        # unchecked.
+        # argparse (3.11) drops a "--" value: "--v0=--" would reach the
+        # handler as v0 = [], unchecked.
         if arg.startswith("--") and arg.endswith("=--"):
             print(
                 f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'",

@@ -371,8 +371,8 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
         if s < m:
             states[s] = y
         t0 = t1
-    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1] for s >= 1, maps[m]
-    # for s = 0.
+    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1]
+    # for s >= 1, maps[m] for s = 0.
     product, left = segments[m].copy(), np.empty((_STATE, _STATE))
     for s in range(m, -1, -1):
         if s < m:
@@ -619,9 +619,9 @@ def hill_plan_metrics(
     omega = orbit.omega
     states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
     _, durations = arc_durations(theta0, switch_times, t_final)
-    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
-    # without the ejection instant) and largest -r_dot (tension arcs only), from the one
-    # integration.
+    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the
+    # first arc's without the ejection instant) and largest -r_dot (tension arcs
+    # only), from the one integration.
     per_arc = np.full((states.shape[1], durations.shape[0], 3), np.nan)
     for i in range(durations.shape[0]):
         if i % 2 == 0:

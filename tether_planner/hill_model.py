@@ -55,8 +55,8 @@ def integrate_arc(
     dense: bool = False,
 ):
     """Integrate one arc with DOP853; returns scipy's OdeResult (``sol`` when dense)."""
-    # Imported here: scipy.integrate costs about 0.3 s to import, and paper-model plans never
-    # integrate.
+    # Imported here: scipy.integrate costs about 0.3 s to import, and
+    # paper-model plans never integrate.
     from scipy.integrate import solve_ivp
 
     return solve_ivp(

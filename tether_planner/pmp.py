@@ -205,8 +205,8 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     )
     counts = np.cumsum([0] + [np.count_nonzero(q) for q in sels])
     states = {i: first[counts[k] : counts[k + 1]] for k, i in enumerate(arcs_in)}
-    # Second call: from every sample and every arc start, the point itself and its 8 perturbations
-    # to t_end.
+    # Second call: from every sample and every arc start, the point itself
+    # and its 8 perturbations to t_end.
     base = np.concatenate([np.vstack([states[i], starts[i]]) for i in arcs_in])
     to_end = np.concatenate(
         [

@@ -358,8 +358,8 @@ def _extremes(x0, end, dt, el, tau, r0, rdot0, t0, radial, out):
         to_apo = min(
             _first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce)
         )
-        # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next
-        # arrival.
+        # A radial arc starting at the orbiter leaves it outbound: its
+        # reel-in peak is the next arrival.
         to_peak = to_peri if to_peri > 0.0 else 0.5 * bounce
         r_star, v_star, apo, peri = 0.0, v_c, el[_EPSILON] / tau, 0.0
     else:

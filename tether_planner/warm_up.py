@@ -124,9 +124,9 @@ def main(argv=None) -> int:
         print(
             f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)"
         )
-    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches
-    # to JIT, or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below
-    # refills them.
+    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process
+    # that switches to JIT, or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do.
+    # Otherwise the child below refills them.
     if compiled.kernel_source() == "aot" and not dropped:
         return 0
     if os.environ.get(compiled.KERNELS_ENV) == "jit":

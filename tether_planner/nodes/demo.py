@@ -268,8 +268,8 @@ class DemoSession:
 
     def __init__(self, domain_id: int):
         self.context = Context()
-        # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt so the demo stops its
-        # children.
+        # No rclpy signal handlers: Ctrl-C must raise KeyboardInterrupt
+        # so the demo stops its children.
         rclpy.init(
             context=self.context,
             domain_id=domain_id,

@@ -408,8 +408,8 @@ def _hill_refinement(
             "model",
         )
     done.sort(key=lambda o: o.tension_arcs)
-    # The paper-model choice as flown is a Hill plan too: no refinement that ends lower is
-    # reported.
+    # The paper-model choice as flown is a Hill plan too: no
+    # refinement that ends lower is reported.
     best = _choice(problem, done + [StructureOutcome(paper.z.size // 2, flown, "", 0.0)])
     if best.result is flown:
         return (
