@@ -1,4 +1,4 @@
-"""Time the compiled Hill-model arcs (tether_planner.hill_arc) against the solve_ivp path they replace.
+"""Time the compiled Hill-model arcs (tether_planner.hill_arc) against the solve_ivp they replace.
 
 Cases: the tension arcs of the 21 paper-model optima (v0 = 10 m/s, tau in {2, 5, 10} m/s^2,
 T_f in {15, 30, ..., 105} min, 90-min orbit), each flown in the Hill model from the state

@@ -1,4 +1,4 @@
-"""Hill-model single-arc plans against a CasADi + IPOPT two-phase collocation of the same problem (issue 13, item 3).
+"""Hill-model single-arc plans against a CasADi + IPOPT two-phase collocation (issue 13, item 3).
 
 The peer is what a user with a generic tool and our arc structure would write: Eq. 3 (full Hill
 equations) in two phases, a coast [0, t_s] (tau = 0) and a full-tension arc [t_s, T_f] (tau =
@@ -49,7 +49,7 @@ ALL_CASES = tuple(
 GRID = (10, 20, 40, 80)
 """Intervals per phase tried, coarse first."""
 REFERENCE_N = 100
-"""Intervals per phase of a reference peer solve reported whatever Delta E it reaches (a typical fine grid)."""
+"""Intervals per phase of a reference peer solve, reported whatever its Delta E (a fine grid)."""
 EQUAL = 1e-4
 """'Equal Delta E': the peer's re-simulated Delta E is within this fraction of ours."""
 PEER_REPEAT = 3
@@ -115,7 +115,7 @@ class TwoPhasePeer:
         self.n_g = nlp["g"].size1()
 
     def guess(self, theta0: float, t_s: float) -> np.ndarray:
-        """The plan (theta0, t_s) flown under Eq. 3, sampled at both phases' nodes and midpoints (scaled)."""
+        """The plan (theta0, t_s) flown under Eq. 3 at both phases' nodes and midpoints, scaled."""
         arcs, _, solutions = integrate_plan(
             Plan(theta0, (t_s,)),
             LoftingProblem(v0=V0, tau_max=self.tau_max, t_final=self.t_final),

@@ -1,4 +1,4 @@
-"""Our Hill-model auto plans against the constrained free-control collocation peer (issue 12, item 6).
+"""Our Hill-model auto plans against the constrained free-control peer (issue 12, item 6).
 
 The peer (bench/peer_constrained.py: CasADi + IPOPT, Hill model, tension free in [0, tau_max]
 on every interval, tether-length and 100-m keep-out path constraints, 14 starts per cell, each

@@ -1,4 +1,4 @@
-"""The arc-structure search on the issue-12 grid, against the planner of a baseline revision in the same run.
+"""The arc-structure search on the issue-12 grid, against a baseline revision in the same run.
 
 Grid: v0 = 10 m/s, 90-min orbit, tau_max in {2, 5, 10} m/s^2, T_f in {30, 60, 90} min, tether
 limit in {20 km, 100 km, unlimited}, tension_arcs 'auto', default keep-out (100 m). For each
@@ -66,7 +66,7 @@ def solve_grid(cases, cwd: Path) -> list:
 
 
 def baseline_grid(rev: str, cases) -> list:
-    """The grid solved by revision ``rev`` from a temporary worktree (its kernels compile first)."""
+    """The grid solved by revision ``rev`` in a temporary worktree (its kernels compile first)."""
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "baseline"
         subprocess.run(

@@ -124,7 +124,7 @@ def hill_casadi(x, tau, omega):
 
 
 def hermite_simpson_defects(X, XM, F_start, FM, F_end, h):
-    """Separated Hermite-Simpson defects of one phase, as two column-stacked vectors (= 0 when collocated).
+    """Separated Hermite-Simpson defects of a phase: two column-stacked vectors (0 if collocated).
 
     X: states at the n + 1 nodes (columns); XM: at the n interval midpoints; F_start, FM,
     F_end: the state derivatives at each interval's start, midpoint and end (n columns each;

@@ -99,13 +99,17 @@ N_COARSE, N_FINE = 60, 200
 STARTS = 14
 """Starts per grid cell; see ``--starts``."""
 REFINE = 3
-"""The best few converged coarse solutions refined on the fine grid and re-simulated; the best one wins."""
+"""The best few converged coarse solutions, refined on the fine grid and re-simulated.
+
+The best one wins."""
 IPOPT_MAX_ITER = 600
 MAX_WALL_S = {"coarse": 4.0, "fine": 10.0}
-"""Per-solve caps (with IPOPT_MAX_ITER): a start that has not converged by then rarely does (starts CSV)."""
+"""Per-solve caps (with IPOPT_MAX_ITER).
+
+A start that has not converged by then rarely does (starts CSV)."""
 MU_STRATEGY = "monotone"
 LENGTH_SLACK, KEEP_OUT_SLACK = 1e-3, 1e-2
-"""Relative violations of r <= L and r >= R_keep a re-simulation may show and still count as feasible."""
+"""Relative violations of r <= L and r >= R_keep of a re-simulation still counted feasible."""
 AT_LIMIT = 1e-3
 """An intermediate-tension stretch 'holds r = L' when r >= (1 - AT_LIMIT) L at all its samples."""
 UNITS_PER_INTERVAL = {"coarse": 1.0, "fine": 0.5}
@@ -151,7 +155,10 @@ class Cell:
 
 @dataclass(frozen=True)
 class Seed:
-    """A start: ejection angle and a piecewise-constant u = tau / tau_max (u[i] on [breaks[i], breaks[i+1]])."""
+    """A start: ejection angle and a piecewise-constant u = tau / tau_max.
+
+    u[i] on [breaks[i], breaks[i+1]].
+    """
 
     kind: str
     theta0: float
@@ -180,7 +187,10 @@ class Collocated:
     nodes: np.ndarray
     """States at node_times, shape (n + 1, 4)."""
     mids: np.ndarray
-    """States at the interval midpoints (midpoint in time for the exit phase, in sigma for the main one), (n, 4)."""
+    """States at the interval midpoints, (n, 4).
+
+Midpoint in time for the exit phase, in sigma for the main one.
+"""
     mid_times: np.ndarray
     units: float
     """K, the local time units of the main phase."""
@@ -372,7 +382,7 @@ class ConstrainedPeer:
         )
 
     def initial_guess(self, seed: Seed) -> np.ndarray:
-        """The decision vector of ``seed`` simulated under Eq. 3 (states at the sigma grid it implies)."""
+        """The decision vector of ``seed`` flown under Eq. 3: states on the sigma grid it sets."""
         cell, lay = self.cell, self.layout
         pieces = simulate(
             cell, seed.theta0, seed.breaks, seed.u, self.orbit.omega, rtol=1e-7, atol=1e-5
@@ -440,7 +450,7 @@ class ConstrainedPeer:
 
 
 def simulate(cell: Cell, theta0: float, breaks, u, omega: float, rtol: float, atol: float):
-    """Eq. 3 (exact, no smoothing) under tau = u[i] tau_max on [breaks[i], breaks[i+1]], piece by piece.
+    """Eq. 3 (exact, no smoothing) under tau = u[i] tau_max on [breaks[i], breaks[i+1]], by pieces.
 
     Returns a list of (t_start, t_end, step times, dense solution) per piece of positive length.
     """
@@ -513,19 +523,21 @@ def resimulate(peer: ConstrainedPeer, result: Collocated) -> Resimulated:
 
 
 def feasible(cell: Cell, sim: Resimulated) -> bool:
-    """The re-simulation keeps r <= L and r >= R_keep after exit, within LENGTH_SLACK / KEEP_OUT_SLACK."""
+    """The re-simulation keeps r <= L, r >= R_keep after exit (LENGTH_SLACK, KEEP_OUT_SLACK)."""
     return sim.max_r <= cell.max_tether_length * (
         1 + LENGTH_SLACK
     ) and sim.min_r_after_exit >= cell.keep_out * (1 - KEEP_OUT_SLACK)
 
 
 def make_seeds(cell: Cell, count: int, rng: np.random.Generator) -> list:
-    """``count`` starts: the Eq. 29 single arc, then bang-bang seeds (1-3 tension arcs) and random profiles in turn.
+    """``count`` starts: the Eq. 29 single arc, then bang-bang seeds and random profiles in turn.
 
-    Bang-bang seeds: theta0 uniform on (-pi, pi], 2N - 1 sorted uniform switching times in
-    (t_exit, T_f), tension on the last arc.  Random profiles: theta0 uniform, a free coast of
-    20-80 % of the time, then 2-5 pieces of Dirichlet-distributed lengths, each with u
-    uniform on [0, 1] (without the coast IPOPT rarely converges from them).
+    The bang-bang seeds have 1-3 tension arcs.
+
+        Bang-bang seeds: theta0 uniform on (-pi, pi], 2N - 1 sorted uniform switching times in
+        (t_exit, T_f), tension on the last arc.  Random profiles: theta0 uniform, a free coast of
+        20-80 % of the time, then 2-5 pieces of Dirichlet-distributed lengths, each with u
+        uniform on [0, 1] (without the coast IPOPT rarely converges from them).
     """
     t_f, t_exit = cell.t_final, cell.t_exit
     t_sw = min(max(t_f - math.sqrt(2.0 * cell.v0 * t_f / cell.tau_max), 0.05 * t_f), 0.98 * t_f)
@@ -621,7 +633,10 @@ def tension_stretches(cell: Cell, res: Collocated, omega: float) -> list:
 
 
 def structure_summary(cell: Cell, res: Collocated, stretches: list) -> dict:
-    """Fractions of T_f at full tension (u >= HIGH), free (u <= LOW), intermediate, and intermediate at r = L."""
+    """Fractions of T_f at full tension (u >= HIGH), free (u <= LOW), intermediate, and at r = L.
+
+    The last is intermediate tension at r = L.
+    """
     dt = np.diff(res.node_times)
     full, free = dt[res.u >= HIGH].sum(), dt[res.u <= LOW].sum()
     inter = cell.t_final - full - free
@@ -811,7 +826,10 @@ def write_csv(path: Path, rows: list, columns=None) -> None:
 
 
 def plot_controls(controls: list, path: Path) -> None:
-    """Tension (the control, steps) and separation r (its exact re-simulation) over time, one panel per control."""
+    """Tension (the control, steps) and separation r (exactly re-simulated) over time.
+
+    One panel per control.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
@@ -859,7 +877,10 @@ PLOT_CELLS = (
         ),
     },
 )
-"""The cells plotted by --report (tension and r over time of the best control): the two with the most\nintermediate tension and a bang-bang one whose tension arcs turn at r = L."""
+"""The cells plotted by --report (tension and r over time of the best control).
+
+The two with the most intermediate tension and a bang-bang one whose tension arcs turn at r = L.
+"""
 
 
 def _read_csv(path: Path) -> list:
@@ -868,7 +889,7 @@ def _read_csv(path: Path) -> list:
 
 
 def report(out: Path) -> None:
-    """peer_constrained.md (tables) and the PNGs (PLOT_CELLS) from the CSVs and JSON a grid run wrote."""
+    """peer_constrained.md (tables) and the PNGs (PLOT_CELLS) from a grid run's CSVs and JSON."""
     rows = _read_csv(out / "peer_constrained_results.csv")
     starts = _read_csv(out / "peer_constrained_starts.csv")
     stretch_path = out / "peer_constrained_stretches.csv"

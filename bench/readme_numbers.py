@@ -22,7 +22,7 @@ README_END = "<!-- end of generated benchmark numbers -->"
 
 
 def benchmark_sections(text: str) -> dict:
-    """{title: body} of the ``## `` sections of a BENCHMARKS.md text (body without the heading line)."""
+    """{title: body} of the ``## `` sections of a BENCHMARKS.md text (without the heading line)."""
     sections = {}
     for chunk in ("\n" + text).split("\n## ")[1:]:
         title, _, body = chunk.partition("\n")
@@ -60,7 +60,10 @@ def readme_parts(text: str):
 def update_readme(
     readme: Path = ROOT / "README.md", benchmarks: Path = ROOT / "BENCHMARKS.md"
 ) -> None:
-    """Replace README's text between README_BEGIN and README_END by :func:`readme_block` of BENCHMARKS.md."""
+    """Replace README's text between README_BEGIN and README_END by BENCHMARKS.md's block.
+
+    The block is :func:`readme_block`.
+    """
     head, _, tail = readme_parts(readme.read_text(encoding="utf-8"))
     block = readme_block(benchmarks.read_text(encoding="utf-8"))
     readme.write_text(f"{head}{README_BEGIN}\n{block}\n{README_END}{tail}", encoding="utf-8")

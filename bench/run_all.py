@@ -82,7 +82,7 @@ PEER_N = 100
 EQUAL_N = (200, 400)
 """Finer peer grids tried, after N = PEER_N, until the peer reaches our Delta E (section 2b)."""
 EQUAL_TOLERANCE = 1e-3
-"""'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 minus this fraction."""
+"""'Equal Delta E': the peer's re-simulated Delta E is at least ours under Eq. 3 less this."""
 GRID_N = (50, 100, 200, 400)
 GRID_CASE = (10.0, 2.0, 3600.0)
 OTHER_SCRIPTS = (
@@ -248,12 +248,15 @@ def comparison(cases, repeat_ours, repeat_auto, repeat_peer, n, with_auto=True) 
 
 
 def reaches(row: dict, ours_eq3: float) -> bool:
-    """The peer row's control, re-simulated under Eq. 3, gains at least our Delta E under Eq. 3 (within tolerance)."""
+    """The peer row's control, re-simulated under Eq. 3, gains at least our Delta E under Eq. 3.
+
+    Within the tolerance.
+    """
     return row["delta_e_eq3_j_kg"] >= ours_eq3 - EQUAL_TOLERANCE * abs(ours_eq3)
 
 
 def equal_delta_e(rows, ns=EQUAL_N) -> list:
-    """Section 2b: per case and bounded peer variant, the coarsest N whose re-simulated Delta E reaches ours.
+    """Section 2b: per case and peer variant, the coarsest N whose re-simulated Delta E meets ours.
 
     Starts from the comparison's N = PEER_N row and refines through ``ns`` (one solve per N);
     the row kept is the first that reaches, else the finest tried (the ratio is then a lower

@@ -1,4 +1,4 @@
-"""Free arcs: the Clohessy-Wiltshire transition matrix (Eq. 9) against Eq. 7 integrated numerically.
+"""Free arcs: the Clohessy-Wiltshire transition matrix (Eq. 9) against Eq. 7 integrated.
 
 Errors are relative to the state's scale L = max(largest separation, largest speed /
 Omega) on the numerical reference: position errors over L, velocity errors over

@@ -119,7 +119,7 @@ BAD_TEXT = st.one_of(
 
 
 def is_valid(option: str, text: str) -> bool:
-    """Whether ``text`` is a valid value of ``option`` (documented rules) with the other values valid."""
+    """Whether ``text`` is a valid value of ``option`` (documented rules), the others valid."""
     if option == "--tension-arcs":
         return text == "auto" or _int(text) in range(1, 6)
     if option == "--objective":

@@ -136,7 +136,7 @@ def test_problem_construction_accepts_exactly_the_documented_inputs(
 
 
 def switch_time_lists():
-    """Switch-time lists: sorted valid ones, unsorted, duplicated, out of (0, T_f], non-finite, wrong types."""
+    """Switch-time lists: valid, unsorted, duplicated, out of (0, T_f], non-finite, wrong types."""
     times = st.one_of(st.floats(min_value=-1e5, max_value=1e6), WILD)
     return st.one_of(
         st.lists(

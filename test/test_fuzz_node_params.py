@@ -102,7 +102,7 @@ VALUES = st.one_of(
 
 
 def documented_verdict(name, value, current: dict) -> bool:
-    """True when docs/interfaces.md accepts ``name := value`` given the node's ``current`` values."""
+    """True when docs/interfaces.md accepts ``name := value`` with the ``current`` values."""
     kind, allowed, read_only = TABLE[name]
     if read_only or type(value) is not kind:
         return False

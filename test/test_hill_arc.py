@@ -1,4 +1,4 @@
-"""Compiled Hill-model plans (tether_planner.hill_arc) against scipy's solve_ivp DOP853 and central differences.
+"""Compiled Hill-model plans (tether_planner.hill_arc) against solve_ivp and central differences.
 
 The reference integrations are scipy's own DOP853 with a Python right-hand side
 (``hill_model.hill_rhs``, itself tested against Eq. 3 in test_hill_model.py) at
@@ -94,9 +94,10 @@ def test_long_tension_arcs_match_solve_ivp(orbits):
 
 @pytest.mark.parametrize("miss", [10.0, -30.0])
 def test_near_radial_arcs_match_solve_ivp(miss):
-    """A payload falling back almost straight at the orbiter from 20 km at 100 m/s (inertial angular
-    momentum miss * 100 m^2/s at the start): it passes 2-11 m from the orbiter, where the tension
-    turns round within a fraction of a second.
+    """A payload falling back almost straight at the orbiter from 20 km at 100 m/s.
+
+    Inertial angular momentum miss * 100 m^2/s at the start: it passes 2-11 m from the orbiter,
+    where the tension turns round within a fraction of a second.
     """
     v, r0, tau = 100.0, 2.0e4, 2.0
     # Rotating-frame state with inertial velocity (-v, miss v/r0):
@@ -271,8 +272,10 @@ def reference_metrics(theta0, switches, v0, tau, t_final):
 
 
 ISSUE_CASE = {"v0": 4.419, "tau": 9.002, "t_final": 4143.7, "switches": [2185.6]}
-"""Issue 13's example of the sampled Hill reel-in speed (off by up to 8e-4 relative); at theta0 below the
-2001-sample estimate that hill_arc replaces was off by 1e-3 (its theta0 was not given)."""
+"""Issue 13's example of the sampled Hill reel-in speed (off by up to 8e-4 relative).
+
+At theta0 below the 2001-sample estimate that hill_arc replaces was off by 1e-3 (its theta0 was
+not given)."""
 ISSUE_THETA0 = -2.0944
 
 
@@ -302,7 +305,7 @@ def test_extremes_match_dense_solve_ivp_with_brentq(theta0, switches, v0, tau, t
 
 
 def test_issue_case_sampled_estimate_was_off():
-    """The case of issue 13: the 2001-sample estimate was off by ~1e-4 relative, the root-found one is not."""
+    """Issue 13's case: the 2001-sample estimate was ~1e-4 off (relative); root-finding is not."""
     c = ISSUE_CASE
     m = hill_arc.hill_plan_metrics(
         [ISSUE_THETA0], [c["switches"]], c["v0"], c["tau"], c["t_final"], ORBIT
@@ -379,9 +382,10 @@ def test_importing_evaluation_does_not_import_scipy_integrate():
 
 
 def test_a_tension_arc_collapsing_onto_the_orbiter_fails_within_max_steps():
-    """Pulled from 1 m at rest, the payload falls through r = 0 again and again (the tension's direction
-    flips there): the arc fails after MAX_STEPS steps, like a plan through the orbiter, instead of
-    running on.
+    """Pulled from 1 m at rest, the payload falls through r = 0 again and again.
+
+    The tension's direction flips there: the arc fails after MAX_STEPS steps, like a plan through
+    the orbiter, instead of running on.
     """
     with pytest.raises(NumericalFailure, match="MAX_STEPS"):
         hill_arc.propagate_hill_tension([[1.0, 0.5, 0.0, 0.0]], [1000.0], 10.0, OMEGA)

@@ -54,7 +54,7 @@ def test_free_arcs_agree_between_models():
 
 @pytest.mark.parametrize("t_final", [900.0, 3600.0])
 def test_report_paper_model_drift_from_full_hill_model(t_final):
-    """Reports the drift over a typical plan (v0 = 10 m/s, tau = 2 m/s^2, theta0 = 0, Eq. 29 switch).
+    """Reports the drift over a plan: v0 = 10 m/s, tau = 2 m/s^2, theta0 = 0, the Eq. 29 switch.
 
     Run with -s to see the numbers. At T_f = 3600 s the free arc carries the payload
     ~130 km ahead, where the neglected gravity gradient (~3 Omega^2 r) is a quarter of tau.

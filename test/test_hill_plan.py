@@ -28,7 +28,7 @@ PLANS = [
     (5.0, 5400.0, [2.5, 0.2, 0.4, 0.8]),
     (10.0, 2700.0, [-1.0, 0.1, 0.3, 0.5, 0.7, 0.9]),
 ]
-"""(tau_max m/s^2, T_f s, z = [theta0 rad, switching fractions of T_f]): plans that are not optima."""
+"""Plans that are not optima: (tau_max m/s^2, T_f s, z = [theta0 rad, fractions of T_f])."""
 
 
 def central_gradient(model, z, steps):
@@ -57,7 +57,7 @@ def test_hill_gradient_matches_central_differences(tau, t_final, z):
 
 @pytest.mark.parametrize("tau, t_final, z", PLANS[:2])
 def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
-    """The Newton solver's Hessian from differences of exact gradients, against second differences of Delta E."""
+    """The Newton solver's Hessian from differences of exact gradients, against Delta E's."""
     model = PlanModel(
         LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2)
     )
@@ -89,10 +89,11 @@ def paper_and_hill_optima():
 
 
 def test_hill_optimum_is_at_least_the_paper_optimum_flown_in_hill(paper_and_hill_optima):
-    """On the 21 paper cases the Hill-model plan is worth at least what the paper-model plan delivers when
-    flown in the Hill model (the truth model the winch flies) wherever that flight keeps out of the
-    default 100-m keep-out sphere (otherwise it is not a plan the Hill model may choose), and every
-    Hill plan is OK.
+    """On the 21 paper cases the Hill-model plan is worth at least the paper-model plan, flown.
+
+    Flown in the Hill model (the truth model the winch flies), wherever that flight keeps out of
+    the default 100-m keep-out sphere (otherwise it is not a plan the Hill model may choose); and
+    every Hill plan is OK.
     """
     compared = 0
     for tau, t_final, paper, hill in paper_and_hill_optima:
@@ -135,8 +136,9 @@ def test_plan_json_says_which_model_made_it(model):
 
 
 def test_hill_auto_starts_from_every_structure():
-    """With tension_arcs 'auto' the Hill refinement starts from each structure's paper-model plan and keeps
-    the best in the Hill model: never below the refinement of the paper-model choice alone.
+    """With tension_arcs 'auto' the Hill refinement starts from each structure's paper-model plan.
+
+    It keeps the best in the Hill model: never below the refinement of the paper-model choice.
     """
     problem = LoftingProblem(
         v0=V0,

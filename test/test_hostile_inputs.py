@@ -321,9 +321,10 @@ def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_serv
 
 
 def test_serialized_intake_equals_the_message_objects_for_any_layout():
-    """The numpy/point-by-point CDR reader against rclpy's own deserialization, random one- and multi-joint
-    messages (some with wrong array lengths), and truncated data never raising anything but
-    ValueError.
+    """The numpy/point-by-point CDR reader against rclpy's own deserialization.
+
+    Random one- and multi-joint messages (some with wrong array lengths), and truncated data never
+    raising anything but ValueError.
     """
     rng = np.random.default_rng(17)
     for _ in range(150):

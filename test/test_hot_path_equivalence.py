@@ -179,7 +179,7 @@ def ref_cw(x, dt, omega):
 
 
 def random_states(seed, n=N_STATES):
-    """Rotating-frame states, tau and omega over the planner's range (as test_tension_arc.arc_cases)."""
+    """Rotating-frame states, tau and omega over the planner's range (as test_tension_arc's)."""
     rng = np.random.default_rng(seed)
     r = 10.0 ** rng.uniform(-1.0, 5.0, n)
     v = 10.0 ** rng.uniform(-2.0, 2.7, n)
@@ -235,7 +235,7 @@ def test_free_propagation_matches_transition_matrix():
 
 
 def test_free_arc_max_separation_matches_dense_sampling():
-    """The sampled-then-Newton maximum equals the maximum over 20001 samples, refined by golden section."""
+    """The sampled-then-Newton maximum is that of 20001 samples refined by golden section."""
     omega = 2.0 * math.pi / 5400.0
     x, rng = random_states(5, n=40)
     dt = rng.uniform(0.0, 7000.0, x.shape[0])

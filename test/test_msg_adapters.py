@@ -121,7 +121,7 @@ def test_seconds_to_ns_rejects_non_numbers(bad):
 
 
 def _near_ties():
-    """Floats whose exact value times 1e9 is at or next to a half nanosecond, at several magnitudes."""
+    """Floats whose exact value times 1e9 is at or next to a half nanosecond, of several sizes."""
     out = []
     for whole_ns in (
         0,

@@ -29,7 +29,7 @@ ROUNDING = 1e-12
 
 @functools.lru_cache(maxsize=None)
 def solve(v0, tau, t_final, objective="loft", **side):
-    """The plan of the paper's problem (no keep-out sphere unless asked) with the given side conditions."""
+    """The plan of the paper's problem (no keep-out sphere unless asked) under these conditions."""
     side.setdefault("keep_out_radius", 0.0)
     return plan(
         LoftingProblem(
@@ -39,7 +39,7 @@ def solve(v0, tau, t_final, objective="loft", **side):
 
 
 def delta_e_at(sol, params):
-    """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] under the paper's model, via evaluate()."""
+    """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] in the paper's model (evaluate)."""
     e = sol.evaluation
     problem = LoftingProblem(v0=e.v0, tau_max=e.tau_max, t_final=e.t_final)
     return evaluate(Plan(params[0], params[1:]), problem).delta_e
@@ -171,9 +171,10 @@ def test_deorbit_reported_eigenvalues_are_those_of_delta_e():
     "case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}"
 )
 def test_result_is_stationary_by_an_independent_newton_step(case):
-    """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f, and would
-    gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E| per rad or
-    s.
+    """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f.
+
+    It would gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E|
+    per rad or s.
     """
     sol = solve(*case)
     e = sol.evaluation
@@ -209,7 +210,7 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
 
 
 def sampled_extremes(ev, samples=20001):
-    """Max separation (m), max reel-in speed (m/s) and min separation under tension (m), by dense sampling."""
+    """Max separation (m), max reel-in speed (m/s), min separation under tension (m), sampled."""
     times = np.linspace(0.0, ev.t_final, samples)
     states = sample_states(
         ev.plan, LoftingProblem(v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final), times
@@ -312,7 +313,7 @@ def test_infeasible_request_is_flagged_not_raised():
 
 
 GRID = list(itertools.product((300.0, 3600.0, 7200.0), (0.5, 3.0, 20.0), (1.0, 7.0, 50.0)))
-"""T_f 5-120 min, tau_max 0.5-20 m/s^2, v0 1-50 m/s: the corners and midpoints of the stated ranges."""
+"""T_f 5-120 min, tau_max 0.5-20 m/s^2, v0 1-50 m/s: the stated ranges' corners and midpoints."""
 
 
 @pytest.mark.parametrize("t_final, tau, v0", GRID, ids=lambda v: f"{v:g}")

@@ -76,12 +76,13 @@ def test_max_winch_speed_approaches_half_a_km_per_s_for_tau_2(loft):
 
 
 def test_release_cable_rate_changes_sign_along_t_final(loft):
-    """Paper says: |r_dot_f| is much smaller than the release speed and r_dot_f goes from negative
-    (small T_f) through positive and back to negative. We find one sign change only: negative for
-    T_f <= 60 min, positive for 75-105 min (and still positive up to 180 min), at every tau_max;
-    and
-    |r_dot_f| reaches about half the release speed at T_f = 30 min (0.52 for tau_max = 2), so it is
-    smaller than the release speed but not "much" smaller everywhere.
+    """Paper: |r_dot_f| is much smaller than the release speed and changes sign twice.
+
+    It goes from negative (small T_f) through positive and back to negative. We find one sign
+    change only: negative for T_f <= 60 min, positive for 75-105 min (and still positive up to
+    180 min), at every tau_max; and |r_dot_f| reaches about half the release speed at T_f = 30 min
+    (0.52 for tau_max = 2), so it is smaller than the release speed but not "much" smaller
+    everywhere.
     """
     for tau, cases in loft.items():
         t_min = column(cases, "t_final") / 60.0

@@ -52,14 +52,14 @@ REPORT_KEYS = {
 
 
 def core_json(**problem):
-    """The core's plan JSON for a LoftingProblem (the independent reference), in the node's default model."""
+    """The core's plan JSON of a LoftingProblem (the independent reference), the node's model."""
     problem.setdefault("model", "hill")
     side = {k: problem.pop(k) for k in list(problem) if k in SideConditions.__dataclass_fields__}
     return plan(LoftingProblem(side=SideConditions(**side), **problem)).to_json_dict()
 
 
 def without_wall_clock(value):
-    """A JSON value with the wall-clock keys removed at every depth (structures_tried has solve times)."""
+    """A JSON value without its wall-clock keys at any depth (structures_tried has solve times)."""
     if isinstance(value, dict):
         return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
     if isinstance(value, list):

@@ -45,7 +45,7 @@ def _release_from(state, t, switch_times, tau, t_final):
 
 
 def _fd_costate(state, t, switch_times, tau, t_final, release):
-    """Central differences of Delta E at release with respect to x(t) (position 1 m, velocity 1 mm/s)."""
+    """Central differences of Delta E at release in x(t) (position steps 1 m, velocity 1 mm/s)."""
     out = np.empty(4)
     for j, h in enumerate((1.0, 1.0, 1e-3, 1e-3)):
         e = np.zeros(4)
@@ -113,7 +113,10 @@ def test_costates_match_finite_differences_of_delta_e_hill_model():
 
 
 def _hill_adjoint_rhs(tau: float):
-    """[x, lambda]_dot on a Hill-model tension arc (Eq. 3) and its adjoint -(df/dx)^T lambda, for solve_ivp."""
+    """[x, lambda]_dot on a Hill-model tension arc (Eq. 3) and its adjoint, for solve_ivp.
+
+    The adjoint is -(df/dx)^T lambda.
+    """
 
     def rhs(_, y):
         rho, eta, vr, ve, l1, l2, l3, l4 = y
@@ -138,8 +141,10 @@ def _hill_adjoint_rhs(tau: float):
 
 @pytest.mark.parametrize("theta0, switches, tau, t_final", PLANS)
 def test_hill_costates_match_a_backward_adjoint_integration(theta0, switches, tau, t_final):
-    """Hill-model costates on the default 400 samples (compiled transition matrices) against [x, lambda]
-    integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc by arc.
+    """Hill-model costates on the default 400 samples (compiled transition matrices).
+
+    Against [x, lambda] integrated backward by solve_ivp DOP853 at rtol 1e-13 from release, arc
+    by arc.
     """
     problem = _problem(tau, t_final, model="hill")
     c = pmp.costates(Plan(theta0, switches), problem)
@@ -248,7 +253,7 @@ def test_certificate_fails_for_single_arc_at_90_min(tau):
 
 
 def _reference_costates(theta0, switches, tau, t_final, times):
-    """Paper-model costates by backward DOP853 integration of [x, lambda], written independently of pmp.
+    """Paper-model costates by backward DOP853 integration of [x, lambda], independent of pmp.
 
     The Jacobians are built from the vector fields' geometry: the free arc is Eq. 7; on a tension
     arc d(-tau r_hat)/dr = -tau (I - r_hat r_hat^T)/r, plus the centrifugal Omega^2 I.

@@ -1,4 +1,7 @@
-"""README.md's benchmark numbers are the committed BENCHMARKS.md's (bench/readme_numbers.py copies them)."""
+"""README.md's benchmark numbers are the committed BENCHMARKS.md's.
+
+bench/readme_numbers.py copies them.
+"""
 
 import sys
 

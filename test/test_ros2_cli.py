@@ -1,4 +1,4 @@
-"""The README's ``ros2`` commands, as written there, with the real ros2 command line against a planner process.
+"""The README's ``ros2`` commands, as written, with the real ros2 command line and a planner.
 
 The official ros2cli (jazzy) is not on PyPI; ``make`` installs its wheels from
 ../shared/tools/ros2cli when they are there, and this module skips (saying why) when the venv has
@@ -47,7 +47,7 @@ LATCHED = ("winch_profile", "payload_path", "plan_report")
 
 
 def readme_commands() -> list:
-    """The ``ros2`` lines of the README's "### Commands" code block, comments removed, as argument lists."""
+    """The ``ros2`` lines of the README's "### Commands" block, uncommented, as argument lists."""
     text = (REPO_ROOT / "README.md").read_text(encoding="utf-8")
     section = text.split("### Commands", 1)[1]
     block = section.split("```", 2)[1]
@@ -95,7 +95,7 @@ def daemon_pids(domain: int) -> set:
 
 
 def wait_for_graph(env, check, what: str):
-    """Poll ``ros2 <check>`` until ``what`` is in its output (the daemon's view of a new node lags)."""
+    """Poll ``ros2 <check>`` until ``what`` is in its output (the daemon's view of a node lags)."""
     deadline = time.monotonic() + GRAPH_TIMEOUT
     while what not in (out := ros2(check, env, check=False)):
         if time.monotonic() > deadline:
@@ -116,7 +116,7 @@ def response(out: str):
 
 @pytest.fixture(scope="module")
 def session():
-    """The planner started with the README's ``ros2 run`` arguments, a daemon that sees it, and the env."""
+    """The planner started with the README's ``ros2 run`` arguments, a daemon seeing it, env."""
     commands = readme_commands()
     (run,) = [c for c in commands if c[1] == "run"]
     assert run[:4] == ["ros2", "run", "tether_planner", "planner_node"], run

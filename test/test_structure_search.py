@@ -43,7 +43,10 @@ def auto_plans():
 
 
 def _dense_separation(sol, problem):
-    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan (paper model), and r at release."""
+    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan, and r at release.
+
+    In the paper's model.
+    """
     ev = sol.evaluation
     arcs, starts, solutions = integrate_plan(ev.plan, problem, model="paper")
     r = np.concatenate(
@@ -209,7 +212,7 @@ def test_bad_time_budget_is_refused_naming_it():
 
 
 def test_time_budget_bounds_the_hill_refinement_too():
-    """A budget spent during the Hill refinement returns the paper-model plan flown in the Hill model."""
+    """A budget spent during the Hill refinement returns the paper-model plan flown in Hill."""
     sol = plan(
         LoftingProblem(
             v0=V0,
@@ -228,8 +231,9 @@ def test_time_budget_bounds_the_hill_refinement_too():
 
 @pytest.mark.parametrize("case", CASES)
 def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
-    """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
-    plan is worth at least every structure's converged feasible plan; OK when its own solver
+    """Every case has feasible plans: none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did).
+
+    The plan is worth at least every structure's converged feasible plan; OK when its own solver
     converged, FEASIBLE (and the message says so) when it did not.
     """
     sol = auto_plans[case]

@@ -109,7 +109,7 @@ def shuttle_period(x0, tau, omega):
 
 
 def state_from_polar(r, angle, radial_speed, tangential_speed, omega):
-    """Rotating-frame state at separation r (m), polar angle (rad), inertial r_dot and r theta_dot (m/s)."""
+    """Rotating-frame state at r (m), polar angle (rad), inertial r_dot and r theta_dot (m/s)."""
     u = np.array([math.cos(angle), math.sin(angle)])
     n = np.array([-u[1], u[0]])
     return rotating_state(r * u, radial_speed * u + tangential_speed * n, omega)

@@ -37,7 +37,10 @@ def cubic(el, r):
 
 
 def quad_from_perishuttle(el, phi, integrand):
-    """Integral from beta to r(phi), substituting r = beta + (r_phi - beta) sin^2 u to remove the endpoint singularity."""
+    """Integral from beta to r(phi), with r = beta + (r_phi - beta) sin^2 u.
+
+    The substitution removes the endpoint singularity.
+    """
     beta, r_phi = el.beta[0], float(radius_of_phi(np.array([phi]), el)[0])
 
     def f(u):

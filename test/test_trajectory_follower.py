@@ -155,7 +155,7 @@ def test_a_profile_whose_ejection_is_already_past_is_refused():
 
 
 def test_a_start_on_receipt_plan_published_before_the_winch_started_is_refused():
-    """header.stamp 0 plans latched from before a restart were flown (ejected) by the winch running then."""
+    """header.stamp 0 plans latched before a restart were flown (ejected) by the winch then."""
     started = 1_000_000_000_000
     check_not_published_before_start(0, started)  # unknown: accepted
     check_not_published_before_start(started - int(0.5e9), started)  # within the grace

@@ -144,7 +144,7 @@ KEPLER_CASES = [
 
 @pytest.mark.parametrize("speed, gamma, periods", KEPLER_CASES)
 def test_kepler_propagation_matches_dop853(speed, gamma, periods):
-    """Closed-form Kepler flight (circular, elliptic, hyperbolic; forward and back) against the integrator."""
+    """Closed-form Kepler flight (circular, elliptic, hyperbolic; both ways) against the ODE."""
     r0 = np.array([ORBIT.radius, 0.0])
     v0 = speed * ORBIT.speed * np.array([math.sin(gamma), math.cos(gamma)])
     dt = periods * 2.0 * math.pi / ORBIT.omega
@@ -261,7 +261,7 @@ TENSION_ARCS = {
 
 @pytest.mark.parametrize("name", TENSION_ARCS)
 def test_tension_arc_integration_matches_solve_ivp(name):
-    """The compiled Dormand-Prince integration of a tension arc against scipy's DOP853 at its tightest."""
+    """The compiled Dormand-Prince integration of a tension arc against scipy's tightest DOP853."""
     y0, duration, tau, mass_ratio = TENSION_ARCS[name]
     share = 1.0 / (1.0 + mass_ratio)
     y0 = np.array(y0)
@@ -286,7 +286,7 @@ def test_tension_arc_integration_matches_solve_ivp(name):
 
 
 def test_tension_arc_integration_failure_raises():
-    """A payload at the Earth's centre (infinite gravity) stops the integration with a clear error."""
+    """A payload at the Earth's centre (infinite gravity) stops the integration, a clear error."""
     y0 = np.array([0.0, 0.0, 0.0, 0.0, R0, 0.0, 0.0, VC])
     with pytest.raises(
         ArithmeticError, match=r"two-body integration failed on arc \[0, 10\] s.*step size"
@@ -295,7 +295,10 @@ def test_tension_arc_integration_failure_raises():
 
 
 def test_failed_integration_leaves_the_plan_unchecked(monkeypatch):
-    """model_validity turns a failed two-body integration into linear_model_valid False, not an exception."""
+    """model_validity turns a failed two-body integration into linear_model_valid False.
+
+    Not into an exception.
+    """
     monkeypatch.setattr(two_body, "_MAX_STEPS", 3)
     single = evaluate(Plan(-2.93, [3359.0]), LoftingProblem(v0=10.0, tau_max=5.0, t_final=3600.0))
     out = two_body.model_validity(single)
@@ -310,8 +313,9 @@ def test_kepler_failure_raises():
 
 
 def test_dop853_tableau_is_scipy_s_public_one():
-    """The copied coefficients equal scipy.integrate.DOP853's attributes bit for bit, and the file is
-    what its generator writes from the installed scipy.
+    """The copied coefficients equal scipy.integrate.DOP853's attributes bit for bit.
+
+    And the file is what its generator writes from the installed scipy.
     """
     from pathlib import Path
 

@@ -72,7 +72,7 @@ def report_msg(solution, plan_id):
 
 
 class Harness:
-    """The node under test plus a 'planner' publishing the latched inputs and collectors of the outputs."""
+    """The node under test, a 'planner' publishing the latched inputs, the output collectors."""
 
     def __init__(self, ros, **params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
