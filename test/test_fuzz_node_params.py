@@ -216,7 +216,7 @@ def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planne
         SetParameters.Request(parameters=MALFORMED + [raw("v0", 3, double_value=12.5)]),
     )
     assert len(response.results) == len(MALFORMED) + 1
-    for msg, result in zip(MALFORMED, response.results, strict=True):
+    for msg, result in zip(MALFORMED, response.results[:-1], strict=True):
         assert not result.successful
         assert msg.name in result.reason, result.reason
     assert response.results[-1].successful  # the one valid parameter of the request is applied

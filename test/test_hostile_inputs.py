@@ -116,8 +116,7 @@ class Winch(Harness):
         )[0]
 
 
-# ---- deliverable 1: the plan report is validated; no message ends the node
-# -------------------------------
+# ---- deliverable 1: the plan report is validated; no message ends the node ----------------------
 
 BAD_REPORTS = [  # (change to a valid report, the key the reason must name)
     ({"theta0_rad": 1e15}, "theta0_rad"),
@@ -231,8 +230,7 @@ def _get_parameters():
     return GetParameters
 
 
-# ---- deliverable 2: plausibility of the profile
-# ---------------------------------------------------------
+# ---- deliverable 2: plausibility of the profile -------------------------------------------------
 
 BAD_PROFILES = [  # (columns to spoil, words the reason must contain)
     ({"tension": (100, 1e12)}, "points[100].effort (tension) must be in [0, 2000] N"),
@@ -262,8 +260,7 @@ def test_an_implausible_profile_is_rejected_naming_the_point(flight, columns, ne
         assert rejected["status"] == "idle" and rejected["release_executed"] is False
 
 
-# ---- deliverable 3: plan_time_s stops at release
-# ----------------------------------------------------------
+# ---- deliverable 3: plan_time_s stops at release ------------------------------------------------
 
 
 def test_plan_time_stops_at_release(flight):
@@ -280,8 +277,7 @@ def test_plan_time_stops_at_release(flight):
     assert later["plan_time_s"] == released["plan_time_s"]
 
 
-# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served
-# ------------------
+# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served ------------
 
 
 def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_served(flight):
@@ -374,8 +370,7 @@ def test_serialized_intake_equals_the_message_objects_for_any_layout():
                 pass
 
 
-# ---- deliverable 5 (planner side)
-# -------------------------------------------------------------------------
+# ---- deliverable 5 (planner side) ---------------------------------------------------------------
 
 
 @pytest.mark.parametrize("name", ["joint_name", "frame_id"])
@@ -459,8 +454,7 @@ def test_planner_stops_on_a_signal_mid_plan(signum):
         assert code in (0, -signum), code
 
 
-# ---- JSON
-# ---------------------------------------------------------------------------------------------
+# ---- JSON ---------------------------------------------------------------------------------------
 
 
 def test_json_booleans_and_integers_keep_their_kind():

@@ -78,8 +78,7 @@ def planned_for(profile, v0=2.0, theta0=-math.pi / 2, plan_id="p"):
     )
 
 
-# ---- sampling
-# ---------------------------------------------------------------------------------------
+# ---- sampling -----------------------------------------------------------------------------------
 
 
 def test_sampling_is_cubic_hermite_for_position_and_velocity_linear_for_effort():
@@ -107,8 +106,7 @@ def test_after_the_end_the_winch_holds_the_last_position():
     assert reference(make_profile([0.0, 1.0]), 0.5).mode == MODE_FOLLOW
 
 
-# ---- validation
-# -------------------------------------------------------------------------------------
+# ---- validation ---------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -186,8 +184,7 @@ def test_planned_values_need_every_key_and_match_their_profile():
         PlannedValues.from_report({k: v for k, v in values.items() if k != "theta0_rad"})
 
 
-# ---- statistics
-# -------------------------------------------------------------------------------------
+# ---- statistics ---------------------------------------------------------------------------------
 
 
 def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
@@ -219,8 +216,7 @@ def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
     )
 
 
-# ---- replace, stop, tolerance
-# -----------------------------------------------------------------------
+# ---- replace, stop, tolerance -------------------------------------------------------------------
 
 
 def test_new_profile_releases_the_payload_in_flight_and_ejects_a_fresh_one():

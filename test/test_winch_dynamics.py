@@ -64,8 +64,7 @@ def fly(profile, planned, **params):
     return follower, chunks
 
 
-# ---- tether and motor
-# -----------------------------------------------------------------------------
+# ---- tether and motor ---------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -123,8 +122,7 @@ def test_parameters_out_of_range_name_the_parameter(name, value):
         WinchParameters(**{name: value})
 
 
-# ---- whole flights
-# --------------------------------------------------------------------------------
+# ---- whole flights ------------------------------------------------------------------------------
 
 
 def test_free_arc_is_unforced_cw_motion_with_no_spurious_tension(flight_plan):

@@ -363,8 +363,7 @@ def reference(profile: WinchProfile, t: float) -> Reference:
     return Reference(sp.position, sp.velocity, sp.acceleration, sp.effort, mode)
 
 
-# ---- missions
-# ---------------------------------------------------------------------------------------
+# ---- missions -----------------------------------------------------------------------------------
 
 STATUS_IDLE = "idle"
 STATUS_FLYING = "flying"

@@ -222,8 +222,7 @@ def _run(args, output: Path, children: Children) -> int:
     return 0 if result.tracking.get("release_executed") else 1
 
 
-# ---- the ROS side: one node in this process
-# -------------------------------------------------------
+# ---- the ROS side: one node in this process -----------------------------------------------------
 
 JOINT = "tether_winch"
 RECORDING_QOS = QoSProfile(
@@ -435,8 +434,7 @@ class DemoSession:
         )
 
 
-# ---- report: table and plots
-# ----------------------------------------------------------------------
+# ---- report: table and plots --------------------------------------------------------------------
 
 
 def plan_and_problem(plan: dict) -> tuple:
