@@ -2,12 +2,15 @@
 
 For each number of tension arcs N the search screens a quasi-random sample of
 N-arc plans together with the best (N-1)-arc plan with one more arc opened at
-several places (``starts``), refines the best distinct candidates with the local
-solvers under every side condition (``local.refine``), and keeps the best. Since
-an (N-1)-arc plan is an N-arc plan with an empty arc, and the insertion starts
-begin there, the best N-arc value falls below the best (N-1)-arc value by at most
-what the inserted arc's minimum length (MIN_ARC_FRACTION of T_f) costs (measured: up to
-1e-4 relative); ``tension_arcs = N`` (at most N arcs) is monotone in N.
+several places (``starts``), refines the best distinct candidates with the local solvers under every side
+condition (``local.refine``), and keeps the best. An (N-1)-arc plan is an N-arc
+plan with an arc of the minimum length (MIN_ARC_FRACTION of T_f) inserted, and the
+insertion starts begin there, but that arc is not empty: it changes the ejection
+velocity by up to tau_max x MIN_ARC_FRACTION x T_f (3.6 m/s at tau_max = 10 m/s^2 and
+T_f = 1 h, against v0 = 10 m/s), so the best N-arc plan can be worth less than the
+best (N-1)-arc plan (measured: tau_max 10, T_f 60 min, 20 km tether, N = 2 at 0.88x
+N = 1). ``tension_arcs = N`` therefore means at most N arcs: the plan is the best
+over the structures 1..N.
 
 The Pontryagin certificate of a single arc is a local, necessary condition, so
 the search never stops because a plan is certified: ``auto`` tries every N up to
@@ -36,12 +39,13 @@ CONTINUATION_STEP = 600.0
 """Largest T_f increment (s) of one continuation step."""
 
 
-SCREENED_SQP_STARTS = {1: 6, 2: 3, 3: 2, 4: 2, 5: 2}
-"""Screened starts (of six) from which the constrained solver runs, per number of tension arcs: the
-penalty ranks feasible points first but not always the best basin first (an equality such as
-release_tangent is met by few samples), so a single arc tries them all; with more arcs each SQP
-run costs more (a Hessian stencil of 2n^2 + 1 plans in n = 2N dimensions) and the insertion
-starts already begin at the best plan with one arc fewer."""
+CONSTRAINED_STARTS = {1: 6, 2: 6, 3: 4, 4: 3, 5: 3}
+"""Screened starts (of six) from which the constrained solver (SLSQP) runs, per number of tension
+arcs: the penalty ranks feasible points first but not always the best basin first (an equality such
+as release_tangent is met by few samples), so one and two arcs try them all; with more arcs each
+run costs more (its gradients take 2n plans in n = 2N dimensions, and it needs more iterations) and
+the insertion starts already begin at the best plan with one arc fewer. Measured on the issue-12
+grid: 6 starts for two arcs instead of 3 found better two-arc plans in 3 of 27 cells."""
 
 
 class Budget:
@@ -123,7 +127,7 @@ def _improve_one_arc(
             model,
             problem,
             screened_starts(problem, model, 1, extra=single_arc_grid(problem)[2]),
-            sqp_starts=SCREENED_SQP_STARTS[1],
+            constrained_starts=CONSTRAINED_STARTS[1],
             spent=budget.spent,
         )
         if best_of(problem, [direct, screened]) is screened:
@@ -160,7 +164,13 @@ def _more_arcs(
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
     return (
-        refine(model, problem, starts, sqp_starts=SCREENED_SQP_STARTS[n_arcs], spent=budget.spent),
+        refine(
+            model,
+            problem,
+            starts,
+            constrained_starts=CONSTRAINED_STARTS[n_arcs],
+            spent=budget.spent,
+        ),
         f"best of sampled and inserted starts for {n_arcs} tension arcs",
     )
 
