@@ -16,9 +16,9 @@ microseconds per call:
 The "before" columns time the same rows on the package as it was at each ``--before``
 revision (default: the last revision before the numpy hot-path work, 8c190df, and the
 last before the compiled kernels, ea9074d), extracted with ``git archive`` and run in a
-subprocess in the same run, so all columns share the machine's load. Each row is the mean over REPEAT calls after one warm-up call,
-with time.perf_counter.
-Usage:  .venv/bin/python bench/bench_arcs.py [--repeat 200] [--before REV [REV ...]]
+subprocess in the same run, so all columns share the machine's load. Each row is the mean over
+REPEAT calls after one warm-up call, with time.perf_counter. Usage:  .venv/bin/python
+bench/bench_arcs.py [--repeat 200] [--before REV [REV ...]]
 """
 
 import argparse
@@ -40,7 +40,7 @@ from tether_planner.evaluation import evaluate, plan_metrics
 from tether_planner.hill_model import integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit
-from tether_planner.problem import LoftingProblem
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import release_states
 
 V0, TAU, T_F = 10.0, 2.0, 3600.0
@@ -94,6 +94,19 @@ def median_plan_time() -> float:
     return statistics.median(times)
 
 
+def evaluate_one():
+    """evaluate() of the Eq. 29 plan in the API of the tether_planner imported.
+
+    A Plan and its LoftingProblem since issue 15; loose arguments at the revisions before.
+    """
+    try:
+        from tether_planner.problem import Plan
+    except ImportError:
+        return lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F)
+    problem = LoftingProblem(v0=V0, tau_max=TAU, t_final=T_F)
+    return lambda: evaluate(Plan(0.0, (T_SW,)), problem)
+
+
 def measure_rows(repeat: int) -> dict:
     """Seconds per call of every row, measured with the tether_planner that is imported."""
     return {
@@ -103,15 +116,16 @@ def measure_rows(repeat: int) -> dict:
         "plan_metrics, 1 plan": mean_time(
             lambda: plan_metrics([0.0], [[T_SW]], V0, TAU, T_F, ORBIT), repeat
         ),
-        "evaluate(), 1 plan": mean_time(
-            lambda: evaluate(0.0, [T_SW], v0=V0, tau_max=TAU, t_final=T_F), repeat
-        ),
+        "evaluate(), 1 plan": mean_time(evaluate_one(), repeat),
         "plan(), median of 21 paper cases": median_plan_time(),
     }
 
 
 def measure_before(rev: str, repeat: int):
-    """The rows at revision ``rev``, timed in a subprocess on its extracted package; None if unavailable."""
+    """The rows at revision ``rev``, timed in a subprocess on its extracted package.
+
+    None if unavailable.
+    """
     with tempfile.TemporaryDirectory() as tmp:
         try:
             archive = subprocess.run(
@@ -163,15 +177,20 @@ def main():
         return
     print(f"python {platform.python_version()}, numpy {np.__version__}, scipy {scipy.__version__}")
     print(
-        f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average {os.getloadavg()[0]:.2f} "
+        f"CPU: {cpu_model()}, {os.cpu_count()} logical CPUs, load average "
+        f"{os.getloadavg()[0]:.2f} "
         "(other processes on the machine inflate every row)"
     )
     print(
-        f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s (Eq. 29)"
+        f"plan: v0={V0:g} m/s, tau={TAU:g} m/s^2, T_f={T_F:g} s, theta0=0, T_sw={T_SW:.3f} s "
+        "(Eq. 29)"
     )
     baseline_repeat = max(1, repeat // 20)
     baseline = mean_time(
-        lambda: integrate_plan(0.0, [T_SW], V0, TAU, T_F, OMEGA, model="paper"), baseline_repeat
+        lambda: integrate_plan(
+            Plan(0.0, (T_SW,)), LoftingProblem(v0=V0, tau_max=TAU, t_final=T_F), model="paper"
+        ),
+        baseline_repeat,
     )
     befores = [(rev, measure_before(rev, repeat)) for rev in args.before]
     after = measure_rows(repeat)
@@ -187,7 +206,8 @@ def main():
         print(f"{name:<34} {repeat:>7d}{cells} {seconds * 1e6:10.1f} {baseline / seconds:13.1f}")
     blank = " " * (24 * len(befores))
     print(
-        f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} {baseline * 1e6:10.1f} {1.0:13.1f}"
+        f"{'baseline: solve_ivp DOP853 1e-12':<34} {baseline_repeat:>7d}{blank} "
+        f"{baseline * 1e6:10.1f} {1.0:13.1f}"
     )
     print("(plan() row: repeat does not apply, best of 3 per case)")
 

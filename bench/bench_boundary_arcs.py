@@ -50,7 +50,7 @@ from tether_planner.optimize.decision import MIN_ARC_FRACTION
 from tether_planner.optimizer import plan
 from tether_planner.orbit import delta_e
 from tether_planner.pmp import costates
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.tension_arc import tension_arc_rhs
 from tether_planner.trajectory import (
     arc_schedule,
@@ -390,7 +390,10 @@ def analyse(cell: Cell, point: ActivePoint, z, sol_value: float) -> Row:
     stretch_time = 0.0
     mission = {"v0": V0, "tau_max": cell.tau, "t_final": cell.t_final, "orbit": p.orbit}
     if admissible:
-        c = costates(theta0, sw, **mission, times=[point.time])
+        paper = LoftingProblem(
+            v0=V0, tau_max=cell.tau, t_final=cell.t_final, orbit_period=p.orbit_period
+        )
+        c = costates(Plan(theta0, tuple(sw)), paper, times=[point.time])
         # The needle replaces the dynamics after t*: the host arc's (at an arc end the next one's).
         rate = float(needle_gain_rate(x, c.costates[0], bool(c.tension[0]), cell.tau, omega))
 

@@ -47,7 +47,10 @@ def timed(call):
 
 
 def nelder_mead(problem):
-    """Maximise Delta E over (theta0, T_sw/T_f) with Nelder-Mead from Eq. 29; returns (Delta E, nfev)."""
+    """Maximise Delta E over (theta0, T_sw/T_f) with Nelder-Mead from Eq. 29.
+
+    Returns (Delta E, nfev).
+    """
     t_f, tau = problem.t_final, problem.tau_max
 
     def objective(z):
@@ -79,7 +82,7 @@ def main():
     for p in problems:
         times = []
         for _ in range(args.repeat):
-            dt, sol = timed(lambda: plan(p))
+            dt, sol = timed(lambda p=p: plan(p))
             times.append(dt)
         per_case.append(float(np.median(times)))
         nfev.append(sol.nfev)
@@ -91,27 +94,31 @@ def main():
         ]
     )
     nm_times, nm_nfev, nm_ratio = [], [], []
-    for p, best in zip(problems, values):
-        dt, (value, n) = timed(lambda: nelder_mead(p))
+    for p, best in zip(problems, values, strict=True):
+        dt, (value, n) = timed(lambda p=p: nelder_mead(p))
         nm_times.append(dt)
         nm_nfev.append(n)
         nm_ratio.append(value / best)
     nm_ratio = np.array(nm_ratio)
     t_plan, t_nm = np.array(per_case), np.array(nm_times)
     print(
-        f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  scipy {scipy.__version__}"
+        f"machine: {platform.machine()} {platform.python_version()}  numpy {np.__version__}  "
+        f"scipy {scipy.__version__}"
     )
     print(
-        f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat {args.repeat}"
+        f"21 cases: v0 = {V0:g} m/s, tau_max = {TAUS}, T_f = 15..105 min, one tension arc, repeat "
+        f"{args.repeat}"
     )
     print(f"{'method':<34}{'median ms':>10}{'p95 ms':>10}{'mean nfev':>11}{'total s':>9}")
     print(
-        f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}{1e3 * np.percentile(t_plan, 95):>10.2f}"
+        f"{'plan() cold':<34}{1e3 * np.median(t_plan):>10.2f}"
+        f"{1e3 * np.percentile(t_plan, 95):>10.2f}"
         f"{np.mean(nfev):>11.0f}{t_plan.sum():>9.3f}"
     )
     print(f"{'family() x 3 (21 plans)':<34}{'':>10}{'':>10}{'':>11}{fam_time:>9.3f}")
     print(
-        f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}{1e3 * np.percentile(t_nm, 95):>10.2f}"
+        f"{'baseline Nelder-Mead from Eq. 29':<34}{1e3 * np.median(t_nm):>10.2f}"
+        f"{1e3 * np.percentile(t_nm, 95):>10.2f}"
         f"{np.mean(nm_nfev):>11.0f}{t_nm.sum():>9.3f}"
     )
     print(
@@ -119,7 +126,8 @@ def main():
         f"total time {t_nm.sum() / t_plan.sum():.2f}"
     )
     print(
-        f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median {np.median(nm_ratio):.6f}; "
+        f"Nelder-Mead Delta E / plan() Delta E: min {nm_ratio.min():.4f}, median "
+        f"{np.median(nm_ratio):.6f}; "
         f"{int(np.sum(nm_ratio >= 1 - 1e-6))}/21 cases within 1e-6, "
         f"{int(np.sum(nm_ratio < 0.99))}/21 more than 1 % short"
     )

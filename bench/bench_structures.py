@@ -1,4 +1,4 @@
-"""The arc-structure search on the issue-12 grid, against the planner of a baseline revision in the same run.
+"""The arc-structure search on the issue-12 grid, against a baseline revision in the same run.
 
 Grid: v0 = 10 m/s, 90-min orbit, tau_max in {2, 5, 10} m/s^2, T_f in {30, 60, 90} min, tether
 limit in {20 km, 100 km, unlimited}, tension_arcs 'auto', default keep-out (100 m). For each
@@ -42,9 +42,10 @@ for tau, t_f, limit in json.loads(sys.argv[1]):
                             side=SideConditions(max_tether_length=limit)))
     e = s.evaluation
     r_min = getattr(e, "min_separation_after_exit", e.min_separation_under_tension)
-    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs, "nfev": s.nfev,
-                      "time": time.perf_counter() - t0, "tether": e.max_tether_length, "r_min": r_min,
-                      "per_n": {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}}),
+    per_n = {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}
+    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs,
+                      "nfev": s.nfev, "time": time.perf_counter() - t0,
+                      "tether": e.max_tether_length, "r_min": r_min, "per_n": per_n}),
           flush=True)
 """
 
@@ -65,7 +66,7 @@ def solve_grid(cases, cwd: Path) -> list:
 
 
 def baseline_grid(rev: str, cases) -> list:
-    """The grid solved by revision ``rev`` from a temporary worktree (its kernels compile first)."""
+    """The grid solved by revision ``rev`` in a temporary worktree (its kernels compile first)."""
     with tempfile.TemporaryDirectory() as tmp:
         tree = Path(tmp) / "baseline"
         subprocess.run(
@@ -89,24 +90,30 @@ def markdown(cases, ours, base, rev) -> str:
         f"{rev} time (s) | gain |",
         "|" + "---:|" * 12,
     ]
-    for (tau, t_f, limit), o, b in zip(cases, ours, base):
+    for (tau, t_f, limit), o, b in zip(cases, ours, base, strict=True):
         per_n = " / ".join(f"{o['per_n'][k]:.3e}" for k in sorted(o["per_n"], key=int))
         lines.append(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
             f"{o['delta_e']:.4e} | {o['status']} | {o['arcs']} | {o['time']:.3f} | {per_n} | "
-            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | {o['delta_e'] / b['delta_e']:.2f}x |"
+            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | "
+            f"{o['delta_e'] / b['delta_e']:.2f}x |"
         )
     times = [o["time"] for o in ours]
     base_times = [b["time"] for b in base]
     lines += [
         "",
-        f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} s "
-        f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max {max(base_times):.3f} s); "
-        f"{sum(o['status'] in ('OK', 'FEASIBLE') for o in ours)}/{len(ours)} feasible plans returned "
+        f"auto wall time per plan: median {statistics.median(times):.3f} s, max {max(times):.3f} "
+        "s "
+        f"(baseline {rev}: median {statistics.median(base_times):.3f} s, max "
+        f"{max(base_times):.3f} s); "
+        f"{sum(o['status'] in ('OK', 'FEASIBLE') for o in ours)}/{len(ours)} feasible plans "
+        "returned "
         f"({sum(o['status'] == 'OK' for o in ours)} OK: converged, "
-        f"{sum(o['status'] == 'FEASIBLE' for o in ours)} FEASIBLE: the best found, solver not converged); "
+        f"{sum(o['status'] == 'FEASIBLE' for o in ours)} FEASIBLE: the best found, solver not "
+        "converged); "
         f"baseline {sum(b['status'] == 'OK' for b in base)}/{len(base)} OK.",
-        f"auto evaluations (plans) per cell: median {statistics.median(o['nfev'] for o in ours):.0f}, "
+        "auto evaluations (plans) per cell: median "
+        f"{statistics.median(o['nfev'] for o in ours):.0f}, "
         f"max {max(o['nfev'] for o in ours)}.",
     ]
     return "\n".join(lines)

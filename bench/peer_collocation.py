@@ -7,7 +7,7 @@ the optimal-control problem with no assumed arc structure.
   arc) with the tether acceleration tau(t) in [0, tau_max] a free control. The
   paper's arc models switch the drift between free (Eq. 7) and tension (Eq. 11) arcs,
   which has no meaning for a continuous tau, so the peer solves Eq. 3 and our plans
-  are compared with it after re-evaluation under Eq. 3 (``evaluate(..., model='hill')``).
+  are compared with it after re-evaluation under Eq. 3 (``evaluate`` with ``model='hill'``).
 * The direction r/|r| is smoothed as r = sqrt(rho^2 + eta^2 + eps^2), eps = EPS_SMOOTH,
   because the payload starts at the orbiter (r = 0).
 * Ejection angle theta0 free, speed fixed: rho_dot(0) = -v0 sin theta0,
@@ -33,6 +33,7 @@ from scipy.integrate import solve_ivp
 
 from tether_planner.hill_model import hill_rhs, integrate_plan
 from tether_planner.orbit import ReferenceOrbit, delta_e
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import ejection_state
 
 EPS_SMOOTH = 1.0
@@ -99,7 +100,10 @@ class PeerResult:
 
 
 def scales(v0: float, tau_max: float, t_final: float):
-    """Position (m), velocity (m/s) scales: the free drift v0 T_f and the speed it gives under tau."""
+    """Position (m), velocity (m/s) scales.
+
+    The free drift v0 T_f and the speed it gives under tau.
+    """
     length = max(v0 * t_final, 1.0)
     return length, max(math.sqrt(tau_max * length), v0)
 
@@ -120,7 +124,7 @@ def hill_casadi(x, tau, omega):
 
 
 def hermite_simpson_defects(X, XM, F_start, FM, F_end, h):
-    """Separated Hermite-Simpson defects of one phase, as two column-stacked vectors (= 0 when collocated).
+    """Separated Hermite-Simpson defects of a phase: two column-stacked vectors (0 if collocated).
 
     X: states at the n + 1 nodes (columns); XM: at the n interval midpoints; F_start, FM,
     F_end: the state derivatives at each interval's start, midpoint and end (n columns each;
@@ -169,6 +173,7 @@ class CollocationPeer:
             float(t_final),
             int(n_intervals),
         )
+        self.orbit_period = float(orbit_period)
         self.orbit = ReferenceOrbit.from_period(orbit_period)
         om = self.orbit.omega
         self.length, self.speed = scales(v0, tau_max, t_final)
@@ -242,12 +247,13 @@ class CollocationPeer:
     def guess(self, theta0: float, switch_times) -> np.ndarray:
         """Initial guess: the bang-bang plan (theta0, switch_times) simulated under Eq. 3."""
         arcs, _, solutions = integrate_plan(
-            theta0,
-            switch_times,
-            self.v0,
-            self.tau_max,
-            self.t_final,
-            self.orbit.omega,
+            Plan(theta0, switch_times),
+            LoftingProblem(
+                v0=self.v0,
+                tau_max=self.tau_max,
+                t_final=self.t_final,
+                orbit_period=self.orbit_period,
+            ),
             model="hill",
             rtol=1e-8,
             atol=1e-6,
@@ -308,7 +314,10 @@ class CollocationPeer:
 
 
 def hs_control(times: np.ndarray, tau: np.ndarray, t: float) -> float:
-    """The Hermite-Simpson control at time t (s): the quadratic through node, midpoint, node of its interval."""
+    """The Hermite-Simpson control at time t (s).
+
+    The quadratic through node, midpoint, node of its interval.
+    """
     k = min(int(np.searchsorted(times[0::2], t, side="right")) - 1, (times.size - 1) // 2 - 1)
     k = max(k, 0)
     t0, t1 = times[2 * k], times[2 * k + 2]
@@ -394,9 +403,11 @@ def main():
     peer = CollocationPeer(args.v0, args.tau, args.tf, args.n, max_tether_length=args.max_length)
     res = peer.solve(cold_guess(peer))
     print(
-        f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, {res.iterations} it, "
+        f"Delta E {res.delta_e:.6e} J/kg, theta0 {res.theta0:.4f} rad, {res.status}, "
+        f"{res.iterations} it, "
         f"solve {res.solve_time:.3f} s (build {res.build_time:.3f} s), structure {res.structure}, "
-        f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r {res.max_tether_length:.4g} m, "
+        f"intermediate {100 * res.intermediate_fraction:.1f}% of T_f, max r "
+        f"{res.max_tether_length:.4g} m, "
         f"max reel-in {res.max_reel_in_speed:.4g} m/s; control re-simulated under Eq. 3: "
         f"Delta E {resimulate(peer, res):.6e} J/kg"
     )

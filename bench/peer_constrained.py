@@ -1,4 +1,6 @@
-"""Constrained free-control peer: multistart collocation under tether-length and keep-out path constraints.
+"""Constrained free-control peer.
+
+Multistart collocation under tether-length and keep-out path constraints.
 
 The independent reference of issue 12, deliverable 6 (and the global check its tests
 need): the best Delta E a general optimal-control transcription, knowing nothing of arc
@@ -45,9 +47,10 @@ result.  Each interval's tension is constant, so an exact re-simulation of the r
 smoothing) is the honest value; that is what the CSV reports beside the collocated one.
 
 Usage:
-  .venv/bin/python bench/peer_constrained.py            # the grid (~15 min on 2 cores), then --report
-  .venv/bin/python bench/peer_constrained.py --cell 5 90 100000   # one cell (tau_max, T_f min, L m or inf)
-  .venv/bin/python bench/peer_constrained.py --report   # bench/peer_constrained.md and the PNGs from the CSVs
+  .venv/bin/python bench/peer_constrained.py            # the grid (~15 min on 2 cores), then
+  --report .venv/bin/python bench/peer_constrained.py --cell 5 90 100000   # one cell (tau_max, T_f
+  min, L m or inf) .venv/bin/python bench/peer_constrained.py --report   #
+  bench/peer_constrained.md and the PNGs from the CSVs
 Needs casadi (bench-only dependency: ``make bench`` installs it).
 """
 
@@ -96,13 +99,17 @@ N_COARSE, N_FINE = 60, 200
 STARTS = 14
 """Starts per grid cell; see ``--starts``."""
 REFINE = 3
-"""The best few converged coarse solutions refined on the fine grid and re-simulated; the best one wins."""
+"""The best few converged coarse solutions, refined on the fine grid and re-simulated.
+
+The best one wins."""
 IPOPT_MAX_ITER = 600
 MAX_WALL_S = {"coarse": 4.0, "fine": 10.0}
-"""Per-solve caps (with IPOPT_MAX_ITER): a start that has not converged by then rarely does (starts CSV)."""
+"""Per-solve caps (with IPOPT_MAX_ITER).
+
+A start that has not converged by then rarely does (starts CSV)."""
 MU_STRATEGY = "monotone"
 LENGTH_SLACK, KEEP_OUT_SLACK = 1e-3, 1e-2
-"""Relative violations of r <= L and r >= R_keep a re-simulation may show and still count as feasible."""
+"""Relative violations of r <= L and r >= R_keep of a re-simulation still counted feasible."""
 AT_LIMIT = 1e-3
 """An intermediate-tension stretch 'holds r = L' when r >= (1 - AT_LIMIT) L at all its samples."""
 UNITS_PER_INTERVAL = {"coarse": 1.0, "fine": 0.5}
@@ -110,7 +117,8 @@ UNITS_PER_INTERVAL = {"coarse": 1.0, "fine": 0.5}
 The mesh moves with the solution; unbounded, the optimizer could stretch K (more and more close
 passes, each interval spanning more units) until Hermite-Simpson is wrong there and exploit the
 error (collocated Delta E far above the re-simulated one).  At 0.5 units per interval the
-re-simulations matched the collocation to ~1e-5 in the trials; the coarse stage is a screen.  A result
+re-simulations matched the collocation to ~1e-5 in the trials; the coarse stage is a screen.  A
+result
 with K at the bound is flagged (``units_at_bound``): the bound, not the problem, may limit it."""
 CONVERGED = ("Solve_Succeeded", "Solved_To_Acceptable_Level")
 GRID_TAU = (2.0, 5.0, 10.0)
@@ -147,7 +155,10 @@ class Cell:
 
 @dataclass(frozen=True)
 class Seed:
-    """A start: ejection angle and a piecewise-constant u = tau / tau_max (u[i] on [breaks[i], breaks[i+1]])."""
+    """A start: ejection angle and a piecewise-constant u = tau / tau_max.
+
+    u[i] on [breaks[i], breaks[i+1]].
+    """
 
     kind: str
     theta0: float
@@ -176,7 +187,10 @@ class Collocated:
     nodes: np.ndarray
     """States at node_times, shape (n + 1, 4)."""
     mids: np.ndarray
-    """States at the interval midpoints (midpoint in time for the exit phase, in sigma for the main one), (n, 4)."""
+    """States at the interval midpoints, (n, 4).
+
+Midpoint in time for the exit phase, in sigma for the main one.
+"""
     mid_times: np.ndarray
     units: float
     """K, the local time units of the main phase."""
@@ -198,7 +212,10 @@ class Resimulated:
 
 
 def local_rate(rho, eta, rho_dot, eta_dot, u, tau_max, omega, keep_out, sqrt):
-    """1/s: how fast the motion is, Omega + |v| / r_s + u sqrt(tau_max / r_s); numpy or CasADi (``sqrt``)."""
+    """1/s: how fast the motion is, Omega + |v| / r_s + u sqrt(tau_max / r_s).
+
+    numpy or CasADi (``sqrt``).
+    """
     r_s = sqrt(rho**2 + eta**2 + keep_out**2)
     speed = sqrt(rho_dot**2 + eta_dot**2 + 1.0)
     return omega + speed / r_s + u * sqrt(tau_max / r_s)
@@ -230,7 +247,10 @@ class Layout:
         return slice(start, start + rows * cols)
 
     def get(self, w: np.ndarray, name: str) -> np.ndarray:
-        """Block ``name`` of the numeric vector w, shape (cols, rows): one row per node or interval."""
+        """Block ``name`` of the numeric vector w, shape (cols, rows).
+
+        One row per node or interval.
+        """
         _, rows, cols = self._blocks[name]
         return np.asarray(w[self.slice(name)]).reshape(cols, rows)
 
@@ -362,7 +382,7 @@ class ConstrainedPeer:
         )
 
     def initial_guess(self, seed: Seed) -> np.ndarray:
-        """The decision vector of ``seed`` simulated under Eq. 3 (states at the sigma grid it implies)."""
+        """The decision vector of ``seed`` flown under Eq. 3: states on the sigma grid it sets."""
         cell, lay = self.cell, self.layout
         pieces = simulate(
             cell, seed.theta0, seed.breaks, seed.u, self.orbit.omega, rtol=1e-7, atol=1e-5
@@ -430,12 +450,12 @@ class ConstrainedPeer:
 
 
 def simulate(cell: Cell, theta0: float, breaks, u, omega: float, rtol: float, atol: float):
-    """Eq. 3 (exact, no smoothing) under tau = u[i] tau_max on [breaks[i], breaks[i+1]], piece by piece.
+    """Eq. 3 (exact, no smoothing) under tau = u[i] tau_max on [breaks[i], breaks[i+1]], by pieces.
 
     Returns a list of (t_start, t_end, step times, dense solution) per piece of positive length.
     """
     state, pieces = ejection_state(cell.v0, theta0), []
-    for t_a, t_b, level in zip(breaks[:-1], breaks[1:], u):
+    for t_a, t_b, level in zip(breaks[:-1], breaks[1:], u, strict=False):
         if t_b <= t_a:
             continue
         tau = float(level) * cell.tau_max
@@ -466,7 +486,9 @@ def evaluate_pieces(pieces, times) -> np.ndarray:
 
 
 def resimulate(peer: ConstrainedPeer, result: Collocated) -> Resimulated:
-    """DOP853 (rtol 1e-10) of the returned piecewise-constant tension; Delta E, max r, min r after t_exit.
+    """DOP853 (rtol 1e-10) of the returned piecewise-constant tension.
+
+    Delta E, max r, min r after t_exit.
 
     The separation is sampled at every step and at 8 points inside each step (dense output).
     """
@@ -501,19 +523,21 @@ def resimulate(peer: ConstrainedPeer, result: Collocated) -> Resimulated:
 
 
 def feasible(cell: Cell, sim: Resimulated) -> bool:
-    """The re-simulation keeps r <= L and r >= R_keep after exit, within LENGTH_SLACK / KEEP_OUT_SLACK."""
+    """The re-simulation keeps r <= L, r >= R_keep after exit (LENGTH_SLACK, KEEP_OUT_SLACK)."""
     return sim.max_r <= cell.max_tether_length * (
         1 + LENGTH_SLACK
     ) and sim.min_r_after_exit >= cell.keep_out * (1 - KEEP_OUT_SLACK)
 
 
 def make_seeds(cell: Cell, count: int, rng: np.random.Generator) -> list:
-    """``count`` starts: the Eq. 29 single arc, then bang-bang seeds (1-3 tension arcs) and random profiles in turn.
+    """``count`` starts: the Eq. 29 single arc, then bang-bang seeds and random profiles in turn.
 
-    Bang-bang seeds: theta0 uniform on (-pi, pi], 2N - 1 sorted uniform switching times in
-    (t_exit, T_f), tension on the last arc.  Random profiles: theta0 uniform, a free coast of
-    20-80 % of the time, then 2-5 pieces of Dirichlet-distributed lengths, each with u
-    uniform on [0, 1] (without the coast IPOPT rarely converges from them).
+    The bang-bang seeds have 1-3 tension arcs.
+
+        Bang-bang seeds: theta0 uniform on (-pi, pi], 2N - 1 sorted uniform switching times in
+        (t_exit, T_f), tension on the last arc.  Random profiles: theta0 uniform, a free coast of
+        20-80 % of the time, then 2-5 pieces of Dirichlet-distributed lengths, each with u
+        uniform on [0, 1] (without the coast IPOPT rarely converges from them).
     """
     t_f, t_exit = cell.t_final, cell.t_exit
     t_sw = min(max(t_f - math.sqrt(2.0 * cell.v0 * t_f / cell.tau_max), 0.05 * t_f), 0.98 * t_f)
@@ -609,7 +633,10 @@ def tension_stretches(cell: Cell, res: Collocated, omega: float) -> list:
 
 
 def structure_summary(cell: Cell, res: Collocated, stretches: list) -> dict:
-    """Fractions of T_f at full tension (u >= HIGH), free (u <= LOW), intermediate, and intermediate at r = L."""
+    """Fractions of T_f at full tension (u >= HIGH), free (u <= LOW), intermediate, and at r = L.
+
+    The last is intermediate tension at r = L.
+    """
     dt = np.diff(res.node_times)
     full, free = dt[res.u >= HIGH].sum(), dt[res.u <= LOW].sum()
     inter = cell.t_final - full - free
@@ -630,7 +657,9 @@ def structure_summary(cell: Cell, res: Collocated, stretches: list) -> dict:
 
 
 def run_cell(cell: Cell, n_coarse: int, n_fine: int, starts: int, seed: int) -> dict:
-    """Multistart on one cell: coarse solves from every start, the best few refined, re-simulated, the best kept.
+    """Multistart on one cell.
+
+    Coarse solves from every start, the best few refined, re-simulated, the best kept.
 
     Stage 1: each start solved on the coarse grid (n_coarse main intervals).  Stage 2: the
     REFINE best converged coarse solutions, their piecewise-constant control re-simulated as
@@ -797,14 +826,17 @@ def write_csv(path: Path, rows: list, columns=None) -> None:
 
 
 def plot_controls(controls: list, path: Path) -> None:
-    """Tension (the control, steps) and separation r (its exact re-simulation) over time, one panel per control."""
+    """Tension (the control, steps) and separation r (exactly re-simulated) over time.
+
+    One panel per control.
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     fig, axes = plt.subplots(len(controls), 1, figsize=(9, 3.2 * len(controls)), squeeze=False)
-    for ax, c in zip(axes[:, 0], controls):
+    for ax, c in zip(axes[:, 0], controls, strict=True):
         length = float(c["max_tether_length_m"])
         cell = Cell(c["tau_max"], c["t_final_s"], length)
         times, u = np.array(c["node_times_s"]), np.array(c["u"])
@@ -826,7 +858,8 @@ def plot_controls(controls: list, path: Path) -> None:
             twin.axhline(length / 1e3, color="tab:blue", ls=":", lw=0.8)
         twin.set_ylabel("r (km), re-simulated", color="tab:blue")
         ax.set_title(
-            f"{c['cell']}: Delta E {c['resimulated_delta_e_j_kg']:.4g} J/kg (re-simulated, {MODEL})",
+            f"{c['cell']}: Delta E {c['resimulated_delta_e_j_kg']:.4g} J/kg (re-simulated, "
+            f"{MODEL})",
             fontsize=9,
         )
     fig.tight_layout()
@@ -844,7 +877,10 @@ PLOT_CELLS = (
         ),
     },
 )
-"""The cells plotted by --report (tension and r over time of the best control): the two with the most\nintermediate tension and a bang-bang one whose tension arcs turn at r = L."""
+"""The cells plotted by --report (tension and r over time of the best control).
+
+The two with the most intermediate tension and a bang-bang one whose tension arcs turn at r = L.
+"""
 
 
 def _read_csv(path: Path) -> list:
@@ -853,7 +889,7 @@ def _read_csv(path: Path) -> list:
 
 
 def report(out: Path) -> None:
-    """peer_constrained.md (tables) and the PNGs (PLOT_CELLS) from the CSVs and JSON a grid run wrote."""
+    """peer_constrained.md (tables) and the PNGs (PLOT_CELLS) from a grid run's CSVs and JSON."""
     rows = _read_csv(out / "peer_constrained_results.csv")
     starts = _read_csv(out / "peer_constrained_starts.csv")
     stretch_path = out / "peer_constrained_stretches.csv"
@@ -874,25 +910,32 @@ def report(out: Path) -> None:
     lines = [
         f"# Constrained free-control peer ({MODEL})",
         "",
-        "Generated by `.venv/bin/python bench/peer_constrained.py` (see its docstring); do not edit by hand.",
-        f"Every Delta E, length and separation below is under the **{MODEL}** model; the free-control",
+        "Generated by `.venv/bin/python bench/peer_constrained.py` (see its docstring); do not "
+        "edit by hand.",
+        f"Every Delta E, length and separation below is under the **{MODEL}** model; the "
+        "free-control",
         "paper model is not a meaningful problem (the docstring says why).",
         "",
         (
-            "| cell | Delta E collocated (J/kg) | Delta E re-simulated (J/kg) | feasible | max r (m) | "
+            "| cell | Delta E collocated (J/kg) | Delta E re-simulated (J/kg) | feasible | max r "
+            "(m) | "
             "min r after exit (m) | structure | % T_f at tau_max | % at 0 | % intermediate | "
-            "% intermediate at r = L | starts (converged) | median start (s) | cell total (s) | best from grid | "
+            "% intermediate at r = L | starts (converged) | median start (s) | cell total (s) | "
+            "best from grid | "
             "K at bound |"
         ),
         "|---|---:|---:|---|---:|---:|---|---:|---:|---:|---:|---|---:|---:|---|---|",
     ]
     for r in rows:
         lines.append(
-            f"| {label(r)} | {float(r['best_delta_e_j_kg']):.5e} | {float(r['resimulated_delta_e_j_kg']):.5e} "
-            f"| {r['feasible_resimulation']} | {float(r['max_r_m']):.6g} | {float(r['min_r_after_exit_m']):.4g} "
+            f"| {label(r)} | {float(r['best_delta_e_j_kg']):.5e} | "
+            f"{float(r['resimulated_delta_e_j_kg']):.5e} "
+            f"| {r['feasible_resimulation']} | {float(r['max_r_m']):.6g} | "
+            f"{float(r['min_r_after_exit_m']):.4g} "
             f"| {r['structure']} | {pct(r['frac_full_tension'])} | {pct(r['frac_free'])} | "
             f"{pct(r['frac_intermediate'])} | {pct(r['frac_intermediate_at_L'])} | {r['starts']} "
-            f"({r['converged_starts']}) | {float(r['median_solve_s']):.2f} | {float(r['total_s']):.1f} "
+            f"({r['converged_starts']}) | {float(r['median_solve_s']):.2f} | "
+            f"{float(r['total_s']):.1f} "
             f"| {r['best_grid']} | {r['units_at_bound']} |"
         )
     fine = [s for s in starts if s["stage"] == "fine"]
@@ -910,30 +953,40 @@ def report(out: Path) -> None:
         )
         + ".",
         (
-            f"Sum of the cells' times: {sum(float(r['total_s']) for r in rows):.0f} s (two cells at a time on "
-            "2 shared cores). 'best from grid' 60+2 is a coarse-stage control: its re-simulated Delta E is exact "
+            f"Sum of the cells' times: {sum(float(r['total_s']) for r in rows):.0f} s (two cells "
+            "at a time on "
+            "2 shared cores). 'best from grid' 60+2 is a coarse-stage control: its re-simulated "
+            "Delta E is exact "
             "and valid, but its collocated value (and its fine structure) is less accurate."
         ),
         "",
         "## Intermediate tension of the best solutions",
         "",
         (
-            "Runs of intervals with LOW < tau / tau_max < HIGH (0.05, 0.95). kind: 'hold r = L' (r within 0.1 % of "
-            "L at all its samples), 'keep-out' (r within 1 % of R_keep somewhere), 'switch' (one or two intervals "
-            "between a free and a full-tension run: a bang-bang switch inside an interval), 'other'. "
-            "hold tau: the tension that keeps r constant there, (|v|^2 + x . a_drift) / r. This peer has no "
+            "Runs of intervals with LOW < tau / tau_max < HIGH (0.05, 0.95). kind: 'hold r = L' "
+            "(r within 0.1 % of "
+            "L at all its samples), 'keep-out' (r within 1 % of R_keep somewhere), 'switch' (one "
+            "or two intervals "
+            "between a free and a full-tension run: a bang-bang switch inside an interval), "
+            "'other'. "
+            "hold tau: the tension that keeps r constant there, (|v|^2 + x . a_drift) / r. This "
+            "peer has no "
             "reel-speed limit, so no stretch can sit on one."
         ),
         "",
-        "| cell | kind | t (s) | intervals | tau (m/s^2) | hold tau (m/s^2) | r (m) | max abs r_dot (m/s) |",
+        "| cell | kind | t (s) | intervals | tau (m/s^2) | hold tau (m/s^2) | r (m) | max abs "
+        "r_dot (m/s) |",
         "|---|---|---|---:|---|---|---|---:|",
     ]
     for st in stretches:
         lines.append(
-            f"| {st['cell']} | {st['kind']} | {float(st['t_start_s']):.1f}..{float(st['t_end_s']):.1f} | "
-            f"{st['intervals']} | {float(st['tau_min_m_s2']):.3g}..{float(st['tau_max_m_s2']):.3g} | "
+            f"| {st['cell']} | {st['kind']} | "
+            f"{float(st['t_start_s']):.1f}..{float(st['t_end_s']):.1f} | "
+            f"{st['intervals']} | "
+            f"{float(st['tau_min_m_s2']):.3g}..{float(st['tau_max_m_s2']):.3g} | "
             f"{float(st['hold_tau_min_m_s2']):.3g}..{float(st['hold_tau_max_m_s2']):.3g} | "
-            f"{float(st['r_min_m']):.6g}..{float(st['r_max_m']):.6g} | {float(st['max_abs_r_dot_m_s']):.3g} |"
+            f"{float(st['r_min_m']):.6g}..{float(st['r_max_m']):.6g} | "
+            f"{float(st['max_abs_r_dot_m_s']):.3g} |"
         )
     by_cell = {c["cell"]: c for c in controls}
     for group in PLOT_CELLS:
@@ -1005,25 +1058,33 @@ def main():
         for res in pool.map(_run_cell_args, jobs):
             row = res["row"]
             print(
-                f"{res['cell'].label}: best {row.get('resimulated_delta_e_j_kg', '')} J/kg re-simulated "
-                f"(collocated {row.get('best_delta_e_j_kg', '')}; {MODEL}), {row['converged_starts']}/"
-                f"{row['starts']} converged, {row['total_s']:.1f} s, structure {row.get('structure', '')}, "
-                f"max r {row.get('max_r_m', 0):.4g} m, min r after exit {row.get('min_r_after_exit_m', 0):.4g} m, "
-                f"intermediate {row.get('frac_intermediate', 0):.3f} (at L {row.get('frac_intermediate_at_L', 0):.3f})",
+                f"{res['cell'].label}: best {row.get('resimulated_delta_e_j_kg', '')} J/kg "
+                "re-simulated "
+                f"(collocated {row.get('best_delta_e_j_kg', '')}; {MODEL}), "
+                f"{row['converged_starts']}/"
+                f"{row['starts']} converged, {row['total_s']:.1f} s, structure "
+                f"{row.get('structure', '')}, "
+                f"max r {row.get('max_r_m', 0):.4g} m, min r after exit "
+                f"{row.get('min_r_after_exit_m', 0):.4g} m, "
+                f"intermediate {row.get('frac_intermediate', 0):.3f} (at L "
+                f"{row.get('frac_intermediate_at_L', 0):.3f})",
                 flush=True,
             )
             for st in res["stretches"]:
                 print(
                     f"    {st['kind']:10s} t {st['t_start_s']:8.1f}..{st['t_end_s']:8.1f} s  tau "
-                    f"{st['tau_min_m_s2']:.3g}..{st['tau_max_m_s2']:.3g} (hold tau {st['hold_tau_min_m_s2']:.3g}.."
-                    f"{st['hold_tau_max_m_s2']:.3g})  r {st['r_min_m']:.5g}..{st['r_max_m']:.5g} m  "
+                    f"{st['tau_min_m_s2']:.3g}..{st['tau_max_m_s2']:.3g} (hold tau "
+                    f"{st['hold_tau_min_m_s2']:.3g}.."
+                    f"{st['hold_tau_max_m_s2']:.3g})  r {st['r_min_m']:.5g}..{st['r_max_m']:.5g} "
+                    "m  "
                     f"|r_dot| <= {st['max_abs_r_dot_m_s']:.3g} m/s",
                     flush=True,
                 )
             results.append(res)
     wall = time.perf_counter() - t0
     print(
-        f"{len(results)} cells in {wall:.0f} s wall ({args.workers} workers, N = {args.n} (+ {N_EXIT}), "
+        f"{len(results)} cells in {wall:.0f} s wall ({args.workers} workers, N = {args.n} (+ "
+        f"{N_EXIT}), "
         f"{args.starts} starts per cell)"
     )
     if args.cell:

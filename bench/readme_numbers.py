@@ -1,9 +1,12 @@
-"""README.md's benchmark numbers: the headline sections of BENCHMARKS.md, copied between two markers.
+"""README.md's benchmark numbers.
 
-``bench/run_all.py`` calls :func:`update_readme` after it writes BENCHMARKS.md, so the README shows the
-committed run's numbers and cannot drift from them; test/test_readme_benchmarks.py fails when the two
-differ (after a hand edit, or a BENCHMARKS.md written without the copy). Standard library only, so the
-test and ``python bench/readme_numbers.py`` (the copy alone, no measurement) run without casadi.
+The headline sections of BENCHMARKS.md, copied between two markers.
+
+``bench/run_all.py`` calls :func:`update_readme` after it writes BENCHMARKS.md, so the README shows
+the committed run's numbers and cannot drift from them; test/test_readme_benchmarks.py fails when
+the two differ (after a hand edit, or a BENCHMARKS.md written without the copy). Standard library
+only, so the test and ``python bench/readme_numbers.py`` (the copy alone, no measurement) run
+without casadi.
 """
 
 from __future__ import annotations
@@ -19,7 +22,7 @@ README_END = "<!-- end of generated benchmark numbers -->"
 
 
 def benchmark_sections(text: str) -> dict:
-    """{title: body} of the ``## `` sections of a BENCHMARKS.md text (body without the heading line)."""
+    """{title: body} of the ``## `` sections of a BENCHMARKS.md text (without the heading line)."""
     sections = {}
     for chunk in ("\n" + text).split("\n## ")[1:]:
         title, _, body = chunk.partition("\n")
@@ -43,7 +46,10 @@ def readme_block(benchmarks_text: str) -> str:
 
 
 def readme_parts(text: str):
-    """(before, generated block, after) of a README text; SystemExit unless each marker is there once."""
+    """(before, generated block, after) of a README text.
+
+    SystemExit unless each marker is there once.
+    """
     if text.count(README_BEGIN) != 1 or text.count(README_END) != 1:
         raise SystemExit(f"README.md: expected one {README_BEGIN!r} and one {README_END!r} line")
     head, rest = text.split(README_BEGIN)
@@ -54,7 +60,10 @@ def readme_parts(text: str):
 def update_readme(
     readme: Path = ROOT / "README.md", benchmarks: Path = ROOT / "BENCHMARKS.md"
 ) -> None:
-    """Replace README's text between README_BEGIN and README_END by :func:`readme_block` of BENCHMARKS.md."""
+    """Replace README's text between README_BEGIN and README_END by BENCHMARKS.md's block.
+
+    The block is :func:`readme_block`.
+    """
     head, _, tail = readme_parts(readme.read_text(encoding="utf-8"))
     block = readme_block(benchmarks.read_text(encoding="utf-8"))
     readme.write_text(f"{head}{README_BEGIN}\n{block}\n{README_END}{tail}", encoding="utf-8")

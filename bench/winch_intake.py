@@ -1,4 +1,6 @@
-"""Winch profile intake under load (issue 17): accept/reject time of a large profile, peak RSS, joint_states gaps.
+"""Winch profile intake under load (issue 17).
+
+Accept/reject time of a large profile, peak RSS, joint_states gaps.
 
     .venv/bin/python bench/winch_intake.py POINTS [POINTS ...]
 
@@ -131,12 +133,17 @@ def measure(points: int, solution) -> None:
 
 
 def use_tree(tree: str) -> None:
-    """Start the node from ``tree``: drop the editable install's finder, which would win over sys.path."""
+    """Start the node from ``tree``.
+
+    Drop the editable install's finder, which would win over sys.path.
+    """
     import ros_helpers
 
     code = (
-        "import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in type(f).__module__]; "
-        f"sys.path.insert(0, {tree!r}); from tether_planner.nodes.winch_sim_node import main; sys.exit(main())"
+        "import sys; sys.meta_path[:] = [f for f in sys.meta_path if 'editable' not in "
+        "type(f).__module__]; "
+        f"sys.path.insert(0, {tree!r}); from tether_planner.nodes.winch_sim_node import main; "
+        "sys.exit(main())"
     )
     ros_helpers.console_command = lambda script, module: [sys.executable, "-c", code]
 

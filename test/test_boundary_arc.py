@@ -23,6 +23,7 @@ from tether_planner.boundary_arc import (
 from tether_planner.hill_model import hill_rhs
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.pmp import costates
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.tension_arc import tension_arc_rhs
 from tether_planner.trajectory import release_states
 
@@ -201,7 +202,9 @@ def test_needle_gain_matches_finite_differences(t_star):
         for k in (1, 2)
     ]
     fd = 2.0 * gains[0] - gains[1]
-    c = costates(PLAN["theta0"], PLAN["switch_times"], **PROBLEM, orbit=ORBIT, times=[t_star])
+    c = costates(
+        Plan(PLAN["theta0"], PLAN["switch_times"]), LoftingProblem(**PROBLEM), times=[t_star]
+    )
     tension = bool(c.tension[0])
     rate = float(needle_gain_rate(c.states[0], c.costates[0], tension, 2.0, OMEGA))
     assert rate == pytest.approx(fd, rel=1e-4, abs=1e-6 * abs(base))
@@ -216,7 +219,7 @@ def test_hold_at_the_aposhuttle_of_a_plan_at_the_length_limit_loses_to_first_ord
     """
     theta0, switch_times = -1.38920833076207, (1653.887552326273,)
     problem = {"v0": 10.0, "tau_max": 2.0, "t_final": 1800.0}
-    c = costates(theta0, switch_times, **problem, orbit=ORBIT, times=[1658.4479200300498])
+    c = costates(Plan(theta0, switch_times), LoftingProblem(**problem), times=[1658.4479200300498])
     x = c.states[0]
     assert np.hypot(*x[:2]) == pytest.approx(20e3, rel=1e-9)
     assert abs(x[:2] @ x[2:]) / np.hypot(*x[:2]) < 1e-6  # r_dot = 0: the aposhuttle

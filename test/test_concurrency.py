@@ -1,4 +1,6 @@
-"""Concurrent load on the planner node: 8 client processes x 25 ``~/plan`` calls, parameters flipping.
+"""Concurrent load on the planner node.
+
+8 client processes x 25 ``~/plan`` calls, parameters flipping.
 
 The planner runs as a separate process. Eight client processes (each its own
 rclpy context and DDS participant) call ``/tether_planner/plan`` 25 times each
@@ -71,7 +73,8 @@ FLIPPER = textwrap.dedent("""
     stop_file, pairs = sys.argv[1], json.loads(sys.argv[2])
     rclpy.init()
     node = rclpy.create_node("load_flipper")
-    client = node.create_client(SetParametersAtomically, "/tether_planner/set_parameters_atomically")
+    client = node.create_client(
+        SetParametersAtomically, "/tether_planner/set_parameters_atomically")
     if not client.wait_for_service(timeout_sec=30.0):
         sys.exit(3)
     deadline = time.monotonic() + 120.0
@@ -87,7 +90,8 @@ FLIPPER = textwrap.dedent("""
         print(json.dumps({"flip": flips, "ok": bool(result and result.result.successful),
                           "reason": result.result.reason if result else "no answer"}), flush=True)
         flips += 1
-        time.sleep(0.05)  # pace the flips so they interleave with the calls instead of flooding the node
+        # Pace the flips so they interleave with the calls instead of flooding the node.
+        time.sleep(0.05)
     node.destroy_node()
     rclpy.shutdown()
 """)
@@ -158,7 +162,7 @@ def test_concurrent_calls_with_interleaved_parameter_changes(tmp_path):
         assert planner.poll() is None, "the planner died under load"
 
     answers = []
-    for client, (out, err) in zip(clients, outputs):
+    for client, (out, err) in zip(clients, outputs, strict=True):
         assert client.returncode == 0, err[-2000:]
         answers += [json.loads(line) for line in out.splitlines()]
     assert len(answers) == CLIENTS * CALLS

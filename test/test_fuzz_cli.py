@@ -119,7 +119,7 @@ BAD_TEXT = st.one_of(
 
 
 def is_valid(option: str, text: str) -> bool:
-    """Whether ``text`` is a valid value of ``option`` (documented rules) with the other values valid."""
+    """Whether ``text`` is a valid value of ``option`` (documented rules), the others valid."""
     if option == "--tension-arcs":
         return text == "auto" or _int(text) in range(1, 6)
     if option == "--objective":
@@ -133,7 +133,8 @@ def is_valid(option: str, text: str) -> bool:
     if option == "--switch-times":
         return math.isfinite(value) and 0.0 < value <= float(VALID["--t-final"])
     low, high = NUMBERS[option][1]
-    # (evaluate with T_f < 300 s makes the valid switch time 300 s the bad argument: skipped as "valid")
+    # (evaluate with T_f < 300 s makes the valid switch time 300 s the
+    # bad argument: skipped as "valid")
     return math.isfinite(value) and low <= value <= high
 
 
@@ -212,7 +213,10 @@ def test_switch_times_out_of_order_or_range_exit_2(capsys, switch):
 
 
 def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
-    """T_f = 1 s with a 1 m tether limit and zero release cable rate: valid arguments, no feasible plan."""
+    """T_f = 1 s with a 1 m tether limit and zero release cable rate.
+
+    Valid arguments, no feasible plan.
+    """
     status = main(
         [
             "optimize",
@@ -234,6 +238,9 @@ def test_valid_but_hopeless_problem_exits_1_with_a_reason(capsys):
     "command,option", [(c, o) for c, options in sorted(COMMANDS.items()) for o in options]
 )
 def test_a_double_dash_value_exits_2(capsys, command, option):
-    """Argparse hands ``--opt=--`` to the program as an unchecked empty list: it must still be a usage error."""
+    """Argparse hands ``--opt=--`` to the program as an unchecked empty list.
+
+    It must still be a usage error.
+    """
     status = main(argv(command, option, "--"))
     assert_one_line_usage_error(capsys, status, option)

@@ -1,4 +1,6 @@
-"""Fuzzed inputs to the core API: construction, evaluate() and plan() never raise except ValueError.
+"""Fuzzed inputs to the core API.
+
+Construction, evaluate() and plan() never raise except ValueError.
 
 The reference for "valid" is written here from the documented ranges of
 docs/interfaces.md (not imported from tether_planner.problem), so a range that
@@ -8,6 +10,7 @@ must produce finite numbers (evaluate) or a PlanSolution with a known status
 and a reason (plan), even on problems too hard for anything feasible.
 """
 
+import itertools
 import math
 
 import numpy as np
@@ -17,7 +20,7 @@ from hypothesis import strategies as st
 
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import plan
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.solution import PlanEvaluation, PlanSolution
 
 #: docs/interfaces.md ranges (closed intervals), the independent reference.
@@ -57,7 +60,10 @@ WILD = st.one_of(
 
 
 def in_range(name, value) -> bool:
-    """The documented acceptance rule: a real number (not bool), finite, inside the closed range."""
+    """The documented acceptance rule.
+
+    A real number (not bool), finite, inside the closed range.
+    """
     if isinstance(value, bool) or not isinstance(value, (int, float)):
         return False
     low, high = DOC_RANGES[name]
@@ -65,7 +71,10 @@ def in_range(name, value) -> bool:
 
 
 def cross_field_violations(side) -> list:
-    """The documented cross-field rule: with max_tether_length > 0, neither minimum separation exceeds it."""
+    """The documented cross-field rule.
+
+    With max_tether_length > 0, neither minimum separation exceeds it.
+    """
     limit = side["max_tether_length"]
     return [
         n for n in ("min_release_separation", "min_tension_separation") if 0.0 < limit < side[n]
@@ -127,7 +136,7 @@ def test_problem_construction_accepts_exactly_the_documented_inputs(
 
 
 def switch_time_lists():
-    """Switch-time lists: sorted valid ones, unsorted, duplicated, out of (0, T_f], non-finite, wrong types."""
+    """Switch-time lists: valid, unsorted, duplicated, out of (0, T_f], non-finite, wrong types."""
     times = st.one_of(st.floats(min_value=-1e5, max_value=1e6), WILD)
     return st.one_of(
         st.lists(
@@ -139,8 +148,10 @@ def switch_time_lists():
 
 
 def expected_switch_problem(switch, t_final):
-    """True when ``switch`` is not a valid switch-time list for t_final: a list or tuple of real numbers
-    (not bools), finite, strictly increasing in (0, t_final] s; empty = no tension arc.
+    """True when ``switch`` is not a valid switch-time list for t_final.
+
+    A list or tuple of real numbers (not bools), finite, strictly increasing in (0, t_final] s;
+    empty = no tension arc.
     """
     if not isinstance(switch, (list, tuple)):
         return True
@@ -153,7 +164,7 @@ def expected_switch_problem(switch, t_final):
     return bool(values) and not (
         0.0 < values[0]
         and values[-1] <= t_final
-        and all(b > a for a, b in zip(values, values[1:]))
+        and all(b > a for a, b in itertools.pairwise(values))
     )
 
 
@@ -174,7 +185,7 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
         # Fractions of T_f, sorted: valid switch times of a plan with len // 2 + 1 tension arcs.
         switch = sorted(v * numbers["t_final"] for v in switch)
     try:
-        ev = evaluate(theta0, switch, model="paper", **numbers)
+        ev = evaluate(Plan(theta0, switch), LoftingProblem(model="paper", **numbers))
     except ValueError as exc:
         message = str(exc)
         named = [n for n in (*PROBLEM_NUMBERS, "theta0", "switch_times") if n in message]
@@ -195,15 +206,15 @@ def test_evaluate_returns_finite_metrics_or_names_the_bad_input(theta0, numbers,
     assert math.isfinite(ev.delta_e)
 
 
-#: Valid but hard problems: release times too short for the arcs, extreme accelerations, side conditions
-#: that cannot all hold. plan() can take seconds on these, hence the small count.
+#: Valid but hard problems: release times too short for the arcs, extreme accelerations, side
+# conditions : that cannot all hold. plan() can take seconds on these, hence the small count.
 HARD = st.fixed_dictionaries(
     {
         "v0": st.sampled_from([0.01, 10.0, 1000.0]),
         "tau_max": st.sampled_from([1e-4, 2.0, 1000.0]),
         "t_final": st.sampled_from([1.0, 2.0, 30.0, 600.0]),
-        # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto' searches
-        # N = 1..5 itself, within max_solve_time.
+        # 2 or 5 explicit arcs take 5-15 s per plan on some of these (reported to the lead); 'auto'
+        # searches N = 1..5 itself, within max_solve_time.
         "tension_arcs": st.sampled_from([1, "auto"]),
         "objective": st.sampled_from(["loft", "deorbit"]),
         # Separations the tether cannot reach are refused at construction (cross_field_violations).

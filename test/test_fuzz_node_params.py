@@ -102,7 +102,7 @@ VALUES = st.one_of(
 
 
 def documented_verdict(name, value, current: dict) -> bool:
-    """True when docs/interfaces.md accepts ``name := value`` given the node's ``current`` values."""
+    """True when docs/interfaces.md accepts ``name := value`` with the ``current`` values."""
     kind, allowed, read_only = TABLE[name]
     if read_only or type(value) is not kind:
         return False
@@ -216,7 +216,7 @@ def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planne
         SetParameters.Request(parameters=MALFORMED + [raw("v0", 3, double_value=12.5)]),
     )
     assert len(response.results) == len(MALFORMED) + 1
-    for msg, result in zip(MALFORMED, response.results):
+    for msg, result in zip(MALFORMED, response.results[:-1], strict=True):
         assert not result.successful
         assert msg.name in result.reason, result.reason
     assert response.results[-1].successful  # the one valid parameter of the request is applied
@@ -282,7 +282,10 @@ def test_documented_extremes_are_planned_and_answered(planner, name, value):
 
 
 def test_ejection_time_beyond_the_stamp_range_is_rejected_when_set(planner):
-    """builtin_interfaces/Time holds int32 seconds (until 2038-01-19): a later release stamp cannot be sent."""
+    """builtin_interfaces/Time holds int32 seconds (until 2038-01-19).
+
+    A later release stamp cannot be sent.
+    """
     _, node = planner
     t_final = node.get_parameter("t_final").value
     result = node.set_parameters([Parameter("ejection_time", value=2.0**31 - t_final + 1.0)])[0]

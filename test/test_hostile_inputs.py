@@ -1,4 +1,6 @@
-"""Hostile and expensive inputs (issue 17): the winch never dies or flies garbage, the planner stops on signals.
+"""Hostile and expensive inputs (issue 17).
+
+The winch never dies or flies garbage, the planner stops on signals.
 
 Reliability tier: loopback only (conftest), every wait bounded by a timeout, every
 process stopped in a ``finally`` (``console_process``). The winch tests run the node
@@ -114,7 +116,7 @@ class Winch(Harness):
         )[0]
 
 
-# ---- deliverable 1: the plan report is validated; no message ends the node -------------------------------
+# ---- deliverable 1: the plan report is validated; no message ends the node ----------------------
 
 BAD_REPORTS = [  # (change to a valid report, the key the reason must name)
     ({"theta0_rad": 1e15}, "theta0_rad"),
@@ -177,7 +179,10 @@ def test_a_report_for_another_joint_or_plan_is_visible_and_cleared_by_the_next_f
 
 
 def test_a_latched_bad_report_is_rejected_once_and_the_winch_survives_restarts(flight):
-    """The crash loop of issue 17: the bad latched report killed every restarted winch within 2 s."""
+    """The crash loop of issue 17.
+
+    The bad latched report killed every restarted winch within 2 s.
+    """
     solution, profile = flight
     with RosSession() as ros:
         fake = ros.node("latched_planner")
@@ -225,7 +230,7 @@ def _get_parameters():
     return GetParameters
 
 
-# ---- deliverable 2: plausibility of the profile ---------------------------------------------------------
+# ---- deliverable 2: plausibility of the profile -------------------------------------------------
 
 BAD_PROFILES = [  # (columns to spoil, words the reason must contain)
     ({"tension": (100, 1e12)}, "points[100].effort (tension) must be in [0, 2000] N"),
@@ -255,7 +260,7 @@ def test_an_implausible_profile_is_rejected_naming_the_point(flight, columns, ne
         assert rejected["status"] == "idle" and rejected["release_executed"] is False
 
 
-# ---- deliverable 3: plan_time_s stops at release ----------------------------------------------------------
+# ---- deliverable 3: plan_time_s stops at release ------------------------------------------------
 
 
 def test_plan_time_stops_at_release(flight):
@@ -272,7 +277,7 @@ def test_plan_time_stops_at_release(flight):
     assert later["plan_time_s"] == released["plan_time_s"]
 
 
-# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served ------------------
+# ---- deliverable 4: bounded intake; the control loop keeps running; stops are served ------------
 
 
 def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_served(flight):
@@ -312,8 +317,10 @@ def test_oversized_and_maximal_profiles_do_not_stall_the_loop_and_a_stop_is_serv
 
 
 def test_serialized_intake_equals_the_message_objects_for_any_layout():
-    """The numpy/point-by-point CDR reader against rclpy's own deserialization, random one- and multi-joint
-    messages (some with wrong array lengths), and truncated data never raising anything but ValueError.
+    """The numpy/point-by-point CDR reader against rclpy's own deserialization.
+
+    Random one- and multi-joint messages (some with wrong array lengths), and truncated data never
+    raising anything but ValueError.
     """
     rng = np.random.default_rng(17)
     for _ in range(150):
@@ -363,7 +370,7 @@ def test_serialized_intake_equals_the_message_objects_for_any_layout():
                 pass
 
 
-# ---- deliverable 5 (planner side) -------------------------------------------------------------------------
+# ---- deliverable 5 (planner side) ---------------------------------------------------------------
 
 
 @pytest.mark.parametrize("name", ["joint_name", "frame_id"])
@@ -447,7 +454,7 @@ def test_planner_stops_on_a_signal_mid_plan(signum):
         assert code in (0, -signum), code
 
 
-# ---- JSON ---------------------------------------------------------------------------------------------
+# ---- JSON ---------------------------------------------------------------------------------------
 
 
 def test_json_booleans_and_integers_keep_their_kind():

@@ -42,7 +42,10 @@ def ref_elements(r, rdot, h, tau):
 
 
 def ref_time(phi, el, tau):
-    """T - T_o (s) at phi in [0, pi]: beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored."""
+    """T - T_o (s) at phi in [0, pi].
+
+    Beta F + m (beta - delta) s^3 R_D / 3 on [0, pi/2], mirrored.
+    """
     _, alpha, beta, delta, m, mc = el
     scale = math.sqrt(2.0) / math.sqrt(tau * (alpha - delta))
 
@@ -176,7 +179,7 @@ def ref_cw(x, dt, omega):
 
 
 def random_states(seed, n=N_STATES):
-    """Rotating-frame states, tau and omega over the planner's range (as test_tension_arc.arc_cases)."""
+    """Rotating-frame states, tau and omega over the planner's range (as test_tension_arc's)."""
     rng = np.random.default_rng(seed)
     r = 10.0 ** rng.uniform(-1.0, 5.0, n)
     v = 10.0 ** rng.uniform(-2.0, 2.7, n)
@@ -194,7 +197,7 @@ def test_tension_propagation_matches_scalar_reference(tau):
     dt = periods * rng.uniform(0.0, 5.0, x.shape[0])
     got = propagate_tension(x, dt, tau, omega)
     worst = 0.0
-    for xi, dti, gi in zip(x, dt, got):
+    for xi, dti, gi in zip(x, dt, got, strict=True):
         want, el, _ = ref_tension(xi, float(dti), tau, omega)
         length, speed = el[1], math.sqrt(2.0 * el[0]) + omega * el[1]
         err = max(
@@ -205,7 +208,10 @@ def test_tension_propagation_matches_scalar_reference(tau):
 
 
 def test_tension_extremes_match_reference_apses():
-    """r_max/r_min are alpha/beta once the arc passes the apsis; r_dot extremes at the end points otherwise."""
+    """r_max/r_min are alpha/beta once the arc passes the apsis.
+
+    r_dot extremes at the end points otherwise.
+    """
     tau, omega = 2.0, 2.0 * math.pi / 5400.0
     x, rng = random_states(7)
     refs = [ref_tension(xi, 0.0, tau, omega) for xi in x]
@@ -223,18 +229,18 @@ def test_free_propagation_matches_transition_matrix():
     x, rng = random_states(3)
     dt = rng.uniform(0.0, 20000.0, x.shape[0])
     got = propagate_free(x, dt, omega)
-    want = np.array([ref_cw(xi, ti, omega) for xi, ti in zip(x, dt)])
+    want = np.array([ref_cw(xi, ti, omega) for xi, ti in zip(x, dt, strict=True)])
     scale = np.abs(x).max(axis=1)[:, None] * (1.0 + omega * dt[:, None]) * 10.0
     assert np.all(np.abs(got - want) <= 1e-13 * scale)
 
 
 def test_free_arc_max_separation_matches_dense_sampling():
-    """The sampled-then-Newton maximum equals the maximum over 20001 samples, refined by golden section."""
+    """The sampled-then-Newton maximum is that of 20001 samples refined by golden section."""
     omega = 2.0 * math.pi / 5400.0
     x, rng = random_states(5, n=40)
     dt = rng.uniform(0.0, 7000.0, x.shape[0])
     got = free_arc_extremes(x, dt, omega)[0]
-    for xi, ti, gi in zip(x, dt, got):
+    for xi, ti, gi in zip(x, dt, got, strict=True):
         t = np.linspace(0.0, ti, 20001)
         r = np.array([math.hypot(*ref_cw(xi, tt, omega)[:2]) for tt in t])
         j = int(np.argmax(r))
@@ -264,8 +270,8 @@ def test_plan_metrics_release_state_matches_scalar_composition():
     n, v0, tau, t_final = 30, 10.0, 5.0, 3600.0
     theta0 = rng.uniform(-math.pi, math.pi, n)
     switches = np.sort(rng.uniform(0.0, t_final, (n, 3)), axis=1)
-    got = plan_metrics(theta0, switches, v0, tau, t_final, orbit)["release_state"]
-    for th, sw, gi in zip(theta0, switches, got):
+    got = plan_metrics(theta0, switches, v0, tau, t_final, orbit).release_state
+    for th, sw, gi in zip(theta0, switches, got, strict=True):
         x = np.array([0.0, 0.0, -v0 * math.sin(th), -v0 * math.cos(th)])
         bounds = [0.0, *sw, t_final]
         for i in range(4):

@@ -1,4 +1,6 @@
-"""The optimizer against independent checks: perturbations, Hessians, Eq. 29, side conditions, ranges.
+"""The optimizer against independent checks.
+
+Perturbations, Hessians, Eq. 29, side conditions, ranges.
 
 Every reference here is computed independently of the optimizer: Delta E comes
 from the public ``evaluate`` (or the batched ``plan_metrics``), Hessians and
@@ -17,7 +19,7 @@ from scipy.optimize import brentq
 from tether_planner.evaluation import evaluate
 from tether_planner.optimizer import near_pass_distance, plan
 from tether_planner.orbit import ReferenceOrbit
-from tether_planner.problem import LoftingProblem, SideConditions
+from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.trajectory import arc_schedule, cable_rate, sample_states, separation
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
@@ -27,7 +29,7 @@ ROUNDING = 1e-12
 
 @functools.lru_cache(maxsize=None)
 def solve(v0, tau, t_final, objective="loft", **side):
-    """The plan of the paper's problem (no keep-out sphere unless asked) with the given side conditions."""
+    """The plan of the paper's problem (no keep-out sphere unless asked) under these conditions."""
     side.setdefault("keep_out_radius", 0.0)
     return plan(
         LoftingProblem(
@@ -37,9 +39,10 @@ def solve(v0, tau, t_final, objective="loft", **side):
 
 
 def delta_e_at(sol, params):
-    """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] under the paper's model, via evaluate()."""
+    """Delta E (J/kg) of the plan [theta0 (rad), t_1 (s), ...] in the paper's model (evaluate)."""
     e = sol.evaluation
-    return evaluate(params[0], params[1:], v0=e.v0, tau_max=e.tau_max, t_final=e.t_final).delta_e
+    problem = LoftingProblem(v0=e.v0, tau_max=e.tau_max, t_final=e.t_final)
+    return evaluate(Plan(params[0], params[1:]), problem).delta_e
 
 
 def optimum_params(sol):
@@ -47,15 +50,20 @@ def optimum_params(sol):
 
 
 def steps(sol):
-    """Independent perturbation sizes: 1 mrad in theta0, 1 % of the time under tension in each t_i."""
+    """Independent perturbation sizes.
+
+    1 mrad in theta0, 1 % of the time under tension in each t_i.
+    """
     return np.r_[
         1e-3, np.full(len(sol.evaluation.switch_times), 1e-2 * sol.evaluation.time_under_tension)
     ]
 
 
 def fd_steps(sol):
-    """Difference steps, a tenth of the perturbations: near the perishuttle pass Delta E's
-    curvature changes within a second of T_sw, so larger steps bias the cross derivative.
+    """Difference steps, a tenth of the perturbations.
+
+    Near the perishuttle pass Delta E's curvature changes within a second of T_sw, so larger steps
+    bias the cross derivative.
     """
     return 0.1 * steps(sol)
 
@@ -163,8 +171,10 @@ def test_deorbit_reported_eigenvalues_are_those_of_delta_e():
     "case", OPTIMA, ids=lambda c: f"v0={c[0]:g}-tau={c[1]:g}-Tf={c[2]:g}-{c[3]}"
 )
 def test_result_is_stationary_by_an_independent_newton_step(case):
-    """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f, and would
-    gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E| per rad or s.
+    """Our Newton step -H^-1 g to the stationary point is below 1e-5 rad and 1e-6 T_f.
+
+    It would gain less than 1e-10 of Delta E; the reported gradient norm is below 1e-6 |Delta E|
+    per rad or s.
     """
     sol = solve(*case)
     e = sol.evaluation
@@ -191,7 +201,8 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
     t_sw = t_f - t_under  # Eq. 29
     assert sol.status == "OK" and len(sol.evaluation.switch_times) == 1
     assert sol.evaluation.switch_times[0] == pytest.approx(t_sw, abs=(OMEGA * t_f) ** 2 * t_under)
-    # Released at the orbiter, Delta E is not smooth: the planner must not claim a Hessian verification.
+    # Released at the orbiter, Delta E is not smooth: the planner must
+    # not claim a Hessian verification.
     assert not sol.local_optimum and "passes" in sol.message
     assert abs(sol.evaluation.theta0) <= 2 * OMEGA * t_f
     # The payload is released as it comes back through the orbiter (r = 0 in Eq. 28).
@@ -199,9 +210,11 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
 
 
 def sampled_extremes(ev, samples=20001):
-    """Max separation (m), max reel-in speed (m/s) and min separation under tension (m), by dense sampling."""
+    """Max separation (m), max reel-in speed (m/s), min separation under tension (m), sampled."""
     times = np.linspace(0.0, ev.t_final, samples)
-    states = sample_states(ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, OMEGA, times)
+    states = sample_states(
+        ev.plan, LoftingProblem(v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final), times
+    )
     tension = np.zeros(times.size, dtype=bool)
     for arc in arc_schedule(ev.switch_times, ev.t_final):
         if arc.tension:
@@ -226,7 +239,7 @@ def test_side_conditions_hold_at_the_result(t_final, side):
     sol = solve(10.0, 2.0, t_final, **side)
     assert sol.status == "OK" and sol.feasible, sol.message
     ev = sol.evaluation
-    again = evaluate(ev.theta0, ev.switch_times, v0=10.0, tau_max=2.0, t_final=t_final)
+    again = evaluate(ev.plan, LoftingProblem(v0=10.0, tau_max=2.0, t_final=t_final))
     rho, eta, rho_dot, eta_dot = again.release_state
     r_max, reel_max, r_min_tension = sampled_extremes(again)
     slack = 1e-6  # the optimizer's constraint tolerance, relative to each limit (m or m/s scale 1)
@@ -247,28 +260,31 @@ def test_side_conditions_hold_at_the_result(t_final, side):
 
 
 def _tangent_witness():
-    """A single-arc plan with rho_dot(T_f) = 0 found by a grid search: theta0 = 98.5 deg, T_sw root near 5230 s."""
-    theta0 = math.radians(98.5)
-    rho_dot = lambda t: evaluate(theta0, [t], v0=10.0, tau_max=2.0, t_final=5400.0).release_state[
-        2
-    ]
-    return evaluate(
-        theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)], v0=10.0, tau_max=2.0, t_final=5400.0
-    )
+    """A single-arc plan with rho_dot(T_f) = 0 found by a grid search.
+
+    theta0 = 98.5 deg, T_sw root near 5230 s.
+    """
+    theta0, problem = math.radians(98.5), LoftingProblem(v0=10.0, tau_max=2.0, t_final=5400.0)
+
+    def rho_dot(t):
+        return evaluate(Plan(theta0, [t]), problem).release_state[2]
+
+    return evaluate(Plan(theta0, [brentq(rho_dot, 5225.0, 5235.0, xtol=1e-9)]), problem)
 
 
+PROBLEM_1H = LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0)
 WITNESSES = [
     # (T_f, side, feasible witness plan found by a 721 x 1000 grid search over (theta0, T_sw))
     pytest.param(
         3600.0,
         {"max_tether_length": 80000.0},
-        lambda: evaluate(math.radians(141.0), [3291.5935], v0=10.0, tau_max=2.0, t_final=3600.0),
+        lambda: evaluate(Plan(math.radians(141.0), [3291.5935]), PROBLEM_1H),
         id="tether80km",
     ),
     pytest.param(
         3600.0,
         {"max_reel_speed": 400.0},
-        lambda: evaluate(math.radians(-114.0), [3307.8065], v0=10.0, tau_max=2.0, t_final=3600.0),
+        lambda: evaluate(Plan(math.radians(-114.0), [3307.8065]), PROBLEM_1H),
         id="reel400",
     ),
     pytest.param(5400.0, {"release_tangent": True}, _tangent_witness, id="tangent90min"),
@@ -297,7 +313,7 @@ def test_infeasible_request_is_flagged_not_raised():
 
 
 GRID = list(itertools.product((300.0, 3600.0, 7200.0), (0.5, 3.0, 20.0), (1.0, 7.0, 50.0)))
-"""T_f 5-120 min, tau_max 0.5-20 m/s^2, v0 1-50 m/s: the corners and midpoints of the stated ranges."""
+"""T_f 5-120 min, tau_max 0.5-20 m/s^2, v0 1-50 m/s: the stated ranges' corners and midpoints."""
 
 
 @pytest.mark.parametrize("t_final, tau, v0", GRID, ids=lambda v: f"{v:g}")
@@ -369,7 +385,7 @@ class _Quadratic:
 
 @pytest.mark.parametrize("n", [2, 4, 10])
 def test_hessian_stencil_matches_the_exact_derivatives(n):
-    """The two-corner Hessian stencil (1 + 2n + n(n - 1) plans) against exact derivatives of a cubic."""
+    """The two-corner Hessian stencil (1 + 2n + n(n - 1) plans) against a cubic's derivatives."""
     from tether_planner.optimize.local import _hessian_pattern, stencil_derivatives
 
     model = _Quadratic(n)

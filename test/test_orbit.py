@@ -56,7 +56,7 @@ def test_gradient_vs_central_differences(d):
     fd = np.array(
         [
             (delta_e(x + h * e, ORBIT) - delta_e(x - h * e, ORBIT)) / (2 * h)
-            for h, e in zip(steps, np.eye(4))
+            for h, e in zip(steps, np.eye(4), strict=True)
         ]
     )
     np.testing.assert_allclose(delta_e_gradient(x, ORBIT), fd, rtol=1e-6, atol=1e-6)
@@ -96,7 +96,8 @@ def test_released_orbit_vs_cartesian_elements(state):
     got = released_orbit(np.array(state), ORBIT)
     energy, apo, peri, _ = cartesian_apsides(np.array(state), ORBIT)
     assert got.energy == pytest.approx(energy, rel=1e-12)
-    # Near-circular orbits make apo - peri ill-conditioned; compare against the semi-major axis scale.
+    # Near-circular orbits make apo - peri ill-conditioned; compare
+    # against the semi-major axis scale.
     a = 0.5 * (apo + peri)
     assert abs(got.apogee_radius - apo) <= 1e-9 * a
     assert abs(got.perigee_radius - peri) <= 1e-9 * a

@@ -20,8 +20,6 @@ from tether_planner.orbit import EARTH_RADIUS, ReferenceOrbit
 from tether_planner.problem import LoftingProblem
 from tether_planner.trajectory import sample_states
 
-OMEGA = ReferenceOrbit.from_period(5400.0).omega
-
 
 @pytest.fixture(scope="module")
 def loft():
@@ -58,8 +56,10 @@ def test_every_family_member_is_a_verified_local_maximum(loft):
 
 
 def test_release_speed_is_closely_tracked_by_the_max_reel_in_speed(loft):
-    """ "Closely tracked": the max reel-in speed stays between 60 % and 100 % of the release
-    speed at every T_f and tau_max, and the two curves move together (correlation > 0.9).
+    """The release speed is "closely tracked" by the max reel-in speed.
+
+    It stays between 60 % and 100 % of the release speed at every T_f and tau_max, and the
+    two curves move together (correlation > 0.9).
     """
     for tau, cases in loft.items():
         v_f, reel = column(cases, "release_speed"), column(cases, "max_reel_in_speed")
@@ -76,11 +76,13 @@ def test_max_winch_speed_approaches_half_a_km_per_s_for_tau_2(loft):
 
 
 def test_release_cable_rate_changes_sign_along_t_final(loft):
-    """Paper says: |r_dot_f| is much smaller than the release speed and r_dot_f goes from negative
-    (small T_f) through positive and back to negative. We find one sign change only: negative for
-    T_f <= 60 min, positive for 75-105 min (and still positive up to 180 min), at every tau_max; and
-    |r_dot_f| reaches about half the release speed at T_f = 30 min (0.52 for tau_max = 2), so it is
-    smaller than the release speed but not "much" smaller everywhere.
+    """Paper: |r_dot_f| is much smaller than the release speed and changes sign twice.
+
+    It goes from negative (small T_f) through positive and back to negative. We find one sign
+    change only: negative for T_f <= 60 min, positive for 75-105 min (and still positive up to
+    180 min), at every tau_max; and |r_dot_f| reaches about half the release speed at T_f = 30 min
+    (0.52 for tau_max = 2), so it is smaller than the release speed but not "much" smaller
+    everywhere.
     """
     for tau, cases in loft.items():
         t_min = column(cases, "t_final") / 60.0
@@ -112,7 +114,10 @@ def ejection_direction(theta0):
 
 
 def test_ejection_is_rearward_for_short_t_final():
-    """Eq. 29's theta0 = 0 is rearward; gravity tilts it upward but it stays rearward up to 15 min."""
+    """Eq. 29's theta0 = 0 is rearward.
+
+    Gravity tilts it upward but it stays rearward up to 15 min.
+    """
     for t_final in (300.0, 900.0):
         sol = plan(LoftingProblem(v0=PAPER_V0, tau_max=2.0, t_final=t_final, side=PAPER_SIDE))
         up, forward = ejection_direction(sol.evaluation.theta0)
@@ -126,10 +131,11 @@ def test_ejection_is_rearward_for_short_t_final():
 
 
 def test_ejection_for_long_t_final_is_forward_and_slightly_upward(loft):
-    """Paper says: for large T_f the payload is ejected "upward and slightly forward". We find that
-    only near T_f = 30 min (upward component 0.86, forward 0.51 for tau_max = 2); theta0 keeps
-    rotating with T_f, so for T_f >= 60 min the ejection is forward and at most slightly upward
-    (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min.
+    """Paper says: for large T_f the payload is ejected "upward and slightly forward".
+
+    We find that only near T_f = 30 min (upward component 0.86, forward 0.51 for tau_max = 2);
+    theta0 keeps rotating with T_f, so for T_f >= 60 min the ejection is forward and at most
+    slightly upward (forward >= 0.97, |upward| <= 0.25), and almost purely forward at 90 min.
     """
     for tau, cases in loft.items():
         directions = {
@@ -150,30 +156,28 @@ def test_no_released_orbit_intersects_the_earth(loft):
 
 
 def test_deorbit_solutions_are_close_to_reflections_through_the_origin(loft, deorbit):
-    """Reflection x -> -x of the whole path: theta0 differs by pi within 2 deg, T_sw within 1 % of
-    the time under tension, every sampled position within 2 % of the path's size, and the energy
-    loss is 85-100 % of the loft's gain.
+    """Reflection x -> -x of the whole path.
+
+    theta0 differs by pi within 2 deg, T_sw within 1 % of the time under tension, every sampled
+    position within 2 % of the path's size, and the energy loss is 85-100 % of the loft's gain.
     """
-    for up, down in zip(loft[2.0], deorbit):
+    for up, down in zip(loft[2.0], deorbit, strict=True):
         a, b = up.evaluation, down.evaluation
         assert down.status == "OK" and down.local_optimum
         assert abs(math.remainder(b.theta0 - a.theta0 - math.pi, 2 * math.pi)) <= math.radians(2.0)
         assert abs(b.switch_times[0] - a.switch_times[0]) <= 0.01 * a.time_under_tension
         times = np.linspace(0.0, a.t_final, 500)
-        pa = sample_states(a.theta0, a.switch_times, a.v0, a.tau_max, a.t_final, OMEGA, times)[
-            :, :2
-        ]
-        pb = sample_states(b.theta0, b.switch_times, b.v0, b.tau_max, b.t_final, OMEGA, times)[
-            :, :2
-        ]
+        pa = sample_states(a.plan, a.problem, times)[:, :2]
+        pb = sample_states(b.plan, b.problem, times)[:, :2]
         assert np.max(np.hypot(*(pa + pb).T)) <= 0.02 * np.max(np.hypot(*pa.T))
         assert 0.85 <= -b.delta_e / a.delta_e <= 1.0
 
 
 def test_neglected_gravity_gradient_matters_less_as_tau_max_grows(loft):
-    """The paper drops the Omega^2 terms on tension arcs as small against tau_max: under the full
-    Hill model the same plans' Delta E differs by at most 3 % (tau_max = 2) and the worst
-    difference shrinks as tau_max grows.
+    """The paper drops the Omega^2 terms on tension arcs as small against tau_max.
+
+    Under the full Hill model the same plans' Delta E differs by at most 3 % (tau_max = 2) and the
+    worst difference shrinks as tau_max grows.
     """
     worst = [
         max(abs(c.delta_e_hill - c.evaluation.delta_e) / c.evaluation.delta_e for c in loft[tau])

@@ -6,6 +6,7 @@ parameter code). Topics are checked for content, latching (a late subscriber)
 and consistency between profile, path, report and service response.
 """
 
+import itertools
 import json
 import subprocess
 
@@ -51,14 +52,14 @@ REPORT_KEYS = {
 
 
 def core_json(**problem):
-    """The core's plan JSON for a LoftingProblem (the independent reference), in the node's default model."""
+    """The core's plan JSON of a LoftingProblem (the independent reference), the node's model."""
     problem.setdefault("model", "hill")
     side = {k: problem.pop(k) for k in list(problem) if k in SideConditions.__dataclass_fields__}
     return plan(LoftingProblem(side=SideConditions(**side), **problem)).to_json_dict()
 
 
 def without_wall_clock(value):
-    """A JSON value with the wall-clock keys removed at every depth (structures_tried has solve times)."""
+    """A JSON value without its wall-clock keys at any depth (structures_tried has solve times)."""
     if isinstance(value, dict):
         return {k: without_wall_clock(v) for k, v in value.items() if k not in WALL_CLOCK_KEYS}
     if isinstance(value, list):
@@ -135,7 +136,7 @@ def check_topics(
     assert list(profile.joint_names) == [joint] and profile.header.frame_id == frame
     assert profile.header.stamp == report_msg.header.stamp
     ns = [duration_to_ns(p.time_from_start) for p in profile.points]
-    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns[0] == 0 and all(b > a for a, b in itertools.pairwise(ns))
     assert ns_to_seconds(ns[-1]) == body["t_final_s"]
     for t in body["switch_times_s"]:
         assert min(abs(ns_to_seconds(n) - t) for n in ns) < 1e-9
@@ -191,7 +192,8 @@ def ros():
             ),
         )
         early = subscribe_all(client)
-        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it must not start before the match.
+        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it
+        # must not start before the match.
         setpoints.wait_for_publishers()
         ok, body = plan_via_service(client)
         session.planner, session.client, session.early, session.first = (
@@ -344,8 +346,9 @@ class TestInProcess:
         )
 
     def test_serialized_and_object_messages_publish_the_same_plan(self, ros):
-        # The node publishes profile and path serialized when its startup check passes (it does with this
-        # rmw); with the check failed it publishes message objects. A subscriber gets equal messages.
+        # The node publishes profile and path serialized when its startup check passes (it
+        # does with this rmw); with the check failed it publishes message objects. A
+        # subscriber gets equal messages.
         node = ros.planner
         assert serialized_messages_ok("tether_winch", "orbiter_lvlh")
         assert node._serialized

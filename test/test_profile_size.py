@@ -11,6 +11,7 @@ alignment, 8-byte value: at most 16 bytes each) and a Duration (8 bytes); per
 PoseStamped a Header (stamp 8 + frame_id string) and a Pose (7 float64).
 """
 
+import itertools
 import json
 
 import pytest
@@ -76,7 +77,8 @@ def test_profile_at_100_hz_is_decimated_to_the_cap_and_stays_small(high_rate_pla
     assert report["profile_decimated"] is True
     assert report["profile_points"] == n == len(path.poses)
     assert report["profile_rate_hz"] < HIGH_RATE
-    # "the largest rate that fits": the grid alone at that rate fills the cap up to the event instants.
+    # "the largest rate that fits": the grid alone at that rate fills
+    # the cap up to the event instants.
     assert report["profile_rate_hz"] * T_FINAL + 1 <= DOCUMENTED_CAP
     assert n >= DOCUMENTED_CAP - 2 * len(body["switch_times_s"]) - 4
     profile_bytes = len(serialize_message(profile))
@@ -92,7 +94,7 @@ def test_profile_at_100_hz_is_decimated_to_the_cap_and_stays_small(high_rate_pla
 def test_decimated_profile_keeps_every_event_instant(high_rate_plan):
     body, profile, _, _ = high_rate_plan
     ns = [duration_to_ns(p.time_from_start) for p in profile.points]
-    assert ns[0] == 0 and all(b > a for a, b in zip(ns, ns[1:]))
+    assert ns[0] == 0 and all(b > a for a, b in itertools.pairwise(ns))
     assert ns_to_seconds(ns[-1]) == pytest.approx(T_FINAL, abs=1e-9)
     for t in body["switch_times_s"]:
         assert min(abs(ns_to_seconds(k) - t) for k in ns) < 1e-9, t
@@ -102,7 +104,8 @@ def test_low_rate_profile_is_not_decimated():
     body, profile, _, report = plan_and_collect(1.0)
     assert report["profile_decimated"] is False
     assert report["profile_rate_hz"] == 1.0
-    # Grid 0, 1, ..., 7200 s plus the switches and the peak reel-in instant not already on the grid.
+    # Grid 0, 1, ..., 7200 s plus the switches and the peak reel-in
+    # instant not already on the grid.
     assert (
         int(T_FINAL) + 1
         <= len(profile.points)

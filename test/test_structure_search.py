@@ -25,7 +25,8 @@ CASES = [  # (tau_max m/s^2, T_f s, tether limit m; 0 = unlimited)
 
 
 def _problem(tau, t_f, limit, arcs="auto", **side):
-    # A budget far above the search's few seconds: the results must not depend on the machine's load.
+    # A budget far above the search's few seconds: the results must
+    # not depend on the machine's load.
     return LoftingProblem(
         v0=V0,
         tau_max=tau,
@@ -42,21 +43,16 @@ def auto_plans():
 
 
 def _dense_separation(sol, problem):
-    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan (paper model), and r at release."""
+    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan, and r at release.
+
+    In the paper's model.
+    """
     ev = sol.evaluation
-    arcs, starts, solutions = integrate_plan(
-        ev.theta0,
-        ev.switch_times,
-        V0,
-        problem.tau_max,
-        problem.t_final,
-        problem.orbit.omega,
-        model="paper",
-    )
+    arcs, starts, solutions = integrate_plan(ev.plan, problem, model="paper")
     r = np.concatenate(
         [
             separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
-            for a, s in zip(arcs, solutions)
+            for a, s in zip(arcs, solutions, strict=True)
         ]
     )
     return r, starts[-1]
@@ -101,8 +97,10 @@ def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
 
 
 def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plans):
-    """Tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs; each is
-    worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses 2 arcs.
+    """Tau 2, 30 min, tether <= 100 km: the best 3-5 arc plans are the 2-arc plan with empty arcs.
+
+    Each is worth what the 2-arc plan is (less the collapsed arcs' minimum length) and says it uses
+    2 arcs.
     """
     tried = auto_plans[(2.0, 1800.0, 1.0e5)].structures_tried
     two = plan(_problem(2.0, 1800.0, 1.0e5, arcs=2))
@@ -113,7 +111,10 @@ def test_a_structure_whose_extra_arc_collapsed_reports_the_arcs_in_use(auto_plan
 
 
 def test_auto_does_not_stop_at_a_certified_single_arc(auto_plans):
-    """Tau 2, 30 min, tether <= 100 km: the single arc is Pontryagin-certified, yet two arcs are worth 2x."""
+    """Tau 2, 30 min, tether <= 100 km.
+
+    The single arc is Pontryagin-certified, yet two arcs are worth 2x.
+    """
     sol = auto_plans[(2.0, 1800.0, 1.0e5)]
     single = sol.structures_tried[0]
     assert single["certified"] is True
@@ -137,7 +138,10 @@ def test_default_keep_out_leaves_the_paper_single_arc_unchanged():
 
 
 def test_an_active_keep_out_moves_a_close_pass_onto_the_sphere():
-    """Tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter; with the sphere it touches it."""
+    """Tau 10, T_f 15 min: the paper's optimum passes 72 m from the orbiter.
+
+    With the sphere it touches it.
+    """
     free = plan(
         LoftingProblem(
             v0=V0, tau_max=10.0, t_final=900.0, side=SideConditions(keep_out_radius=0.0)
@@ -171,11 +175,9 @@ def test_constrained_optimum_passes_the_feasible_direction_perturbation_test():
     )
     trial = base + steps
     m = plan_metrics(trial[:, 0], trial[:, 1:], V0, 2.0, 3600.0, orbit)
-    ok = (m["max_tether_length"] <= 1.0e5) & (
-        m["min_separation_after_exit"] >= DEFAULT_KEEP_OUT_RADIUS
-    )
+    ok = (m.max_tether_length <= 1.0e5) & (m.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS)
     assert ok.sum() > 100
-    assert m["delta_e"][ok].max() <= ev.delta_e * (1 + 1e-9)
+    assert m.delta_e[ok].max() <= ev.delta_e * (1 + 1e-9)
 
 
 def test_time_budget_ends_the_search_with_the_best_plan_so_far():
@@ -210,7 +212,7 @@ def test_bad_time_budget_is_refused_naming_it():
 
 
 def test_time_budget_bounds_the_hill_refinement_too():
-    """A budget spent during the Hill refinement returns the paper-model plan flown in the Hill model."""
+    """A budget spent during the Hill refinement returns the paper-model plan flown in Hill."""
     sol = plan(
         LoftingProblem(
             v0=V0,
@@ -229,9 +231,10 @@ def test_time_budget_bounds_the_hill_refinement_too():
 
 @pytest.mark.parametrize("case", CASES)
 def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans, case):
-    """Every case has feasible plans, so none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did); the
-    plan is worth at least every structure's converged feasible plan; OK when its own solver converged,
-    FEASIBLE (and the message says so) when it did not.
+    """Every case has feasible plans: none comes back NOT_CONVERGED (tau 5 / 90 min / 20 km did).
+
+    The plan is worth at least every structure's converged feasible plan; OK when its own solver
+    converged, FEASIBLE (and the message says so) when it did not.
     """
     sol = auto_plans[case]
     assert sol.feasible and sol.status in ("OK", "FEASIBLE")

@@ -109,7 +109,7 @@ def shuttle_period(x0, tau, omega):
 
 
 def state_from_polar(r, angle, radial_speed, tangential_speed, omega):
-    """Rotating-frame state at separation r (m), polar angle (rad), inertial r_dot and r theta_dot (m/s)."""
+    """Rotating-frame state at r (m), polar angle (rad), inertial r_dot and r theta_dot (m/s)."""
     u = np.array([math.cos(angle), math.sin(angle)])
     n = np.array([-u[1], u[0]])
     return rotating_state(r * u, radial_speed * u + tangential_speed * n, omega)
@@ -219,7 +219,7 @@ def test_peak_reel_in_radius_eq30_matches_numerical_peak(case):
     # 316 m/s peaks 1.6 cm out); the tiny-h edge-case tests below cover those arcs.
     assume(expected > 1e-5 * scales(x0, tau, omega)[0])
     assert res.t_events[0].size >= 1
-    for t_event, y in zip(res.t_events[0], res.y_events[0]):
+    for t_event, y in zip(res.t_events[0], res.y_events[0], strict=True):
         # r is not stationary at the event, so the ODE's phase error (~ rtol * elapsed time)
         # moves the numerical r by |r_dot| times it; that matters only for tiny h.
         rdot = (y[0] * y[2] + y[1] * y[3]) / math.hypot(y[0], y[1])
@@ -357,7 +357,8 @@ def test_start_at_the_orbiter_moving(r0):
     tau = 2.0
     x0 = np.array([r0, 0.0, 3.0, 4.0])
     if r0 == 0.0:
-        # Radial from the origin: the bouncing line through the orbiter along the inertial velocity.
+        # Radial from the origin: the bouncing line through the
+        # orbiter along the inertial velocity.
         _, vel = inertial(x0, OMEGA)
         speed = float(np.hypot(*vel))
         t = 0.37 * 4.0 * speed / tau + 3.0 * 4.0 * speed / tau
@@ -416,6 +417,8 @@ def test_batch_equals_single_calls():
     states[0, :2] = 0.0
     dts = rng.uniform(0, 500, 6)
     batch = propagate_tension(states, dts, 2.0, OMEGA)
-    single = np.array([propagate_tension(s, d, 2.0, OMEGA) for s, d in zip(states, dts)])
+    single = np.array(
+        [propagate_tension(s, d, 2.0, OMEGA) for s, d in zip(states, dts, strict=True)]
+    )
     # Newton may take a different number of steps in a batch; the results agree to roundoff.
     np.testing.assert_allclose(batch, single, rtol=0, atol=1e-12 * np.abs(single).max())

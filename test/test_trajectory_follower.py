@@ -78,7 +78,7 @@ def planned_for(profile, v0=2.0, theta0=-math.pi / 2, plan_id="p"):
     )
 
 
-# ---- sampling ---------------------------------------------------------------------------------------
+# ---- sampling -----------------------------------------------------------------------------------
 
 
 def test_sampling_is_cubic_hermite_for_position_and_velocity_linear_for_effort():
@@ -106,7 +106,7 @@ def test_after_the_end_the_winch_holds_the_last_position():
     assert reference(make_profile([0.0, 1.0]), 0.5).mode == MODE_FOLLOW
 
 
-# ---- validation -------------------------------------------------------------------------------------
+# ---- validation ---------------------------------------------------------------------------------
 
 
 @pytest.mark.parametrize(
@@ -153,7 +153,7 @@ def test_a_profile_whose_ejection_is_already_past_is_refused():
 
 
 def test_a_start_on_receipt_plan_published_before_the_winch_started_is_refused():
-    """header.stamp 0 plans latched from before a restart were flown (ejected) by the winch running then."""
+    """header.stamp 0 plans latched before a restart were flown (ejected) by the winch then."""
     started = 1_000_000_000_000
     check_not_published_before_start(0, started)  # unknown: accepted
     check_not_published_before_start(started - int(0.5e9), started)  # within the grace
@@ -184,7 +184,7 @@ def test_planned_values_need_every_key_and_match_their_profile():
         PlannedValues.from_report({k: v for k, v in values.items() if k != "theta0_rad"})
 
 
-# ---- statistics -------------------------------------------------------------------------------------
+# ---- statistics ---------------------------------------------------------------------------------
 
 
 def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
@@ -216,7 +216,7 @@ def test_tracking_stats_are_time_weighted_and_exclude_the_release_instant():
     )
 
 
-# ---- replace, stop, tolerance -----------------------------------------------------------------------
+# ---- replace, stop, tolerance -------------------------------------------------------------------
 
 
 def test_new_profile_releases_the_payload_in_flight_and_ejects_a_fresh_one():

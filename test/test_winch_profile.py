@@ -13,6 +13,7 @@ import pytest
 from tether_planner.evaluation import evaluate
 from tether_planner.hill_model import integrate_plan
 from tether_planner.orbit import ReferenceOrbit
+from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.trajectory import arc_schedule, cable_rate, separation
 from tether_planner.winch_profile import (
     MAX_PROFILE_POINTS,
@@ -41,16 +42,13 @@ CASES = {
 
 def _plan(case, model="paper"):
     theta0, sw, v0, tau, tf = CASES[case]
-    return evaluate(theta0, sw, v0=v0, tau_max=tau, t_final=tf, model=model)
+    return evaluate(Plan(theta0, sw), LoftingProblem(v0=v0, tau_max=tau, t_final=tf, model=model))
 
 
 def _numeric_reference(ev):
     """Dense numerical solution of the plan's own model: t -> state (4,) per arc."""
-    omega = ReferenceOrbit.from_period(ev.orbit_period).omega
     model = "hill" if ev.model == "hill" else "paper"
-    arcs, _, sols = integrate_plan(
-        ev.theta0, ev.switch_times, ev.v0, ev.tau_max, ev.t_final, omega, model=model
-    )
+    arcs, _, sols = integrate_plan(ev.plan, ev.problem, model=model)
     return arcs, sols
 
 
@@ -82,7 +80,10 @@ def test_sample_times_hold_grid_and_events(case, rate):
 
 
 def test_decimation_caps_points_and_keeps_events():
-    ev = evaluate(0.0, (50000.0, 60000.0, 80000.0), v0=10.0, tau_max=0.01, t_final=86400.0)
+    ev = evaluate(
+        Plan(0.0, (50000.0, 60000.0, 80000.0)),
+        LoftingProblem(v0=10.0, tau_max=0.01, t_final=86400.0),
+    )
     times, used, decimated = sample_times(ev, 100.0)
     assert decimated and used < 100.0
     assert len(times) <= MAX_PROFILE_POINTS
@@ -107,7 +108,7 @@ def test_profile_matches_numerical_reference(case, model):
         len(arcs) - 1,
     )
     h = 1e-3
-    for k, (t, i) in enumerate(zip(profile.times, index)):
+    for k, (t, i) in enumerate(zip(profile.times, index, strict=True)):
         arc, sol = arcs[i], sols[i]
         if t == 0.0:
             assert profile.tether_length[k] == 0.0
@@ -188,7 +189,7 @@ def test_setpoint_interpolates_between_samples():
     profile = build_winch_profile(ev, 1.0, 3.0)
     mids = profile.times[:-1] + 0.5 * np.diff(profile.times)
     _, r, r_dot, _, tau = plan_kinematics(ev, mids)
-    for t, r_ref, v_ref, tau_ref in zip(mids[::50], r[::50], r_dot[::50], tau[::50]):
+    for t, r_ref, v_ref, tau_ref in zip(mids[::50], r[::50], r_dot[::50], tau[::50], strict=True):
         pos, vel, eff = profile.setpoint(t)
         assert pos == pytest.approx(r_ref, rel=1e-6, abs=1e-4)
         assert vel == pytest.approx(v_ref, rel=1e-4, abs=1e-4)

@@ -1,7 +1,11 @@
-"""The ``winch_sim`` node in-process with rclpy: following, saturation, rejection, replacement, stop."""
+"""The ``winch_sim`` node in-process with rclpy.
+
+Following, saturation, rejection, replacement, stop.
+"""
 
 import copy
 import math
+from dataclasses import replace
 
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
@@ -48,11 +52,10 @@ JOINT_STATE_QOS = QoSProfile(
 
 @pytest.fixture(scope="module")
 def flight():
-    solution = plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0))
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=900.0)
+    solution = plan(problem)
     ev = solution.evaluation
-    hill = evaluate(
-        ev.theta0, ev.switch_times, v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final, model="hill"
-    )
+    hill = evaluate(ev.plan, replace(problem, model="hill"))
     profile, _ = sample_plan(solution, 1.0, MASS)
     return solution, hill, to_joint_trajectory(profile, JOINT, "orbiter_lvlh")
 
@@ -69,7 +72,7 @@ def report_msg(solution, plan_id):
 
 
 class Harness:
-    """The node under test plus a 'planner' publishing the latched inputs and collectors of the outputs."""
+    """The node under test, a 'planner' publishing the latched inputs, the output collectors."""
 
     def __init__(self, ros, **params):
         overrides = [Parameter(k, value=v) for k, v in params.items()]
@@ -94,7 +97,8 @@ class Harness:
         self.joint_states = LatchedCollector(
             probe, JointState, "/winch_sim/joint_states", JOINT_STATE_QOS
         )
-        self.joint_states.wait_for_publishers()  # VOLATILE: the flight's first samples must not go unheard
+        # VOLATILE: the flight's first samples must not go unheard.
+        self.joint_states.wait_for_publishers()
 
     def publish(self, solution, profile_msg, plan_id):
         self.report_pub.publish(report_msg(solution, plan_id))

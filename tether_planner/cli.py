@@ -23,6 +23,7 @@ from .problem import (
     MODELS,
     OBJECTIVES,
     RANGES,
+    Plan,
     check_range,
     check_tension_arcs,
     problem_from_mapping,
@@ -37,6 +38,7 @@ class ArgumentParser(argparse.ArgumentParser):
     """argparse parser whose errors are one line on stderr and exit status 2."""
 
     def error(self, message):
+        """Exit with status 2 after ``prog: error: message`` on one line of stderr."""
         self.exit(2, f"{self.prog}: error: {' '.join(str(message).split())}\n")
 
 
@@ -49,11 +51,11 @@ def ranged_float(name: str, low: float, high: float):
         except ValueError:
             raise argparse.ArgumentTypeError(
                 f"{name} must be a number in [{low:g}, {high:g}], got {text!r}"
-            )
+            ) from None
         try:
             return check_range(name, value, low, high)
         except ValueError as exc:
-            raise argparse.ArgumentTypeError(str(exc))
+            raise argparse.ArgumentTypeError(str(exc)) from exc
 
     parse.__name__ = name  # argparse names the type in its own messages
     return parse
@@ -136,15 +138,7 @@ def register_evaluate(subparsers) -> None:
 def run_evaluate(args) -> int:
     """Handler of ``evaluate``; ValueError from the core becomes a one-line error (status 2)."""
     try:
-        result = evaluate(
-            args.theta0,
-            args.switch_times,
-            v0=args.v0,
-            tau_max=args.tau_max,
-            t_final=args.t_final,
-            orbit_period=args.orbit_period,
-            model=args.model,
-        )
+        result = evaluate(Plan(args.theta0, args.switch_times), problem_from_mapping(vars(args)))
     except ValueError as exc:
         prefix = "argument --switch-times: " if str(exc).startswith("switch_times") else ""
         return usage_error(args, prefix + str(exc))
@@ -215,7 +209,7 @@ def tension_arcs_type(text: str):
     except ValueError:
         raise argparse.ArgumentTypeError(
             f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {text!r}"
-        )
+        ) from None
 
 
 def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
@@ -251,7 +245,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     add_ranged_argument(
         parser,
         "keep_out_radius",
-        "radius of the sphere around the orbiter the payload never re-enters once it has left it (m)",
+        "radius of the sphere around the orbiter the payload never re-enters once it has left it "
+        "(m)",
         after="; 0 = none",
         default=DEFAULT_KEEP_OUT_RADIUS,
     )
@@ -282,7 +277,10 @@ def register_optimize(subparsers) -> None:
 
 
 def run_optimize(args) -> int:
-    """Handle ``optimize``: 0 for a feasible plan (OK or FEASIBLE), 1 if infeasible or not converged, 2 if refused."""
+    """Handle ``optimize``: 0 for a feasible plan (OK or FEASIBLE), 1 if not, 2 if refused.
+
+    Not feasible: infeasible or not converged.
+    """
     try:
         problem = problem_from_mapping(vars(args))
     except InvalidProblem as exc:  # a rule across arguments (argparse checked each one alone)
@@ -477,7 +475,8 @@ def register_sweep(subparsers) -> None:
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster of "
+        help="address of an existing Dask scheduler (tcp://host:port); default: a local cluster "
+        "of "
         "worker processes on 127.0.0.1",
     )
     p.add_argument(
@@ -493,7 +492,8 @@ def register_sweep(subparsers) -> None:
         type=chunk_size_type,
         default=None,
         metavar="N",
-        help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of work)",
+        help="plans per Dask task, in [1, 100000], or 'auto' (default: each task about 0.5 s of "
+        "work)",
     )
     p.add_argument(
         "--no-pareto", action="store_true", help="write the rows only (no fronts, no plots)"
@@ -503,7 +503,7 @@ def register_sweep(subparsers) -> None:
 
 
 def run_sweep_command(args) -> int:
-    """Handler of ``sweep``: bad SPEC or unusable DIR exit 2 with one line naming the field or the reason."""
+    """Handle ``sweep``; a bad SPEC or DIR exits 2 with one line naming the field or reason."""
     from pathlib import Path
 
     from .sweep import DaskEngine, SerialEngine, SpecError, StoreError, load_spec, run_sweep
@@ -608,7 +608,8 @@ def main(argv=None) -> int:
     parser = build_parser()
     argv = sys.argv[1:] if argv is None else list(argv)
     for arg in argv:
-        # argparse (3.11) drops a "--" value: "--v0=--" would reach the handler as v0 = [], unchecked.
+        # argparse (3.11) drops a "--" value: "--v0=--" would reach the
+        # handler as v0 = [], unchecked.
         if arg.startswith("--") and arg.endswith("=--"):
             print(
                 f"{parser.prog}: error: argument {arg[:-3]}: expected a value, got '--'",

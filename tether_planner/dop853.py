@@ -1,4 +1,4 @@
-"""Dormand-Prince 8(5,3), compiled once and shared by every system the planner integrates numerically.
+"""Dormand-Prince 8(5,3), compiled once, shared by every system the planner integrates numerically.
 
 One implementation of the method, the step-size control and the dense output of
 scipy's ``solve_ivp(method='DOP853')`` (Hairer, Norsett and Wanner, Solving ODEs I,
@@ -38,8 +38,9 @@ from .compiled import contiguous, jit
 
 generic = functools.partial(jit, cache=False, inline="always")
 """Options of the functions that take the right-hand side and the monitor as arguments: compiled
-inline into each caller, so the functions passed are compile-time constants there (passed as runtime
-values, numba would embed their addresses and refuse to cache the caller). Through ``compiled.jit``,
+inline into each caller, so the functions passed are compile-time constants there (passed as
+runtime values, numba would embed their addresses and refuse to cache the caller). Through
+``compiled.jit``,
 so that a process running the ahead-of-time kernels does not import numba for them."""
 
 SUCCESS, STEP_TOO_SMALL, TOO_MANY_STEPS = 0, 1, 2
@@ -88,8 +89,9 @@ def _rms(x, scale, n):
 
 @generic
 def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage, f1, scale):
-    """First step size (s): Hairer, Norsett and Wanner, Sec. II.4 (scipy's ``select_initial_step``),
-    with the norm taken over the first n_err components.
+    """First step size (s): Hairer, Norsett and Wanner, Sec.
+
+    II.4 (scipy's ``select_initial_step``), with the norm taken over the first n_err components.
     """
     for i in range(n_err):
         scale[i] = atol + abs(y[i]) * rtol
@@ -112,7 +114,7 @@ def _initial_step(rhs, params, y, f0, span, direction, rtol, atol, n_err, stage,
 
 @generic
 def _error_norm(y, y_new, k, h_abs, rtol, atol, n_err, e3, e5):
-    """Scipy's DOP853 error norm of a step over the first n_err components (dimensionless; < 1 accepts)."""
+    """Scipy's DOP853 error norm of a step over the first n_err components (< 1 accepts)."""
     err5, err3 = 0.0, 0.0
     for i in range(n_err):
         sc = atol + max(abs(y[i]), abs(y_new[i])) * rtol
@@ -251,7 +253,10 @@ def dense_coefficients(rhs, params, h, y_old, y_new, k, tableau, n, out):
 
 @generic
 def dense_value(coefficients, y_old, x, out):
-    """Interpolated state at the fraction x in [0, 1] of the step (scipy's ``Dop853DenseOutput``), into ``out``."""
+    """Interpolated state at the fraction x in [0, 1] of the step, into ``out``.
+
+    As scipy's ``Dop853DenseOutput``.
+    """
     for i in range(out.size):
         acc = 0.0
         for p in range(INTERPOLATOR_POWER - 1, -1, -1):

@@ -7,7 +7,8 @@ tension arcs) so the tables report how much Delta E the paper's model misses.
 
 Outputs of :func:`write_figures` (all numbers in the units named in the headers):
 
-``fig3_trajectories.png``, ``fig4_speeds.png``, ``fig5_apogee.png``, ``fig6_time_under_tension.png``
+``fig3_trajectories.png``, ``fig4_speeds.png``, ``fig5_apogee.png``,
+``fig6_time_under_tension.png``
     The four figures (matplotlib, Agg backend: no display needed).
 ``figures.csv``
     One row per (tau_max, T_f): every number of Figs. 4-6 plus the plan, the
@@ -21,7 +22,7 @@ from __future__ import annotations
 
 import csv
 import os
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
 import numpy as np
@@ -35,7 +36,7 @@ from .trajectory import sample_states
 
 PAPER_V0 = 10.0
 PAPER_SIDE = SideConditions(keep_out_radius=0.0)
-"""The paper's problem has no keep-out sphere: its short-T_f optima pass within 100 m of the orbiter."""
+"""The paper's problem has no keep-out sphere: its short-T_f optima pass within 100 m of it."""
 """Ejection speed of all the paper's results (m/s)."""
 PAPER_TAUS = (2.0, 5.0, 10.0)
 """Tether accelerations of Figs. 5 and 6 (m/s^2); Figs. 3 and 4 use the first."""
@@ -112,7 +113,7 @@ def paper_families(
             None if progress is None else (lambda i, n, sol, k=k: progress(k * n + i + 1, total))
         )
         solutions = family(problem, t_finals, progress=step)
-        for t_f, s in zip(t_finals, solutions):
+        for t_f, s in zip(t_finals, solutions, strict=True):
             if s.evaluation is None:  # a figure cannot plot a plan the optimizer did not find
                 raise NumericalFailure(
                     f"no plan for tau_max = {tau:g} m/s^2, T_f = {t_f:g} s: {s.message}"
@@ -124,33 +125,17 @@ def paper_families(
 def hill_delta_e(solution) -> float:
     """Delta E (J/kg) of a solution's plan propagated under the full Hill model (Eq. 3)."""
     e = solution.evaluation
-    return evaluate(
-        e.theta0,
-        e.switch_times,
-        v0=e.v0,
-        tau_max=e.tau_max,
-        t_final=e.t_final,
-        orbit_period=e.orbit_period,
-        model="hill",
-    ).delta_e
+    return evaluate(e.plan, replace(e.problem, model="hill")).delta_e
 
 
 def trajectory(evaluation, samples: int = TRAJECTORY_SAMPLES):
     """Sampled path of one plan: times (s), states (n, 4) and the states at the switches."""
-    omega = 2.0 * np.pi / evaluation.orbit_period
-    args = (
-        evaluation.theta0,
-        evaluation.switch_times,
-        evaluation.v0,
-        evaluation.tau_max,
-        evaluation.t_final,
-        omega,
-    )
+    plan, problem = evaluation.plan, evaluation.problem
     times = np.linspace(0.0, evaluation.t_final, samples)
     return (
         times,
-        sample_states(*args, times),
-        sample_states(*args, np.asarray(evaluation.switch_times)),
+        sample_states(plan, problem, times),
+        sample_states(plan, problem, np.asarray(evaluation.switch_times)),
     )
 
 
@@ -280,7 +265,7 @@ def plot_fig3(cases, path: str) -> list:
                     "rho_km": x[0] / 1e3,
                     "switch_point": flag,
                 }
-                for t, x in zip(ts, xs)
+                for t, x in zip(ts, xs, strict=True)
             ]
     ax.plot([0], [0], "k+", ms=10)
     ax.set_aspect(2.0)  # the paper doubles the vertical scale
@@ -321,7 +306,8 @@ def plot_fig4(cases, path: str) -> None:
     ax.set_xlabel("final time T_f (min)")
     ax.set_ylabel("speed (km/s)")
     ax.set_title(
-        f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = {cases[0].evaluation.tau_max:g} m/s^2"
+        f"Fig. 4: speeds, v0 = {cases[0].evaluation.v0:g} m/s, tau+ = "
+        f"{cases[0].evaluation.tau_max:g} m/s^2"
     )
     ax.grid(True, alpha=0.3)
     ax.legend()

@@ -142,13 +142,18 @@ brief, is one sign change of g from - to +, which the samples see."""
 _MIN_EXTREME_SAMPLES = 5
 """Fewest samples of one free arc: a short arc has at most one extremum between two samples."""
 _MAX_ORBITS = 1000.0
-"""Orbits of one free arc beyond which the sampling stops growing (a plan lasts at most 144 orbits of
-the shortest reference orbit; longer arcs only come from an optimizer's wild trial point)."""
+"""Orbits of one free arc beyond which the sampling stops growing.
+
+A plan lasts at most 144 orbits of the shortest reference orbit; longer arcs only come from an
+optimizer's wild trial point."""
 
 
 @jit
 def _radial_rate(x, t, omega, y):
-    """G = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x; state into y."""
+    """G = d(r^2/2)/dt = rho rho_dot + eta eta_dot (m^2/s) at time t (s) of the arc from x.
+
+    State into y.
+    """
     free_arc_step(x, t, omega, y)
     return y[0] * y[2] + y[1] * y[3]
 
@@ -187,7 +192,7 @@ def _bracketed_extremum(x, a, b, omega, y):
 
 @jit
 def free_arc_extremes_step(x, dt, omega, from_ejection, out):
-    """Largest r and smallest r of one free arc from state x (4,) over dt (s) into ``out`` (2,) (m).
+    """Largest and smallest r (m) of one free arc from state x (4,) over dt (s), into ``out`` (2,).
 
     Samples of g = d(r^2/2)/dt bracket every interior extremum (a sign change of g between
     two samples), refined by :func:`_bracketed_extremum`; the end points count too, the

@@ -1,4 +1,6 @@
-"""Plans under the full Hill model (Eq. 3), compiled: what ``evaluation.plan_metrics`` is for the paper's model.
+"""Plans under the full Hill model (Eq. 3), compiled.
+
+What ``evaluation.plan_metrics`` is for the paper's model.
 
 Free arcs are Clohessy-Wiltshire motion (Eq. 8), exact in the Hill model, so they
 stay closed form (``free_arc.free_arc_step``). Full-tension arcs follow Eq. 3 with
@@ -46,17 +48,21 @@ import numpy as np
 
 from . import dop853
 from .compiled import contiguous, jit
+from .errors import NumericalFailure
 from .free_arc import free_arc_extremes, free_arc_step
+from .metrics import PlanMetrics
 from .orbit import ReferenceOrbit, delta_e
 from .trajectory import arc_durations, cable_rate, ejection_state, separation
 
 RTOL = 1e-13
 ATOL = 1e-10
-"""DOP853 tolerances on tension arcs: relative, and absolute in m and m/s. With them Delta E agrees with
-``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative (``test/test_hill_arc.py``)."""
+"""DOP853 tolerances on tension arcs: relative, and absolute in m and m/s.
+
+With them Delta E agrees with ``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative
+(``test/test_hill_arc.py``)."""
 _STATE = 4
 _AUGMENTED = _STATE + 4 * _STATE + _STATE
-"""State, then the transition matrix column by column (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
+"""State, then the transition matrix by columns (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
 _TAU_COLUMN = _STATE + 4 * _STATE
 _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
@@ -66,12 +72,16 @@ _ROOT_MAX_ITERATIONS = 100
 _ROOT_TOLERANCE = 1e-14
 """Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
 MAX_STEPS = 20_000
-"""Accepted DOP853 steps allowed per tension arc. A tension arc takes 30-40 steps on the paper's optima and
-about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the tension
-pulls the payload back through r = 0 again and again, where its direction flips) takes steps without end.
+"""Accepted DOP853 steps allowed per tension arc.
+
+A tension arc takes 30-40 steps on the paper's optima and
+about 130 on a radial pass within 1 cm of the orbiter; one that collapses onto the orbiter (the
+tension pulls the payload back through r = 0 again and again, where its direction flips) takes
+steps without end.
 Such a plan fails like a plan through the orbiter (NaN), after about 10 ms instead of seconds."""
 _FAILED = (
-    "DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than MAX_STEPS "
+    "DOP853 failed on a tension arc (the step size fell below the spacing of t, or more than "
+    "MAX_STEPS "
     "steps: a plan through or onto the orbiter)"
 )
 
@@ -81,8 +91,8 @@ def _hill_rhs(y, params, out):
     """Eq. 3 under full tension tau = params[0] (m/s^2), Omega = params[1] (rad/s), into ``out``.
 
     For y of _AUGMENTED components also the variational equations: each transition-matrix column
-    p obeys p' = A p, the tau sensitivity s' = A s - (0, 0, rho/r, eta/r). At r = 0 the tension has no
-    direction and is taken as zero, as in ``hill_model.hill_rhs``.
+    p obeys p' = A p, the tau sensitivity s' = A s - (0, 0, rho/r, eta/r). At r = 0 the tension has
+    no direction and is taken as zero, as in ``hill_model.hill_rhs``.
     """
     tau, omega = params[0], params[1]
     rho, eta, rho_dot, eta_dot = y[0], y[1], y[2], y[3]
@@ -108,7 +118,10 @@ def _hill_rhs(y, params, out):
 
 @jit
 def _residual(kind, x, tau, omega):
-    """The function whose zeros are the extremes: r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak."""
+    """The function whose zeros are the extremes.
+
+    r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak.
+    """
     rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
     radial = rho * rho_dot + eta * eta_dot
     if kind == _R_EXTREME:
@@ -144,7 +157,8 @@ def _record(kind, t, x, ext):
 
 @jit
 def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
-    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois method);
+    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois).
+
     ``point`` is left holding the interpolated state there.
     """
     lo, hi, side, x = 0.0, 1.0, 0, 0.5
@@ -173,7 +187,7 @@ def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
 
 @jit
 def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
-    """DOP853 monitor: the extremes inside one accepted step, into work[0] (nothing when it is empty)."""
+    """DOP853 monitor: the extremes inside one accepted step, into work[0] (if it is not empty)."""
     ext, coefficients, point = work
     if ext.size == 0:
         return
@@ -198,7 +212,8 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
     """One tension arc of Eq. 3 from the state x (4,) at t_start to t_end (s).
 
     Returns (y, status): y (4,) or, with ``variations``, (_AUGMENTED,) with Phi and d x/d tau;
-    status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it is empty.
+    status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it
+    is empty.
     """
     y0 = np.zeros(_AUGMENTED if variations else _STATE)
     y0[:_STATE] = x
@@ -231,15 +246,20 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
 
 @jit
 def _workspace(with_extremes):
-    """(extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)) for _tension_arc."""
+    """Scratch of _tension_arc.
+
+    (extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)).
+    """
     ext = np.array([0.0, np.inf, -np.inf, 0.0, 0.0]) if with_extremes else np.empty(0)
     return ext, np.empty((dop853.INTERPOLATOR_POWER, _STATE)), np.empty(_STATE)
 
 
 @jit
 def _arcs(states, dts, params, variations, with_extremes, tableau):
-    """Tension arcs from states (n, 4) over dts (n,) (s): ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4),
-    extremes (n, 5) (times from the arc start), status (n,).
+    """Tension arcs from states (n, 4) over dts (n,) (s).
+
+    Ends (n, 4), Phi (n, 4, 4), d x/d tau (n, 4), extremes (n, 5) (times from the arc start),
+    status (n,).
     """
     n = states.shape[0]
     ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
@@ -261,12 +281,14 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
 
 @jit
 def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
-    """Plans from their ejection states (n, 4): see :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
+    """Plans from their ejection states (n, 4).
 
-    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k + 1, 5)
-    (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian rows
-    d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's states from the
-    failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
+    See :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
+
+    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k
+    + 1, 5) (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian
+    rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's
+    states from the failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
     """
     n, k = switch_times.shape
     tau, omega = params[0], params[1]
@@ -285,7 +307,8 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
             dt = max(arc_end - arc_start, 0.0)
             x = states[i, j]
             if with_jacobian and i > 0:
-                # Switching time t_i: f_before - f_after = +tau u when tension turns on (odd i), -tau u when off.
+                # Switching time t_i: f_before - f_after = +tau u when tension turns on (odd i),
+                # -tau u when off.
                 r = math.hypot(x[0], x[1])
                 jump = (tau if i % 2 else -tau) / r if r > 0.0 else 0.0
                 jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
@@ -325,12 +348,12 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
 
 @jit
 def _sampled_arc(x, t_start, t_end, times, params, tableau):
-    """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted sample times (m,) inside it.
+    """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted samples (m,).
 
-    Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end from
-    each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the status: each
-    segment between samples is one integration with the variational equations, and the maps are their
-    products, composed backward from t_end.
+    Returns the states at the samples (m, 4), the transition matrices Phi(t_end, t) to the arc end
+    from each sample and, last, from the arc start (m + 1, 4, 4), the end state (4,) and the
+    status: each segment between samples is one integration with the variational equations, and the
+    maps are their products, composed backward from t_end.
     """
     m = times.size
     states, maps = np.empty((m, _STATE)), np.empty((m + 1, _STATE, _STATE))
@@ -348,7 +371,8 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
         if s < m:
             states[s] = y
         t0 = t1
-    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1] for s >= 1, maps[m] for s = 0.
+    # Phi(t_end, times[s - 1]) = Phi(t_end, times[s]) segments[s]: maps[s - 1]
+    # for s >= 1, maps[m] for s = 0.
     product, left = segments[m].copy(), np.empty((_STATE, _STATE))
     for s in range(m, -1, -1):
         if s < m:
@@ -384,7 +408,7 @@ class TensionArcSensitivity:
 
 @dataclass(frozen=True)
 class ReleaseSensitivity:
-    """Release states of Hill-model plans and their Jacobian (batch of n plans with k switching times).
+    """Release states of Hill-model plans and their Jacobian (n plans, k switching times each).
 
     Attributes
     ----------
@@ -408,7 +432,7 @@ def _batch_arcs(state, dt, tau: float, omega: float, variations: bool, with_extr
         x, dts, np.array([float(tau), float(omega)]), variations, with_extremes, dop853.tableau()
     )
     if (out[-1] != dop853.SUCCESS).any():
-        raise ArithmeticError(_FAILED)
+        raise NumericalFailure(_FAILED)
     return out
 
 
@@ -430,23 +454,26 @@ def propagate_hill_tension(state, dt, tau: float, omega: float):
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When an arc runs into the orbiter (r = 0, where Eq. 3 is singular).
     """
     return _batch_arcs(state, dt, tau, omega, False, False)[0]
 
 
 def hill_tension_transition(state, dt, tau: float, omega: float) -> TensionArcSensitivity:
-    """End states, transition matrices and tau derivatives of Hill-model tension arcs (arguments as
-    :func:`propagate_hill_tension`), from one integration of Eq. 3 with its variational equations.
+    """End states, transition matrices and tau derivatives of Hill-model tension arcs.
+
+    Arguments as :func:`propagate_hill_tension`; one integration of Eq. 3 with its variational
+    equations.
     """
     ends, phi, d_tau, _, _ = _batch_arcs(state, dt, tau, omega, True, False)
     return TensionArcSensitivity(ends, phi, d_tau)
 
 
 def hill_tension_arc_extremes(state, dt, tau: float, omega: float) -> dict:
-    """Extremes of r and of the reel-in speed -r_dot over Hill-model tension arcs (arguments as
-    :func:`propagate_hill_tension`).
+    """Extremes of r and of the reel-in speed -r_dot over Hill-model tension arcs.
+
+    Arguments as :func:`propagate_hill_tension`.
 
     Returns
     -------
@@ -487,9 +514,11 @@ def _run_plans(
 def hill_arc_start_states(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ):
-    """States at the start of every arc and at release of plans flown in the Hill model (arguments as
-    :func:`hill_release_states`), shape (k + 2, n, 4), as ``trajectory.arc_start_states`` for the paper's model;
-    NaN from the failing arc on for a plan through the orbiter.
+    """States at the start of every arc and at release of plans flown in the Hill model.
+
+    Arguments as :func:`hill_release_states`; shape (k + 2, n, 4), as
+    ``trajectory.arc_start_states`` for the paper's model; NaN from the failing arc on for a plan
+    through the orbiter.
     """
     return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
 
@@ -497,7 +526,7 @@ def hill_arc_start_states(
 def hill_tension_sample_maps(
     state, t_start: float, t_end: float, times, tau: float, omega: float
 ) -> tuple:
-    """States and transition matrices to the arc end at sample times inside one Hill-model tension arc.
+    """States and transition matrices to the arc end at samples inside one Hill-model tension arc.
 
     Parameters
     ----------
@@ -515,14 +544,14 @@ def hill_tension_sample_maps(
     states : ndarray, shape (m, 4)
         x(times).
     maps : ndarray, shape (m + 1, 4, 4)
-        Phi(t_end, t) = d x(t_end) / d x(t) at each sample, then at t_start (last entry): the adjoint of
-        the arc is lambda(t) = Phi(t_end, t)^T lambda(t_end).
+        Phi(t_end, t) = d x(t_end) / d x(t) at each sample, then at t_start (last entry): the
+        adjoint of the arc is lambda(t) = Phi(t_end, t)^T lambda(t_end).
     end : ndarray, shape (4,)
         x(t_end), integrated through the samples.
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When the arc runs into the orbiter.
     """
     t = np.asarray(times, dtype=float).ravel()
@@ -536,7 +565,7 @@ def hill_tension_sample_maps(
         dop853.tableau(),
     )
     if status != dop853.SUCCESS:
-        raise ArithmeticError(_FAILED)
+        raise NumericalFailure(_FAILED)
     back = np.empty_like(order)
     back[order] = np.arange(order.size)
     return states[back], np.concatenate([maps[:-1][back], maps[-1:]]), end
@@ -566,8 +595,10 @@ def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: fl
 def hill_release_sensitivity(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ) -> ReleaseSensitivity:
-    """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau), one integration
-    per tension arc (arguments as :func:`hill_release_states`); NaN for a plan through the orbiter.
+    """Release states and their Jacobian with respect to z = [theta0, t_1..t_k] (and tau).
+
+    One integration per tension arc (arguments as :func:`hill_release_states`); NaN for a plan
+    through the orbiter.
     """
     states, _, jac, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
     return ReleaseSensitivity(
@@ -577,21 +608,20 @@ def hill_release_sensitivity(
 
 def hill_plan_metrics(
     theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
-) -> dict:
+) -> PlanMetrics:
     """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
 
-    The same arguments and keys as ``evaluation.plan_metrics`` (the paper's model): ``release_state``
-    (n, 4); ``delta_e`` (J/kg, Eq. 25); ``max_tether_length`` (m); ``max_reel_in_speed`` (m/s),
-    ``peak_reel_in_time`` (s), ``peak_reel_in_radius`` (m); ``min_separation_under_tension`` (m);
-    ``release_cable_rate`` (m/s); ``release_separation`` (m). Extremes on tension arcs are root-found
-    on the dense output, on free arcs as in the paper's model (the same Clohessy-Wiltshire motion).
-    A plan whose tension arc runs into the orbiter has NaN entries.
+    The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
+    (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
+    arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
+    arc runs into the orbiter has NaN entries.
     """
     omega = orbit.omega
     states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
     _, durations = arc_durations(theta0, switch_times, t_final)
-    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
-    # without the ejection instant) and largest -r_dot (tension arcs only), from the one integration.
+    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the
+    # first arc's without the ejection instant) and largest -r_dot (tension arcs
+    # only), from the one integration.
     per_arc = np.full((states.shape[1], durations.shape[0], 3), np.nan)
     for i in range(durations.shape[0]):
         if i % 2 == 0:
@@ -603,18 +633,18 @@ def hill_plan_metrics(
     rows = np.arange(tension.shape[0])
     peak = tension[rows, np.argmax(np.nan_to_num(tension[:, :, _REEL], nan=-np.inf), axis=1)]
     release = states[-1]
-    return {
-        "release_state": release,
-        "delta_e": delta_e(release, orbit),
-        "max_tether_length": per_arc[..., 0].max(axis=1),
-        "max_reel_in_speed": np.maximum(peak[:, _REEL], 0.0),
-        "peak_reel_in_time": peak[:, _REEL_TIME],
-        "peak_reel_in_radius": peak[:, _REEL_RADIUS],
-        "min_separation_under_tension": tension[:, :, _R_MIN].min(axis=1),
-        "min_separation_after_exit": per_arc[..., 1].min(axis=1),
-        "arc_max_separation": per_arc[..., 0],
-        "arc_min_separation": per_arc[..., 1],
-        "arc_max_reel_in_speed": per_arc[..., 2],
-        "release_cable_rate": cable_rate(release),
-        "release_separation": separation(release),
-    }
+    return PlanMetrics(
+        release_state=release,
+        delta_e=delta_e(release, orbit),
+        max_tether_length=per_arc[..., 0].max(axis=1),
+        max_reel_in_speed=np.maximum(peak[:, _REEL], 0.0),
+        peak_reel_in_time=peak[:, _REEL_TIME],
+        peak_reel_in_radius=peak[:, _REEL_RADIUS],
+        min_separation_under_tension=tension[:, :, _R_MIN].min(axis=1),
+        min_separation_after_exit=per_arc[..., 1].min(axis=1),
+        arc_max_separation=per_arc[..., 0],
+        arc_min_separation=per_arc[..., 1],
+        arc_max_reel_in_speed=per_arc[..., 2],
+        release_cable_rate=cable_rate(release),
+        release_separation=separation(release),
+    )

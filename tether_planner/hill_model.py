@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 
 from .free_arc import free_arc_rhs
+from .problem import LoftingProblem, Plan
 from .tension_arc import tension_arc_rhs
 from .trajectory import arc_schedule, ejection_state
 
@@ -32,7 +33,7 @@ def hill_rhs(state, tau: float, omega: float):
 
 
 def arc_rhs(model: str, tension: bool, tau: float, omega: float):
-    """Right-hand side f(t, x) of one arc under 'hill' (Eq. 3) or 'paper' (Eq. 7 / rotating Eq. 11)."""
+    """Right-hand side f(t, x) of one arc: 'hill' (Eq. 3) or 'paper' (Eq. 7 / rotating Eq. 11)."""
     if model == "hill":
         level = tau if tension else 0.0
         return lambda t, x: hill_rhs(x, level, omega)
@@ -54,7 +55,8 @@ def integrate_arc(
     dense: bool = False,
 ):
     """Integrate one arc with DOP853; returns scipy's OdeResult (``sol`` when dense)."""
-    # Imported here: scipy.integrate costs about 0.3 s to import, and paper-model plans never integrate.
+    # Imported here: scipy.integrate costs about 0.3 s to import, and
+    # paper-model plans never integrate.
     from scipy.integrate import solve_ivp
 
     return solve_ivp(
@@ -68,18 +70,35 @@ def integrate_arc(
     )
 
 
+def _constant_solution(state):
+    """The dense output of a zero-length arc.
+
+    ``state`` at every time, shape (4,) or (4, len(t)).
+    """
+    return lambda t: np.multiply.outer(state, np.ones_like(np.asarray(t, float)))
+
+
 def integrate_plan(
-    theta0: float,
-    switch_times,
-    v0: float,
-    tau: float,
-    t_final: float,
-    omega: float,
+    plan: Plan,
+    problem: LoftingProblem,
+    *,
     model: str = "hill",
     rtol: float = RTOL,
     atol: float = ATOL_POSITION,
 ):
     """Integrate a whole plan numerically.
+
+    Parameters
+    ----------
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s).
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2, on the tension arcs), ``t_final`` (s) and orbit.
+    model : {'hill', 'paper'}
+        The equations integrated: Eq. 3 (the truth model, whatever ``problem.model``), or the
+        paper's arc models (Eq. 7 and the rotating Eq. 11).
+    rtol, atol : float
+        DOP853 tolerances (relative; absolute in m and m/s).
 
     Returns
     -------
@@ -89,8 +108,9 @@ def integrate_plan(
     solutions : list of callables
         Dense output of each arc, ``sol(t)`` -> state (4,) or (4, len(t)).
     """
-    arcs = arc_schedule(switch_times, t_final)
-    state = ejection_state(v0, float(theta0))
+    arcs = arc_schedule(plan.switch_times, problem.t_final)
+    tau, omega = problem.tau_max, problem.orbit.omega
+    state = ejection_state(problem.v0, plan.theta0)
     starts, solutions = [state], []
     for arc in arcs:
         if arc.t_end > arc.t_start:
@@ -109,8 +129,6 @@ def integrate_plan(
             state = res.y[:, -1]
             solutions.append(res.sol)
         else:
-            solutions.append(
-                lambda t, s=state.copy(): np.multiply.outer(s, np.ones_like(np.asarray(t, float)))
-            )
+            solutions.append(_constant_solution(state.copy()))
         starts.append(state)
     return arcs, np.array(starts), solutions

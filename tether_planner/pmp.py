@@ -81,12 +81,13 @@ import numpy as np
 from .errors import NumericalFailure
 from .free_arc import cw_transition_matrix
 from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
-from .orbit import ReferenceOrbit, delta_e_gradient
+from .orbit import delta_e_gradient
+from .problem import LoftingProblem, Plan, batch_of_one
 from .tension_arc import propagate_tension
 from .trajectory import arc_schedule, arc_start_states
 
 FD_RELATIVE_STEP = 1e-5
-"""Central-difference step for Phi on paper-model tension arcs, relative to |position| (m) and |velocity| (m/s).
+"""Central-difference step for Phi on paper-model tension arcs, relative to |position|, |velocity|.
 
 A central difference errs by ~ C h^2 (truncation) plus ~ e/h (rounding), with
 e ~ 3e-14 the relative noise of the analytic propagation (elliptic integrals and
@@ -97,13 +98,13 @@ keeps it at most ~5e-9 relative to the largest costate component on all those
 plans (2e-5 gives 2.4e-8 on the long one, 5e-6 turns noisy), inside the 1e-8 wanted.
 """
 FD_MIN_SCALE = (1.0, 1.0)
-"""Smallest position (m) and velocity (m/s) magnitudes the relative step is taken of (for states near rest)."""
+"""Smallest position (m) and velocity (m/s) the relative step is taken of (states near rest)."""
 CERTIFICATE_SAMPLES = 400
 """Midpoint samples of the horizon on which the sign of D is checked."""
 SWITCH_WINDOW = 0.01
-"""Total width, as a fraction of T_f, of the window around each switch left out of the sign check."""
+"""Total width, as a fraction of T_f, of the window around a switch left out of the sign check."""
 THETA0_TOLERANCE = 1e-4
-"""Largest |theta0_transversality_residual| (dimensionless, sine of an angle) a certified plan may have."""
+"""Largest |theta0_transversality_residual| (sine of an angle) a certified plan may have."""
 SWITCH_OFFSET_TOLERANCE = 2e-3
 """Largest |zero crossing of D - switching time| of a certified plan, as a fraction of T_f."""
 ACTIVE_TOLERANCE = 1e-6
@@ -145,7 +146,9 @@ class Costates:
 
 
 def switching_quantity(states, costates, tau: float, omega: float, model: str = "paper"):
-    """D = (H_tension - H_free)/tau (m/s); S of Eq. 6 divided by r, plus the drift term for 'paper'.
+    """D = (H_tension - H_free)/tau (m/s).
+
+    S of Eq. 6 divided by r, plus the drift term for 'paper'.
 
     Parameters
     ----------
@@ -172,7 +175,7 @@ def switching_quantity(states, costates, tau: float, omega: float, model: str = 
 
 
 def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
-    """Sample states and transition matrices of all paper-model tension arcs, in two vectorised calls.
+    """Sample states and transition matrices of all paper-model tension arcs, in two calls.
 
     Returns
     -------
@@ -191,20 +194,24 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
     # First call: the states at the samples, each propagated from its arc's start.
     first = propagate_tension(
         np.concatenate(
-            [np.broadcast_to(starts[i], (np.count_nonzero(q), 4)) for i, q in zip(arcs_in, sels)]
+            [
+                np.broadcast_to(starts[i], (np.count_nonzero(q), 4))
+                for i, q in zip(arcs_in, sels, strict=True)
+            ]
         ),
-        np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels)]),
+        np.concatenate([t[q] - arcs[i].t_start for i, q in zip(arcs_in, sels, strict=True)]),
         tau,
         omega,
     )
     counts = np.cumsum([0] + [np.count_nonzero(q) for q in sels])
     states = {i: first[counts[k] : counts[k + 1]] for k, i in enumerate(arcs_in)}
-    # Second call: from every sample and every arc start, the point itself and its 8 perturbations to t_end.
+    # Second call: from every sample and every arc start, the point itself
+    # and its 8 perturbations to t_end.
     base = np.concatenate([np.vstack([states[i], starts[i]]) for i in arcs_in])
     to_end = np.concatenate(
         [
             np.r_[arcs[i].t_end - t[q], arcs[i].t_end - arcs[i].t_start]
-            for i, q in zip(arcs_in, sels)
+            for i, q in zip(arcs_in, sels, strict=True)
         ]
     )
     size = np.maximum(
@@ -234,9 +241,11 @@ def _paper_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tup
 
 
 def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tuple:
-    """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3): each arc integrated once through
-    its samples with the variational equations (``hill_arc.hill_tension_sample_maps``); ``closure`` is the
-    largest mismatch between that integration's end and the arc's end from the plan's own integration.
+    """As :func:`_paper_tension_maps` for Hill-model tension arcs (Eq. 3).
+
+    Each arc integrated once through its samples with the variational equations
+    (``hill_arc.hill_tension_sample_maps``); ``closure`` is the largest mismatch between that
+    integration's end and the arc's end from the plan's own integration.
     """
     states, maps, closure = {}, {}, 0.0
     for i, arc in enumerate(arcs):
@@ -252,42 +261,26 @@ def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tupl
     return states, maps, closure
 
 
-def _arc_starts(theta0, switch_times, v0, tau, t_final, omega, model):
-    starts = (arc_start_states if model == "paper" else hill_arc_start_states)(
-        [theta0], [list(switch_times)], v0, tau, t_final, omega
+def _arc_starts(plan: Plan, problem: LoftingProblem):
+    starts = (arc_start_states if problem.model == "paper" else hill_arc_start_states)(
+        *batch_of_one(plan, problem), problem.orbit.omega
     )[:, 0, :]
     if not np.isfinite(starts).all():
         raise NumericalFailure("a Hill-model tension arc of the plan runs into the orbiter")
     return starts
 
 
-def costates(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-    times=None,
-) -> Costates:
+def costates(plan: Plan, problem: LoftingProblem, *, times=None) -> Costates:
     """Solve the adjoint equations of a plan backward from release, arc by arc.
 
     Parameters
     ----------
-    theta0 : float
-        Ejection angle (rad), Eq. 23.
-    switch_times : sequence of float
-        Switching times (s), tension on at the first.
-    v0, tau_max, t_final : float
-        Ejection speed (m/s), tether acceleration (m/s^2), release time (s).
-    orbit : ReferenceOrbit
-    model : {'paper', 'hill'}
-        The model the plan is propagated in; the adjoint is that model's.
-    sign : float
-        +1 for sign * Delta E = Delta E (loft), -1 for deorbit.
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s), tension on at the first.
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2), ``t_final`` (s) and orbit; its ``model``, the
+        model the plan is propagated in (the adjoint is that model's); its ``sign``, +1 for
+        sign * Delta E = Delta E (loft), -1 for deorbit.
     times : array_like, optional
         Sample times (s) in [0, t_final]; default CERTIFICATE_SAMPLES midpoints.
 
@@ -295,18 +288,19 @@ def costates(
     -------
     Costates
     """
+    orbit, t_final, tau_max, model = problem.orbit, problem.t_final, problem.tau_max, problem.model
     omega = orbit.omega
     t = (
         (np.arange(CERTIFICATE_SAMPLES) + 0.5) * t_final / CERTIFICATE_SAMPLES
         if times is None
         else np.asarray(times, dtype=float)
     )
-    arcs = arc_schedule(switch_times, t_final)
-    starts = _arc_starts(theta0, switch_times, v0, tau_max, t_final, omega, model)
+    arcs = arc_schedule(plan.switch_times, t_final)
+    starts = _arc_starts(plan, problem)
     edges = np.array([a.t_start for a in arcs])
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
     x_out, lam_out = np.empty((t.size, 4)), np.empty((t.size, 4))
-    lam_end = sign * delta_e_gradient(starts[-1], orbit)
+    lam_end = problem.sign * delta_e_gradient(starts[-1], orbit)
     tension_states, tension_maps, closure = (
         _paper_tension_maps if model == "paper" else _hill_tension_maps
     )(arcs, starts, t, index, tau_max, omega)
@@ -348,7 +342,7 @@ def _zero_crossings(t, d) -> np.ndarray:
 
 
 def _near_switch(times, switch_times, t_final: float):
-    """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around the switches."""
+    """Samples inside the left-out windows (total width SWITCH_WINDOW x T_f) around switches."""
     if switch_times.size == 0:
         return np.zeros(times.size, dtype=bool)
     return np.any(
@@ -365,18 +359,12 @@ def theta0_residual(theta0: float, v0: float, initial_costate) -> float:
 
 
 def certificate(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-    side_conditions_active: bool = False,
+    plan: Plan, problem: LoftingProblem, *, side_conditions_active: bool = False
 ) -> dict:
     """The Pontryagin certificate of one plan (keys as in the JSON; see the module docstring).
+
+    ``plan`` and ``problem`` as in :func:`costates`; ``side_conditions_active`` says that a side
+    condition holds the plan at its limit (the certificate then does not apply).
 
     Returns
     -------
@@ -385,17 +373,9 @@ def certificate(
         float or None, s), ``theta0_transversality_residual`` (dimensionless),
         ``pmp_side_conditions_active`` (bool), ``pmp_certified`` (bool).
     """
-    c = costates(
-        theta0,
-        switch_times,
-        v0=v0,
-        tau_max=tau_max,
-        t_final=t_final,
-        orbit=orbit,
-        model=model,
-        sign=sign,
-    )
-    sw = np.asarray(switch_times, dtype=float)
+    c = costates(plan, problem)
+    t_final = problem.t_final
+    sw = np.asarray(plan.switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     agree = (c.switching > 0.0) == c.tension
     kept = ~excluded
@@ -405,7 +385,7 @@ def certificate(
         float(crossings[np.argmin(np.abs(crossings - s))] - s) if crossings.size else None
         for s in sw
     ]
-    residual = theta0_residual(theta0, v0, c.initial_costate)
+    residual = theta0_residual(plan.theta0, problem.v0, c.initial_costate)
     certified = (
         fraction == 1.0
         and abs(residual) <= THETA0_TOLERANCE
@@ -421,18 +401,10 @@ def certificate(
     }
 
 
-def disagreements(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    model: str = "paper",
-    sign: float = 1.0,
-) -> list:
+def disagreements(plan: Plan, problem: LoftingProblem) -> list:
     """Intervals where sign(D) disagrees with the arc, outside the switch windows.
+
+    ``plan`` and ``problem`` as in :func:`costates`.
 
     Returns
     -------
@@ -441,17 +413,9 @@ def disagreements(
         arc pays where ``inside_tension_arc`` is False, a coast inside a tension
         arc where it is True.
     """
-    c = costates(
-        theta0,
-        switch_times,
-        v0=v0,
-        tau_max=tau_max,
-        t_final=t_final,
-        orbit=orbit,
-        model=model,
-        sign=sign,
-    )
-    sw = np.asarray(switch_times, dtype=float)
+    c = costates(plan, problem)
+    t_final = problem.t_final
+    sw = np.asarray(plan.switch_times, dtype=float)
     excluded = _near_switch(c.times, sw, t_final)
     bad = ((c.switching > 0.0) != c.tension) & ~excluded
     half = 0.5 * t_final / c.times.size

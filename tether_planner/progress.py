@@ -1,10 +1,11 @@
-"""The one progress display of the command line and the demo: a live bar on a terminal, a few plain lines
-in a log.
+"""The one progress display of the command line and the demo.
+
+A live bar on a terminal, a few plain lines in a log.
 
 On a terminal the bar redraws in place (carriage return). Anywhere else (``make run > demo.log``, a
 pipe, CI) a redraw would pile up as thousands of carriage-return updates on one line, so the bar is
-printed as a plain line only each time progress crosses another tenth (at most 11 lines), and at the end.
-Standard library only: it is imported by the CLI, whose start-up time counts.
+printed as a plain line only each time progress crosses another tenth (at most 11 lines), and at
+the end. Standard library only: it is imported by the CLI, whose start-up time counts.
 """
 
 from __future__ import annotations
@@ -44,10 +45,14 @@ class Progress:
 
     def _line(self, fraction: float, detail: str) -> str:
         filled = round(fraction * self.width)
-        return f"[{'#' * filled}{'.' * (self.width - filled)}] {100 * fraction:5.1f}%  {detail}".rstrip()
+        bar = "#" * filled + "." * (self.width - filled)
+        return f"[{bar}] {100 * fraction:5.1f}%  {detail}".rstrip()
 
     def update(self, done: float, detail: str = "") -> None:
-        """Progress is ``done`` of ``total``; ``detail`` follows the bar (e.g. ``2/7 T_f = 30 min``)."""
+        """Progress is ``done`` of ``total``.
+
+        ``detail`` follows the bar (e.g. ``2/7 T_f = 30 min``).
+        """
         if not self.enabled or self._closed:
             return
         fraction = min(max(done / self.total, 0.0), 1.0)
@@ -64,7 +69,9 @@ class Progress:
         self.stream.flush()
 
     def close(self, done: float | None = None, detail: str | None = None) -> None:
-        """Show the final state (``done``, default ``total``; ``detail``, default the last one) and end the line.
+        """Show the final state and end the line.
+
+        ``done`` defaults to ``total``, ``detail`` to the last one.
 
         Later updates print nothing.
         """

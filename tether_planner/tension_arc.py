@@ -90,8 +90,9 @@ class ShuttleElements:
 
 @jit
 def _cubic_roots(p, q):
-    """Roots alpha >= beta >= 0 >= delta (m) of -2 tau r^3 + 2 epsilon r^2 - h^2 from
-    p = epsilon/tau (m) and q = h^2/(2 tau) (m^3).
+    """Roots alpha >= beta >= 0 >= delta (m) of -2 tau r^3 + 2 epsilon r^2 - h^2.
+
+    From p = epsilon/tau (m) and q = h^2/(2 tau) (m^3).
 
     The largest root comes from the trigonometric formula; beta and delta from
     the exact relations beta + delta = epsilon/tau - alpha and
@@ -110,7 +111,7 @@ def _cubic_roots(p, q):
 
 @jit
 def _elements(r, rdot, h, tau, out):
-    """Elements of Eq. 12-19 and K(m) of one arc from r (m), r_dot (m/s), h (m^2/s) into ``out``."""
+    """Elements of Eq. 12-19 and K(m) of an arc from r (m), r_dot (m/s), h (m^2/s) into out."""
     epsilon = 0.5 * (rdot**2 + (h / r) ** 2) + tau * r if r > 0.0 else 0.5 * rdot**2
     alpha, beta, delta = _cubic_roots(epsilon / tau, h * h / (2.0 * tau))
     span = alpha - delta
@@ -141,7 +142,8 @@ def _time_integral(x, el, scale):
     velocities near perishuttle. Integrating dt/dphi = sqrt(2) r / (sqrt(tau (alpha
     - delta)) Delta) with r/Delta = beta/Delta + m (beta - delta) sin^2/Delta^3 gives
     the same function as a sum of positive terms,
-    sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1, Delta^2)/3].
+    sqrt(2)/sqrt(tau (alpha - delta)) [beta F(phi|m) + m (beta - delta) s^3 R_D(c^2, 1,
+    Delta^2)/3].
     """
     s = math.sin(x)
     s2 = s * s
@@ -238,7 +240,10 @@ def _half_turn_per_h(el, scale):
 
 @jit
 def _angle_of_phase(phi, el, scale, half_turn):
-    """(theta - theta_o)/h for phi in [0, pi]; beyond pi/2 by symmetry A(pi - x) = 2 A(pi/2) - A(x)."""
+    """(theta - theta_o)/h for phi in [0, pi].
+
+    Beyond pi/2 by symmetry A(pi - x) = 2 A(pi/2) - A(x).
+    """
     if phi > _HALF_PI:
         return 2.0 * half_turn - _angle_per_h(math.pi - phi, el, scale)
     return _angle_per_h(phi, el, scale)
@@ -353,7 +358,8 @@ def _extremes(x0, end, dt, el, tau, r0, rdot0, t0, radial, out):
         to_apo = min(
             _first_after(0.25 * bounce, tp0, bounce), _first_after(0.75 * bounce, tp0, bounce)
         )
-        # A radial arc starting at the orbiter leaves it outbound: its reel-in peak is the next arrival.
+        # A radial arc starting at the orbiter leaves it outbound: its
+        # reel-in peak is the next arrival.
         to_peak = to_peri if to_peri > 0.0 else 0.5 * bounce
         r_star, v_star, apo, peri = 0.0, v_c, el[_EPSILON] / tau, 0.0
     else:
@@ -414,7 +420,7 @@ ELEMENT_SCRATCH = _N_ELEMENTS
 
 @jit
 def _tension_arcs(states, dts, tau, omega, with_extremes):
-    """End states (n, 4) and, if asked, extremes (n, 5) of full-tension arcs from rotating-frame states."""
+    """End states (n, 4) and, if asked, extremes (n, 5) of full-tension arcs from frame states."""
     n = states.shape[0]
     ends = np.empty((n, 4))
     extremes = np.zeros((n, 5) if with_extremes else (n, 0))
@@ -440,7 +446,10 @@ _TIME, _ANGLE, _PHASE, _SOLVE = range(4)
 
 @jit
 def _per_arc_loop(kind, values, rdot, rows, tau):
-    """Loop behind the public phase functions; ``kind`` picks the function, row i is arc i's elements."""
+    """Loop behind the public phase functions.
+
+    ``kind`` picks the function, row i is arc i's elements.
+    """
     out = np.empty(values.size)
     for i in range(values.size):
         el = rows[i]
@@ -499,7 +508,7 @@ def angle_since_perishuttle(phi, el: ShuttleElements):
 
 
 def phase_of_state(radius, radial_speed, el: ShuttleElements):
-    """Auxiliary angle phi in [0, pi) (rad) of a state r (m), r_dot (m/s) on the arc, inverse of Eq. 15."""
+    """Auxiliary angle phi in [0, pi) (rad) of r (m), r_dot (m/s) on the arc: Eq. 15 inverted."""
     return _per_arc(_PHASE, radius, el, radial_speed)
 
 

@@ -131,7 +131,7 @@ def validate_profile(profile: WinchProfile, params: WinchParameters = None) -> W
 
 
 def check_profile_size(points: int) -> None:
-    """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it whole)."""
+    """Reject a profile of more than :data:`MAX_FOLLOWED_POINTS` points (before parsing it)."""
     if points > MAX_FOLLOWED_POINTS:
         raise ProfileRejected(
             f"the profile has {points} points, more than the {MAX_FOLLOWED_POINTS} this winch "
@@ -152,7 +152,7 @@ def _check_within(
 
 
 def _check_velocities(profile: WinchProfile) -> None:
-    """Finite-difference check of the velocities against the positions (see :data:`FD_ACCEL_FACTOR`)."""
+    """Finite-difference check of the velocities against the positions; :data:`FD_ACCEL_FACTOR`."""
     t, p, v, a = profile.times, profile.tether_length, profile.cable_rate, profile.cable_accel
     h = np.diff(t)
     implied = np.diff(p) / h
@@ -166,10 +166,13 @@ def _check_velocities(profile: WinchProfile) -> None:
     if bad.size:
         i = int(bad[0])
         raise ProfileRejected(
-            f"points[{i}] and points[{i + 1}]: velocities {float(v[i])!r}, {float(v[i + 1])!r} m/s are "
-            f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over {float(h[i])!r} s "
+            f"points[{i}] and points[{i + 1}]: velocities {float(v[i])!r}, {float(v[i + 1])!r} "
+            "m/s are "
+            f"inconsistent with positions {float(p[i])!r}, {float(p[i + 1])!r} m over "
+            f"{float(h[i])!r} s "
             f"(mean rate {float(implied[i])!r} m/s, error "
-            f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| + "
+            f"{error[i]:.6g} m/s, tolerance {tolerance[i]:.6g} m/s = {FD_ACCEL_FACTOR:g} h max|a| "
+            "+ "
             f"{FD_RTOL:g} max|v| + {FD_ATOL:g})"
         )
 
@@ -213,7 +216,8 @@ def check_kinematics(profile: WinchProfile, v0: float, omega: float, reduced_mas
         0.0,
         KINEMATIC_FACTOR * bound,
         "m/s (absolute value)",
-        f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and the "
+        f" ({KINEMATIC_FACTOR:g} x the speed bound {bound:.6g} m/s of v0, the tether's work and "
+        "the "
         "gravity gradient)",
     )
     r_pos = np.maximum(r, 0.0)
@@ -302,8 +306,10 @@ def check_not_started_late(start_time: float, now: float, grace: float = LATE_ST
     """
     if now - start_time > grace:
         raise ProfileRejected(
-            f"the profile's ejection at header.stamp {start_time:.9f} s was {now - start_time:.3f} s "
-            f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not fly "
+            f"the profile's ejection at header.stamp {start_time:.9f} s was "
+            f"{now - start_time:.3f} s "
+            f"ago (more than {grace:g} s): this winch did not eject the payload, so it does not "
+            "fly "
             "this profile and its release is not executed; plan again with a future ejection_time"
         )
 
@@ -346,7 +352,10 @@ def sample(profile: WinchProfile, t: float) -> Sample:
 
 
 def reference(profile: WinchProfile, t: float) -> Reference:
-    """The controller's reference at plan time t (s): tension arc, free arc, or hold after the end."""
+    """The controller's reference at plan time t (s).
+
+    Tension arc, free arc, or hold after the end.
+    """
     sp = sample(profile, t)
     if sp.after_end:
         return HOLD
@@ -354,7 +363,7 @@ def reference(profile: WinchProfile, t: float) -> Reference:
     return Reference(sp.position, sp.velocity, sp.acceleration, sp.effort, mode)
 
 
-# ---- missions ---------------------------------------------------------------------------------------
+# ---- missions -----------------------------------------------------------------------------------
 
 STATUS_IDLE = "idle"
 STATUS_FLYING = "flying"
@@ -544,7 +553,8 @@ class PlannedValues:
             if off.size:
                 i = int(off[0])
                 return (
-                    f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the plan report's tension "
+                    f"points[{i}].effort {float(profile.tension[i])!r} N is neither 0 nor the "
+                    "plan report's tension "
                     f"reduced_mass_kg x tau_max_m_s2 = {tension!r} N"
                 )
         omega = 2.0 * math.pi / self.orbit_period
@@ -560,7 +570,8 @@ class PlannedValues:
         ):
             if value > limit:
                 return (
-                    f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile allows "
+                    f"plan report {key} {value!r} exceeds {limit:.6g} m/s, what the profile "
+                    "allows "
                     f"({KINEMATIC_FACTOR:g} x its speed bound)"
                 )
         return ""
@@ -612,7 +623,7 @@ class TrackingStats:
         self._summary = TrackingSummary()
 
     def add(self, chunk, profile: WinchProfile) -> None:
-        """Add a chunk's samples strictly before the profile's end (the release instant is excluded)."""
+        """Add a chunk's samples strictly before the profile's end (not the release instant)."""
         sel = chunk.times < profile.duration
         if not np.any(sel):
             return
@@ -644,6 +655,7 @@ class TrackingStats:
 
     @property
     def summary(self) -> TrackingSummary:
+        """The tracking summary so far (errors, time at the motor limits, peaks)."""
         return self._summary
 
 
@@ -653,7 +665,9 @@ TOLERANCE_RANGE = (0.0, 1e9)
 
 @dataclass(frozen=True)
 class Tolerances:
-    """Tracking tolerances (ros2_control's ``constraints.<joint>.trajectory`` / ``.goal``); 0 = not enforced.
+    """Tracking tolerances (ros2_control's ``constraints.<joint>.trajectory`` / ``.goal``).
+
+    0 = not enforced.
 
     Attributes
     ----------
@@ -718,7 +732,10 @@ class FlightReport:
         return self.release_reason == REASON_END
 
     def to_dict(self) -> dict:
-        """JSON-ready values with SI unit suffixes (the ``~/tracking`` key/values); NaN becomes None."""
+        """JSON-ready values with SI unit suffixes (the ``~/tracking`` key/values).
+
+        NaN becomes None.
+        """
 
         def num(v):
             return float(v) if v is not None and math.isfinite(v) else None
@@ -807,7 +824,10 @@ class Follower:
     # -- lifecycle --
 
     def start(self, profile: WinchProfile, planned: PlannedValues):
-        """Eject a payload for ``profile`` (already validated); returns the replaced flight's report or None."""
+        """Eject a payload for ``profile`` (already validated).
+
+        Returns the replaced flight's report or None.
+        """
         replaced = self._cut(REASON_REPLACED) if self.status == STATUS_FLYING else None
         self.profile = profile
         self.planned = planned
@@ -824,7 +844,10 @@ class Follower:
         return replaced
 
     def stop(self):
-        """Stop: release a payload in flight where it is; the drum brakes and holds. Returns the report."""
+        """Stop: release a payload in flight where it is; the drum brakes and holds.
+
+        Returns the report.
+        """
         if self.status == STATUS_FLYING:
             return self._cut(REASON_STOPPED)
         return self.report()

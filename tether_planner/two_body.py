@@ -55,18 +55,20 @@ from . import dop853
 from .compiled import jit
 from .errors import InvalidProblem, NumericalFailure
 from .orbit import ReferenceOrbit
+from .problem import LoftingProblem, Plan
 from .trajectory import arc_schedule, ejection_state
 
 LINEAR_MODEL_TOLERANCE = 0.05
 """Largest relative Delta E error (two-body vs Eq. 25) of a plan flagged as valid."""
 RTOL = 1e-13
 ATOL = 1e-10
-"""DOP853 tolerances (relative; absolute in m and m/s on Earth-centred coordinates of ~7e6 m, so ATOL
-bounds the velocities' error, RTOL the positions')."""
+"""DOP853 tolerances: relative; absolute in m and m/s.
+
+On Earth-centred coordinates of ~7e6 m ATOL bounds the velocities' error, RTOL the positions'."""
 _MAX_STEPS = dop853.MAX_STEPS
 """DOP853 step limit on one tension arc."""
 KEPLER_MAX_ITERATIONS = 50
-"""Newton iterations allowed for the universal anomaly (from Vallado's guess it converges in < 10)."""
+"""Newton iterations allowed for the universal anomaly (from Vallado's guess it takes < 10)."""
 
 
 @jit
@@ -90,8 +92,9 @@ def _stumpff(psi):
 
 @jit
 def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
-    """:func:`kepler_propagate` into r_out, v_out (n, 2); the index of the first body whose Newton
-    solve did not converge in max_iterations, or -1.
+    """:func:`kepler_propagate` into r_out, v_out (n, 2).
+
+    The index of the first body whose Newton solve did not converge in max_iterations, or -1.
     """
     sqrt_mu = math.sqrt(mu)
     for body in range(r0.shape[0]):
@@ -99,7 +102,8 @@ def _kepler_bodies(r0, v0, dt, mu, max_iterations, r_out, v_out):
         r0n = math.hypot(x, y)
         sigma0 = (x * vx + y * vy) / sqrt_mu
         alpha = 2.0 / r0n - (vx * vx + vy * vy) / mu  # 1/a (1/m)
-        # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt = sqrt(mu)/r at t = 0.
+        # Vallado's guesses: mean motion for ellipses; for the rest, the slope d chi/dt =
+        # sqrt(mu)/r at t = 0.
         chi = sqrt_mu * dt * alpha if alpha * r0n > 1e-6 else sqrt_mu * dt / r0n
         for _ in range(max_iterations):
             psi = chi * chi * alpha
@@ -153,7 +157,7 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 
     Raises
     ------
-    ArithmeticError
+    NumericalFailure
         When Newton does not converge in KEPLER_MAX_ITERATIONS iterations.
     """
     r0, v0 = np.ascontiguousarray(r0, dtype=float), np.ascontiguousarray(v0, dtype=float)
@@ -170,9 +174,11 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 
 @jit
 def _accelerations(y, params, out):
-    """Out = d/dt [r_p, v_p, r_o, v_o]: inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies,
-    and the tether pulling the payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2)
-    towards each other (no pull when they coincide).
+    """Out = d/dt [r_p, v_p, r_o, v_o].
+
+    Inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies, and the tether pulling the
+    payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2) towards each other (no
+    pull when they coincide).
     """
     mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]
@@ -189,9 +195,10 @@ def _accelerations(y, params, out):
 
 @jit
 def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
-    """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s), by the shared DOP853
-    (error norm over all 8 components, as ``solve_ivp``); returns (y, status, t reached) of
-    ``dop853.integrate``.
+    """[r_p, v_p, r_o, v_o] (m, m/s) under _accelerations from t_start to t_end (s).
+
+    By the shared DOP853 (error norm over all 8 components, as ``solve_ivp``); returns (y, status,
+    t reached) of ``dop853.integrate``.
     """
     return dop853.integrate(
         _accelerations,
@@ -210,9 +217,9 @@ def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
 
 
 def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
-    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from y at its start.
+    """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from its start y.
 
-    Raises ArithmeticError when the step size collapses (a singular or non-finite right-hand side)
+    Raises NumericalFailure when the step size collapses (a singular or non-finite right-hand side)
     or the arc needs more than _MAX_STEPS steps.
     """
     params = np.array([mu, tau * payload_share, tau * orbiter_share])
@@ -228,7 +235,8 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
     )
     if status != dop853.SUCCESS:
         reason = (
-            "the step size fell below the spacing of t or is NaN (singular or non-finite right-hand side)"
+            "the step size fell below the spacing of t or is NaN (singular or non-finite "
+            "right-hand side)"
             if status == dop853.STEP_TOO_SMALL
             else f"more than {_MAX_STEPS} steps needed"
         )
@@ -240,25 +248,21 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
 
 
 def propagate(
-    theta0: float,
-    switch_times,
-    *,
-    v0: float,
-    tau_max: float,
-    t_final: float,
-    orbit: ReferenceOrbit,
-    mass_ratio: float = 0.0,
+    plan: Plan, problem: LoftingProblem, *, mass_ratio: float = 0.0, orbit: ReferenceOrbit = None
 ) -> dict:
     """Fly a plan in the two-body problem and return the payload at release.
 
     Parameters
     ----------
-    theta0, switch_times, v0, tau_max, t_final
-        The plan, as in ``evaluation.evaluate`` (rad, s, m/s, m/s^2 = T/M, s).
-    orbit : ReferenceOrbit
-        Circular orbit of the centre of mass at t = 0 (radius m, mu m^3/s^2).
+    plan : Plan
+        Ejection angle (rad, Eq. 23) and switching times (s).
+    problem : LoftingProblem
+        Its ``v0`` (m/s), ``tau_max`` (m/s^2 = T/M), ``t_final`` (s) and ``orbit``.
     mass_ratio : float
         m1/m2 (payload/orbiter), >= 0; 0 is the small-payload limit.
+    orbit : ReferenceOrbit, optional
+        Circular orbit of the centre of mass at t = 0 (radius m, mu m^3/s^2); default the
+        problem's (Earth's mu). Another mu (mu -> 0: the straight-line limit) checks the model.
 
     Returns
     -------
@@ -270,7 +274,8 @@ def propagate(
     if not (math.isfinite(mass_ratio) and 0.0 <= mass_ratio <= 1.0e6):
         raise InvalidProblem(f"mass_ratio must be in [0, 1e6], got {mass_ratio!r}")
     payload_share, orbiter_share = 1.0 / (1.0 + mass_ratio), mass_ratio / (1.0 + mass_ratio)
-    rel_v = ejection_state(v0, float(theta0))[2:]
+    orbit, t_final = orbit or problem.orbit, problem.t_final
+    rel_v = ejection_state(problem.v0, plan.theta0)[2:]
     vc = orbit.speed
     y = np.array(
         [
@@ -284,11 +289,11 @@ def propagate(
             vc - orbiter_share * rel_v[1],
         ]
     )
-    for arc in arc_schedule(switch_times, t_final):
+    for arc in arc_schedule(plan.switch_times, t_final):
         if arc.t_end <= arc.t_start:
             continue
         if arc.tension:
-            y = _integrate_tension(y, arc, orbit.mu, tau_max, payload_share, orbiter_share)
+            y = _integrate_tension(y, arc, orbit.mu, problem.tau_max, payload_share, orbiter_share)
         else:
             r, v = kepler_propagate(
                 y.reshape(2, 2, 2)[:, 0],
@@ -325,17 +330,8 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
         ``linear_model_valid`` (bool, error <= LINEAR_MODEL_TOLERANCE); when the
         integration fails, only ``linear_model_valid`` = False and ``two_body_error``.
     """
-    orbit = ReferenceOrbit.from_period(evaluation.orbit_period)
     try:
-        out = propagate(
-            evaluation.theta0,
-            evaluation.switch_times,
-            v0=evaluation.v0,
-            tau_max=evaluation.tau_max,
-            t_final=evaluation.t_final,
-            orbit=orbit,
-            mass_ratio=mass_ratio,
-        )
+        out = propagate(evaluation.plan, evaluation.problem, mass_ratio=mass_ratio)
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as unchecked.
         return {"linear_model_valid": False, "two_body_error": str(exc)}

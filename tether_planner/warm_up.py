@@ -1,4 +1,6 @@
-"""Compile every numba kernel once: into numba's on-disk cache and into the ahead-of-time extension.
+"""Compile every numba kernel once.
+
+Into numba's on-disk cache and into the ahead-of-time extension.
 
 A kernel compiles on its first call in a process with no valid cache entry
 (after an install or an edit of its module): about 9 s on these machines. make
@@ -61,6 +63,7 @@ def warm_up() -> float:
         propagate_hill_tension,
     )
     from .orbit import ReferenceOrbit
+    from .problem import LoftingProblem, Plan
     from .tension_arc import (
         angle_since_perishuttle,
         phase_of_state,
@@ -88,14 +91,7 @@ def warm_up() -> float:
     angle_since_perishuttle(phi, el)
     phase_of_state(np.array([1000.0]), np.array([7.0]), el)
     solve_phase(np.array([10.0]), el)
-    propagate(
-        0.0,
-        [3000.0],
-        v0=10.0,
-        tau_max=2.0,
-        t_final=3600.0,
-        orbit=ReferenceOrbit.from_period(5400.0),
-    )
+    propagate(Plan(0.0, (3000.0,)), LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0))
     propagate_hill_tension(state, dt, 2.0, omega)
     hill_tension_transition(state, dt, 2.0, omega)
     hill_tension_arc_extremes(state, dt, 2.0, omega)
@@ -108,10 +104,11 @@ def warm_up() -> float:
 
 
 BUILD_FLAG = "--build-aot"
-"""Argument of the child process that compiles the JIT kernels and builds the extension from them."""
+"""Argument of the child process that compiles the JIT kernels and builds the extension."""
 
 
 def main(argv=None) -> int:
+    """``python -m tether_planner.warm_up [--build-aot]``: warm the kernels; exit status."""
     from . import compiled
 
     argv = sys.argv[1:] if argv is None else list(argv)
@@ -127,14 +124,15 @@ def main(argv=None) -> int:
         print(
             f"tether_planner: compiled the arc kernels in {seconds:.1f} s (cached for later runs)"
         )
-    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process that switches to JIT,
-    # or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do. Otherwise the child below refills them.
+    # Up to date, warm_up called nothing it lacks, and numba's caches (for a process
+    # that switches to JIT, or TETHER_PLANNER_KERNELS=jit) were kept: nothing to do.
+    # Otherwise the child below refills them.
     if compiled.kernel_source() == "aot" and not dropped:
         return 0
     if os.environ.get(compiled.KERNELS_ENV) == "jit":
         return 0
-    # A fresh interpreter: this one may have called some kernels through the (stale) extension, and the
-    # build needs every entry point compiled by numba with the signature Python calls it with.
+    # A fresh interpreter: this one may have called some kernels through the (stale) extension, and
+    # the build needs every entry point compiled by numba with the signature Python calls it with.
     env = dict(os.environ, **{compiled.KERNELS_ENV: "jit"})
     return subprocess.run(
         [sys.executable, "-m", __spec__.name, BUILD_FLAG], env=env, check=False
@@ -154,7 +152,8 @@ def _build() -> int:
         exports = compiled.build_aot()
     except Exception as exc:  # noqa: BLE001 - any failure leaves the working JIT kernels; say why
         print(
-            f"tether_planner: WARNING: the ahead-of-time kernel build failed ({type(exc).__name__}: {exc}); "
+            "tether_planner: WARNING: the ahead-of-time kernel build failed "
+            f"({type(exc).__name__}: {exc}); "
             "processes use the JIT kernels (about 0.4 s more to start)",
             file=sys.stderr,
         )

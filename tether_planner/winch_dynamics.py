@@ -56,7 +56,7 @@ from .orbit import ReferenceOrbit, delta_e, delta_e_exact, inertial_relative_vel
 from .problem import check_range
 
 FOLLOW_SLACK = 0.01
-"""Slack (m) the free-arc follow loop keeps in the tether, so it stays clear of taut-slack chatter."""
+"""Slack (m) the free-arc follow loop keeps in the tether, clear of taut-slack chatter."""
 
 SPEED_LIMIT_BAND = 0.01
 """Fraction of the speed limit over which the driving torque fades to zero (dimensionless)."""
@@ -140,7 +140,10 @@ class WinchParameters:
 
     @property
     def max_tension(self) -> float:
-        """Largest tension the motor can hold at the rim, tau_max / R_d (N): the profile's effort limit."""
+        """Largest tension the motor can hold at the rim, tau_max / R_d (N).
+
+        The profile's effort limit.
+        """
         return self.torque_limit / self.drum_radius
 
     @property
@@ -497,7 +500,7 @@ class WinchSimulation:
         ys = sol.y.T
         self.t = float(t_end)
         self.y = ys[-1].copy()
-        outs = [self._evaluate(t, y, reference) for t, y in zip(sol.t, ys)]
+        outs = [self._evaluate(t, y, reference) for t, y in zip(sol.t, ys, strict=True)]
         payload = ys[:, :4].copy()
         if not self.attached:
             payload[:] = np.nan

@@ -9,6 +9,7 @@ so the arc order never flips while optimizing.
 from __future__ import annotations
 
 import functools
+import itertools
 import math
 
 import numpy as np
@@ -47,7 +48,7 @@ def project_order(z):
     """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
     z = np.array(z, dtype=float)
     bounds = [0.0, *z[1:].tolist(), 1.0]
-    if all(b - a >= MIN_ARC_FRACTION for a, b in zip(bounds, bounds[1:])):
+    if all(b - a >= MIN_ARC_FRACTION for a, b in itertools.pairwise(bounds)):
         return z
     k = z.size - 1
     lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
@@ -60,7 +61,10 @@ def project_order(z):
 
 
 def project_rows(z):
-    """:func:`project_order` of every row of z (m, n); rows already in order are not copied one by one."""
+    """:func:`project_order` of every row of z (m, n).
+
+    Rows already in order are not copied one by one.
+    """
     z = np.array(z, dtype=float, ndmin=2)
     for i in np.flatnonzero((arc_fractions(z) < MIN_ARC_FRACTION).any(axis=1)):
         z[i] = project_order(z[i])
@@ -112,7 +116,9 @@ _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31)
 
 @functools.lru_cache(maxsize=None)
 def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
-    """Quasi-random N-arc plans z, shape (samples, 2N): theta0 uniform, arc durations uniform on the simplex.
+    """Quasi-random N-arc plans z, shape (samples, 2N).
+
+    theta0 uniform, arc durations uniform on the simplex.
 
     A Halton sequence with a fixed random shift per dimension (seeded by N, so the sample
     and every plan found from it are reproducible) is low-discrepancy in the 2N dimensions;

@@ -435,7 +435,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         key = np.asarray(z, dtype=float).tobytes()
         if key not in values:
             m = model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes)
-            f = -sign * m["delta_e"][0]
+            f = -sign * m.delta_e[0]
             cons = np.array([c.value(m)[0] / c.scale for c in conditions])
             violation = np.abs(cons[is_eq]).max(initial=0.0)
             violation = max(violation, (-cons[~is_eq]).max(initial=0.0))
@@ -451,7 +451,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         if key not in slopes:
             pts, h = _gradient_stencil(np.asarray(z, dtype=float))
             m = model.metrics(pts[1:], need_all=extremes)
-            f = -sign * m["delta_e"]
+            f = -sign * m.delta_e
             cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
             slopes.clear()
             slopes[key] = (
@@ -553,7 +553,7 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     n = z.size
     pts, h, pairs = _hessian_stencil(z, scale)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
-    f, g, hess = sign * m["delta_e"][0], *_derivatives(sign * m["delta_e"], n, h, pairs)
+    f, g, hess = sign * m.delta_e[0], *_derivatives(sign * m.delta_e, n, h, pairs)
     values, grads, hessians = [], [], []
     for c in conditions:
         v = c.value(m) / c.scale
@@ -613,7 +613,7 @@ def _sqp(
         ct = np.column_stack(
             [cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)]
         )
-        merits = sign * mt["delta_e"] - mu * _violation(ct, is_eq)
+        merits = sign * mt.delta_e - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
             # As in the Newton iteration: a step the model predicts but the plan does not follow means
@@ -660,9 +660,7 @@ def _sqp(
 def _passes_orbiter(model: PlanModel, z) -> bool:
     """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
     m = model.metrics(np.asarray(z)[None], need_all=True)
-    return bool(
-        m["min_separation_under_tension"][0] <= near_pass_distance(m["max_tether_length"][0])
-    )
+    return bool(m.min_separation_under_tension[0] <= near_pass_distance(m.max_tether_length[0]))
 
 
 def _violation(c, is_eq):
@@ -732,7 +730,7 @@ def _lagrangian_hessian(
     """
     pts, h, pairs = _hessian_stencil(z)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
-    lag = sign * m["delta_e"]
+    lag = sign * m.delta_e
     n = z.size
     if jac_active.size:
         mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)

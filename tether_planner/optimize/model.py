@@ -15,6 +15,7 @@ import numpy as np
 
 from ..evaluation import plan_metrics
 from ..hill_arc import hill_plan_metrics, hill_release_sensitivity, hill_release_states
+from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
 from ..trajectory import cable_rate, release_states, separation
@@ -22,11 +23,11 @@ from .decision import split
 
 
 class BudgetSpent(Exception):
-    """Raised by a PlanModel evaluation once its ``spent`` callable says the time budget is used up."""
+    """Raised by a PlanModel evaluation once its ``spent`` callable says the budget is used up."""
 
 
 class PlanModel:
-    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of decision vectors z.
+    """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of vectors z.
 
     ``spent`` (optional, settable) is polled before every batch: once it returns True each
     evaluation raises BudgetSpent, so a solver of any depth stops within one batch.
@@ -44,7 +45,11 @@ class PlanModel:
         self.nfev += n
 
     def metrics(self, z, need_all: bool):
-        """``evaluation.plan_metrics`` of the rows of z; only the release quantities unless ``need_all``."""
+        """The metrics of the rows of z.
+
+        A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
+        ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
+        """
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
@@ -56,18 +61,18 @@ class PlanModel:
         release = (hill_release_states if hill else release_states)(
             theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
         )
-        return {
-            "release_state": release,
-            "delta_e": delta_e(release, self.orbit),
-            "release_cable_rate": cable_rate(release),
-            "release_separation": separation(release),
-        }
+        return ReleaseMetrics(
+            release_state=release,
+            delta_e=delta_e(release, self.orbit),
+            release_cable_rate=cable_rate(release),
+            release_separation=separation(release),
+        )
 
     def energy_gain(self, z):
         """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
         p, t_f = self.problem, self.problem.t_final
         if p.model == "hill":
-            return self.metrics(z, need_all=False)["delta_e"]
+            return self.metrics(z, need_all=False).delta_e
         theta0, u = split(z)
         self._count(theta0.size)
         return delta_e(
@@ -76,19 +81,22 @@ class PlanModel:
 
     @property
     def exact_gradient(self) -> bool:
-        """True when :meth:`energy_gradient` is available: the Hill model, whose tension arcs integrate
-        their variational equations (the paper model's gradient is taken by finite differences).
+        """True when :meth:`energy_gradient` is available.
+
+        The Hill model, whose tension arcs integrate their variational equations (the paper model's
+        gradient is taken by finite differences).
         """
         return self.problem.model == "hill"
 
     def energy_gradient(self, z):
-        """Delta E (J/kg, Eq. 25) and its gradient with respect to z of every row of z (Hill model only).
+        """Delta E (J/kg, Eq. 25) and its gradient in z of every row of z (Hill model only).
 
         d Delta E / d z = (d Delta E / d x(T_f)) (d x(T_f) / d z): the first factor is
         ``orbit.delta_e_gradient``, the second the release Jacobian of
         ``hill_arc.hill_release_sensitivity`` (one integration of each tension arc with its
         variational equations); the switching columns are per s, so they are scaled by T_f for
-        z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of t/T_f).
+        z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of
+        t/T_f).
         """
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
@@ -130,7 +138,10 @@ class Condition:
 def _per_arc(
     name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False
 ) -> list:
-    """One condition per arc (per tension arc when ``tension_only``): value(m, i) >= 0 for arc i."""
+    """One condition per arc (per tension arc when ``tension_only``).
+
+    value(m, i) >= 0 for arc i.
+    """
     return [
         Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
         for i in range(2 * n_arcs)
@@ -143,17 +154,15 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
     s = problem.side
     out = []
     if s.zero_release_cable_rate:
-        out.append(
-            Condition("zero_release_cable_rate", "eq", lambda m: m["release_cable_rate"], 1.0)
-        )
+        out.append(Condition("zero_release_cable_rate", "eq", lambda m: m.release_cable_rate, 1.0))
     if s.release_tangent:
-        out.append(Condition("release_tangent", "eq", lambda m: m["release_state"][:, 2], 1.0))
+        out.append(Condition("release_tangent", "eq", lambda m: m.release_state[:, 2], 1.0))
     if s.min_release_separation > 0:
         out.append(
             Condition(
                 "min_release_separation",
                 "ineq",
-                lambda m: m["release_separation"] - s.min_release_separation,
+                lambda m: m.release_separation - s.min_release_separation,
                 s.min_release_separation,
             )
         )
@@ -161,14 +170,14 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "max_tether_length",
             n_arcs,
-            lambda m, i: s.max_tether_length - m["arc_max_separation"][:, i],
+            lambda m, i: s.max_tether_length - m.arc_max_separation[:, i],
             s.max_tether_length,
         )
     if s.max_reel_speed > 0:
         out += _per_arc(
             "max_reel_speed",
             n_arcs,
-            lambda m, i: s.max_reel_speed - m["arc_max_reel_in_speed"][:, i],
+            lambda m, i: s.max_reel_speed - m.arc_max_reel_in_speed[:, i],
             s.max_reel_speed,
             tension_only=True,
         )
@@ -176,7 +185,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "min_tension_separation",
             n_arcs,
-            lambda m, i: m["arc_min_separation"][:, i] - s.min_tension_separation,
+            lambda m, i: m.arc_min_separation[:, i] - s.min_tension_separation,
             s.min_tension_separation,
             tension_only=True,
         )
@@ -184,25 +193,25 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "keep_out_radius",
             n_arcs,
-            lambda m, i: m["arc_min_separation"][:, i] - s.keep_out_radius,
+            lambda m, i: m.arc_min_separation[:, i] - s.keep_out_radius,
             s.keep_out_radius,
         )
     return tuple(out)
 
 
 def violations(conditions, values) -> dict:
-    """Violation (>= 0, in units of the scale) of each side condition by name, the worst over its arcs.
+    """Violation (>= 0, in units of the scale) of each side condition, the worst over its arcs.
 
     ``values`` holds c / scale of each condition at one plan.
     """
     out = {}
-    for c, v in zip(conditions, values):
+    for c, v in zip(conditions, values, strict=True):
         out[c.name] = max(out.get(c.name, 0.0), float(-v if c.kind == "ineq" else abs(v)), 0.0)
     return out
 
 
 def needs_extremes(conditions) -> bool:
-    """True when any of the conditions needs the arcs' extremes (``PlanModel.metrics(need_all=True)``)."""
+    """True when a condition needs the arcs' extremes (``PlanModel.metrics(need_all=True)``)."""
     return any(c.needs_extremes for c in conditions)
 
 
@@ -212,4 +221,4 @@ def total_violation(conditions, metrics) -> np.ndarray:
     for c in conditions:
         v = c.value(metrics) / c.scale
         out = out + (np.abs(v) if c.kind == "eq" else np.maximum(-v, 0.0))
-    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics["delta_e"]))
+    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics.delta_e))

@@ -19,7 +19,7 @@ import numpy as np
 from .. import pmp
 from ..errors import PlanStatus
 from ..evaluation import build_evaluation
-from ..problem import MAX_TENSION_ARCS, LoftingProblem
+from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
 from ..solution import PlanSolution
 from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
@@ -45,7 +45,7 @@ from .search import Budget, StructureOutcome, search
 def certify(problem: LoftingProblem, z, metrics) -> dict:
     """Pontryagin certificate of the plan z (see ``pmp``), with the side conditions' activity.
 
-    ``metrics`` are the batched metrics of z (``plan_metrics`` keys, leading axis of length 1).
+    ``metrics`` are the batched metrics of z (a ``PlanMetrics``, leading axis of length 1).
     """
     active = any(
         float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
@@ -53,14 +53,8 @@ def certify(problem: LoftingProblem, z, metrics) -> dict:
     )
     try:
         return pmp.certificate(
-            float(z[0]),
-            tuple(float(u) * problem.t_final for u in z[1:]),
-            v0=problem.v0,
-            tau_max=problem.tau_max,
-            t_final=problem.t_final,
-            orbit=problem.orbit,
-            model=problem.model,
-            sign=problem.sign,
+            Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:])),
+            problem,
             side_conditions_active=active,
         )
     except ArithmeticError as exc:
@@ -104,8 +98,9 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
 
 
 def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome) -> dict:
-    """What ``structures_tried`` reports of one structure: value, feasibility, convergence, certificate
-    and what the winch must do for it.
+    """What ``structures_tried`` reports of one structure.
+
+    Value, feasibility, convergence, certificate and what the winch must do for it.
     """
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
@@ -116,8 +111,8 @@ def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome
         "feasible": feasible(r),
         "converged": acceptable(r),
         "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
-        "max_tether_length_m": float(m["max_tether_length"][0]),
-        "max_reel_in_speed_m_s": float(np.maximum(m["max_reel_in_speed"][0], 0.0)),
+        "max_tether_length_m": float(m.max_tether_length[0]),
+        "max_reel_in_speed_m_s": float(np.maximum(m.max_reel_in_speed[0], 0.0)),
         "solve_time_s": float(outcome.solve_time),
     }
 
@@ -135,10 +130,7 @@ def _assemble(
     theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
     switch = tuple(float(u * t_f) for u in result.z[1:])
     metrics = model.metrics(result.z[None], need_all=True)
-    m = {k: v[0] for k, v in metrics.items()}
-    evaluation = build_evaluation(
-        theta0, switch, problem.v0, problem.tau_max, t_f, problem.orbit, problem.model, m
-    )
+    evaluation = build_evaluation(Plan(theta0, switch), problem, metrics.row(0))
     grad_norm, eig = physical_derivatives(result, t_f)
     violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
     is_feasible = not violated and ordering_ok(result.z)
@@ -161,7 +153,8 @@ def _assemble(
         )
     elif near_pass:
         verdict += (
-            f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the orbiter: "
+            f" (a tension arc passes {evaluation.min_separation_under_tension:.3g} m from the "
+            "orbiter: "
             "Delta E is not smooth there; keep_out_radius avoids it)"
         )
     # A feasible plan is a plan the winch can fly: it is returned whatever the local solver's
@@ -181,13 +174,15 @@ def _assemble(
     elif degenerate(result.z):
         status = PlanStatus.FEASIBLE
         message = (
-            f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the minimum "
+            f"feasible, not converged: an arc of the {n_arcs}-tension-arc plan shrank to the "
+            "minimum "
             f"length (a structure with fewer arcs does about as well) ({note}); {verdict}"
         )
     elif not result.success:
         status = PlanStatus.FEASIBLE
         message = (
-            f"feasible, not converged ({result.message}): the best plan found, without a converged "
+            f"feasible, not converged ({result.message}): the best plan found, without a "
+            "converged "
             f"local solver's evidence ({note}); {verdict}"
         )
     else:
@@ -259,12 +254,14 @@ def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str)
 
 
 STRUCTURE_TIE = 1e-6
-"""Relative Delta E within which a structure with fewer tension arcs is preferred (an N-arc plan with
-an arc shrunk to nothing is the (N-1)-arc plan, and the simpler plan is the one to fly)."""
+"""Relative Delta E within which a structure with fewer tension arcs is preferred.
+
+An N-arc plan with an arc shrunk to nothing is the (N-1)-arc plan, and the simpler plan is the
+one to fly."""
 
 
 def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutcome:
-    """The outcome with the fewest tension arcs among those as good as the best (feasible first)."""
+    """The outcome with the fewest tension arcs among those as good as the best, feasible first."""
     best = best_of(problem, [o.result for o in outcomes])
     floor = problem.sign * best.value - STRUCTURE_TIE * (abs(best.value) + 1.0)
     return next(
@@ -278,15 +275,17 @@ def _flyable(result: LocalResult) -> bool:
     """Feasible, and no collapsed arc left once the collapsed inner arcs are dropped.
 
     A collapsed last tension arc is a release after a long coast: in free flight the orbital energy
-    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of km
-    out, with an unlimited tether), not a better plan; the search does not choose such plans.
+    is conserved, so what Eq. 25 gains along that coast is the linear model's error (thousands of
+    km out, with an unlimited tether), not a better plan; the search does not choose such plans.
     """
     return feasible(result) and not degenerate(drop_collapsed_arcs(result.z))
 
 
 def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
-    """The best flyable plan over the structures (fewest arcs among equals, a converged one among
-    near-equals), whatever its optimality evidence says: that is reported, not ranked.
+    """The best flyable plan over the structures, whatever its optimality evidence says.
+
+    Fewest arcs among equals, a converged one among near-equals; the evidence is reported, not
+    ranked.
     """
     return _fewest_arcs_among_best(
         problem, [o for o in outcomes if _flyable(o.result)] or outcomes
@@ -318,17 +317,20 @@ def _without_collapsed_arcs(
 
 
 HILL_NOT_DONE = "Hill refinement not done"
-"""Start of the message of a Hill-model plan that is the paper-model plan flown in the Hill model."""
+"""Start of the message of a Hill-model plan that is the paper-model plan flown in Hill."""
 HILL_SEARCH_SHARE = 0.6
-"""Share of the time budget the paper-model structure search may use when the plan is for the Hill model:
-the rest is the Hill refinement's (which always gets to start with at least the paper-model choice)."""
+"""Share of the time budget of the paper-model structure search in a Hill-model plan.
+
+The rest is the Hill refinement's (which always gets to start with at least the paper-model
+choice)."""
 
 
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
-    """Starts of the Hill refinement by number of tension arcs, in the order to refine them: the paper-model
-    choice, then each structure's best plan from the best (feasible first, then Delta E in the paper model)
-    down, with arcs collapsed to the minimum length removed (such a plan belongs to the structure with fewer
-    arcs), distinct rows only.
+    """Starts of the Hill refinement by number of tension arcs, in the order to refine them.
+
+    The paper-model choice, then each structure's best plan from the best (feasible first, then
+    Delta E in the paper model) down, with arcs collapsed to the minimum length removed (such a
+    plan belongs to the structure with fewer arcs), distinct rows only.
     """
     starts = {}
     ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
@@ -341,7 +343,7 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
 
 
 def _flown(problem: LoftingProblem, model: PlanModel, z, template: LocalResult) -> LocalResult:
-    """Paper-model plan z flown in the Hill model: its Delta E there and its side conditions checked there."""
+    """Paper-model plan z flown in the Hill model: its Delta E and side conditions there."""
     z = np.asarray(z, dtype=float)
     # No derivatives: the plan was not refined in this model, so there is no optimality evidence.
     result = replace(
@@ -363,36 +365,38 @@ def _flown(problem: LoftingProblem, model: PlanModel, z, template: LocalResult) 
 def _hill_refinement(
     problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes, budget: Budget
 ) -> tuple:
-    """The best plan under the full Hill model (Eq. 3) refined from the paper-model plans, within the budget.
+    """The best plan under the full Hill model (Eq. 3), refined from the paper-model plans.
 
-    The paper model drops the gravity gradient on tension arcs, so its ranking of arc structures and
-    basins need not be the Hill model's: every structure the search solved is refined under Eq. 3 from
-    its best plans (:func:`_hill_starts`), the paper-model choice first, and the best flyable Hill result is
-    kept as :func:`_choice` keeps it (a better feasible plan is not traded for a converged one). Each
-    structure has an equal share of the time left. Every start as flown in the Hill model (its side
-    conditions checked there) is a candidate too, so no refinement that ends below the best of them is
-    reported; that one is also the plan when the budget ends the refinement before the first structure is
-    done (the paper-model choice alone can break a limit in Eq. 3 where another structure's plan does
-    not). Returns the result, its number of tension arcs and a note.
+    Within the time budget. The paper model drops the gravity gradient on tension arcs, so its
+    ranking of arc structures and basins need not be the Hill model's: every structure the search
+    solved is refined under Eq. 3 from its best plans (:func:`_hill_starts`), fewest arcs first,
+    and the best flyable Hill result is kept as :func:`_choice` keeps it (a better feasible plan is
+    not traded for a converged one). Each structure has an equal share of the time left. Every
+    start as flown in the Hill model (its side conditions checked there) is a candidate too, so no
+    refinement that ends below the best of them is reported; that one is also the plan when the
+    budget ends the refinement before the first structure is done (the paper-model choice alone
+    can break a limit in Eq. 3 where another structure's plan does not). Returns the result, its
+    number of tension arcs and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
-    # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer when the
-    # budget ends the refinement early, and a floor under the refined plans.
+    # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
+    # when the budget ends the refinement early, and a floor under the refined plans.
     flown = [
         StructureOutcome(n_arcs, _flown(problem, model, z, chosen.result), "", 0.0)
         for n_arcs, rows in starts.items()
         for z in rows
     ]
     done, cut = [], []
-    # Fewest arcs first: a structure with few arcs refines in a fraction of its share and leaves the rest
-    # to the next ones (the shares are of what is left), while a many-arc structure first could use up its
-    # share and leave the cheap ones none.
+    # Fewest arcs first: a structure with few arcs refines in a fraction of its share and leaves
+    # the rest to the next ones (the shares are of what is left), while a many-arc structure
+    # first could use up its share and leave the cheap ones none.
     for i, n_arcs in enumerate(sorted(starts)):
         if budget.spent():
             break
-        # Each structure gets an equal share of what is left (the first, the paper-model choice, all of it when
-        # it is the only one): once the share is used its evaluations raise BudgetSpent, so a slow structure
-        # cannot starve the next; a structure cut short is dropped (the plan flown below is the safety net).
+        # Each structure gets an equal share of what is left (the first all of it when it is the
+        # only one): once the share is used its evaluations raise
+        # BudgetSpent, so a slow structure cannot starve the next; a structure cut short is dropped
+        # (the plan flown below is the safety net).
         share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (
             len(starts) - i
         )
@@ -432,7 +436,10 @@ def _hill_refinement(
             "; its Hill refinements all ended lower: a paper-model plan flown in the Hill model",
         )
     count = sum(len(starts[o.tension_arcs]) for o in done)
-    note = f"; refined under the full Hill model from {count} paper-model plan{'s' if count > 1 else ''}"
+    note = (
+        f"; refined under the full Hill model from {count} paper-model "
+        f"plan{'s' if count > 1 else ''}"
+    )
     if len(done) > 1:
         note += (
             f" with {', '.join(str(o.tension_arcs) for o in done)} "
@@ -440,7 +447,8 @@ def _hill_refinement(
         )
     if cut:
         note += (
-            f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by its share of the "
+            f"; the Hill refinement of {', '.join(map(str, cut))} tension arcs was cut short by "
+            "its share of the "
             "time budget"
         )
     if budget.reason:
@@ -469,7 +477,10 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
             f"best of {len(outcomes)} arc structures: {chosen.tension_arcs} tension arcs, {note}"
         )
     if len(outcomes) < max_arcs:
-        note += f"; the search stopped after {len(outcomes)} of {max_arcs} structures: {search_budget.reason}"
+        note += (
+            f"; the search stopped after {len(outcomes)} of {max_arcs} structures: "
+            f"{search_budget.reason}"
+        )
     elif search_budget.reason:
         note += f"; the last structure's search was cut short: {search_budget.reason}"
     n_arcs = chosen.tension_arcs
