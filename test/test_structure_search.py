@@ -245,3 +245,53 @@ def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans,
     ]
     # (Some cases have no converged structure: every structure's best plan is FEASIBLE.)
     assert sol.evaluation.delta_e >= max(verified, default=-np.inf) * (1 - 1e-9)
+
+
+def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_in_hill():
+    """With no time left for the Hill refinement, the plan is the best start flown in Eq. 3.
+
+    That is the best of every structure's paper-model plan flown in the Hill model (feasible
+    there first), not the paper-model choice alone: checked against each start integrated under
+    Eq. 3 by solve_ivp DOP853.
+    """
+    from dataclasses import replace
+
+    from tether_planner.optimize.decision import split
+    from tether_planner.optimize.model import PlanModel
+    from tether_planner.optimize.planning import _choice, _hill_refinement, _hill_starts
+    from tether_planner.optimize.search import Budget, search
+    from tether_planner.problem import Plan
+
+    paper = _problem(5.0, 5400.0, 2.0e4)
+    outcomes = search(paper, PlanModel(paper), 5, Budget(600.0))
+    chosen = _choice(paper, outcomes)
+    hill = replace(paper, model="hill")
+    result, n_arcs, note = _hill_refinement(hill, PlanModel(hill), chosen, outcomes, Budget(0.0))
+    assert "cut short" in note and result.success is False
+
+    def flown(z):
+        theta0, u = split(np.asarray(z)[None])
+        p = Plan(float(theta0[0]), tuple(float(t) for t in u[0] * hill.t_final))
+        arcs, starts, solutions = integrate_plan(p, hill, rtol=1e-11, atol=1e-6)
+        r = np.concatenate(
+            [
+                separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 4001))).T)
+                for a, s in zip(arcs, solutions, strict=True)
+            ]
+        )
+        r_after_exit = r[np.argmax(r > DEFAULT_KEEP_OUT_RADIUS) :]
+        ok = r.max() <= 2.0e4 * (1 + 1e-6) and r_after_exit.min() >= DEFAULT_KEEP_OUT_RADIUS * (
+            1 - 1e-3
+        )
+        return ok, float(delta_e(starts[-1], hill.orbit))
+
+    candidates = [
+        (z, *flown(z)) for rows in _hill_starts(paper, chosen, outcomes).values() for z in rows
+    ]
+    best = max(candidates, key=lambda c: (c[1], c[2]))
+    assert len(candidates) > 1
+    np.testing.assert_array_equal(result.z, best[0])
+    # The compiled Hill arcs (rtol 1e-13) against solve_ivp at 1e-11: these plans pass near the
+    # orbiter, where the integration error is amplified (2e-7 relative here).
+    assert result.value == pytest.approx(best[2], rel=1e-6)
+    assert n_arcs == result.z.size // 2
