@@ -1,4 +1,4 @@
-"""Local solvers: from a start, the nearest local optimum of sign * Delta E under the side conditions.
+"""Local solvers: the nearest local optimum of sign * Delta E from a start, under side conditions.
 
 Derivatives are central finite differences of the analytic state solutions,
 evaluated as one vectorised batch per stencil (the paper also differentiates
@@ -53,8 +53,8 @@ def near_pass_distance(max_tether_length: float) -> float:
 ROUNDING_GAIN = 1e-13
 """Also converged when a Newton step would gain less than this x |Delta E| (rounding level)."""
 KKT_GRADIENT_TOLERANCE = 1e-6
-"""KKT evidence: the projected gradient is ~0 when |grad L| <= tol * (|Delta E| + 1 J/kg) (looser than the
-solver's GRADIENT_TOLERANCE, which a stall on a constraint boundary need not reach)."""
+"""KKT evidence: the projected gradient is ~0 when |grad L| <= tol * (|Delta E| + 1 J/kg) (looser
+than the solver's GRADIENT_TOLERANCE, which a stall on a constraint boundary need not reach)."""
 CONSTRAINT_TOLERANCE = 1e-6
 """Side conditions hold when violated by at most tol x their scale (m, m/s)."""
 MAX_NEWTON_ITERATIONS = 60
@@ -103,8 +103,10 @@ def _gradient_stencil(z, scale: float = 1.0):
 
 @functools.lru_cache(maxsize=None)
 def _hessian_pattern(n: int):
-    """Unit offsets of the Hessian stencil (centre, +e_i, -e_i, then the corners +(e_i + e_j) and
-    -(e_i + e_j) of each pair i < j) as an (m, n) array, and the pairs as index arrays (i, j).
+    """Unit offsets (m, n) of the Hessian stencil, and its pairs as index arrays (i, j).
+
+    The offsets are the centre, +e_i, -e_i, then the corners +(e_i + e_j) and -(e_i + e_j) of
+    each pair i < j.
 
     Two corners per pair, not four: with the axis points already in the stencil they give the
     mixed derivative to the same second order (``_derivatives``) at 1 + 2n + n(n - 1) plans
@@ -136,7 +138,8 @@ def _derivatives(values, n, h, pairs):
     diagonal = np.arange(n)
     hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
     i, j = pairs
-    # f(z + h_i + h_j) + f(z - h_i - h_j) - f(z +- h_i) - f(z +- h_j) + 2 f(z) = 2 h_i h_j f_ij + O(h^4).
+    # f(z + h_i + h_j) + f(z - h_i - h_j) - f(z +- h_i) - f(z +- h_j) + 2 f(z)
+    #     = 2 h_i h_j f_ij + O(h^4).
     corners = values[..., 2 * n + 1 :].reshape(values.shape[:-1] + (-1, 2))
     axes = fp[..., i] + fm[..., i] + fp[..., j] + fm[..., j]
     mixed = (corners.sum(axis=-1) - axes + 2.0 * f0) / (2.0 * h[..., i] * h[..., j])
@@ -147,7 +150,7 @@ def _derivatives(values, n, h, pairs):
 
 @dataclass(frozen=True)
 class LocalResult:
-    """Optimizer outcome in z; ``grad``/``hess`` are of the maximised sign * Delta E (Lagrangian)."""
+    """Optimizer outcome in z; ``grad``/``hess`` of the maximised sign * Delta E (Lagrangian)."""
 
     z: np.ndarray
     value: float
@@ -161,7 +164,7 @@ class LocalResult:
     step_scale: float = 1.0
     corner: bool = False
     solver: str = "newton"
-    """Which solver produced it: 'newton' (unconstrained), 'sqp' or 'slsqp' (under the side conditions)."""
+    """Which solver produced it: 'newton' (unconstrained), 'sqp' or 'slsqp' (side conditions)."""
     multipliers: dict = None
     """KKT multipliers of the active constraints by name (side conditions, and ``arc i`` for an arc
     at its minimum length): grad F + sum(mu grad c) = 0 with mu >= 0 for an inequality c >= 0."""
@@ -207,10 +210,11 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
 
 
 def _gradient_stencil_derivatives(model: PlanModel, sign: float, z_batch, h, points=None):
-    """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``): the gradient at each
-    row, the Hessian by central differences of the gradients at z +/- h_j e_j (2n + 1 plans per row
-    instead of the 2n^2 + 1 of the value stencil), symmetrised; ``peak`` compares the value with the 2n
-    neighbours.
+    """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``).
+
+    The gradient at each row, the Hessian by central differences of the gradients at
+    z +/- h_j e_j (2n + 1 plans per row instead of the 2n^2 + 1 of the value stencil),
+    symmetrised; ``peak`` compares the value with the 2n neighbours.
     """
     k, n = z_batch.shape
     offsets = np.vstack([np.zeros((1, n)), np.eye(n), -np.eye(n)])
@@ -270,7 +274,7 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
         if idx.size == 0:
             break
         nit[idx] += 1
-        steps = dict(zip(idx, _newton_steps(grads[idx], hessians[idx], radius[idx])))
+        steps = dict(zip(idx, _newton_steps(grads[idx], hessians[idx], radius[idx]), strict=True))
         for i in list(idx):
             # The quadratic model's predicted gain is below the rounding of Delta E:
             # the finite-difference gradient is noise, further steps cannot gain.
@@ -324,7 +328,7 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
                 else:
                     steps[i] = lengths[-1] * steps[i]
                     pending.append(i)
-        for round_ in range(1, LINE_SEARCH_ROUNDS):
+        for _ in range(1, LINE_SEARCH_ROUNDS):
             if not pending:
                 break
             # All further backtracking lengths of all pending starts in one batch;
@@ -418,16 +422,17 @@ def _accept(z, i, trial, active, success, message):
 
 def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
-    # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without side
-    # conditions never needs.
+    # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without
+    # side conditions never needs.
     from scipy.optimize import minimize
 
     n = len(z0)
     extremes = any(c.needs_extremes for c in conditions)
     is_eq = np.array([c.kind == "eq" for c in conditions], dtype=bool)
     values, slopes = {}, {}
-    # SLSQP trades objective for feasibility along its way and need not end at the best feasible plan
-    # it visited (the start included): that one is kept, so a run never ends below a feasible start.
+    # SLSQP trades objective for feasibility along its way and need not end at the best feasible
+    # plan it visited (the start included): that one is kept, so a run never ends below a feasible
+    # start.
     best_feasible = {"f": np.inf, "z": None}
 
     def evaluate_at(z):
@@ -464,16 +469,13 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # with d from the objective's curvature so all directions have comparable
     # curvature (theta0 and the switching fractions differ by orders), and
     # restart with a fresh scaling when the curvature has moved on.
-    z = np.asarray(z0, dtype=float)
-    nit = 0
     eq = np.array([i for i, c in enumerate(conditions) if c.kind == "eq"], dtype=int)
     ineq = np.array([i for i, c in enumerate(conditions) if c.kind != "eq"], dtype=int)
-    for _ in range(SLSQP_RESTARTS):
-        f_start = evaluate_at(z)[0]
-        scale = abs(f_start) + 1.0
-        d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
-        # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python calls
-        # cost far more than the evaluations themselves.
+
+    def scaled(d, scale):
+        """SLSQP's objective (over scale), its gradient and the constraints in y = d * z."""
+        # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python
+        # calls cost far more than the evaluations themselves.
         constraints = [
             {
                 "type": "ineq",
@@ -491,21 +493,35 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
                     "jac": lambda y: slopes_at(y / d)[1][eq] / d,
                 }
             )
-        res = minimize(
+        return (
             lambda y: evaluate_at(y / d)[0] / scale,
+            lambda y: slopes_at(y / d)[0] / scale / d,
+            constraints,
+        )
+
+    z = np.asarray(z0, dtype=float)
+    nit = 0
+    for _ in range(SLSQP_RESTARTS):
+        f_start = evaluate_at(z)[0]
+        scale = abs(f_start) + 1.0
+        d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
+        objective, gradient, constraints = scaled(d, scale)
+        res = minimize(
+            objective,
             z * d,
-            jac=lambda y: slopes_at(y / d)[0] / scale / d,
+            jac=gradient,
             method="SLSQP",
             constraints=constraints,
             options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
         )
         moved = np.abs(res.x / d - z).max()
         z, nit = res.x / d, nit + int(res.nit)
-        # A restart that changed Delta E by less than SLSQP_STALL (relative) will not be followed by one
-        # that does (measured: the later restarts then end within 1e-7 too).
+        # A restart that changed Delta E by less than SLSQP_STALL (relative) will not be followed
+        # by one that does (measured: the later restarts then end within 1e-7 too).
         if (res.success and moved < 1e-9) or abs(res.fun - f_start / scale) < SLSQP_STALL:
             break
-    # SLSQP can end outside the order constraints when it fails; the plan it reports must be ordered.
+    # SLSQP can end outside the order constraints when it fails; the plan it reports must be
+    # ordered.
     z = project_order(z)
     res.nit = nit
     f0, cons = evaluate_at(z)
@@ -539,7 +555,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
 
 
 def _diagonal_curvature(model: PlanModel, sign: float, z):
-    """Second derivatives d^2 (sign * Delta E) / dz_i^2 at z by central differences (2n + 1 plans)."""
+    """Second derivatives d^2 (sign * Delta E) / dz_i^2 at z by central differences (2n + 1)."""
     pts, h = _gradient_stencil(z)
     f = sign * model.energy_gain(pts)
     n = z.size
@@ -547,8 +563,10 @@ def _diagonal_curvature(model: PlanModel, sign: float, z):
 
 
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
-    """F = sign * Delta E and every constraint (side conditions, then arc order) with
-    gradients and Hessians, from one batched evaluation of the Hessian stencil.
+    """F = sign * Delta E and every constraint, with gradients and Hessians.
+
+    The constraints are the side conditions, then the arc order; all come from one batched
+    evaluation of the Hessian stencil.
     """
     n = z.size
     pts, h, pairs = _hessian_stencil(z, scale)
@@ -585,7 +603,8 @@ def _sqp(
     lam = np.zeros(len(kinds))
     working = is_eq | (c <= ACTIVE_TOLERANCE)
     success, message, nit = False, "maximum iterations reached", 0
-    for nit in range(1, max_iter + 1):
+    for iteration in range(1, max_iter + 1):
+        nit = iteration
         lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
         for _ in range(len(kinds)):
             step, lam_w = _kkt_step(g, lagrangian_hess, a[working], c[working])
@@ -616,8 +635,9 @@ def _sqp(
         merits = sign * mt.delta_e - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
-            # As in the Newton iteration: a step the model predicts but the plan does not follow means
-            # the finite differences do not resolve the curvature; retry with shorter stencils.
+            # As in the Newton iteration: a step the model predicts but the plan does not follow
+            # means the finite differences do not resolve the curvature; retry with shorter
+            # stencils.
             fd_scale = max(0.1 * fd_scale, MIN_STEP_SCALE)
             f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions, fd_scale)
             continue
@@ -627,7 +647,10 @@ def _sqp(
             if violation <= 1e-8 and not success and _passes_orbiter(model, z):
                 # As in the unconstrained Newton stall: a ridge, not a failure to converge.
                 success = True
-                message = "stalled (line search failed) with a large gradient: Delta E is not smooth here"
+                message = (
+                    "stalled (line search failed) with a large gradient: "
+                    "Delta E is not smooth here"
+                )
             break
         moved = np.abs(trials[ok[0]] - z).max()
         z = trials[ok[0]]
@@ -658,13 +681,16 @@ def _sqp(
 
 
 def _passes_orbiter(model: PlanModel, z) -> bool:
-    """A tension arc of plan z comes within :func:`near_pass_distance` of the orbiter (Delta E has a ridge)."""
+    """A tension arc of plan z passes within :func:`near_pass_distance` of the orbiter.
+
+    Delta E has a ridge there.
+    """
     m = model.metrics(np.asarray(z)[None], need_all=True)
     return bool(m.min_separation_under_tension[0] <= near_pass_distance(m.max_tether_length[0]))
 
 
 def _violation(c, is_eq):
-    """l1 violation of constraint values c (..., k) (equalities where ``is_eq``), per leading row."""
+    """l1 violation of constraint values c (..., k), equalities where ``is_eq``, per row."""
     return np.sum(np.abs(c[..., is_eq]), axis=-1) + np.sum(
         np.maximum(-c[..., ~is_eq], 0.0), axis=-1
     )
@@ -735,7 +761,9 @@ def _lagrangian_hessian(
     if jac_active.size:
         mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)
         grad_obj = grad_obj - jac_active.T @ mu
-        for mu_i, i in zip(mu, active):
+        # The first len(active) multipliers are the side conditions'; the rest, of the arc order
+        # rows of jac_active, are linear in z and add nothing to the Hessian.
+        for mu_i, i in zip(mu[: len(active)], active, strict=True):
             lag = lag - mu_i * conditions[i].value(m) / conditions[i].scale
     return _derivatives(lag, n, h, pairs)[1], grad_obj
 
@@ -785,9 +813,9 @@ def refine(
     that satisfies every condition is a constrained local optimum too (the conditions are
     inactive there) and, when no infeasible Newton optimum is worth more, the answer; otherwise
     SLSQP runs from the best ``constrained_starts`` infeasible Newton optima worth more and from
-    the first ``constrained_starts`` starts themselves (the caller ranks them feasible-first); SLSQP
-    runs again from the best result when none is feasible, and Lagrange-Newton (SQP) steps polish
-    the best result when it is feasible but not converged (SLSQP once more when they do not
+    the first ``constrained_starts`` starts themselves (the caller ranks them feasible-first);
+    SLSQP runs again from the best result when none is feasible, and Lagrange-Newton (SQP) steps
+    polish the best result when it is feasible but not converged (SLSQP once more when they do not
     converge either). With ``near_optimum`` the starts are optima of a nearby problem (the paper
     model's plans refined under the Hill model): SQP runs from them instead of SLSQP, since Newton
     steps converge there in a few iterations while SLSQP's quasi-Newton model needs tens of them,
@@ -872,19 +900,22 @@ def verified(problem: LoftingProblem, result: LocalResult) -> bool:
 
 
 def rank(problem: LoftingProblem, result: LocalResult) -> tuple:
-    """Feasible first, then the larger sign * Delta E, then converged: a feasible plan worth more is a
-    better plan whatever the optimality evidence says (that is reported, not ranked).
+    """Feasible first, then the larger sign * Delta E, then converged.
+
+    A feasible plan worth more is a better plan whatever the optimality evidence says (that is
+    reported, not ranked).
     """
     return (feasible(result), problem.sign * result.value, acceptable(result))
 
 
 VALUE_TIE = 1e-4
-"""Relative Delta E within which a converged result is preferred to a better unconverged one: the last
-digits an unconverged run claims are not evidence, a converged plan is (KKT, reduced Hessian)."""
+"""Relative Delta E within which a converged result is preferred to a better unconverged one: the
+last digits an unconverged run claims are not evidence, a converged plan is (KKT, reduced
+Hessian)."""
 
 
 def best_of(problem: LoftingProblem, results) -> LocalResult:
-    """The best result by :func:`rank`; among those within VALUE_TIE of its value, a converged one."""
+    """The best result by :func:`rank`; among those within VALUE_TIE of it, a converged one."""
     top = max(results, key=lambda r: rank(problem, r))
     floor = problem.sign * top.value - VALUE_TIE * (abs(top.value) + 1.0)
     ties = [r for r in results if feasible(r) == feasible(top) and problem.sign * r.value >= floor]
@@ -892,10 +923,12 @@ def best_of(problem: LoftingProblem, results) -> LocalResult:
 
 
 def acceptable(result: LocalResult) -> bool:
+    """Successful, with the arcs in order and none collapsed."""
     return result.success and ordering_ok(result.z) and not degenerate(result.z)
 
 
 def feasible(result: LocalResult) -> bool:
+    """No side condition violated by more than CONSTRAINT_TOLERANCE, and the arcs in order."""
     return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(
         result.z
     )

@@ -1,9 +1,9 @@
-"""Global search over arc structures: the best plan with 1, 2, ... N tension arcs, within a time budget.
+"""Global search over arc structures: the best plan with 1, 2, ... N tension arcs in a time budget.
 
 For each number of tension arcs N the search screens a quasi-random sample of
 N-arc plans together with the best (N-1)-arc plan with one more arc opened at
-several places (``starts``), refines the best distinct candidates with the local solvers under every side
-condition (``local.refine``), and keeps the best. An (N-1)-arc plan is an N-arc
+several places (``starts``), refines the best distinct candidates with the local solvers under
+every side condition (``local.refine``), and keeps the best. An (N-1)-arc plan is an N-arc
 plan with an arc of the minimum length (MIN_ARC_FRACTION of T_f) inserted, and the
 insertion starts begin there, but that arc is not empty: it changes the ejection
 velocity by up to tau_max x MIN_ARC_FRACTION x T_f (3.6 m/s at tau_max = 10 m/s^2 and
@@ -49,7 +49,7 @@ grid: 6 starts for two arcs instead of 3 found better two-arc plans in 3 of 27 c
 
 
 class Budget:
-    """The planning time budget (s, wall clock from creation) and an optional external stop request."""
+    """The planning time budget (s, wall clock from creation) and an optional external stop."""
 
     def __init__(self, seconds: float, should_stop: Callable[[], bool] = None):
         self.start = time.perf_counter()
@@ -100,16 +100,18 @@ def continue_family(
 
 
 def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple:
-    """Single tension arc: Eq. 29 and grid starts; under side conditions that the best of those
-    violates, also the whole grid and a quasi-random sample screened for feasibility; then
-    continuation in T_f if that fails.
+    """Single tension arc: Eq. 29 and grid starts, then screening and continuation if needed.
+
+    Under side conditions that the best of those violates, also the whole grid and a
+    quasi-random sample screened for feasibility; then continuation in T_f if that fails.
 
     An unconstrained optimum that satisfies every side condition is the constrained optimum
     too (no feasible plan can beat it), so the screening only runs when it does not.
     """
     direct = refine(model, problem, grid_starts(problem, model), spent=budget.spent)
     why = "best of Eq. 29 and grid starts"
-    # The plan above is the one the search always has; from here on every evaluation polls the budget.
+    # The plan above is the one the search always has; from here on every evaluation polls the
+    # budget.
     model.spent = budget.spent
     try:
         return _improve_one_arc(problem, model, budget, direct, why)
@@ -120,7 +122,7 @@ def _one_arc(problem: LoftingProblem, model: PlanModel, budget: Budget) -> tuple
 def _improve_one_arc(
     problem: LoftingProblem, model: PlanModel, budget: Budget, direct: LocalResult, why: str
 ) -> tuple:
-    """The screening and continuation stages of :func:`_one_arc` from its first result ``direct``."""
+    """The screening and continuation of :func:`_one_arc` from its first result ``direct``."""
     unconstrained_optimum = settled(problem, direct) and direct.solver == "newton"
     if not unconstrained_optimum and side_conditions(problem, 1):
         screened = refine(
@@ -160,7 +162,7 @@ def _improve_one_arc(
 def _more_arcs(
     problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget
 ) -> tuple:
-    """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened in it."""
+    """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
     return (
