@@ -58,6 +58,8 @@ than the solver's GRADIENT_TOLERANCE, which a stall on a constraint boundary nee
 CONSTRAINT_TOLERANCE = 1e-6
 """Side conditions hold when violated by at most tol x their scale (m, m/s)."""
 MAX_NEWTON_ITERATIONS = 60
+NEAR_OPTIMUM_NEWTON = 12
+"""Newton steps from the optimum of a nearby problem under side conditions (``refine``)."""
 LINE_SEARCH_BATCH = 6
 LINE_SEARCH_ROUNDS = 2
 """Backtracking tries step lengths 1/2 ... 1/2^12 in two batched rounds of six (the first
@@ -828,8 +830,11 @@ def refine(
         return not (spent is not None and len(results) > len(free) and spent())
 
     starts = np.atleast_2d(np.asarray(z0, dtype=float))
-    free = _newton(model, problem.sign, starts)
     conditions = side_conditions(problem, starts.shape[1] // 2)
+    # From an optimum of a nearby problem, Newton converges in a few steps when the optimum has not
+    # moved onto a limit; when it has, the unconstrained steps only run away from the limit.
+    newton_steps = NEAR_OPTIMUM_NEWTON if near_optimum and conditions else MAX_NEWTON_ITERATIONS
+    free = _newton(model, problem.sign, starts, max_iter=newton_steps)
     if not conditions:
         ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
         if settled(problem, ranked[0]):
