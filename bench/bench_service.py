@@ -35,7 +35,6 @@ ros_environment()
 
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rclpy.serialization import serialize_message  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -43,6 +42,7 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from msg_adapters.payload_path import serialize_path, to_path  # noqa: E402
 from msg_adapters.plan_report import to_diagnostic_array  # noqa: E402
 from msg_adapters.winch_profile import serialize_joint_trajectory, to_joint_trajectory  # noqa: E402
+from tether_planner.nodes.parameters import latched_qos  # noqa: E402
 from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, params_file_args  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
@@ -79,11 +79,7 @@ def time_service(calls: int, warmup: int, subscribe: bool = False):
             if (
                 subscribe
             ):  # raw: the bytes are delivered, not deserialized into Python objects here
-                latched = QoSProfile(
-                    depth=1,
-                    reliability=ReliabilityPolicy.RELIABLE,
-                    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-                )
+                latched = latched_qos()
                 for name, msg_type in TOPICS.items():
                     node.create_subscription(
                         msg_type, f"/tether_planner/{name}", lambda msg: None, latched, raw=True

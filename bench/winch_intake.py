@@ -21,7 +21,6 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent / "test"))
 import numpy as np  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from rcl_interfaces.srv import GetParameters  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import LatchedCollector, RosSession, console_process, ros_environment  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -29,29 +28,15 @@ from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 from msg_adapters.plan_report import to_diagnostic_array  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values  # noqa: E402
 from msg_adapters.winch_profile import serialize_joint_trajectory  # noqa: E402
+from tether_planner.nodes.parameters import latched_qos, stream_qos  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
 from tether_planner.winch_profile import WinchProfile, plan_kinematics, reduced_mass  # noqa: E402
 
 MASS = reduced_mass(100.0, 1.0e5)
-LATCHED = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-DEEP = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-VOLATILE = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1000,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+LATCHED = latched_qos()
+DEEP = latched_qos(depth=1000)
+VOLATILE = stream_qos(depth=1000)
 
 
 def peak_rss_kb(pid: int) -> int:

@@ -28,19 +28,11 @@ os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 import rclpy  # noqa: E402  (after the environment is set)
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 
+from tether_planner.nodes.parameters import LATCHED_QOS  # noqa: E402
 from tether_planner.nodes.processes import console_command, stop  # noqa: E402
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
-
-#: QoS of the latched topics: RELIABLE + TRANSIENT_LOCAL, depth 1.
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
 
 
 def ros_environment() -> dict:

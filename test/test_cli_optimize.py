@@ -8,6 +8,7 @@ import json
 import math
 
 import pytest
+from test_cli_evaluate import KEYS as EVALUATE_KEYS  # every one is in `optimize --json` too
 
 from tether_planner.cli import build_parser, main
 from tether_planner.optimizer import family, plan
@@ -20,24 +21,6 @@ from tether_planner.problem import (
 
 MISSION = ["--v0", "10", "--tau-max", "2"]
 OPTIMIZE = ["optimize", *MISSION, "--t-final", "3600"]
-EVALUATE_KEYS = [
-    "theta0_rad",
-    "switch_times_s",
-    "t_final_s",
-    "tau_max_m_s2",
-    "v0_m_s",
-    "model",
-    "release_state",
-    "delta_e_j_kg",
-    "delta_e_exact_j_kg",
-    "release_speed_m_s",
-    "max_reel_in_speed_m_s",
-    "release_cable_rate_m_s",
-    "max_tether_length_m",
-    "time_under_tension_s",
-    "apogee_radius_m",
-    "perigee_radius_m",
-]
 OPTIMIZE_KEYS = [
     "objective",
     "converged",

@@ -21,13 +21,13 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray
 from rcl_interfaces.srv import GetParameters, SetParameters
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import LatchedCollector, RosSession, call_service, console_process
 from sensor_msgs.msg import JointState
 from std_srvs.srv import Trigger
 
 from msg_adapters.plan_report import from_diagnostic_array as report_values
 from msg_adapters.tracking import from_diagnostic_array as tracking_values
+from tether_planner.nodes.parameters import latched_qos, stream_qos
 
 pytestmark = pytest.mark.ros
 
@@ -47,18 +47,8 @@ WINCH_ARGS = ["--ros-args", "-p", f"time_scale:={TIME_SCALE}"]
 PLANNER_ARGS = ["--ros-args", "-p", f"t_final:={T_FINAL}", "-p", "profile_rate:=0.1"]
 WAIT = 60.0
 MID_PLAN_S = 0.25  # wall s after the request: the 5-arc plan (about 0.8 s here) is still running
-TRACKING_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=50,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-JOINT_STATE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=200,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+TRACKING_QOS = latched_qos(depth=50)
+JOINT_STATE_QOS = stream_qos(depth=200)
 HOLD_SAMPLES = 10  # joint states checked once the winch holds after release
 REST_SPEED = 1e-3  # m/s: the drum is at rest
 EJECTION_LEAD_S = 2.0  # s between setting ejection_time and the ejection

@@ -19,7 +19,6 @@ import numpy as np
 import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import serialize_message
 from ros_helpers import LatchedCollector, RosSession, console_process, ros_environment  # noqa: I100
 from std_srvs.srv import Trigger
@@ -33,6 +32,7 @@ from msg_adapters.winch_profile import (
     read_joint_trajectory_head,
     serialize_joint_trajectory,
 )
+from tether_planner.nodes.parameters import latched_qos
 from tether_planner.nodes.planner_node import PlannerNode
 from tether_planner.nodes.processes import console_command
 from tether_planner.nodes.winch_sim_node import WinchSimNode
@@ -46,12 +46,7 @@ pytestmark = pytest.mark.ros
 WAIT = 30.0
 QUIET_S = 2.0  # s without a further tracking message: a rejection is not repeated
 STOP_WITHIN_S = 2.0  # issue 17: SIGTERM/SIGINT end the planner within 2 s, even mid-plan
-TRACKING_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+TRACKING_QOS = latched_qos(depth=100)
 
 
 @pytest.fixture(scope="module")
@@ -186,12 +181,7 @@ def test_a_latched_bad_report_is_rejected_once_and_the_winch_survives_restarts(f
     solution, profile = flight
     with RosSession() as ros:
         fake = ros.node("latched_planner")
-        latched = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = latched_qos()
         fake.create_publisher(JointTrajectory, "/tether_planner/winch_profile", latched).publish(
             joint_trajectory(profile)
         )

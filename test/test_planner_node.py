@@ -15,7 +15,6 @@ from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from nav_msgs.msg import Path
 from rcl_interfaces.srv import SetParameters
 from rclpy.parameter import Parameter
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import (
     REPO_ROOT,
     LatchedCollector,
@@ -30,6 +29,7 @@ from trajectory_msgs.msg import JointTrajectory
 
 from msg_adapters.plan_report import from_diagnostic_array
 from msg_adapters.time import duration_to_ns, ns_to_seconds, time_to_ns
+from tether_planner.nodes.parameters import stream_qos
 from tether_planner.nodes.planner_node import PlannerNode, serialized_messages_ok
 from tether_planner.nodes.processes import PLANNER_PARAMS_FILES, params_file_args
 from tether_planner.optimizer import plan
@@ -185,11 +185,7 @@ def ros():
             client,
             JointState,
             "/tether_planner/setpoint",
-            QoSProfile(
-                depth=100,
-                reliability=ReliabilityPolicy.RELIABLE,
-                durability=DurabilityPolicy.VOLATILE,
-            ),
+            stream_qos(depth=100),
         )
         early = subscribe_all(client)
         # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it

@@ -11,7 +11,6 @@ import pytest
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
 from rcl_interfaces.msg import ParameterType  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from ros_helpers import LatchedCollector, RosSession  # noqa: I100 (test helper, sets the environment)
 from sensor_msgs.msg import JointState  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
@@ -22,6 +21,7 @@ from msg_adapters.tracking import STATUS_NAME  # noqa: E402
 from msg_adapters.tracking import from_diagnostic_array as tracking_values
 from msg_adapters.winch_profile import to_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
+from tether_planner.nodes.parameters import latched_qos, stream_qos  # noqa: E402
 from tether_planner.nodes.winch_sim_node import WinchSimNode  # noqa: E402
 from tether_planner.optimizer import plan  # noqa: E402
 from tether_planner.problem import LoftingProblem  # noqa: E402
@@ -36,18 +36,8 @@ DELTA_E_VS_HILL = 2e-4
 WAIT = 60.0
 #: Several tracking reports can follow each other closely (a replaced flight, then the new one):
 #: a deeper subscriber queue than the publisher's keeps all of them.
-TRACKING_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=20,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
-JOINT_STATE_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=100,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+TRACKING_QOS = latched_qos(depth=20)
+JOINT_STATE_QOS = stream_qos(depth=100)
 
 
 @pytest.fixture(scope="module")
@@ -78,12 +68,7 @@ class Harness:
         overrides = [Parameter(k, value=v) for k, v in params.items()]
         self.node = ros.add(WinchSimNode(context=ros.context, parameter_overrides=overrides))
         planner = ros.node("fake_planner")
-        latched = QoSProfile(
-            history=HistoryPolicy.KEEP_LAST,
-            depth=1,
-            reliability=ReliabilityPolicy.RELIABLE,
-            durability=DurabilityPolicy.TRANSIENT_LOCAL,
-        )
+        latched = latched_qos()
         self.profile_pub = planner.create_publisher(
             JointTrajectory, "/tether_planner/winch_profile", latched
         )

@@ -38,7 +38,6 @@ from diagnostic_msgs.msg import DiagnosticArray  # noqa: E402
 from nav_msgs.msg import Path as PathMsg  # noqa: E402
 from rclpy.context import Context  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
-from rclpy.qos import QoSProfile  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
@@ -50,7 +49,7 @@ from msg_adapters.tracking import from_diagnostic_array as tracking_values  # no
 from msg_adapters.winch_profile import from_joint_trajectory  # noqa: E402
 from tether_planner.evaluation import evaluate  # noqa: E402
 from tether_planner.hill_model import integrate_plan  # noqa: E402
-from tether_planner.nodes.parameters import LATCHED_QOS, STREAM_QOS  # noqa: E402
+from tether_planner.nodes.parameters import LATCHED_QOS, stream_qos  # noqa: E402
 from tether_planner.nodes.processes import (
     PLANNER_PARAMS_FILES,
     console_command,
@@ -225,12 +224,7 @@ def _run(args, output: Path, children: Children) -> int:
 # ---- the ROS side: one node in this process -----------------------------------------------------
 
 JOINT = "tether_winch"
-RECORDING_QOS = QoSProfile(
-    history=STREAM_QOS.history,
-    depth=100,
-    reliability=STREAM_QOS.reliability,
-    durability=STREAM_QOS.durability,
-)
+RECORDING_QOS = stream_qos(depth=100)
 """The shared stream profile with a deeper queue: the demo records every joint state."""
 POLL = 0.25
 """Seconds between progress updates and liveness checks of the children."""

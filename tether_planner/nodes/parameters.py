@@ -49,19 +49,33 @@ from tether_planner.trajectory_follower import TOLERANCE_RANGE, Tolerances
 from tether_planner.winch_dynamics import PARAMETER_RANGES, WinchParameters
 from tether_planner.winch_profile import MAX_PROFILE_POINTS
 
-LATCHED_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.TRANSIENT_LOCAL,
-)
+
+def latched_qos(depth: int = 1) -> QoSProfile:
+    """RELIABLE, TRANSIENT_LOCAL, keep the last ``depth``: a late subscriber gets the last sent.
+
+    A subscriber that must not miss a message of a quick succession asks for a deeper queue.
+    """
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
+
+
+def stream_qos(depth: int = 10) -> QoSProfile:
+    """RELIABLE, VOLATILE, keep the last ``depth``: only what comes after a subscriber joins."""
+    return QoSProfile(
+        history=HistoryPolicy.KEEP_LAST,
+        depth=depth,
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.VOLATILE,
+    )
+
+
+LATCHED_QOS = latched_qos()
 """The plan's topics (profile, path, report) and ~/tracking: a late subscriber gets the last."""
-STREAM_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=10,
-    reliability=ReliabilityPolicy.RELIABLE,
-    durability=DurabilityPolicy.VOLATILE,
-)
+STREAM_QOS = stream_qos()
 """Streams (~/setpoint, ~/joint_states): only what is published after a subscriber joins."""
 
 

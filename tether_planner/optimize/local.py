@@ -431,7 +431,14 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     n = len(z0)
     extremes = any(c.needs_extremes for c in conditions)
     is_eq = np.array([c.kind == "eq" for c in conditions], dtype=bool)
+    eq, ineq = np.flatnonzero(is_eq), np.flatnonzero(~is_eq)
     values, slopes = {}, {}
+
+    def holds(z, cons) -> bool:
+        """Plan z with scaled constraint values cons is feasible (as :func:`feasible` decides)."""
+        worst = max(np.abs(cons[eq]).max(initial=0.0), (-cons[ineq]).max(initial=0.0))
+        return worst <= CONSTRAINT_TOLERANCE and ordering_ok(z)
+
     # SLSQP trades objective for feasibility along its way and need not end at the best feasible
     # plan it visited (the start included): that one is kept, so a run never ends below a feasible
     # start.
@@ -444,9 +451,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
             m = model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes)
             f = -sign * m.delta_e[0]
             cons = np.array([c.value(m)[0] / c.scale for c in conditions])
-            violation = np.abs(cons[is_eq]).max(initial=0.0)
-            violation = max(violation, (-cons[~is_eq]).max(initial=0.0))
-            if violation <= CONSTRAINT_TOLERANCE and f < best_feasible["f"] and ordering_ok(z):
+            if f < best_feasible["f"] and holds(z, cons):
                 best_feasible.update(f=f, z=np.array(z, dtype=float))
             values.clear()
             values[key] = (f, cons)
@@ -471,9 +476,6 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # with d from the objective's curvature so all directions have comparable
     # curvature (theta0 and the switching fractions differ by orders), and
     # restart with a fresh scaling when the curvature has moved on.
-    eq = np.array([i for i, c in enumerate(conditions) if c.kind == "eq"], dtype=int)
-    ineq = np.array([i for i, c in enumerate(conditions) if c.kind != "eq"], dtype=int)
-
     def scaled(d, scale):
         """SLSQP's objective (over scale), its gradient and the constraints in y = d * z."""
         # One vector constraint per kind, not one per condition: SLSQP's per-constraint Python
@@ -527,10 +529,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     z = project_order(z)
     res.nit = nit
     f0, cons = evaluate_at(z)
-    end_feasible = ordering_ok(z) and all(
-        v <= CONSTRAINT_TOLERANCE for v in violations(conditions, cons).values()
-    )
-    if best_feasible["z"] is not None and (not end_feasible or best_feasible["f"] < f0):
+    if best_feasible["z"] is not None and (not holds(z, cons) or best_feasible["f"] < f0):
         z = best_feasible["z"]
         f0, cons = evaluate_at(z)
         res.success = False

@@ -147,4 +147,6 @@ def screened_starts(
     alternating = [
         row for pair in zip_longest(from_extra, from_sample) for row in pair if row is not None
     ]
+    # Scored by their place in that order, so distinct_best keeps the order and drops a row of one
+    # list that coincides with an earlier row of the other.
     return distinct_best(np.array(alternating), -np.arange(len(alternating), dtype=float), count)
