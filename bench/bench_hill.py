@@ -186,7 +186,7 @@ def main() -> None:
     reel_error = max(
         abs(
             solve_ivp_metrics(*plan_args(i))["max_reel_in_speed"]
-            / compiled_metrics(i)["max_reel_in_speed"][0]
+            / compiled_metrics(i).max_reel_in_speed[0]
             - 1.0
         )
         for i in range(len(optima))
