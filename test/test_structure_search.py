@@ -256,11 +256,9 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     """
     from dataclasses import replace
 
-    from tether_planner.optimize.decision import split
     from tether_planner.optimize.model import PlanModel
     from tether_planner.optimize.planning import _choice, _hill_refinement, _hill_starts
     from tether_planner.optimize.search import Budget, search
-    from tether_planner.problem import Plan
 
     paper = _problem(5.0, 5400.0, 2.0e4)
     outcomes = search(paper, PlanModel(paper), 5, Budget(600.0))
@@ -269,24 +267,10 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     result, n_arcs, note = _hill_refinement(hill, PlanModel(hill), chosen, outcomes, Budget(0.0))
     assert "cut short" in note and result.success is False
 
-    def flown(z):
-        theta0, u = split(np.asarray(z)[None])
-        p = Plan(float(theta0[0]), tuple(float(t) for t in u[0] * hill.t_final))
-        arcs, starts, solutions = integrate_plan(p, hill, rtol=1e-11, atol=1e-6)
-        r = np.concatenate(
-            [
-                separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 4001))).T)
-                for a, s in zip(arcs, solutions, strict=True)
-            ]
-        )
-        r_after_exit = r[np.argmax(r > DEFAULT_KEEP_OUT_RADIUS) :]
-        ok = r.max() <= 2.0e4 * (1 + 1e-6) and r_after_exit.min() >= DEFAULT_KEEP_OUT_RADIUS * (
-            1 - 1e-3
-        )
-        return ok, float(delta_e(starts[-1], hill.orbit))
-
     candidates = [
-        (z, *flown(z)) for rows in _hill_starts(paper, chosen, outcomes).values() for z in rows
+        (z, *_flown_in_hill(z, hill))
+        for rows in _hill_starts(paper, chosen, outcomes).values()
+        for z in rows
     ]
     best = max(candidates, key=lambda c: (c[1], c[2]))
     assert len(candidates) > 1
@@ -295,3 +279,69 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     # orbiter, where the integration error is amplified (2e-7 relative here).
     assert result.value == pytest.approx(best[2], rel=1e-6)
     assert n_arcs == result.z.size // 2
+
+def _flown_in_hill(z, hill):
+    """(holds the tether limit and the keep-out, Delta E J/kg) of plan z flown under Eq. 3.
+
+    Independent of the compiled kernels: solve_ivp DOP853, the separation sampled densely.
+    """
+    from tether_planner.optimize.decision import split
+    from tether_planner.problem import Plan
+
+    theta0, u = split(np.asarray(z)[None])
+    p = Plan(float(theta0[0]), tuple(float(t) for t in u[0] * hill.t_final))
+    arcs, starts, solutions = integrate_plan(p, hill, rtol=1e-11, atol=1e-6)
+    r = np.concatenate(
+        [
+            separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 4001))).T)
+            for a, s in zip(arcs, solutions, strict=True)
+        ]
+    )
+    r_after_exit = r[np.argmax(r > DEFAULT_KEEP_OUT_RADIUS) :]
+    ok = r.max() <= hill.side.max_tether_length * (
+        1 + 1e-6
+    ) and r_after_exit.min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-3)
+    return ok, float(delta_e(starts[-1], hill.orbit))
+
+
+def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkeypatch):
+    """The budget ending a Hill refinement loses the solver's state, not the plans it flew.
+
+    A stand-in refinement flies two plans and is then cut short (BudgetSpent): the Hill optimum
+    (feasible, worth more than every start flown in Eq. 3) and the unlimited-tether optimum (worth
+    more, beyond the tether limit). The plan returned is the first, both checked by solve_ivp.
+    """
+    from dataclasses import replace
+
+    import tether_planner.optimize.planning as planning
+    from tether_planner.optimize.model import BudgetSpent, PlanModel
+    from tether_planner.optimize.search import Budget, search
+
+    paper = _problem(2.0, 3600.0, 2.0e4, arcs=1)
+    hill = replace(paper, model="hill")
+    hill_optimum = plan(hill).evaluation.plan
+    beyond = plan(_problem(2.0, 3600.0, 0.0, arcs=1)).evaluation.plan
+    visited = [
+        np.r_[p.theta0, np.asarray(p.switch_times) / hill.t_final] for p in (hill_optimum, beyond)
+    ]
+    (ok_optimum, value_optimum), (ok_beyond, value_beyond) = (
+        _flown_in_hill(z, hill) for z in visited
+    )
+    assert ok_optimum and not ok_beyond and value_beyond > value_optimum
+
+    def cut_short(model, problem, z0, **options):
+        model.metrics(np.array(visited), need_all=True)
+        raise BudgetSpent()
+
+    monkeypatch.setattr(planning, "refine", cut_short)
+    outcomes = search(paper, PlanModel(paper), 1, Budget(600.0))
+    chosen = planning._choice(paper, outcomes)
+    starts = [z for rows in planning._hill_starts(paper, chosen, outcomes).values() for z in rows]
+    assert all(_flown_in_hill(z, hill)[1] < value_optimum for z in starts)
+    result, n_arcs, note = planning._hill_refinement(
+        hill, PlanModel(hill), chosen, outcomes, Budget(600.0)
+    )
+    assert "cut short" in note and "the best feasible plan it flew" in note
+    np.testing.assert_allclose(result.z, visited[0], rtol=0, atol=1e-15)
+    assert result.value == pytest.approx(value_optimum, rel=1e-6)
+    assert n_arcs == 1 and not result.success

@@ -936,3 +936,35 @@ def feasible(result: LocalResult) -> bool:
     return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(
         result.z
     )
+
+
+class BestFeasibleVisited:
+    """The best feasible plan among every plan a PlanModel evaluated with all its metrics.
+
+    Installed as ``PlanModel.observer`` around a refinement the time budget may cut short: the
+    solver's state is lost then, the plans it flew are not (every row a solver evaluates, stencil
+    points included, is a plan), and the best of them that holds the side conditions (as
+    :func:`feasible` decides) is the refinement's answer so far. ``z`` is None until one is seen;
+    ``value`` is its sign * Delta E (J/kg).
+    """
+
+    def __init__(self, sign: float, conditions):
+        self.sign = sign
+        self.conditions = conditions
+        self.z = None
+        self.value = -np.inf
+
+    def __call__(self, z, metrics) -> None:
+        worst = np.zeros(len(z))
+        for c in self.conditions:
+            v = c.value(metrics) / c.scale
+            worst = np.maximum(worst, np.abs(v) if c.kind == "eq" else -v)
+        score = self.sign * np.asarray(metrics.delta_e, dtype=float)
+        score = np.where((worst <= CONSTRAINT_TOLERANCE) & np.isfinite(score), score, -np.inf)
+        for j in np.argsort(score)[::-1]:
+            if score[j] <= self.value:
+                break
+            if ordering_ok(z[j]):
+                self.z, self.value = np.array(z[j], dtype=float), float(score[j])
+                break
+

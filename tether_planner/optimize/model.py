@@ -31,6 +31,9 @@ class PlanModel:
 
     ``spent`` (optional, settable) is polled before every batch: once it returns True each
     evaluation raises BudgetSpent, so a solver of any depth stops within one batch.
+    ``observer`` (optional, settable) is called as observer(z, metrics) with every batch
+    evaluated with all its metrics (``need_all``): every row is a plan, whatever the solver
+    that asked for it does next.
     """
 
     def __init__(self, problem: LoftingProblem, spent: Callable[[], bool] = None):
@@ -38,6 +41,7 @@ class PlanModel:
         self.orbit = problem.orbit
         self.nfev = 0
         self.spent = spent
+        self.observer = None
 
     def _count(self, n: int) -> None:
         if self.spent is not None and self.spent():
@@ -55,9 +59,12 @@ class PlanModel:
         self._count(theta0.size)
         hill = p.model == "hill"
         if need_all:
-            return (hill_plan_metrics if hill else plan_metrics)(
+            m = (hill_plan_metrics if hill else plan_metrics)(
                 theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit
             )
+            if self.observer is not None:
+                self.observer(np.atleast_2d(z), m)
+            return m
         release = (hill_release_states if hill else release_states)(
             theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
         )

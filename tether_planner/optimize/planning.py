@@ -25,6 +25,7 @@ from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (
     ACTIVE_TOLERANCE,
+    BestFeasibleVisited,
     CONSTRAINT_TOLERANCE,
     KKT_GRADIENT_TOLERANCE,
     LocalResult,
@@ -342,8 +343,20 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
     return starts
 
 
-def _flown(problem: LoftingProblem, model: PlanModel, z, template: LocalResult) -> LocalResult:
-    """Paper-model plan z flown in the Hill model: its Delta E and side conditions there."""
+FLOWN = (
+    "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)"
+)
+VISITED = (
+    "the best feasible plan a Hill refinement flew (its solver ended lower, or the time budget "
+    "cut it short)"
+)
+
+
+def _flown(
+    problem: LoftingProblem, model: PlanModel, z, template: LocalResult, message: str = FLOWN
+) -> LocalResult:
+    """Plan z as flown in the Hill model, without a solver's evidence: its Delta E and side
+    conditions there (a paper-model plan, or a plan a cut-short refinement visited)."""
     z = np.asarray(z, dtype=float)
     # No derivatives: the plan was not refined in this model, so there is no optimality evidence.
     result = replace(
@@ -356,8 +369,7 @@ def _flown(problem: LoftingProblem, model: PlanModel, z, template: LocalResult) 
         corner=False,
         value=float(model.energy_gain(z[None])[0]),
         success=False,
-        message="the paper-model plan flown in the Hill model (worth more there than its Hill "
-        "refinements)",
+        message=message,
     )
     return with_violations(model, side_conditions(problem, result.z.size // 2), [result])[0]
 
@@ -405,35 +417,44 @@ def _hill_refinement(
             return budget.spent() or time.perf_counter() >= share_end
 
         t0 = time.perf_counter()
-        model.spent = share_spent
+        visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
+        model.spent, model.observer = share_spent, visited
         try:
             result = refine(
                 model, problem, np.array(starts[n_arcs]), spent=share_spent, near_optimum=True
             )
         except BudgetSpent:
             cut.append(n_arcs)
-            continue
+            result = None
         finally:
-            model.spent = None
-        if math.isfinite(result.value):  # not a plan whose flight in Eq. 3 fails (NaN)
+            model.spent, model.observer = None, None
+        if visited.z is not None:
+            # A candidate whether or not the refinement finished: it cannot be worse than what the
+            # refinement returns by more than the tie that prefers a converged result.
+            flown.append(
+                StructureOutcome(
+                    n_arcs, _flown(problem, model, visited.z, chosen.result, VISITED), "", 0.0
+                )
+            )
+        if result is not None and math.isfinite(result.value):  # NaN: the flight in Eq. 3 fails
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
     if not done:
         best = _choice(problem, flown)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
         result = replace(best.result, message=f"{HILL_NOT_DONE}: {why}")
-        return (
-            result,
-            best.tension_arcs,
-            f"; the Hill refinement was cut short ({why}): the best paper-model plan flown in the "
-            "Hill model",
+        what = (
+            "the best paper-model plan flown in the Hill model"
+            if best.result.message == FLOWN
+            else "the best feasible plan it flew"
         )
+        return result, best.tension_arcs, f"; the Hill refinement was cut short ({why}): {what}"
     done.sort(key=lambda o: o.tension_arcs)
     best = _choice(problem, done + flown)
     if any(best is o for o in flown):
         return (
             best.result,
             best.tension_arcs,
-            "; its Hill refinements all ended lower: a paper-model plan flown in the Hill model",
+            f"; its Hill refinements all ended lower: {best.result.message}",
         )
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = (
