@@ -955,6 +955,7 @@ class BestFeasibleVisited:
         self.value = -np.inf
 
     def __call__(self, z, metrics) -> None:
+        """Take the rows of z (evaluated as ``metrics``, a PlanMetrics) as candidates."""
         worst = np.zeros(len(z))
         for c in self.conditions:
             v = c.value(metrics) / c.scale

@@ -25,9 +25,9 @@ from ..two_body import model_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (
     ACTIVE_TOLERANCE,
-    BestFeasibleVisited,
     CONSTRAINT_TOLERANCE,
     KKT_GRADIENT_TOLERANCE,
+    BestFeasibleVisited,
     LocalResult,
     acceptable,
     best_of,
@@ -355,8 +355,11 @@ VISITED = (
 def _flown(
     problem: LoftingProblem, model: PlanModel, z, template: LocalResult, message: str = FLOWN
 ) -> LocalResult:
-    """Plan z as flown in the Hill model, without a solver's evidence: its Delta E and side
-    conditions there (a paper-model plan, or a plan a cut-short refinement visited)."""
+    """Plan z as flown in the Hill model, without a solver's evidence.
+
+    Its Delta E and side conditions there (a paper-model plan, or a plan a cut-short refinement
+    visited).
+    """
     z = np.asarray(z, dtype=float)
     # No derivatives: the plan was not refined in this model, so there is no optimality evidence.
     result = replace(
