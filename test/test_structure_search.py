@@ -280,6 +280,7 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     assert result.value == pytest.approx(best[2], rel=1e-6)
     assert n_arcs == result.z.size // 2
 
+
 def _flown_in_hill(z, hill):
     """(holds the tether limit and the keep-out, Delta E J/kg) of plan z flown under Eq. 3.
 

@@ -968,4 +968,3 @@ class BestFeasibleVisited:
             if ordering_ok(z[j]):
                 self.z, self.value = np.array(z[j], dtype=float), float(score[j])
                 break
-

@@ -343,9 +343,7 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
     return starts
 
 
-FLOWN = (
-    "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)"
-)
+FLOWN = "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)"
 VISITED = (
     "the best feasible plan a Hill refinement flew (its solver ended lower, or the time budget "
     "cut it short)"
