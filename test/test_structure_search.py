@@ -75,12 +75,21 @@ def test_keep_out_holds_on_every_returned_plan(auto_plans, case):
 
 @pytest.mark.parametrize("case", CASES)
 def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
+    """Auto >= every fixed N: in the model's Delta E where the two-body check confirms auto's plan.
+
+    Where it does not, auto chose by the two-body flight, and is at least every fixed N there.
+    """
     auto = auto_plans[case]
     assert auto.feasible
     for n in (1, 2, 3):
         fixed = plan(_problem(*case, arcs=n))
         assert fixed.tension_arcs <= n
-        assert auto.evaluation.delta_e >= fixed.evaluation.delta_e * (1 - 1e-9)
+        if "fails the two-body check" not in auto.message:
+            assert auto.evaluation.delta_e >= fixed.evaluation.delta_e * (1 - 1e-9)
+        else:
+            assert auto.extra["two_body_delta_e_j_kg"] >= fixed.extra["two_body_delta_e_j_kg"] * (
+                1 - 1e-9
+            )
     assert [s["tension_arcs"] for s in auto.structures_tried] == [1, 2, 3, 4, 5]
     for s in auto.structures_tried:
         assert {
@@ -90,6 +99,8 @@ def test_auto_is_at_least_every_fixed_structure(auto_plans, case):
             "certified",
             "max_tether_length_m",
             "max_reel_in_speed_m_s",
+            "two_body_delta_e_j_kg",
+            "linear_model_error",
             "solve_time_s",
         } <= set(s)
         assert isinstance(s["feasible"], bool) and isinstance(s["certified"], bool)
@@ -240,11 +251,16 @@ def test_a_feasible_problem_comes_back_ok_with_its_best_flyable_plan(auto_plans,
     assert sol.feasible and sol.status in ("OK", "FEASIBLE")
     assert (sol.status == "OK") == sol.success
     assert ("not converged" in sol.message) == (sol.status == "FEASIBLE")
-    verified = [
-        s["delta_e_j_kg"] for s in sol.structures_tried if s["feasible"] and s["converged"]
-    ]
+    # Judged in the model, or by the two-body flight where that does not confirm the model's best
+    # plan (test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_plan).
+    key, value = (
+        ("delta_e_j_kg", sol.evaluation.delta_e)
+        if "fails the two-body check" not in sol.message
+        else ("two_body_delta_e_j_kg", sol.extra["two_body_delta_e_j_kg"])
+    )
+    verified = [s[key] for s in sol.structures_tried if s["feasible"] and s["converged"]]
     # (Some cases have no converged structure: every structure's best plan is FEASIBLE.)
-    assert sol.evaluation.delta_e >= max(verified, default=-np.inf) * (1 - 1e-9)
+    assert value >= max(verified, default=-np.inf) * (1 - 1e-9)
 
 
 def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_in_hill():
@@ -346,3 +362,40 @@ def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkey
     np.testing.assert_allclose(result.z, visited[0], rtol=0, atol=1e-15)
     assert result.value == pytest.approx(value_optimum, rel=1e-6)
     assert n_arcs == 1 and not result.success
+
+
+def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_plan():
+    """Tau 2 / 90 min / unlimited tether: the paper model's best plan (3 arcs, 6.9e7 J/kg, 10,000 km
+    out) loses energy in the two-body flight; auto returns the flyable structure's plan that gains
+    the most there instead, and says so.
+
+    Reference: each structure's best plan flown by ``two_body.propagate`` (tested against solve_ivp
+    DOP853 in test_two_body.py), the argmax taken here.
+    """
+    from tether_planner import two_body
+    from tether_planner.optimize.model import PlanModel
+    from tether_planner.optimize.planning import TwoBodyCheck, _choice, _confirmed_choice
+    from tether_planner.optimize.search import Budget, search
+    from tether_planner.problem import Plan
+
+    problem = _problem(2.0, 5400.0, 0.0)
+    outcomes = search(problem, PlanModel(problem), 5, Budget(600.0))
+
+    def two_body_gain(outcome):
+        z = outcome.result.z
+        flown = two_body.propagate(Plan(z[0], tuple(z[1:] * problem.t_final)), problem)
+        return flown["delta_e"]
+
+    model_best = _choice(problem, outcomes)
+    truth = two_body_gain(model_best)
+    assert abs(truth - model_best.result.value) > 0.05 * abs(model_best.result.value)
+    expected = max(outcomes, key=two_body_gain)
+    chosen, note = _confirmed_choice(problem, outcomes, TwoBodyCheck(problem))
+    assert chosen is expected and chosen is not model_best
+    assert two_body_gain(chosen) > truth
+    assert "fails the two-body check" in note and "chosen instead" in note
+    sol = plan(problem)
+    assert sol.tension_arcs == chosen.tension_arcs
+    assert sol.extra["two_body_delta_e_j_kg"] == pytest.approx(two_body_gain(chosen), rel=1e-9)
+    assert "fails the two-body check" in sol.message
+

@@ -29,6 +29,7 @@ from .problem import (
     problem_from_mapping,
 )
 from .progress import Progress
+from .two_body import LINEAR_MODEL_TOLERANCE
 
 THETA0_RANGE = (-100.0, 100.0)
 """Accepted ejection angles (rad), as in :func:`tether_planner.evaluation.evaluate`."""
@@ -293,6 +294,18 @@ def run_optimize(args) -> int:
     return 0 if solution.status in FLYABLE else 1
 
 
+def two_body_summary(extra: dict) -> str:
+    """The two-body check of a plan (``two_body.plan_validity``'s record) in one line."""
+    if "linear_model_error" not in extra:
+        return f"not done ({extra.get('two_body_error', 'no plan')})"
+    verdict = "confirms" if extra["linear_model_valid"] else "does NOT confirm"
+    return (
+        f"{verdict} the model's Delta E: {extra['two_body_delta_e_j_kg']:.6g} J/kg in the "
+        f"two-body flight, {100.0 * extra['linear_model_error']:.3g} % off "
+        f"(tolerance {100.0 * LINEAR_MODEL_TOLERANCE:g} %)"
+    )
+
+
 def solution_table(solution) -> str:
     """The plan's metrics (:func:`evaluation_table`) followed by the optimizer's report."""
     eig = ", ".join(f"{v:.4g}" for v in solution.hessian_eigenvalues) or "none"
@@ -302,6 +315,7 @@ def solution_table(solution) -> str:
         ("converged", str(solution.converged).lower()),
         ("feasible", str(solution.feasible).lower()),
         ("verified local optimum", str(solution.local_optimum).lower()),
+        ("two-body check", two_body_summary(solution.extra or {})),
         ("tension arcs", str(solution.tension_arcs)),
         ("iterations", str(solution.nit)),
         ("state evaluations", str(solution.nfev)),

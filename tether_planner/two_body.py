@@ -320,7 +320,12 @@ def propagate(
 
 
 def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
-    """Two-body check of an evaluated plan (a ``PlanEvaluation``).
+    """Two-body check of an evaluated plan (a ``PlanEvaluation``), see :func:`plan_validity`."""
+    return plan_validity(evaluation.plan, evaluation.problem, evaluation.delta_e, mass_ratio)
+
+
+def plan_validity(plan: Plan, problem: LoftingProblem, delta_e: float, mass_ratio: float = 0.0):
+    """Two-body check of a plan whose model (``problem.model``) gives it ``delta_e`` (J/kg).
 
     Returns
     -------
@@ -331,11 +336,11 @@ def model_validity(evaluation, mass_ratio: float = 0.0) -> dict:
         integration fails, only ``linear_model_valid`` = False and ``two_body_error``.
     """
     try:
-        out = propagate(evaluation.plan, evaluation.problem, mass_ratio=mass_ratio)
+        out = propagate(plan, problem, mass_ratio=mass_ratio)
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as unchecked.
         return {"linear_model_valid": False, "two_body_error": str(exc)}
-    error = abs(out["delta_e"] - evaluation.delta_e) / max(abs(evaluation.delta_e), 1e-12)
+    error = abs(out["delta_e"] - delta_e) / max(abs(delta_e), 1e-12)
     return {
         "two_body_delta_e_j_kg": float(out["delta_e"]),
         "two_body_release_separation_m": float(math.hypot(*out["release_state"][:2])),

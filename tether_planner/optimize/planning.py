@@ -21,7 +21,7 @@ from ..errors import PlanStatus
 from ..evaluation import build_evaluation
 from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
 from ..solution import PlanSolution
-from ..two_body import model_validity
+from ..two_body import LINEAR_MODEL_TOLERANCE, model_validity, plan_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (
     ACTIVE_TOLERANCE,
@@ -98,10 +98,14 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
     }
 
 
-def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome) -> dict:
+def _record(
+    problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome, check: TwoBodyCheck
+) -> dict:
     """What ``structures_tried`` reports of one structure.
 
-    Value, feasibility, convergence, certificate and what the winch must do for it.
+    Value, feasibility, convergence, certificate, what the winch must do for it, and the two-body
+    check: Delta E in the two-body flight (J/kg) and its relative difference from the model's (both
+    None when that flight failed).
     """
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
@@ -114,6 +118,8 @@ def _record(problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome
         "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
         "max_tether_length_m": float(m.max_tether_length[0]),
         "max_reel_in_speed_m_s": float(np.maximum(m.max_reel_in_speed[0], 0.0)),
+        "two_body_delta_e_j_kg": check(r).get("two_body_delta_e_j_kg"),
+        "linear_model_error": check(r).get("linear_model_error"),
         "solve_time_s": float(outcome.solve_time),
     }
 
@@ -293,6 +299,79 @@ def _choice(problem: LoftingProblem, outcomes) -> StructureOutcome:
     )
 
 
+class TwoBodyCheck:
+    """The two-body check (``two_body.plan_validity``) of candidate plans, each plan once.
+
+    Called with a result of ``problem``'s model, returns the check's record; ``problem`` gives the
+    plan's T_f, v0, tau_max and orbit (the two-body flight does not depend on ``problem.model``).
+    """
+
+    def __init__(self, problem: LoftingProblem):
+        self.problem = problem
+        self._done = {}
+
+    def __call__(self, result: LocalResult) -> dict:
+        """The check's record (``two_body.plan_validity``) of the plan ``result.z``."""
+        key = np.asarray(result.z, dtype=float).tobytes()
+        if key not in self._done:
+            z, t_f = result.z, self.problem.t_final
+            plan = Plan(float(z[0]), tuple(float(u) * t_f for u in z[1:]))
+            self._done[key] = plan_validity(plan, self.problem, float(result.value))
+        return self._done[key]
+
+
+def _two_body_gain(problem: LoftingProblem, outcome: StructureOutcome, check: TwoBodyCheck):
+    """The objective sign * Delta E (J/kg) of the plan in the two-body flight (-inf: it failed)."""
+    gain = check(outcome.result).get("two_body_delta_e_j_kg")
+    return -math.inf if gain is None else problem.sign * gain
+
+
+def _describe(problem: LoftingProblem, outcome: StructureOutcome, check: TwoBodyCheck) -> str:
+    """The plan of an outcome in words: arcs, Delta E in its model and in the two-body flight."""
+    validity = check(outcome.result)
+    head = (
+        f"{outcome.tension_arcs} tension arcs, {outcome.result.value:.4g} J/kg in the "
+        f"{problem.model} model"
+    )
+    if "linear_model_error" not in validity:
+        return f"{head}, its two-body flight failed: {validity['two_body_error']}"
+    return (
+        f"{head}, {validity['two_body_delta_e_j_kg']:.4g} J/kg in the two-body flight "
+        f"({100.0 * validity['linear_model_error']:.3g} % off)"
+    )
+
+
+def _confirmed_choice(problem: LoftingProblem, outcomes, check: TwoBodyCheck) -> tuple:
+    """:func:`_choice`, judged by the two-body flight when that does not confirm it.
+
+    Physics first: when the two-body check does not confirm the model's best plan (its Delta E
+    off by more than LINEAR_MODEL_TOLERANCE: unlimited-tether plans thousands of km out, multi-arc
+    paper-model plans that accumulate the gravity gradient the paper drops on tension arcs), the
+    model's ranking of the plans is not the payload's, and the flyable plan that gains the most in
+    the two-body flight is chosen instead. Returns the outcome and a note (empty when the model's
+    choice is confirmed).
+    """
+    best = _choice(problem, outcomes)
+    if not _flyable(best.result) or check(best.result)["linear_model_valid"]:
+        return best, ""
+    truest = max(
+        (o for o in outcomes if _flyable(o.result)),
+        key=lambda o: _two_body_gain(problem, o, check),
+    )
+    note = (
+        f"; the best plan in the {problem.model} model ({_describe(problem, best, check)}) fails "
+        f"the two-body check (tolerance {100.0 * LINEAR_MODEL_TOLERANCE:g} %)"
+    )
+    if truest is not best:
+        note += (
+            ": chosen instead the plan that gains the most there "
+            f"({_describe(problem, truest, check)})"
+        )
+    if not check(truest.result)["linear_model_valid"]:
+        note += ": its numbers are the model's, not the payload's"
+    return truest, note
+
+
 def _without_collapsed_arcs(
     problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome, budget: Budget
 ) -> StructureOutcome:
@@ -439,8 +518,9 @@ def _hill_refinement(
             )
         if result is not None and math.isfinite(result.value):  # NaN: the flight in Eq. 3 fails
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
+    check = TwoBodyCheck(problem)
     if not done:
-        best = _choice(problem, flown)
+        best, validity_note = _confirmed_choice(problem, flown, check)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
         result = replace(best.result, message=f"{HILL_NOT_DONE}: {why}")
         what = (
@@ -448,14 +528,18 @@ def _hill_refinement(
             if best.result.message == FLOWN
             else "the best feasible plan it flew"
         )
-        return result, best.tension_arcs, f"; the Hill refinement was cut short ({why}): {what}"
+        return (
+            result,
+            best.tension_arcs,
+            f"; the Hill refinement was cut short ({why}): {what}{validity_note}",
+        )
     done.sort(key=lambda o: o.tension_arcs)
-    best = _choice(problem, done + flown)
+    best, validity_note = _confirmed_choice(problem, done + flown, check)
     if any(best is o for o in flown):
         return (
             best.result,
             best.tension_arcs,
-            f"; its Hill refinements all ended lower: {best.result.message}",
+            f"; its Hill refinements all ended lower: {best.result.message}{validity_note}",
         )
     count = sum(len(starts[o.tension_arcs]) for o in done)
     note = (
@@ -475,7 +559,7 @@ def _hill_refinement(
         )
     if budget.reason:
         note += f"; the Hill refinement stopped: {budget.reason}"
-    return best.result, best.tension_arcs, note
+    return best.result, best.tension_arcs, note + validity_note
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
@@ -488,11 +572,16 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         else budget
     )
     outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
-    chosen = _choice(paper_problem, outcomes)
+    check = TwoBodyCheck(paper_problem)
+    if problem.model == "paper":
+        chosen, validity_note = _confirmed_choice(paper_problem, outcomes, check)
+    else:
+        # Only the Hill refinement's first start: the Hill choice is the confirmed one.
+        chosen, validity_note = _choice(paper_problem, outcomes), ""
     if degenerate(chosen.result.z) and not search_budget.spent():
         chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, search_budget)
     best = chosen.result
-    tried = [_record(paper_problem, paper_model, o) for o in outcomes]
+    tried = [_record(paper_problem, paper_model, o, check) for o in outcomes]
     note = chosen.note
     if len(outcomes) > 1:
         note = (
@@ -505,6 +594,7 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         )
     elif search_budget.reason:
         note += f"; the last structure's search was cut short: {search_budget.reason}"
+    note += validity_note
     n_arcs = chosen.tension_arcs
     if problem.model == "hill":
         model.nfev += paper_model.nfev
