@@ -365,7 +365,9 @@ def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkey
 
 
 def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_plan():
-    """Tau 2 / 90 min / unlimited tether: the paper model's best plan (3 arcs, 6.9e7 J/kg, 10,000 km
+    """A plan the two-body flight does not confirm gives way to the plan that gains most there.
+
+    Tau 2 / 90 min / unlimited tether: the paper model's best plan (3 arcs, 6.9e7 J/kg, 10,000 km
     out) loses energy in the two-body flight; auto returns the flyable structure's plan that gains
     the most there instead, and says so.
 
@@ -398,4 +400,3 @@ def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_pla
     assert sol.tension_arcs == chosen.tension_arcs
     assert sol.extra["two_body_delta_e_j_kg"] == pytest.approx(two_body_gain(chosen), rel=1e-9)
     assert "fails the two-body check" in sol.message
-
