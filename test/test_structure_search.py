@@ -273,14 +273,21 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     from dataclasses import replace
 
     from tether_planner.optimize.model import PlanModel
-    from tether_planner.optimize.planning import _choice, _hill_refinement, _hill_starts
+    from tether_planner.optimize.planning import (
+        TwoBodyCheck,
+        _choice,
+        _hill_refinement,
+        _hill_starts,
+    )
     from tether_planner.optimize.search import Budget, search
 
     paper = _problem(5.0, 5400.0, 2.0e4)
     outcomes = search(paper, PlanModel(paper), 5, Budget(600.0))
     chosen = _choice(paper, outcomes)
     hill = replace(paper, model="hill")
-    result, n_arcs, note = _hill_refinement(hill, PlanModel(hill), chosen, outcomes, Budget(0.0))
+    result, n_arcs, note = _hill_refinement(
+        hill, PlanModel(hill), chosen, outcomes, Budget(0.0), TwoBodyCheck(hill)
+    )
     assert "cut short" in note and result.success is False
 
     candidates = [
@@ -356,7 +363,7 @@ def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkey
     starts = [z for rows in planning._hill_starts(paper, chosen, outcomes).values() for z in rows]
     assert all(_flown_in_hill(z, hill)[1] < value_optimum for z in starts)
     result, n_arcs, note = planning._hill_refinement(
-        hill, PlanModel(hill), chosen, outcomes, Budget(600.0)
+        hill, PlanModel(hill), chosen, outcomes, Budget(600.0), planning.TwoBodyCheck(hill)
     )
     assert "cut short" in note and "the best feasible plan it flew" in note
     np.testing.assert_allclose(result.z, visited[0], rtol=0, atol=1e-15)

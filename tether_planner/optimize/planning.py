@@ -132,7 +132,9 @@ def _assemble(
     note: str,
     tried,
     t0: float,
+    check: TwoBodyCheck = None,
 ) -> PlanSolution:
+    """The PlanSolution of ``result``; ``check`` (optional): the two-body checks done so far."""
     t_f = problem.t_final
     theta0 = float(math.atan2(math.sin(result.z[0]), math.cos(result.z[0])))
     switch = tuple(float(u * t_f) for u in result.z[1:])
@@ -215,7 +217,7 @@ def _assemble(
         tension_arcs=n_arcs,
         structures_tried=tuple(tried),
         certificate=certificate,
-        extra=model_validity(evaluation),
+        extra=model_validity(evaluation) if check is None else check(result),
     )
 
 
@@ -455,7 +457,12 @@ def _flown(
 
 
 def _hill_refinement(
-    problem: LoftingProblem, model: PlanModel, chosen: StructureOutcome, outcomes, budget: Budget
+    problem: LoftingProblem,
+    model: PlanModel,
+    chosen: StructureOutcome,
+    outcomes,
+    budget: Budget,
+    check: TwoBodyCheck,
 ) -> tuple:
     """The best plan under the full Hill model (Eq. 3), refined from the paper-model plans.
 
@@ -518,7 +525,6 @@ def _hill_refinement(
             )
         if result is not None and math.isfinite(result.value):  # NaN: the flight in Eq. 3 fails
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
-    check = TwoBodyCheck(problem)
     if not done:
         best, validity_note = _confirmed_choice(problem, flown, check)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
@@ -573,6 +579,7 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     )
     outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
     check = TwoBodyCheck(paper_problem)
+    final_check = check if problem.model == "paper" else TwoBodyCheck(problem)
     if problem.model == "paper":
         chosen, validity_note = _confirmed_choice(paper_problem, outcomes, check)
     else:
@@ -598,9 +605,9 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     n_arcs = chosen.tension_arcs
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best, n_arcs, how = _hill_refinement(problem, model, chosen, outcomes, budget)
+        best, n_arcs, how = _hill_refinement(problem, model, chosen, outcomes, budget, final_check)
         note += how
-    return _assemble(problem, best, model, n_arcs, note, tried, t0)
+    return _assemble(problem, best, model, n_arcs, note, tried, t0, final_check)
 
 
 def family(problem: LoftingProblem, t_finals, progress: Callable = None) -> list:
