@@ -5,7 +5,8 @@ limit in {20 km, 100 km, unlimited}, tension_arcs 'auto', default keep-out (100 
 cell: our Delta E, status, number of tension arcs, wall time, and the best Delta E per N from
 ``structures_tried``; the baseline revision's auto (default 90cabc4, before the global search,
 with no keep-out sphere: its closest approach after ejection is shown) solved in a subprocess
-from a temporary git worktree, so both run on this machine in this run. Paper model throughout.
+from a temporary git worktree, so both run on this machine in this run. Paper model throughout;
+each plan's Delta E in the two-body flight (``extra.two_body_delta_e_j_kg``) next to it.
 
 Usage:  .venv/bin/python bench/bench_structures.py [--baseline REV] [--quick]
 """
@@ -43,7 +44,9 @@ for tau, t_f, limit in json.loads(sys.argv[1]):
     e = s.evaluation
     r_min = getattr(e, "min_separation_after_exit", e.min_separation_under_tension)
     per_n = {str(r["tension_arcs"]): r["delta_e_j_kg"] for r in s.structures_tried}
-    print(json.dumps({"delta_e": e.delta_e, "status": s.status, "arcs": s.tension_arcs,
+    two_body = (s.extra or {}).get("two_body_delta_e_j_kg")
+    print(json.dumps({"delta_e": e.delta_e, "two_body": two_body, "status": s.status,
+                      "arcs": s.tension_arcs,
                       "nfev": s.nfev, "time": time.perf_counter() - t0,
                       "tether": e.max_tether_length, "r_min": r_min, "per_n": per_n}),
           flush=True)
@@ -83,20 +86,30 @@ def baseline_grid(rev: str, cases) -> list:
             )
 
 
+def _number(value) -> str:
+    return "failed" if value is None else f"{value:.4e}"
+
+
+def _ratio(ours, base) -> str:
+    return "-" if ours is None or base is None or base <= 0.0 else f"{ours / base:.2f}x"
+
+
 def markdown(cases, ours, base, rev) -> str:
     lines = [
-        f"| tau_max | T_f (min) | tether | auto Delta E (J/kg) | status | N | time (s) | "
-        f"best Delta E for N = 1 .. 5 (J/kg) | {rev} auto Delta E | {rev} closest approach (m) | "
-        f"{rev} time (s) | gain |",
-        "|" + "---:|" * 12,
+        "| tau_max | T_f (min) | tether | auto Delta E (J/kg) | two-body Delta E (J/kg) | "
+        "status | N | time (s) | best Delta E for N = 1 .. 5 (J/kg) | "
+        f"{rev} auto Delta E | {rev} two-body Delta E | {rev} closest approach (m) | "
+        f"{rev} time (s) | gain | two-body gain |",
+        "|" + "---:|" * 15,
     ]
     for (tau, t_f, limit), o, b in zip(cases, ours, base, strict=True):
         per_n = " / ".join(f"{o['per_n'][k]:.3e}" for k in sorted(o["per_n"], key=int))
         lines.append(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
-            f"{o['delta_e']:.4e} | {o['status']} | {o['arcs']} | {o['time']:.3f} | {per_n} | "
-            f"{b['delta_e']:.4e} | {b['r_min']:.3g} | {b['time']:.3f} | "
-            f"{o['delta_e'] / b['delta_e']:.2f}x |"
+            f"{o['delta_e']:.4e} | {_number(o['two_body'])} | {o['status']} | {o['arcs']} | "
+            f"{o['time']:.3f} | {per_n} | {b['delta_e']:.4e} | {_number(b['two_body'])} | "
+            f"{b['r_min']:.3g} | {b['time']:.3f} | {o['delta_e'] / b['delta_e']:.2f}x | "
+            f"{_ratio(o['two_body'], b['two_body'])} |"
         )
     times = [o["time"] for o in ours]
     base_times = [b["time"] for b in base]
