@@ -128,7 +128,7 @@ def free_arc_extremes(state, dt, omega: float, from_ejection: bool = False):
 
 @jit
 def _free_arc_extremes(states, dts, omega, from_ejection):
-    out = np.empty((states.shape[0], 2))
+    out = np.empty((states.shape[0], 4))
     for i in range(states.shape[0]):
         free_arc_extremes_step(states[i], dts[i], omega, from_ejection, out[i])
     return out
@@ -160,10 +160,10 @@ def _radial_rate(x, t, omega, y):
 
 @jit
 def _bracketed_extremum(x, a, b, omega, y):
-    """r^2 (m^2) where g = d(r^2/2)/dt changes sign in [a, b] (s): safeguarded Newton on g.
+    """r^2 (m^2) and the time (s) where g = d(r^2/2)/dt changes sign in [a, b] (s).
 
-    Newton steps use dg/dt = |v|^2 + r . a with the accelerations of Eq. 7; a step that
-    leaves the bracket is replaced by bisection, so the root is never lost.
+    Safeguarded Newton on g: the steps use dg/dt = |v|^2 + r . a with the accelerations of
+    Eq. 7; a step that leaves the bracket is replaced by bisection, so the root is never lost.
     """
     g_a = _radial_rate(x, a, omega, y)
     t = 0.5 * (a + b)
@@ -187,17 +187,19 @@ def _bracketed_extremum(x, a, b, omega, y):
         if step <= _NEGLIGIBLE_STEP:
             break
     free_arc_step(x, t, omega, y)
-    return y[0] * y[0] + y[1] * y[1]
+    return y[0] * y[0] + y[1] * y[1], t
 
 
 @jit
 def free_arc_extremes_step(x, dt, omega, from_ejection, out):
-    """Largest and smallest r (m) of one free arc from state x (4,) over dt (s), into ``out`` (2,).
+    """Extremes of r over one free arc from state x (4,) over dt (s), into ``out`` (4,).
 
-    Samples of g = d(r^2/2)/dt bracket every interior extremum (a sign change of g between
-    two samples), refined by :func:`_bracketed_extremum`; the end points count too, the
+    out = [largest r (m), smallest r (m), time of the largest, time of the smallest (s from the
+    arc start)]. Samples of g = d(r^2/2)/dt bracket every interior extremum (a sign change of g
+    between two samples), refined by :func:`_bracketed_extremum`; the end points count too, the
     start point only unless ``from_ejection`` (the first arc starts at the orbiter, r = 0,
-    and the keep-out sphere counts from the payload's first exit of it).
+    and the keep-out sphere counts from the payload's first exit of it). The times let
+    ``hill_arc`` take the extremes' gradients (an extreme at an arc end moves with it).
     """
     orbits = (
         min(omega * dt / (2.0 * math.pi), _MAX_ORBITS) if dt > 0.0 else 0.0
@@ -207,17 +209,21 @@ def free_arc_extremes_step(x, dt, omega, from_ejection, out):
     free_arc_step(x, dt, omega, y)
     r2_end = y[0] * y[0] + y[1] * y[1]
     r2_start = x[0] * x[0] + x[1] * x[1]
-    r2_max = max(r2_start, r2_end)
-    r2_min = r2_end if from_ejection else min(r2_start, r2_end)
+    r2_max, t_max = (r2_end, dt) if r2_end > r2_start else (r2_start, 0.0)
+    r2_min, t_min = (r2_end, dt) if from_ejection or r2_end < r2_start else (r2_start, 0.0)
     t_prev = 0.0
     g_prev = x[0] * x[2] + x[1] * x[3]
     for j in range(1, samples):
         t = dt * j / (samples - 1)
         g = _radial_rate(x, t, omega, y)
         if g_prev > 0.0 and g <= 0.0:
-            r2_max = max(r2_max, _bracketed_extremum(x, t_prev, t, omega, y))
+            r2, t_root = _bracketed_extremum(x, t_prev, t, omega, y)
+            if r2 > r2_max:
+                r2_max, t_max = r2, t_root
         elif g_prev < 0.0 and g >= 0.0:
-            r2_min = min(r2_min, _bracketed_extremum(x, t_prev, t, omega, y))
+            r2, t_root = _bracketed_extremum(x, t_prev, t, omega, y)
+            if r2 < r2_min:
+                r2_min, t_min = r2, t_root
         t_prev, g_prev = t, g
-    out[0] = math.sqrt(r2_max)
-    out[1] = math.sqrt(r2_min)
+    out[0], out[1] = math.sqrt(r2_max), math.sqrt(r2_min)
+    out[2], out[3] = t_max, t_min

@@ -34,9 +34,21 @@ of the vector field, f_before(x(t_i)) - f_after(x(t_i)) = +/- tau (0, 0, rho/r,
 eta/r) (tension on / off), propagated to release by the later arcs (the
 derivative of an autonomous flow with respect to a switching instant).
 
+Gradients of the per-arc extremes (``hill_plan_metrics_gradient``), from the same
+integration: an extreme G = g(x(t*)) over an arc of g = r or of the reel-in speed -r_dot has,
+by the envelope theorem, d G/d z = grad g(x*) . S(t*) (Eq. G1), S(t) = d x(t)/d z at fixed t,
+plus grad g(x*) . f(x*) when t* is the arc's start or end switching time, which moves it
+(Eq. G2; inside the arc grad g . f = dg/dt = 0). S(t*) = Phi(t*, t_start) S(t_start+), the
+release Jacobian's rows chained to the arc start: on tension arcs Phi(t*, t_start) is
+interpolated with the state at the root (the dense output then spans the augmented state),
+on free arcs it is the Clohessy-Wiltshire transition at the time ``free_arc_extremes_step``
+reports. grad r and grad (-r_dot) are Eq. G3-G4 (:func:`_quantity_gradient`).
+
 Cost (``bench/bench_hill.py``, the tension arcs of the 21 paper-model optima, 42-441 s):
 about 25 us per arc in a batch, 45 us as a single-arc call, 76 us with the variational
-equations, against 13 ms for scipy's solve_ivp DOP853 with a Python right-hand side.
+equations, against 13 ms for scipy's solve_ivp DOP853 with a Python right-hand side. A
+90-min plan with two tension arcs: 1.1 ms for its metrics, 2.4 ms with their gradients, 10 ms
+for the 2n = 10 plans of central differences.
 """
 
 from __future__ import annotations
@@ -49,10 +61,10 @@ import numpy as np
 from . import dop853
 from .compiled import contiguous, jit
 from .errors import NumericalFailure
-from .free_arc import free_arc_extremes, free_arc_step
-from .metrics import PlanMetrics
-from .orbit import ReferenceOrbit, delta_e
-from .trajectory import arc_durations, cable_rate, ejection_state, separation
+from .free_arc import free_arc_extremes_step, free_arc_step
+from .metrics import PlanMetrics, PlanMetricsGradient
+from .orbit import ReferenceOrbit, delta_e, delta_e_gradient
+from .trajectory import cable_rate, ejection_state, separation
 
 RTOL = 1e-13
 ATOL = 1e-10
@@ -68,6 +80,9 @@ _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
 _R_EXTREME, _REEL_PEAK = 0, 1
 """Kinds of :func:`_residual`."""
+_EXTREME_QUANTITIES = 3
+"""The per-arc extremes whose gradients are taken: largest r, smallest r, largest reel-in speed
+(indexed _R_MAX, _R_MIN, _REEL, as in the extremes record)."""
 _ROOT_MAX_ITERATIONS = 100
 _ROOT_TOLERANCE = 1e-14
 """Bracket width (fraction of the step) at which the root search on a step's interpolant stops."""
@@ -142,17 +157,33 @@ def _residual(kind, x, tau, omega):
 
 
 @jit
-def _record(kind, t, x, ext):
-    """Take the state x at time t (s) as a candidate extreme of its kind."""
-    r = math.hypot(x[0], x[1])
+def _keep(at, quantity, t, y):
+    """Remember where an extreme is: its time t (s) and augmented state y, into at[quantity].
+
+    Nothing without the variational equations (``at`` empty).
+    """
+    if at.shape[0]:
+        at[quantity, 0] = t
+        at[quantity, 1:] = y
+
+
+@jit
+def _record(kind, t, y, ext, at):
+    """Take the state y[:4] at time t (s) as a candidate extreme of its kind; see :func:`_keep`."""
+    r = math.hypot(y[0], y[1])
     if kind == _R_EXTREME:
-        ext[_R_MAX] = max(ext[_R_MAX], r)
-        ext[_R_MIN] = min(ext[_R_MIN], r)
+        if r > ext[_R_MAX]:
+            ext[_R_MAX] = r
+            _keep(at, _R_MAX, t, y)
+        if r < ext[_R_MIN]:
+            ext[_R_MIN] = r
+            _keep(at, _R_MIN, t, y)
         return
     # At r = 0 the cable rate is the speed (the payload leaves the orbiter).
-    speed = -(x[0] * x[2] + x[1] * x[3]) / r if r > 0.0 else -math.hypot(x[2], x[3])
+    speed = -(y[0] * y[2] + y[1] * y[3]) / r if r > 0.0 else -math.hypot(y[2], y[3])
     if speed > ext[_REEL]:
         ext[_REEL], ext[_REEL_TIME], ext[_REEL_RADIUS] = speed, t, r
+        _keep(at, _REEL, t, y)
 
 
 @jit
@@ -187,8 +218,13 @@ def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
 
 @jit
 def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
-    """DOP853 monitor: the extremes inside one accepted step, into work[0] (if it is not empty)."""
-    ext, coefficients, point = work
+    """DOP853 monitor: the extremes inside one accepted step, into work[0] (if it is not empty).
+
+    With the variational equations (work[4] not empty) the dense output covers the augmented
+    state, so that an extreme's transition matrix Phi(t*, t_start) is interpolated with it; the
+    root itself is searched on the state alone.
+    """
+    ext, coefficients, point, interpolated, at = work
     if ext.size == 0:
         return
     tau, omega = params[0], params[1]
@@ -196,15 +232,24 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
     for kind in range(2):
         g_old, g_new = _residual(kind, y_old, tau, omega), _residual(kind, y_new, tau, omega)
         if g_new == 0.0:
-            _record(kind, t_old + h, y_new, ext)
+            _record(kind, t_old + h, y_new, ext, at)
         elif g_old != 0.0 and (g_old < 0.0) != (g_new < 0.0):
             if not dense:
                 dop853.dense_coefficients(
-                    _hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
+                    _hill_rhs,
+                    params,
+                    h,
+                    y_old,
+                    y_new,
+                    k,
+                    tableau,
+                    coefficients.shape[1],
+                    coefficients,
                 )
                 dense = True
             x = _root(kind, coefficients, y_old, g_old, g_new, tau, omega, point)
-            _record(kind, t_old + x * h, point, ext)
+            dop853.dense_value(coefficients, y_old, x, interpolated)
+            _record(kind, t_old + x * h, interpolated, ext, at)
 
 
 @jit
@@ -213,17 +258,17 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
 
     Returns (y, status): y (4,) or, with ``variations``, (_AUGMENTED,) with Phi and d x/d tau;
     status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it
-    is empty.
+    is empty, and where they are into work[4] (see :func:`_workspace`).
     """
     y0 = np.zeros(_AUGMENTED if variations else _STATE)
     y0[:_STATE] = x
     if variations:
         for c in range(_STATE):
             y0[_STATE + 5 * c] = 1.0  # Phi(t_start) = I
-    ext = work[0]
+    ext, at = work[0], work[4]
     if ext.size:
         for kind in range(2):
-            _record(kind, t_start, x, ext)
+            _record(kind, t_start, y0, ext, at)
     y, status, _ = dop853.integrate(
         _hill_rhs,
         _extremes_monitor,
@@ -240,18 +285,24 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
     )
     if ext.size and status == dop853.SUCCESS:
         for kind in range(2):
-            _record(kind, t_end, y, ext)
+            _record(kind, t_end, y, ext, at)
     return y, status
 
 
 @jit
-def _workspace(with_extremes):
+def _workspace(with_extremes, variations):
     """Scratch of _tension_arc.
 
-    (extremes (5,) or (0,), interpolant coefficients (7, 4), interpolated state (4,)).
+    (extremes (5,) or (0,), interpolant coefficients (7, m), interpolated state (4,) and (m,),
+    where the extremes are (3, 1 + _AUGMENTED) or (0, 1 + _AUGMENTED)), m = _AUGMENTED when
+    both flags are set, else 4. A row of the last: the time (s) and the augmented state at the
+    extreme _R_MAX, _R_MIN or _REEL (NaN until one is recorded).
     """
     ext = np.array([0.0, np.inf, -np.inf, 0.0, 0.0]) if with_extremes else np.empty(0)
-    return ext, np.empty((dop853.INTERPOLATOR_POWER, _STATE)), np.empty(_STATE)
+    located = with_extremes and variations
+    m = _AUGMENTED if located else _STATE
+    at = np.full((_EXTREME_QUANTITIES if located else 0, 1 + _AUGMENTED), np.nan)
+    return ext, np.empty((dop853.INTERPOLATOR_POWER, m)), np.empty(_STATE), np.empty(m), at
 
 
 @jit
@@ -265,7 +316,7 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
     ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
     extremes, status = np.zeros((n, 5)), np.zeros(n, dtype=np.int64)
     for j in range(n):
-        work = _workspace(with_extremes)
+        work = _workspace(with_extremes, False)
         y, status[j] = _tension_arc(
             states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work
         )
@@ -280,23 +331,97 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
 
 
 @jit
+def _quantity_gradient(quantity, x, out):
+    """Gradient in x of an extreme's quantity at the state x (4,), into ``out`` (4,).
+
+    r (_R_MAX, _R_MIN): (rho/r, eta/r, 0, 0) (Eq. G3). The reel-in speed v = -r_dot (_REEL),
+    r_dot = (rho rho_dot + eta eta_dot)/r: -((rho_dot - rho r_dot/r)/r, (eta_dot - eta r_dot/r)/r,
+    rho/r, eta/r) (Eq. G4). Zero at r = 0, where neither is differentiable.
+    """
+    rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
+    r = math.hypot(rho, eta)
+    out[:] = 0.0
+    if r == 0.0:
+        return
+    if quantity == _REEL:
+        r_dot = (rho * rho_dot + eta * eta_dot) / r
+        out[0] = -(rho_dot - rho * r_dot / r) / r
+        out[1] = -(eta_dot - eta * r_dot / r) / r
+        out[2], out[3] = -rho / r, -eta / r
+    else:
+        out[0], out[1] = rho / r, eta / r
+
+
+@jit
+def _extreme_gradient(quantity, x, columns, f, moving, slope, out):
+    """Gradient of one arc's extreme in z = [theta0, t_1..t_k], into ``out`` (k + 1,).
+
+    Envelope theorem (Eq. G1): d G / d z_m = grad g(x*) . S(t*)[:, m], with x* the state at the
+    extreme and S(t*) = d x(t*)/d z at fixed t*, given as ``columns`` (i + 1, 4), one row per
+    variable the arc i depends on (the later switching times do not move it). An extreme that
+    sits at an arc end moves with that end's switching time ``moving`` (-1: none, or an end at
+    t = 0 or T_f), which adds grad g . f(x*) with the arc's vector field f (Eq. G2); inside the
+    arc grad g . f = dg/dt = 0. ``slope`` (4,) is scratch.
+    """
+    _quantity_gradient(quantity, x, slope)
+    out[:] = 0.0
+    for m in range(columns.shape[0]):
+        out[m] = (
+            slope[0] * columns[m, 0]
+            + slope[1] * columns[m, 1]
+            + slope[2] * columns[m, 2]
+            + slope[3] * columns[m, 3]
+        )
+    if moving >= 0:
+        out[moving] += slope[0] * f[0] + slope[1] * f[1] + slope[2] * f[2] + slope[3] * f[3]
+
+
+@jit
+def _moving_end(t, t_start, t_end, i, k):
+    """The switching variable an extreme at time t of arc i (from t_start to t_end) sits at.
+
+    Arc i starts at switching time i (variable i of z, for i > 0) and ends at switching time
+    i + 1 (for i < k); -1 inside the arc or at t = 0 and T_f, which do not move.
+    """
+    if t == t_start and i > 0:
+        return i
+    if t == t_end and i < k:
+        return i + 1
+    return -1
+
+
+@jit
 def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
     """Plans from their ejection states (n, 4).
 
-    See :func:`hill_release_sensitivity` and :func:`hill_plan_metrics`.
+    See :func:`hill_release_sensitivity`, :func:`hill_plan_metrics` and
+    :func:`hill_plan_metrics_gradient`.
 
-    Returns the arc start states and release (k + 2, n, 4), the extremes of each tension arc (n, k
-    + 1, 5) (absolute times; zero rows for free arcs and without ``with_extremes``), the Jacobian
-    rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4) and the status (n,). A failed plan's
-    states from the failing arc on are NaN. Arc lengths as in ``trajectory.arc_durations``.
+    Returns the arc start states and release (k + 2, n, 4); the extremes of each arc (n, k + 1, 5)
+    (absolute times; on free arcs r_max, r_min, -inf, 0, 0; empty without ``with_extremes``);
+    the Jacobian rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4); with both flags the
+    gradients of each arc's r_max, r_min and reel-in peak in [theta0, t_1..t_k] (n, k + 1, 3,
+    k + 1) (zero for a free arc's reel-in peak); with the Jacobian the gradients of r and r_dot at
+    release (n, 2, k + 1); and the status (n,). A failed plan's states from the failing arc on are
+    NaN, and so are its extremes and derivatives. Arc lengths as in ``trajectory.arc_durations``.
     """
     n, k = switch_times.shape
     tau, omega = params[0], params[1]
+    free_params = np.array([0.0, omega])  # a free arc is Eq. 3 without tension
     states = np.full((k + 2, n, _STATE), np.nan)
     extremes = np.zeros((n, k + 1 if with_extremes else 0, 5))
     jac = np.zeros((n, k + 2, _STATE) if with_jacobian else (n, 0, _STATE))
+    located = with_extremes and with_jacobian
+    arc_grads = np.zeros((n, k + 1 if located else 0, _EXTREME_QUANTITIES, k + 1))
+    release_grads = np.zeros((n, 2 if with_jacobian else 0, k + 1))
     status = np.zeros(n, dtype=np.int64)
-    free_end = np.empty(_STATE)
+    free_end, free_ext = np.empty(_STATE), np.empty(4)
+    columns, x_star, f, slope = (
+        np.empty((k + 1, _STATE)),
+        np.empty(_STATE),
+        np.empty(_STATE),
+        np.empty(_STATE),
+    )
     for j in range(n):
         states[0, j] = start[j]
         if with_jacobian:
@@ -312,8 +437,9 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                 r = math.hypot(x[0], x[1])
                 jump = (tau if i % 2 else -tau) / r if r > 0.0 else 0.0
                 jac[j, i, 2], jac[j, i, 3] = jump * x[0], jump * x[1]
+            # jac[j, :i + 1] now holds S(t_start+) = d x(t_start+)/d z for the arc's variables.
             if i % 2:
-                work = _workspace(with_extremes)
+                work = _workspace(with_extremes, with_jacobian)
                 y, status[j] = _tension_arc(
                     x, arc_start, arc_start + dt, params, with_jacobian, tableau, work
                 )
@@ -322,6 +448,22 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                 states[i + 1, j] = y[:_STATE]
                 if with_extremes:
                     extremes[j, i] = work[0]
+                if located:
+                    # S(t*) = Phi(t*, t_start) S(t_start+), Phi from the augmented state at t*.
+                    at = work[4]
+                    for q in range(_EXTREME_QUANTITIES):
+                        for m in range(i + 1):
+                            for row in range(_STATE):
+                                acc = 0.0
+                                for c in range(_STATE):
+                                    acc += at[q, 1 + _STATE + 4 * c + row] * jac[j, m, c]
+                                columns[m, row] = acc
+                        x_star[:] = at[q, 1 : 1 + _STATE]
+                        _hill_rhs(x_star, params, f)
+                        moving = _moving_end(at[q, 0], arc_start, arc_start + dt, i, k)
+                        _extreme_gradient(
+                            q, x_star, columns[: i + 1], f, moving, slope, arc_grads[j, i, q]
+                        )
                 if with_jacobian:
                     # Rows 0..i and the tau row (the later switching rows are still zero).
                     for row_index in range(i + 2):
@@ -334,16 +476,43 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                             jac[j, m, row] = acc
             else:
                 free_arc_step(x, dt, omega, states[i + 1, j])
+                if with_extremes:
+                    free_arc_extremes_step(x, dt, omega, i == 0, free_ext)
+                    extremes[j, i, _R_MAX], extremes[j, i, _R_MIN] = free_ext[0], free_ext[1]
+                    extremes[j, i, _REEL] = -np.inf
+                if located:
+                    # Eq. 8 is linear: S(t*) column by column is the free-arc step of S(t_start+).
+                    for q in (_R_MAX, _R_MIN):
+                        t_star = free_ext[2 + q]
+                        for m in range(i + 1):
+                            free_arc_step(jac[j, m], t_star, omega, columns[m])
+                        free_arc_step(x, t_star, omega, x_star)
+                        _hill_rhs(x_star, free_params, f)
+                        moving = _moving_end(t_star, 0.0, dt, i, k)
+                        _extreme_gradient(
+                            q, x_star, columns[: i + 1], f, moving, slope, arc_grads[j, i, q]
+                        )
                 if with_jacobian:
-                    # Eq. 8 is linear: Phi_CW p is the free-arc step of p.
+                    # Rows 0..i and the tau row: Phi_CW p is the free-arc step of p.
                     for row_index in range(i + 2):
                         m = row_index if row_index <= i else k + 1
                         free_arc_step(jac[j, m], dt, omega, free_end)
                         jac[j, m] = free_end
             arc_start = arc_end
         if status[j] != dop853.SUCCESS:
-            extremes[j], jac[j] = np.nan, np.nan
-    return states, extremes, jac, status
+            extremes[j], jac[j], arc_grads[j], release_grads[j] = np.nan, np.nan, np.nan, np.nan
+        elif with_jacobian:
+            # At release, t = T_f is fixed: r and r_dot = -(reel-in speed) move with x alone.
+            release = states[k + 1, j]
+            for row in range(2):
+                _quantity_gradient(_R_MAX if row == 0 else _REEL, release, slope)
+                sign = 1.0 if row == 0 else -1.0
+                for m in range(k + 1):
+                    acc = 0.0
+                    for c in range(_STATE):
+                        acc += slope[c] * jac[j, m, c]
+                    release_grads[j, row, m] = sign * acc
+    return states, extremes, jac, arc_grads, release_grads, status
 
 
 @jit
@@ -358,7 +527,7 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
     m = times.size
     states, maps = np.empty((m, _STATE)), np.empty((m + 1, _STATE, _STATE))
     segments = np.empty((m + 1, _STATE, _STATE))
-    work = _workspace(False)
+    work = _workspace(False, False)
     y, t0, status = x.copy(), t_start, dop853.SUCCESS
     for s in range(m + 1):
         t1 = times[s] if s < m else t_end
@@ -600,35 +769,17 @@ def hill_release_sensitivity(
     One integration per tension arc (arguments as :func:`hill_release_states`); NaN for a plan
     through the orbiter.
     """
-    states, _, jac, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
+    states, _, jac, *_ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, True)
     return ReleaseSensitivity(
         states[-1], np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1)), jac[:, -1]
     )
 
 
-def hill_plan_metrics(
-    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
-) -> PlanMetrics:
-    """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
-
-    The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
-    (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
-    arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
-    arc runs into the orbiter has NaN entries.
-    """
-    omega = orbit.omega
-    states, extremes, _, _ = _run_plans(theta0, switch_times, v0, tau, t_final, omega, True, False)
-    _, durations = arc_durations(theta0, switch_times, t_final)
-    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the
-    # first arc's without the ejection instant) and largest -r_dot (tension arcs
-    # only), from the one integration.
-    per_arc = np.full((states.shape[1], durations.shape[0], 3), np.nan)
-    for i in range(durations.shape[0]):
-        if i % 2 == 0:
-            r_hi, r_lo = free_arc_extremes(states[i], durations[i], omega, from_ejection=i == 0)
-            per_arc[:, i, 0], per_arc[:, i, 1], per_arc[:, i, 2] = r_hi, r_lo, -np.inf
-        else:
-            per_arc[:, i] = extremes[:, i, [_R_MAX, _R_MIN, _REEL]]
+def _metrics_record(states, extremes, orbit: ReferenceOrbit) -> PlanMetrics:
+    """The PlanMetrics of plans from their arc states and per-arc extremes (see :func:`_plans`)."""
+    # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
+    # without the ejection instant) and largest -r_dot (-inf on free arcs).
+    per_arc = extremes[..., [_R_MAX, _R_MIN, _REEL]]
     tension = extremes[:, 1::2]
     rows = np.arange(tension.shape[0])
     peak = tension[rows, np.argmax(np.nan_to_num(tension[:, :, _REEL], nan=-np.inf), axis=1)]
@@ -648,3 +799,59 @@ def hill_plan_metrics(
         release_cable_rate=cable_rate(release),
         release_separation=separation(release),
     )
+
+
+def hill_plan_metrics(
+    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+) -> PlanMetrics:
+    """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
+
+    The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
+    (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
+    arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
+    arc runs into the orbiter has NaN entries.
+    """
+    states, extremes, *_ = _run_plans(
+        theta0, switch_times, v0, tau, t_final, orbit.omega, True, False
+    )
+    return _metrics_record(states, extremes, orbit)
+
+
+def hill_plan_metrics_gradient(
+    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+) -> tuple:
+    """The metrics of :func:`hill_plan_metrics` and their gradients in [theta0, t_1..t_k].
+
+    One integration per tension arc with the variational equations (arguments and values as
+    :func:`hill_plan_metrics`, to the bit). Each per-arc extreme G of a quantity g (r, or the
+    reel-in speed -r_dot) at t* has, by the envelope theorem,
+
+        d G / d z_m = grad g(x*) . S(t*)[:, m]  (+ grad g(x*) . f(x*) when t* = t_m)   (G1, G2)
+
+    with S(t*) = d x(t*)/d z at fixed t* = Phi(t*, t_start) S(t_start+): Phi from the augmented
+    state interpolated at t* on tension arcs, the Clohessy-Wiltshire transition (Eq. 9) on free
+    arcs; S(t_start+) are the release Jacobian's rows chained to the arc start, jump of the
+    vector field included. The second term is the motion of an extreme that sits at the arc's
+    start or end switching time t_m (ejection and release are fixed).
+
+    Returns
+    -------
+    metrics : PlanMetrics
+    gradient : PlanMetricsGradient
+        NaN for a plan through the orbiter.
+    """
+    states, extremes, jac, arc_grads, release_grads, _ = _run_plans(
+        theta0, switch_times, v0, tau, t_final, orbit.omega, True, True
+    )
+    metrics = _metrics_record(states, extremes, orbit)
+    jacobian = np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1))
+    gradient = PlanMetricsGradient(
+        release_state=jacobian,
+        delta_e=np.einsum("ni,nij->nj", delta_e_gradient(metrics.release_state, orbit), jacobian),
+        release_cable_rate=release_grads[:, 1],
+        release_separation=release_grads[:, 0],
+        arc_max_separation=arc_grads[:, :, _R_MAX],
+        arc_min_separation=arc_grads[:, :, _R_MIN],
+        arc_max_reel_in_speed=arc_grads[:, :, _REEL],
+    )
+    return metrics, gradient

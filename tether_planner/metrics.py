@@ -1,7 +1,8 @@
 """Metrics records: what the batched evaluations of plans return, one array per quantity.
 
 ``evaluation.plan_metrics`` (the paper's model) and ``hill_arc.hill_plan_metrics`` (Eq. 3)
-return a :class:`PlanMetrics`; the optimizer's release-only evaluation
+return a :class:`PlanMetrics`, ``hill_arc.hill_plan_metrics_gradient`` also its
+:class:`PlanMetricsGradient`; the optimizer's release-only evaluation
 (``optimize.model.PlanModel.metrics`` without the extremes) a :class:`ReleaseMetrics`.
 Every field has the batch of n plans as its leading axis; :meth:`ReleaseMetrics.row` takes
 one plan out of a batch. SI units throughout.
@@ -78,3 +79,44 @@ class PlanMetrics(ReleaseMetrics):
     arc_max_separation: np.ndarray
     arc_min_separation: np.ndarray
     arc_max_reel_in_speed: np.ndarray
+
+
+@dataclass(frozen=True)
+class PlanMetricsGradient:
+    """Gradients of a batch of n plans' metrics in the k + 1 variables [theta0, t_1..t_k].
+
+    The fields the side conditions use, named as in :class:`PlanMetrics`, each with the variables
+    as its last axis: the derivative in theta0 per rad, in the switching times t_i per s
+    (:meth:`per_unit` rescales them). ``hill_arc.hill_plan_metrics_gradient`` returns it.
+
+    Attributes
+    ----------
+    release_state : ndarray, shape (n, 4, k + 1)
+        d x(T_f) / d z (m, m, m/s, m/s per rad / per s).
+    delta_e : ndarray, shape (n, k + 1)
+        d Delta E / d z (J/kg per rad / per s).
+    release_cable_rate : ndarray, shape (n, k + 1)
+        d r_dot(T_f) / d z (m/s per rad / per s).
+    release_separation : ndarray, shape (n, k + 1)
+        d r(T_f) / d z (m per rad / per s).
+    arc_max_separation, arc_min_separation : ndarray, shape (n, k + 1 arcs, k + 1)
+        Per arc: d (its largest / smallest r) / d z (m per rad / per s).
+    arc_max_reel_in_speed : ndarray, shape (n, k + 1 arcs, k + 1)
+        Per arc: d (its largest -r_dot) / d z (m/s per rad / per s); zero on free arcs (where the
+        metric is -inf).
+    """
+
+    release_state: np.ndarray
+    delta_e: np.ndarray
+    release_cable_rate: np.ndarray
+    release_separation: np.ndarray
+    arc_max_separation: np.ndarray
+    arc_min_separation: np.ndarray
+    arc_max_reel_in_speed: np.ndarray
+
+    def per_unit(self, units) -> "PlanMetricsGradient":
+        """The gradients in variables measured in ``units`` (k + 1,).
+
+        Variable j's column times units[j]: T_f for switching times given as fractions t/T_f.
+        """
+        return type(self)(**{f.name: getattr(self, f.name) * units for f in fields(self)})

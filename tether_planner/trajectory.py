@@ -160,7 +160,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
     release = np.empty((n, 4))
     out = np.empty((n, 6))
     per_arc = np.empty((n, k + 1, 3))
-    el, tension_ext, free_ext = np.empty(ELEMENT_SCRATCH), np.empty(5), np.empty(2)
+    el, tension_ext, free_ext = np.empty(ELEMENT_SCRATCH), np.empty(5), np.empty(4)
     state, end = np.empty(4), np.empty(4)
     for j in range(n):
         state[:] = start[j]

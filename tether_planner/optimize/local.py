@@ -12,6 +12,12 @@ the orbiter. Active-set Lagrange-Newton steps (SQP) with exact finite-difference
 Hessians then polish the best result (quadratic convergence, KKT multipliers). The
 reduced Hessian of the Lagrangian and the signs of the multipliers certify the
 result (KKT).
+
+Under the Hill model (``PlanModel.exact_gradient``) the first derivatives are exact instead:
+the variational equations of the tension arcs give Delta E's gradient and, by the envelope
+theorem, those of the arcs' extremes that the side conditions limit
+(``PlanModel.metrics_gradient``), one plan per gradient instead of a 2n-plan stencil; the
+Hessians are central differences of those gradients.
 """
 
 from __future__ import annotations
@@ -423,7 +429,11 @@ def _accept(z, i, trial, active, success, message):
 
 
 def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
-    """Maximise sign * Delta E under the side conditions with SLSQP and FD Jacobians."""
+    """Maximise sign * Delta E under the side conditions with SLSQP.
+
+    The Jacobians are exact when the model has them (the Hill model: one plan with the variational
+    equations, ``PlanModel.metrics_gradient``), else central differences (2n plans).
+    """
     # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without
     # side conditions never needs.
     from scipy.optimize import minimize
@@ -444,28 +454,43 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
     # start.
     best_feasible = {"f": np.inf, "z": None}
 
+    def remember(z, m):
+        """Keep the objective and constraint values of plan z from its metrics m (one row)."""
+        f = -sign * m.delta_e[0]
+        cons = np.array([c.value(m)[0] / c.scale for c in conditions])
+        if f < best_feasible["f"] and holds(z, cons):
+            best_feasible.update(f=f, z=np.array(z, dtype=float))
+        values.clear()
+        values[np.asarray(z, dtype=float).tobytes()] = (f, cons)
+
     def evaluate_at(z):
         """Objective and constraint values at z: one plan (SLSQP's line search asks for many)."""
         key = np.asarray(z, dtype=float).tobytes()
         if key not in values:
-            m = model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes)
-            f = -sign * m.delta_e[0]
-            cons = np.array([c.value(m)[0] / c.scale for c in conditions])
-            if f < best_feasible["f"] and holds(z, cons):
-                best_feasible.update(f=f, z=np.array(z, dtype=float))
-            values.clear()
-            values[key] = (f, cons)
+            remember(z, model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes))
         return values[key]
 
     def slopes_at(z):
-        """Central-difference gradients of the objective and the constraints at z (2n plans)."""
+        """Gradients of the objective and the constraints at z.
+
+        Exact from one plan when the model has them (its values are kept too: SLSQP asks for
+        both at each iterate), else central differences (2n plans).
+        """
         key = np.asarray(z, dtype=float).tobytes()
         if key not in slopes:
+            slopes.clear()
+            if model.exact_gradient:
+                m, grad = model.metrics_gradient(np.asarray(z, dtype=float)[None])
+                remember(z, m)
+                slopes[key] = (
+                    -sign * grad.delta_e[0],
+                    np.array([c.gradient(grad)[0] / c.scale for c in conditions]).reshape(-1, n),
+                )
+                return slopes[key]
             pts, h = _gradient_stencil(np.asarray(z, dtype=float))
             m = model.metrics(pts[1:], need_all=extremes)
             f = -sign * m.delta_e
             cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
-            slopes.clear()
             slopes[key] = (
                 (f[:n] - f[n:]) / (2.0 * h),
                 (cons[:, :n] - cons[:, n:]) / (2.0 * h),
@@ -563,21 +588,43 @@ def _diagonal_curvature(model: PlanModel, sign: float, z):
     return (f[1 : n + 1] - 2.0 * f[0] + f[n + 1 :]) / h**2
 
 
+def _exact_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
+    """F = sign * Delta E and the side conditions (over their scales) at z from exact gradients.
+
+    The gradients at z (``PlanModel.metrics_gradient``), the Hessians by central differences of
+    the gradients at z +/- h_j e_j, symmetrised: 2n + 1 plans instead of the n^2 + n + 1 of the
+    value stencil. Returns values (1 + q,), gradients (1 + q, n) and Hessians (1 + q, n, n),
+    F first, then the q conditions.
+    """
+    n = z.size
+    h = _steps(n, scale)
+    m, grad = model.metrics_gradient(z + np.vstack([np.zeros((1, n)), np.diag(h), -np.diag(h)]))
+    values = np.array([sign * m.delta_e] + [c.value(m) / c.scale for c in conditions])
+    grads = np.array([sign * grad.delta_e] + [c.gradient(grad) / c.scale for c in conditions])
+    hess = (grads[:, 1 : n + 1] - grads[:, n + 1 :]) / (2.0 * h[:, None])
+    return values[:, 0], grads[:, 0], 0.5 * (hess + np.swapaxes(hess, 1, 2))
+
+
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
     """F = sign * Delta E and every constraint, with gradients and Hessians.
 
-    The constraints are the side conditions, then the arc order; all come from one batched
-    evaluation of the Hessian stencil.
+    The constraints are the side conditions, then the arc order. With exact gradients
+    (:func:`_exact_derivatives`) the Hessians are their central differences, else all come from
+    one batched evaluation of the Hessian stencil.
     """
     n = z.size
-    pts, h, pairs = _hessian_stencil(z, scale)
-    m = model.metrics(pts, need_all=needs_extremes(conditions))
-    f, g, hess = sign * m.delta_e[0], *_derivatives(sign * m.delta_e, n, h, pairs)
-    values, grads, hessians = [], [], []
-    for c in conditions:
-        v = c.value(m) / c.scale
-        gc, hc = _derivatives(v, n, h, pairs)
-        values.append(v[0]), grads.append(gc), hessians.append(hc)
+    if model.exact_gradient:
+        exact = _exact_derivatives(model, sign, z, conditions, scale)
+        (f, *values), (g, *grads), (hess, *hessians) = (list(a) for a in exact)
+    else:
+        pts, h, pairs = _hessian_stencil(z, scale)
+        m = model.metrics(pts, need_all=needs_extremes(conditions))
+        f, g, hess = sign * m.delta_e[0], *_derivatives(sign * m.delta_e, n, h, pairs)
+        values, grads, hessians = [], [], []
+        for c in conditions:
+            v = c.value(m) / c.scale
+            gc, hc = _derivatives(v, n, h, pairs)
+            values.append(v[0]), grads.append(gc), hessians.append(hc)
     order = _order_values(z)
     values += list(order)
     grads += list(_order_jac(n))
@@ -753,8 +800,17 @@ def _lagrangian_hessian(
     """Gradient and Hessian of the Lagrangian of sign * Delta E (multipliers by least squares).
 
     Returns the Lagrangian's gradient and its full Hessian in z; the certificate
-    projects the Hessian on the null space of ``jac_active``.
+    projects the Hessian on the null space of ``jac_active``. With exact gradients the Hessians
+    are their central differences (:func:`_exact_derivatives`).
     """
+    if model.exact_gradient:
+        mu = np.zeros(0)
+        if jac_active.size:
+            mu, *_ = np.linalg.lstsq(jac_active.T, grad_obj, rcond=None)
+            grad_obj = grad_obj - jac_active.T @ mu
+        hessians = _exact_derivatives(model, sign, z, [conditions[i] for i in active])[2]
+        # As below: the arc order rows' multipliers (after the side conditions') add nothing.
+        return hessians[0] - np.tensordot(mu[: len(active)], hessians[1:], axes=1), grad_obj
     pts, h, pairs = _hessian_stencil(z)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
     lag = sign * m.delta_e

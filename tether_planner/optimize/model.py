@@ -14,7 +14,12 @@ from typing import Callable
 import numpy as np
 
 from ..evaluation import plan_metrics
-from ..hill_arc import hill_plan_metrics, hill_release_sensitivity, hill_release_states
+from ..hill_arc import (
+    hill_plan_metrics,
+    hill_plan_metrics_gradient,
+    hill_release_sensitivity,
+    hill_release_states,
+)
 from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
@@ -88,7 +93,7 @@ class PlanModel:
 
     @property
     def exact_gradient(self) -> bool:
-        """True when :meth:`energy_gradient` is available.
+        """True when :meth:`energy_gradient` and :meth:`metrics_gradient` are available.
 
         The Hill model, whose tension arcs integrate their variational equations (the paper model's
         gradient is taken by finite differences).
@@ -116,20 +121,52 @@ class PlanModel:
         grad[:, 1:] *= t_f
         return delta_e(release, self.orbit), grad
 
+    def metrics_gradient(self, z):
+        """All the metrics of the rows of z and their gradients in z (Hill model only).
+
+        ``hill_arc.hill_plan_metrics_gradient``: one integration of each tension arc with its
+        variational equations gives the extremes and, by the envelope theorem, their gradients;
+        the switching columns are per s, so they are scaled by T_f for z's fractions of T_f.
+        Returns (PlanMetrics, PlanMetricsGradient per rad and per unit of t/T_f); the conditions
+        take their values from the first and their gradients (``Condition.gradient``) from the
+        second.
+        """
+        theta0, u = split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self._count(theta0.size)
+        m, gradient = hill_plan_metrics_gradient(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+        if self.observer is not None:
+            self.observer(np.atleast_2d(z), m)
+        return m, gradient.per_unit(np.r_[1.0, np.full(u.shape[1], t_f)])
+
 
 @dataclass(frozen=True)
 class Condition:
-    """One side condition c(metrics) >= 0 ('ineq') or == 0 ('eq'), in units of ``scale``.
+    """One side condition c >= 0 ('ineq') or == 0 ('eq'), in units of ``scale``.
 
-    A limit on the path is imposed arc by arc (``arc`` is the arc's index), since each arc's
-    extreme is smooth in the plan where the whole plan's extreme, their maximum, has kinks.
+    c = slope * quantity + offset is affine in one metric: ``quantity`` picks it out of a record,
+    and since a ``PlanMetricsGradient`` has the fields of a ``PlanMetrics`` with the variables as
+    an extra last axis, the same pick gives the metric's values from the one, (n,), and its
+    gradients from the other, (n, k + 1). A limit on the path is imposed arc by arc (``arc`` is
+    the arc's index), since each arc's extreme is smooth in the plan where the whole plan's
+    extreme, their maximum, has kinks.
     """
 
     name: str
     kind: str
-    value: Callable
+    quantity: Callable
     scale: float
+    slope: float = 1.0
+    offset: float = 0.0
     arc: int = None
+
+    def value(self, metrics) -> np.ndarray:
+        """The condition's c at each plan of a ``PlanMetrics`` (or ``ReleaseMetrics``), (n,)."""
+        return self.slope * self.quantity(metrics) + self.offset
+
+    def gradient(self, gradients) -> np.ndarray:
+        """dc/dz of each plan of a ``PlanMetricsGradient`` batch, shape (n, k + 1)."""
+        return self.slope * self.quantity(gradients)
 
     @property
     def needs_extremes(self) -> bool:
@@ -143,14 +180,27 @@ class Condition:
 
 
 def _per_arc(
-    name: str, n_arcs: int, value: Callable, scale: float, tension_only: bool = False
+    name: str,
+    n_arcs: int,
+    quantity: Callable,
+    slope: float,
+    limit: float,
+    tension_only: bool = False,
 ) -> list:
-    """One condition per arc (per tension arc when ``tension_only``).
+    """One condition slope * (quantity(m)[:, i] - limit) >= 0 per arc i.
 
-    value(m, i) >= 0 for arc i.
+    Per tension arc only when ``tension_only``.
     """
     return [
-        Condition(name, "ineq", lambda m, i=i: value(m, i), scale, arc=i)
+        Condition(
+            name,
+            "ineq",
+            lambda m, i=i: quantity(m)[:, i],
+            limit,
+            slope=slope,
+            offset=-slope * limit,
+            arc=i,
+        )
         for i in range(2 * n_arcs)
         if i % 2 or not tension_only
     ]
@@ -169,22 +219,25 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
             Condition(
                 "min_release_separation",
                 "ineq",
-                lambda m: m.release_separation - s.min_release_separation,
+                lambda m: m.release_separation,
                 s.min_release_separation,
+                offset=-s.min_release_separation,
             )
         )
     if s.max_tether_length > 0:
         out += _per_arc(
             "max_tether_length",
             n_arcs,
-            lambda m, i: s.max_tether_length - m.arc_max_separation[:, i],
+            lambda m: m.arc_max_separation,
+            -1.0,
             s.max_tether_length,
         )
     if s.max_reel_speed > 0:
         out += _per_arc(
             "max_reel_speed",
             n_arcs,
-            lambda m, i: s.max_reel_speed - m.arc_max_reel_in_speed[:, i],
+            lambda m: m.arc_max_reel_in_speed,
+            -1.0,
             s.max_reel_speed,
             tension_only=True,
         )
@@ -192,7 +245,8 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "min_tension_separation",
             n_arcs,
-            lambda m, i: m.arc_min_separation[:, i] - s.min_tension_separation,
+            lambda m: m.arc_min_separation,
+            1.0,
             s.min_tension_separation,
             tension_only=True,
         )
@@ -200,7 +254,8 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "keep_out_radius",
             n_arcs,
-            lambda m, i: m.arc_min_separation[:, i] - s.keep_out_radius,
+            lambda m: m.arc_min_separation,
+            1.0,
             s.keep_out_radius,
         )
     return tuple(out)
