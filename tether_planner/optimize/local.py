@@ -428,12 +428,14 @@ def _accept(z, i, trial, active, success, message):
         active[i], success[i], message[i] = False, True, "step below tolerance"
 
 
-def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
+def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) -> LocalResult:
     """Maximise sign * Delta E under the side conditions with SLSQP.
 
-    The Jacobians are exact when the model has them (the Hill model: one plan with the variational
-    equations, ``PlanModel.metrics_gradient``), else central differences (2n plans).
+    The Jacobians are exact when the model has them and ``exact`` (the Hill model: one plan with
+    the variational equations, ``PlanModel.metrics_gradient``), else central differences (2n
+    plans).
     """
+    exact = exact and model.exact_gradient
     # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without
     # side conditions never needs.
     from scipy.optimize import minimize
@@ -479,7 +481,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions) -> LocalResult:
         key = np.asarray(z, dtype=float).tobytes()
         if key not in slopes:
             slopes.clear()
-            if model.exact_gradient:
+            if exact:
                 m, grad = model.metrics_gradient(np.asarray(z, dtype=float)[None])
                 remember(z, m)
                 slopes[key] = (
@@ -912,14 +914,28 @@ def refine(
     if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
-    solver = _sqp if near_optimum else _slsqp
+    def slsqp(z):
+        result = _slsqp(model, problem.sign, z, conditions)
+        if model.exact_gradient and not result.success:
+            # Where a tension arc passes tens of metres from the orbiter, Delta E and the arcs'
+            # extremes curve sharply; exact gradients follow that into stalls that the central
+            # differences' steps (~1e-5 T_f) smooth over (measured: 4 of 12 Hill cells lower with
+            # exact gradients alone, 2 with this retry).
+            retry = _slsqp(model, problem.sign, z, conditions, exact=False)
+            result = best_of(problem, [result, retry])
+        return result
+
+    def sqp(z):
+        return _sqp(model, problem.sign, z, conditions)
+
+    solver = sqp if near_optimum else slsqp
     for z in outside + list(starts[:constrained_starts]):
         if may_run(results):
-            results.append(solver(model, problem.sign, z, conditions))
+            results.append(solver(z))
     best = best_of(problem, results)
     if not feasible(best) and may_run(results):
         # A second SLSQP run from where the best one stopped often reaches the feasible set.
-        results.append(_slsqp(model, problem.sign, best.z, conditions))
+        results.append(slsqp(best.z))
         best = best_of(problem, results)
     if feasible(best) and not converged(best) and may_run(results):
         # An SQP run that stalls (a stale working set, or a line search on a plan a Newton run left
@@ -927,7 +943,7 @@ def refine(
         # model is the last resort. Neither can end below the plan it starts from and be chosen.
         results.append(_sqp(model, problem.sign, best.z, conditions))
         if not converged(results[-1]) and not near_optimum:
-            results.append(_slsqp(model, problem.sign, best.z, conditions))
+            results.append(slsqp(best.z))
     return best_of(problem, results)
 
 
