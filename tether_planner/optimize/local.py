@@ -914,6 +914,7 @@ def refine(
     if settled(problem, ranked[0]) and not outside:
         return ranked[0]
     results = list(free)
+
     def slsqp(z):
         result = _slsqp(model, problem.sign, z, conditions)
         if model.exact_gradient and not result.success:
