@@ -400,11 +400,13 @@ def _without_collapsed_arcs(
 
 HILL_NOT_DONE = "Hill refinement not done"
 """Start of the message of a Hill-model plan that is the paper-model plan flown in Hill."""
-HILL_SEARCH_SHARE = 0.6
+HILL_SEARCH_SHARE = 0.25
 """Share of the time budget of the paper-model structure search in a Hill-model plan.
 
 The rest is the Hill refinement's (which always gets to start with at least the paper-model
-choice)."""
+choice). Measured over the 27-cell grid (bench_peer_constrained, 10 s): against 0.6, 0.25 gains
+where the budget binds (tau 10 / 90 min / 20 km 1.22e6 -> 3.03e6 J/kg, 5/90/20 km +8.8 %,
+2/60/20 km +2.2 %) and loses at most 5.7 % (10/60/unlimited); 0.4 lost 10/90/20 km (7.5e5)."""
 
 
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
