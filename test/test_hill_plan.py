@@ -199,3 +199,43 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
     assert len(starts[1]) == 1 and len(starts[2]) == 2
     np.testing.assert_array_equal(starts[2][0], two.result.z)
     np.testing.assert_allclose(starts[2][1], [0.3, 0.2, 0.6, 0.7])
+
+
+def test_a_failed_exact_gradient_slsqp_run_is_retried_with_central_differences(monkeypatch):
+    """A failed exact-gradient SLSQP run (Hill model) is retried with central differences.
+
+    From the same start, and the better of the two is kept. The exact runs are made to report failure here; every one must be followed by a central-
+    difference run from its start, and the refinement ends at least at the best of those.
+    """
+    from dataclasses import replace
+
+    from tether_planner.optimize import local
+    from tether_planner.optimize.decision import to_z
+
+    problem = LoftingProblem(
+        v0=V0,
+        tau_max=2.0,
+        t_final=3600.0,
+        model="hill",
+        side=SideConditions(max_tether_length=2e4),
+    )
+    # The unlimited-tether optimum breaks the 20 km limit: the constrained solver has to run.
+    unlimited = plan(replace(problem, model="paper", side=SideConditions())).evaluation
+    assert unlimited.max_tether_length > 2e4
+    start = to_z(unlimited.theta0, unlimited.switch_times, problem.t_final)
+    real, calls = local._slsqp, []
+
+    def failing_exact(model, sign, z0, conditions, exact=True):
+        result = real(model, sign, z0, conditions, exact=exact)
+        calls.append((np.array(z0), exact, result))
+        return replace(result, success=False) if exact else result
+
+    monkeypatch.setattr(local, "_slsqp", failing_exact)
+    result = local.refine(PlanModel(problem), problem, start[None])
+    exact_runs = [i for i, (_, exact, _) in enumerate(calls) if exact]
+    assert exact_runs
+    for i in exact_runs:
+        z0, exact, _ = calls[i + 1]
+        assert not exact and np.array_equal(z0, calls[i][0])
+    retries = [r for _, exact, r in calls if not exact and local.feasible(r)]
+    assert retries and result.value >= max(r.value for r in retries) * (1 - 1e-4)
