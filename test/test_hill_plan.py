@@ -204,8 +204,9 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
 def test_a_failed_exact_gradient_slsqp_run_is_retried_with_central_differences(monkeypatch):
     """A failed exact-gradient SLSQP run (Hill model) is retried with central differences.
 
-    From the same start, and the better of the two is kept. The exact runs are made to report failure here; every one must be followed by a central-
-    difference run from its start, and the refinement ends at least at the best of those.
+    From the same start, and the better of the two is kept. The exact runs are made to report
+    failure here; every one must be followed by a central-difference run from its start, and the
+    refinement ends at least at the best of those.
     """
     from dataclasses import replace
 
