@@ -407,3 +407,41 @@ def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_pla
     assert sol.tension_arcs == chosen.tension_arcs
     assert sol.extra["two_body_delta_e_j_kg"] == pytest.approx(two_body_gain(chosen), rel=1e-9)
     assert "fails the two-body check" in sol.message
+
+
+def test_a_structure_the_budget_cuts_short_keeps_the_best_feasible_plan_it_evaluated(monkeypatch):
+    """The paper search: a structure cut short by the budget keeps its best feasible plan.
+
+    A stand-in two-arc search evaluates a batch of two-arc plans and is then cut short
+    (BudgetSpent). The two-arc outcome is the best of the batch's plans that hold the side
+    conditions, judged independently here by ``local.with_violations`` and ``local.feasible``.
+    """
+    from tether_planner.optimize import local
+    from tether_planner.optimize import search as search_module
+    from tether_planner.optimize.decision import sample_plans
+    from tether_planner.optimize.model import BudgetSpent, PlanModel
+    from tether_planner.optimize.search import Budget, search
+
+    problem = _problem(2.0, 1800.0, 1.0e5)
+    batch = sample_plans(2, 256)
+
+    def cut_short(problem, model, n_arcs, fewer, budget):
+        model.metrics(batch, need_all=True)
+        raise BudgetSpent()
+
+    monkeypatch.setattr(search_module, "_more_arcs", cut_short)
+    outcomes = search(problem, PlanModel(problem), 3, Budget(600.0))
+    assert [o.tension_arcs for o in outcomes] == [1, 2]
+    cut = outcomes[1]
+    assert "evaluated before" in cut.note and not cut.result.success
+    model = PlanModel(problem)
+    conditions = local.side_conditions(problem, 2)
+    rows = [
+        local.LocalResult(z, float(model.energy_gain(z[None])[0]), None, None, 0, False, "", {})
+        for z in batch
+    ]
+    held = [r for r in local.with_violations(model, conditions, rows) if local.feasible(r)]
+    assert held and len(held) < len(rows)
+    best = max(held, key=lambda r: r.value)
+    np.testing.assert_array_equal(cut.result.z, best.z)
+    assert cut.result.value == pytest.approx(best.value, rel=1e-12)

@@ -1011,6 +1011,27 @@ def feasible(result: LocalResult) -> bool:
     )
 
 
+def unrefined(model: PlanModel, problem: LoftingProblem, z, message: str) -> LocalResult:
+    """Plan z as a result without a solver's evidence (``success`` False, zero derivatives).
+
+    Its Delta E and side-condition violations in ``model`` (a plan flown in another model, or
+    one a solver visited before the time budget ended it); ``message`` says which.
+    """
+    z = np.asarray(z, dtype=float)
+    n = z.size
+    result = LocalResult(
+        z,
+        float(model.energy_gain(z[None])[0]),
+        np.zeros(n),
+        np.zeros((n, n)),
+        0,
+        False,
+        message,
+        {},
+    )
+    return with_violations(model, side_conditions(problem, n // 2), [result])[0]
+
+
 class BestFeasibleVisited:
     """The best feasible plan among every plan a PlanModel evaluated with all its metrics.
 
@@ -1029,11 +1050,15 @@ class BestFeasibleVisited:
 
     def __call__(self, z, metrics) -> None:
         """Take the rows of z (evaluated as ``metrics``, a PlanMetrics) as candidates."""
+        score = self.sign * np.asarray(metrics.delta_e, dtype=float)
+        # Most plans a solver evaluates are worth less than the best feasible one so far: they
+        # cost one comparison, not the side conditions (which would add a third to a search).
+        if not np.any(score > self.value):
+            return
         worst = np.zeros(len(z))
         for c in self.conditions:
             v = c.value(metrics) / c.scale
             worst = np.maximum(worst, np.abs(v) if c.kind == "eq" else -v)
-        score = self.sign * np.asarray(metrics.delta_e, dtype=float)
         score = np.where((worst <= CONSTRAINT_TOLERANCE) & np.isfinite(score), score, -np.inf)
         for j in np.argsort(score)[::-1]:
             if score[j] <= self.value:

@@ -36,8 +36,8 @@ from .local import (
     physical_derivatives,
     rank,
     refine,
+    unrefined,
     verified,
-    with_violations,
 )
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
@@ -433,31 +433,6 @@ VISITED = (
 )
 
 
-def _flown(
-    problem: LoftingProblem, model: PlanModel, z, template: LocalResult, message: str = FLOWN
-) -> LocalResult:
-    """Plan z as flown in the Hill model, without a solver's evidence.
-
-    Its Delta E and side conditions there (a paper-model plan, or a plan a cut-short refinement
-    visited).
-    """
-    z = np.asarray(z, dtype=float)
-    # No derivatives: the plan was not refined in this model, so there is no optimality evidence.
-    result = replace(
-        template,
-        z=z,
-        grad=np.zeros(z.size),
-        hess=np.zeros((z.size, z.size)),
-        active_jacobian=None,
-        multipliers=None,
-        corner=False,
-        value=float(model.energy_gain(z[None])[0]),
-        success=False,
-        message=message,
-    )
-    return with_violations(model, side_conditions(problem, result.z.size // 2), [result])[0]
-
-
 def _hill_refinement(
     problem: LoftingProblem,
     model: PlanModel,
@@ -483,7 +458,7 @@ def _hill_refinement(
     # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
     # when the budget ends the refinement early, and a floor under the refined plans.
     flown = [
-        StructureOutcome(n_arcs, _flown(problem, model, z, chosen.result), "", 0.0)
+        StructureOutcome(n_arcs, unrefined(model, problem, z, FLOWN), "", 0.0)
         for n_arcs, rows in starts.items()
         for z in rows
     ]
@@ -521,9 +496,7 @@ def _hill_refinement(
             # A candidate whether or not the refinement finished: it cannot be worse than what the
             # refinement returns by more than the tie that prefers a converged result.
             flown.append(
-                StructureOutcome(
-                    n_arcs, _flown(problem, model, visited.z, chosen.result, VISITED), "", 0.0
-                )
+                StructureOutcome(n_arcs, unrefined(model, problem, visited.z, VISITED), "", 0.0)
             )
         if result is not None and math.isfinite(result.value):  # NaN: the flight in Eq. 3 fails
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))

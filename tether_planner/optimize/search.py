@@ -29,7 +29,15 @@ import numpy as np
 
 from ..problem import RANGES, LoftingProblem
 from .decision import warm_start
-from .local import LocalResult, best_of, feasible, refine, settled
+from .local import (
+    BestFeasibleVisited,
+    LocalResult,
+    best_of,
+    feasible,
+    refine,
+    settled,
+    unrefined,
+)
 from .model import BudgetSpent, PlanModel, side_conditions
 from .starts import grid_starts, insertion_starts, screened_starts, single_arc_grid
 
@@ -181,8 +189,10 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
     """Best plan for each number of tension arcs 1..max_arcs, in order, until the budget is spent.
 
     The single arc is always solved; each later structure starts from the best plan with
-    one arc fewer found so far. A structure still being solved when the budget is spent is
-    dropped. Returns one StructureOutcome per N solved.
+    one arc fewer found so far. A structure still being solved when the budget is spent ends
+    with the best feasible plan it evaluated (screened samples and solver iterates alike), if
+    any: its solver's state is lost, its plans are not. Returns one StructureOutcome per N
+    solved or cut short.
     """
     outcomes, fewer = [], None
     try:
@@ -190,16 +200,40 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
             if n > 1 and budget.spent():
                 break
             t0 = time.perf_counter()
-            if n == 1:
-                # Sets model.spent: from then on every evaluation polls the budget, and a later
-                # structure cut short is dropped.
-                result, note = _one_arc(problem, model, budget)
-            else:
-                result, note = _more_arcs(problem, model, n, fewer, budget)
+            visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n))
+            model.observer = visited
+            try:
+                if n == 1:
+                    # Sets model.spent: from then on every evaluation polls the budget.
+                    result, note = _one_arc(problem, model, budget)
+                    if budget.reason and visited.z is not None:
+                        # _one_arc returns its first plan when the budget ends the rest.
+                        model.spent, model.observer = None, None
+                        cut = f"the best feasible plan evaluated before {budget.reason}"
+                        best = best_of(
+                            problem, [result, unrefined(model, problem, visited.z, cut)]
+                        )
+                        note = note if best is result else f"{note}; {cut}"
+                        result = best
+                else:
+                    result, note = _more_arcs(problem, model, n, fewer, budget)
+            except BudgetSpent:
+                model.spent, model.observer = None, None
+                if visited.z is not None:
+                    cut = (
+                        f"the best feasible {n}-tension-arc plan evaluated before {budget.reason}"
+                    )
+                    outcomes.append(
+                        StructureOutcome(
+                            n,
+                            unrefined(model, problem, visited.z, cut),
+                            cut,
+                            time.perf_counter() - t0,
+                        )
+                    )
+                break
             outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
             fewer = result
-    except BudgetSpent:
-        pass
     finally:
-        model.spent = None
+        model.spent, model.observer = None, None
     return outcomes
