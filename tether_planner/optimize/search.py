@@ -185,6 +185,33 @@ def _more_arcs(
     )
 
 
+def _with_visited(
+    problem: LoftingProblem,
+    model: PlanModel,
+    n_arcs: int,
+    visited: BestFeasibleVisited,
+    result: LocalResult,
+    note: str,
+    budget: Budget,
+) -> tuple:
+    """(result, note) of a structure the budget ended, with the best feasible plan it evaluated.
+
+    The better of ``result`` (None: the structure has none) and ``visited``'s plan; ``result``
+    and ``note`` unchanged when ``visited`` saw no feasible plan. Detaches the budget and the
+    observer from ``model`` first, so the candidate can be evaluated.
+    """
+    model.spent, model.observer = None, None
+    if visited.z is None:
+        return result, note
+    why = budget.reason or "the search was stopped"
+    cut = f"the best feasible {n_arcs}-tension-arc plan evaluated before {why}"
+    candidate = unrefined(model, problem, visited.z, cut)
+    if result is None:
+        return candidate, cut
+    best = best_of(problem, [result, candidate])
+    return best, note if best is result else f"{note}; {cut}"
+
+
 def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Budget) -> list:
     """Best plan for each number of tension arcs 1..max_arcs, in order, until the budget is spent.
 
@@ -206,31 +233,17 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
                 if n == 1:
                     # Sets model.spent: from then on every evaluation polls the budget.
                     result, note = _one_arc(problem, model, budget)
-                    if budget.reason and visited.z is not None:
+                    if budget.reason:
                         # _one_arc returns its first plan when the budget ends the rest.
-                        model.spent, model.observer = None, None
-                        cut = f"the best feasible plan evaluated before {budget.reason}"
-                        best = best_of(
-                            problem, [result, unrefined(model, problem, visited.z, cut)]
+                        result, note = _with_visited(
+                            problem, model, n, visited, result, note, budget
                         )
-                        note = note if best is result else f"{note}; {cut}"
-                        result = best
                 else:
                     result, note = _more_arcs(problem, model, n, fewer, budget)
             except BudgetSpent:
-                model.spent, model.observer = None, None
-                if visited.z is not None:
-                    cut = (
-                        f"the best feasible {n}-tension-arc plan evaluated before {budget.reason}"
-                    )
-                    outcomes.append(
-                        StructureOutcome(
-                            n,
-                            unrefined(model, problem, visited.z, cut),
-                            cut,
-                            time.perf_counter() - t0,
-                        )
-                    )
+                result, note = _with_visited(problem, model, n, visited, None, "", budget)
+                if result is not None:
+                    outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
                 break
             outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
             fewer = result
