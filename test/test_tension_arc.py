@@ -22,6 +22,7 @@ from scipy.integrate import solve_ivp
 
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.tension_arc import (
+    RADIAL_BETA_RATIO,
     peak_reel_in_radius,
     propagate_tension,
     shuttle_elements,
@@ -161,10 +162,21 @@ def test_report_max_random_error():
 @settings(max_examples=30, deadline=None)
 @given(case=arc_cases(), fractions=st.lists(st.floats(0.0, 7.0), min_size=1, max_size=8))
 def test_conserves_epsilon_and_h(case, fractions):
+    """Elliptic arcs conserve Eq. 12 and Eq. 13 to rounding.
+
+    Arcs the kernel treats as radial (perishuttle below RADIAL_BETA_RATIO of the aposhuttle) are
+    left out: there it drops h and its transverse energy by design, an O(beta) approximation
+    (found by hypothesis: h = 1.2e-12 L V at x0 = (0.18 m, 0, 422 m/s, 0)); their agreement with
+    DOP853 is test_matches_ode_for_random_states'.
+    """
     x0, tau, omega = case
+    eps0, h0 = integrals(x0, tau, omega)
+    r0 = math.hypot(x0[0], x0[1])
+    rdot0 = (x0[0] * x0[2] + x0[1] * x0[3]) / r0
+    el = shuttle_elements(np.array([r0]), np.array([rdot0]), np.array([h0]), tau)
+    assume(el.beta[0] > RADIAL_BETA_RATIO * el.alpha[0])
     t = np.array(fractions) * shuttle_period(x0, tau, omega)
     out = propagate_tension(np.broadcast_to(x0, (t.size, 4)), t, tau, omega)
-    eps0, h0 = integrals(x0, tau, omega)
     eps, h = integrals(out, tau, omega)
     length, speed = scales(x0, tau, omega)
     assert np.max(np.abs(eps - eps0)) <= 1e-12 * eps0
