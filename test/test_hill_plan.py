@@ -201,6 +201,52 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
     np.testing.assert_allclose(starts[2][1], [0.3, 0.2, 0.6, 0.7])
 
 
+def test_where_the_paper_model_misleads_the_hill_plan_beats_a_dense_hill_grid():
+    """One arc, tau_max 10 / 90 min / 20 km: the paper-model optimum flies far off in Eq. 3.
+
+    Its Hill refinement alone ended in another basin (3.03e6 J/kg, "verified local maximum"); a
+    dense theta0 x switching-time grid flown in Eq. 3, independent of the planner's starts (48 x
+    48, not its 16 x 9 grid or its quasi-random sample), holds a feasible single-arc plan worth
+    3.36e6. The Hill plan must be at least that, and feasible by the same metrics.
+    """
+    from tether_planner.hill_arc import hill_plan_metrics
+
+    tau, t_final, length = 10.0, 5400.0, 2.0e4
+    problem = LoftingProblem(
+        v0=V0,
+        tau_max=tau,
+        t_final=t_final,
+        tension_arcs=1,
+        model="hill",
+        side=SideConditions(max_tether_length=length),
+    )
+    sol = plan(problem)
+    assert sol.feasible, sol.message
+    assert "screened in the Hill model" in sol.message
+    theta, switch = np.meshgrid(
+        np.linspace(-np.pi, np.pi, 48, endpoint=False),
+        np.linspace(0.02, 0.98, 48) * t_final,
+        indexing="ij",
+    )
+    ev = sol.evaluation
+    m = hill_plan_metrics(
+        np.r_[theta.ravel(), ev.theta0],
+        np.r_[switch.ravel(), ev.switch_times[0]][:, None],
+        V0,
+        tau,
+        t_final,
+        problem.orbit,
+    )
+    ok = (m.arc_max_separation.max(axis=1) <= length * (1.0 + 1e-6)) & (
+        m.arc_min_separation.min(axis=1) >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
+    )
+    assert ok[-1]
+    grid_best = np.max(np.where(ok[:-1], m.delta_e[:-1], -np.inf))
+    assert grid_best > 3.3e6  # the grid does find the better basin
+    assert m.delta_e[-1] >= grid_best
+    assert ev.delta_e == pytest.approx(m.delta_e[-1], rel=1e-9)
+
+
 def test_a_failed_exact_gradient_slsqp_run_is_retried_with_central_differences(monkeypatch):
     """A failed exact-gradient SLSQP run (Hill model) is retried with central differences.
 

@@ -42,6 +42,13 @@ class ReleaseMetrics:
         """The record of plan j alone: every field indexed by j on its leading axis."""
         return type(self)(**{f.name: getattr(self, f.name)[j] for f in fields(self)})
 
+    @classmethod
+    def concatenate(cls, parts):
+        """One record of the batches ``parts`` (records of this type), in order."""
+        return cls(
+            **{f.name: np.concatenate([getattr(p, f.name) for p in parts]) for f in fields(cls)}
+        )
+
 
 @dataclass(frozen=True)
 class PlanMetrics(ReleaseMetrics):

@@ -31,6 +31,13 @@ class BudgetSpent(Exception):
     """Raised by a PlanModel evaluation once its ``spent`` callable says the budget is used up."""
 
 
+BUDGET_BATCH = 32
+"""Most plans per Hill-model evaluation under a time budget (``PlanModel.spent`` set).
+
+The budget is polled between batches, and a Hill plan of 90 min near the keep-out sphere costs 1-2
+ms (measured: a 656-plan screen, 0.8 s in one batch, overran a 0.05-s budget by 0.3 s)."""
+
+
 class PlanModel:
     """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of vectors z.
 
@@ -59,6 +66,14 @@ class PlanModel:
         A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
         ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
         """
+        if self.spent is not None and self.problem.model == "hill" and np.ndim(z) == 2:
+            if len(z) > BUDGET_BATCH:
+                # A batch cannot be interrupted: under a budget, long Hill batches go in parts.
+                parts = [
+                    self.metrics(z[i : i + BUDGET_BATCH], need_all)
+                    for i in range(0, len(z), BUDGET_BATCH)
+                ]
+                return type(parts[0]).concatenate(parts)
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)

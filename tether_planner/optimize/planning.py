@@ -41,6 +41,7 @@ from .local import (
 )
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
+from .starts import screened_starts, single_arc_grid
 
 
 def certify(problem: LoftingProblem, z, metrics) -> dict:
@@ -409,6 +410,36 @@ where the budget binds (tau 10 / 90 min / 20 km 1.22e6 -> 3.03e6 J/kg, 5/90/20 k
 2/60/20 km +2.2 %) and loses at most 5.7 % (10/60/unlimited); 0.4 lost 10/90/20 km (7.5e5)."""
 
 
+HILL_SCREEN_TRIGGER = 0.05
+"""Relative difference between the paper-model choice's Delta E and its Delta E flown in Eq. 3
+beyond which the paper model's plans are poor Hill starts, and the Hill refinement screens
+single-arc plans in Eq. 3 as well (:func:`_hill_screened_single_arcs`). Where the gravity
+gradient the paper model drops on tension arcs adds up (measured: tau 10 / 90 min / 20 km, the
+paper choice 4.29e6 J/kg flies at 1.78e6), its basins are not the Hill model's; on the 21 paper
+cases the difference is below 1 %, and the screen (0.1-1 s) is not run."""
+HILL_SCREEN_STARTS = 3
+"""Single-arc plans screened in Eq. 3 that join the Hill refinement's starts."""
+
+
+def _hill_screened_single_arcs(problem: LoftingProblem, model: PlanModel, budget: Budget) -> list:
+    """The best distinct single-arc plans of the grid and the quasi-random sample, in Eq. 3.
+
+    Screened as the paper-model search screens them (``starts.screened_starts``: side conditions
+    first, then Delta E), but flown in the Hill model; none when the budget ends the screen.
+    """
+    model.spent = budget.spent
+    try:
+        return list(
+            screened_starts(
+                problem, model, 1, extra=single_arc_grid(problem)[2], count=HILL_SCREEN_STARTS
+            )
+        )
+    except BudgetSpent:
+        return []
+    finally:
+        model.spent = None
+
+
 def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
     """Starts of the Hill refinement by number of tension arcs, in the order to refine them.
 
@@ -427,6 +458,9 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
 
 
 FLOWN = "the paper-model plan flown in the Hill model (worth more there than its Hill refinements)"
+SCREENED = (
+    "a single-arc plan screened in the Hill model (worth more there than its Hill refinements)"
+)
 VISITED = (
     "the best feasible plan a Hill refinement flew (its solver ended lower, or the time budget "
     "cut it short)"
@@ -451,8 +485,10 @@ def _hill_refinement(
     start as flown in the Hill model (its side conditions checked there) is a candidate too, so no
     refinement that ends below the best of them is reported; that one is also the plan when the
     budget ends the refinement before the first structure is done (the paper-model choice alone
-    can break a limit in Eq. 3 where another structure's plan does not). Returns the result, its
-    number of tension arcs and a note.
+    can break a limit in Eq. 3 where another structure's plan does not). Where the paper-model
+    choice flies more than HILL_SCREEN_TRIGGER off its value in Eq. 3, single-arc plans screened in
+    Eq. 3 join the single arc's starts after the paper-model plans, best in Eq. 3 first. Returns
+    the result, its number of tension arcs and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
     # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
@@ -462,6 +498,20 @@ def _hill_refinement(
         for n_arcs, rows in starts.items()
         for z in rows
     ]
+    paper_value, hill_value = chosen.result.value, flown[0].result.value  # the choice comes first
+    screened = []
+    if not abs(hill_value - paper_value) <= HILL_SCREEN_TRIGGER * abs(paper_value):
+        # After the paper-model plans, best in Eq. 3 first: the constrained solver runs from the
+        # first two starts, so the paper model's single arc keeps its refinement (put behind the
+        # screened plans, tau 2 / 60 min / 20 km lost 3.7 %) and the best screened plan gets one.
+        found = [
+            unrefined(model, problem, z, SCREENED)
+            for z in _hill_screened_single_arcs(problem, model, budget)
+        ]
+        found.sort(key=lambda r: rank(problem, r), reverse=True)
+        screened = [r.z for r in found]
+        starts.setdefault(1, []).extend(screened)
+        flown += [StructureOutcome(1, r, "", 0.0) for r in found]
     done, cut = [], []
     # Fewest arcs first: a structure with few arcs refines in a fraction of its share and leaves
     # the rest to the next ones (the shares are of what is left), while a many-arc structure
@@ -504,11 +554,10 @@ def _hill_refinement(
         best, validity_note = _confirmed_choice(problem, flown, check)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
         result = replace(best.result, message=f"{HILL_NOT_DONE}: {why}")
-        what = (
-            "the best paper-model plan flown in the Hill model"
-            if best.result.message == FLOWN
-            else "the best feasible plan it flew"
-        )
+        what = {
+            FLOWN: "the best paper-model plan flown in the Hill model",
+            SCREENED: "the best single-arc plan screened in the Hill model",
+        }.get(best.result.message, "the best feasible plan it flew")
         return (
             result,
             best.tension_arcs,
@@ -522,11 +571,14 @@ def _hill_refinement(
             best.tension_arcs,
             f"; its Hill refinements all ended lower: {best.result.message}{validity_note}",
         )
-    count = sum(len(starts[o.tension_arcs]) for o in done)
+    screened_done = len(screened) if any(o.tension_arcs == 1 for o in done) else 0
+    count = sum(len(starts[o.tension_arcs]) for o in done) - screened_done
     note = (
         f"; refined under the full Hill model from {count} paper-model "
         f"plan{'s' if count > 1 else ''}"
     )
+    if screened_done:
+        note += f" and {screened_done} single-arc plans screened in the Hill model"
     if len(done) > 1:
         note += (
             f" with {', '.join(str(o.tension_arcs) for o in done)} "
