@@ -111,3 +111,32 @@ def test_integrate_plan_zero_length_arc_keeps_the_state():
     assert arcs[1].t_start == arcs[1].t_end
     assert np.array_equal(starts[1], starts[2])
     assert np.array_equal(np.asarray(sols[1](1000.0)), starts[1])
+
+
+def test_a_hill_batch_under_a_budget_goes_in_parts_polling_the_budget_between_them():
+    """Under a budget, Hill plans are evaluated BUDGET_BATCH at a time (a batch cannot stop).
+
+    The same metrics as one batch, the budget polled before each part, and a spent budget stops
+    the evaluation after the part that was running.
+    """
+    from dataclasses import fields
+
+    from tether_planner.optimize.decision import sample_plans
+    from tether_planner.optimize.model import BUDGET_BATCH, BudgetSpent, PlanModel
+    from tether_planner.problem import LoftingProblem
+
+    problem = LoftingProblem(v0=10.0, tau_max=5.0, t_final=3600.0, tension_arcs=1, model="hill")
+    z = sample_plans(1, 3 * BUDGET_BATCH + 5)
+    whole = PlanModel(problem).metrics(z, need_all=True)
+    polls = []
+    parts = PlanModel(problem, spent=lambda: polls.append(1) is None and False).metrics(
+        z, need_all=True
+    )
+    assert len(polls) == 4
+    for f in fields(whole):
+        np.testing.assert_array_equal(getattr(parts, f.name), getattr(whole, f.name))
+    answers = iter([False, True])
+    stopped = PlanModel(problem, spent=lambda: next(answers))
+    with pytest.raises(BudgetSpent):
+        stopped.metrics(z, need_all=True)
+    assert stopped.nfev == BUDGET_BATCH

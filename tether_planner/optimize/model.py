@@ -35,7 +35,8 @@ BUDGET_BATCH = 32
 """Most plans per Hill-model evaluation under a time budget (``PlanModel.spent`` set).
 
 The budget is polled between batches, and a Hill plan of 90 min near the keep-out sphere costs 1-2
-ms (measured: a 656-plan screen, 0.8 s in one batch, overran a 0.05-s budget by 0.3 s)."""
+ms. Measured, tau 5 / 90 min / 20 km, auto with a 0.05-s budget: the Hill refinement's 656-plan
+single-arc screen in one batch ended the plan at 0.58 s, in parts of 32 at 0.055 s."""
 
 
 class PlanModel:
