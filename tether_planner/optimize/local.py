@@ -51,9 +51,19 @@ NEAR_PASS_DISTANCE = 10.0
 tether length passes through it: Delta E has a ridge there and the Hessian test does not apply."""
 
 
-def near_pass_distance(max_tether_length: float) -> float:
-    """Separation (m) below which a tension arc counts as passing through the orbiter."""
-    return max(NEAR_PASS_DISTANCE, NEAR_PASS_FRACTION * max_tether_length)
+def near_pass_distance(max_tether_length: float, keep_out_radius: float = 0.0) -> float:
+    """Separation (m) below which a tension arc counts as passing through the orbiter.
+
+    NEAR_PASS_DISTANCE or NEAR_PASS_FRACTION of the tether length (m), whichever is larger, but
+    never more than a keep-out radius (m, 0: none) the plan holds: the ridge of Delta E is at
+    r -> 0, and a plan kept outside the sphere is smooth there however long its tether (a 100-m
+    pass on a 10,000-km tether would otherwise count as one through the orbiter).
+    """
+    distance = max(NEAR_PASS_DISTANCE, NEAR_PASS_FRACTION * max_tether_length)
+    if keep_out_radius > 0.0:
+        # Held when violated by at most CONSTRAINT_TOLERANCE of the radius (as feasible() holds).
+        distance = min(distance, (1.0 - CONSTRAINT_TOLERANCE) * keep_out_radius)
+    return distance
 
 
 ROUNDING_GAIN = 1e-13
@@ -736,7 +746,8 @@ def _passes_orbiter(model: PlanModel, z) -> bool:
     Delta E has a ridge there.
     """
     m = model.metrics(np.asarray(z)[None], need_all=True)
-    return bool(m.min_separation_under_tension[0] <= near_pass_distance(m.max_tether_length[0]))
+    limit = near_pass_distance(m.max_tether_length[0], model.problem.side.keep_out_radius)
+    return bool(m.min_separation_under_tension[0] < limit)
 
 
 def _violation(c, is_eq):

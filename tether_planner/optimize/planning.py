@@ -146,7 +146,7 @@ def _assemble(
     is_feasible = not violated and ordering_ok(result.z)
     kind = "maximum" if problem.objective == "loft" else "minimum"
     near_pass = evaluation.min_separation_under_tension < near_pass_distance(
-        evaluation.max_tether_length
+        evaluation.max_tether_length, problem.side.keep_out_radius
     )
     local = verified(problem, result) and (result.corner or not near_pass)
     kkt = kkt_evidence(problem, result, metrics)
