@@ -397,3 +397,53 @@ def test_hessian_stencil_matches_the_exact_derivatives(n):
     # Steps 1e-4 (theta0) and 1e-5: truncation O(h^2) of a cubic, rounding ~1e-16 / h^2.
     np.testing.assert_allclose(grad[0], g_exact, rtol=0, atol=1e-7)
     np.testing.assert_allclose(hess[0], h_exact, rtol=0, atol=1e-4 * np.abs(h_exact).max())
+
+
+class _Wave:
+    """A PlanModel stand-in whose curvature varies on the scale of the difference steps.
+
+    F(z) = cos(k . z) + sum sin(k_i z_i), k h = 0.01 in every direction, as where a pass near the
+    orbiter makes Delta E vary on that scale: the h^2 error of central differences is then 1e-5
+    of the curvature.
+    """
+
+    exact_gradient = False
+
+    def __init__(self, n):
+        from tether_planner.optimize.local import _unit_steps
+
+        self.k = 0.01 / _unit_steps(n)
+
+    def metrics(self, z, need_all):
+        from types import SimpleNamespace
+
+        phase = np.atleast_2d(z) * self.k
+        return SimpleNamespace(delta_e=np.cos(phase.sum(axis=1)) + np.sin(phase).sum(axis=1))
+
+    def exact(self, z):
+        phase = z * self.k
+        s, c = np.sin(phase.sum()), np.cos(phase.sum())
+        grad = -s * self.k + np.cos(phase) * self.k
+        hess = -c * np.outer(self.k, self.k) - np.diag(np.sin(phase) * self.k**2)
+        return grad, hess
+
+
+@pytest.mark.parametrize("n", [2, 4])
+def test_sqp_derivatives_cancel_the_h2_error_of_central_differences(n):
+    """The SQP's finite-difference derivatives, Richardson-extrapolated from steps h and h/2.
+
+    Against the exact derivatives of :class:`_Wave`: within 1e-8 of the largest curvature, where
+    one stencil of steps h is 1e-5 off (checked too, so the comparison can tell them apart).
+    """
+    from tether_planner.optimize.local import _constraint_derivatives, _value_stencil_derivatives
+
+    model = _Wave(n)
+    z = np.linspace(0.3, 0.7, n) * 1e-3
+    f, g, hess, *_ = _constraint_derivatives(model, 1.0, z, ())
+    g_exact, h_exact = model.exact(z)
+    scale = np.abs(h_exact).max()
+    assert f == pytest.approx(model.metrics(z, False).delta_e[0], rel=1e-15)
+    np.testing.assert_allclose(hess, h_exact, rtol=0, atol=1e-8 * scale)
+    np.testing.assert_allclose(g, g_exact, rtol=0, atol=1e-8 * np.abs(g_exact).max())
+    _, _, single = _value_stencil_derivatives(model, 1.0, z, (), 1.0)
+    assert np.abs(single[0] - h_exact).max() > 1e-6 * scale

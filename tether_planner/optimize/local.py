@@ -617,26 +617,46 @@ def _exact_derivatives(model: PlanModel, sign: float, z, conditions, scale: floa
     return values[:, 0], grads[:, 0], 0.5 * (hess + np.swapaxes(hess, 1, 2))
 
 
+def _value_stencil_derivatives(model: PlanModel, sign: float, z, conditions, scale: float):
+    """F = sign * Delta E and the side conditions (over their scales) at z from one value stencil.
+
+    Values (1 + q,), gradients (1 + q, n) and Hessians (1 + q, n, n) by central differences of
+    steps ``scale`` x the default ones, F first, as :func:`_exact_derivatives` returns them.
+    """
+    pts, h, pairs = _hessian_stencil(z, scale)
+    m = model.metrics(pts, need_all=needs_extremes(conditions))
+    rows = [sign * m.delta_e] + [c.value(m) / c.scale for c in conditions]
+    derivatives = [_derivatives(v, z.size, h, pairs) for v in rows]
+    return (
+        np.array([v[0] for v in rows]),
+        np.array([d[0] for d in derivatives]),
+        np.array([d[1] for d in derivatives]),
+    )
+
+
 def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
     """F = sign * Delta E and every constraint, with gradients and Hessians.
 
     The constraints are the side conditions, then the arc order. With exact gradients
     (:func:`_exact_derivatives`) the Hessians are their central differences, else all come from
-    one batched evaluation of the Hessian stencil.
+    the value stencils of steps h and h/2, Richardson-extrapolated.
     """
     n = z.size
     if model.exact_gradient:
-        exact = _exact_derivatives(model, sign, z, conditions, scale)
-        (f, *values), (g, *grads), (hess, *hessians) = (list(a) for a in exact)
+        derivatives = _exact_derivatives(model, sign, z, conditions, scale)
     else:
-        pts, h, pairs = _hessian_stencil(z, scale)
-        m = model.metrics(pts, need_all=needs_extremes(conditions))
-        f, g, hess = sign * m.delta_e[0], *_derivatives(sign * m.delta_e, n, h, pairs)
-        values, grads, hessians = [], [], []
-        for c in conditions:
-            v = c.value(m) / c.scale
-            gc, hc = _derivatives(v, n, h, pairs)
-            values.append(v[0]), grads.append(gc), hessians.append(hc)
+        # Richardson extrapolation of the stencils of steps h and h/2 cancels the h^2 term of the
+        # central differences. Where a plan's pass near the orbiter makes Delta E vary on the scale
+        # of the steps, that term swamps the small curvatures along the constraints (measured:
+        # tau 5 / 60 min / 100 km, two arcs, reduced-Hessian eigenvalues -7.8e9 at h, -7e7 as
+        # h -> 0), the Newton steps come out tens of times too short and the polish stops at its
+        # iteration limit; extrapolated, it converges (the 27-cell grid: 16 plans OK instead of 11,
+        # at 4 % more time).
+        (values, coarse_g, coarse_h), (_, fine_g, fine_h) = (
+            _value_stencil_derivatives(model, sign, z, conditions, s) for s in (scale, 0.5 * scale)
+        )
+        derivatives = values, (4.0 * fine_g - coarse_g) / 3.0, (4.0 * fine_h - coarse_h) / 3.0
+    (f, *values), (g, *grads), (hess, *hessians) = (list(a) for a in derivatives)
     order = _order_values(z)
     values += list(order)
     grads += list(_order_jac(n))
