@@ -408,6 +408,7 @@ class _Wave:
     """
 
     exact_gradient = False
+    extrapolated = True
 
     def __init__(self, n):
         from tether_planner.optimize.local import _unit_steps

@@ -639,11 +639,14 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
 
     The constraints are the side conditions, then the arc order. With exact gradients
     (:func:`_exact_derivatives`) the Hessians are their central differences, else all come from
-    the value stencils of steps h and h/2, Richardson-extrapolated.
+    the value stencils of steps h and h/2, Richardson-extrapolated (from the stencil of steps h
+    alone when ``model.extrapolated`` is False).
     """
     n = z.size
     if model.exact_gradient:
         derivatives = _exact_derivatives(model, sign, z, conditions, scale)
+    elif not model.extrapolated:
+        derivatives = _value_stencil_derivatives(model, sign, z, conditions, scale)
     else:
         # Richardson extrapolation of the stencils of steps h and h/2 cancels the h^2 term of the
         # central differences. Where a plan's pass near the orbiter makes Delta E vary on the scale

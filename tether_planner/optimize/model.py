@@ -46,14 +46,19 @@ class PlanModel:
     evaluation raises BudgetSpent, so a solver of any depth stops within one batch.
     ``observer`` (optional, settable) is called as observer(z, metrics) with every batch
     evaluated with all its metrics (``need_all``): every row is a plan, whatever the solver
-    that asked for it does next.
+    that asked for it does next. ``extrapolated`` (default True): the SQP polish
+    Richardson-extrapolates its finite-difference derivatives (``local._constraint_derivatives``);
+    False for the paper-model search that only seeds a Hill plan (see ``planning._plan``).
     """
 
-    def __init__(self, problem: LoftingProblem, spent: Callable[[], bool] = None):
+    def __init__(
+        self, problem: LoftingProblem, spent: Callable[[], bool] = None, extrapolated: bool = True
+    ):
         self.problem = problem
         self.orbit = problem.orbit
         self.nfev = 0
         self.spent = spent
+        self.extrapolated = extrapolated
         self.observer = None
 
     def _count(self, n: int) -> None:

@@ -597,7 +597,14 @@ def _hill_refinement(
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
-    paper_model = PlanModel(paper_problem) if problem.model == "hill" else model
+    # The paper-model search of a Hill plan only seeds the Hill refinement, in a quarter of the
+    # budget: its polish runs on single stencils. Extrapolated there, the seeds changed and the
+    # 10-s grid (bench_peer_constrained) lost 26 % in tau 10 / 60 min / 20 km (a seed flying
+    # more than 5 % off in Eq. 3 set off the Hill screen, and the 2-arc refinement's share ran
+    # out), geometric mean 0.99.
+    paper_model = (
+        PlanModel(paper_problem, extrapolated=False) if problem.model == "hill" else model
+    )
     max_arcs = MAX_TENSION_ARCS if problem.tension_arcs == "auto" else problem.tension_arcs
     search_budget = (
         Budget(HILL_SEARCH_SHARE * problem.max_solve_time, budget.should_stop)

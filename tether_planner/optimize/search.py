@@ -100,7 +100,7 @@ def continue_family(
     result, t_prev = None, t_from
     for t_f in schedule:
         sub = replace(problem, t_final=float(t_f))
-        model = PlanModel(sub)
+        model = PlanModel(sub, extrapolated=counter.extrapolated)
         result = refine(model, sub, warm_start(z, t_prev, t_f))
         counter.nfev += model.nfev
         z, t_prev = result.z, t_f
@@ -150,7 +150,7 @@ def _improve_one_arc(
         return direct, why
     schedule = _continuation_schedule(problem.t_final)
     first = replace(problem, t_final=float(schedule[0]))
-    first_model = PlanModel(first)
+    first_model = PlanModel(first, extrapolated=model.extrapolated)
     seed = refine(first_model, first, grid_starts(first, first_model))
     model.nfev += first_model.nfev
     cont = (
