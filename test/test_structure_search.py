@@ -470,3 +470,26 @@ def test_a_plan_held_at_the_keep_out_sphere_is_not_said_to_pass_through_the_orbi
     leaving = np.argmax(r > DEFAULT_KEEP_OUT_RADIUS)
     assert r[leaving:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-4)
     assert "from the orbiter" not in sol.message, sol.message
+
+
+def test_the_continuation_in_t_final_polls_the_search_budget():
+    """Each continuation step's model polls the budget of the model it reports to.
+
+    Unpolled, the 8 steps of tau 10 / 90 min / 20 km ran past a 0.25-s budget by 0.25 s. A spent
+    budget stops the continuation at its first evaluation, and what it evaluated is counted.
+    """
+    from tether_planner.optimize.model import BudgetSpent, PlanModel
+    from tether_planner.optimize.search import _continuation_schedule, continue_family
+
+    problem = _problem(10.0, 5400.0, 2.0e4, arcs=1)
+    schedule = _continuation_schedule(problem.t_final)
+    assert schedule.size >= 8
+    polls = []
+    counter = PlanModel(problem, spent=lambda: polls.append(1) is None and len(polls) > 3)
+    with pytest.raises(BudgetSpent):
+        continue_family(problem, np.array([1.0, 0.8]), float(schedule[0]), schedule[1:], counter)
+    assert len(polls) == 4 and counter.nfev > 0
+    free = PlanModel(problem)
+    start = np.array([1.0, 0.8])
+    result = continue_family(problem, start, float(schedule[0]), schedule[1:3], free)
+    assert np.isfinite(result.value) and free.nfev > counter.nfev

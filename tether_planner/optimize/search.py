@@ -100,9 +100,11 @@ def continue_family(
     result, t_prev = None, t_from
     for t_f in schedule:
         sub = replace(problem, t_final=float(t_f))
-        model = PlanModel(sub, extrapolated=counter.extrapolated)
-        result = refine(model, sub, warm_start(z, t_prev, t_f))
-        counter.nfev += model.nfev
+        model = PlanModel(sub, spent=counter.spent, extrapolated=counter.extrapolated)
+        try:
+            result = refine(model, sub, warm_start(z, t_prev, t_f))
+        finally:
+            counter.nfev += model.nfev
         z, t_prev = result.z, t_f
     return result
 
@@ -150,14 +152,20 @@ def _improve_one_arc(
         return direct, why
     schedule = _continuation_schedule(problem.t_final)
     first = replace(problem, t_final=float(schedule[0]))
-    first_model = PlanModel(first, extrapolated=model.extrapolated)
-    seed = refine(first_model, first, grid_starts(first, first_model))
-    model.nfev += first_model.nfev
-    cont = (
-        continue_family(problem, seed.z, float(schedule[0]), schedule[1:], model)
-        if schedule.size > 1
-        else seed
-    )
+    # The continuation's problems poll the same budget (measured: unpolled, its 8 steps took a
+    # 0.25-s plan of tau 10 / 90 min / 20 km to 0.5 s).
+    first_model = PlanModel(first, spent=model.spent, extrapolated=model.extrapolated)
+    try:
+        seed = refine(first_model, first, grid_starts(first, first_model))
+        cont = (
+            continue_family(problem, seed.z, float(schedule[0]), schedule[1:], model)
+            if schedule.size > 1
+            else seed
+        )
+    except BudgetSpent:
+        return direct, f"{why} (the time budget ended the continuation in T_f)"
+    finally:
+        model.nfev += first_model.nfev
     best = best_of(problem, [direct, cont])
     note = (
         why
