@@ -129,6 +129,26 @@ def test_hill_plans_are_certified_where_the_paper_plans_are(paper_and_hill_optim
     assert checked >= 10
 
 
+def test_the_paper_cases_fly_close_enough_in_hill_to_skip_the_hill_screen(paper_and_hill_optima):
+    """The Hill-model screen of single arcs costs 0.1-1 s; the 21 paper cases never need it.
+
+    Each paper-model optimum, flown in the Hill model by ``evaluate``, is within
+    HILL_SCREEN_TRIGGER of its paper-model value (measured: at most 2.6 %, tau_max 2 at 90 and 105
+    min), and no Hill plan there says it ran the screen.
+    """
+    from tether_planner.optimize.planning import HILL_SCREEN_TRIGGER
+
+    worst = 0.0
+    for tau, t_final, paper, hill in paper_and_hill_optima:
+        flown = evaluate(
+            paper.evaluation.plan,
+            LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill"),
+        )
+        worst = max(worst, abs(flown.delta_e / paper.evaluation.delta_e - 1.0))
+        assert "screened in the Hill model" not in hill.message, (tau, t_final, hill.message)
+    assert 0.01 < worst < HILL_SCREEN_TRIGGER
+
+
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_plan_json_says_which_model_made_it(model):
     body = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, model=model)).to_json_dict()

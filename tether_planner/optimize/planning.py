@@ -416,7 +416,8 @@ beyond which the paper model's plans are poor Hill starts, and the Hill refineme
 single-arc plans in Eq. 3 as well (:func:`_hill_screened_single_arcs`). Where the gravity
 gradient the paper model drops on tension arcs adds up (measured: tau 10 / 90 min / 20 km, the
 paper choice 4.29e6 J/kg flies at 1.78e6), its basins are not the Hill model's; on the 21 paper
-cases the difference is below 1 %, and the screen (0.1-1 s) is not run."""
+cases the difference is at most 2.6 % (tau_max 2, T_f 90 and 105 min), and the screen (0.1-1 s)
+is not run."""
 HILL_SCREEN_STARTS = 3
 """Single-arc plans screened in Eq. 3 that join the Hill refinement's starts."""
 
