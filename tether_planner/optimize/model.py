@@ -61,6 +61,13 @@ class PlanModel:
         self.extrapolated = extrapolated
         self.observer = None
 
+    def for_problem(self, problem: LoftingProblem) -> "PlanModel":
+        """A model of another problem (a continuation step) with this one's settings.
+
+        The same budget poll and derivative setting; it counts its own evaluations.
+        """
+        return PlanModel(problem, spent=self.spent, extrapolated=self.extrapolated)
+
     def _count(self, n: int) -> None:
         if self.spent is not None and self.spent():
             raise BudgetSpent()
@@ -72,18 +79,17 @@ class PlanModel:
         A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
         ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
         """
-        if self.spent is not None and self.problem.model == "hill" and np.ndim(z) == 2:
-            if len(z) > BUDGET_BATCH:
-                # A batch cannot be interrupted: under a budget, long Hill batches go in parts.
-                parts = [
-                    self.metrics(z[i : i + BUDGET_BATCH], need_all)
-                    for i in range(0, len(z), BUDGET_BATCH)
-                ]
-                return type(parts[0]).concatenate(parts)
+        hill = self.problem.model == "hill"
+        if self.spent is not None and hill and np.ndim(z) == 2 and len(z) > BUDGET_BATCH:
+            # A batch cannot be interrupted: under a budget, long Hill batches go in parts.
+            parts = [
+                self.metrics(z[i : i + BUDGET_BATCH], need_all)
+                for i in range(0, len(z), BUDGET_BATCH)
+            ]
+            return type(parts[0]).concatenate(parts)
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
-        hill = p.model == "hill"
         if need_all:
             m = (hill_plan_metrics if hill else plan_metrics)(
                 theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit

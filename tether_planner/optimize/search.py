@@ -100,7 +100,7 @@ def continue_family(
     result, t_prev = None, t_from
     for t_f in schedule:
         sub = replace(problem, t_final=float(t_f))
-        model = PlanModel(sub, spent=counter.spent, extrapolated=counter.extrapolated)
+        model = counter.for_problem(sub)
         try:
             result = refine(model, sub, warm_start(z, t_prev, t_f))
         finally:
@@ -154,7 +154,7 @@ def _improve_one_arc(
     first = replace(problem, t_final=float(schedule[0]))
     # The continuation's problems poll the same budget (measured: unpolled, its 8 steps took a
     # 0.25-s plan of tau 10 / 90 min / 20 km to 0.5 s).
-    first_model = PlanModel(first, spent=model.spent, extrapolated=model.extrapolated)
+    first_model = model.for_problem(first)
     try:
         seed = refine(first_model, first, grid_starts(first, first_model))
         cont = (
