@@ -17,6 +17,7 @@ tether_planner:
     min_release_separation: 0.0     # (m)
     max_tether_length: 0.0          # (m), 0 = unlimited
     max_reel_speed: 0.0             # (m/s), 0 = unlimited
+    reel_at_limit: true             # reel at max_reel_speed where full tension would exceed it (paper model)
     min_tension_separation: 0.0     # (m), stricter limit on the tension arcs only
     keep_out_radius: 100.0          # (m), sphere never re-entered after the first exit; 0 = none
     max_solve_time: 10.0            # (s), planning time budget

@@ -42,6 +42,7 @@ TABLE = {
     "min_release_separation": (float, (0.0, 1e8), False),
     "max_tether_length": (float, (0.0, 1e9), False),
     "max_reel_speed": (float, (0.0, 1e5), False),
+    "reel_at_limit": (bool, None, False),
     "min_tension_separation": (float, (0.0, 1e8), False),
     "keep_out_radius": (float, (0.0, 1e6), False),
     "max_solve_time": (float, (0.01, 86400.0), False),

@@ -212,9 +212,7 @@ def test_short_stiff_limit_matches_the_gravity_free_eq_29():
 def sampled_extremes(ev, samples=20001):
     """Max separation (m), max reel-in speed (m/s), min separation under tension (m), sampled."""
     times = np.linspace(0.0, ev.t_final, samples)
-    states = sample_states(
-        ev.plan, LoftingProblem(v0=ev.v0, tau_max=ev.tau_max, t_final=ev.t_final), times
-    )
+    states = sample_states(ev.plan, ev.problem, times)
     tension = np.zeros(times.size, dtype=bool)
     for arc in arc_schedule(ev.switch_times, ev.t_final):
         if arc.tension:
@@ -239,7 +237,8 @@ def test_side_conditions_hold_at_the_result(t_final, side):
     sol = solve(10.0, 2.0, t_final, **side)
     assert sol.status == "OK" and sol.feasible, sol.message
     ev = sol.evaluation
-    again = evaluate(ev.plan, LoftingProblem(v0=10.0, tau_max=2.0, t_final=t_final))
+    # Flown as the winch flies it: a plan may reel at max_reel_speed (ev.problem.reel_cap).
+    again = evaluate(ev.plan, ev.problem)
     rho, eta, rho_dot, eta_dot = again.release_state
     r_max, reel_max, r_min_tension = sampled_extremes(again)
     slack = 1e-6  # the optimizer's constraint tolerance, relative to each limit (m or m/s scale 1)

@@ -52,7 +52,12 @@ import numpy as np
 
 from .free_arc import free_arc_extremes, free_arc_rhs, propagate_free
 from .orbit import ReferenceOrbit, delta_e
-from .tension_arc import propagate_tension, tension_arc_extremes, tension_arc_rhs
+from .tension_arc import (
+    propagate_constant_rate,
+    propagate_tension,
+    tension_arc_extremes,
+    tension_arc_rhs,
+)
 from .trajectory import arc_schedule, ejection_state
 
 MODELS = ("paper", "hill")
@@ -88,34 +93,6 @@ def constant_rate_tension(state, omega: float, model: str = "paper"):
     rdot = (x[..., 0] * x[..., 2] + x[..., 1] * x[..., 3]) / r
     speed2 = x[..., 2] ** 2 + x[..., 3] ** 2
     return (speed2 - rdot**2 + x[..., 0] * drift[..., 0] + x[..., 1] * drift[..., 1]) / r
-
-
-def propagate_constant_rate(state, dt, omega: float):
-    """Rotating-frame states after a constant-rate arc of duration ``dt`` (s), Eq. B1-B2 (paper).
-
-    Parameters
-    ----------
-    state : array_like, shape (..., 4)
-        Entry states [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s); the arc keeps their r_dot.
-    dt : array_like, broadcastable against state[..., 0]
-        Durations (s), >= 0; the arc must not reach r = 0 (r_o + r_dot dt > 0).
-    omega : float
-        Orbital rate Omega (rad/s).
-
-    Returns
-    -------
-    ndarray, shape (..., 4)
-        NaN where r_o + r_dot dt <= 0.
-    """
-    r0, c, h, theta0 = _polar(state, omega)
-    dt = np.asarray(dt, dtype=float)
-    r = r0 + c * dt
-    with np.errstate(divide="ignore", invalid="ignore"):
-        r = np.where(r > 0.0, r, np.nan)
-        theta = theta0 + h * dt / (r0 * r) - omega * dt
-        transverse = h / r - omega * r
-    ct, st = np.cos(theta), np.sin(theta)
-    return np.stack([r * ct, r * st, c * ct - transverse * st, c * st + transverse * ct], axis=-1)
 
 
 def constant_rate_duration(state, tau_max: float, omega: float):

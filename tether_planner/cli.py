@@ -243,6 +243,14 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
     )
     for name, unit, what in limits:
         add_ranged_argument(parser, name, f"{what} ({unit})", default=0.0)
+    parser.add_argument(
+        "--no-reel-at-limit",
+        dest="reel_at_limit",
+        action="store_false",
+        help="with --max-reel-speed, keep full tension on every tension arc and stay under the "
+        "limit (default: the winch reels at the limit where full tension would exceed it; paper "
+        "model)",
+    )
     add_ranged_argument(
         parser,
         "keep_out_radius",

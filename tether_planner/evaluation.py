@@ -18,7 +18,14 @@ from .orbit import (
 )
 from .problem import LoftingProblem, Plan, batch_of_one, check_range
 from .solution import PlanEvaluation
-from .trajectory import EXTREME_COLUMNS, arc_schedule, cable_rate, plan_extremes, separation
+from .trajectory import (
+    EXTREME_COLUMNS,
+    arc_schedule,
+    cable_rate,
+    plan_extremes,
+    reel_stretches,
+    separation,
+)
 
 
 def check_switch_times(switch_times: tuple, t_final: float) -> None:
@@ -37,7 +44,13 @@ def check_switch_times(switch_times: tuple, t_final: float) -> None:
 
 
 def plan_metrics(
-    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    max_reel_speed: float = 0.0,
 ) -> PlanMetrics:
     """Release state and winch demands of a batch of plans under the paper's model.
 
@@ -50,6 +63,9 @@ def plan_metrics(
     v0, tau, t_final : float
         Ejection speed (m/s), tether acceleration (m/s^2), release time (s).
     orbit : ReferenceOrbit
+    max_reel_speed : float
+        Reel-in speed cap (m/s; 0 = none) of the tension arcs, see
+        ``trajectory.arc_start_states`` (a problem's is ``LoftingProblem.reel_cap``).
 
     Returns
     -------
@@ -57,7 +73,9 @@ def plan_metrics(
         Release state, Delta E (Eq. 25) and winch demands, see :class:`metrics.PlanMetrics`;
         the extremes as :func:`trajectory.plan_extremes` finds them.
     """
-    release, ext, per_arc = plan_extremes(theta0, switch_times, v0, tau, t_final, orbit.omega)
+    release, ext, per_arc = plan_extremes(
+        theta0, switch_times, v0, tau, t_final, orbit.omega, max_reel_speed
+    )
     extremes = {name: ext[:, j] for j, name in enumerate(EXTREME_COLUMNS)}
     extremes["max_reel_in_speed"] = np.maximum(extremes["max_reel_in_speed"], 0.0)
     return PlanMetrics(
@@ -68,6 +86,7 @@ def plan_metrics(
         arc_max_separation=per_arc[..., 0],
         arc_min_separation=per_arc[..., 1],
         arc_max_reel_in_speed=per_arc[..., 2],
+        arc_entry_reel_in_speed=per_arc[..., 3],
         **extremes,
     )
 
@@ -92,9 +111,10 @@ def evaluate(plan: Plan, problem: LoftingProblem) -> PlanEvaluation:
     """
     check_range("theta0", plan.theta0, -100.0, 100.0)
     check_switch_times(plan.switch_times, problem.t_final)
-    metrics = (plan_metrics if problem.model == "paper" else hill_plan_metrics)(
-        *batch_of_one(plan, problem), problem.orbit
-    )
+    if problem.model == "paper":
+        metrics = plan_metrics(*batch_of_one(plan, problem), problem.orbit, problem.reel_cap)
+    else:
+        metrics = hill_plan_metrics(*batch_of_one(plan, problem), problem.orbit)
     return build_evaluation(plan, problem, metrics.row(0))
 
 
@@ -130,4 +150,6 @@ def build_evaluation(plan: Plan, problem: LoftingProblem, m: PlanMetrics) -> Pla
         time_under_tension=float(tension_time),
         apogee_radius=released.apogee_radius,
         perigee_radius=released.perigee_radius,
+        reel_cap=float(problem.reel_cap),
+        reel_at_limit=reel_stretches(plan, problem),
     )

@@ -796,6 +796,9 @@ def _metrics_record(states, extremes, orbit: ReferenceOrbit) -> PlanMetrics:
         arc_max_separation=per_arc[..., 0],
         arc_min_separation=per_arc[..., 1],
         arc_max_reel_in_speed=per_arc[..., 2],
+        arc_entry_reel_in_speed=np.where(
+            np.arange(per_arc.shape[1]) % 2, -cable_rate(states[:-1]).T, -np.inf
+        ),
         release_cable_rate=cable_rate(release),
         release_separation=separation(release),
     )

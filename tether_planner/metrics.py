@@ -75,6 +75,10 @@ class PlanMetrics(ReleaseMetrics):
         instant), see ``trajectory.plan_extremes``.
     arc_max_reel_in_speed : ndarray, shape (n, k + 1)
         Per arc: its largest -r_dot (m/s; -inf on free arcs).
+    arc_entry_reel_in_speed : ndarray, shape (n, k + 1)
+        Per arc: -r_dot at its start (m/s; -inf on free arcs). A winch that reels at its speed
+        limit (``LoftingProblem.reel_cap``) can meet every speed on a tension arc it enters
+        within the limit, so that limit is imposed on this.
     """
 
     max_tether_length: np.ndarray
@@ -86,6 +90,7 @@ class PlanMetrics(ReleaseMetrics):
     arc_max_separation: np.ndarray
     arc_min_separation: np.ndarray
     arc_max_reel_in_speed: np.ndarray
+    arc_entry_reel_in_speed: np.ndarray
 
 
 @dataclass(frozen=True)

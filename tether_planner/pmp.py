@@ -84,7 +84,7 @@ from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
 from .orbit import delta_e_gradient
 from .problem import LoftingProblem, Plan, batch_of_one
 from .tension_arc import propagate_tension
-from .trajectory import arc_schedule, arc_start_states
+from .trajectory import arc_schedule, arc_start_states, reel_stretches
 
 FD_RELATIVE_STEP = 1e-5
 """Central-difference step for Phi on paper-model tension arcs, relative to |position|, |velocity|.
@@ -262,6 +262,11 @@ def _hill_tension_maps(arcs, starts, t, index, tau: float, omega: float) -> tupl
 
 
 def _arc_starts(plan: Plan, problem: LoftingProblem):
+    if reel_stretches(plan, problem):
+        raise NumericalFailure(
+            "the plan reels at max_reel_speed (a boundary arc): the bang-bang adjoint equations "
+            "do not apply to it"
+        )
     starts = (arc_start_states if problem.model == "paper" else hill_arc_start_states)(
         *batch_of_one(plan, problem), problem.orbit.omega
     )[:, 0, :]

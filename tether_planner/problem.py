@@ -107,6 +107,13 @@ class SideConditions:
         Radius of the sphere around the orbiter (m) that the payload, once it has first left
         it after ejection, never re-enters, on free and tension arcs alike (and so not at
         release either). Default 100 m; 0 turns it off (the paper's problem).
+    reel_at_limit : bool
+        With ``max_reel_speed`` set, the winch reels at that speed where full tension would
+        reel faster (issue 12's boundary arc: the tension h^2 / r^3 of the constant-rate arc,
+        below tau_max, until full tension is needed again), so a tension arc is never cut short
+        for speed. Default true; false: the plan keeps full tension on every tension arc and
+        stays under the limit. The paper model flies it; the Hill model's plans always stay
+        under the limit (``LoftingProblem.reel_cap``).
     """
 
     zero_release_cable_rate: bool = False
@@ -116,6 +123,7 @@ class SideConditions:
     max_reel_speed: float = 0.0
     min_tension_separation: float = 0.0
     keep_out_radius: float = DEFAULT_KEEP_OUT_RADIUS
+    reel_at_limit: bool = True
 
     def __post_init__(self):
         for name in (
@@ -126,7 +134,7 @@ class SideConditions:
             "keep_out_radius",
         ):
             object.__setattr__(self, name, check_range(name, getattr(self, name), *RANGES[name]))
-        for name in ("zero_release_cable_rate", "release_tangent"):
+        for name in ("zero_release_cable_rate", "release_tangent", "reel_at_limit"):
             if not isinstance(getattr(self, name), bool):
                 raise InvalidProblem(f"{name} must be true or false, got {getattr(self, name)!r}")
         # Cross-field: a separation the tether cannot reach is a request no plan meets.
@@ -224,6 +232,16 @@ class LoftingProblem:
     def orbit(self) -> ReferenceOrbit:
         """The circular reference orbit."""
         return ReferenceOrbit.from_period(self.orbit_period)
+
+    @property
+    def reel_cap(self) -> float:
+        """Reel-in speed (m/s) at which this problem's tension arcs reel at the limit; 0 = never.
+
+        ``side.max_reel_speed`` in the paper model with ``side.reel_at_limit``; 0 otherwise (the
+        Hill model's tension arcs are full-tension arcs, held under the limit as a side condition).
+        """
+        s = self.side
+        return s.max_reel_speed if self.model == "paper" and s.reel_at_limit else 0.0
 
     @property
     def sign(self) -> float:

@@ -112,6 +112,13 @@ EVALUATION_EXTRA_KEYS = (
         "smallest separation after ejection",
         "min_separation_after_exit",
     ),
+    Key(
+        "reel_at_limit_s",
+        "s",
+        "[start, end] of each stretch where the winch reels at max_reel_speed "
+        "(tension h^2/r^3 below tau_max; paper model)",
+        "reel_at_limit",
+    ),
 )
 """The PlanEvaluation keys that ``optimize --json`` adds to those of ``evaluate --json``."""
 

@@ -13,7 +13,7 @@ from typing import ClassVar
 import numpy as np
 
 from .errors import PlanStatus
-from .problem import RANGES, LoftingProblem, Plan
+from .problem import RANGES, LoftingProblem, Plan, SideConditions
 from .schema import EVALUATION_EXTRA_KEYS, EVALUATION_KEYS, key_map
 
 
@@ -91,6 +91,12 @@ class PlanEvaluation:
         Total duration of the tension arcs (s).
     apogee_radius, perigee_radius : float
         Two-body apsis radii of the released payload (m); apogee inf when it escapes.
+    reel_cap : float
+        The reel-in speed (m/s) at which the tension arcs reel at the limit
+        (``LoftingProblem.reel_cap``); 0 = full tension throughout every tension arc.
+    reel_at_limit : tuple of (float, float)
+        The stretches (start, end) (s after ejection) where the winch reels at ``reel_cap``
+        with the tension h^2 / r^3 below tau_max (``trajectory.reel_stretches``).
     """
 
     theta0: float
@@ -115,6 +121,8 @@ class PlanEvaluation:
     time_under_tension: float
     apogee_radius: float
     perigee_radius: float
+    reel_cap: float = 0.0
+    reel_at_limit: tuple = ()
 
     # attribute -> JSON key (tether_planner.schema holds the names, units and descriptions).
     _JSON_KEYS: ClassVar[dict] = key_map(EVALUATION_KEYS)
@@ -129,7 +137,8 @@ class PlanEvaluation:
     def problem(self) -> LoftingProblem:
         """The LoftingProblem the plan was evaluated in, as far as an evaluation records it.
 
-        Its v0, tau_max, t_final, orbit_period and model; the objective, side conditions and
+        Its v0, tau_max, t_final, orbit_period and model, and the reel-in speed limit when the
+        plan reels at it (``reel_cap``); the objective, the other side conditions and the
         masses, which an evaluation does not depend on, take their defaults.
         """
         # orbit_period is the orbit's own period, which rounding may put an ulp outside the
@@ -141,6 +150,7 @@ class PlanEvaluation:
             t_final=self.t_final,
             orbit_period=min(max(self.orbit_period, low), high),
             model=self.model,
+            side=SideConditions(max_reel_speed=self.reel_cap),
         )
 
     def to_json_dict(self, extras: bool = False) -> dict:

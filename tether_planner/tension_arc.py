@@ -417,6 +417,111 @@ def tension_arc_step(x, dt, tau, omega, end, el, extremes):
 ELEMENT_SCRATCH = _N_ELEMENTS
 """Length of the scratch array ``el`` that :func:`tension_arc_step` takes."""
 
+_CROSSING_MAX_ITER = 60
+
+
+@jit
+def constant_rate_step(x, dt, omega, end):
+    """The constant-rate arc r_ddot = 0 from the rotating-frame state x over dt (s) into ``end``.
+
+    The winch holds r_dot at its entry value with the tension h^2 / r^3 (paper model, the gravity
+    gradient dropped as on full-tension arcs; ``boundary_arc`` derives it): in nonrotating axes
+    that coincide with the rotating ones at the start, r = r_o + r_dot t (B1) and
+    theta = theta_o + h t / (r_o r) (B2). The arc must not reach r = 0.
+    """
+    rho, eta = x[0], x[1]
+    vx, vy = x[2] - omega * eta, x[3] + omega * rho
+    r0 = math.hypot(rho, eta)
+    c = (rho * vx + eta * vy) / r0
+    h = rho * vy - eta * vx
+    r = r0 + c * dt
+    if not r > 0.0:
+        end[:] = np.nan
+        return
+    theta = math.atan2(eta, rho) + h * dt / (r0 * r) - omega * dt
+    transverse = h / r - omega * r
+    ct, st = math.cos(theta), math.sin(theta)
+    end[0], end[1] = r * ct, r * st
+    end[2], end[3] = c * ct - transverse * st, c * st + transverse * ct
+
+
+@jit
+def _crossing_radius(el, tau, speed):
+    """The r in (r*, alpha) where an arc's inward -r_dot first reaches ``speed`` (m/s) (m).
+
+    r_dot^2 = 2 epsilon - 2 tau r - h^2 / r^2 (Eq. 12) is concave in r and peaks at the Eq. 30
+    radius r*, so f(r) = r_dot^2 - speed^2 falls on (r*, alpha] from f(r*) > 0 to
+    f(alpha) = -speed^2: Newton from alpha approaches the root from above, monotonically.
+    """
+    epsilon, h = el[_EPSILON], el[_H]
+    r = el[_ALPHA]
+    for _ in range(_CROSSING_MAX_ITER):
+        f = 2.0 * epsilon - 2.0 * tau * r - (h / r) ** 2 - speed**2
+        slope = -2.0 * tau + 2.0 * h * h / r**3
+        if slope >= 0.0:
+            break
+        step = f / slope
+        r -= step
+        if abs(step) <= 1e-15 * r:
+            break
+    return r
+
+
+@jit
+def capped_tension_arc_step(x, dt, tau, omega, cap, end, el, extremes, stretch):
+    """A full-tension arc whose reel-in speed the winch caps at ``cap`` (m/s), into ``end`` (4,).
+
+    Full tension until -r_dot reaches cap, then the reel at the limit (a constant-rate arc,
+    :func:`constant_rate_step`, its tension h^2 / r^3 below tau) until that tension reaches tau
+    at the Eq. 30 radius r* = (h^2 / tau)^(1/3), then full tension again: from r* at -r_dot =
+    cap, the arc's own peak (at r*, on every inward pass) is cap itself, so one stretch per arc.
+    ``cap`` 0, a peak at or under it, a radial arc (h = 0: r* = 0), or an entry already at or
+    above it (no finite tension slows an inward payload at once) fly the plain arc of
+    :func:`tension_arc_step`. ``extremes`` (5,) as there, of the arc flown; ``stretch`` (2,)
+    receives the stretch's start and end (s after the arc's start), NaN with none.
+    """
+    tension_arc_step(x, dt, tau, omega, end, el, extremes)
+    stretch[0], stretch[1] = np.nan, np.nan
+    if cap <= 0.0 or dt <= 0.0 or el[_BETA] <= RADIAL_BETA_RATIO * el[_ALPHA]:
+        return
+    rho, eta = x[0], x[1]
+    vx, vy = x[2] - omega * eta, x[3] + omega * rho
+    r = math.hypot(rho, eta)
+    rdot = (rho * vx + eta * vy) / r if r > 0.0 else math.hypot(vx, vy)
+    h = el[_H]
+    r_star = (h * h / tau) ** (1.0 / 3.0)
+    peak = 2.0 * el[_EPSILON] - 2.0 * tau * r_star - (h / r_star) ** 2
+    if -rdot >= cap or peak <= cap * cap:
+        return
+    scale = _time_scale(el, tau)
+    period = el[_PERIOD]
+    t0 = _time_of_phase(_phase(r, rdot, el, tau), el, scale)
+    r_cross = _crossing_radius(el, tau, cap)
+    to_cross = _first_after(_time_of_phase(_phase(r_cross, -cap, el, tau), el, scale), t0, period)
+    if to_cross >= dt:
+        return
+    entry, full = np.empty(4), np.empty(5)
+    tension_arc_step(x, to_cross, tau, omega, entry, el, full)
+    r_max, r_min = full[0], full[1]
+    # The stretch, from the state the arc reached (its own r_dot and h, rounding included).
+    r_a = math.hypot(entry[0], entry[1])
+    vx, vy = entry[2] - omega * entry[1], entry[3] + omega * entry[0]
+    rdot_a = (entry[0] * vx + entry[1] * vy) / r_a
+    h_a = entry[0] * vy - entry[1] * vx
+    duration = min(max((r_a - (h_a * h_a / tau) ** (1.0 / 3.0)) / -rdot_a, 0.0), dt - to_cross)
+    constant_rate_step(entry, duration, omega, end)
+    r_exit = math.hypot(end[0], end[1])
+    r_min = min(r_min, r_exit)
+    rest = dt - to_cross - duration
+    if rest > 0.0:
+        exit_state = end.copy()
+        tension_arc_step(exit_state, rest, tau, omega, end, el, full)
+        r_max, r_min = max(r_max, full[0]), min(r_min, full[1])
+    stretch[0], stretch[1] = to_cross, to_cross + duration
+    if extremes.size:
+        extremes[0], extremes[1] = r_max, r_min
+        extremes[2], extremes[3], extremes[4] = -rdot_a, to_cross, r_a
+
 
 @jit
 def _tension_arcs(states, dts, tau, omega, with_extremes):
@@ -428,6 +533,28 @@ def _tension_arcs(states, dts, tau, omega, with_extremes):
     for i in range(n):
         tension_arc_step(states[i], dts[i], tau, omega, ends[i], el, extremes[i])
     return ends, extremes
+
+
+@jit
+def _capped_tension_arcs(states, dts, tau, omega, cap):
+    """End states (n, 4), extremes (n, 5) and stretches (n, 2) of capped full-tension arcs."""
+    n = states.shape[0]
+    ends, extremes, stretches = np.empty((n, 4)), np.empty((n, 5)), np.empty((n, 2))
+    el = np.empty(_N_ELEMENTS)
+    for i in range(n):
+        capped_tension_arc_step(
+            states[i], dts[i], tau, omega, cap, ends[i], el, extremes[i], stretches[i]
+        )
+    return ends, extremes, stretches
+
+
+@jit
+def _constant_rate_arcs(states, dts, omega):
+    """End states (n, 4) of constant-rate arcs (:func:`constant_rate_step`)."""
+    ends = np.empty((states.shape[0], 4))
+    for i in range(states.shape[0]):
+        constant_rate_step(states[i], dts[i], omega, ends[i])
+    return ends
 
 
 # --- batches (public) -------------------------------------------------------------------------
@@ -671,3 +798,57 @@ def tension_arc_end_and_extremes(state, dt, tau: float, omega: float):
     """
     end, extremes = _run(state, dt, tau, omega, True)
     return end, {name: extremes[:, j] for j, name in enumerate(_EXTREMES)}
+
+
+def capped_tension_arcs(state, dt, tau: float, omega: float, cap: float):
+    """Full-tension arcs with the reel-in speed capped at ``cap`` (m/s), in one propagation.
+
+    See :func:`capped_tension_arc_step`: full tension until -r_dot reaches the cap, the reel at
+    the cap (tension h^2 / r^3 <= tau) until the Eq. 30 radius, full tension again.
+
+    Parameters
+    ----------
+    state : array_like, shape (n, 4)
+        Rotating-frame states at the start of the arcs (m, m, m/s, m/s).
+    dt : array_like, shape (n,)
+        Arc durations (s), >= 0.
+    tau, omega, cap : float
+        Tether acceleration (m/s^2), orbit rate (rad/s), reel-in speed cap (m/s; 0 = none).
+
+    Returns
+    -------
+    end : ndarray, shape (n, 4)
+    extremes : dict of ndarray, shape (n,)
+        As :func:`tension_arc_extremes`, of the arcs flown.
+    stretch : ndarray, shape (n, 2)
+        Start and end of each arc's reel at the cap (s after the arc's start), NaN with none.
+    """
+    x = contiguous(np.atleast_2d(np.asarray(state, dtype=float)))
+    dt = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1]))
+    end, extremes, stretch = _capped_tension_arcs(x, dt, float(tau), float(omega), float(cap))
+    return end, {name: extremes[:, j] for j, name in enumerate(_EXTREMES)}, stretch
+
+
+def propagate_constant_rate(state, dt, omega: float):
+    """Rotating-frame states after constant-rate arcs of duration ``dt`` (s), Eq. B1-B2 (paper).
+
+    Parameters
+    ----------
+    state : array_like, shape (..., 4)
+        Entry states [rho, eta, rho_dot, eta_dot] (m, m, m/s, m/s); the arc keeps their r_dot
+        with the tension h^2 / r^3 (see :func:`constant_rate_step`).
+    dt : array_like, broadcastable against state[..., 0]
+        Durations (s), >= 0.
+    omega : float
+        Orbital rate Omega (rad/s).
+
+    Returns
+    -------
+    ndarray, shape (..., 4)
+        NaN where the arc would reach r = 0 (r_o + r_dot dt <= 0).
+    """
+    x = np.asarray(state, dtype=float)
+    shape = np.broadcast_shapes(x.shape[:-1], np.shape(dt))
+    flat = contiguous(np.broadcast_to(x, shape + (4,)).reshape(-1, 4))
+    dts = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), shape).reshape(-1))
+    return _constant_rate_arcs(flat, dts, float(omega)).reshape(shape + (4,))

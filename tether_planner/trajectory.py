@@ -8,6 +8,7 @@ arc structure, so a finite-difference stencil is one call.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -15,7 +16,12 @@ import numpy as np
 from .compiled import contiguous, jit
 from .free_arc import free_arc_extremes_step, free_arc_step, propagate_free
 from .problem import LoftingProblem, Plan, batch_of_one
-from .tension_arc import ELEMENT_SCRATCH, propagate_tension, tension_arc_step
+from .tension_arc import (
+    ELEMENT_SCRATCH,
+    capped_tension_arc_step,
+    capped_tension_arcs,
+    propagate_tension,
+)
 
 
 @dataclass(frozen=True)
@@ -47,14 +53,47 @@ def arc_schedule(switch_times, t_final: float) -> tuple:
     )
 
 
-def propagate_arc(state, dt, tension: bool, tau: float, omega: float):
-    """Propagate states (n, 4) over arcs of duration dt (n,) (s) of one kind."""
+def propagate_arc(state, dt, tension: bool, tau: float, omega: float, cap: float = 0.0):
+    """Propagate states (n, 4) over arcs of duration dt (n,) (s) of one kind.
+
+    ``cap`` (m/s, 0 = none): the tension arcs' reel-in speed cap (see :func:`arc_start_states`).
+    """
+    if tension and cap > 0.0:
+        x = np.asarray(state, dtype=float)
+        n = max(np.atleast_2d(x).shape[0], np.size(dt))
+        return capped_tension_arcs(
+            np.broadcast_to(np.atleast_2d(x), (n, 4)),
+            np.broadcast_to(np.asarray(dt, dtype=float).reshape(-1), (n,)),
+            tau,
+            omega,
+            cap,
+        )[0]
     if tension:
         return propagate_tension(state, dt, tau, omega)
     return propagate_free(state, dt, omega)
 
 
-def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+def reel_stretches(plan: Plan, problem: LoftingProblem) -> tuple:
+    """The plan's reels at the speed limit: ((start, end) (s after ejection), ...) in time order.
+
+    Empty unless ``problem.reel_cap`` is set and a tension arc reaches it (paper model).
+    """
+    if problem.reel_cap <= 0.0:
+        return ()
+    per_arc = plan_extremes(*batch_of_one(plan, problem), problem.orbit.omega, problem.reel_cap)[2]
+    rows = per_arc[0, :, 4:6]
+    return tuple((float(a), float(b)) for a, b in rows if np.isfinite(a) and b > a)
+
+
+def arc_start_states(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    max_reel_speed: float = 0.0,
+):
     """States at the start of every arc and at release.
 
     Parameters
@@ -65,6 +104,10 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
         Switching times (s), sorted in each row, within [0, t_final].
     v0, tau, t_final, omega : float
         Ejection speed (m/s), tether acceleration (m/s^2), release time (s), orbit rate (rad/s).
+    max_reel_speed : float
+        The winch's reel-in speed cap (m/s; 0 = none): a tension arc whose -r_dot reaches it
+        reels at it until full tension is needed again (``tension_arc.capped_tension_arc_step``);
+        ``LoftingProblem.reel_cap`` says when a problem's plans fly it.
 
     Returns
     -------
@@ -72,7 +115,11 @@ def arc_start_states(theta0, switch_times, v0: float, tau: float, t_final: float
         Entry i is the state at the start of arc i; the last entry is the release state.
     """
     return _arc_states(
-        *_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega)
+        *_kernel_inputs(theta0, switch_times, v0),
+        float(t_final),
+        float(tau),
+        float(omega),
+        float(max_reel_speed),
     )
 
 
@@ -95,14 +142,14 @@ def _arc_end(switch_times, j, i, arc_start, t_final):
 
 
 @jit
-def _arc_states(start, switch_times, t_final, tau, omega):
+def _arc_states(start, switch_times, t_final, tau, omega, cap):
     """:func:`arc_start_states` from the ejection states (n, 4).
 
     Arc lengths as in :func:`arc_durations`.
     """
     n, k = switch_times.shape
     states = np.empty((k + 2, n, 4))
-    el, no_extremes = np.empty(ELEMENT_SCRATCH), np.empty(0)
+    el, no_extremes, stretch = np.empty(ELEMENT_SCRATCH), np.empty(0), np.empty(2)
     for j in range(n):
         states[0, j] = start[j]
         arc_start = 0.0
@@ -111,7 +158,9 @@ def _arc_states(start, switch_times, t_final, tau, omega):
             dt = arc_end - arc_start
             arc_start = arc_end
             if i % 2:
-                tension_arc_step(states[i, j], dt, tau, omega, states[i + 1, j], el, no_extremes)
+                capped_tension_arc_step(
+                    states[i, j], dt, tau, omega, cap, states[i + 1, j], el, no_extremes, stretch
+                )
             else:
                 free_arc_step(states[i, j], dt, omega, states[i + 1, j])
     return states
@@ -128,7 +177,15 @@ EXTREME_COLUMNS = (
 )
 
 
-def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+def plan_extremes(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    max_reel_speed: float = 0.0,
+):
     """Release states and what each plan asks of the winch and of the keep-out sphere, in one pass.
 
     Parameters and arc lengths as in :func:`arc_start_states`.
@@ -143,24 +200,42 @@ def plan_extremes(theta0, switch_times, v0: float, tau: float, t_final: float, o
         smallest r on the tension arcs (m, inf with none); smallest r after the payload
         first leaves the orbiter (m: every point of the plan but the ejection instant; the
         interior local minima and ends of each arc).
-    per_arc : ndarray, shape (n, k + 1, 3)
-        For each arc: its largest r (m), its smallest r (m; the first arc's without the
-        ejection instant) and its largest -r_dot (m/s; -inf on free arcs). Each is a smooth
-        function of the plan where the whole-plan extremes (their maxima and minima over the
-        arcs) have kinks, so the optimizer constrains the arcs one by one.
+    per_arc : ndarray, shape (n, k + 1, 6)
+        For each arc, columns :data:`ARC_COLUMNS`: its largest r (m), its smallest r (m; the
+        first arc's without the ejection instant), its largest -r_dot (m/s; -inf on free
+        arcs), -r_dot at its start (m/s; -inf on free arcs), and the start and end (s after
+        ejection) of its reel at the speed cap (NaN with none). Each of the first four is a
+        smooth function of the plan where the whole-plan extremes (their maxima and minima
+        over the arcs) have kinks, so the optimizer constrains the arcs one by one.
     """
     return _plan_extremes(
-        *_kernel_inputs(theta0, switch_times, v0), float(t_final), float(tau), float(omega)
+        *_kernel_inputs(theta0, switch_times, v0),
+        float(t_final),
+        float(tau),
+        float(omega),
+        float(max_reel_speed),
     )
 
 
+ARC_COLUMNS = (
+    "max_separation",
+    "min_separation",
+    "max_reel_in_speed",
+    "entry_reel_in_speed",
+    "stretch_start",
+    "stretch_end",
+)
+"""Columns of the per-arc rows of :func:`plan_extremes`."""
+
+
 @jit
-def _plan_extremes(start, switch_times, t_final, tau, omega):
+def _plan_extremes(start, switch_times, t_final, tau, omega, cap):
     n, k = switch_times.shape
     release = np.empty((n, 4))
     out = np.empty((n, 6))
-    per_arc = np.empty((n, k + 1, 3))
+    per_arc = np.full((n, k + 1, 6), np.nan)
     el, tension_ext, free_ext = np.empty(ELEMENT_SCRATCH), np.empty(5), np.empty(4)
+    stretch = np.empty(2)
     state, end = np.empty(4), np.empty(4)
     for j in range(n):
         state[:] = start[j]
@@ -177,12 +252,19 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
             arc_end = _arc_end(switch_times, j, i, arc_start, t_final)
             dt = arc_end - arc_start
             if i % 2:
-                tension_arc_step(state, dt, tau, omega, end, el, tension_ext)
+                capped_tension_arc_step(state, dt, tau, omega, cap, end, el, tension_ext, stretch)
                 per_arc[j, i, 0], per_arc[j, i, 1], per_arc[j, i, 2] = (
                     tension_ext[0],
                     tension_ext[1],
                     tension_ext[2],
                 )
+                r = math.hypot(state[0], state[1])
+                # r_dot is the same in rotating and nonrotating axes.
+                per_arc[j, i, 3] = (
+                    -(state[0] * state[2] + state[1] * state[3]) / r if r > 0.0 else 0.0
+                )
+                per_arc[j, i, 4] = arc_start + stretch[0]
+                per_arc[j, i, 5] = arc_start + stretch[1]
                 r_max = max(r_max, tension_ext[0])
                 r_min_tension = min(r_min_tension, tension_ext[1])
                 r_min = min(r_min, tension_ext[1])
@@ -201,6 +283,7 @@ def _plan_extremes(start, switch_times, t_final, tau, omega):
                     free_ext[1],
                     -np.inf,
                 )
+                per_arc[j, i, 3] = -np.inf
                 r_max = max(r_max, free_ext[0])
                 r_min = min(r_min, free_ext[1])
             state[:] = end
@@ -228,9 +311,17 @@ def arc_durations(theta0, switch_times, t_final: float):
     return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
 
 
-def release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+def release_states(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    max_reel_speed: float = 0.0,
+):
     """Release states x(T_f), shape (n, 4); see :func:`arc_start_states`."""
-    return arc_start_states(theta0, switch_times, v0, tau, t_final, omega)[-1]
+    return arc_start_states(theta0, switch_times, v0, tau, t_final, omega, max_reel_speed)[-1]
 
 
 def sample_states(plan: Plan, problem: LoftingProblem, times):
@@ -244,8 +335,8 @@ def sample_states(plan: Plan, problem: LoftingProblem, times):
     belongs to the arc that starts there.
     """
     t = np.asarray(times, dtype=float)
-    tau, omega = problem.tau_max, problem.orbit.omega
-    starts = arc_start_states(*batch_of_one(plan, problem), omega)[:, 0, :]
+    tau, omega, cap = problem.tau_max, problem.orbit.omega, problem.reel_cap
+    starts = arc_start_states(*batch_of_one(plan, problem), omega, cap)[:, 0, :]
     arcs = arc_schedule(plan.switch_times, problem.t_final)
     edges = np.array([a.t_start for a in arcs])
     index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, len(arcs) - 1)
@@ -253,7 +344,7 @@ def sample_states(plan: Plan, problem: LoftingProblem, times):
     for i, arc in enumerate(arcs):
         sel = index == i
         if np.any(sel):
-            out[sel] = propagate_arc(starts[i], t[sel] - arc.t_start, arc.tension, tau, omega)
+            out[sel] = propagate_arc(starts[i], t[sel] - arc.t_start, arc.tension, tau, omega, cap)
     return out
 
 

@@ -48,6 +48,7 @@ compile on first use (~1.5 s, then cached on disk).
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -56,7 +57,7 @@ from .compiled import jit
 from .errors import InvalidProblem, NumericalFailure
 from .orbit import ReferenceOrbit
 from .problem import LoftingProblem, Plan
-from .trajectory import arc_schedule, ejection_state
+from .trajectory import arc_schedule, ejection_state, reel_stretches
 
 LINEAR_MODEL_TOLERANCE = 0.05
 """Largest relative Delta E error (two-body vs Eq. 25) of a plan flagged as valid."""
@@ -176,17 +177,27 @@ def kepler_propagate(r0, v0, dt: float, mu: float):
 def _accelerations(y, params, out):
     """Out = d/dt [r_p, v_p, r_o, v_o].
 
-    Inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies, and the tether pulling the
-    payload by params[1] = T/m1 and the orbiter by params[2] = T/m2 (m/s^2) towards each other (no
-    pull when they coincide).
+    Inverse-square gravity (params[0] = mu, m^3/s^2) on both bodies, and the tether pulling them
+    towards each other (no pull when they coincide) with the tension per reduced mass T/M =
+    params[1] (m/s^2; the payload feels params[2] of it, the orbiter params[3]). With params[4]
+    set, the winch holds the cable rate instead (the reel at the speed limit): T/M is the tension
+    that keeps r_ddot = 0, (|w|^2 - r_dot^2 + d . (g_p - g_o)) / r, within [0, params[1]].
     """
-    mu, payload_acc, orbiter_acc = params[0], params[1], params[2]
+    mu, tension, payload_share, orbiter_share = params[0], params[1], params[2], params[3]
     xp, yp, xo, yo = y[0], y[1], y[4], y[5]
     gp = mu / math.hypot(xp, yp) ** 3
     go = mu / math.hypot(xo, yo) ** 3
     dx, dy = xp - xo, yp - yo
     r = math.hypot(dx, dy)
     ux, uy = (dx / r, dy / r) if r > 0.0 else (0.0, 0.0)
+    if params[4] != 0.0 and r > 0.0:
+        wx, wy = y[2] - y[6], y[3] - y[7]
+        rdot = ux * wx + uy * wy
+        pull = (
+            wx * wx + wy * wy - rdot * rdot - dx * (gp * xp - go * xo) - dy * (gp * yp - go * yo)
+        )
+        tension = min(max(pull / r, 0.0), tension)
+    payload_acc, orbiter_acc = tension * payload_share, tension * orbiter_share
     out[0], out[1] = y[2], y[3]
     out[2], out[3] = -gp * xp - payload_acc * ux, -gp * yp - payload_acc * uy
     out[4], out[5] = y[6], y[7]
@@ -216,13 +227,16 @@ def _dop853_arc(y0, t_start, t_end, params, rtol, atol, max_steps, tableau):
     )
 
 
-def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float):
+def _integrate_tension(
+    y, arc, mu: float, tau: float, payload_share: float, orbiter_share: float, hold: bool = False
+):
     """State [r_p, v_p, r_o, v_o] (m, m/s) at the end of a tension arc, by DOP853 from its start y.
 
-    Raises NumericalFailure when the step size collapses (a singular or non-finite right-hand side)
-    or the arc needs more than _MAX_STEPS steps.
+    ``hold``: the winch holds the cable rate with the tension that takes, up to tau (a reel at
+    the speed limit). Raises NumericalFailure when the step size collapses (a singular or
+    non-finite right-hand side) or the arc needs more than _MAX_STEPS steps.
     """
-    params = np.array([mu, tau * payload_share, tau * orbiter_share])
+    params = np.array([mu, tau, payload_share, orbiter_share, float(hold)])
     y_end, status, t_fail = _dop853_arc(
         np.ascontiguousarray(y, dtype=float),
         arc.t_start,
@@ -245,6 +259,34 @@ def _integrate_tension(y, arc, mu: float, tau: float, payload_share: float, orbi
             f"at t = {t_fail:g} s: {reason}"
         )
     return y_end
+
+
+@dataclass(frozen=True)
+class _Piece:
+    """A stretch of a plan flown one way: free, full tension, or the cable rate held (s)."""
+
+    t_start: float
+    t_end: float
+    tension: bool
+    hold: bool = False
+
+
+def _pieces(plan: Plan, problem: LoftingProblem) -> list:
+    """The plan's arcs with its reels at the speed limit (``trajectory.reel_stretches``) cut out.
+
+    The stretches are flown where the problem's model puts them, holding the cable rate the
+    two-body flight has when it gets there.
+    """
+    out = []
+    stretches = reel_stretches(plan, problem)
+    for arc in arc_schedule(plan.switch_times, problem.t_final):
+        t = arc.t_start
+        for a, b in stretches if arc.tension else ():
+            if arc.t_start <= a < arc.t_end:
+                out += [_Piece(t, a, True), _Piece(a, b, True, hold=True)]
+                t = b
+        out.append(_Piece(t, arc.t_end, arc.tension))
+    return out
 
 
 def propagate(
@@ -289,11 +331,13 @@ def propagate(
             vc - orbiter_share * rel_v[1],
         ]
     )
-    for arc in arc_schedule(plan.switch_times, t_final):
+    for arc in _pieces(plan, problem):
         if arc.t_end <= arc.t_start:
             continue
         if arc.tension:
-            y = _integrate_tension(y, arc, orbit.mu, problem.tau_max, payload_share, orbiter_share)
+            y = _integrate_tension(
+                y, arc, orbit.mu, problem.tau_max, payload_share, orbiter_share, arc.hold
+            )
         else:
             r, v = kepler_propagate(
                 y.reshape(2, 2, 2)[:, 0],

@@ -38,9 +38,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .boundary_arc import constant_rate_tension
 from .errors import InvalidProblem
 from .hill_model import arc_rhs, integrate_plan
 from .solution import PlanEvaluation
+from .tension_arc import tension_arc_rhs
 from .trajectory import arc_schedule, sample_states
 
 MAX_PROFILE_POINTS = 20000
@@ -323,7 +325,8 @@ def plan_kinematics(plan, times):
         'hill': Eq. 3). At r = 0 (ejection) the radial direction is the
         velocity's, the limit t -> 0+.
     tau : ndarray, shape (n,)
-        Tether acceleration of the arc that starts at or contains each time (m/s^2).
+        Tether acceleration of the arc that starts at or contains each time (m/s^2); on a reel
+        at the speed limit (``reel_at_limit``) the tension that holds r_dot, below tau_max.
     """
     ev = _evaluation(plan)
     t = np.asarray(times, dtype=float).reshape(-1)
@@ -342,6 +345,11 @@ def plan_kinematics(plan, times):
         if np.any(sel):
             acc[sel] = arc_rhs(ev.model, arc.tension, ev.tau_max, omega)(0.0, x[sel])[:, 2:]
             tau[sel] = ev.tau_max if arc.tension else 0.0
+    for start, end in ev.reel_at_limit:
+        # The reel at the speed limit: the tension that holds r_dot (paper model, Eq. B3).
+        sel = (t >= start) & (t < end)
+        tau[sel] = constant_rate_tension(x[sel], omega)
+        acc[sel] = tension_arc_rhs(x[sel], tau[sel], omega)[:, 2:]
     pos, vel, a = x[:, :2], x[:, 2:], acc
     r = np.hypot(pos[:, 0], pos[:, 1])
     speed = np.hypot(vel[:, 0], vel[:, 1])

@@ -244,6 +244,12 @@ PLANNER_PARAMETERS = (
         RANGES["max_reel_speed"],
     ),
     ParameterSpec(
+        "reel_at_limit",
+        True,
+        "with max_reel_speed set, the winch reels at that speed where full tension would reel "
+        "faster (paper model; Hill plans stay under it); false: full tension on every tension arc",
+    ),
+    ParameterSpec(
         "min_tension_separation",
         0.0,
         "minimum separation while under tension [m]",

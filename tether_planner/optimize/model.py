@@ -91,15 +91,19 @@ class PlanModel:
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
         if need_all:
-            m = (hill_plan_metrics if hill else plan_metrics)(
-                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit
-            )
+            if hill:
+                m = hill_plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+            else:
+                m = plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap)
             if self.observer is not None:
                 self.observer(np.atleast_2d(z), m)
             return m
-        release = (hill_release_states if hill else release_states)(
-            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega
-        )
+        if hill:
+            release = hill_release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        else:
+            release = release_states(
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+            )
         return ReleaseMetrics(
             release_state=release,
             delta_e=delta_e(release, self.orbit),
@@ -115,7 +119,8 @@ class PlanModel:
         theta0, u = split(z)
         self._count(theta0.size)
         return delta_e(
-            release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega), self.orbit
+            release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap),
+            self.orbit,
         )
 
     @property
@@ -260,10 +265,15 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
             s.max_tether_length,
         )
     if s.max_reel_speed > 0:
+        # A winch that reels at its limit (reel_cap) meets any speed on an arc it enters within
+        # it; the limit on the arc's largest speed would be active, with a zero gradient, on
+        # every arc it caps, and would hold the plans back at the edge of capping.
         out += _per_arc(
             "max_reel_speed",
             n_arcs,
-            lambda m: m.arc_max_reel_in_speed,
+            (lambda m: m.arc_entry_reel_in_speed)
+            if problem.reel_cap > 0
+            else (lambda m: m.arc_max_reel_in_speed),
             -1.0,
             s.max_reel_speed,
             tension_only=True,

@@ -21,6 +21,7 @@ from ..errors import PlanStatus
 from ..evaluation import build_evaluation
 from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
 from ..solution import PlanSolution
+from ..trajectory import reel_stretches
 from ..two_body import LINEAR_MODEL_TOLERANCE, model_validity, plan_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (
@@ -49,16 +50,21 @@ def certify(problem: LoftingProblem, z, metrics) -> dict:
 
     ``metrics`` are the batched metrics of z (a ``PlanMetrics``, leading axis of length 1).
     """
+    plan = Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]))
+    if reel_stretches(plan, problem):
+        # A reel at the speed limit is a state-constrained arc: the bang-bang adjoint of pmp
+        # does not describe it, and the KKT evidence is the first-order check.
+        return {
+            "pmp_side_conditions_active": True,
+            "pmp_certified": False,
+            "pmp_error": "the plan reels at max_reel_speed (a boundary arc): see the KKT check",
+        }
     active = any(
         float(np.ravel(c.value(metrics))[0]) <= ACTIVE_TOLERANCE * c.scale
         for c in side_conditions(problem, len(z) // 2)
     )
     try:
-        return pmp.certificate(
-            Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:])),
-            problem,
-            side_conditions_active=active,
-        )
+        return pmp.certificate(plan, problem, side_conditions_active=active)
     except ArithmeticError as exc:
         # A failed check must not turn a plan into a failure: it is reported as uncertified.
         return {"pmp_certified": False, "pmp_error": str(exc)}
@@ -598,6 +604,9 @@ def _hill_refinement(
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
+    if problem.model == "hill":
+        # Hill plans keep full tension on every tension arc (reel_cap 0): their seeds too.
+        paper_problem = replace(paper_problem, side=replace(problem.side, reel_at_limit=False))
     # The paper-model search of a Hill plan only seeds the Hill refinement, in a quarter of the
     # budget: its polish runs on single stencils. Extrapolated there, the seeds changed and the
     # 10-s grid (bench_peer_constrained) lost 26 % in tau 10 / 60 min / 20 km (a seed flying
