@@ -1,7 +1,8 @@
 """Reel at the speed limit (issue 12, deliverable 3): plans that may, against plans that do not.
 
 Grid: v0 = 10 m/s, 90-min orbit, tau_max in {2, 5, 10} m/s^2, T_f in {30, 60, 90} min, tether
-limit 100 km, reel-in speed limit 100 m/s, default keep-out (100 m), paper model. Per cell, the
+limit 100 km, reel-in speed limit 100 m/s, default keep-out (100 m), default budget (10 s), in the
+paper model and in the Hill model (Eq. 3, the model the winch flies). Per cell, the
 same code in the same run plans twice: ``reel_at_limit`` false (every tension arc at full
 tension, held under the limit as a side condition: what main did before) and true (the winch
 reels at the limit where full tension would reel faster). For each: Delta E, status, tension arcs
@@ -30,12 +31,16 @@ TETHER, SPEED = 1.0e5, 100.0
 GRID = [(tau, minutes * 60.0) for tau in (2.0, 5.0, 10.0) for minutes in (30, 60, 90)]
 
 
-def solve(tau: float, t_final: float, arcs, reel_at_limit: bool) -> dict:
+def solve(tau: float, t_final: float, arcs, reel_at_limit: bool, model: str) -> dict:
     side = SideConditions(
         max_tether_length=TETHER, max_reel_speed=SPEED, reel_at_limit=reel_at_limit
     )
     t0 = time.perf_counter()
-    s = plan(LoftingProblem(v0=10.0, tau_max=tau, t_final=t_final, tension_arcs=arcs, side=side))
+    s = plan(
+        LoftingProblem(
+            v0=10.0, tau_max=tau, t_final=t_final, tension_arcs=arcs, side=side, model=model
+        )
+    )
     seconds = time.perf_counter() - t0
     e = s.evaluation
     return {
@@ -68,12 +73,19 @@ def markdown(rows) -> str:
             f"{reel['reel']:.0f} | {_g(reel['two_body'])} | "
             f"{reel['delta_e'] / under['delta_e']:.3f} |"
         )
-    ratios = [reel["delta_e"] / under["delta_e"] for _, under, reel in rows]
+    ratios = [
+        reel["delta_e"] / under["delta_e"]
+        for _, under, reel in rows
+        if under["feasible"] and reel["feasible"] and under["delta_e"] > 0
+    ]
+    if not ratios:
+        return "\n".join(lines + ["", "No row where both are feasible."])
     lines += [
         "",
-        f"Ratio reel / under: median {statistics.median(ratios):.3f}, min {min(ratios):.3f}, "
-        f"max {max(ratios):.3f} over {len(ratios)} rows; both feasible in "
-        f"{sum(u['feasible'] and r['feasible'] for _, u, r in rows)} of {len(rows)}.",
+        f"Ratio reel / under where both are feasible: median {statistics.median(ratios):.3f}, "
+        f"min {min(ratios):.3f}, max {max(ratios):.3f} over {len(ratios)} of {len(rows)} rows; "
+        f"feasible: under {sum(u['feasible'] for _, u, _ in rows)}, "
+        f"reel {sum(r['feasible'] for _, _, r in rows)}.",
     ]
     return "\n".join(lines)
 
@@ -82,24 +94,30 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--quick", action="store_true", help="two cells only")
     args = parser.parse_args(argv)
-    plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0))  # load the kernels
+    # Load the kernels (and let a JIT process compile the reels) before timing.
+    for model in ("paper", "hill"):
+        side = SideConditions(max_tether_length=TETHER, max_reel_speed=SPEED)
+        plan(LoftingProblem(t_final=5400.0, model=model, side=side))
     grid = GRID[-1:] + GRID[1:2] if args.quick else GRID
-    rows = []
-    for tau, t_f in grid:
-        for arcs in (1, "auto"):
-            under, reel = solve(tau, t_f, arcs, False), solve(tau, t_f, arcs, True)
-            rows.append(((tau, t_f, arcs), under, reel))
-            print(
-                f"tau {tau:g} T_f {t_f:g} N {arcs}: under {under['delta_e']:.4e}, "
-                f"reel {reel['delta_e']:.4e}",
-                file=sys.stderr,
-                flush=True,
-            )
     print(
-        f"Tether 100 km, reel-in speed limit {SPEED:g} m/s, paper model, v0 = 10 m/s; "
-        "'under': reel_at_limit false, 'reel': true (the same code, this run).\n"
+        f"Tether 100 km, reel-in speed limit {SPEED:g} m/s, v0 = 10 m/s; 'under': reel_at_limit "
+        "false, 'reel': true (the same code, this run)."
     )
-    print(markdown(rows))
+    for model in ("paper", "hill"):
+        rows = []
+        for tau, t_f in grid:
+            for arcs in (1, "auto"):
+                under = solve(tau, t_f, arcs, False, model)
+                reel = solve(tau, t_f, arcs, True, model)
+                rows.append(((tau, t_f, arcs), under, reel))
+                print(
+                    f"{model} tau {tau:g} T_f {t_f:g} N {arcs}: under {under['delta_e']:.4e}, "
+                    f"reel {reel['delta_e']:.4e}",
+                    file=sys.stderr,
+                    flush=True,
+                )
+        print(f"\n#### {model} model\n")
+        print(markdown(rows))
     return 0
 
 

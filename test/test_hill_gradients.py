@@ -195,6 +195,7 @@ def test_side_condition_gradients_in_z_match_central_differences():
         min_release_separation=1e3,
         max_tether_length=2e4,
         max_reel_speed=5.0,
+        reel_at_limit=False,  # the limit on each arc's largest reel-in speed, not a reel at it
         min_tension_separation=500.0,
         keep_out_radius=200.0,
     )

@@ -15,12 +15,14 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tether_planner import two_body
-from tether_planner.evaluation import evaluate
+from tether_planner.evaluation import evaluate, reel_stretches
+from tether_planner.hill_arc import capped_hill_tension_arcs
+from tether_planner.hill_model import integrate_capped_arc, integrate_plan
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.tension_arc import capped_tension_arcs, propagate_tension, tension_arc_rhs
-from tether_planner.trajectory import Arc, reel_stretches, sample_states
+from tether_planner.trajectory import Arc, sample_states
 from tether_planner.winch_profile import plan_kinematics
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
@@ -210,15 +212,19 @@ def test_the_two_body_flight_holds_the_cable_rate_on_the_stretch(speed_limited_p
 
 
 def test_reel_stretches_is_empty_without_the_cap():
-    """Hill problems and reel_at_limit false never reel at the limit (reel_cap 0)."""
+    """reel_at_limit false, or no speed limit: full tension on every tension arc (reel_cap 0)."""
     p = Plan(0.89, (3267.0,))
-    hill = LoftingProblem(t_final=5400.0, model="hill", side=SideConditions(max_reel_speed=100.0))
-    off = LoftingProblem(
-        t_final=5400.0, side=SideConditions(max_reel_speed=100.0, reel_at_limit=False)
-    )
-    assert hill.reel_cap == 0.0 and off.reel_cap == 0.0
-    assert reel_stretches(p, hill) == () and reel_stretches(p, off) == ()
-    assert LoftingProblem(side=SideConditions(max_reel_speed=100.0)).reel_cap == 100.0
+    for model in ("paper", "hill"):
+        off = LoftingProblem(
+            t_final=5400.0,
+            model=model,
+            side=SideConditions(max_reel_speed=100.0, reel_at_limit=False),
+        )
+        unlimited = LoftingProblem(t_final=5400.0, model=model)
+        assert off.reel_cap == 0.0 and unlimited.reel_cap == 0.0
+        assert reel_stretches(p, off) == () and reel_stretches(p, unlimited) == ()
+        on = LoftingProblem(model=model, side=SideConditions(max_reel_speed=100.0))
+        assert on.reel_cap == 100.0
 
 
 def test_the_cli_reports_the_reel_and_can_turn_it_off(capsys):
@@ -235,3 +241,75 @@ def test_the_cli_reports_the_reel_and_can_turn_it_off(capsys):
     assert len(runs[False]["reel_at_limit_s"]) == 1 and runs[True]["reel_at_limit_s"] == []
     assert runs[False]["delta_e_j_kg"] > 2.0 * runs[True]["delta_e_j_kg"]
     assert runs[False]["max_reel_in_speed_m_s"] == pytest.approx(100.0, rel=1e-9)
+
+
+# --- Eq. 3 (the Hill model): the reel's tension holds r_dot against Coriolis and gravity gradient
+
+
+@pytest.mark.parametrize("x0, dt, cap", _capped_cases(8, seed=11))
+def test_the_compiled_hill_reel_matches_scipy_dop853_with_events(x0, dt, cap):
+    """The compiled Hill reel against scipy's DOP853 with terminal events.
+
+    ``capped_hill_tension_arcs`` (numba DOP853, events on its dense output) against
+    ``hill_model.integrate_capped_arc``: end state to 1e-9 of its size, reels' ends to 1e-5 s.
+    """
+    end, ext, stretches, _ = capped_hill_tension_arcs(x0[None], [dt], TAU, OMEGA, cap)
+    ref_end, _, ref_reels = integrate_capped_arc(x0, 0.0, dt, "hill", TAU, OMEGA, cap)
+    scale = np.r_[np.full(2, np.abs(ref_end[:2]).max()), np.full(2, np.abs(ref_end[2:]).max())]
+    np.testing.assert_allclose(end[0] / scale, ref_end / scale, atol=1e-9)
+    ours = stretches[0][np.isfinite(stretches[0][:, 0])]
+    assert len(ours) == len(ref_reels) >= 1
+    np.testing.assert_allclose(ours, np.array(ref_reels), atol=1e-5)
+
+
+def test_the_paper_reel_matches_the_event_integration_of_its_model():
+    """The closed-form paper reel against ``integrate_capped_arc`` in the paper model."""
+    for x0, dt, cap in _capped_cases(4, seed=13):
+        end, _, stretch = capped_tension_arcs(x0[None], [dt], TAU, OMEGA, cap)
+        ref_end, _, ref_reels = integrate_capped_arc(x0, 0.0, dt, "paper", TAU, OMEGA, cap)
+        scale = np.abs(ref_end).max()
+        np.testing.assert_allclose(end[0] / scale, ref_end / scale, atol=1e-9)
+        np.testing.assert_allclose(stretch[0], ref_reels[0], atol=1e-5)
+
+
+HILL_SPEED_LIMITED = LoftingProblem(
+    **{**SPEED_LIMITED.__dict__, "model": "hill", "max_solve_time": 60.0}
+)
+
+
+@pytest.fixture(scope="module")
+def hill_speed_limited_plans():
+    under = LoftingProblem(
+        **{
+            **HILL_SPEED_LIMITED.__dict__,
+            "side": SideConditions(
+                max_tether_length=1.0e5, max_reel_speed=100.0, reel_at_limit=False
+            ),
+        }
+    )
+    return plan(HILL_SPEED_LIMITED), plan(under)
+
+
+def test_a_hill_plan_that_reels_at_the_limit_beats_staying_under_it(hill_speed_limited_plans):
+    """In Eq. 3, tau 2 / 90 min / 100 km / 100 m/s, one arc: reeling at the limit pays > 2x.
+
+    The plan is feasible, its dense flight by scipy (``hill_model.integrate_plan``, events)
+    holds -r_dot <= the limit, r <= L, a hold tension in [0, tau], and its release state is the
+    compiled flight's; its two-body flight agrees within the judge's 5 %.
+    """
+    capped, under = hill_speed_limited_plans
+    assert capped.feasible and capped.evaluation.reel_at_limit
+    ev = capped.evaluation
+    if under.feasible:
+        assert ev.delta_e >= 2.0 * under.evaluation.delta_e
+    else:
+        assert ev.delta_e >= 2.0 * abs(under.evaluation.delta_e)
+    arcs, starts, solutions = integrate_plan(ev.plan, HILL_SPEED_LIMITED, model="hill")
+    np.testing.assert_allclose(starts[-1], ev.release_state, rtol=1e-8, atol=1e-4)
+    t = np.linspace(0.0, ev.t_final, 20001)
+    _, r, r_dot, _, tau = plan_kinematics(ev, t)
+    assert -r_dot.min() <= 100.0 * (1 + 1e-6)
+    assert r.max() <= 1.0e5 * (1 + 1e-6)
+    assert tau.min() >= 0.0 and tau.max() <= 2.0
+    check = two_body.plan_validity(ev.plan, HILL_SPEED_LIMITED, ev.delta_e)
+    assert check["linear_model_error"] < two_body.LINEAR_MODEL_TOLERANCE

@@ -248,8 +248,8 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         dest="reel_at_limit",
         action="store_false",
         help="with --max-reel-speed, keep full tension on every tension arc and stay under the "
-        "limit (default: the winch reels at the limit where full tension would exceed it; paper "
-        "model)",
+        "limit (default: the winch reels at the limit where full tension would exceed it, with "
+        "the tension that holds the reel-in speed)",
     )
     add_ranged_argument(
         parser,

@@ -14,7 +14,8 @@ Conventions of the compiled functions:
 * ``monitor(params, t_old, h, y_old, y_new, k, tableau, work)``: called after
   each accepted step from t_old to t_old + h (s) with the step's stages ``k``
   (16, n): rows 0-12 filled (row 12 = f(y_new)), rows 13-15 free for
-  :func:`dense_coefficients`; ``work`` is the monitor's own scratch and results.
+  :func:`dense_coefficients`; ``work`` is the monitor's own scratch and results. It returns
+  True to stop the integration at the end of that step (an event inside it), else False.
 * ``tableau``: the tuple from :func:`tableau`, the public class attributes of
   ``scipy.integrate.DOP853``, copied in ``dop853_tableau.py`` (importing scipy.integrate
   costs about 0.3 s, which a planner that never integrates should not pay).
@@ -76,6 +77,7 @@ def tableau() -> tuple:
 @generic
 def no_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
     """A monitor that does nothing (for :func:`integrate` without per-step work)."""
+    return False
 
 
 @generic
@@ -153,7 +155,8 @@ def integrate(
     Returns
     -------
     y : ndarray, shape (n,)
-        State at t_end, or where the integration stopped.
+        State at t_end, or where the integration stopped (a failure, or the end of the step in
+        which the monitor returned True).
     status : int
         SUCCESS, STEP_TOO_SMALL (the step fell below 10 ulp of t, or is NaN from a
         non-finite right-hand side) or TOO_MANY_STEPS.
@@ -215,10 +218,12 @@ def integrate(
                 _MIN_FACTOR if not factor > _MIN_FACTOR else factor
             )  # the minimum also for NaN
             rejected = True
-        monitor(params, t, h, y, y_new, k, tableau, work)
+        stop = monitor(params, t, h, y, y_new, k, tableau, work)
         t = t_new
         y[:] = y_new
         k[0, :] = k[N_STAGES]  # first same as last
+        if stop:
+            break
     return y, SUCCESS, t
 
 

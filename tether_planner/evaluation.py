@@ -7,7 +7,7 @@ import math
 import numpy as np
 
 from .errors import InvalidProblem
-from .hill_arc import hill_plan_metrics
+from .hill_arc import hill_plan_metrics, hill_reel_stretches
 from .metrics import PlanMetrics
 from .orbit import (
     ReferenceOrbit,
@@ -22,10 +22,24 @@ from .trajectory import (
     EXTREME_COLUMNS,
     arc_schedule,
     cable_rate,
+    paper_reel_stretches,
     plan_extremes,
-    reel_stretches,
     separation,
 )
+
+
+def reel_stretches(plan: Plan, problem: LoftingProblem) -> tuple:
+    """The plan's reels at the speed limit in the problem's model: ((start, end) (s), ...).
+
+    Times after ejection, in order; empty unless ``problem.reel_cap`` is set and a tension arc
+    reaches it (``trajectory.paper_reel_stretches``, ``hill_arc.hill_reel_stretches``).
+    """
+    if problem.reel_cap <= 0.0 or problem.model == "paper":
+        return paper_reel_stretches(plan, problem)
+    rows = hill_reel_stretches(
+        *batch_of_one(plan, problem), problem.orbit.omega, problem.reel_cap
+    )[0].reshape(-1, 2)
+    return tuple((float(a), float(b)) for a, b in rows if np.isfinite(a) and b > a)
 
 
 def check_switch_times(switch_times: tuple, t_final: float) -> None:
@@ -87,6 +101,7 @@ def plan_metrics(
         arc_min_separation=per_arc[..., 1],
         arc_max_reel_in_speed=per_arc[..., 2],
         arc_entry_reel_in_speed=per_arc[..., 3],
+        arc_least_hold_tension=np.full(per_arc.shape[:2], float(tau)),
         **extremes,
     )
 
@@ -114,7 +129,7 @@ def evaluate(plan: Plan, problem: LoftingProblem) -> PlanEvaluation:
     if problem.model == "paper":
         metrics = plan_metrics(*batch_of_one(plan, problem), problem.orbit, problem.reel_cap)
     else:
-        metrics = hill_plan_metrics(*batch_of_one(plan, problem), problem.orbit)
+        metrics = hill_plan_metrics(*batch_of_one(plan, problem), problem.orbit, problem.reel_cap)
     return build_evaluation(plan, problem, metrics.row(0))
 
 

@@ -78,8 +78,11 @@ _AUGMENTED = _STATE + 4 * _STATE + _STATE
 _TAU_COLUMN = _STATE + 4 * _STATE
 _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
-_R_EXTREME, _REEL_PEAK = 0, 1
+_R_EXTREME, _REEL_PEAK, _CAP_REACHED = 0, 1, 2
 """Kinds of :func:`_residual`."""
+MAX_STRETCHES = 3
+"""Most reels at the speed cap per tension arc (``capped_hill_tension_arcs``); after them the arc
+keeps full tension, and its speed beyond the cap counts against the plan."""
 _EXTREME_QUANTITIES = 3
 """The per-arc extremes whose gradients are taken: largest r, smallest r, largest reel-in speed
 (indexed _R_MAX, _R_MIN, _REEL, as in the extremes record)."""
@@ -132,16 +135,23 @@ def _hill_rhs(y, params, out):
 
 
 @jit
-def _residual(kind, x, tau, omega):
-    """The function whose zeros are the extremes.
+def _residual(kind, x, params):
+    """The function whose zeros are the extremes and the events of a capped arc.
 
-    r r_dot (m^2/s) for r, r r_ddot (m^2/s^2) for the reel peak.
+    r r_dot (m^2/s) for r; r r_ddot under full tension params[0] (m^2/s^2) for the reel peak,
+    which is also r (T_hold - tau) (T_hold: the tension that keeps r_ddot = 0, see
+    :func:`_hill_hold_rhs`), zero where a reel at the cap needs full tension again; and for
+    _CAP_REACHED r (-r_dot - cap) (m^2/s), cap = params[2], zero where the reel-in speed
+    reaches the cap.
     """
+    tau, omega = params[0], params[1]
     rho, eta, rho_dot, eta_dot = x[0], x[1], x[2], x[3]
     radial = rho * rho_dot + eta * eta_dot
     if kind == _R_EXTREME:
         return radial
     r2 = rho * rho + eta * eta
+    if kind == _CAP_REACHED:
+        return -radial - params[2] * math.sqrt(r2)
     # r r_ddot = |v|^2 + r.a - r_dot^2, with r.a from Eq. 3.
     r_dot_a = (
         2.0 * omega * (rho * eta_dot - eta * rho_dot)
@@ -187,7 +197,7 @@ def _record(kind, t, y, ext, at):
 
 
 @jit
-def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
+def _root(kind, coefficients, y_old, g_lo, g_hi, params, point):
     """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois).
 
     ``point`` is left holding the interpolated state there.
@@ -198,7 +208,7 @@ def _root(kind, coefficients, y_old, g_lo, g_hi, tau, omega, point):
         if not lo < x < hi:
             x = 0.5 * (lo + hi)
         dop853.dense_value(coefficients, y_old, x, point)
-        g = _residual(kind, point, tau, omega)
+        g = _residual(kind, point, params)
         if g == 0.0:
             break
         if (g < 0.0) == (g_lo < 0.0):
@@ -226,11 +236,10 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
     """
     ext, coefficients, point, interpolated, at = work
     if ext.size == 0:
-        return
-    tau, omega = params[0], params[1]
+        return False
     dense = False
     for kind in range(2):
-        g_old, g_new = _residual(kind, y_old, tau, omega), _residual(kind, y_new, tau, omega)
+        g_old, g_new = _residual(kind, y_old, params), _residual(kind, y_new, params)
         if g_new == 0.0:
             _record(kind, t_old + h, y_new, ext, at)
         elif g_old != 0.0 and (g_old < 0.0) != (g_new < 0.0):
@@ -247,9 +256,10 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
                     coefficients,
                 )
                 dense = True
-            x = _root(kind, coefficients, y_old, g_old, g_new, tau, omega, point)
+            x = _root(kind, coefficients, y_old, g_old, g_new, params, point)
             dop853.dense_value(coefficients, y_old, x, interpolated)
             _record(kind, t_old + x * h, interpolated, ext, at)
+    return False
 
 
 @jit
@@ -287,6 +297,163 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
         for kind in range(2):
             _record(kind, t_end, y, ext, at)
     return y, status
+
+
+@jit
+def _hill_hold_rhs(y, params, out):
+    """Eq. 3 with the tension that holds r_dot (r_ddot = 0), within [0, tau = params[0]].
+
+    T_hold = (|v|^2 - r_dot^2 + x . a_drift) / r with the Clohessy-Wiltshire drift a_drift of Eq.
+    3 (``boundary_arc.constant_rate_tension``, 'hill'); below 0 (a push) the tether goes slack
+    and T = 0, above tau the winch gives tau.
+    """
+    tau, omega = params[0], params[1]
+    rho, eta, rho_dot, eta_dot = y[0], y[1], y[2], y[3]
+    r = math.hypot(rho, eta)
+    inv_r = 1.0 / r if r > 0.0 else 0.0
+    tension = min(max(_residual(_REEL_PEAK, y, params) * inv_r + tau, 0.0), tau)
+    out[0], out[1] = rho_dot, eta_dot
+    out[2] = 2.0 * omega * eta_dot + 3.0 * omega * omega * rho - tension * rho * inv_r
+    out[3] = -2.0 * omega * rho_dot - tension * eta * inv_r
+
+
+_EVENT_FOUND, _EVENT_TIME, _EVENT_STATE, _LEAST_HOLD = 0, 1, 2, 6
+"""Slots of the event record of :func:`_event_monitor`: found (1.0), time (s), state (4,), and the
+least hold tension seen on a stretch (m/s^2)."""
+
+
+@jit
+def _event_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
+    """DOP853 monitor of a capped arc: stops in the step where its event happens.
+
+    params[3] = 0: full tension, the event is the reel-in speed reaching the cap params[2];
+    params[3] = 1: a stretch (:func:`_hill_hold_rhs`), the event is its hold tension reaching
+    tau, and the least hold tension at the steps' ends is kept (below 0: the tether went slack).
+    The event (time and interpolated state) goes into work[0].
+    """
+    event, coefficients, point = work
+    stretch = params[3] != 0.0
+    kind = _REEL_PEAK if stretch else _CAP_REACHED
+    g_old, g_new = _residual(kind, y_old, params), _residual(kind, y_new, params)
+    if stretch:
+        r = math.hypot(y_new[0], y_new[1])
+        hold = g_new / r + params[0] if r > 0.0 else params[0]
+        event[_LEAST_HOLD] = min(event[_LEAST_HOLD], hold)
+    if not (g_old < 0.0 <= g_new):
+        return False
+    if stretch:
+        dop853.dense_coefficients(
+            _hill_hold_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
+        )
+    else:
+        dop853.dense_coefficients(
+            _hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
+        )
+    x = _root(kind, coefficients, y_old, g_old, g_new, params, point) if g_new > 0.0 else 1.0
+    dop853.dense_value(coefficients, y_old, x, point)
+    event[_EVENT_FOUND], event[_EVENT_TIME] = 1.0, t_old + x * h
+    event[_EVENT_STATE : _EVENT_STATE + _STATE] = point
+    return True
+
+
+@jit
+def _until_event(rhs_is_hold, y, t_start, t_end, params, tableau, scratch):
+    """Integrate from y at t_start until the event of :func:`_event_monitor` or t_end.
+
+    Returns (end time (s), state there (4,), status): the event's time and interpolated state,
+    or t_end and the state there.
+    """
+    event = scratch[0]
+    event[_EVENT_FOUND] = 0.0
+    params[3] = 1.0 if rhs_is_hold else 0.0
+    if rhs_is_hold:
+        y_end, status, _ = dop853.integrate(
+            _hill_hold_rhs, _event_monitor, params, scratch, y, t_start, t_end,
+            RTOL, ATOL, _STATE, MAX_STEPS, tableau,
+        )  # fmt: skip
+    else:
+        y_end, status, _ = dop853.integrate(
+            _hill_rhs, _event_monitor, params, scratch, y, t_start, t_end,
+            RTOL, ATOL, _STATE, MAX_STEPS, tableau,
+        )  # fmt: skip
+    if event[_EVENT_FOUND] != 0.0:
+        return event[_EVENT_TIME], event[_EVENT_STATE : _EVENT_STATE + _STATE].copy(), status
+    return t_end, y_end, status
+
+
+@jit
+def _capped_tension_arc(x, t_start, t_end, params, tableau, work, stretches):
+    """A tension arc of Eq. 3 whose reel-in speed the winch caps at params[2] (m/s).
+
+    Full tension until -r_dot reaches the cap, then the reel at the cap (:func:`_hill_hold_rhs`)
+    until its tension reaches tau, then full tension again, up to MAX_STRETCHES reels; an arc
+    entered at or above the cap keeps full tension. ``params`` (4,): tau, Omega, cap, scratch.
+    Extremes (absolute times) are merged into work[0] unless it is empty, as in
+    :func:`_tension_arc`; ``stretches`` (MAX_STRETCHES, 2) receives each reel's (start, end)
+    (s), NaN after the last. Returns (state (4,), status, least hold tension on a reel (m/s^2;
+    inf with none; below 0: the tether would have had to push)).
+    """
+    cap = params[2]
+    ext = work[0]
+    scratch = (
+        np.full(_LEAST_HOLD + 1, np.inf),
+        np.empty((dop853.INTERPOLATOR_POWER, _STATE)),
+        np.empty(_STATE),
+    )
+    stretches[:] = np.nan
+    t, y = t_start, x.copy()
+    least_hold = np.inf
+    for count in range(MAX_STRETCHES + 1):
+        r = math.hypot(y[0], y[1])
+        reel = -(y[0] * y[2] + y[1] * y[3]) / r if r > 0.0 else -math.hypot(y[2], y[3])
+        if count == MAX_STRETCHES or not reel < cap:
+            y_end, status = _tension_arc(y, t, t_end, params, False, tableau, work)
+            return y_end[:_STATE], status, least_hold
+        seg_end, y_next, status = _until_event(False, y, t, t_end, params, tableau, scratch)
+        if status != dop853.SUCCESS:
+            return y_next, status, least_hold
+        if ext.size:
+            # The extremes of the full-tension stretch, to its end exactly.
+            _tension_arc(y, t, seg_end, params, False, tableau, work)
+        if seg_end >= t_end:
+            return y_next, status, least_hold
+        scratch[0][_LEAST_HOLD] = np.inf
+        exit_time, y_exit, status = _until_event(
+            True, y_next, seg_end, t_end, params, tableau, scratch
+        )
+        if status != dop853.SUCCESS:
+            return y_exit, status, least_hold
+        least_hold = min(least_hold, scratch[0][_LEAST_HOLD])
+        stretches[count, 0], stretches[count, 1] = seg_end, exit_time
+        if ext.size:
+            for kind in range(2):
+                _record(kind, seg_end, y_next, ext, work[4])
+                _record(kind, exit_time, y_exit, ext, work[4])
+        t, y = exit_time, y_exit
+        if t >= t_end:
+            return y, status, least_hold
+    return y, dop853.SUCCESS, least_hold
+
+
+@jit
+def _capped_arcs(states, dts, params, tableau):
+    """Capped tension arcs from states (n, 4) over dts (n,) (s), params [tau, Omega, cap, 0].
+
+    Ends (n, 4), extremes (n, 5) (times from the arc start), stretches (n, MAX_STRETCHES, 2),
+    least hold tension (n,), status (n,).
+    """
+    n = states.shape[0]
+    ends, extremes = np.empty((n, _STATE)), np.zeros((n, 5))
+    stretches = np.full((n, MAX_STRETCHES, 2), np.nan)
+    least_hold, status = np.full(n, np.inf), np.zeros(n, dtype=np.int64)
+    for j in range(n):
+        work = _workspace(True, False)
+        y, status[j], least_hold[j] = _capped_tension_arc(
+            states[j], 0.0, max(dts[j], 0.0), params.copy(), tableau, work, stretches[j]
+        )
+        ends[j] = y
+        extremes[j] = work[0]
+    return ends, extremes, stretches, least_hold, status
 
 
 @jit
@@ -391,7 +558,9 @@ def _moving_end(t, t_start, t_end, i, k):
 
 
 @jit
-def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau):
+def _plans(
+    start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau, cap
+):
     """Plans from their ejection states (n, 4).
 
     See :func:`hill_release_sensitivity`, :func:`hill_plan_metrics` and
@@ -402,8 +571,11 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
     the Jacobian rows d x(T_f)/d [theta0, t_1..t_k, tau] (n, k + 2, 4); with both flags the
     gradients of each arc's r_max, r_min and reel-in peak in [theta0, t_1..t_k] (n, k + 1, 3,
     k + 1) (zero for a free arc's reel-in peak); with the Jacobian the gradients of r and r_dot at
-    release (n, 2, k + 1); and the status (n,). A failed plan's states from the failing arc on are
-    NaN, and so are its extremes and derivatives. Arc lengths as in ``trajectory.arc_durations``.
+    release (n, 2, k + 1); the status (n,); and, with a reel-in speed cap ``cap`` > 0 (m/s;
+    not with the Jacobian), each tension arc's reels at the cap (n, k + 1, MAX_STRETCHES, 2)
+    (absolute times, NaN: none) and their least hold tension (n, k + 1) (m/s^2, inf: none), see
+    :func:`_capped_tension_arc`. A failed plan's states from the failing arc on are NaN, and so
+    are its extremes and derivatives. Arc lengths as in ``trajectory.arc_durations``.
     """
     n, k = switch_times.shape
     tau, omega = params[0], params[1]
@@ -415,6 +587,9 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
     arc_grads = np.zeros((n, k + 1 if located else 0, _EXTREME_QUANTITIES, k + 1))
     release_grads = np.zeros((n, 2 if with_jacobian else 0, k + 1))
     status = np.zeros(n, dtype=np.int64)
+    stretches = np.full((n, k + 1, MAX_STRETCHES, 2), np.nan)
+    least_hold = np.full((n, k + 1), np.inf)
+    capped = np.array([tau, omega, cap, 0.0])
     free_end, free_ext = np.empty(_STATE), np.empty(4)
     columns, x_star, f, slope = (
         np.empty((k + 1, _STATE)),
@@ -440,9 +615,14 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
             # jac[j, :i + 1] now holds S(t_start+) = d x(t_start+)/d z for the arc's variables.
             if i % 2:
                 work = _workspace(with_extremes, with_jacobian)
-                y, status[j] = _tension_arc(
-                    x, arc_start, arc_start + dt, params, with_jacobian, tableau, work
-                )
+                if cap > 0.0:
+                    y, status[j], least_hold[j, i] = _capped_tension_arc(
+                        x, arc_start, arc_start + dt, capped, tableau, work, stretches[j, i]
+                    )
+                else:
+                    y, status[j] = _tension_arc(
+                        x, arc_start, arc_start + dt, params, with_jacobian, tableau, work
+                    )
                 if status[j] != dop853.SUCCESS:
                     break
                 states[i + 1, j] = y[:_STATE]
@@ -512,7 +692,7 @@ def _plans(start, d_start, switch_times, t_final, params, with_extremes, with_ja
                     for c in range(_STATE):
                         acc += slope[c] * jac[j, m, c]
                     release_grads[j, row, m] = sign * acc
-    return states, extremes, jac, arc_grads, release_grads, status
+    return states, extremes, jac, arc_grads, release_grads, status, stretches, least_hold
 
 
 @jit
@@ -663,7 +843,10 @@ def _run_plans(
     omega: float,
     with_extremes: bool,
     with_jacobian: bool,
+    cap: float = 0.0,
 ):
+    if cap > 0.0 and with_jacobian:
+        raise ValueError("the variational equations are not integrated on reels at the speed cap")
     th = np.atleast_1d(np.asarray(theta0, dtype=float))
     switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
     d_start = np.zeros((th.size, _STATE))
@@ -677,11 +860,18 @@ def _run_plans(
         with_extremes,
         with_jacobian,
         dop853.tableau(),
+        float(cap),
     )
 
 
 def hill_arc_start_states(
-    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    max_reel_speed: float = 0.0,
 ):
     """States at the start of every arc and at release of plans flown in the Hill model.
 
@@ -689,7 +879,60 @@ def hill_arc_start_states(
     ``trajectory.arc_start_states`` for the paper's model; NaN from the failing arc on for a plan
     through the orbiter.
     """
-    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0]
+    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False, max_reel_speed)[
+        0
+    ]
+
+
+def hill_reel_stretches(
+    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float, cap: float
+):
+    """Each plan's reels at the speed cap (m/s) in Eq. 3: (n, k + 1, MAX_STRETCHES, 2) (s).
+
+    (start, end) after ejection per tension arc, NaN where there is none; see
+    :func:`_capped_tension_arc`.
+    """
+    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False, cap)[6]
+
+
+def capped_hill_tension_arcs(state, dt, tau: float, omega: float, cap: float):
+    """Tension arcs of Eq. 3 whose reel-in speed the winch caps at ``cap`` (m/s).
+
+    Full tension until -r_dot reaches the cap, the reel at the cap with the tension that holds
+    r_dot until that tension reaches tau, full tension again (at most MAX_STRETCHES reels).
+
+    Parameters
+    ----------
+    state : array_like, shape (n, 4)
+        States at the arcs' start (m, m, m/s, m/s).
+    dt : array_like, shape (n,)
+        Durations (s).
+    tau, omega, cap : float
+        Tether acceleration (m/s^2), orbit rate (rad/s), reel-in speed cap (m/s).
+
+    Returns
+    -------
+    end : ndarray, shape (n, 4)
+    extremes : dict of ndarray, shape (n,)
+        As :func:`hill_tension_arc_extremes`, of the arcs flown (times from their start).
+    stretches : ndarray, shape (n, MAX_STRETCHES, 2)
+        (start, end) of each reel (s after the arc's start), NaN after the last.
+    least_hold : ndarray, shape (n,)
+        Least tension the reels needed (m/s^2; inf with none; below 0: a push, the tether slack).
+
+    Raises
+    ------
+    NumericalFailure
+        When an arc runs into the orbiter.
+    """
+    x = contiguous(np.atleast_2d(np.asarray(state, dtype=float)))
+    dt = contiguous(np.broadcast_to(np.asarray(dt, dtype=float), x.shape[:1]))
+    ends, extremes, stretches, least_hold, status = _capped_arcs(
+        x, dt, np.array([float(tau), float(omega), float(cap), 0.0]), dop853.tableau()
+    )
+    if np.any(status != dop853.SUCCESS):
+        raise NumericalFailure(_FAILED)
+    return ends, {n: extremes[:, j] for j, n in enumerate(_EXTREMES)}, stretches, least_hold
 
 
 def hill_tension_sample_maps(
@@ -740,7 +983,15 @@ def hill_tension_sample_maps(
     return states[back], np.concatenate([maps[:-1][back], maps[-1:]]), end
 
 
-def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: float, omega: float):
+def hill_release_states(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    omega: float,
+    max_reel_speed: float = 0.0,
+):
     """Release states x(T_f) of plans flown in the Hill model, shape (n, 4).
 
     Parameters
@@ -752,13 +1003,18 @@ def hill_release_states(theta0, switch_times, v0: float, tau: float, t_final: fl
         the first to the second, and so on (``trajectory.arc_schedule``).
     v0, tau, t_final, omega : float
         Ejection speed (m/s), tether acceleration (m/s^2), release time (s), orbit rate (rad/s).
+    max_reel_speed : float
+        Reel-in speed cap (m/s; 0 = none) of the tension arcs (:func:`capped_hill_tension_arcs`;
+        a problem's is ``LoftingProblem.reel_cap``).
 
     Returns
     -------
     ndarray, shape (n, 4)
         NaN rows for plans whose tension arc runs into the orbiter (r = 0).
     """
-    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False)[0][-1]
+    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False, max_reel_speed)[
+        0
+    ][-1]
 
 
 def hill_release_sensitivity(
@@ -775,8 +1031,16 @@ def hill_release_sensitivity(
     )
 
 
-def _metrics_record(states, extremes, orbit: ReferenceOrbit) -> PlanMetrics:
-    """The PlanMetrics of plans from their arc states and per-arc extremes (see :func:`_plans`)."""
+def _metrics_record(
+    states, extremes, orbit: ReferenceOrbit, least_hold=None, tau: float = 1.0
+) -> PlanMetrics:
+    """The PlanMetrics of plans from their arc states and per-arc extremes (see :func:`_plans`).
+
+    ``least_hold`` (n, k + 1): the least tension each arc's reels at the speed cap needed (inf
+    without a reel), reported within tau.
+    """
+    entry = np.where(np.arange(extremes.shape[1]) % 2, -cable_rate(states[:-1]).T, -np.inf)
+    hold = np.full(entry.shape, tau) if least_hold is None else np.minimum(least_hold, tau)
     # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
     # without the ejection instant) and largest -r_dot (-inf on free arcs).
     per_arc = extremes[..., [_R_MAX, _R_MIN, _REEL]]
@@ -796,28 +1060,34 @@ def _metrics_record(states, extremes, orbit: ReferenceOrbit) -> PlanMetrics:
         arc_max_separation=per_arc[..., 0],
         arc_min_separation=per_arc[..., 1],
         arc_max_reel_in_speed=per_arc[..., 2],
-        arc_entry_reel_in_speed=np.where(
-            np.arange(per_arc.shape[1]) % 2, -cable_rate(states[:-1]).T, -np.inf
-        ),
+        arc_entry_reel_in_speed=entry,
+        arc_least_hold_tension=hold,
         release_cable_rate=cable_rate(release),
         release_separation=separation(release),
     )
 
 
 def hill_plan_metrics(
-    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    orbit: ReferenceOrbit,
+    max_reel_speed: float = 0.0,
 ) -> PlanMetrics:
     """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
 
     The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
     (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
     arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
-    arc runs into the orbiter has NaN entries.
+    arc runs into the orbiter has NaN entries. ``max_reel_speed`` as in
+    :func:`hill_release_states`.
     """
-    states, extremes, *_ = _run_plans(
-        theta0, switch_times, v0, tau, t_final, orbit.omega, True, False
+    states, extremes, *_, least_hold = _run_plans(
+        theta0, switch_times, v0, tau, t_final, orbit.omega, True, False, max_reel_speed
     )
-    return _metrics_record(states, extremes, orbit)
+    return _metrics_record(states, extremes, orbit, least_hold, tau)
 
 
 def hill_plan_metrics_gradient(
@@ -843,10 +1113,10 @@ def hill_plan_metrics_gradient(
     gradient : PlanMetricsGradient
         NaN for a plan through the orbiter.
     """
-    states, extremes, jac, arc_grads, release_grads, _ = _run_plans(
+    states, extremes, jac, arc_grads, release_grads, *_ = _run_plans(
         theta0, switch_times, v0, tau, t_final, orbit.omega, True, True
     )
-    metrics = _metrics_record(states, extremes, orbit)
+    metrics = _metrics_record(states, extremes, orbit, tau=tau)
     jacobian = np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1))
     gradient = PlanMetricsGradient(
         release_state=jacobian,

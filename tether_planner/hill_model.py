@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .boundary_arc import constant_rate_tension
 from .free_arc import free_arc_rhs
 from .problem import LoftingProblem, Plan
 from .tension_arc import tension_arc_rhs
@@ -70,6 +71,72 @@ def integrate_arc(
     )
 
 
+MAX_STRETCHES = 3
+"""Most reels at the speed cap per tension arc, as ``hill_arc.MAX_STRETCHES``."""
+
+
+def integrate_capped_arc(
+    state, t_start: float, t_end: float, model: str, tau: float, omega: float, cap: float,
+    rtol: float = RTOL, atol: float = ATOL_POSITION,
+):  # fmt: skip
+    """A tension arc whose reel-in speed the winch caps at ``cap`` (m/s), by DOP853 with events.
+
+    Full tension until -r_dot reaches the cap (an event), then the tension that holds r_dot,
+    within [0, tau], until it reaches tau (an event), then full tension again, at most
+    MAX_STRETCHES reels; the independent reference of ``hill_arc.capped_hill_tension_arcs`` and
+    ``tension_arc.capped_tension_arcs``. Returns (end state (4,), dense solution sol(t),
+    reels ((start, end) (s), ...)).
+    """
+    from scipy.integrate import solve_ivp
+
+    def full(t, x):
+        return arc_rhs(model, True, tau, omega)(t, x)
+
+    def held(t, x):
+        return arc_rhs(
+            model, True, min(max(float(constant_rate_tension(x, omega, model)), 0.0), tau), omega
+        )(t, x)
+
+    def reaches_cap(t, x):
+        return -(x[0] * x[2] + x[1] * x[3]) / np.hypot(x[0], x[1]) - cap
+
+    def needs_full(t, x):
+        return float(constant_rate_tension(x, omega, model)) - tau
+
+    reaches_cap.terminal, reaches_cap.direction = True, 1.0
+    needs_full.terminal, needs_full.direction = True, 1.0
+    pieces, reels, t, x = [], [], t_start, np.asarray(state, dtype=float)
+    while t < t_end:
+        # Full tension, watching for the cap while reels remain and the payload is under it.
+        capping = len(reels) < MAX_STRETCHES and reaches_cap(t, x) < 0.0
+        for rhs, event in ((full, reaches_cap if capping else None), (held, needs_full)):
+            res = solve_ivp(
+                rhs, (t, t_end), x, method="DOP853", rtol=rtol, atol=atol, dense_output=True,
+                events=event,
+            )  # fmt: skip
+            pieces.append((t, res.sol))
+            if rhs is held:
+                reels.append((t, float(res.t[-1])))
+            t, x = float(res.t[-1]), res.y[:, -1]
+            if res.status != 1:  # t_end reached (or a failure): no event
+                break
+        if res.status != 1:
+            break
+    starts = np.array([p[0] for p in pieces])
+
+    def sol(times):
+        times = np.asarray(times, dtype=float)
+        index = np.clip(np.searchsorted(starts, times, side="right") - 1, 0, len(pieces) - 1)
+        out = np.empty((4,) + times.shape)
+        for i, (_, piece) in enumerate(pieces):
+            sel = index == i
+            if np.any(sel):
+                out[:, sel] = piece(times[sel])
+        return out
+
+    return x, sol, tuple(reels)
+
+
 def _constant_solution(state):
     """The dense output of a zero-length arc.
 
@@ -109,11 +176,16 @@ def integrate_plan(
         Dense output of each arc, ``sol(t)`` -> state (4,) or (4, len(t)).
     """
     arcs = arc_schedule(plan.switch_times, problem.t_final)
-    tau, omega = problem.tau_max, problem.orbit.omega
+    tau, omega, cap = problem.tau_max, problem.orbit.omega, problem.reel_cap
     state = ejection_state(problem.v0, plan.theta0)
     starts, solutions = [state], []
     for arc in arcs:
-        if arc.t_end > arc.t_start:
+        if arc.t_end > arc.t_start and arc.tension and cap > 0.0:
+            state, sol, _ = integrate_capped_arc(
+                state, arc.t_start, arc.t_end, model, tau, omega, cap, rtol, atol
+            )
+            solutions.append(sol)
+        elif arc.t_end > arc.t_start:
             res = integrate_arc(
                 state,
                 arc.t_start,

@@ -79,6 +79,11 @@ class PlanMetrics(ReleaseMetrics):
         Per arc: -r_dot at its start (m/s; -inf on free arcs). A winch that reels at its speed
         limit (``LoftingProblem.reel_cap``) can meet every speed on a tension arc it enters
         within the limit, so that limit is imposed on this.
+    arc_least_hold_tension : ndarray, shape (n, k + 1)
+        Per arc: the least tension (m/s^2) its reels at the speed limit needed, tau_max where it
+        has none. In Eq. 3 it can fall below 0 (a push: the tether would go slack and the
+        payload outrun the winch), so the Hill model imposes it >= 0; in the paper model it is
+        h^2 / r^3 > 0 and reported as tau_max.
     """
 
     max_tether_length: np.ndarray
@@ -91,6 +96,7 @@ class PlanMetrics(ReleaseMetrics):
     arc_min_separation: np.ndarray
     arc_max_reel_in_speed: np.ndarray
     arc_entry_reel_in_speed: np.ndarray
+    arc_least_hold_tension: np.ndarray
 
 
 @dataclass(frozen=True)

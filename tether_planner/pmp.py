@@ -79,12 +79,13 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import NumericalFailure
+from .evaluation import reel_stretches
 from .free_arc import cw_transition_matrix
 from .hill_arc import hill_arc_start_states, hill_tension_sample_maps
 from .orbit import delta_e_gradient
 from .problem import LoftingProblem, Plan, batch_of_one
 from .tension_arc import propagate_tension
-from .trajectory import arc_schedule, arc_start_states, reel_stretches
+from .trajectory import arc_schedule, arc_start_states
 
 FD_RELATIVE_STEP = 1e-5
 """Central-difference step for Phi on paper-model tension arcs, relative to |position|, |velocity|.

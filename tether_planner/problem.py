@@ -112,8 +112,9 @@ class SideConditions:
         reel faster (issue 12's boundary arc: the tension h^2 / r^3 of the constant-rate arc,
         below tau_max, until full tension is needed again), so a tension arc is never cut short
         for speed. Default true; false: the plan keeps full tension on every tension arc and
-        stays under the limit. The paper model flies it; the Hill model's plans always stay
-        under the limit (``LoftingProblem.reel_cap``).
+        stays under the limit (``LoftingProblem.reel_cap``). Both models fly it, each with its
+        own tension that holds r_dot (the paper model's h^2 / r^3; Eq. 3's, with the gravity
+        gradient and Coriolis terms).
     """
 
     zero_release_cable_rate: bool = False
@@ -237,11 +238,11 @@ class LoftingProblem:
     def reel_cap(self) -> float:
         """Reel-in speed (m/s) at which this problem's tension arcs reel at the limit; 0 = never.
 
-        ``side.max_reel_speed`` in the paper model with ``side.reel_at_limit``; 0 otherwise (the
-        Hill model's tension arcs are full-tension arcs, held under the limit as a side condition).
+        ``side.max_reel_speed`` with ``side.reel_at_limit``, else 0 (full tension on every tension
+        arc, held under the limit as a side condition).
         """
         s = self.side
-        return s.max_reel_speed if self.model == "paper" and s.reel_at_limit else 0.0
+        return s.max_reel_speed if s.reel_at_limit else 0.0
 
     @property
     def sign(self) -> float:

@@ -116,7 +116,7 @@ EVALUATION_EXTRA_KEYS = (
         "reel_at_limit_s",
         "s",
         "[start, end] of each stretch where the winch reels at max_reel_speed "
-        "(tension h^2/r^3 below tau_max; paper model)",
+        "(the tension that holds the reel-in speed, below tau_max)",
         "reel_at_limit",
     ),
 )

@@ -96,7 +96,7 @@ class PlanEvaluation:
         (``LoftingProblem.reel_cap``); 0 = full tension throughout every tension arc.
     reel_at_limit : tuple of (float, float)
         The stretches (start, end) (s after ejection) where the winch reels at ``reel_cap``
-        with the tension h^2 / r^3 below tau_max (``trajectory.reel_stretches``).
+        with the tension h^2 / r^3 below tau_max (``evaluation.reel_stretches``).
     """
 
     theta0: float

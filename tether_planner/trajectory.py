@@ -73,10 +73,11 @@ def propagate_arc(state, dt, tension: bool, tau: float, omega: float, cap: float
     return propagate_free(state, dt, omega)
 
 
-def reel_stretches(plan: Plan, problem: LoftingProblem) -> tuple:
-    """The plan's reels at the speed limit: ((start, end) (s after ejection), ...) in time order.
+def paper_reel_stretches(plan: Plan, problem: LoftingProblem) -> tuple:
+    """The plan's reels at the speed limit in the paper model: ((start, end) (s), ...) in order.
 
-    Empty unless ``problem.reel_cap`` is set and a tension arc reaches it (paper model).
+    Times after ejection; empty unless ``problem.reel_cap`` is set and a tension arc reaches it.
+    ``evaluation.reel_stretches`` gives them in the problem's model.
     """
     if problem.reel_cap <= 0.0:
         return ()

@@ -55,9 +55,10 @@ import numpy as np
 from . import dop853
 from .compiled import jit
 from .errors import InvalidProblem, NumericalFailure
+from .evaluation import reel_stretches
 from .orbit import ReferenceOrbit
 from .problem import LoftingProblem, Plan
-from .trajectory import arc_schedule, ejection_state, reel_stretches
+from .trajectory import arc_schedule, ejection_state
 
 LINEAR_MODEL_TOLERANCE = 0.05
 """Largest relative Delta E error (two-body vs Eq. 25) of a plan flagged as valid."""
@@ -272,7 +273,7 @@ class _Piece:
 
 
 def _pieces(plan: Plan, problem: LoftingProblem) -> list:
-    """The plan's arcs with its reels at the speed limit (``trajectory.reel_stretches``) cut out.
+    """The plan's arcs with its reels at the speed limit (``evaluation.reel_stretches``) cut out.
 
     The stretches are flown where the problem's model puts them, holding the cable rate the
     two-body flight has when it gets there.

@@ -53,6 +53,7 @@ def warm_up() -> float:
     """Call each compiled entry point once on a small input; returns the seconds it took."""
     from .free_arc import free_arc_extremes, propagate_free
     from .hill_arc import (
+        capped_hill_tension_arcs,
         hill_arc_start_states,
         hill_plan_metrics,
         hill_release_sensitivity,
@@ -66,7 +67,9 @@ def warm_up() -> float:
     from .problem import LoftingProblem, Plan
     from .tension_arc import (
         angle_since_perishuttle,
+        capped_tension_arcs,
         phase_of_state,
+        propagate_constant_rate,
         propagate_tension,
         shuttle_elements,
         solve_phase,
@@ -82,6 +85,8 @@ def warm_up() -> float:
     propagate_free(state, dt, omega)
     propagate_tension(state, dt, 2.0, omega)
     tension_arc_end_and_extremes(state, dt, 2.0, omega)
+    capped_tension_arcs(state, dt, 2.0, omega, 5.0)
+    propagate_constant_rate(state, dt, omega)
     release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     plan_extremes([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     free_arc_extremes(state, dt, omega)
@@ -95,6 +100,7 @@ def warm_up() -> float:
     propagate_hill_tension(state, dt, 2.0, omega)
     hill_tension_transition(state, dt, 2.0, omega)
     hill_tension_arc_extremes(state, dt, 2.0, omega)
+    capped_hill_tension_arcs(state, dt, 2.0, omega, 5.0)
     hill_release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_release_sensitivity([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_plan_metrics([0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0))

@@ -42,7 +42,6 @@ from .boundary_arc import constant_rate_tension
 from .errors import InvalidProblem
 from .hill_model import arc_rhs, integrate_plan
 from .solution import PlanEvaluation
-from .tension_arc import tension_arc_rhs
 from .trajectory import arc_schedule, sample_states
 
 MAX_PROFILE_POINTS = 20000
@@ -346,10 +345,10 @@ def plan_kinematics(plan, times):
             acc[sel] = arc_rhs(ev.model, arc.tension, ev.tau_max, omega)(0.0, x[sel])[:, 2:]
             tau[sel] = ev.tau_max if arc.tension else 0.0
     for start, end in ev.reel_at_limit:
-        # The reel at the speed limit: the tension that holds r_dot (paper model, Eq. B3).
+        # The reel at the speed limit: the tension that holds r_dot, in the plan's model.
         sel = (t >= start) & (t < end)
-        tau[sel] = constant_rate_tension(x[sel], omega)
-        acc[sel] = tension_arc_rhs(x[sel], tau[sel], omega)[:, 2:]
+        tau[sel] = np.clip(constant_rate_tension(x[sel], omega, ev.model), 0.0, ev.tau_max)
+        acc[sel] = arc_rhs(ev.model, True, tau[sel], omega)(0.0, x[sel])[:, 2:]
     pos, vel, a = x[:, :2], x[:, 2:], acc
     r = np.hypot(pos[:, 0], pos[:, 1])
     speed = np.hypot(vel[:, 0], vel[:, 1])

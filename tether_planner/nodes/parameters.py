@@ -247,7 +247,8 @@ PLANNER_PARAMETERS = (
         "reel_at_limit",
         True,
         "with max_reel_speed set, the winch reels at that speed where full tension would reel "
-        "faster (paper model; Hill plans stay under it); false: full tension on every tension arc",
+        "faster, with the tension that holds the reel-in speed; false: full tension on every "
+        "tension arc",
     ),
     ParameterSpec(
         "min_tension_separation",

@@ -92,14 +92,18 @@ class PlanModel:
         self._count(theta0.size)
         if need_all:
             if hill:
-                m = hill_plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit)
+                m = hill_plan_metrics(
+                    theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap
+                )
             else:
                 m = plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap)
             if self.observer is not None:
                 self.observer(np.atleast_2d(z), m)
             return m
         if hill:
-            release = hill_release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+            release = hill_release_states(
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+            )
         else:
             release = release_states(
                 theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
@@ -128,9 +132,17 @@ class PlanModel:
         """True when :meth:`energy_gradient` and :meth:`metrics_gradient` are available.
 
         The Hill model, whose tension arcs integrate their variational equations (the paper model's
-        gradient is taken by finite differences).
+        gradient is taken by finite differences, and so is a Hill plan's that may reel at the speed
+        limit: its reels do not carry the variational equations).
         """
-        return self.problem.model == "hill"
+        return self.problem.model == "hill" and self.problem.reel_cap <= 0.0
+
+    def _require_exact_gradient(self) -> None:
+        if not self.exact_gradient:
+            raise ValueError(
+                "exact gradients need the Hill model without reels at the speed limit "
+                f"(model {self.problem.model!r}, reel_cap {self.problem.reel_cap:g} m/s)"
+            )
 
     def energy_gradient(self, z):
         """Delta E (J/kg, Eq. 25) and its gradient in z of every row of z (Hill model only).
@@ -142,6 +154,7 @@ class PlanModel:
         z's fractions of T_f. Returns (values (m,), gradients (m, n): J/kg per rad, per unit of
         t/T_f).
         """
+        self._require_exact_gradient()
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
@@ -163,6 +176,7 @@ class PlanModel:
         take their values from the first and their gradients (``Condition.gradient``) from the
         second.
         """
+        self._require_exact_gradient()
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
         self._count(theta0.size)
@@ -278,6 +292,20 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
             s.max_reel_speed,
             tension_only=True,
         )
+        if problem.reel_cap > 0 and problem.model == "hill":
+            # A reel at the limit in Eq. 3 can need a push (the Coriolis and gravity-gradient
+            # terms): the tension that holds r_dot must stay >= 0 on every reel.
+            # Named for the parameter that asks for the reels; in units of tau_max.
+            out += [
+                Condition(
+                    "reel_at_limit",
+                    "ineq",
+                    lambda m, i=i: m.arc_least_hold_tension[:, i],
+                    problem.tau_max,
+                    arc=i,
+                )
+                for i in range(1, 2 * n_arcs, 2)
+            ]
     if s.min_tension_separation > 0:
         out += _per_arc(
             "min_tension_separation",

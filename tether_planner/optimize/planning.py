@@ -18,10 +18,9 @@ import numpy as np
 
 from .. import pmp
 from ..errors import PlanStatus
-from ..evaluation import build_evaluation
+from ..evaluation import build_evaluation, reel_stretches
 from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
 from ..solution import PlanSolution
-from ..trajectory import reel_stretches
 from ..two_body import LINEAR_MODEL_TOLERANCE, model_validity, plan_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
 from .local import (
@@ -604,9 +603,6 @@ def _hill_refinement(
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
-    if problem.model == "hill":
-        # Hill plans keep full tension on every tension arc (reel_cap 0): their seeds too.
-        paper_problem = replace(paper_problem, side=replace(problem.side, reel_at_limit=False))
     # The paper-model search of a Hill plan only seeds the Hill refinement, in a quarter of the
     # budget: its polish runs on single stencils. Extrapolated there, the seeds changed and the
     # 10-s grid (bench_peer_constrained) lost 26 % in tau 10 / 60 min / 20 km (a seed flying
