@@ -16,14 +16,17 @@ from scipy.integrate import solve_ivp
 
 from tether_planner import two_body
 from tether_planner.evaluation import evaluate, reel_stretches
-from tether_planner.hill_arc import capped_hill_tension_arcs
+from tether_planner.hill_arc import capped_hill_tension_arcs, hill_plan_metrics
 from tether_planner.hill_model import integrate_capped_arc, integrate_plan
+from tether_planner.optimize.model import REEL_TENSION_FLOOR
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.problem import LoftingProblem, Plan, SideConditions
 from tether_planner.tension_arc import capped_tension_arcs, propagate_tension, tension_arc_rhs
 from tether_planner.trajectory import Arc, sample_states
-from tether_planner.winch_profile import plan_kinematics
+from tether_planner.trajectory_follower import Follower, PlannedValues
+from tether_planner.winch_dynamics import WinchParameters
+from tether_planner.winch_profile import plan_kinematics, reduced_mass, sample_plan
 
 OMEGA = ReferenceOrbit.from_period(5400.0).omega
 TAU = 2.0
@@ -313,3 +316,55 @@ def test_a_hill_plan_that_reels_at_the_limit_beats_staying_under_it(hill_speed_l
     assert tau.min() >= 0.0 and tau.max() <= 2.0
     check = two_body.plan_validity(ev.plan, HILL_SPEED_LIMITED, ev.delta_e)
     assert check["linear_model_error"] < two_body.LINEAR_MODEL_TOLERANCE
+
+
+def test_the_simulated_winch_flies_the_hill_reel_as_planned(hill_speed_limited_plans):
+    """The winch simulator (Eq. 3, an elastic tether, a motor) follows the reel's profile.
+
+    Its tension on the reel is the plan's hold tension (below tau_max), its reel-in speed stays
+    at the limit within 1 %, and the achieved Delta E is the planned one within 0.5 %.
+    """
+    solution = hill_speed_limited_plans[0]
+    mass = reduced_mass(100.0, 1.0e5)
+    profile, _ = sample_plan(solution, 1.0, mass)
+    (start, end) = solution.evaluation.reel_at_limit[0]
+    on_reel = (profile.times > start) & (profile.times < end)
+    assert 0.0 < profile.tension[on_reel].min() and profile.tension[on_reel].max() < 2.0 * mass
+    planned = PlannedValues.from_report(
+        dict(solution.to_json_dict(), plan_id="reel", reduced_mass_kg=mass)
+    )
+    follower = Follower(WinchParameters(), 10.0)
+    follower.start(profile, planned)
+    follower.advance_to(profile.duration)
+    report = follower.report()
+    assert report.release_executed
+    assert report.tracking.peak_reel_in_speed <= 100.0 * 1.01
+    planned_gain = solution.evaluation.delta_e
+    assert abs(report.release.delta_e - planned_gain) < 5e-3 * abs(planned_gain)
+
+
+def test_the_hill_reel_plan_is_near_the_best_of_a_dense_hill_grid(hill_speed_limited_plans):
+    """The Hill reel plan against a dense grid of single arcs flown in Eq. 3.
+
+    Independent of the planner's starts: 72 x 160 single arcs (theta0 x tension on) flown in
+    Eq. 3 with the reel, screened by the same limits (length, keep-out, entry reel-in speed, the
+    reel's tension floor). The planner's plan is feasible and within 2 % of the grid's best
+    (measured: 2.460e6 against 2.4815e6, 0.991; the SQP polish runs on finite differences there).
+    """
+    ev = hill_speed_limited_plans[0].evaluation
+    theta, t_on = np.meshgrid(
+        np.linspace(-math.pi, math.pi, 72, endpoint=False), np.linspace(1500.0, 5390.0, 160)
+    )
+    p = HILL_SPEED_LIMITED
+    m = hill_plan_metrics(
+        theta.ravel(), t_on.ravel()[:, None], p.v0, p.tau_max, p.t_final, p.orbit, 100.0
+    )
+    ok = (
+        (m.arc_max_separation.max(axis=1) <= 1.0e5)
+        & (m.arc_min_separation.min(axis=1) >= p.side.keep_out_radius)
+        & (m.arc_entry_reel_in_speed[:, 1] <= 100.0)
+        & (m.arc_least_hold_tension[:, 1] >= REEL_TENSION_FLOOR * p.tau_max)
+    )
+    grid_best = np.max(np.where(ok, m.delta_e, -np.inf))
+    assert hill_speed_limited_plans[0].feasible
+    assert ev.delta_e >= 0.98 * grid_best

@@ -39,6 +39,15 @@ ms. Measured, tau 5 / 90 min / 20 km, auto with a 0.05-s budget: the Hill refine
 single-arc screen in one batch ended the plan at 0.58 s, in parts of 32 at 0.055 s."""
 
 
+REEL_TENSION_FLOOR = 0.01
+"""Least tension on a reel at the speed limit in Eq. 3, as a fraction of tau_max.
+
+Unbounded, the Hill optimum of tau 2 / 90 min / 100 km / 100 m/s starts its reel where the
+tension that holds r_dot is 0: the tether all but slack, and the simulated winch, whose
+controller switches to following the length at zero commanded tension, failed on it
+(``test_reel_at_limit``). A floor keeps the tether taut with margin."""
+
+
 class PlanModel:
     """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of vectors z.
 
@@ -294,14 +303,16 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         )
         if problem.reel_cap > 0 and problem.model == "hill":
             # A reel at the limit in Eq. 3 can need a push (the Coriolis and gravity-gradient
-            # terms): the tension that holds r_dot must stay >= 0 on every reel.
+            # terms): the tension that holds r_dot must keep the tether taut on every reel.
             # Named for the parameter that asks for the reels; in units of tau_max.
+            floor = REEL_TENSION_FLOOR * problem.tau_max
             out += [
                 Condition(
                     "reel_at_limit",
                     "ineq",
                     lambda m, i=i: m.arc_least_hold_tension[:, i],
                     problem.tau_max,
+                    offset=-floor,
                     arc=i,
                 )
                 for i in range(1, 2 * n_arcs, 2)

@@ -492,8 +492,10 @@ def _hill_refinement(
     refinement that ends below the best of them is reported; that one is also the plan when the
     budget ends the refinement before the first structure is done (the paper-model choice alone
     can break a limit in Eq. 3 where another structure's plan does not). Where the paper-model
-    choice flies more than HILL_SCREEN_TRIGGER off its value in Eq. 3, single-arc plans screened in
-    Eq. 3 join the single arc's starts after the paper-model plans, best in Eq. 3 first. Returns
+    choice flies more than HILL_SCREEN_TRIGGER off its value in Eq. 3, or the plans may reel at
+    the speed limit, single-arc plans screened in Eq. 3 join the single arc's starts after the
+    paper-model plans, best in Eq. 3 first (with reels, tau 2 / 90 min / 100 km / 100 m/s, one arc:
+    1.27e6 J/kg without the screen, 2.46e6 with it; a dense Hill grid's best 2.48e6). Returns
     the result, its number of tension arcs and a note.
     """
     starts = _hill_starts(problem, chosen, outcomes)
@@ -506,7 +508,10 @@ def _hill_refinement(
     ]
     paper_value, hill_value = chosen.result.value, flown[0].result.value  # the choice comes first
     screened = []
-    if not abs(hill_value - paper_value) <= HILL_SCREEN_TRIGGER * abs(paper_value):
+    # A plan that reels at the speed limit is screened in Eq. 3 whatever its paper-model value
+    # says: the paper model drops the gravity gradient, as large there as the reel's tension.
+    misleads = not abs(hill_value - paper_value) <= HILL_SCREEN_TRIGGER * abs(paper_value)
+    if misleads or problem.reel_cap > 0.0:
         # After the paper-model plans, best in Eq. 3 first: the constrained solver runs from the
         # first two starts, so the paper model's single arc keeps its refinement (put behind the
         # screened plans, tau 2 / 60 min / 20 km lost 3.7 %) and the best screened plan gets one.
