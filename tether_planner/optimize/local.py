@@ -23,6 +23,7 @@ Hessians are central differences of those gradients.
 from __future__ import annotations
 
 import functools
+import math
 from dataclasses import dataclass, replace
 from typing import Callable
 
@@ -1026,11 +1027,16 @@ Hessian)."""
 
 
 def best_of(problem: LoftingProblem, results) -> LocalResult:
-    """The best result by :func:`rank`; among those within VALUE_TIE of it, a converged one."""
+    """The best result by :func:`rank`; among those within VALUE_TIE of it, a converged one.
+
+    A result whose Delta E is NaN (its plan flies into the orbiter) counts only when every one
+    does: NaN compares false with everything, so it would win the ranking by accident.
+    """
+    results = [r for r in results if math.isfinite(r.value)] or list(results)
     top = max(results, key=lambda r: rank(problem, r))
     floor = problem.sign * top.value - VALUE_TIE * (abs(top.value) + 1.0)
     ties = [r for r in results if feasible(r) == feasible(top) and problem.sign * r.value >= floor]
-    return max(ties, key=lambda r: (converged(r), problem.sign * r.value))
+    return max(ties, key=lambda r: (converged(r), problem.sign * r.value)) if ties else top
 
 
 def acceptable(result: LocalResult) -> bool:

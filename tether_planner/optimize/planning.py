@@ -19,7 +19,7 @@ import numpy as np
 from .. import pmp
 from ..errors import PlanStatus
 from ..evaluation import build_evaluation, reel_stretches
-from ..problem import MAX_TENSION_ARCS, LoftingProblem, Plan
+from ..problem import MAX_TENSION_ARCS, RANGES, LoftingProblem, Plan
 from ..solution import PlanSolution
 from ..two_body import LINEAR_MODEL_TOLERANCE, model_validity, plan_validity
 from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
@@ -246,11 +246,55 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
         or ``feasible=False`` and a message naming the cause.
     """
     t0 = time.perf_counter()
+    if problem.model == "hill" and problem.reel_cap > 0.0:
+        return _with_and_without_reels(problem, should_stop)
     model = PlanModel(problem)
     try:
         return _plan(problem, model, t0, Budget(problem.max_solve_time, should_stop))
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
+
+
+UNDER_LIMIT_SHARE = 0.5
+"""Share of a Hill plan's budget that the plan staying under the reel-speed limit gets first."""
+
+
+def _with_and_without_reels(problem: LoftingProblem, should_stop) -> PlanSolution:
+    """A Hill plan that may reel at the speed limit: the better of two searches.
+
+    Every plan that stays under the limit flies unchanged when the winch may reel at it, so the
+    plan that stays under (exact gradients: ``reel_at_limit`` false) is searched first, in
+    UNDER_LIMIT_SHARE of the budget, then the plan that may reel (finite differences) in the
+    rest; the better feasible one is returned. Measured (bench_reel_at_limit, Hill, 10 s), the
+    reel search alone ended below the plan that stays under in 3 of the first 9 rows (tau 5 /
+    60 min auto: 1.57e6 against 2.8e6 J/kg): its seeds are paper-model reels, and the paper
+    model drops the gravity gradient, as large as a reel's tension.
+    """
+    under = replace(problem, side=replace(problem.side, reel_at_limit=False))
+    t0 = time.perf_counter()
+    first = plan(
+        replace(under, max_solve_time=UNDER_LIMIT_SHARE * problem.max_solve_time), should_stop
+    )
+    rest = max(problem.max_solve_time - (time.perf_counter() - t0), RANGES["max_solve_time"][0])
+    model = PlanModel(problem)
+    try:
+        second = _plan(problem, model, time.perf_counter(), Budget(rest, should_stop))
+    except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
+        second = _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
+
+    def key(s: PlanSolution) -> tuple:
+        value = problem.sign * s.evaluation.delta_e if s.evaluation is not None else -math.inf
+        return (s.evaluation is not None and s.feasible, value)
+
+    best, other = (second, first) if key(second) >= key(first) else (first, second)
+    if other.evaluation is not None:
+        which = "may reel at max_reel_speed" if best is second else "stays under max_reel_speed"
+        best = replace(
+            best,
+            message=f"{best.message}; the plan that {which} (the other ended at "
+            f"{other.evaluation.delta_e:.4g} J/kg, {str(other.status)})",
+        )
+    return replace(best, solve_time=time.perf_counter() - t0, nfev=first.nfev + second.nfev)
 
 
 def _failure(problem: LoftingProblem, model: PlanModel, t0: float, message: str) -> PlanSolution:
