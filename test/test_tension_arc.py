@@ -151,6 +151,18 @@ def test_matches_ode_for_random_states(case, periods):
     assert ep < TOL and ev < TOL, (ep, ev)
 
 
+@pytest.mark.parametrize("transverse", [-6.29e-4, -3e-4, 0.0, 3e-5])
+def test_near_radial_arcs_either_side_of_the_radial_threshold(transverse):
+    """The state hypothesis found (r = 1 m, r_dot = 501 m/s, beta/alpha = 1e-11): 1.2e-6 off.
+
+    That was the radial branch at the old threshold (1e-11); beta/alpha here spans 7e-15 to
+    1e-11, both branches of RADIAL_BETA_RATIO = 4e-15.
+    """
+    x0, tau, omega = np.array([1.0, 0.0, 501.18723363, transverse]), 1.0, 0.0006294515434962519
+    ep, ev = compare_with_ode(x0, tau, omega, 2.0 * shuttle_period(x0, tau, omega))
+    assert ep < TOL and ev < TOL, (ep, ev)
+
+
 def test_report_max_random_error():
     """Prints the worst relative errors of the hypothesis run above (run with -s to see)."""
     print(

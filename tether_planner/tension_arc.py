@@ -23,12 +23,16 @@ import numpy as np
 from .carlson import elliprd, elliprf, elliprj
 from .compiled import contiguous, jit
 
-RADIAL_BETA_RATIO = 1e-11
+RADIAL_BETA_RATIO = 4e-15
 """Below this perishuttle/aposhuttle ratio beta/alpha the arc is treated as radial.
 
 For h -> 0 the elliptic parametrisation degenerates (m -> 1); the payload then
-passes straight through the orbiter (deflection ~ beta/alpha), which the exact
-radial solution reproduces to O(beta) in position.
+passes straight through the orbiter, which the exact radial solution reproduces with an
+error that grows linearly in beta/alpha. Measured against DOP853 (r = 1 m, r_dot = 501 m/s,
+tau 1, two periods; errors relative to the arc's size): radial 1.2e-6 at beta/alpha = 1e-11,
+2.5e-7 at 2e-12, so about 1.2e5 beta/alpha; elliptic 1.3e-11 at 1e-11, 8e-11 at 1.5e-13, up
+to 8e-10 near 3e-15. The old threshold, 1e-11, gave 1.2e-6 (found by the hypothesis test); at
+4e-15 both sides stay under 5e-10 for that state.
 """
 
 _NEWTON_MAX_ITER = 60
