@@ -256,15 +256,20 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
 
 
 UNDER_LIMIT_SHARE = 0.5
-"""Share of a Hill plan's budget that the plan staying under the reel-speed limit gets first."""
+"""Share of a Hill plan's budget after which the plan staying under the reel-speed limit stops.
+
+It plans with the whole budget's internal shares (its paper-model search gets HILL_SEARCH_SHARE
+of all of it) and is stopped at this share: given half the budget outright, its paper-model
+search got half as long, and tau 5 / 30 min / 100 km / 100 m/s auto came out at 1.50e6 J/kg
+against 2.07e6 with the whole budget (it needs about 4 s of the 10)."""
 
 
 def _with_and_without_reels(problem: LoftingProblem, should_stop) -> PlanSolution:
     """A Hill plan that may reel at the speed limit: the better of two searches.
 
     Every plan that stays under the limit flies unchanged when the winch may reel at it, so the
-    plan that stays under (exact gradients: ``reel_at_limit`` false) is searched first, in
-    UNDER_LIMIT_SHARE of the budget, then the plan that may reel (finite differences) in the
+    plan that stays under (exact gradients: ``reel_at_limit`` false) is searched first, stopped
+    at UNDER_LIMIT_SHARE of the budget, then the plan that may reel (finite differences) in the
     rest; the better feasible one is returned. Measured (bench_reel_at_limit, Hill, 10 s), the
     reel search alone ended below the plan that stays under in 3 of the first 9 rows (tau 5 /
     60 min auto: 1.57e6 against 2.8e6 J/kg): its seeds are paper-model reels, and the paper
@@ -272,9 +277,16 @@ def _with_and_without_reels(problem: LoftingProblem, should_stop) -> PlanSolutio
     """
     under = replace(problem, side=replace(problem.side, reel_at_limit=False))
     t0 = time.perf_counter()
-    first = plan(
-        replace(under, max_solve_time=UNDER_LIMIT_SHARE * problem.max_solve_time), should_stop
-    )
+    deadline = t0 + UNDER_LIMIT_SHARE * problem.max_solve_time
+
+    def under_spent() -> bool:
+        return time.perf_counter() >= deadline or (should_stop is not None and should_stop())
+
+    first = plan(under, under_spent)
+    if not (should_stop is not None and should_stop()):
+        # Its stop is this share of the budget, not a caller's request.
+        share = f"its share ({UNDER_LIMIT_SHARE:.0%}) of the time budget used up"
+        first = replace(first, message=first.message.replace("stop requested", share))
     rest = max(problem.max_solve_time - (time.perf_counter() - t0), RANGES["max_solve_time"][0])
     model = PlanModel(problem)
     try:
