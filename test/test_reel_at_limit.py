@@ -256,13 +256,23 @@ def test_the_compiled_hill_reel_matches_scipy_dop853_with_events(x0, dt, cap):
     ``capped_hill_tension_arcs`` (numba DOP853, events on its dense output) against
     ``hill_model.integrate_capped_arc``: end state to 1e-9 of its size, reels' ends to 1e-5 s.
     """
-    end, ext, stretches, _ = capped_hill_tension_arcs(x0[None], [dt], TAU, OMEGA, cap)
-    ref_end, _, ref_reels = integrate_capped_arc(x0, 0.0, dt, "hill", TAU, OMEGA, cap)
+    end, ext, stretches, least_hold = capped_hill_tension_arcs(x0[None], [dt], TAU, OMEGA, cap)
+    ref_end, ref_solution, ref_reels = integrate_capped_arc(x0, 0.0, dt, "hill", TAU, OMEGA, cap)
     scale = np.r_[np.full(2, np.abs(ref_end[:2]).max()), np.full(2, np.abs(ref_end[2:]).max())]
     np.testing.assert_allclose(end[0] / scale, ref_end / scale, atol=1e-9)
     ours = stretches[0][np.isfinite(stretches[0][:, 0])]
     assert len(ours) == len(ref_reels) >= 1
     np.testing.assert_allclose(ours, np.array(ref_reels), atol=1e-5)
+    # Every pass after a reel is watched too: no reel-in speed above the cap (a later pass of
+    # one case had reached 109.7 m/s at a 100 m/s cap), compiled and in scipy's dense flight;
+    # except where the reel would need a push (least hold tension < 0: the tether goes slack and
+    # the payload outruns the winch; the planner rejects those, condition reel_at_limit).
+    if least_hold[0] < 0.0:
+        return
+    assert ext["reel_max"][0] <= cap * (1 + 1e-7)
+    t = np.linspace(0.0, dt, 4001)
+    y = ref_solution(t)
+    assert (-(y[0] * y[2] + y[1] * y[3]) / np.hypot(y[0], y[1])).max() <= cap * (1 + 1e-7)
 
 
 def test_the_paper_reel_matches_the_event_integration_of_its_model():

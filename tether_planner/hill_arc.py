@@ -80,9 +80,10 @@ _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
 _R_EXTREME, _REEL_PEAK, _CAP_REACHED = 0, 1, 2
 """Kinds of :func:`_residual`."""
-MAX_STRETCHES = 3
+MAX_STRETCHES = 6
 """Most reels at the speed cap per tension arc (``capped_hill_tension_arcs``); after them the arc
-keeps full tension, and its speed beyond the cap counts against the plan."""
+keeps full tension, and its speed beyond the cap counts against the plan (measured with 3: tau 5
+/ 90 min / 100 km / 100 m/s auto reached 156.7 m/s after its third reel)."""
 _EXTREME_QUANTITIES = 3
 """The per-arc extremes whose gradients are taken: largest r, smallest r, largest reel-in speed
 (indexed _R_MAX, _R_MIN, _REEL, as in the extremes record)."""
@@ -197,12 +198,13 @@ def _record(kind, t, y, ext, at):
 
 
 @jit
-def _root(kind, coefficients, y_old, g_lo, g_hi, params, point):
-    """Fraction x in (0, 1) of the step where the interpolated residual changes sign (Illinois).
+def _root(kind, coefficients, y_old, g_lo, g_hi, params, point, lo=0.0, hi=1.0):
+    """Fraction x in (lo, hi) of the step where the interpolated residual changes sign (Illinois).
 
+    g_lo and g_hi are the residual at the fractions lo and hi (default the whole step).
     ``point`` is left holding the interpolated state there.
     """
-    lo, hi, side, x = 0.0, 1.0, 0, 0.5
+    side, x = 0, 0.5 * (lo + hi)
     for _ in range(_ROOT_MAX_ITERATIONS):
         x = (lo * g_hi - hi * g_lo) / (g_hi - g_lo)
         if not lo < x < hi:
@@ -339,9 +341,26 @@ def _event_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
         r = math.hypot(y_new[0], y_new[1])
         hold = g_new / r + params[0] if r > 0.0 else params[0]
         event[_LEAST_HOLD] = min(event[_LEAST_HOLD], hold)
-    if not (g_old < 0.0 <= g_new):
+    if not g_old < 0.0:
         return False
-    if stretch:
+    hi, g_hi = 1.0, g_new
+    if not g_new >= 0.0:
+        if stretch:
+            return False
+        # The reel-in speed can peak inside the step, above the cap, and fall back below it by
+        # the step's end (measured: a 109.7 m/s peak at a 100 m/s cap went unseen): where -r_dot
+        # peaks inside the step (r r_ddot rises through 0), its value there decides.
+        p_old, p_new = _residual(_REEL_PEAK, y_old, params), _residual(_REEL_PEAK, y_new, params)
+        if not (p_old < 0.0 <= p_new):
+            return False
+        dop853.dense_coefficients(
+            _hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
+        )
+        hi = _root(_REEL_PEAK, coefficients, y_old, p_old, p_new, params, point)
+        g_hi = _residual(_CAP_REACHED, point, params)
+        if not g_hi >= 0.0:
+            return False
+    elif stretch:
         dop853.dense_coefficients(
             _hill_hold_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
         )
@@ -349,7 +368,7 @@ def _event_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
         dop853.dense_coefficients(
             _hill_rhs, params, h, y_old, y_new, k, tableau, _STATE, coefficients
         )
-    x = _root(kind, coefficients, y_old, g_old, g_new, params, point) if g_new > 0.0 else 1.0
+    x = _root(kind, coefficients, y_old, g_old, g_hi, params, point, 0.0, hi) if g_hi > 0.0 else hi
     dop853.dense_value(coefficients, y_old, x, point)
     event[_EVENT_FOUND], event[_EVENT_TIME] = 1.0, t_old + x * h
     event[_EVENT_STATE : _EVENT_STATE + _STATE] = point
@@ -406,7 +425,10 @@ def _capped_tension_arc(x, t_start, t_end, params, tableau, work, stretches):
     for count in range(MAX_STRETCHES + 1):
         r = math.hypot(y[0], y[1])
         reel = -(y[0] * y[2] + y[1] * y[3]) / r if r > 0.0 else -math.hypot(y[2], y[3])
-        if count == MAX_STRETCHES or not reel < cap:
+        # After a reel -r_dot is at the cap (to rounding) and full tension slows it: keep
+        # watching (taken for an entry at the cap, the rest of the arc went uncapped: measured,
+        # 109.7 m/s at a 100 m/s cap). Only an arc entered at or above the cap is not capped.
+        if count == MAX_STRETCHES or (count == 0 and not reel < cap):
             y_end, status = _tension_arc(y, t, t_end, params, False, tableau, work)
             return y_end[:_STATE], status, least_hold
         seg_end, y_next, status = _until_event(False, y, t, t_end, params, tableau, scratch)
@@ -1032,14 +1054,19 @@ def hill_release_sensitivity(
 
 
 def _metrics_record(
-    states, extremes, orbit: ReferenceOrbit, least_hold=None, tau: float = 1.0
+    states, extremes, orbit: ReferenceOrbit, least_hold=None, tau: float = 1.0, cap: float = 0.0
 ) -> PlanMetrics:
     """The PlanMetrics of plans from their arc states and per-arc extremes (see :func:`_plans`).
 
     ``least_hold`` (n, k + 1): the least tension each arc's reels at the speed cap needed (inf
-    without a reel), reported within tau.
+    without a reel), reported within tau. With a cap (m/s), an arc that outran it all the same
+    (after its MAX_STRETCHES reels) reports that speed as its entry reel-in speed, so the limit
+    on entry speeds rejects it.
     """
     entry = np.where(np.arange(extremes.shape[1]) % 2, -cable_rate(states[:-1]).T, -np.inf)
+    if cap > 0.0:
+        reel = extremes[..., _REEL]
+        entry = np.where(reel > cap * (1.0 + 1e-6), np.maximum(entry, reel), entry)
     hold = np.full(entry.shape, tau) if least_hold is None else np.minimum(least_hold, tau)
     # Per arc, as trajectory.plan_extremes gives them: largest r, smallest r (the first arc's
     # without the ejection instant) and largest -r_dot (-inf on free arcs).
@@ -1087,7 +1114,7 @@ def hill_plan_metrics(
     states, extremes, *_, least_hold = _run_plans(
         theta0, switch_times, v0, tau, t_final, orbit.omega, True, False, max_reel_speed
     )
-    return _metrics_record(states, extremes, orbit, least_hold, tau)
+    return _metrics_record(states, extremes, orbit, least_hold, tau, max_reel_speed)
 
 
 def hill_plan_metrics_gradient(

@@ -71,8 +71,11 @@ def integrate_arc(
     )
 
 
-MAX_STRETCHES = 3
+MAX_STRETCHES = 6
 """Most reels at the speed cap per tension arc, as ``hill_arc.MAX_STRETCHES``."""
+EVENT_MAX_STEP = 5.0
+"""Longest step (s) of :func:`integrate_capped_arc`, so no peak of the reel-in speed above the
+cap hides inside one step (the compiled kernel root-finds such peaks on its dense output)."""
 
 
 def integrate_capped_arc(
@@ -107,12 +110,15 @@ def integrate_capped_arc(
     needs_full.terminal, needs_full.direction = True, 1.0
     pieces, reels, t, x = [], [], t_start, np.asarray(state, dtype=float)
     while t < t_end:
-        # Full tension, watching for the cap while reels remain and the payload is under it.
-        capping = len(reels) < MAX_STRETCHES and reaches_cap(t, x) < 0.0
+        # Full tension, watching for the cap while reels remain and the payload is under it (after
+        # a reel it is at the cap to rounding, and full tension slows it: keep watching).
+        capping = len(reels) < MAX_STRETCHES and (bool(reels) or reaches_cap(t, x) < 0.0)
         for rhs, event in ((full, reaches_cap if capping else None), (held, needs_full)):
+            # max_step: scipy sees an event only where its function changes sign between steps,
+            # and a reel-in speed that peaks above the cap inside one step would go unseen.
             res = solve_ivp(
                 rhs, (t, t_end), x, method="DOP853", rtol=rtol, atol=atol, dense_output=True,
-                events=event,
+                events=event, max_step=EVENT_MAX_STEP,
             )  # fmt: skip
             pieces.append((t, res.sol))
             if rhs is held:
