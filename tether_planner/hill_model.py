@@ -10,6 +10,7 @@ import numpy as np
 
 from .boundary_arc import constant_rate_tension
 from .free_arc import free_arc_rhs
+from .hill_arc import MAX_STRETCHES
 from .problem import LoftingProblem, Plan
 from .tension_arc import tension_arc_rhs
 from .trajectory import arc_schedule, ejection_state
@@ -71,8 +72,6 @@ def integrate_arc(
     )
 
 
-MAX_STRETCHES = 6
-"""Most reels at the speed cap per tension arc, as ``hill_arc.MAX_STRETCHES``."""
 EVENT_MAX_STEP = 5.0
 """Longest step (s) of :func:`integrate_capped_arc`, so no peak of the reel-in speed above the
 cap hides inside one step (the compiled kernel root-finds such peaks on its dense output)."""
@@ -114,11 +113,11 @@ def integrate_capped_arc(
         # a reel it is at the cap to rounding, and full tension slows it: keep watching).
         capping = len(reels) < MAX_STRETCHES and (bool(reels) or reaches_cap(t, x) < 0.0)
         for rhs, event in ((full, reaches_cap if capping else None), (held, needs_full)):
-            # max_step: scipy sees an event only where its function changes sign between steps,
-            # and a reel-in speed that peaks above the cap inside one step would go unseen.
+            # max_step while an event is watched: scipy sees one only where its function changes
+            # sign between steps, and a reel-in peak above the cap inside one step would hide.
             res = solve_ivp(
                 rhs, (t, t_end), x, method="DOP853", rtol=rtol, atol=atol, dense_output=True,
-                events=event, max_step=EVENT_MAX_STEP,
+                events=event, max_step=np.inf if event is None else EVENT_MAX_STEP,
             )  # fmt: skip
             pieces.append((t, res.sol))
             if rhs is held:
