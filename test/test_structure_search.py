@@ -307,20 +307,33 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
 def _flown_in_hill(z, hill):
     """(holds the tether limit and the keep-out, Delta E J/kg) of plan z flown under Eq. 3.
 
-    Independent of the compiled kernels: solve_ivp DOP853, the separation sampled densely.
+    Independent of the compiled kernels: solve_ivp DOP853, the separation sampled densely and
+    each sampled local minimum refined on the dense output (a pass by the orbiter at hundreds of
+    m/s falls between samples 0.7 s apart).
     """
+    from scipy.optimize import minimize_scalar
+
     from tether_planner.optimize.decision import split
     from tether_planner.problem import Plan
 
     theta0, u = split(np.asarray(z)[None])
     p = Plan(float(theta0[0]), tuple(float(t) for t in u[0] * hill.t_final))
     arcs, starts, solutions = integrate_plan(p, hill, rtol=1e-11, atol=1e-6)
-    r = np.concatenate(
-        [
-            separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 4001))).T)
-            for a, s in zip(arcs, solutions, strict=True)
-        ]
-    )
+    pieces = []
+    for a, s in zip(arcs, solutions, strict=True):
+        t = np.linspace(a.t_start, a.t_end, 4001)
+        r = separation(np.asarray(s(t)).T)
+        for i in np.flatnonzero((r[1:-1] <= r[:-2]) & (r[1:-1] <= r[2:])) + 1:
+            # The pass is refined in place: the minimum between the neighbouring samples.
+            found = minimize_scalar(
+                lambda x, s=s: float(separation(np.asarray(s(x)))),
+                bounds=(t[i - 1], t[i + 1]),
+                method="bounded",
+                options={"xatol": 1e-9},
+            )
+            r[i] = min(r[i], found.fun)
+        pieces.append(r)
+    r = np.concatenate(pieces)
     r_after_exit = r[np.argmax(r > DEFAULT_KEEP_OUT_RADIUS) :]
     ok = r.max() <= hill.side.max_tether_length * (
         1 + 1e-6
@@ -493,3 +506,65 @@ def test_the_continuation_in_t_final_polls_the_search_budget():
     start = np.array([1.0, 0.8])
     result = continue_family(problem, start, float(schedule[0]), schedule[1:3], free)
     assert np.isfinite(result.value) and free.nfev > counter.nfev
+
+
+# A single-arc plan of tau 5 / 60 min / 20 km whose tension arc touches the keep-out sphere
+# (where an SLSQP run of that cell's search once stalled): z = [theta0 (rad), u (switch / T_f)].
+ON_SPHERE = np.array([-1.14731489, 0.82702185])
+
+
+def _on_sphere_problem():
+    return _problem(5.0, 3600.0, 2.0e4, arcs=1)
+
+
+def test_slsqp_gradients_at_keep_out_sphere_match_fine_differences():
+    """SLSQP's central differences against Richardson-extrapolated ones of 100x finer steps.
+
+    At the keep-out sphere Delta E curves sharply: the default steps misjudge its gradient by
+    ~10 %, which this test would catch; the gradient SLSQP uses must be within 1 %.
+    """
+    from tether_planner.optimize.local import _unit_steps, central_gradients
+    from tether_planner.optimize.model import PlanModel, side_conditions
+
+    problem = _on_sphere_problem()
+    model = PlanModel(problem)
+    conditions = side_conditions(problem, 1)
+    keep_out = [c for c in conditions if c.name == "keep_out_radius" and c.arc == 1][0]
+    m = model.metrics(ON_SPHERE[None], need_all=True)
+    assert abs(keep_out.value(m)[0]) <= 1e-6 * keep_out.scale  # the plan is on the sphere
+
+    def fine_gradient(h):
+        pts = np.vstack([ON_SPHERE + np.diag(h), ON_SPHERE - np.diag(h)])
+        f = model.energy_gain(pts)
+        return (f[:2] - f[2:]) / (2.0 * h)
+
+    h = 1e-2 * _unit_steps(2)
+    reference = (4.0 * fine_gradient(0.5 * h) - fine_gradient(h)) / 3.0
+    gradient, _ = central_gradients(model, 1.0, ON_SPHERE, conditions)
+    assert np.abs(gradient - reference).max() <= 1e-2 * np.abs(reference).max()
+    coarse = fine_gradient(_unit_steps(2))
+    assert np.abs(coarse - reference).max() > 5e-2 * np.abs(reference).max()  # what it fixes
+
+
+def test_slsqp_converges_from_a_plan_on_the_keep_out_sphere():
+    """From the plan on the sphere SLSQP reaches a KKT point.
+
+    It stalled there with the default steps' gradients. Checked against random feasible
+    perturbations of its result.
+    """
+    from tether_planner.optimize.local import CONSTRAINT_TOLERANCE, _slsqp
+    from tether_planner.optimize.model import PlanModel, side_conditions, total_violation
+
+    problem = _on_sphere_problem()
+    model = PlanModel(problem)
+    conditions = side_conditions(problem, 1)
+    result = _slsqp(model, 1.0, ON_SPHERE, conditions)
+    assert result.success, result.message
+    assert max(result.violation.values()) <= CONSTRAINT_TOLERANCE
+    assert np.linalg.norm(result.grad) <= 1e-6 * abs(result.value)
+    rng = np.random.default_rng(7)
+    trials = result.z + rng.normal(size=(4000, 2)) * np.r_[1e-3, 1e-4]
+    m = model.metrics(trials, need_all=True)
+    ok = total_violation(conditions, m) <= CONSTRAINT_TOLERANCE
+    assert ok.sum() > 100
+    assert m.delta_e[ok].max() <= result.value * (1.0 + 1e-9)

@@ -87,6 +87,17 @@ ACTIVE_TOLERANCE = 1e-9
 """A constraint (scaled to its limit) within this of its bound joins the working set."""
 SLSQP_RESTARTS = 4
 SLSQP_STALL = 1e-6
+SLSQP_GRADIENT_STEP = 0.1
+"""SLSQP's central-difference gradients take steps of this x the default ones (STEP_THETA,
+STEP_TIME). On a plan at the keep-out sphere Delta E curves so sharply that the default steps
+misjudged its gradient by 10 % (tau 5 / 60 min / 20 km, one arc on the sphere: 7.64e6 against
+8.45e6 J/kg per rad; 0.1 x: 0.12 %); SLSQP then took the plan for a KKT point, and its line
+searches failed for the rest of its 40 iterations (11 evaluations each). Rounding stays far
+below: Delta E is exact to ~1e-13 relative. Measured on the issue-12 grid (paper model, auto):
+best Delta E over N = 1..5 never lower (median +0.04 %, max +17 %), wall time median 3.8 -> 2.9
+s; 0.01 x and 0.03 x were faster (2.5, 2.6 s) but ended lower in one or two cells (-1.3 %,
+-0.1 %). Only where the differences are the model's gradient: SLSQP's retry of a Hill run with
+exact gradients keeps the default steps, whose smoothing is what the retry is for (``refine``)."""
 MIN_STEP_SCALE = 1e-3
 INITIAL_RADIUS = 0.2
 PRUNE_AFTER = 3
@@ -446,6 +457,9 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
     the variational equations, ``PlanModel.metrics_gradient``), else central differences (2n
     plans).
     """
+    # Without exact gradients the central differences are the gradient and must be accurate; as a
+    # retry of a run with exact gradients they stand in for a smoothed one (see ``refine``).
+    step_scale = SLSQP_GRADIENT_STEP if not model.exact_gradient else 1.0
     exact = exact and model.exact_gradient
     # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without
     # side conditions never needs.
@@ -500,13 +514,8 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
                     np.array([c.gradient(grad)[0] / c.scale for c in conditions]).reshape(-1, n),
                 )
                 return slopes[key]
-            pts, h = _gradient_stencil(np.asarray(z, dtype=float))
-            m = model.metrics(pts[1:], need_all=extremes)
-            f = -sign * m.delta_e
-            cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
-            slopes[key] = (
-                (f[:n] - f[n:]) / (2.0 * h),
-                (cons[:, :n] - cons[:, n:]) / (2.0 * h),
+            slopes[key] = central_gradients(
+                model, -sign, np.asarray(z, dtype=float), conditions, step_scale
             )
         return slopes[key]
 
@@ -591,6 +600,22 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
         jac_active,
         solver="slsqp",
     )
+
+
+def central_gradients(
+    model: PlanModel, sign: float, z, conditions, step_scale: float = SLSQP_GRADIENT_STEP
+) -> tuple:
+    """Gradients of sign * Delta E and of the side conditions (over their scales) at z.
+
+    Central differences of steps ``step_scale`` x the default ones (2n plans, one batch).
+    Returns the objective's gradient (n,) and the conditions' Jacobian (q, n), per unit of z.
+    """
+    n = z.size
+    pts, h = _gradient_stencil(z, step_scale)
+    m = model.metrics(pts[1:], need_all=needs_extremes(conditions))
+    f = sign * m.delta_e
+    cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
+    return (f[:n] - f[n:]) / (2.0 * h), (cons[:, :n] - cons[:, n:]) / (2.0 * h)
 
 
 def _diagonal_curvature(model: PlanModel, sign: float, z):
