@@ -524,7 +524,7 @@ def test_slsqp_gradients_at_keep_out_sphere_match_fine_differences():
     ~10 %, which this test would catch; the gradient SLSQP uses must be within 1 %.
     """
     from tether_planner.optimize.local import _unit_steps, central_gradients
-    from tether_planner.optimize.model import PlanModel, side_conditions
+    from tether_planner.optimize.model import ConditionTable, PlanModel, side_conditions
 
     problem = _on_sphere_problem()
     model = PlanModel(problem)
@@ -540,7 +540,7 @@ def test_slsqp_gradients_at_keep_out_sphere_match_fine_differences():
 
     h = 1e-2 * _unit_steps(2)
     reference = (4.0 * fine_gradient(0.5 * h) - fine_gradient(h)) / 3.0
-    gradient, _ = central_gradients(model, 1.0, ON_SPHERE, conditions)
+    gradient, _ = central_gradients(model, 1.0, ON_SPHERE, ConditionTable(conditions))
     assert np.abs(gradient - reference).max() <= 1e-2 * np.abs(reference).max()
     coarse = fine_gradient(_unit_steps(2))
     assert np.abs(coarse - reference).max() > 5e-2 * np.abs(reference).max()  # what it fixes
@@ -568,3 +568,50 @@ def test_slsqp_converges_from_a_plan_on_the_keep_out_sphere():
     ok = total_violation(conditions, m) <= CONSTRAINT_TOLERANCE
     assert ok.sum() > 100
     assert m.delta_e[ok].max() <= result.value * (1.0 + 1e-9)
+
+
+@pytest.mark.parametrize("model", ["paper", "hill"])
+def test_condition_table_gives_each_conditions_own_numbers(model):
+    """ConditionTable (one operation per metric) against the conditions one by one, to the bit.
+
+    Values, worst violations and (Hill) gradients of random two-arc plans under every kind of
+    side condition at once.
+    """
+    from tether_planner.optimize.model import ConditionTable, PlanModel, side_conditions
+
+    problem = LoftingProblem(
+        v0=V0,
+        tau_max=5.0,
+        t_final=3600.0,
+        tension_arcs=2,
+        model=model,
+        side=SideConditions(
+            max_tether_length=2.0e4,
+            min_release_separation=500.0,
+            zero_release_cable_rate=True,
+            release_tangent=True,
+            max_reel_speed=300.0,
+            reel_at_limit=False,  # exact Hill gradients need plans without reels
+            min_tension_separation=50.0,
+        ),
+    )
+    conditions = side_conditions(problem, 2)
+    assert {c.name for c in conditions} >= {"release_tangent", "keep_out_radius"}
+    table = ConditionTable(conditions)
+    rng = np.random.default_rng(1)
+    z = np.column_stack([rng.uniform(-3, 3, 7), np.sort(rng.uniform(0.1, 0.95, (7, 4)), axis=1)])
+    pm = PlanModel(problem)
+    m = pm.metrics(z, need_all=True)
+    one_by_one = np.array([c.value(m) / c.scale for c in conditions])
+    np.testing.assert_array_equal(table.scaled(m), one_by_one)
+    worst = np.max(
+        [np.abs(v) if c.kind == "eq" else -v for c, v in zip(conditions, one_by_one, strict=True)],
+        axis=0,
+    )
+    np.testing.assert_array_equal(table.worst_violation(table.scaled(m)), np.maximum(worst, 0.0))
+    if model == "hill":
+        _, gradients = pm.metrics_gradient(z)
+        np.testing.assert_array_equal(
+            table.scaled_gradients(gradients),
+            np.array([c.gradient(gradients) / c.scale for c in conditions]),
+        )

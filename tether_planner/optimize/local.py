@@ -38,7 +38,7 @@ from .decision import (
     project_order,
     project_rows,
 )
-from .model import PlanModel, needs_extremes, side_conditions, violations
+from .model import ConditionTable, PlanModel, needs_extremes, side_conditions, violations
 
 STEP_THETA = 1e-4
 """Finite-difference step in theta0 (rad)."""
@@ -467,8 +467,8 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
 
     n = len(z0)
     extremes = any(c.needs_extremes for c in conditions)
-    is_eq = np.array([c.kind == "eq" for c in conditions], dtype=bool)
-    eq, ineq = np.flatnonzero(is_eq), np.flatnonzero(~is_eq)
+    table = ConditionTable(conditions)
+    eq, ineq = np.flatnonzero(table.is_eq), np.flatnonzero(~table.is_eq)
     values, slopes = {}, {}
 
     def holds(z, cons) -> bool:
@@ -484,7 +484,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
     def remember(z, m):
         """Keep the objective and constraint values of plan z from its metrics m (one row)."""
         f = -sign * m.delta_e[0]
-        cons = np.array([c.value(m)[0] / c.scale for c in conditions])
+        cons = table.scaled(m)[:, 0]
         if f < best_feasible["f"] and holds(z, cons):
             best_feasible.update(f=f, z=np.array(z, dtype=float))
         values.clear()
@@ -511,11 +511,11 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
                 remember(z, m)
                 slopes[key] = (
                     -sign * grad.delta_e[0],
-                    np.array([c.gradient(grad)[0] / c.scale for c in conditions]).reshape(-1, n),
+                    table.scaled_gradients(grad)[:, 0].reshape(-1, n),
                 )
                 return slopes[key]
             slopes[key] = central_gradients(
-                model, -sign, np.asarray(z, dtype=float), conditions, step_scale
+                model, -sign, np.asarray(z, dtype=float), table, step_scale
             )
         return slopes[key]
 
@@ -603,18 +603,22 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
 
 
 def central_gradients(
-    model: PlanModel, sign: float, z, conditions, step_scale: float = SLSQP_GRADIENT_STEP
+    model: PlanModel,
+    sign: float,
+    z,
+    table: ConditionTable,
+    step_scale: float = SLSQP_GRADIENT_STEP,
 ) -> tuple:
-    """Gradients of sign * Delta E and of the side conditions (over their scales) at z.
+    """Gradients of sign * Delta E and of the conditions of ``table`` (over their scales) at z.
 
     Central differences of steps ``step_scale`` x the default ones (2n plans, one batch).
     Returns the objective's gradient (n,) and the conditions' Jacobian (q, n), per unit of z.
     """
     n = z.size
     pts, h = _gradient_stencil(z, step_scale)
-    m = model.metrics(pts[1:], need_all=needs_extremes(conditions))
+    m = model.metrics(pts[1:], need_all=needs_extremes(table.conditions))
     f = sign * m.delta_e
-    cons = np.array([c.value(m) / c.scale for c in conditions]).reshape(-1, 2 * n)
+    cons = table.scaled(m)
     return (f[:n] - f[n:]) / (2.0 * h), (cons[:, :n] - cons[:, n:]) / (2.0 * h)
 
 
@@ -637,8 +641,9 @@ def _exact_derivatives(model: PlanModel, sign: float, z, conditions, scale: floa
     n = z.size
     h = _steps(n, scale)
     m, grad = model.metrics_gradient(z + np.vstack([np.zeros((1, n)), np.diag(h), -np.diag(h)]))
-    values = np.array([sign * m.delta_e] + [c.value(m) / c.scale for c in conditions])
-    grads = np.array([sign * grad.delta_e] + [c.gradient(grad) / c.scale for c in conditions])
+    table = ConditionTable(conditions)
+    values = np.vstack([sign * m.delta_e[None], table.scaled(m)])
+    grads = np.concatenate([sign * grad.delta_e[None], table.scaled_gradients(grad)])
     hess = (grads[:, 1 : n + 1] - grads[:, n + 1 :]) / (2.0 * h[:, None])
     return values[:, 0], grads[:, 0], 0.5 * (hess + np.swapaxes(hess, 1, 2))
 
@@ -651,7 +656,7 @@ def _value_stencil_derivatives(model: PlanModel, sign: float, z, conditions, sca
     """
     pts, h, pairs = _hessian_stencil(z, scale)
     m = model.metrics(pts, need_all=needs_extremes(conditions))
-    rows = [sign * m.delta_e] + [c.value(m) / c.scale for c in conditions]
+    rows = [sign * m.delta_e, *ConditionTable(conditions).scaled(m)]
     derivatives = [_derivatives(v, z.size, h, pairs) for v in rows]
     return (
         np.array([v[0] for v in rows]),
@@ -704,6 +709,7 @@ def _sqp(
     batched backtracking globalises the steps.
     """
     n = len(z0)
+    table = ConditionTable(conditions)
     kinds = [c.kind for c in conditions] + ["ineq"] * n
     is_eq = np.array([k == "eq" for k in kinds])
     z = project_order(np.asarray(z0, dtype=float))
@@ -738,9 +744,7 @@ def _sqp(
         lengths = alpha_max * 0.5 ** np.arange(LINE_SEARCH_BATCH * LINE_SEARCH_ROUNDS)
         trials = project_rows(z + lengths[:, None] * step)
         mt = model.metrics(trials, need_all=needs_extremes(conditions))
-        ct = np.column_stack(
-            [cd.value(mt) / cd.scale for cd in conditions] + [_order_values(trials)]
-        )
+        ct = np.column_stack([*table.scaled(mt), _order_values(trials)])
         merits = sign * mt.delta_e - mu * _violation(ct, is_eq)
         ok = np.flatnonzero(merits >= merit - 1e-12 * (abs(f) + 1.0))
         if ok.size == 0 and fd_scale > MIN_STEP_SCALE:
@@ -1021,10 +1025,10 @@ def settled(problem: LoftingProblem, result: LocalResult) -> bool:
 def with_violations(model: PlanModel, conditions, results) -> list:
     """The results with the side conditions' violations at their plans (one batched evaluation)."""
     m = model.metrics(np.array([r.z for r in results]), need_all=needs_extremes(conditions))
-    values = [c.value(m) / c.scale for c in conditions]
+    values = ConditionTable(conditions).scaled(m)
     out = []
     for j, r in enumerate(results):
-        violation = violations(conditions, [v[j] for v in values])
+        violation = violations(conditions, values[:, j])
         out.append(replace(r, violation=violation))
     return out
 
@@ -1109,7 +1113,7 @@ class BestFeasibleVisited:
 
     def __init__(self, sign: float, conditions):
         self.sign = sign
-        self.conditions = conditions
+        self.table = ConditionTable(conditions)
         self.z = None
         self.value = -np.inf
 
@@ -1120,10 +1124,7 @@ class BestFeasibleVisited:
         # cost one comparison, not the side conditions (which would add a third to a search).
         if not np.any(score > self.value):
             return
-        worst = np.zeros(len(z))
-        for c in self.conditions:
-            v = c.value(metrics) / c.scale
-            worst = np.maximum(worst, np.abs(v) if c.kind == "eq" else -v)
+        worst = self.table.worst_violation(self.table.scaled(metrics))
         score = np.where((worst <= CONSTRAINT_TOLERANCE) & np.isfinite(score), score, -np.inf)
         for j in np.argsort(score)[::-1]:
             if score[j] <= self.value:

@@ -199,21 +199,27 @@ class PlanModel:
 class Condition:
     """One side condition c >= 0 ('ineq') or == 0 ('eq'), in units of ``scale``.
 
-    c = slope * quantity + offset is affine in one metric: ``quantity`` picks it out of a record,
-    and since a ``PlanMetricsGradient`` has the fields of a ``PlanMetrics`` with the variables as
-    an extra last axis, the same pick gives the metric's values from the one, (n,), and its
-    gradients from the other, (n, k + 1). A limit on the path is imposed arc by arc (``arc`` is
-    the arc's index), since each arc's extreme is smooth in the plan where the whole plan's
-    extreme, their maximum, has kinks.
+    c = slope * quantity + offset is affine in one metric: the record's ``field`` (column
+    ``column`` of it, when given). A ``PlanMetricsGradient`` has the fields of a ``PlanMetrics``
+    with the variables as an extra last axis, so the same pick gives the metric's values from the
+    one, (n,), and its gradients from the other, (n, k + 1). A limit on the path is imposed arc by
+    arc (``arc`` is the arc's index, and the column of the per-arc field), since each arc's
+    extreme is smooth in the plan where the whole plan's extreme, their maximum, has kinks.
     """
 
     name: str
     kind: str
-    quantity: Callable
+    field: str
     scale: float
     slope: float = 1.0
     offset: float = 0.0
     arc: int = None
+    column: int = None
+
+    def quantity(self, record) -> np.ndarray:
+        """The metric the condition limits, of each plan of a metrics (or gradient) record."""
+        x = getattr(record, self.field)
+        return x if self.column is None else x[:, self.column]
 
     def value(self, metrics) -> np.ndarray:
         """The condition's c at each plan of a ``PlanMetrics`` (or ``ReleaseMetrics``), (n,)."""
@@ -234,28 +240,72 @@ class Condition:
         return self.name if self.arc is None else f"{self.name} (arc {self.arc})"
 
 
+class ConditionTable:
+    """c / scale of every condition of a tuple, from a batch's metrics in one operation per field.
+
+    The same numbers as ``c.value(m) / c.scale`` condition by condition (the same operations on
+    each element), without the per-condition Python calls: a line search evaluates one plan at a
+    time, and with a dozen or more per-arc conditions those calls cost more than the plan.
+    """
+
+    def __init__(self, conditions):
+        self.conditions = tuple(conditions)
+        self.is_eq = np.array([c.kind == "eq" for c in self.conditions], dtype=bool)
+        by_field = {}
+        for i, c in enumerate(self.conditions):
+            by_field.setdefault(c.field, []).append(i)
+        self._groups = []
+        for field, rows in by_field.items():
+            picked = [self.conditions[i] for i in rows]
+            columns = None if picked[0].column is None else np.array([c.column for c in picked])
+            coefficients = (
+                np.array([[getattr(c, a)] for c in picked]) for a in ("slope", "offset", "scale")
+            )
+            self._groups.append((field, np.array(rows), columns, *coefficients))
+
+    def __len__(self) -> int:
+        return len(self.conditions)
+
+    def scaled(self, metrics) -> np.ndarray:
+        """Each condition's c / scale (rows) at each plan (columns) of the record, (q, n)."""
+        out = np.empty((len(self.conditions), np.shape(metrics.delta_e)[0]))
+        for field, rows, columns, slope, offset, scale in self._groups:
+            x = getattr(metrics, field)
+            picked = x[None, :] if columns is None else x[:, columns].T
+            out[rows] = (slope * picked + offset) / scale
+        return out
+
+    def scaled_gradients(self, gradients) -> np.ndarray:
+        """d(c / scale)/dz of each condition at each plan of a gradient record, (q, n, k + 1)."""
+        out = np.empty((len(self.conditions), *np.shape(gradients.delta_e)))
+        for field, rows, columns, slope, _, scale in self._groups:
+            x = getattr(gradients, field)
+            picked = x[None] if columns is None else np.moveaxis(x[:, columns], 1, 0)
+            out[rows] = slope[:, :, None] * picked / scale[:, :, None]
+        return out
+
+    def worst_violation(self, scaled) -> np.ndarray:
+        """Largest violation (in units of the scales, >= 0) of each plan, from :meth:`scaled`."""
+        if not len(self.conditions):
+            return np.zeros(scaled.shape[1:])
+        v = np.where(self.is_eq[:, None], np.abs(scaled), -scaled)
+        return np.maximum(v.max(axis=0), 0.0)
+
+
 def _per_arc(
     name: str,
     n_arcs: int,
-    quantity: Callable,
+    field: str,
     slope: float,
     limit: float,
     tension_only: bool = False,
 ) -> list:
-    """One condition slope * (quantity(m)[:, i] - limit) >= 0 per arc i.
+    """One condition slope * (field[:, i] - limit) >= 0 per arc i.
 
     Per tension arc only when ``tension_only``.
     """
     return [
-        Condition(
-            name,
-            "ineq",
-            lambda m, i=i: quantity(m)[:, i],
-            limit,
-            slope=slope,
-            offset=-slope * limit,
-            arc=i,
-        )
+        Condition(name, "ineq", field, limit, slope=slope, offset=-slope * limit, arc=i, column=i)
         for i in range(2 * n_arcs)
         if i % 2 or not tension_only
     ]
@@ -266,15 +316,15 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
     s = problem.side
     out = []
     if s.zero_release_cable_rate:
-        out.append(Condition("zero_release_cable_rate", "eq", lambda m: m.release_cable_rate, 1.0))
+        out.append(Condition("zero_release_cable_rate", "eq", "release_cable_rate", 1.0))
     if s.release_tangent:
-        out.append(Condition("release_tangent", "eq", lambda m: m.release_state[:, 2], 1.0))
+        out.append(Condition("release_tangent", "eq", "release_state", 1.0, column=2))
     if s.min_release_separation > 0:
         out.append(
             Condition(
                 "min_release_separation",
                 "ineq",
-                lambda m: m.release_separation,
+                "release_separation",
                 s.min_release_separation,
                 offset=-s.min_release_separation,
             )
@@ -283,7 +333,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "max_tether_length",
             n_arcs,
-            lambda m: m.arc_max_separation,
+            "arc_max_separation",
             -1.0,
             s.max_tether_length,
         )
@@ -294,9 +344,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "max_reel_speed",
             n_arcs,
-            (lambda m: m.arc_entry_reel_in_speed)
-            if problem.reel_cap > 0
-            else (lambda m: m.arc_max_reel_in_speed),
+            "arc_entry_reel_in_speed" if problem.reel_cap > 0 else "arc_max_reel_in_speed",
             -1.0,
             s.max_reel_speed,
             tension_only=True,
@@ -310,10 +358,11 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
                 Condition(
                     "reel_at_limit",
                     "ineq",
-                    lambda m, i=i: m.arc_least_hold_tension[:, i],
+                    "arc_least_hold_tension",
                     problem.tau_max,
                     offset=-floor,
                     arc=i,
+                    column=i,
                 )
                 for i in range(1, 2 * n_arcs, 2)
             ]
@@ -321,7 +370,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "min_tension_separation",
             n_arcs,
-            lambda m: m.arc_min_separation,
+            "arc_min_separation",
             1.0,
             s.min_tension_separation,
             tension_only=True,
@@ -330,7 +379,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
         out += _per_arc(
             "keep_out_radius",
             n_arcs,
-            lambda m: m.arc_min_separation,
+            "arc_min_separation",
             1.0,
             s.keep_out_radius,
         )
