@@ -255,13 +255,17 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
         return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
 
 
-UNDER_LIMIT_SHARE = 0.5
+UNDER_LIMIT_SHARE = 0.7
 """Share of a Hill plan's budget after which the plan staying under the reel-speed limit stops.
 
 It plans with the whole budget's internal shares (its paper-model search gets HILL_SEARCH_SHARE
 of all of it) and is stopped at this share: given half the budget outright, its paper-model
 search got half as long, and tau 5 / 30 min / 100 km / 100 m/s auto came out at 1.50e6 J/kg
-against 2.07e6 with the whole budget (it needs about 4 s of the 10)."""
+against 2.07e6 with the whole budget. Stopped at half of it (before 3362e48, when that plan
+needed about 4 s of the 10, then 7 s): that cell's plan that may reel came out at 1.50e6 again
+and tau 5 / 90 min at 2.87e6 against 3.24e6 staying under, so reeling made the plan worse. At
+0.7 neither does; the price is where both searches need the whole budget (tau 10 / 90 min: the
+reel search's 3 s find no reel, 2.94e6, where 5 s found 5.60e6)."""
 
 
 def _with_and_without_reels(problem: LoftingProblem, should_stop) -> PlanSolution:
