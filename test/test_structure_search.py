@@ -615,3 +615,31 @@ def test_condition_table_gives_each_conditions_own_numbers(model):
             table.scaled_gradients(gradients),
             np.array([c.gradient(gradients) / c.scale for c in conditions]),
         )
+
+
+def test_sqp_stops_where_a_stencil_plan_fails_to_fly_instead_of_raising():
+    """A NaN among the stencil's plans ends the SQP run with a result, and it is not verified.
+
+    Measured: a Hill reel plan whose hold would need a push flew NaN on a stencil point, the
+    step's eigen-decomposition raised LinAlgError, and the whole plan that may reel was lost.
+    Here a model that fails every plan with theta0 above the start's stands in for it.
+    """
+    from dataclasses import replace
+
+    from tether_planner.optimize.local import _sqp, physical_derivatives, verified
+    from tether_planner.optimize.model import PlanModel, side_conditions
+
+    problem = _on_sphere_problem()
+    z0 = ON_SPHERE.copy()
+
+    class FailsAboveTheStart(PlanModel):
+        def metrics(self, z, need_all):
+            m = super().metrics(z, need_all)
+            fails = np.atleast_2d(z)[:, 0] > z0[0] + 1e-12
+            return replace(m, delta_e=np.where(fails, np.nan, m.delta_e))
+
+    result = _sqp(FailsAboveTheStart(problem), 1.0, z0, side_conditions(problem, 1))
+    assert not result.success and "non-finite" in result.message
+    np.testing.assert_array_equal(result.z, z0)
+    assert np.all(np.isnan(physical_derivatives(result, problem.t_final)[1]))
+    assert not verified(problem, result)

@@ -721,6 +721,12 @@ def _sqp(
     for iteration in range(1, max_iter + 1):
         nit = iteration
         lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
+        if not all(np.all(np.isfinite(x)) for x in (g, lagrangian_hess, a, c)):
+            # A plan of the stencil failed to fly (NaN; measured: a Hill reel whose hold would
+            # need a push): no step can be computed here, and the eigen-decomposition of the
+            # step raised, which ended the whole plan. The run stops where it is.
+            message = "stopped: non-finite derivatives (a stencil plan failed to fly)"
+            break
         for _ in range(len(kinds)):
             step, lam_w = _kkt_step(g, lagrangian_hess, a[working], c[working])
             multipliers = np.zeros(len(kinds))
@@ -907,6 +913,9 @@ def physical_derivatives(result: LocalResult, t_final: float):
         if result.active_jacobian is not None and result.active_jacobian.size
         else None
     )
+    if not np.all(np.isfinite(hess)) or (jac is not None and not np.all(np.isfinite(jac))):
+        # A stencil plan that failed to fly (NaN): no curvature to judge, so not verified.
+        return float(np.linalg.norm(grad)), np.full(n, np.nan)
     if jac is not None:
         _, sv, vt = np.linalg.svd(jac)
         rank = int(np.sum(sv > 1e-10 * sv.max()))
