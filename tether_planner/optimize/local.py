@@ -619,7 +619,10 @@ def central_gradients(
     m = model.metrics(pts[1:], need_all=needs_extremes(table.conditions))
     f = sign * m.delta_e
     cons = table.scaled(m)
-    return (f[:n] - f[n:]) / (2.0 * h), (cons[:, :n] - cons[:, n:]) / (2.0 * h)
+    # A stencil plan that fails to fly is NaN, and so is its difference: SLSQP's run ends there
+    # (its results are ranked without NaN plans); numpy's warning would only reach the user.
+    with np.errstate(invalid="ignore"):
+        return (f[:n] - f[n:]) / (2.0 * h), (cons[:, :n] - cons[:, n:]) / (2.0 * h)
 
 
 def _diagonal_curvature(model: PlanModel, sign: float, z):
