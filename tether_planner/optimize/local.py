@@ -466,15 +466,14 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
     from scipy.optimize import minimize
 
     n = len(z0)
-    extremes = any(c.needs_extremes for c in conditions)
+    extremes = needs_extremes(conditions)
     table = ConditionTable(conditions)
     eq, ineq = np.flatnonzero(table.is_eq), np.flatnonzero(~table.is_eq)
     values, slopes = {}, {}
 
     def holds(z, cons) -> bool:
         """Plan z with scaled constraint values cons is feasible (as :func:`feasible` decides)."""
-        worst = max(np.abs(cons[eq]).max(initial=0.0), (-cons[ineq]).max(initial=0.0))
-        return worst <= CONSTRAINT_TOLERANCE and ordering_ok(z)
+        return table.worst_violation(cons[:, None])[0] <= CONSTRAINT_TOLERANCE and ordering_ok(z)
 
     # SLSQP trades objective for feasibility along its way and need not end at the best feasible
     # plan it visited (the start included): that one is kept, so a run never ends below a feasible

@@ -263,9 +263,6 @@ class ConditionTable:
             )
             self._groups.append((field, np.array(rows), columns, *coefficients))
 
-    def __len__(self) -> int:
-        return len(self.conditions)
-
     def scaled(self, metrics) -> np.ndarray:
         """Each condition's c / scale (rows) at each plan (columns) of the record, (q, n)."""
         out = np.empty((len(self.conditions), np.shape(metrics.delta_e)[0]))
@@ -284,12 +281,16 @@ class ConditionTable:
             out[rows] = slope[:, :, None] * picked / scale[:, :, None]
         return out
 
+    def violation(self, scaled) -> np.ndarray:
+        """Each condition's violation (in units of its scale, >= 0) at each plan, (q, n).
+
+        From :meth:`scaled`: |c| of an equality, max(-c, 0) of an inequality.
+        """
+        return np.where(self.is_eq[:, None], np.abs(scaled), np.maximum(-scaled, 0.0))
+
     def worst_violation(self, scaled) -> np.ndarray:
         """Largest violation (in units of the scales, >= 0) of each plan, from :meth:`scaled`."""
-        if not len(self.conditions):
-            return np.zeros(scaled.shape[1:])
-        v = np.where(self.is_eq[:, None], np.abs(scaled), -scaled)
-        return np.maximum(v.max(axis=0), 0.0)
+        return self.violation(scaled).max(axis=0, initial=0.0)
 
 
 def _per_arc(
@@ -404,8 +405,9 @@ def needs_extremes(conditions) -> bool:
 
 def total_violation(conditions, metrics) -> np.ndarray:
     """Sum over the conditions of each row's violation in units of the condition's scale (>= 0)."""
-    out = 0.0
-    for c in conditions:
-        v = c.value(metrics) / c.scale
-        out = out + (np.abs(v) if c.kind == "eq" else np.maximum(-v, 0.0))
-    return np.broadcast_to(np.asarray(out, dtype=float), np.shape(metrics.delta_e))
+    table = ConditionTable(conditions)
+    # Summed row after row from 0, as the conditions come: the same sums as one by one.
+    out = np.zeros(np.shape(metrics.delta_e))
+    for row in table.violation(table.scaled(metrics)):
+        out = out + row
+    return out
