@@ -570,6 +570,29 @@ def test_slsqp_converges_from_a_plan_on_the_keep_out_sphere():
     assert m.delta_e[ok].max() <= result.value * (1.0 + 1e-9)
 
 
+def test_a_repeated_slsqp_run_returns_the_first_result_without_flying_a_plan():
+    """An SLSQP run repeated on the same model (same start, conditions) costs no evaluation.
+
+    It is the result a fresh model computes from that start, to the bit: the run is
+    deterministic, so remembering it changes no plan.
+    """
+    from tether_planner.optimize.local import _slsqp
+    from tether_planner.optimize.model import PlanModel, side_conditions
+
+    problem = _on_sphere_problem()
+    conditions = side_conditions(problem, 1)
+    model = PlanModel(problem)
+    first = _slsqp(model, 1.0, ON_SPHERE, conditions)
+    spent = model.nfev
+    assert spent > 0
+    again = _slsqp(model, 1.0, np.array(ON_SPHERE, dtype=float), conditions)
+    assert again is first and model.nfev == spent
+    fresh = _slsqp(PlanModel(problem), 1.0, ON_SPHERE, conditions)
+    assert fresh.value == first.value and np.array_equal(fresh.z, first.z)
+    other = _slsqp(model, 1.0, np.asarray(ON_SPHERE) + np.r_[1e-3, 0.0], conditions)
+    assert model.nfev > spent and other is not first
+
+
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_condition_table_gives_each_conditions_own_numbers(model):
     """ConditionTable (one operation per metric) against the conditions one by one, to the bit.

@@ -456,7 +456,21 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
     The Jacobians are exact when the model has them and ``exact`` (the Hill model: one plan with
     the variational equations, ``PlanModel.metrics_gradient``), else central differences (2n
     plans).
+
+    A run is a function of its start, conditions and gradients alone, so a run repeated on the
+    same model returns the first one's result (``PlanModel.runs``) without flying a plan: one
+    plan's search starts SLSQP from the same plan more than once (a grid start that is also a
+    screened start, a Newton optimum that two refinements find). Measured: Hill single arc, tau 5 /
+    15 min, 3 of the paper-model search's 12 runs repeated an earlier one.
     """
+    key = (sign, exact, tuple(conditions), np.asarray(z0, dtype=float).tobytes())
+    if key not in model.runs:
+        model.runs[key] = _run_slsqp(model, sign, z0, conditions, exact)
+    return model.runs[key]
+
+
+def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> LocalResult:
+    """One SLSQP run of :func:`_slsqp`."""
     # Without exact gradients the central differences are the gradient and must be accurate; as a
     # retry of a run with exact gradients they stand in for a smoothed one (see ``refine``).
     step_scale = SLSQP_GRADIENT_STEP if not model.exact_gradient else 1.0

@@ -58,6 +58,7 @@ class PlanModel:
     that asked for it does next. ``extrapolated`` (default True): the SQP polish
     Richardson-extrapolates its finite-difference derivatives (``local._constraint_derivatives``);
     False for the paper-model search that only seeds a Hill plan (see ``planning._plan``).
+    ``runs`` holds the results of this model's SLSQP runs by start (see ``local._slsqp``).
     """
 
     def __init__(
@@ -69,6 +70,7 @@ class PlanModel:
         self.spent = spent
         self.extrapolated = extrapolated
         self.observer = None
+        self.runs = {}
 
     def for_problem(self, problem: LoftingProblem) -> "PlanModel":
         """A model of another problem (a continuation step) with this one's settings.
