@@ -24,6 +24,7 @@ from rclpy.parameter import Parameter
 from ros_helpers import RosSession, call_service
 from std_srvs.srv import Trigger
 
+from tether_planner.nodes.parameters import PLANNER_PARAMETERS
 from tether_planner.nodes.planner_node import PlannerNode
 
 pytestmark = pytest.mark.ros
@@ -160,27 +161,22 @@ def test_random_values_of_every_parameter(planner, name, value, atomic):
         assert node.parameter_snapshot() == after
 
 
+def restore_defaults(node) -> None:
+    """Every writable parameter back to its declared default, then BASE, in one atomic set.
+
+    The fuzz leaves the node wherever its random walk ended (a valid ``keep_out_radius`` of 1e6 m
+    makes every plan infeasible), so a later test starts from the defaults, not from that.
+    """
+    defaults = {spec.name: spec.default for spec in PLANNER_PARAMETERS if not spec.read_only}
+    defaults.update({p.name: p.value for p in BASE})
+    result = node.set_parameters_atomically([Parameter(n, value=v) for n, v in defaults.items()])
+    assert result.successful, result.reason
+
+
 def test_the_node_still_plans_after_the_fuzz(planner):
     ros, node = planner
-    node.set_parameters_atomically(
-        BASE
-        + [
-            Parameter(n, value=v)
-            for n, v in (
-                ("tension_arcs", 1),
-                ("model", "paper"),
-                ("min_release_separation", 0.0),
-                ("min_tension_separation", 0.0),
-                ("max_tether_length", 0.0),
-                ("max_reel_speed", 0.0),
-                ("zero_release_cable_rate", False),
-                ("release_tangent", False),
-                ("v0", 10.0),
-                ("tau_max", 2.0),
-                ("orbit_period", 5400.0),
-            )
-        ]
-    )
+    restore_defaults(node)
+    node.set_parameters([Parameter("tension_arcs", value=1), Parameter("model", value="paper")])
     response = call_service(ros.node("after_fuzz"), Trigger, "/tether_planner/plan", timeout=60.0)
     assert response.success, response.message
 
@@ -208,6 +204,7 @@ MALFORMED = [
 
 def test_malformed_set_parameters_requests_are_refused_and_the_node_lives(planner):
     ros, node = planner
+    restore_defaults(node)
     client = ros.node("malformed_client")
     before = values_of(node)
     response = call_service(
