@@ -666,3 +666,52 @@ def test_sqp_stops_where_a_stencil_plan_fails_to_fly_instead_of_raising():
     np.testing.assert_array_equal(result.z, z0)
     assert np.all(np.isnan(physical_derivatives(result, problem.t_final)[1]))
     assert not verified(problem, result)
+
+
+def test_short_arc_sample_is_ordered_reproducible_and_short():
+    """decision.short_arc_plans: valid ordered plans, the same every call, tension arcs short.
+
+    In most rows every tension arc lasts within SHORT_ARC_RANGE (the others are rows whose
+    sampled arcs overlap, and sorting the switching times merges them).
+    """
+    from tether_planner.optimize.decision import (
+        SHORT_ARC_RANGE,
+        arc_fractions,
+        ordering_ok,
+        short_arc_plans,
+    )
+
+    for n_arcs in (2, 3, 5):
+        z = short_arc_plans(n_arcs, 512)
+        assert z.shape == (512, 2 * n_arcs) and not z.flags.writeable
+        assert all(ordering_ok(row) for row in z)
+        assert np.all(np.abs(z[:, 0]) <= np.pi)
+        np.testing.assert_array_equal(z, short_arc_plans.__wrapped__(n_arcs, 512))
+        tension = arc_fractions(z)[:, 1::2]
+        low, high = SHORT_ARC_RANGE[0] * (1 - 1e-9), SHORT_ARC_RANGE[1] * (1 + 1e-9)
+        assert np.mean(np.all((tension >= low) & (tension <= high), axis=1)) > 0.8
+    assert short_arc_plans(1, 0).shape == (0, 2)
+
+
+def test_hill_plan_under_a_20_km_tether_reaches_the_collocation_peer():
+    """Tau 10 / 90 min / 20 km in Eq. 3: at least 98 % of the constrained collocation's plan.
+
+    The reference is independent: bench/peer_constrained.py's multistart IPOPT collocation of
+    Eq. 3 with the tension free on every interval, re-simulated (5.08896e6 J/kg, its cached
+    result in bench/peer_constrained_results.csv). Its plan is a short pulse, an 80-min coast
+    and two late tension arcs; without the short-arc starts the search found no such plan and
+    returned 3.46e6 J/kg (0.68 of the peer). Feasibility is checked by solve_ivp with dense
+    sampling, independent of the compiled kernels.
+    """
+    from dataclasses import replace
+
+    from tether_planner.optimize.decision import to_z
+
+    hill = replace(_problem(10.0, 5400.0, 2.0e4), model="hill", max_solve_time=30.0)
+    sol = plan(hill)
+    assert sol.feasible, sol.message
+    ev = sol.evaluation
+    ok, value = _flown_in_hill(to_z(ev.theta0, ev.switch_times, ev.t_final), hill)
+    assert ok
+    assert value == pytest.approx(ev.delta_e, rel=1e-6)
+    assert value >= 0.98 * 5.08896e6

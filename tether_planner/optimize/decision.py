@@ -114,21 +114,15 @@ def insert_arc_pair(z, at: float, width: float) -> np.ndarray:
 _PRIMES = (2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31)
 
 
-@functools.lru_cache(maxsize=None)
-def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
-    """Quasi-random N-arc plans z, shape (samples, 2N).
+def _halton(samples: int, dim: int, seed: int) -> np.ndarray:
+    """Points of a Halton sequence in the unit cube, shape (samples, dim).
 
-    theta0 uniform, arc durations uniform on the simplex.
-
-    A Halton sequence with a fixed random shift per dimension (seeded by N, so the sample
-    and every plan found from it are reproducible) is low-discrepancy in the 2N dimensions;
-    sorting the last 2N - 1 coordinates maps the unit cube onto ordered switching fractions.
-    Cached: the sample depends on nothing else. Written here rather than taken from
-    scipy.stats.qmc because importing scipy.stats costs more than half a second.
+    With a fixed random shift per dimension (seeded by ``seed``), so every sample and every plan
+    found from it are reproducible. Written here rather than taken from scipy.stats.qmc because
+    importing scipy.stats costs more than half a second.
     """
-    dim = 2 * n_arcs
     index = np.arange(1, samples + 1)
-    shift = np.random.default_rng(n_arcs).random(dim)
+    shift = np.random.default_rng(seed).random(dim)
     x = np.empty((samples, dim))
     for j, base in enumerate(_PRIMES[:dim]):
         digits = int(math.ceil(math.log(samples + 1) / math.log(base))) + 1
@@ -138,7 +132,52 @@ def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
             value += (i % base) * scale
             i //= base
         x[:, j] = (value + shift[j]) % 1.0
+    return x
+
+
+@functools.lru_cache(maxsize=None)
+def sample_plans(n_arcs: int, samples: int) -> np.ndarray:
+    """Quasi-random N-arc plans z, shape (samples, 2N).
+
+    theta0 uniform, arc durations uniform on the simplex: a Halton sequence (seeded by N) in
+    the 2N dimensions, whose last 2N - 1 coordinates sorted are the ordered switching fractions.
+    Cached: the sample depends on nothing else.
+    """
+    x = _halton(samples, 2 * n_arcs, n_arcs)
     z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], np.sort(x[:, 1:], axis=1)])
+    out = project_rows(z)
+    out.flags.writeable = False
+    return out
+
+
+SHORT_ARC_RANGE = (2.0 * MIN_ARC_FRACTION, 0.03)
+"""Durations (fractions of T_f) of the tension arcs of :func:`short_arc_plans`, log-uniform."""
+
+
+@functools.lru_cache(maxsize=None)
+def short_arc_plans(n_arcs: int, samples: int) -> np.ndarray:
+    """Quasi-random N-arc plans z whose tension arcs are all short, shape (samples, 2N).
+
+    theta0 uniform; the first N - 1 tension arcs start anywhere (sorted uniform starts), the
+    last one ends at T_f; every tension arc lasts SHORT_ARC_RANGE (log-uniform). Coasts, which
+    the paper model and Eq. 3 fly alike (Clohessy-Wiltshire), then fill almost the whole plan.
+    Such plans are a thin corner of :func:`sample_plans`' simplex, where a uniform sample of
+    N >= 2 arcs almost never lands, and they hold the best Hill plans under a tether limit: the
+    paper model drops the gravity gradient only on tension arcs, so a plan of short ones flies in
+    Eq. 3 as planned. Tau 10 / 90 min / 20 km, Hill model: a 1.4-s pulse at 12 min, a 77-min
+    coast and a 63-s tension arc to release, 5.04e6 J/kg (two-body flight 5.05e6; the constrained
+    collocation peer's 5.09e6 has the same shape), where the search without these starts returned
+    3.46e6: its paper-model plans all had tension arcs of 10 min and more, and flew through the
+    orbiter in Eq. 3.
+    """
+    x = _halton(samples, 2 * n_arcs, 100 + n_arcs)
+    low, high = np.log(SHORT_ARC_RANGE[0]), np.log(SHORT_ARC_RANGE[1])
+    durations = np.exp(low + (high - low) * x[:, n_arcs:])
+    starts = np.sort(x[:, 1:n_arcs], axis=1)
+    ends = np.minimum(starts + durations[:, :-1], 1.0)
+    last = 1.0 - durations[:, -1:]
+    switches = np.sort(np.column_stack([starts, ends, last]), axis=1)
+    z = np.column_stack([-math.pi + 2.0 * math.pi * x[:, 0], switches])
     out = project_rows(z)
     out.flags.writeable = False
     return out

@@ -2,8 +2,9 @@
 
 For each number of tension arcs N the search screens a quasi-random sample of
 N-arc plans together with the best (N-1)-arc plan with one more arc opened at
-several places (``starts``), refines the best distinct candidates with the local solvers under
-every side condition (``local.refine``), and keeps the best. An (N-1)-arc plan is an N-arc
+several places, and a sample of plans whose tension arcs are all short (``starts``), refines the
+best distinct candidates with the local solvers under every side condition (``local.refine``),
+and keeps the best. An (N-1)-arc plan is an N-arc
 plan with an arc of the minimum length (MIN_ARC_FRACTION of T_f) inserted, and the
 insertion starts begin there, but that arc is not empty: it changes the ejection
 velocity by up to tau_max x MIN_ARC_FRACTION x T_f (3.6 m/s at tau_max = 10 m/s^2 and
@@ -39,7 +40,13 @@ from .local import (
     unrefined,
 )
 from .model import BudgetSpent, PlanModel, side_conditions
-from .starts import grid_starts, insertion_starts, screened_starts, single_arc_grid
+from .starts import (
+    grid_starts,
+    insertion_starts,
+    screened_starts,
+    short_arc_starts,
+    single_arc_grid,
+)
 
 CONTINUATION_START = 900.0
 """T_f (s) at which automatic continuation starts (short enough for the Eq. 29 start)."""
@@ -181,15 +188,21 @@ def _more_arcs(
     """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
+    # The best short-arc plan gets a constrained run of its own, after the ones the screened
+    # starts get: put among them, it took the place of a start that other cells needed (issue-12
+    # grid, the best of the 3 arcs 1.9953e7 J/kg instead of 2.1416e7 at tau 10 / 30 min).
+    runs = CONSTRAINED_STARTS[n_arcs]
+    short = short_arc_starts(problem, model, n_arcs)
+    starts = np.vstack([starts[:runs], short, starts[runs:]])
     return (
         refine(
             model,
             problem,
             starts,
-            constrained_starts=CONSTRAINED_STARTS[n_arcs],
+            constrained_starts=runs + len(short),
             spent=budget.spent,
         ),
-        f"best of sampled and inserted starts for {n_arcs} tension arcs",
+        f"best of sampled, short-arc and inserted starts for {n_arcs} tension arcs",
     )
 
 

@@ -7,7 +7,8 @@ solvers (``local``) run from several starts: for one tension arc the gravity-fre
 solution of Eq. 29 and the best point of each theta0 basin of a coarse grid; for
 any number of arcs the best distinct points of a quasi-random sample
 (``decision.sample_plans``), scored by Delta E minus a penalty on the side
-conditions' violation so that feasible points rank first; and the best plan with
+conditions' violation so that feasible points rank first; the best of a sample of plans
+whose tension arcs are all short (``decision.short_arc_plans``); and the best plan with
 one tension arc fewer, with one more arc opened at several places, so the search
 for N arcs starts at least as high as the best (N-1)-arc plan.
 """
@@ -20,13 +21,22 @@ from itertools import zip_longest
 import numpy as np
 
 from ..problem import LoftingProblem
-from .decision import MIN_ARC_FRACTION, arc_fractions, insert_arc_pair, sample_plans
+from .decision import (
+    MIN_ARC_FRACTION,
+    arc_fractions,
+    insert_arc_pair,
+    sample_plans,
+    short_arc_plans,
+)
 from .model import PlanModel, needs_extremes, side_conditions, total_violation
 
 GRID_THETA = 16
 """theta0 values of the single-arc start grid (22.5 degree spacing)."""
 SAMPLES = {1: 512, 2: 1024, 3: 2048, 4: 2048, 5: 2048}
 """Quasi-random plans screened per number of tension arcs (the dimension is 2N)."""
+SHORT_ARC_SAMPLES = {1: 0, 2: 512, 3: 1024, 4: 1024, 5: 1024}
+"""Quasi-random plans with short tension arcs only (``decision.short_arc_plans``) screened per
+number of tension arcs; none for one arc, whose grid spans the tension times."""
 PENALTY = 10.0
 """Weight of the scaled violation in the screening score, in units of the sample's Delta E spread:
 any violation of a whole limit ranks a point below every feasible one."""
@@ -116,6 +126,22 @@ def insertion_starts(z_fewer) -> np.ndarray:
     return np.array(out).reshape(-1, z_fewer.size + 2)
 
 
+def _screen_scores(problem: LoftingProblem, model: PlanModel, n_arcs: int, z) -> np.ndarray:
+    """Screening score of the plans z: sign * Delta E minus PENALTY x spread x violation.
+
+    The spread is the batch's Delta E spread; -inf where a plan fails to fly.
+    """
+    conditions = side_conditions(problem, n_arcs)
+    if conditions:
+        m = model.metrics(z, need_all=needs_extremes(conditions))
+        value = problem.sign * m.delta_e
+        spread = np.nanmax(value) - np.nanmin(value) + 1.0
+        score = value - PENALTY * spread * total_violation(conditions, m)
+    else:
+        score = problem.sign * model.energy_gain(z)
+    return np.where(np.isfinite(score), score, -np.inf)
+
+
 def screened_starts(
     problem: LoftingProblem, model: PlanModel, n_arcs: int, extra=(), count: int = 6
 ) -> np.ndarray:
@@ -132,15 +158,7 @@ def screened_starts(
     z = sample_plans(n_arcs, SAMPLES[n_arcs])
     extra = np.asarray(extra, dtype=float).reshape(-1, z.shape[1])
     z = np.vstack([extra, z])
-    conditions = side_conditions(problem, n_arcs)
-    if conditions:
-        m = model.metrics(z, need_all=needs_extremes(conditions))
-        value = problem.sign * m.delta_e
-        spread = np.nanmax(value) - np.nanmin(value) + 1.0
-        score = value - PENALTY * spread * total_violation(conditions, m)
-    else:
-        score = problem.sign * model.energy_gain(z)
-    score = np.where(np.isfinite(score), score, -np.inf)
+    score = _screen_scores(problem, model, n_arcs, z)
     k = len(extra)
     from_extra = distinct_best(z[:k], score[:k], count)
     from_sample = distinct_best(z[k:], score[k:], count)
@@ -150,3 +168,16 @@ def screened_starts(
     # Scored by their place in that order, so distinct_best keeps the order and drops a row of one
     # list that coincides with an earlier row of the other.
     return distinct_best(np.array(alternating), -np.arange(len(alternating), dtype=float), count)
+
+
+def short_arc_starts(
+    problem: LoftingProblem, model: PlanModel, n_arcs: int, count: int = 1
+) -> np.ndarray:
+    """The ``count`` best distinct plans of the short-arc sample (``decision.short_arc_plans``).
+
+    Screened as :func:`screened_starts` screens its sample; none for one tension arc.
+    """
+    z = short_arc_plans(n_arcs, SHORT_ARC_SAMPLES[n_arcs])
+    if not len(z):
+        return z
+    return distinct_best(z, _screen_scores(problem, model, n_arcs, z), count)
