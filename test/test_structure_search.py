@@ -707,7 +707,8 @@ def test_hill_plan_under_a_20_km_tether_reaches_the_collocation_peer():
 
     from tether_planner.optimize.decision import to_z
 
-    hill = replace(_problem(10.0, 5400.0, 2.0e4), model="hill", max_solve_time=30.0)
+    # _problem's budget, far above the 18 s this takes: the result must not depend on the load.
+    hill = replace(_problem(10.0, 5400.0, 2.0e4), model="hill")
     sol = plan(hill)
     assert sol.feasible, sol.message
     ev = sol.evaluation
