@@ -307,7 +307,10 @@ def test_infeasible_request_is_flagged_not_raised():
     sol = solve(10.0, 2.0, 900.0, min_release_separation=1.0e6)
     assert not sol.feasible and sol.status == "INFEASIBLE"
     assert sol.violated == ("min_release_separation",)
-    assert "min_release_separation" in sol.message
+    # The miss in metres (from the returned plan's own release separation) and the limit.
+    miss = 1.0e6 - sol.evaluation.release_separation
+    assert f"min_release_separation violated by {miss:.3g} m" in sol.message, sol.message
+    assert f"of its limit {1.0e6:.4g} m" in sol.message, sol.message
     assert sol.to_json_dict()["feasible"] is False
 
 

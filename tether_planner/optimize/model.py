@@ -217,6 +217,8 @@ class Condition:
     offset: float = 0.0
     arc: int = None
     column: int = None
+    unit: str = "m"
+    """Unit of c and of ``scale``."""
 
     def quantity(self, record) -> np.ndarray:
         """The metric the condition limits, of each plan of a metrics (or gradient) record."""
@@ -302,13 +304,24 @@ def _per_arc(
     slope: float,
     limit: float,
     tension_only: bool = False,
+    unit: str = "m",
 ) -> list:
-    """One condition slope * (field[:, i] - limit) >= 0 per arc i.
+    """One condition slope * (field[:, i] - limit) >= 0 per arc i, in ``unit``.
 
     Per tension arc only when ``tension_only``.
     """
     return [
-        Condition(name, "ineq", field, limit, slope=slope, offset=-slope * limit, arc=i, column=i)
+        Condition(
+            name,
+            "ineq",
+            field,
+            limit,
+            slope=slope,
+            offset=-slope * limit,
+            arc=i,
+            column=i,
+            unit=unit,
+        )
         for i in range(2 * n_arcs)
         if i % 2 or not tension_only
     ]
@@ -319,9 +332,11 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
     s = problem.side
     out = []
     if s.zero_release_cable_rate:
-        out.append(Condition("zero_release_cable_rate", "eq", "release_cable_rate", 1.0))
+        out.append(
+            Condition("zero_release_cable_rate", "eq", "release_cable_rate", 1.0, unit="m/s")
+        )
     if s.release_tangent:
-        out.append(Condition("release_tangent", "eq", "release_state", 1.0, column=2))
+        out.append(Condition("release_tangent", "eq", "release_state", 1.0, column=2, unit="m/s"))
     if s.min_release_separation > 0:
         out.append(
             Condition(
@@ -351,6 +366,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
             -1.0,
             s.max_reel_speed,
             tension_only=True,
+            unit="m/s",
         )
         if problem.reel_cap > 0 and problem.model == "hill":
             # A reel at the limit in Eq. 3 can need a push (the Coriolis and gravity-gradient
@@ -366,6 +382,7 @@ def side_conditions(problem: LoftingProblem, n_arcs: int) -> tuple:
                     offset=-floor,
                     arc=i,
                     column=i,
+                    unit="m/s^2",
                 )
                 for i in range(1, 2 * n_arcs, 2)
             ]

@@ -130,6 +130,20 @@ def _record(
     }
 
 
+def _violation_text(problem: LoftingProblem, n_arcs: int, result: LocalResult, name: str) -> str:
+    """How far the plan misses the side condition ``name``, in the condition's unit.
+
+    A limit also gets the miss as a share of the limit (``result.violation`` holds the miss in
+    units of the condition's scale, which for a limit is the limit itself).
+    """
+    condition = next(c for c in side_conditions(problem, n_arcs) if c.name == name)
+    miss = result.violation[name]
+    text = f"{name} violated by {miss * condition.scale:.3g} {condition.unit}"
+    if condition.kind == "ineq" and condition.scale == abs(condition.offset):
+        text += f" ({miss:.1%} of its limit {condition.scale:.4g} {condition.unit})"
+    return text
+
+
 def _assemble(
     problem: LoftingProblem,
     result: LocalResult,
@@ -178,10 +192,7 @@ def _assemble(
         status = PlanStatus.INFEASIBLE
         message = (
             "infeasible: "
-            + ", ".join(
-                f"{name} violated by {result.violation[name]:.3g} of its limit"
-                for name in violated
-            )
+            + ", ".join(_violation_text(problem, n_arcs, result, n) for n in violated)
             if violated
             else "infeasible: switching times out of order"
         )
