@@ -185,7 +185,7 @@ def _improve_one_arc(
 def _more_arcs(
     problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget
 ) -> tuple:
-    """N >= 2 tension arcs: sampled starts and the (N-1)-arc plan with one more arc opened."""
+    """N >= 2 tension arcs: sampled, short-arc and inserted starts (the (N-1)-arc plan + 1 arc)."""
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
     # The best short-arc plan gets a constrained run of its own, after the ones the screened
