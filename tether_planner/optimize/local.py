@@ -463,6 +463,7 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
     screened start, a Newton optimum that two refinements find). Measured: Hill single arc, tau 5 /
     15 min, 3 of the paper-model search's 12 runs repeated an earlier one.
     """
+    exact = exact and model.exact_gradient
     key = (sign, exact, tuple(conditions), np.asarray(z0, dtype=float).tobytes())
     if key not in model.runs:
         model.runs[key] = _run_slsqp(model, sign, z0, conditions, exact)
@@ -470,11 +471,10 @@ def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) ->
 
 
 def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> LocalResult:
-    """One SLSQP run of :func:`_slsqp`."""
+    """One SLSQP run of :func:`_slsqp`; ``exact``: the model has exact gradients and uses them."""
     # Without exact gradients the central differences are the gradient and must be accurate; as a
     # retry of a run with exact gradients they stand in for a smoothed one (see ``refine``).
     step_scale = SLSQP_GRADIENT_STEP if not model.exact_gradient else 1.0
-    exact = exact and model.exact_gradient
     # Imported here: scipy.optimize costs a quarter of a second of start-up, which a plan without
     # side conditions never needs.
     from scipy.optimize import minimize
@@ -726,12 +726,12 @@ def _sqp(
     """
     n = len(z0)
     table = ConditionTable(conditions)
-    kinds = [c.kind for c in conditions] + ["ineq"] * n
-    is_eq = np.array([k == "eq" for k in kinds])
+    # The conditions, then the n order constraints (inequalities).
+    is_eq = np.r_[table.is_eq, np.zeros(n, dtype=bool)]
     z = project_order(np.asarray(z0, dtype=float))
     fd_scale = 1.0
     f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
-    lam = np.zeros(len(kinds))
+    lam = np.zeros(is_eq.size)
     working = is_eq | (c <= ACTIVE_TOLERANCE)
     success, message, nit = False, "maximum iterations reached", 0
     for iteration in range(1, max_iter + 1):
@@ -743,9 +743,9 @@ def _sqp(
             # step raised, which ended the whole plan. The run stops where it is.
             message = "stopped: non-finite derivatives (a stencil plan failed to fly)"
             break
-        for _ in range(len(kinds)):
+        for _ in range(is_eq.size):
             step, lam_w = _kkt_step(g, lagrangian_hess, a[working], c[working])
-            multipliers = np.zeros(len(kinds))
+            multipliers = np.zeros(is_eq.size)
             multipliers[working] = lam_w
             drop = working & ~is_eq & (multipliers < 0.0)
             if not np.any(drop):
