@@ -87,6 +87,17 @@ ACTIVE_TOLERANCE = 1e-9
 """A constraint (scaled to its limit) within this of its bound joins the working set."""
 SLSQP_RESTARTS = 4
 SLSQP_STALL = 1e-6
+SLSQP_STUCK_PLANS = 10
+SLSQP_STUCK_ITERATIONS = 3
+"""An SLSQP run ends (and restarts, up to SLSQP_RESTARTS) after SLSQP_STUCK_ITERATIONS iterations
+in a row whose line searches each flew SLSQP_STUCK_PLANS plans or more (10 of its at most 11: it
+found no step). Such a run rarely recovers before its iteration limit: on 8 cells of the issue-12
+grid a third of the 1,051 runs went stuck, and with their 11-plan line searches they flew over
+half of all plans. Same-run A/B over the 27-cell grid (auto; the run kept no matter what its
+line searches did as baseline): paper model median 3.13 -> 2.37 s, max 6.20 -> 3.59 s, auto Delta
+E median 1.000, min 0.961 (5 / 60 min / unlimited, 5 arcs); Hill model (10-s budget) auto median
+1.000, min 0.990, max 1.194 (5 / 90 min / 20 km: the paper search leaves the Hill refinement more
+of the budget). 5 and 8 iterations were slower and no better (min 0.960, 0.961)."""
 SLSQP_GRADIENT_STEP = 0.1
 """SLSQP's central-difference gradients take steps of this x the default ones (STEP_THETA,
 STEP_TIME). On a plan at the keep-out sphere Delta E curves so sharply that the default steps
@@ -503,10 +514,13 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         values.clear()
         values[np.asarray(z, dtype=float).tobytes()] = (f, cons)
 
+    flown = [0, 0]  # plans flown in this run; and when the last iteration ended
+
     def evaluate_at(z):
         """Objective and constraint values at z: one plan (SLSQP's line search asks for many)."""
         key = np.asarray(z, dtype=float).tobytes()
         if key not in values:
+            flown[0] += 1
             remember(z, model.metrics(np.asarray(z, dtype=float)[None], need_all=extremes))
         return values[key]
 
@@ -563,9 +577,19 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
             constraints,
         )
 
+    stuck = [0]  # iterations in a row whose line search found no step
+
+    def stop_when_stuck(_):
+        """SLSQP's per-iteration callback: ends the run when its line searches keep failing."""
+        plans, flown[1] = flown[0] - flown[1], flown[0]
+        stuck[0] = stuck[0] + 1 if plans >= SLSQP_STUCK_PLANS else 0
+        if stuck[0] >= SLSQP_STUCK_ITERATIONS:
+            raise StopIteration
+
     z = np.asarray(z0, dtype=float)
     nit = 0
     for _ in range(SLSQP_RESTARTS):
+        stuck[0], flown[1] = 0, flown[0]
         f_start = evaluate_at(z)[0]
         scale = abs(f_start) + 1.0
         d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
@@ -576,8 +600,11 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
             jac=gradient,
             method="SLSQP",
             constraints=constraints,
+            callback=stop_when_stuck,
             options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
         )
+        if stuck[0] >= SLSQP_STUCK_ITERATIONS:
+            res.message = f"no step found {SLSQP_STUCK_ITERATIONS} iterations in a row"
         moved = np.abs(res.x / d - z).max()
         z, nit = res.x / d, nit + int(res.nit)
         # A restart that changed Delta E by less than SLSQP_STALL (relative) will not be followed
