@@ -593,6 +593,30 @@ def test_a_repeated_slsqp_run_returns_the_first_result_without_flying_a_plan():
     assert model.nfev > spent and other is not first
 
 
+def test_an_slsqp_run_whose_line_searches_find_no_step_ends_early_at_the_same_plan(monkeypatch):
+    """Tau 5 / 60 min / 20 km, one arc, from a start the 2-arc search gave SLSQP.
+
+    Its line searches fail SLSQP_STUCK_ITERATIONS iterations in a row: the run ends there, says
+    so, and keeps the best feasible plan it visited, the one the run to its iteration limit ends at
+    too, for fewer plans flown.
+    """
+    from tether_planner.optimize import local
+    from tether_planner.optimize.model import PlanModel, side_conditions
+
+    problem = _problem(5.0, 3600.0, 2.0e4, arcs=1)
+    conditions = side_conditions(problem, 1)
+    start = np.array([3.3598948759918885, 0.9329967105892901])
+    stopped_model = PlanModel(problem)
+    stopped = local._slsqp(stopped_model, 1.0, start, conditions)
+    monkeypatch.setattr(local, "SLSQP_STUCK_ITERATIONS", 10**9)
+    full_model = PlanModel(problem)
+    full = local._slsqp(full_model, 1.0, start, conditions)
+    assert "no step found" in stopped.message and "no step found" not in full.message
+    assert local.feasible(stopped) and local.feasible(full)
+    assert stopped.value == pytest.approx(full.value, rel=1e-9)
+    assert stopped_model.nfev < full_model.nfev
+
+
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_condition_table_gives_each_conditions_own_numbers(model):
     """ConditionTable (one operation per metric) against the conditions one by one, to the bit.
