@@ -461,9 +461,9 @@ def test_a_structure_the_budget_cuts_short_keeps_the_best_feasible_plan_it_evalu
 
 
 def test_a_plan_held_at_the_keep_out_sphere_is_not_said_to_pass_through_the_orbiter():
-    """Tau_max 10 / 60 min / unlimited: 2,900 km of tether, a tension arc at the 100-m sphere.
+    """Tau_max 10 / 60 min / unlimited, 2 arcs: 1,500 km of tether, a tension arc at the sphere.
 
-    The near-pass distance grows with the tether (1e-4 of it: 290 m here), but a plan that holds
+    The near-pass distance grows with the tether (1e-4 of it: 150 m here), but a plan that holds
     the keep-out sphere is smooth at its pass (the ridge is at r -> 0), so it is not reported as
     one passing through the orbiter; the keep-out itself is checked on a densely sampled DOP853
     flight.
@@ -473,11 +473,11 @@ def test_a_plan_held_at_the_keep_out_sphere_is_not_said_to_pass_through_the_orbi
     assert near_pass_distance(1.0e7) == 1.0e3
     assert 100.0 * (1.0 - 1e-5) < near_pass_distance(1.0e7, 100.0) < 100.0
     assert near_pass_distance(2.0e4, 100.0) == 10.0
-    problem = _problem(10.0, 3600.0, 0.0)
+    problem = _problem(10.0, 3600.0, 0.0, arcs=2)
     sol = plan(problem)
     ev = sol.evaluation
     assert sol.feasible, sol.message
-    assert ev.max_tether_length > 2.0e6
+    assert ev.max_tether_length > 1.0e6
     assert ev.min_separation_under_tension == pytest.approx(DEFAULT_KEEP_OUT_RADIUS, rel=1e-5)
     r, _ = _dense_separation(sol, problem)
     leaving = np.argmax(r > DEFAULT_KEEP_OUT_RADIUS)

@@ -89,15 +89,17 @@ SLSQP_RESTARTS = 4
 SLSQP_STALL = 1e-6
 SLSQP_STUCK_PLANS = 10
 SLSQP_STUCK_ITERATIONS = 3
-"""An SLSQP run ends (and restarts, up to SLSQP_RESTARTS) after SLSQP_STUCK_ITERATIONS iterations
-in a row whose line searches each flew SLSQP_STUCK_PLANS plans or more (10 of its at most 11: it
-found no step). Such a run rarely recovers before its iteration limit: on 8 cells of the issue-12
-grid a third of the 1,051 runs went stuck, and with their 11-plan line searches they flew over
-half of all plans. Same-run A/B over the 27-cell grid (auto; the run kept no matter what its
-line searches did as baseline): paper model median 3.13 -> 2.37 s, max 6.20 -> 3.59 s, auto Delta
-E median 1.000, min 0.961 (5 / 60 min / unlimited, 5 arcs); Hill model (10-s budget) auto median
-1.000, min 0.990, max 1.194 (5 / 90 min / 20 km: the paper search leaves the Hill refinement more
-of the budget). 5 and 8 iterations were slower and no better (min 0.960, 0.961)."""
+"""An SLSQP run ends after SLSQP_STUCK_ITERATIONS iterations in a row whose line searches each
+flew SLSQP_STUCK_PLANS plans or more (10 of its at most 11: it found no step), and is restarted
+(up to SLSQP_RESTARTS) only when it improved on the best feasible plan seen before it. Such a run
+rarely recovers before its iteration limit: on 8 cells of the issue-12 grid a third of the 1,051
+runs went stuck, and with their 11-plan line searches they flew over half of all plans. Same-run
+A/B over the 27-cell grid (auto), against runs kept to their iteration limit: paper model median
+3.13 -> 2.16 s, max 6.20 -> 3.10 s, auto Delta E median 1.000, min 0.961 (5 / 60 min / unlimited,
+5 arcs); Hill model (10-s budget) median 1.000, min 0.982 (2 / 90 min / 100 km), max 1.19 (5 / 90
+min / 20 km: the paper search leaves the Hill refinement more of the budget). 5 and 8 iterations
+were slower and no better; restarting every stuck run took 1.2x the time for the same Delta E
+(within 0.2 %), and never restarting one lost 5 % in 5 / 60 min / unlimited."""
 SLSQP_GRADIENT_STEP = 0.1
 """SLSQP's central-difference gradients take steps of this x the default ones (STEP_THETA,
 STEP_TIME). On a plan at the keep-out sphere Delta E curves so sharply that the default steps
@@ -591,6 +593,7 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
     for _ in range(SLSQP_RESTARTS):
         stuck[0], flown[1] = 0, flown[0]
         f_start = evaluate_at(z)[0]
+        best_before = best_feasible["f"]
         scale = abs(f_start) + 1.0
         d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
         objective, gradient, constraints = scaled(d, scale)
@@ -603,10 +606,13 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
             callback=stop_when_stuck,
             options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
         )
-        if stuck[0] >= SLSQP_STUCK_ITERATIONS:
+        stopped = stuck[0] >= SLSQP_STUCK_ITERATIONS
+        if stopped:
             res.message = f"no step found {SLSQP_STUCK_ITERATIONS} iterations in a row"
         moved = np.abs(res.x / d - z).max()
         z, nit = res.x / d, nit + int(res.nit)
+        if stopped and not _improves(best_feasible["f"], best_before):
+            break
         # A restart that changed Delta E by less than SLSQP_STALL (relative) will not be followed
         # by one that does (measured: the later restarts then end within 1e-7 too).
         if (res.success and moved < 1e-9) or abs(res.fun - f_start / scale) < SLSQP_STALL:
@@ -640,6 +646,11 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         jac_active,
         solver="slsqp",
     )
+
+
+def _improves(f: float, before: float) -> bool:
+    """True when the value f is below ``before`` (inf: none yet) by more than 1e-9 of it."""
+    return f < before and (not math.isfinite(before) or before - f > 1e-9 * abs(before))
 
 
 def central_gradients(
