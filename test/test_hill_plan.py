@@ -155,6 +155,36 @@ def test_plan_json_says_which_model_made_it(model):
     assert body["model"] == model
 
 
+def test_structures_tried_reports_each_structure_in_the_model_that_made_it():
+    """A Hill plan's records are its Hill outcomes; a paper plan's, the paper model's.
+
+    The single arc's record is the plan itself in the Hill model: its Delta E, certificate (Hill
+    costates) and two-body check. Under 'auto' every record the Hill refinement reached is a Hill
+    plan within the limits, none worth more than the plan chosen.
+    """
+    one = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=3600.0, model="hill"))
+    (record,) = one.structures_tried
+    assert record["model"] == "hill"
+    assert record["delta_e_j_kg"] == one.evaluation.delta_e
+    assert record["certified"] == one.certificate["pmp_certified"] is True
+    assert record["two_body_delta_e_j_kg"] == one.extra["two_body_delta_e_j_kg"]
+    side = SideConditions(max_tether_length=1.0e5)
+    paper = plan(LoftingProblem(v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs=3, side=side))
+    assert {r["model"] for r in paper.structures_tried} == {"paper"}
+    problem = LoftingProblem(
+        v0=V0, tau_max=2.0, t_final=1800.0, tension_arcs=3, model="hill", side=side
+    )
+    sol = plan(problem)
+    hill = [r for r in sol.structures_tried if r["model"] == "hill"]
+    assert [r["model"] for r in sol.structures_tried] == ["hill"] * len(hill) + ["paper"] * (
+        len(sol.structures_tried) - len(hill)
+    )
+    assert any(r["delta_e_j_kg"] == sol.evaluation.delta_e for r in hill), sol.structures_tried
+    for r in hill:
+        assert r["delta_e_j_kg"] <= sol.evaluation.delta_e * (1.0 + 1e-6)
+        assert r["max_tether_length_m"] <= 1.0e5 * (1.0 + 1e-6) or not r["feasible"]
+
+
 def test_hill_auto_starts_from_every_structure():
     """With tension_arcs 'auto' the Hill refinement starts from each structure's paper-model plan.
 

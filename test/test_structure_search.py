@@ -285,7 +285,7 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     outcomes = search(paper, PlanModel(paper), 5, Budget(600.0))
     chosen = _choice(paper, outcomes)
     hill = replace(paper, model="hill")
-    result, n_arcs, note = _hill_refinement(
+    result, n_arcs, note, _ = _hill_refinement(
         hill, PlanModel(hill), chosen, outcomes, Budget(0.0), TwoBodyCheck(hill)
     )
     assert "cut short" in note and result.success is False
@@ -375,7 +375,7 @@ def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkey
     chosen = planning._choice(paper, outcomes)
     starts = [z for rows in planning._hill_starts(paper, chosen, outcomes).values() for z in rows]
     assert all(_flown_in_hill(z, hill)[1] < value_optimum for z in starts)
-    result, n_arcs, note = planning._hill_refinement(
+    result, n_arcs, note, _ = planning._hill_refinement(
         hill, PlanModel(hill), chosen, outcomes, Budget(600.0), planning.TwoBodyCheck(hill)
     )
     assert "cut short" in note and "the best feasible plan it flew" in note

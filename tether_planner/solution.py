@@ -194,7 +194,10 @@ class PlanSolution:
     tension_arcs : int
         Number of tension arcs N of the returned plan.
     structures_tried : tuple of dict
-        The arc structures the search evaluated, one dict per N: ``tension_arcs`` (N),
+        The arc structures the search evaluated, one dict per N: ``model`` (the model that made
+        the record's numbers: a Hill plan's records are its Hill-model outcomes, except for the
+        structures the Hill refinement did not reach, which keep the paper model's),
+        ``tension_arcs`` (N),
         ``tension_arcs_in_use`` (N less the inner arcs that collapsed to the minimum length: the
         N-arc plan is then that simpler plan), ``delta_e_j_kg`` (J/kg), ``feasible``,
         ``converged``, ``certified``, ``max_tether_length_m`` (m), ``max_reel_in_speed_m_s``

@@ -107,15 +107,16 @@ def kkt_evidence(problem: LoftingProblem, result: LocalResult, metrics) -> dict:
 def _record(
     problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome, check: TwoBodyCheck
 ) -> dict:
-    """What ``structures_tried`` reports of one structure.
+    """What ``structures_tried`` reports of one structure, in ``problem``'s model.
 
-    Value, feasibility, convergence, certificate, what the winch must do for it, and the two-body
-    check: Delta E in the two-body flight (J/kg) and its relative difference from the model's (both
-    None when that flight failed).
+    The model, value, feasibility, convergence, certificate, what the winch must do for it, and the
+    two-body check: Delta E in the two-body flight (J/kg) and its relative difference from the
+    model's (both None when that flight failed).
     """
     r = outcome.result
     m = model.metrics(r.z[None], need_all=True)
     return {
+        "model": problem.model,
         "tension_arcs": outcome.tension_arcs,
         "tension_arcs_in_use": drop_collapsed_arcs(r.z).size // 2,
         "delta_e_j_kg": float(r.value),
@@ -567,7 +568,8 @@ def _hill_refinement(
     the speed limit, single-arc plans screened in Eq. 3 join the single arc's starts after the
     paper-model plans, best in Eq. 3 first (with reels, tau 2 / 90 min / 100 km / 100 m/s, one arc:
     1.27e6 J/kg without the screen, 2.46e6 with it; a dense Hill grid's best 2.48e6). Returns
-    the result, its number of tension arcs and a note.
+    the result, its number of tension arcs, a note and the best Hill outcome of each structure it
+    has one of ({tension arcs: StructureOutcome}; refined or flown, as :func:`_choice` ranks them).
     """
     starts = _hill_starts(problem, chosen, outcomes)
     # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
@@ -644,6 +646,7 @@ def _hill_refinement(
             result,
             best.tension_arcs,
             f"; the Hill refinement was cut short ({why}): {what}{validity_note}",
+            _best_per_structure(problem, flown),
         )
     done.sort(key=lambda o: o.tension_arcs)
     best, validity_note = _confirmed_choice(problem, done + flown, check)
@@ -652,6 +655,7 @@ def _hill_refinement(
             best.result,
             best.tension_arcs,
             f"; its Hill refinements all ended lower: {best.result.message}{validity_note}",
+            _best_per_structure(problem, done + flown),
         )
     screened_done = len(screened) if any(o.tension_arcs == 1 for o in done) else 0
     count = sum(len(starts[o.tension_arcs]) for o in done) - screened_done
@@ -674,7 +678,18 @@ def _hill_refinement(
         )
     if budget.reason:
         note += f"; the Hill refinement stopped: {budget.reason}"
-    return best.result, best.tension_arcs, note + validity_note
+    return (
+        best.result,
+        best.tension_arcs,
+        note + validity_note,
+        _best_per_structure(problem, done + flown),
+    )
+
+
+def _best_per_structure(problem: LoftingProblem, outcomes) -> dict:
+    """{number of tension arcs: the best of ``outcomes`` with that many (as :func:`_choice`)}."""
+    arcs = sorted({o.tension_arcs for o in outcomes})
+    return {n: _choice(problem, [o for o in outcomes if o.tension_arcs == n]) for n in arcs}
 
 
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
@@ -704,7 +719,6 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     if degenerate(chosen.result.z) and not search_budget.spent():
         chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, search_budget)
     best = chosen.result
-    tried = [_record(paper_problem, paper_model, o, check) for o in outcomes]
     note = chosen.note
     if len(outcomes) > 1:
         note = (
@@ -719,10 +733,30 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         note += f"; the last structure's search was cut short: {search_budget.reason}"
     note += validity_note
     n_arcs = chosen.tension_arcs
+    in_hill = {}
     if problem.model == "hill":
         model.nfev += paper_model.nfev
-        best, n_arcs, how = _hill_refinement(problem, model, chosen, outcomes, budget, final_check)
+        best, n_arcs, how, in_hill = _hill_refinement(
+            problem, model, chosen, outcomes, budget, final_check
+        )
         note += how
+    # Each structure in the model the plan is made in where it has a plan there: a Hill plan's
+    # records are its Hill outcomes, each with the time of both stages; the structures the Hill
+    # refinement did not reach keep the paper model's (and say so).
+    tried = [
+        _record(paper_problem, paper_model, o, check)
+        if o.tension_arcs not in in_hill
+        else _record(
+            problem,
+            model,
+            replace(
+                in_hill[o.tension_arcs],
+                solve_time=o.solve_time + in_hill[o.tension_arcs].solve_time,
+            ),
+            final_check,
+        )
+        for o in outcomes
+    ]
     return _assemble(problem, best, model, n_arcs, note, tried, t0, final_check)
 
 
