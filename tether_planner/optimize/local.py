@@ -99,7 +99,8 @@ A/B over the 27-cell grid (auto), against runs kept to their iteration limit: pa
 5 arcs); Hill model (10-s budget) median 1.000, min 0.982 (2 / 90 min / 100 km), max 1.19 (5 / 90
 min / 20 km: the paper search leaves the Hill refinement more of the budget). 5 and 8 iterations
 were slower and no better; restarting every stuck run took 1.2x the time for the same Delta E
-(within 0.2 %), and never restarting one lost 5 % in 5 / 60 min / unlimited."""
+(within 0.2 %), and never restarting one lost 5 % in 5 / 60 min / unlimited. Not with reels at
+the speed limit (see ``_run_slsqp``)."""
 SLSQP_GRADIENT_STEP = 0.1
 """SLSQP's central-difference gradients take steps of this x the default ones (STEP_THETA,
 STEP_TIME). On a plan at the keep-out sphere Delta E curves so sharply that the default steps
@@ -580,12 +581,16 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         )
 
     stuck = [0]  # iterations in a row whose line search found no step
+    # Reels at the speed limit begin and end where a tension arc reaches the limit, so Delta E is
+    # only piecewise smooth in the plan; there SLSQP's line searches fail and recover (paper model,
+    # 100 km, 100 m/s, tau 10 / 30 min auto: stuck runs stopped, 4.70e6 J/kg; run on, 1.08e7).
+    patience = SLSQP_STUCK_ITERATIONS if model.problem.reel_cap == 0.0 else math.inf
 
     def stop_when_stuck(_):
         """SLSQP's per-iteration callback: ends the run when its line searches keep failing."""
         plans, flown[1] = flown[0] - flown[1], flown[0]
         stuck[0] = stuck[0] + 1 if plans >= SLSQP_STUCK_PLANS else 0
-        if stuck[0] >= SLSQP_STUCK_ITERATIONS:
+        if stuck[0] >= patience:
             raise StopIteration
 
     z = np.asarray(z0, dtype=float)
@@ -606,7 +611,7 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
             callback=stop_when_stuck,
             options={"maxiter": SLSQP_MAX_ITERATIONS, "ftol": 1e-14},
         )
-        stopped = stuck[0] >= SLSQP_STUCK_ITERATIONS
+        stopped = stuck[0] >= patience
         if stopped:
             res.message = f"no step found {SLSQP_STUCK_ITERATIONS} iterations in a row"
         moved = np.abs(res.x / d - z).max()
