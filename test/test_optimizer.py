@@ -17,6 +17,7 @@ import pytest
 from scipy.optimize import brentq
 
 from tether_planner.evaluation import evaluate
+from tether_planner.optimize.model import PlanModel
 from tether_planner.optimizer import near_pass_distance, plan
 from tether_planner.orbit import ReferenceOrbit
 from tether_planner.problem import LoftingProblem, Plan, SideConditions
@@ -312,6 +313,24 @@ def test_infeasible_request_is_flagged_not_raised():
     assert f"min_release_separation violated by {miss:.3g} m" in sol.message, sol.message
     assert f"of its limit {1.0e6:.4g} m" in sol.message, sol.message
     assert sol.to_json_dict()["feasible"] is False
+
+
+def test_an_infeasible_request_returns_the_plan_that_comes_closest():
+    """1000 km release separation in 60 min, one arc: out of reach, the plan reaches farthest.
+
+    The unconstrained optimum releases at 22 km; among the plans the search found, the one
+    reported comes closest to the limit, so its miss says what the limit would have to be. Checked
+    against a dense grid of single-arc plans: none gets more than 2 % farther.
+    """
+    sol = solve(10.0, 2.0, 3600.0, min_release_separation=1.0e6)
+    free = solve(10.0, 2.0, 3600.0)
+    assert sol.status == "INFEASIBLE" and sol.violated == ("min_release_separation",)
+    assert sol.evaluation.release_separation > 5.0 * free.evaluation.release_separation
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0)
+    model = PlanModel(problem)
+    theta0, t1 = np.meshgrid(np.linspace(-np.pi, np.pi, 181), np.linspace(0.005, 0.995, 199))
+    grid = model.metrics(np.column_stack([theta0.ravel(), t1.ravel()]), need_all=False)
+    assert grid.release_separation.max() <= 1.02 * sol.evaluation.release_separation
 
 
 GRID = list(itertools.product((300.0, 3600.0, 7200.0), (0.5, 3.0, 20.0), (1.0, 7.0, 50.0)))

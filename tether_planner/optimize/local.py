@@ -1126,11 +1126,18 @@ Hessian)."""
 def best_of(problem: LoftingProblem, results) -> LocalResult:
     """The best result by :func:`rank`; among those within VALUE_TIE of it, a converged one.
 
+    When none is feasible, the one with the smallest worst violation (:func:`worst_violation`).
+
     A result whose Delta E is NaN (its plan flies into the orbiter) counts only when every one
     does: NaN compares false with everything, so it would win the ranking by accident.
     """
     results = [r for r in results if math.isfinite(r.value)] or list(results)
     top = max(results, key=lambda r: rank(problem, r))
+    if not feasible(top):
+        # None holds the side conditions: the plan that comes closest (its worst violation, in
+        # units of the conditions' scales) tells what the limits allow, the unconstrained optimum
+        # does not (a 1,000-km min_release_separation: that one releases at 22 km).
+        return min(results, key=lambda r: (worst_violation(r), -problem.sign * r.value))
     floor = problem.sign * top.value - VALUE_TIE * (abs(top.value) + 1.0)
     ties = [r for r in results if feasible(r) == feasible(top) and problem.sign * r.value >= floor]
     return max(ties, key=lambda r: (converged(r), problem.sign * r.value)) if ties else top
@@ -1139,6 +1146,13 @@ def best_of(problem: LoftingProblem, results) -> LocalResult:
 def acceptable(result: LocalResult) -> bool:
     """Successful, with the arcs in order and none collapsed."""
     return result.success and ordering_ok(result.z) and not degenerate(result.z)
+
+
+def worst_violation(result: LocalResult) -> float:
+    """The largest violation of a side condition (units of its scale; inf: arcs out of order)."""
+    if not ordering_ok(result.z):
+        return math.inf
+    return max(result.violation.values(), default=0.0)
 
 
 def feasible(result: LocalResult) -> bool:

@@ -350,6 +350,9 @@ one to fly."""
 def _fewest_arcs_among_best(problem: LoftingProblem, outcomes) -> StructureOutcome:
     """The outcome with the fewest tension arcs among those as good as the best, feasible first."""
     best = best_of(problem, [o.result for o in outcomes])
+    if not feasible(best):
+        # The plan that comes closest to the side conditions (best_of), whatever its arcs.
+        return next(o for o in outcomes if o.result is best)
     floor = problem.sign * best.value - STRUCTURE_TIE * (abs(best.value) + 1.0)
     return next(
         o
