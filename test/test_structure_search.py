@@ -740,3 +740,20 @@ def test_hill_plan_under_a_20_km_tether_reaches_the_collocation_peer():
     assert ok
     assert value == pytest.approx(ev.delta_e, rel=1e-6)
     assert value >= 0.98 * 5.08896e6
+
+
+def test_a_budget_cut_off_early_keeps_its_deadline_and_says_why():
+    """The plan that stays under a reel-speed limit stops at its share of the budget.
+
+    Its stages still take their shares of the whole budget (the deadline), and the reason it
+    gives is the share's, not a stop request's; a caller's stop still reads as one.
+    """
+    from tether_planner.optimize.search import Budget
+
+    share = "its share (70%) of the time budget used up"
+    cut = Budget(600.0, cutoff=(0.0, share))
+    assert cut.deadline - cut.start == 600.0
+    assert cut.spent() and cut.reason == share
+    stopped = Budget(600.0, lambda: True, cutoff=(0.0, share))
+    assert stopped.spent() and stopped.reason == "stop requested"
+    assert not Budget(600.0, cutoff=(300.0, share)).spent()

@@ -257,12 +257,17 @@ def plan(problem: LoftingProblem, should_stop: Callable[[], bool] = None) -> Pla
         Never raises for a valid problem: failures come back with ``success=False``
         or ``feasible=False`` and a message naming the cause.
     """
-    t0 = time.perf_counter()
     if problem.model == "hill" and problem.reel_cap > 0.0:
         return _with_and_without_reels(problem, should_stop)
+    return _plan_within(problem, Budget(problem.max_solve_time, should_stop))
+
+
+def _plan_within(problem: LoftingProblem, budget: Budget) -> PlanSolution:
+    """:func:`plan` of ``problem`` within ``budget``; a numerical failure is a failed plan."""
+    t0 = time.perf_counter()
     model = PlanModel(problem)
     try:
-        return _plan(problem, model, t0, Budget(problem.max_solve_time, should_stop))
+        return _plan(problem, model, t0, budget)
     except (ArithmeticError, ValueError, np.linalg.LinAlgError) as exc:
         return _failure(problem, model, t0, f"not converged: {type(exc).__name__}: {exc}")
 
@@ -293,16 +298,16 @@ def _with_and_without_reels(problem: LoftingProblem, should_stop) -> PlanSolutio
     """
     under = replace(problem, side=replace(problem.side, reel_at_limit=False))
     t0 = time.perf_counter()
-    deadline = t0 + UNDER_LIMIT_SHARE * problem.max_solve_time
-
-    def under_spent() -> bool:
-        return time.perf_counter() >= deadline or (should_stop is not None and should_stop())
-
-    first = plan(under, under_spent)
-    if not (should_stop is not None and should_stop()):
-        # Its stop is this share of the budget, not a caller's request.
-        share = f"its share ({UNDER_LIMIT_SHARE:.0%}) of the time budget used up"
-        first = replace(first, message=first.message.replace("stop requested", share))
+    # The whole budget, so its stages take their shares of all of it, cut off at this share.
+    share = f"its share ({UNDER_LIMIT_SHARE:.0%}) of the time budget used up"
+    first = _plan_within(
+        under,
+        Budget(
+            problem.max_solve_time,
+            should_stop,
+            cutoff=(UNDER_LIMIT_SHARE * problem.max_solve_time, share),
+        ),
+    )
     rest = max(problem.max_solve_time - (time.perf_counter() - t0), RANGES["max_solve_time"][0])
     model = PlanModel(problem)
     try:

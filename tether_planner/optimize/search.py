@@ -64,20 +64,30 @@ grid: 6 starts for two arcs instead of 3 found better two-arc plans in 3 of 27 c
 
 
 class Budget:
-    """The planning time budget (s, wall clock from creation) and an optional external stop."""
+    """The planning time budget (s, wall clock from creation) and an optional external stop.
 
-    def __init__(self, seconds: float, should_stop: Callable[[], bool] = None):
+    ``cutoff`` (optional): (s, reason), an earlier end of the search that leaves ``deadline``, from
+    which the stages take their shares, where it is.
+    """
+
+    def __init__(
+        self, seconds: float, should_stop: Callable[[], bool] = None, cutoff: tuple = None
+    ):
         self.start = time.perf_counter()
         self.deadline = self.start + seconds
         self.should_stop = should_stop
+        self.cutoff = cutoff
         self.reason = ""
 
     def spent(self) -> bool:
         """True (and ``reason`` set) once the budget is used up or a stop was requested."""
         if not self.reason:
+            now = time.perf_counter()
             if self.should_stop is not None and self.should_stop():
                 self.reason = "stop requested"
-            elif time.perf_counter() >= self.deadline:
+            elif self.cutoff is not None and now >= self.start + self.cutoff[0]:
+                self.reason = self.cutoff[1]
+            elif now >= self.deadline:
                 self.reason = f"time budget of {self.deadline - self.start:.3g} s used up"
         return bool(self.reason)
 
