@@ -122,7 +122,7 @@ def _record(
         "delta_e_j_kg": float(r.value),
         "feasible": feasible(r),
         "converged": acceptable(r),
-        "certified": bool(certify(problem, r.z, m).get("pmp_certified", False)),
+        "certified": bool(check.certificate(r, m).get("pmp_certified", False)),
         "max_tether_length_m": float(m.max_tether_length[0]),
         "max_reel_in_speed_m_s": float(np.maximum(m.max_reel_in_speed[0], 0.0)),
         "two_body_delta_e_j_kg": check(r).get("two_body_delta_e_j_kg"),
@@ -215,7 +215,11 @@ def _assemble(
     else:
         status = PlanStatus.OK
         message = f"converged ({note}); {verdict}"
-    certificate = dict(certify(problem, result.z, metrics), **kkt)
+    if check is None:
+        pontryagin = certify(problem, result.z, metrics)
+    else:
+        pontryagin = check.certificate(result, metrics)
+    certificate = dict(pontryagin, **kkt)
     return PlanSolution(
         # A collapsed arc is no convergence in this structure, whatever the solver said (status and
         # 'converged' agree).
@@ -392,11 +396,21 @@ class TwoBodyCheck:
 
     Called with a result of ``problem``'s model, returns the check's record; ``problem`` gives the
     plan's T_f, v0, tau_max and orbit (the two-body flight does not depend on ``problem.model``).
+    It also keeps each plan's Pontryagin certificate (:meth:`certificate`): the chosen structure's
+    record in ``structures_tried`` and the returned plan are the same plan.
     """
 
     def __init__(self, problem: LoftingProblem):
         self.problem = problem
         self._done = {}
+        self._certificates = {}
+
+    def certificate(self, result: LocalResult, metrics) -> dict:
+        """:func:`certify` of the plan ``result.z`` in ``problem``'s model (its ``metrics``)."""
+        key = np.asarray(result.z, dtype=float).tobytes()
+        if key not in self._certificates:
+            self._certificates[key] = certify(self.problem, result.z, metrics)
+        return self._certificates[key]
 
     def __call__(self, result: LocalResult) -> dict:
         """The check's record (``two_body.plan_validity``) of the plan ``result.z``."""
