@@ -28,21 +28,22 @@ AUTO = LoftingProblem(v0=10.0, tension_arcs="auto")
 """The grid's common settings: v0 (m/s), tension_arcs, the rest per cell."""
 
 
-def _solve(tau: float, t_f: float, limit: float, budget: float) -> tuple:
-    """(solution, wall time s) of auto under the budget."""
+def solve_cell(tau: float, t_f: float, limit: float, **fields) -> tuple:
+    """(solution, wall time s) of auto in one grid cell, with LoftingProblem ``fields`` set."""
     problem = replace(
         AUTO,
         tau_max=tau,
         t_final=t_f,
-        max_solve_time=budget,
         side=SideConditions(max_tether_length=limit),
+        **fields,
     )
     t0 = time.perf_counter()
     sol = plan(problem)
     return sol, time.perf_counter() - t0
 
 
-def _two_body(sol) -> float:
+def two_body(sol) -> float:
+    """The plan's Delta E in the two-body flight (J/kg; NaN when it has none)."""
     return (sol.extra or {}).get("two_body_delta_e_j_kg", float("nan"))
 
 
@@ -59,19 +60,19 @@ def main():
     truths = {b: [] for b in BUDGETS}
     walls = {b: [] for b in BUDGETS}
     for tau, t_f, limit in GRID:
-        full, full_time = _solve(tau, t_f, limit, FULL)
+        full, full_time = solve_cell(tau, t_f, limit, max_solve_time=FULL)
         cells = []
         for budget in BUDGETS:
-            sol, wall = _solve(tau, t_f, limit, budget)
+            sol, wall = solve_cell(tau, t_f, limit, max_solve_time=budget)
             fraction = sol.evaluation.delta_e / full.evaluation.delta_e if sol.feasible else 0.0
-            truth = _two_body(sol) / _two_body(full) if sol.feasible else 0.0
+            truth = two_body(sol) / two_body(full) if sol.feasible else 0.0
             fractions[budget].append(fraction)
             truths[budget].append(truth)
             walls[budget].append(wall)
             cells.append(f"{fraction:.3f}, {truth:.3f}, {wall:.3f}")
         print(
             f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
-            f"{full.evaluation.delta_e:.4e} | {_two_body(full):.4e} | {full_time:.2f} | "
+            f"{full.evaluation.delta_e:.4e} | {two_body(full):.4e} | {full_time:.2f} | "
             + " | ".join(cells)
             + " |",
             flush=True,

@@ -14,7 +14,7 @@ Sections:
 4. a cProfile of one plan;
 5. the other bench scripts (bench_arcs.py, bench_plan.py, bench_service.py, bench_hill.py,
    bench_hill_peer.py, bench_structures.py, bench_budget.py, bench_peer_constrained.py,
-   bench_reel_at_limit.py, bench_sweep.py) when present.
+   bench_reel_at_limit.py, bench_extra_starts.py, bench_sweep.py) when present.
 
 It then copies the headline sections of the new BENCHMARKS.md into README.md
 (bench/readme_numbers.py).
@@ -95,6 +95,7 @@ OTHER_SCRIPTS = (
     "bench_budget.py",
     "bench_peer_constrained.py",
     "bench_reel_at_limit.py",
+    "bench_extra_starts.py",
     "bench_sweep.py",
 )
 OTHER_TIMEOUT = 600.0

@@ -21,6 +21,7 @@ tether_planner:
     min_tension_separation: 0.0     # (m), stricter limit on the tension arcs only
     keep_out_radius: 100.0          # (m), sphere never re-entered after the first exit; 0 = none
     max_solve_time: 10.0            # (s), planning time budget
+    extra_starts: 0                 # more local runs per arc structure after the search (0..64)
     payload_mass: 100.0             # (kg)
     orbiter_mass: 100000.0          # (kg)
     profile_rate: 1.0               # winch-profile points per second of plan time (Hz)

@@ -47,6 +47,7 @@ TABLE = {
     "min_tension_separation": (float, (0.0, 1e8), False),
     "keep_out_radius": (float, (0.0, 1e6), False),
     "max_solve_time": (float, (0.01, 86400.0), False),
+    "extra_starts": (int, (0, 64), False),
     "payload_mass": (float, (1e-3, 1e7), False),
     "orbiter_mass": (float, (1e-3, 1e9), False),
     "profile_rate": (float, (0.001, 100.0), False),

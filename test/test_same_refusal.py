@@ -100,3 +100,14 @@ def test_tension_arcs_zero_is_auto():
     assert problem_from_mapping({"tension_arcs": 3}).tension_arcs == 3
     with pytest.raises(InvalidProblem, match="tension_arcs must be"):
         problem_from_mapping({"tension_arcs": False})
+
+
+def test_extra_starts_out_of_range_is_refused_naming_it_by_api_cli_and_node(capsys, planner):
+    message = api_refusal({"extra_starts": 65})
+    assert message == "extra_starts must be an integer in [0, 64], got 65"
+    assert cli_refusal(capsys, {"extra_starts": 65}).endswith(
+        "extra_starts must be an integer in [0, 64], got '65'"
+    )
+    assert "extra_starts" in node_refusal(planner, {"extra_starts": 65})
+    with pytest.raises(InvalidProblem, match="extra_starts must be an integer"):
+        LoftingProblem(extra_starts=True)

@@ -5,10 +5,15 @@ Independent references: the keep-out is checked on a DOP853 integration of each 
 against random feasible perturbations; auto against every fixed structure.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
 from tether_planner.hill_model import integrate_plan
+from tether_planner.optimize.decision import to_z
+from tether_planner.optimize.local import feasible, refine
+from tether_planner.optimize.model import PlanModel
 from tether_planner.optimizer import plan
 from tether_planner.orbit import delta_e
 from tether_planner.problem import DEFAULT_KEEP_OUT_RADIUS, LoftingProblem, SideConditions
@@ -593,28 +598,38 @@ def test_a_repeated_slsqp_run_returns_the_first_result_without_flying_a_plan():
     assert model.nfev > spent and other is not first
 
 
-def test_an_slsqp_run_whose_line_searches_find_no_step_ends_early_at_the_same_plan(monkeypatch):
-    """Tau 5 / 60 min / 20 km, one arc, from a start the 2-arc search gave SLSQP.
+def test_slsqp_runs_whose_line_searches_find_no_step_end_early_with_plans_as_good(monkeypatch):
+    """Tau 5 / 60 min / 20 km, two arcs, from the 12 best screened starts.
 
-    Its line searches fail SLSQP_STUCK_ITERATIONS iterations in a row: the run ends there, says
-    so, and keeps the best feasible plan it visited, the one the run to its iteration limit ends at
-    too, for fewer plans flown.
+    Runs whose line searches fail SLSQP_STUCK_ITERATIONS iterations in a row end there and say so.
+    Each flies fewer plans than the run from its start kept to the iteration limit, ends
+    feasible, and the best of them is worth at least the best of those full runs. Which starts get
+    stuck depends on the machine's floating point (an Intel and an AMD machine differed), so the
+    starts are the search's own, not one pinned plan.
     """
     from tether_planner.optimize import local
     from tether_planner.optimize.model import PlanModel, side_conditions
+    from tether_planner.optimize.starts import screened_starts
 
-    problem = _problem(5.0, 3600.0, 2.0e4, arcs=1)
-    conditions = side_conditions(problem, 1)
-    start = np.array([3.3598948759918885, 0.9329967105892901])
-    stopped_model = PlanModel(problem)
-    stopped = local._slsqp(stopped_model, 1.0, start, conditions)
+    problem = _problem(5.0, 3600.0, 2.0e4, arcs=2)
+    conditions = side_conditions(problem, 2)
+    starts = screened_starts(problem, PlanModel(problem), 2, count=12)
+    stopped = []
+    for z in starts:
+        model = PlanModel(problem)
+        run = local._slsqp(model, 1.0, z, conditions)
+        if "no step found" in run.message:
+            stopped.append((z, run, model.nfev))
+    assert stopped
     monkeypatch.setattr(local, "SLSQP_STUCK_ITERATIONS", 10**9)
-    full_model = PlanModel(problem)
-    full = local._slsqp(full_model, 1.0, start, conditions)
-    assert "no step found" in stopped.message and "no step found" not in full.message
-    assert local.feasible(stopped) and local.feasible(full)
-    assert stopped.value == pytest.approx(full.value, rel=1e-9)
-    assert stopped_model.nfev < full_model.nfev
+    full_values = []
+    for z, run, flown in stopped:
+        model = PlanModel(problem)
+        full = local._slsqp(model, 1.0, z, conditions)
+        assert "no step found" not in full.message
+        assert local.feasible(run) and flown < model.nfev
+        full_values.append(full.value)
+    assert max(run.value for _, run, _ in stopped) >= max(full_values) * (1 - 1e-9)
 
 
 @pytest.mark.parametrize("model", ["paper", "hill"])
@@ -757,3 +772,29 @@ def test_a_budget_cut_off_early_keeps_its_deadline_and_says_why():
     stopped = Budget(600.0, lambda: True, cutoff=(0.0, share))
     assert stopped.spent() and stopped.reason == "stop requested"
     assert not Budget(600.0, cutoff=(300.0, share)).spent()
+
+
+PEER_PLAN_5_30 = (-1.66558, (629.0, 662.1, 687.9, 696.0, 839.7, 986.4, 1405.7))
+"""The constrained collocation peer's bang-bang control at tau 5 / 30 min / unlimited tether
+(bench/peer_constrained.py, its cached run): theta0 (rad) and the switching times (s) of its four
+tension arcs, read off where its free tension crosses tau_max / 2."""
+
+
+def test_extra_starts_reach_the_basin_the_collocation_peer_found():
+    """A basin the standard search misses is reached with more starts, and the plan only gains.
+
+    The reference is independent of the search: the 4-arc plan refined by the local solver from
+    the collocation peer's switching times.
+    """
+    problem = _problem(5.0, 1800.0, 0.0)
+    standard = plan(problem)
+    thorough = plan(replace(problem, extra_starts=10))
+    four = replace(problem, tension_arcs=4)
+    peer = refine(PlanModel(four), four, to_z(PEER_PLAN_5_30[0], PEER_PLAN_5_30[1], 1800.0)[None])
+    assert feasible(peer) and thorough.feasible
+    assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
+    assert thorough.evaluation.delta_e >= 0.97 * peer.value
+    assert "more sampled starts" in thorough.message
+    r, _ = _dense_separation(thorough, problem)
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)

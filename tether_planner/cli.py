@@ -19,11 +19,13 @@ from .optimizer import family, plan
 from .problem import (
     DEFAULT_KEEP_OUT_RADIUS,
     DEFAULT_MAX_SOLVE_TIME,
+    MAX_EXTRA_STARTS,
     MAX_TENSION_ARCS,
     MODELS,
     OBJECTIVES,
     RANGES,
     Plan,
+    check_extra_starts,
     check_range,
     check_tension_arcs,
     problem_from_mapping,
@@ -266,6 +268,23 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         after=": the structure search returns the best feasible plan found within it",
         default=DEFAULT_MAX_SOLVE_TIME,
     )
+    parser.add_argument(
+        "--extra-starts",
+        default=0,
+        type=extra_starts_type,
+        help=f"more local runs per arc structure after the search, in [0, {MAX_EXTRA_STARTS}]: "
+        "they can only better the plan, at about 0.1 s each per structure (default 0)",
+    )
+
+
+def extra_starts_type(text: str) -> int:
+    """Argparse type: an integer in [0, MAX_EXTRA_STARTS]."""
+    try:
+        return check_extra_starts(int(text))
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"extra_starts must be an integer in [0, {MAX_EXTRA_STARTS}], got {text!r}"
+        ) from None
 
 
 def register_optimize(subparsers) -> None:

@@ -24,6 +24,8 @@ OBJECTIVES = ("loft", "deorbit")
 MODELS = ("paper", "hill")
 MAX_TENSION_ARCS = 5
 """Largest number of tension arcs the planner searches (also the ``auto`` cap)."""
+MAX_EXTRA_STARTS = 64
+"""Largest ``extra_starts``: more local runs per structure than this take minutes per plan."""
 
 # Valid ranges, shared by the API, the CLI and the ROS parameter descriptors.
 RANGES = {
@@ -79,6 +81,15 @@ def check_tension_arcs(value):
     if isinstance(value, bool) or not isinstance(value, int) or not 1 <= value <= MAX_TENSION_ARCS:
         raise InvalidProblem(
             f"tension_arcs must be an integer in [1, {MAX_TENSION_ARCS}] or 'auto', got {value!r}"
+        )
+    return value
+
+
+def check_extra_starts(value) -> int:
+    """Validate ``extra_starts``: an integer in [0, MAX_EXTRA_STARTS]."""
+    if isinstance(value, bool) or not isinstance(value, int) or not 0 <= value <= MAX_EXTRA_STARTS:
+        raise InvalidProblem(
+            f"extra_starts must be an integer in [0, {MAX_EXTRA_STARTS}], got {value!r}"
         )
     return value
 
@@ -174,6 +185,11 @@ class LoftingProblem:
     max_solve_time : float
         Planning time budget (s): the structure search returns the best feasible plan found
         within it, and says so when the budget ended the search.
+    extra_starts : int
+        More constrained local runs per arc structure (0 = none, at most MAX_EXTRA_STARTS), from
+        the next-best points of its quasi-random sample, after the search has solved every
+        structure: a plan can only gain from them, in proportion to the time they take (about
+        0.1 s per run and structure in the paper model; the time budget still ends them).
     payload_mass, orbiter_mass : float
         Masses (kg): the tension of the winch profile is the reduced mass times tau (N). The
         optimization itself does not depend on them.
@@ -192,6 +208,7 @@ class LoftingProblem:
     model: str = "paper"
     side: SideConditions = field(default_factory=SideConditions)
     max_solve_time: float = DEFAULT_MAX_SOLVE_TIME
+    extra_starts: int = 0
     payload_mass: float = DEFAULT_PAYLOAD_MASS
     orbiter_mass: float = DEFAULT_ORBITER_MASS
     ejection_time: float = 0.0
@@ -211,6 +228,7 @@ class LoftingProblem:
         check_choice("objective", self.objective, OBJECTIVES)
         check_choice("model", self.model, MODELS)
         check_tension_arcs(self.tension_arcs)
+        check_extra_starts(self.extra_starts)
         if not isinstance(self.side, SideConditions):
             raise InvalidProblem(f"side must be a SideConditions, got {type(self.side).__name__}")
         # The release is stamped ejection_time + t_final: it must fit the message's int32

@@ -38,6 +38,7 @@ from tether_planner.problem import (
     DEFAULT_MAX_SOLVE_TIME,
     DEFAULT_ORBITER_MASS,
     DEFAULT_PAYLOAD_MASS,
+    MAX_EXTRA_STARTS,
     MAX_TENSION_ARCS,
     MODELS,
     OBJECTIVES,
@@ -268,6 +269,13 @@ PLANNER_PARAMETERS = (
         DEFAULT_MAX_SOLVE_TIME,
         "planning time budget [s]: the best feasible plan found within it is returned",
         RANGES["max_solve_time"],
+    ),
+    ParameterSpec(
+        "extra_starts",
+        0,
+        "more constrained local runs per arc structure after the search; they can only better "
+        "the plan, at about 0.1 s each per structure (paper model)",
+        (0, MAX_EXTRA_STARTS),
     ),
     ParameterSpec(
         "payload_mass", DEFAULT_PAYLOAD_MASS, "payload mass [kg]", RANGES["payload_mass"]

@@ -243,14 +243,53 @@ def _with_visited(
     return best, note if best is result else f"{note}; {cut}"
 
 
+def _with_extra_starts(
+    problem: LoftingProblem, model: PlanModel, outcome: StructureOutcome, budget: Budget
+) -> StructureOutcome:
+    """``outcome`` or, when better, the best of ``extra_starts`` more constrained runs for it.
+
+    The runs start from the best distinct points of the structure's quasi-random sample (a point
+    the search already ran from costs nothing again: ``local._slsqp`` remembers its runs). They
+    come after every structure is solved, so they cannot change the (N-1)-arc plans that seed the
+    N-arc search (run inside it, with 16 starts, they did: tau 5 / 60 min / unlimited, 3.97e7 ->
+    3.90e7 J/kg); the budget ends them like any run, keeping the best feasible plan they flew.
+    Measured, tau 5 / 30 min / unlimited, paper model: 10 more starts reach the basin of the
+    constrained collocation peer's plan (1.2474e7 J/kg, 3 arcs; the search alone 1.1775e7).
+    """
+    if problem.extra_starts <= 0 or budget.spent():
+        return outcome
+    n = outcome.tension_arcs
+    count = problem.extra_starts + CONSTRAINED_STARTS[n]
+    t0 = time.perf_counter()
+    visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n))
+    model.observer = visited
+    try:
+        starts = screened_starts(problem, model, n, count=count)
+        result = refine(model, problem, starts, constrained_starts=count, spent=budget.spent)
+    except BudgetSpent:
+        result, _ = _with_visited(problem, model, n, visited, None, "", budget)
+        model.spent = budget.spent
+    finally:
+        model.observer = None
+    if result is None or best_of(problem, [outcome.result, result]) is outcome.result:
+        return replace(outcome, solve_time=outcome.solve_time + time.perf_counter() - t0)
+    return StructureOutcome(
+        n,
+        result,
+        f"{outcome.note}; bettered by up to {count} more sampled starts",
+        outcome.solve_time + time.perf_counter() - t0,
+    )
+
+
 def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Budget) -> list:
     """Best plan for each number of tension arcs 1..max_arcs, in order, until the budget is spent.
 
     The single arc is always solved; each later structure starts from the best plan with
     one arc fewer found so far. A structure still being solved when the budget is spent ends
     with the best feasible plan it evaluated (screened samples and solver iterates alike), if
-    any: its solver's state is lost, its plans are not. Returns one StructureOutcome per N
-    solved or cut short.
+    any: its solver's state is lost, its plans are not. Then, with ``problem.extra_starts``, each
+    structure's plan is bettered where more starts can (:func:`_with_extra_starts`). Returns one
+    StructureOutcome per N solved or cut short.
     """
     outcomes, fewer = [], None
     try:
@@ -278,6 +317,7 @@ def search(problem: LoftingProblem, model: PlanModel, max_arcs: int, budget: Bud
                 break
             outcomes.append(StructureOutcome(n, result, note, time.perf_counter() - t0))
             fewer = result
+        outcomes = [_with_extra_starts(problem, model, o, budget) for o in outcomes]
     finally:
         model.spent, model.observer = None, None
     return outcomes
