@@ -5,18 +5,27 @@ local solver from that many more points of each structure's quasi-random sample 
 structure is solved, keeping what is better (issue 12: how far the search is from the best plan
 is measured by how much more multistart finds). Grid as in bench_structures.py (v0 = 10 m/s,
 tau_max 2/5/10 m/s^2, T_f 30/60/90 min, tether 20 km / 100 km / unlimited, default keep-out,
-paper model), two budgets: the default 10 s, and 600 s (which the runs never reach), so the
-table shows both what the extra runs find and what the default budget lets them find. Each plan's
-Delta E in the two-body flight (``extra.two_body_delta_e_j_kg``) next to it.
+paper model): the default search in the default 10-s budget, and 10 extra starts in 600 s (which
+they never reach: the default budget ends some of them, measured at 10 s: the same Delta E in 25
+of 27 cells, at most 0.04 % lower in the other two). Each plan's Delta E in the two-body flight
+(``extra.two_body_delta_e_j_kg``) next to it.
 
-Usage:  .venv/bin/python bench/bench_extra_starts.py
+``--peer``: the Hill model instead, against the constrained collocation peer's cached results
+(bench/peer_constrained_results.csv, as bench_peer_constrained.py reads them): the default search
+in the default 10-s budget, and 10 extra starts in 40 s (a Hill plan's paper-model search has a
+quarter of the budget, so 10 s leaves the extra runs almost none).
+
+Usage:  .venv/bin/python bench/bench_extra_starts.py [--peer]
 """
 
 from __future__ import annotations
 
+import argparse
+import csv
 import statistics
 
 from bench_budget import solve_cell, two_body
+from bench_peer_constrained import PEER_CSV
 from bench_structures import GRID
 
 from tether_planner.optimizer import plan
@@ -24,11 +33,66 @@ from tether_planner.problem import DEFAULT_MAX_SOLVE_TIME, LoftingProblem
 
 EXTRA = 10
 """extra_starts of the compared search."""
-RUNS = ((0, DEFAULT_MAX_SOLVE_TIME), (EXTRA, DEFAULT_MAX_SOLVE_TIME), (EXTRA, 600.0))
+RUNS = ((0, DEFAULT_MAX_SOLVE_TIME), (EXTRA, 600.0))
 """(extra_starts, max_solve_time s) of each column group; the first is the reference."""
 
 
+PEER_RUNS = ((0, DEFAULT_MAX_SOLVE_TIME), (EXTRA, 40.0))
+"""(extra_starts, max_solve_time s) of the Hill-model runs against the peer."""
+
+
+def against_peer():
+    """The Hill-model table against the peer's cached re-simulated Delta E."""
+    rows = list(csv.DictReader(PEER_CSV.open()))
+    plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0, model="hill"))  # loads the kernels
+    print(
+        "| tau_max | T_f (min) | tether | peer re-simulated Delta E (J/kg) | "
+        + " | ".join(
+            f"extra {e}, {b:g} s: Delta E (J/kg), N, time (s), / peer" for e, b in PEER_RUNS
+        )
+        + " |"
+    )
+    print("|" + "---:|" * (4 + len(PEER_RUNS)))
+    ratios = {run: [] for run in PEER_RUNS}
+    walls = {run: [] for run in PEER_RUNS}
+    for row in rows:
+        tau, t_f = float(row["tau_max"]), float(row["t_final_s"])
+        limit = float(row["max_tether_length_m"])
+        limit = 0.0 if limit == float("inf") else limit  # the peer writes unlimited as inf
+        peer = float(row["resimulated_delta_e_j_kg"])
+        cells = []
+        for extra, budget in PEER_RUNS:
+            sol, wall = solve_cell(
+                tau, t_f, limit, model="hill", extra_starts=extra, max_solve_time=budget
+            )
+            ratio = sol.evaluation.delta_e / peer
+            ratios[(extra, budget)].append(ratio)
+            walls[(extra, budget)].append(wall)
+            cells.append(
+                f"{sol.evaluation.delta_e:.4e}, {sol.tension_arcs}, {wall:.2f}, {ratio:.3f}"
+            )
+        print(
+            f"| {tau:g} | {t_f / 60:.0f} | {'%g km' % (limit / 1e3) if limit else 'unlimited'} | "
+            f"{peer:.4e} | " + " | ".join(cells) + " |",
+            flush=True,
+        )
+    print()
+    for run in PEER_RUNS:
+        r = ratios[run]
+        print(
+            f"extra {run[0]}, {run[1]:g} s: ours / peer median {statistics.median(r):.3f}, "
+            f"min {min(r):.3f}, {sum(x >= 1.0 for x in r)} of {len(r)} cells at or above the "
+            f"peer; wall time median {statistics.median(walls[run]):.2f} s, "
+            f"max {max(walls[run]):.2f} s"
+        )
+
+
 def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--peer", action="store_true", help="Hill model against the peer")
+    if parser.parse_args().peer:
+        against_peer()
+        return
     plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0))  # loads the kernels
     print(
         "| tau_max | T_f (min) | tether | "

@@ -96,6 +96,7 @@ OTHER_SCRIPTS = (
     "bench_peer_constrained.py",
     "bench_reel_at_limit.py",
     "bench_extra_starts.py",
+    "bench_extra_starts.py --peer",
     "bench_sweep.py",
 )
 OTHER_TIMEOUT = 600.0
@@ -346,7 +347,8 @@ def other_scripts() -> list:
     out = []
     env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
     for name in OTHER_SCRIPTS:
-        path = ROOT / "bench" / name
+        script, *options = name.split()
+        path = ROOT / "bench" / script
         command = f".venv/bin/python bench/{name}"
         if not path.exists():
             out.append((name, command, f"(skipped: bench/{name} is not in the tree yet)"))
@@ -354,7 +356,7 @@ def other_scripts() -> list:
         print(f"  {name} ...", flush=True)
         try:
             proc = subprocess.run(
-                [sys.executable, str(path)],
+                [sys.executable, str(path), *options],
                 cwd=ROOT,
                 env=env,
                 capture_output=True,

@@ -798,3 +798,21 @@ def test_extra_starts_reach_the_basin_the_collocation_peer_found():
     r, _ = _dense_separation(thorough, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+
+
+def test_extra_starts_never_leave_the_chosen_plan_below_the_standard_search_s():
+    """Tau 5 / 60 min / unlimited, paper model, with 10 extra starts.
+
+    The two-body flight judges the choice here (the paper model's best plans fly 9-11 % off). The
+    extra starts better the 3-arc plan; the plan chosen is still worth at least the standard
+    search's in the model, and as much within 1 % in the two-body flight (the choice is not
+    monotone in its candidates there: the model's best plan is kept when the two-body flight
+    confirms it).
+    """
+    problem = _problem(5.0, 3600.0, 0.0)
+    standard = plan(problem)
+    thorough = plan(replace(problem, extra_starts=10))
+    assert standard.feasible and thorough.feasible
+    assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
+    two_body = [s.extra["two_body_delta_e_j_kg"] for s in (standard, thorough)]
+    assert two_body[1] >= two_body[0] * 0.99

@@ -498,6 +498,36 @@ def _without_collapsed_arcs(
     )
 
 
+def _collapsed_arcs_removed(
+    problem: LoftingProblem, model: PlanModel, outcomes, budget: Budget
+) -> list:
+    """Each structure's plan with collapsed arcs re-solved without them, once per reduced plan.
+
+    Kept where worth as much (:func:`_without_collapsed_arcs`): more candidates for a choice the
+    two-body flight judges (otherwise only the plan chosen is re-solved; re-solving them all took
+    the grid's median plan from 4.3 to 5.9 s, every Delta E the same). The two-body flight can rank
+    such a plan above every structure's own. Measured, paper model, tau 5 / 60 min / unlimited, 10
+    extra starts: the 5-arc plan (3.911e7 J/kg, 3.484e7 in the two-body flight) re-solved with 4
+    arcs is worth 3.968e7 (3.601e7), and is chosen; without it the choice was a 3-arc plan, 3.888e7
+    (3.575e7).
+    """
+    out, seen = [], []
+    for o in outcomes:
+        z = drop_collapsed_arcs(o.result.z)
+        if z.size == o.result.z.size or any(np.array_equal(z, s) for s in seen):
+            continue
+        seen.append(z)
+        if budget.spent():
+            break
+        try:
+            resolved = _without_collapsed_arcs(problem, model, o, budget)
+        except BudgetSpent:
+            break
+        if resolved is not o:
+            out.append(resolved)
+    return out
+
+
 HILL_NOT_DONE = "Hill refinement not done"
 """Start of the message of a Hill-model plan that is the paper-model plan flown in Hill."""
 HILL_SEARCH_SHARE = 0.25
@@ -735,6 +765,11 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     final_check = check if problem.model == "paper" else TwoBodyCheck(problem)
     if problem.model == "paper":
         chosen, validity_note = _confirmed_choice(paper_problem, outcomes, check)
+        if validity_note:
+            # The two-body flight judges the choice: the structures' plans re-solved without
+            # their collapsed arcs are candidates too.
+            more = _collapsed_arcs_removed(paper_problem, paper_model, outcomes, search_budget)
+            chosen, validity_note = _confirmed_choice(paper_problem, outcomes + more, check)
     else:
         # Only the Hill refinement's first start: the Hill choice is the confirmed one.
         chosen, validity_note = _choice(paper_problem, outcomes), ""
