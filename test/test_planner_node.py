@@ -166,7 +166,7 @@ def check_topics(
 
 # ---- in-process ----------------------------------------------------------------------
 
-OVERRIDES = {"t_final": T_FINAL, "stream_time_scale": 1.0e4, "stream_rate": 50.0}
+OVERRIDES = {"t_final": T_FINAL, "stream_time_scale": 1.0e3, "stream_rate": 50.0}
 
 
 @pytest.fixture(scope="class")
@@ -188,8 +188,9 @@ def ros():
             stream_qos(depth=100),
         )
         early = subscribe_all(client)
-        # The stream of a 1800-s plan at time scale 1e4 lasts 0.2 s: it
-        # must not start before the match.
+        # The stream of a 1800-s plan at time scale 1e3 lasts 1.8 s (at 1e4, 0.2 s: a CI
+        # machine busy for that long streamed the last setpoint alone): it must not start
+        # before the match.
         setpoints.wait_for_publishers()
         ok, body = plan_via_service(client)
         session.planner, session.client, session.early, session.first = (
