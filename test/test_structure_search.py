@@ -816,3 +816,18 @@ def test_extra_starts_never_leave_the_chosen_plan_below_the_standard_search_s():
     assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
     two_body = [s.extra["two_body_delta_e_j_kg"] for s in (standard, thorough)]
     assert two_body[1] >= two_body[0] * 0.99
+
+
+def test_the_record_of_the_chosen_structure_holds_the_plan_returned():
+    """Tau 5 / 60 min / unlimited, paper model: the returned plan is a re-solved 5-arc plan.
+
+    It is the 5-arc plan re-solved without its collapsed arc, a 4-arc plan worth more than the
+    4-arc search's own (measured: 3.968e7 J/kg against 3.528e7). ``structures_tried`` reports per
+    N the best plan found with N arcs, so the record of the returned plan's structure is worth at
+    least the plan, and uses as many arcs.
+    """
+    sol = plan(_problem(5.0, 3600.0, 0.0))
+    record = sol.structures_tried[sol.tension_arcs - 1]
+    assert record["tension_arcs"] == sol.tension_arcs
+    assert record["delta_e_j_kg"] >= sol.evaluation.delta_e * (1 - 1e-9)
+    assert record["tension_arcs_in_use"] == sol.tension_arcs

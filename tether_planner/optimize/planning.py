@@ -763,6 +763,7 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     outcomes = search(paper_problem, paper_model, max_arcs, search_budget)
     check = TwoBodyCheck(paper_problem)
     final_check = check if problem.model == "paper" else TwoBodyCheck(problem)
+    more = []  # plans of a structure found after its search: its plans re-solved with fewer arcs
     if problem.model == "paper":
         chosen, validity_note = _confirmed_choice(paper_problem, outcomes, check)
         if validity_note:
@@ -799,9 +800,17 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         note += how
     # Each structure in the model the plan is made in where it has a plan there: a Hill plan's
     # records are its Hill outcomes, each with the time of both stages; the structures the Hill
-    # refinement did not reach keep the paper model's (and say so).
+    # refinement did not reach keep the paper model's (and say so), the best plan with that many
+    # arcs found (a plan with collapsed arcs re-solved without them is one of the structure it
+    # then has), with the structure's search time.
+    found = _best_per_structure(paper_problem, outcomes + more + [chosen])
     tried = [
-        _record(paper_problem, paper_model, o, check)
+        _record(
+            paper_problem,
+            paper_model,
+            replace(found[o.tension_arcs], solve_time=o.solve_time),
+            check,
+        )
         if o.tension_arcs not in in_hill
         else _record(
             problem,
