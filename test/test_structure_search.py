@@ -767,7 +767,7 @@ def test_a_budget_cut_off_early_keeps_its_deadline_and_says_why():
 
     share = "its share (70%) of the time budget used up"
     cut = Budget(600.0, cutoff=(0.0, share))
-    assert cut.deadline - cut.start == 600.0
+    assert cut.deadline - cut.start == pytest.approx(600.0, abs=1e-6)  # rounds: perf_counter grows
     assert cut.spent() and cut.reason == share
     stopped = Budget(600.0, lambda: True, cutoff=(0.0, share))
     assert stopped.spent() and stopped.reason == "stop requested"
