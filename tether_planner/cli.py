@@ -273,7 +273,7 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         default=0,
         type=extra_starts_type,
         help=f"more local runs per arc structure after the search, in [0, {MAX_EXTRA_STARTS}]: "
-        "they can only better the plan, at about 0.1 s each per structure (default 0)",
+        "each structure keeps the better plan, at about 0.1 s a run per structure (default 0)",
     )
 
 

@@ -188,8 +188,9 @@ class LoftingProblem:
     extra_starts : int
         More constrained local runs per arc structure (0 = none, at most MAX_EXTRA_STARTS), from
         the next-best points of its quasi-random sample, after the search has solved every
-        structure: a plan can only gain from them, in proportion to the time they take (about
-        0.1 s per run and structure in the paper model; the time budget still ends them).
+        structure: each structure keeps the better plan (about 0.1 s per run and structure in the
+        paper model; the time budget still ends them). The plan chosen among the structures can
+        still differ, and a Hill plan starts its refinement from other paper-model plans.
     payload_mass, orbiter_mass : float
         Masses (kg): the tension of the winch profile is the reduced mass times tau (N). The
         optimization itself does not depend on them.

@@ -273,8 +273,8 @@ PLANNER_PARAMETERS = (
     ParameterSpec(
         "extra_starts",
         0,
-        "more constrained local runs per arc structure after the search; they can only better "
-        "the plan, at about 0.1 s each per structure (paper model)",
+        "more constrained local runs per arc structure after the search; each structure keeps "
+        "the better plan, at about 0.1 s a run per structure (paper model)",
         (0, MAX_EXTRA_STARTS),
     ),
     ParameterSpec(

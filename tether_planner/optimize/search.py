@@ -267,8 +267,8 @@ def _with_extra_starts(
         starts = screened_starts(problem, model, n, count=count)
         result = refine(model, problem, starts, constrained_starts=count, spent=budget.spent)
     except BudgetSpent:
+        # The budget is spent, so the structures after this one return at once.
         result, _ = _with_visited(problem, model, n, visited, None, "", budget)
-        model.spent = budget.spent
     finally:
         model.observer = None
     if result is None or best_of(problem, [outcome.result, result]) is outcome.result:
