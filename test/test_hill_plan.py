@@ -8,6 +8,8 @@ tested against solve_ivp DOP853 in test_hill_arc.py), and the paper-model optimu
 the Hill model by ``evaluate(model='hill')``.
 """
 
+from dataclasses import replace
+
 import numpy as np
 import pytest
 
@@ -219,21 +221,30 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
     """The Hill refinement's starts.
 
     The paper-model choice first, then the structures from the best paper value down; a plan with a
-    collapsed inner arc joins the structure with one arc fewer; no duplicates.
+    collapsed inner arc joins the structure with one arc fewer; no duplicates. Then up to
+    HILL_OTHER_BASINS feasible SLSQP optima of the paper-model search per structure, best first:
+    not one within BASIN_SEPARATION of a start, nor an infeasible one.
     """
     from tether_planner.optimize.decision import MIN_ARC_FRACTION
     from tether_planner.optimize.local import LocalResult
-    from tether_planner.optimize.planning import _hill_starts
+    from tether_planner.optimize.model import PlanModel
+    from tether_planner.optimize.planning import (
+        BASIN_SEPARATION,
+        HILL_OTHER_BASINS,
+        _hill_starts,
+    )
     from tether_planner.optimize.search import StructureOutcome
+
+    def result(z, value, violation=0.0):
+        z = np.array(z, dtype=float)
+        violations = {"max_tether_length": violation}
+        return LocalResult(
+            z, value, np.zeros(z.size), np.zeros((z.size, z.size)), 1, True, "", violations
+        )
 
     def outcome(z, value):
         z = np.array(z, dtype=float)
-        return StructureOutcome(
-            z.size // 2,
-            LocalResult(z, value, np.zeros(z.size), np.zeros((z.size, z.size)), 1, True, "", {}),
-            "",
-            0.0,
-        )
+        return StructureOutcome(z.size // 2, result(z, value), "", 0.0)
 
     one = outcome([0.1, 0.9], 1.0e6)
     two = outcome([0.2, 0.3, 0.5, 0.8], 3.0e6)
@@ -241,14 +252,27 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
         [0.3, 0.2, 0.4, 0.4 + MIN_ARC_FRACTION, 0.6, 0.7], 2.0e6
     )  # arc 3 collapsed: a 2-arc plan
     problem = LoftingProblem(model="hill", tension_arcs="auto")
-    starts = _hill_starts(problem, one, [one, two, collapsed])
+    paper_model = PlanModel(replace(problem, model="paper"))
+    runs = [
+        result([0.2, 0.3, 0.5, 0.8 + 0.5 * BASIN_SEPARATION], 2.9e6),  # the best 2-arc plan
+        result([0.25, 0.3, 0.5, 0.8], 2.0e6),
+        result([0.4, 0.3, 0.5, 0.8], 2.5e6, violation=1.0),  # infeasible
+        result([0.5, 0.3, 0.5, 0.8], 1.5e6),
+        result([0.6, 0.3, 0.5, 0.8], 1.8e6),
+        result([0.6, 0.8], 0.5e6),
+    ]
+    paper_model.runs = {i: r for i, r in enumerate(runs)}
+    starts = _hill_starts(problem, one, [one, two, collapsed], paper_model)
     assert list(starts) == [
         1,
         2,
     ]  # the choice, then the best paper value (the 3-arc plan is a 2-arc one)
-    assert len(starts[1]) == 1 and len(starts[2]) == 2
+    assert len(starts[1]) == 2 and len(starts[2]) == 2 + HILL_OTHER_BASINS
     np.testing.assert_array_equal(starts[2][0], two.result.z)
     np.testing.assert_allclose(starts[2][1], [0.3, 0.2, 0.6, 0.7])
+    np.testing.assert_array_equal(starts[2][2], runs[1].z)
+    np.testing.assert_array_equal(starts[2][3], runs[4].z)
+    np.testing.assert_array_equal(starts[1][1], runs[5].z)
 
 
 def test_where_the_paper_model_misleads_the_hill_plan_beats_a_dense_hill_grid():

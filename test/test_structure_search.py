@@ -47,13 +47,13 @@ def auto_plans():
     return {case: plan(_problem(*case)) for case in CASES}
 
 
-def _dense_separation(sol, problem):
+def _dense_separation(sol, problem, model="paper"):
     """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan, and r at release.
 
-    In the paper's model.
+    In the paper's model, or with ``model='hill'`` in Eq. 3.
     """
     ev = sol.evaluation
-    arcs, starts, solutions = integrate_plan(ev.plan, problem, model="paper")
+    arcs, starts, solutions = integrate_plan(ev.plan, problem, model=model)
     r = np.concatenate(
         [
             separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
@@ -287,17 +287,18 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     from tether_planner.optimize.search import Budget, search
 
     paper = _problem(5.0, 5400.0, 2.0e4)
-    outcomes = search(paper, PlanModel(paper), 5, Budget(600.0))
+    paper_model = PlanModel(paper)
+    outcomes = search(paper, paper_model, 5, Budget(600.0))
     chosen = _choice(paper, outcomes)
     hill = replace(paper, model="hill")
     result, n_arcs, note, _ = _hill_refinement(
-        hill, PlanModel(hill), chosen, outcomes, Budget(0.0), TwoBodyCheck(hill)
+        hill, PlanModel(hill), chosen, outcomes, paper_model, Budget(0.0), TwoBodyCheck(hill)
     )
     assert "cut short" in note and result.success is False
 
     candidates = [
         (z, *_flown_in_hill(z, hill))
-        for rows in _hill_starts(paper, chosen, outcomes).values()
+        for rows in _hill_starts(paper, chosen, outcomes, paper_model).values()
         for z in rows
     ]
     best = max(candidates, key=lambda c: (c[1], c[2]))
@@ -376,12 +377,23 @@ def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkey
         raise BudgetSpent()
 
     monkeypatch.setattr(planning, "refine", cut_short)
-    outcomes = search(paper, PlanModel(paper), 1, Budget(600.0))
+    paper_model = PlanModel(paper)
+    outcomes = search(paper, paper_model, 1, Budget(600.0))
     chosen = planning._choice(paper, outcomes)
-    starts = [z for rows in planning._hill_starts(paper, chosen, outcomes).values() for z in rows]
+    starts = [
+        z
+        for rows in planning._hill_starts(paper, chosen, outcomes, paper_model).values()
+        for z in rows
+    ]
     assert all(_flown_in_hill(z, hill)[1] < value_optimum for z in starts)
     result, n_arcs, note, _ = planning._hill_refinement(
-        hill, PlanModel(hill), chosen, outcomes, Budget(600.0), planning.TwoBodyCheck(hill)
+        hill,
+        PlanModel(hill),
+        chosen,
+        outcomes,
+        paper_model,
+        Budget(600.0),
+        planning.TwoBodyCheck(hill),
     )
     assert "cut short" in note and "the best feasible plan it flew" in note
     np.testing.assert_allclose(result.z, visited[0], rtol=0, atol=1e-15)
@@ -798,6 +810,33 @@ def test_extra_starts_reach_the_basin_the_collocation_peer_found():
     r, _ = _dense_separation(thorough, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+
+
+PEER_PLAN_2_60 = (2.2316, (589.3, 648.5, 968.3, 1225.0, 2348.6))
+"""The constrained collocation peer's bang-bang control at tau 2 / 60 min / unlimited tether in the
+Hill model (bench/peer_constrained.py, its cached run): theta0 (rad) and the switching times (s) of
+its three tension arcs, read off where its free tension crosses tau_max / 2."""
+
+
+def test_a_hill_plan_is_refined_from_the_paper_models_other_basins_too():
+    """Tau 2 / 60 min / unlimited tether, Hill model: the paper model ranks the basins otherwise.
+
+    The reference is independent of the search: the 3-arc plan the local solver refines under
+    Eq. 3 from the collocation peer's switching times (KKT conditions met, 1.730e7 J/kg). Refined
+    from each structure's best paper-model plan alone, the Hill plan was a 2-arc plan worth
+    1.598e7; with the paper-model search's other feasible optima as starts too, 1.753e7.
+    """
+    problem = replace(_problem(2.0, 3600.0, 0.0), model="hill")
+    sol = plan(problem)
+    three = replace(problem, tension_arcs=3)
+    theta0, switch_times = PEER_PLAN_2_60
+    peer = refine(PlanModel(three), three, to_z(theta0, switch_times, 3600.0)[None])
+    assert feasible(peer) and sol.feasible
+    assert sol.evaluation.delta_e >= 0.99 * peer.value
+    r, release = _dense_separation(sol, problem, model="hill")
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+    assert delta_e(release, problem.orbit) == pytest.approx(sol.evaluation.delta_e, rel=1e-6)
 
 
 def test_extra_starts_never_leave_the_chosen_plan_below_the_standard_search_s():

@@ -464,7 +464,7 @@ def _confirmed_choice(problem: LoftingProblem, outcomes, check: TwoBodyCheck) ->
         f"; the best plan in the {problem.model} model ({_describe(problem, best, check)}) fails "
         f"the two-body check (tolerance {100.0 * LINEAR_MODEL_TOLERANCE:g} %)"
     )
-    if truest is not best:
+    if not np.array_equal(truest.result.z, best.result.z):  # a plan can be two outcomes
         note += (
             ": chosen instead the plan that gains the most there "
             f"({_describe(problem, truest, check)})"
@@ -570,12 +570,34 @@ def _hill_screened_single_arcs(problem: LoftingProblem, model: PlanModel, budget
         model.spent = None
 
 
-def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) -> dict:
+HILL_OTHER_BASINS = 2
+"""Distinct paper-model local optima per structure, beyond its best, that join the Hill
+refinement's starts (:func:`_hill_starts`).
+
+The paper model drops the gravity gradient on tension arcs, so it can rank two basins the other way
+round from Eq. 3. Measured over the 27-cell Hill grid (10-s budget, against the constrained
+collocation peer's cached values): 0 -> 2 with HILL_CONSTRAINED_STARTS 2 -> 4 took the cells at or
+above the peer from 9 to 12 and the median ours / peer from 0.990 to 0.997 (tau 2 / 60 min /
+unlimited 0.927 -> 1.017, tau 5 / 90 min / 20 km 0.836 -> 0.988), one cell 1.4 % lower (its
+budget ran out), median time 4.8 -> 6.4 s. With 1 other basin, or with 2 refined from two starts
+only, 10 and 11 cells, and one cell up to 17 % lower."""
+HILL_CONSTRAINED_STARTS = 4
+"""Starts per structure from which the Hill refinement's constrained solver runs (``refine``)."""
+BASIN_SEPARATION = 1e-3
+"""Two plans whose decision vectors (theta0 rad, switching times / T_f) differ by less than this
+in every component are one start of the Hill refinement."""
+
+
+def _hill_starts(
+    problem: LoftingProblem, chosen: StructureOutcome, outcomes, paper_model: PlanModel
+) -> dict:
     """Starts of the Hill refinement by number of tension arcs, in the order to refine them.
 
     The paper-model choice, then each structure's best plan from the best (feasible first, then
-    Delta E in the paper model) down, with arcs collapsed to the minimum length removed (such a
-    plan belongs to the structure with fewer arcs), distinct rows only.
+    Delta E in the paper model) down, then up to HILL_OTHER_BASINS more feasible local optima of
+    each structure among the paper-model search's SLSQP runs (``paper_model.runs``), best first;
+    each with arcs collapsed to the minimum length removed (such a plan belongs to the structure
+    with fewer arcs), no two within BASIN_SEPARATION.
     """
     starts = {}
     ranked = sorted(outcomes, key=lambda o: rank(problem, o.result), reverse=True)
@@ -584,6 +606,20 @@ def _hill_starts(problem: LoftingProblem, chosen: StructureOutcome, outcomes) ->
         rows = starts.setdefault(z.size // 2, [])
         if not any(np.array_equal(z, row) for row in rows):
             rows.append(np.asarray(z, dtype=float))
+    optima = sorted(
+        (r for r in paper_model.runs.values() if feasible(r)),
+        key=lambda r: problem.sign * r.value,
+        reverse=True,
+    )
+    others = dict.fromkeys(starts, 0)
+    for r in optima:
+        z = drop_collapsed_arcs(r.z)
+        rows = starts.setdefault(z.size // 2, [])
+        if others.get(z.size // 2, 0) < HILL_OTHER_BASINS and not any(
+            np.abs(z - row).max() < BASIN_SEPARATION for row in rows
+        ):
+            rows.append(np.asarray(z, dtype=float))
+            others[z.size // 2] = others.get(z.size // 2, 0) + 1
     return starts
 
 
@@ -602,6 +638,7 @@ def _hill_refinement(
     model: PlanModel,
     chosen: StructureOutcome,
     outcomes,
+    paper_model: PlanModel,
     budget: Budget,
     check: TwoBodyCheck,
 ) -> tuple:
@@ -623,7 +660,7 @@ def _hill_refinement(
     the result, its number of tension arcs, a note and the best Hill outcome of each structure it
     has one of ({tension arcs: StructureOutcome}; refined or flown, as :func:`_choice` ranks them).
     """
-    starts = _hill_starts(problem, chosen, outcomes)
+    starts = _hill_starts(problem, chosen, outcomes, paper_model)
     # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
     # when the budget ends the refinement early, and a floor under the refined plans.
     flown = [
@@ -671,7 +708,12 @@ def _hill_refinement(
         model.spent, model.observer = share_spent, visited
         try:
             result = refine(
-                model, problem, np.array(starts[n_arcs]), spent=share_spent, near_optimum=True
+                model,
+                problem,
+                np.array(starts[n_arcs]),
+                constrained_starts=HILL_CONSTRAINED_STARTS,
+                spent=share_spent,
+                near_optimum=True,
             )
         except BudgetSpent:
             cut.append(n_arcs)
@@ -795,7 +837,7 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
     if problem.model == "hill":
         model.nfev += paper_model.nfev
         best, n_arcs, how, in_hill = _hill_refinement(
-            problem, model, chosen, outcomes, budget, final_check
+            problem, model, chosen, outcomes, paper_model, budget, final_check
         )
         note += how
     # Each structure in the model the plan is made in where it has a plan there: a Hill plan's
