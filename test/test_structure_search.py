@@ -839,6 +839,64 @@ def test_a_hill_plan_is_refined_from_the_paper_models_other_basins_too():
     assert delta_e(release, problem.orbit) == pytest.approx(sol.evaluation.delta_e, rel=1e-6)
 
 
+VISITED_2_60 = (3.03750934, 0.16204708, 0.1794123, 0.23287377, 0.29250296, 0.657837)
+"""Tau 2 / 60 min / unlimited tether, Hill model, 3 arcs: the best feasible plan a Hill refinement
+flew (theta0 rad, switching times / T_f), which no local solver converged at."""
+
+
+def test_a_feasible_plan_no_solver_converged_at_is_polished_to_a_kkt_point():
+    """One SQP run from it meets the KKT conditions, and no small feasible change gains.
+
+    The plan and the perturbations fly in Eq. 3; feasibility is the side conditions' own test.
+    """
+    from tether_planner.optimize.local import (
+        CONSTRAINT_TOLERANCE,
+        VALUE_TIE,
+        converged,
+        polish,
+        unrefined,
+    )
+    from tether_planner.optimize.model import ConditionTable, side_conditions
+
+    problem = replace(_problem(2.0, 3600.0, 0.0, arcs=3), model="hill")
+    model = PlanModel(problem)
+    start = unrefined(model, problem, np.array(VISITED_2_60), "flown")
+    assert feasible(start) and not converged(start)
+    result = polish(model, problem, start)
+    assert feasible(result) and converged(result) and result.message == "KKT conditions satisfied"
+    assert result.value >= start.value - VALUE_TIE * abs(start.value)
+    assert all(mu >= 0.0 for mu in result.multipliers.values())
+    rng = np.random.default_rng(7)
+    steps = rng.normal(size=(2000, 6)) * rng.uniform(1e-7, 1e-4, (2000, 1))
+    trial = result.z + steps
+    metrics = model.metrics(trial, need_all=True)
+    table = ConditionTable(side_conditions(problem, 3))
+    ok = table.worst_violation(table.scaled(metrics)) <= CONSTRAINT_TOLERANCE
+    assert ok.sum() > 100
+    assert metrics.delta_e[ok].max() <= result.value * (1 + 1e-9)
+
+
+def test_a_choice_the_two_body_flight_judged_is_polished_but_not_moved():
+    """The polish of a plan the two-body flight chose stays within VALUE_TIE of it.
+
+    There the model's Delta E is not the payload's, so an SQP run that climbs it would undo the
+    two-body choice; elsewhere the climb is kept. The start: VISITED_2_60 with theta0 0.05 rad off,
+    flown in Eq. 3 (feasible, no solver converged there).
+    """
+    from tether_planner.optimize.local import VALUE_TIE, unrefined
+    from tether_planner.optimize.planning import _polished
+    from tether_planner.optimize.search import Budget, StructureOutcome
+
+    problem = replace(_problem(2.0, 3600.0, 0.0, arcs=3), model="hill")
+    model = PlanModel(problem)
+    z = np.array(VISITED_2_60) + np.r_[0.05, np.zeros(5)]
+    start = StructureOutcome(3, unrefined(model, problem, z, "flown"), "", 0.0)
+    assert feasible(start.result)
+    climbed = _polished(problem, model, start, Budget(600.0), climb=True)
+    assert climbed.result.value > start.result.value * (1 + VALUE_TIE)
+    assert _polished(problem, model, start, Budget(600.0), climb=False) is start
+
+
 def test_extra_starts_never_leave_the_chosen_plan_below_the_standard_search_s():
     """Tau 5 / 60 min / unlimited, paper model, with 10 extra starts.
 

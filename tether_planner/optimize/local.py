@@ -1080,6 +1080,23 @@ def refine(
     return best_of(problem, results)
 
 
+def polish(model: PlanModel, problem: LoftingProblem, result: LocalResult) -> LocalResult:
+    """``result`` or, when :func:`best_of` prefers it, one SQP run from it.
+
+    For a feasible plan whose local solver did not succeed (a FEASIBLE plan): the best feasible
+    plan a solver flew, or a structure's plan chosen over the converged plans of the others. From
+    there Lagrange-Newton steps usually converge in a few iterations (measured, Hill model, tau 2 /
+    60 min / unlimited, 3 arcs: KKT conditions met in 0.02 s, Delta E 1.6e-8 lower), and a plan
+    within VALUE_TIE that converged is the better evidence. Other results come back as they are
+    (a successful run that stalled on a ridge too: an SQP run there climbs on without converging,
+    v0 1 / tau 20 / 300 s, and would trade the plan's success for a few digits).
+    """
+    if not feasible(result) or acceptable(result):
+        return result
+    conditions = side_conditions(problem, result.z.size // 2)
+    return best_of(problem, [result, _sqp(model, problem.sign, result.z, conditions)])
+
+
 def converged(result: LocalResult) -> bool:
     """Converged in the strict sense: success, no collapsed arc, and not a stall on a ridge."""
     return acceptable(result) and not result.message.startswith("stalled")

@@ -27,6 +27,7 @@ from .local import (
     ACTIVE_TOLERANCE,
     CONSTRAINT_TOLERANCE,
     KKT_GRADIENT_TOLERANCE,
+    VALUE_TIE,
     BestFeasibleVisited,
     LocalResult,
     acceptable,
@@ -34,6 +35,7 @@ from .local import (
     feasible,
     near_pass_distance,
     physical_derivatives,
+    polish,
     rank,
     refine,
     unrefined,
@@ -498,6 +500,49 @@ def _without_collapsed_arcs(
     )
 
 
+POLISHED = "; then polished by an SQP run from it"
+"""Note of a plan :func:`_polished` converged."""
+
+
+def _polished(
+    problem: LoftingProblem,
+    model: PlanModel,
+    outcome: StructureOutcome,
+    budget: Budget,
+    climb: bool,
+) -> StructureOutcome:
+    """The chosen plan polished (``local.polish``) while the budget lasts; as it was otherwise.
+
+    Without ``climb`` (a choice the two-body flight judged) the polished plan is kept only within
+    VALUE_TIE of the chosen one: the SQP run climbs the model's Delta E, which there is not the
+    payload's (tau 5 / 90 min / unlimited, Hill model: 2.2x in the model from the plan the
+    two-body flight chose). Measured on the 27-cell grid against no polish: Hill model (60-s
+    budget), 3 of 20 FEASIBLE plans converge (OK), Delta E the same or up to 0.33 % higher, about
+    0.02 s a polish; paper model (10 s), 1 of 12 converges and one gains 0.46 % (tau 10 / 30 min /
+    unlimited), about 0.27 s a polish.
+    """
+    if budget.spent():
+        return outcome
+    t0 = time.perf_counter()
+    model.spent = budget.spent
+    try:
+        result = polish(model, problem, outcome.result)
+    except BudgetSpent:
+        return outcome
+    finally:
+        model.spent = None
+    before = outcome.result.value
+    moved = abs(result.value - before) > VALUE_TIE * (abs(before) + 1.0)
+    if result is outcome.result or (moved and not climb):
+        return outcome
+    return StructureOutcome(
+        outcome.tension_arcs,
+        result,
+        f"{outcome.note}{POLISHED}",
+        outcome.solve_time + time.perf_counter() - t0,
+    )
+
+
 def _collapsed_arcs_removed(
     problem: LoftingProblem, model: PlanModel, outcomes, budget: Budget
 ) -> list:
@@ -744,11 +789,16 @@ def _hill_refinement(
         )
     done.sort(key=lambda o: o.tension_arcs)
     best, validity_note = _confirmed_choice(problem, done + flown, check)
+    polished = _polished(problem, model, best, budget, climb=not validity_note)
+    polish_note = POLISHED if polished is not best else ""
+    if polished is not best:
+        done.append(polished)
     if any(best is o for o in flown):
         return (
-            best.result,
-            best.tension_arcs,
-            f"; its Hill refinements all ended lower: {best.result.message}{validity_note}",
+            polished.result,
+            polished.tension_arcs,
+            f"; its Hill refinements all ended lower: {best.result.message}{polish_note}"
+            f"{validity_note}",
             _best_per_structure(problem, done + flown),
         )
     screened_done = len(screened) if any(o.tension_arcs == 1 for o in done) else 0
@@ -773,9 +823,9 @@ def _hill_refinement(
     if budget.reason:
         note += f"; the Hill refinement stopped: {budget.reason}"
     return (
-        best.result,
-        best.tension_arcs,
-        note + validity_note,
+        polished.result,
+        polished.tension_arcs,
+        note + polish_note + validity_note,
         _best_per_structure(problem, done + flown),
     )
 
@@ -818,6 +868,8 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         chosen, validity_note = _choice(paper_problem, outcomes), ""
     if degenerate(chosen.result.z) and not search_budget.spent():
         chosen = _without_collapsed_arcs(paper_problem, paper_model, chosen, search_budget)
+    if problem.model == "paper":
+        chosen = _polished(paper_problem, paper_model, chosen, budget, climb=not validity_note)
     best = chosen.result
     note = chosen.note
     if len(outcomes) > 1:
