@@ -620,12 +620,12 @@ HILL_OTHER_BASINS = 2
 refinement's starts (:func:`_hill_starts`).
 
 The paper model drops the gravity gradient on tension arcs, so it can rank two basins the other way
-round from Eq. 3. Measured over the 27-cell Hill grid (10-s budget, against the constrained
-collocation peer's cached values): 0 -> 2 with HILL_CONSTRAINED_STARTS 2 -> 4 took the cells at or
-above the peer from 9 to 12 and the median ours / peer from 0.990 to 0.997 (tau 2 / 60 min /
-unlimited 0.927 -> 1.017, tau 5 / 90 min / 20 km 0.836 -> 0.988), one cell 1.4 % lower (its
-budget ran out), median time 4.8 -> 6.4 s. With 1 other basin, or with 2 refined from two starts
-only, 10 and 11 cells, and one cell up to 17 % lower."""
+round from Eq. 3. Measured over the 27-cell Hill grid (bench_peer_constrained, 10-s budget, against
+the constrained collocation peer's cached values, each side run alone): 0 -> 2 with
+HILL_CONSTRAINED_STARTS 2 -> 4 took the cells at or above the peer from 9 to 12 and the median ours
+/ peer from 0.991 to 0.998 (tau 2 / 60 min / unlimited 0.927 -> 1.017, 2 / 60 min / 20 km 0.978 ->
+0.991), none more than 0.04 % lower, median time 5.7 -> 7.0 s. With 1 other basin, or with 2
+refined from two starts only, 10 and 11 cells, and one cell up to 17 % lower."""
 HILL_CONSTRAINED_STARTS = 4
 """Starts per structure from which the Hill refinement's constrained solver runs (``refine``)."""
 BASIN_SEPARATION = 1e-3
