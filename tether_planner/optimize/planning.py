@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections import Counter
 from dataclasses import replace
 from typing import Callable
 
@@ -656,15 +657,16 @@ def _hill_starts(
         key=lambda r: problem.sign * r.value,
         reverse=True,
     )
-    others = dict.fromkeys(starts, 0)
+    taken = Counter()  # other optima added per number of tension arcs
     for r in optima:
         z = drop_collapsed_arcs(r.z)
-        rows = starts.setdefault(z.size // 2, [])
-        if others.get(z.size // 2, 0) < HILL_OTHER_BASINS and not any(
+        n_arcs = z.size // 2
+        rows = starts.setdefault(n_arcs, [])
+        if taken[n_arcs] < HILL_OTHER_BASINS and not any(
             np.abs(z - row).max() < BASIN_SEPARATION for row in rows
         ):
-            rows.append(np.asarray(z, dtype=float))
-            others[z.size // 2] = others.get(z.size // 2, 0) + 1
+            rows.append(z)
+            taken[n_arcs] += 1
     return starts
 
 
@@ -790,9 +792,10 @@ def _hill_refinement(
     done.sort(key=lambda o: o.tension_arcs)
     best, validity_note = _confirmed_choice(problem, done + flown, check)
     polished = _polished(problem, model, best, budget, climb=not validity_note)
-    polish_note = POLISHED if polished is not best else ""
+    polish_note = ""
     if polished is not best:
-        done.append(polished)
+        done.append(polished)  # a refinement of its structure: the records see it
+        polish_note = POLISHED
     if any(best is o for o in flown):
         return (
             polished.result,
