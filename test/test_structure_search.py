@@ -792,24 +792,88 @@ PEER_PLAN_5_30 = (-1.66558, (629.0, 662.1, 687.9, 696.0, 839.7, 986.4, 1405.7))
 tension arcs, read off where its free tension crosses tau_max / 2."""
 
 
-def test_extra_starts_reach_the_basin_the_collocation_peer_found():
-    """A basin the standard search misses is reached with more starts, and the plan only gains.
+PEER_PLAN_2_60_100 = (
+    1.73080,
+    (1030.9, 1156.3, 1602.7, 1951.2, 2047.1, 2346.6, 2410.2, 2475.7, 3267.9),
+)
+"""The constrained collocation peer's bang-bang control at tau 2 / 60 min / 100 km tether (as
+PEER_PLAN_5_30): theta0 (rad) and the switching times (s) of its five tension arcs."""
 
-    The reference is independent of the search: the 4-arc plan refined by the local solver from
-    the collocation peer's switching times.
+
+def test_extra_starts_reach_a_basin_the_standard_search_misses():
+    """Tau 2 / 60 min / 100 km: more starts find a 3-arc plan, and the plan only gains.
+
+    The reference is independent of the search: the 5-arc plan the local solver refines from the
+    collocation peer's switching times (4.96e6 J/kg; the standard search's plan 4.862e6, one arc).
     """
-    problem = _problem(5.0, 1800.0, 0.0)
+    problem = _problem(2.0, 3600.0, 1.0e5)
     standard = plan(problem)
     thorough = plan(replace(problem, extra_starts=10))
-    four = replace(problem, tension_arcs=4)
-    peer = refine(PlanModel(four), four, to_z(PEER_PLAN_5_30[0], PEER_PLAN_5_30[1], 1800.0)[None])
+    five = replace(problem, tension_arcs=5)
+    z0 = to_z(PEER_PLAN_2_60_100[0], PEER_PLAN_2_60_100[1], 3600.0)[None]
+    peer = refine(PlanModel(five), five, z0)
     assert feasible(peer) and thorough.feasible
     assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
-    assert thorough.evaluation.delta_e >= 0.97 * peer.value
+    assert thorough.evaluation.delta_e >= peer.value
     assert "more sampled starts" in thorough.message
     r, _ = _dense_separation(thorough, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+
+
+def test_the_search_opens_arcs_in_another_basin_of_fewer_arcs_too():
+    """Tau 5 / 30 min / unlimited tether, paper model: the best 2-arc basin leads nowhere.
+
+    The reference is independent of the search: the 4-arc plan the local solver refines from the
+    collocation peer's switching times. Opening arcs only in the best plan with one arc fewer, the
+    search's best was the 2-arc plan, 1.1775e7 J/kg, for every N; the second 2-arc basin leads to
+    the peer's.
+    """
+    problem = _problem(5.0, 1800.0, 0.0)
+    sol = plan(problem)
+    four = replace(problem, tension_arcs=4)
+    peer = refine(PlanModel(four), four, to_z(PEER_PLAN_5_30[0], PEER_PLAN_5_30[1], 1800.0)[None])
+    assert feasible(peer) and sol.feasible
+    assert sol.evaluation.delta_e >= 0.99 * peer.value
+    assert sol.extra["two_body_delta_e_j_kg"] >= 0.99 * sol.evaluation.delta_e
+    r, _ = _dense_separation(sol, problem)
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+
+
+def test_other_basin_is_the_best_feasible_optimum_outside_the_best_ones_basin():
+    """theta0 counts modulo 2 pi, collapsed arcs are dropped, infeasible runs are not taken."""
+    from tether_planner.optimize.local import unrefined
+    from tether_planner.optimize.search import _other_basin
+
+    problem = _problem(5.0, 1800.0, 0.0, arcs=2)
+    model = PlanModel(problem)
+    best = np.array([1.3625, 0.4271, 0.4636, 0.8107])
+    second = np.array([-1.7102, 0.4179, 0.5214, 0.8247])
+    third = np.array([1.5538, 0.4053, 0.5066, 0.5491])
+    wrapped_best = best + np.r_[-4.0 * np.pi, 0.0, 0.0, 0.0]
+    # 3 arcs, one of them collapsed to the minimum length
+    collapsed = np.r_[second[:3], second[3] - 2e-4, second[3] - 1e-4, second[3]]
+    # Held feasible whatever the rounded plans' keep-out says: the choice among runs is tested.
+    runs = [
+        replace(unrefined(model, problem, z, "run"), violation={})
+        for z in (best, wrapped_best, second, third)
+    ]
+    assert runs[2].value > runs[3].value
+    model.runs = {i: r for i, r in enumerate(runs)}
+    np.testing.assert_array_equal(_other_basin(problem, model, 2, runs[0]), second)
+    model.runs = {0: runs[0], 1: runs[1], 3: runs[3]}
+    np.testing.assert_array_equal(_other_basin(problem, model, 2, runs[0]), third)
+    model.runs = {0: runs[0], 1: runs[1]}
+    assert _other_basin(problem, model, 2, runs[0]) is None
+    three = replace(problem, tension_arcs=3)
+    model.runs = {
+        0: runs[0],
+        1: replace(unrefined(PlanModel(three), three, collapsed, "run"), violation={}),
+    }
+    np.testing.assert_allclose(_other_basin(problem, model, 2, runs[0]), second, atol=3e-4)
+    model.runs = {0: runs[0], 1: replace(runs[2], violation={"keep_out_radius": 1.0}), 3: runs[3]}
+    np.testing.assert_array_equal(_other_basin(problem, model, 2, runs[0]), third)
 
 
 PEER_PLAN_2_60 = (2.2316, (589.3, 648.5, 968.3, 1225.0, 2348.6))

@@ -863,8 +863,11 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
         chosen, validity_note = _confirmed_choice(paper_problem, outcomes, check)
         if validity_note:
             # The two-body flight judges the choice: the structures' plans re-solved without
-            # their collapsed arcs are candidates too.
+            # their collapsed arcs are candidates too, and the plans extra starts bettered in the
+            # model (which may gain more in the two-body flight: tau 5 / 60 min / unlimited, the
+            # standard 3-arc plan 3.714e7 J/kg there, the one 10 extra starts found 3.601e7).
             more = _collapsed_arcs_removed(paper_problem, paper_model, outcomes, search_budget)
+            more += [old for o in outcomes for old in o.superseded]
             chosen, validity_note = _confirmed_choice(paper_problem, outcomes + more, check)
     else:
         # Only the Hill refinement's first start: the Hill choice is the confirmed one.

@@ -29,7 +29,7 @@ from typing import Callable
 import numpy as np
 
 from ..problem import RANGES, LoftingProblem
-from .decision import warm_start
+from .decision import drop_collapsed_arcs, warm_start
 from .local import (
     BestFeasibleVisited,
     LocalResult,
@@ -41,8 +41,10 @@ from .local import (
 )
 from .model import BudgetSpent, PlanModel, side_conditions
 from .starts import (
+    best_screened,
     grid_starts,
     insertion_starts,
+    insertion_starts_by_arc,
     screened_starts,
     short_arc_starts,
     single_arc_grid,
@@ -101,6 +103,9 @@ class StructureOutcome:
     note: str
     solve_time: float
     """Wall time of this structure's search (s)."""
+    superseded: tuple = ()
+    """The outcomes of this structure this one replaced (the standard search's, when extra starts
+    bettered it): still candidates where the two-body flight judges the choice."""
 
 
 def _continuation_schedule(t_final: float) -> np.ndarray:
@@ -192,10 +197,74 @@ def _improve_one_arc(
     return best, note
 
 
+OTHER_BASIN_SEPARATION = 0.05
+"""Two local optima whose decision vectors (theta0 rad modulo 2 pi, switching times / T_f) differ
+by less than this in every component are one basin (:func:`_other_basin`)."""
+
+
+def _same_basin(z, other) -> bool:
+    """Plans z and other (one structure) lie within OTHER_BASIN_SEPARATION of each other."""
+    return (
+        abs(math.remainder(z[0] - other[0], 2.0 * math.pi)) < OTHER_BASIN_SEPARATION
+        and np.abs(z[1:] - other[1:]).max(initial=0.0) < OTHER_BASIN_SEPARATION
+    )
+
+
+def _other_basin(problem: LoftingProblem, model: PlanModel, n_arcs: int, best: LocalResult):
+    """The best feasible ``n_arcs``-arc local optimum outside ``best``'s basin, or None.
+
+    Taken from the search's SLSQP runs (``model.runs``), collapsed arcs dropped.
+
+    The N-arc search opens arcs in it too: the basin worth most with N - 1 arcs need not be the
+    one that leads to the best N-arc plan. Measured, tau 5 / 30 min / unlimited, paper model: the
+    best 2-arc plan (1.1775e7 J/kg, theta0 1.36 rad) gains nothing from more arcs, the second
+    (1.0784e7, theta0 -1.71) leads to 1.2194e7 with 3 arcs and 1.2644e7 with 4.
+    """
+    best_z = drop_collapsed_arcs(best.z)
+    others = []
+    for run in model.runs.values():
+        z = drop_collapsed_arcs(run.z)
+        if z.size == 2 * n_arcs and feasible(run):
+            if z.size != best_z.size or not _same_basin(z, best_z):
+                others.append((problem.sign * run.value, z))
+    return max(others, key=lambda pair: pair[0], default=(None, None))[1]
+
+
+OTHER_BASIN_MAX_ARCS = 3
+"""Largest number of tension arcs whose search also opens an arc in another basin of the plans
+with one arc fewer (:func:`_other_basin_starts`): each arc of that plan costs a constrained run."""
+
+
+def _other_basin_starts(
+    problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult
+) -> np.ndarray:
+    """Starts that open one arc in the best (N-1)-arc plan of another basin (:func:`_other_basin`).
+
+    The best-screened insertion in each of its arcs, each for a constrained run: which arc the new
+    one must open in is not what the screen ranks (measured, tau 5 / 30 min / unlimited: a coast
+    opened in the first tension arc of the second 2-arc basin leads to the 3-arc plan worth
+    1.2194e7 J/kg, the fifth of its 20 insertions by the screen). None beyond OTHER_BASIN_MAX_ARCS.
+    """
+    other = (
+        _other_basin(problem, model, n_arcs - 1, fewer)
+        if fewer is not None and n_arcs <= OTHER_BASIN_MAX_ARCS
+        else None
+    )
+    if other is None:
+        return np.empty((0, 2 * n_arcs))
+    return np.vstack(
+        [best_screened(problem, model, n_arcs, rows) for rows in insertion_starts_by_arc(other)]
+    )
+
+
 def _more_arcs(
     problem: LoftingProblem, model: PlanModel, n_arcs: int, fewer: LocalResult, budget: Budget
 ) -> tuple:
-    """N >= 2 tension arcs: sampled, short-arc and inserted starts (the (N-1)-arc plan + 1 arc)."""
+    """N >= 2 tension arcs: sampled, short-arc and inserted starts (the (N-1)-arc plan + 1 arc).
+
+    The arcs are opened in the best (N-1)-arc plan and, up to OTHER_BASIN_MAX_ARCS, in the best
+    plan of another (N-1)-arc basin (:func:`_other_basin_starts`).
+    """
     extra = insertion_starts(fewer.z) if fewer is not None else ()
     starts = screened_starts(problem, model, n_arcs, extra=extra)
     # The best short-arc plan gets a constrained run of its own, after the ones the screened
@@ -204,16 +273,25 @@ def _more_arcs(
     runs = CONSTRAINED_STARTS[n_arcs]
     short = short_arc_starts(problem, model, n_arcs)
     starts = np.vstack([starts[:runs], short, starts[runs:]])
-    return (
-        refine(
-            model,
-            problem,
-            starts,
-            constrained_starts=runs + len(short),
-            spent=budget.spent,
-        ),
-        f"best of sampled, short-arc and inserted starts for {n_arcs} tension arcs",
+    result = refine(
+        model, problem, starts, constrained_starts=runs + len(short), spent=budget.spent
     )
+    note = f"best of sampled, short-arc and inserted starts for {n_arcs} tension arcs"
+    # A refinement of their own: added to the one above, they would change which of its runs end
+    # where (which result gets polished), not only add runs (measured, tau 10 / 90 min / 100 km,
+    # 2 arcs: 1.1840e7 -> 1.1762e7 J/kg).
+    other_basin = _other_basin_starts(problem, model, n_arcs, fewer)
+    if not len(other_basin) or budget.spent():
+        return result, note
+    try:
+        other = refine(
+            model, problem, other_basin, constrained_starts=len(other_basin), spent=budget.spent
+        )
+    except BudgetSpent:
+        return result, note
+    if best_of(problem, [result, other]) is result:
+        return result, note
+    return other, f"{note}, best of those opening an arc in another {n_arcs - 1}-arc basin"
 
 
 def _with_visited(
@@ -278,6 +356,7 @@ def _with_extra_starts(
         result,
         f"{outcome.note}; bettered by up to {count} more sampled starts",
         outcome.solve_time + time.perf_counter() - t0,
+        superseded=(outcome,),
     )
 
 

@@ -111,10 +111,16 @@ def insertion_starts(z_fewer) -> np.ndarray:
     A tension arc opened in each coast, a coast in each tension arc, at INSERTION_POSITIONS and
     INSERTION_WIDTHS (the narrowest is z_fewer itself, nearly).
     """
+    return np.vstack(insertion_starts_by_arc(z_fewer))
+
+
+def insertion_starts_by_arc(z_fewer) -> list:
+    """:func:`insertion_starts`, one array (possibly empty) per arc of z_fewer they open in."""
     z_fewer = np.asarray(z_fewer, dtype=float)
     bounds = np.r_[0.0, z_fewer[1:], 1.0]
-    out = []
+    per_arc = []
     for i, length in enumerate(arc_fractions(z_fewer)):
+        out = []
         for width in INSERTION_WIDTHS:
             w = max(width * length, 2.5 * MIN_ARC_FRACTION)
             if length <= w + 2.0 * MIN_ARC_FRACTION:
@@ -123,7 +129,8 @@ def insertion_starts(z_fewer) -> np.ndarray:
                 insert_arc_pair(z_fewer, bounds[i] + f * (length - w), w)
                 for f in INSERTION_POSITIONS[i % 2 == 0]
             ]
-    return np.array(out).reshape(-1, z_fewer.size + 2)
+        per_arc.append(np.array(out).reshape(-1, z_fewer.size + 2))
+    return per_arc
 
 
 def _screen_scores(problem: LoftingProblem, model: PlanModel, n_arcs: int, z) -> np.ndarray:
@@ -175,9 +182,21 @@ def short_arc_starts(
 ) -> np.ndarray:
     """The ``count`` best distinct plans of the short-arc sample (``decision.short_arc_plans``).
 
-    Screened as :func:`screened_starts` screens its sample; none for one tension arc.
+    Screened as :func:`best_screened` screens them; none for one tension arc.
     """
-    z = short_arc_plans(n_arcs, SHORT_ARC_SAMPLES[n_arcs])
+    return best_screened(
+        problem, model, n_arcs, short_arc_plans(n_arcs, SHORT_ARC_SAMPLES[n_arcs]), count
+    )
+
+
+def best_screened(
+    problem: LoftingProblem, model: PlanModel, n_arcs: int, z, count: int = 1
+) -> np.ndarray:
+    """The ``count`` best distinct of the N-arc plans z, scored as :func:`screened_starts` scores.
+
+    Side conditions first, then Delta E; none when z has no rows.
+    """
+    z = np.asarray(z, dtype=float).reshape(-1, 2 * n_arcs)
     if not len(z):
         return z
     return distinct_best(z, _screen_scores(problem, model, n_arcs, z), count)
