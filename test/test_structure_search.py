@@ -405,8 +405,9 @@ def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_pla
     """A plan the two-body flight does not confirm gives way to the plan that gains most there.
 
     Tau 2 / 90 min / unlimited tether: the paper model's best plan (3 arcs, 6.9e7 J/kg, 10,000 km
-    out) loses energy in the two-body flight; auto returns the flyable structure's plan that gains
-    the most there instead, and says so.
+    out) loses energy in the two-body flight; among the structures' plans the one that gains the
+    most there is chosen instead, and the note says so; auto, which has every optimum of its runs
+    as candidates too, gains at least as much there.
 
     Reference: each structure's best plan flown by ``two_body.propagate`` (tested against solve_ivp
     DOP853 in test_two_body.py), the argmax taken here.
@@ -433,10 +434,108 @@ def test_a_plan_the_two_body_flight_does_not_confirm_gives_way_to_the_truest_pla
     assert chosen is expected and chosen is not model_best
     assert two_body_gain(chosen) > truth
     assert "fails the two-body check" in note and "chosen instead" in note
+    # The plan chooses among every feasible optimum of the search's runs too (and the structures'
+    # plans re-solved without collapsed arcs): at least as much in the two-body flight.
     sol = plan(problem)
-    assert sol.tension_arcs == chosen.tension_arcs
-    assert sol.extra["two_body_delta_e_j_kg"] == pytest.approx(two_body_gain(chosen), rel=1e-9)
+    assert sol.extra["two_body_delta_e_j_kg"] >= two_body_gain(chosen) * (1 - 1e-9)
     assert "fails the two-body check" in sol.message
+    flown = two_body.propagate(sol.evaluation.plan, problem)["delta_e"]
+    assert sol.extra["two_body_delta_e_j_kg"] == pytest.approx(flown, rel=1e-9)
+
+
+def test_where_the_two_body_flight_judges_a_structures_other_optima_are_candidates_too():
+    """An outcome that is not its structure's best counts where the two-body flight judges.
+
+    Three plans, their two-body records given: the model's best fails the check, the alternative
+    gains the most in the two-body flight and is chosen; without it, the best outcome there is.
+    """
+    from tether_planner.optimize.local import unrefined
+    from tether_planner.optimize.planning import _confirmed_choice
+    from tether_planner.optimize.search import StructureOutcome
+
+    problem = _problem(5.0, 1800.0, 0.0, arcs=2)
+    model = PlanModel(problem)
+    plans = {
+        "best": [1.3625, 0.4271, 0.4636, 0.8107],
+        "outcome": [-1.7102, 0.4179, 0.5214, 0.8247],
+        "alternative": [-1.7102, 0.4179, 0.50, 0.8247],
+    }
+    result = {
+        k: replace(unrefined(model, problem, np.array(z), k), violation={}, value=v)
+        for (k, z), v in zip(plans.items(), (3.0e6, 2.0e6, 1.0e6), strict=True)
+    }
+    truth = {"best": (1.0e6, False), "outcome": (2.0e6, True), "alternative": (2.5e6, True)}
+
+    def check(r):
+        gain, valid = truth[r.message]
+        error = abs(gain - r.value) / abs(r.value)
+        return dict(two_body_delta_e_j_kg=gain, linear_model_valid=valid, linear_model_error=error)
+
+    outcomes = [StructureOutcome(2, result[k], "", 0.0) for k in ("best", "outcome")]
+    alternative = StructureOutcome(2, result["alternative"], "", 0.0)
+    chosen, note = _confirmed_choice(problem, outcomes, check, [alternative])
+    assert chosen is alternative and "fails the two-body check" in note
+    chosen, _ = _confirmed_choice(problem, outcomes, check)
+    assert chosen is outcomes[1]
+
+
+def test_refine_keeps_every_runs_result_when_asked():
+    """``keep`` receives the result refine returns and one per start at least."""
+    from tether_planner.optimize.local import VALUE_TIE
+
+    problem = _problem(5.0, 1800.0, 0.0, arcs=2)
+    model = PlanModel(problem)
+    starts = np.array([[1.3625, 0.4271, 0.4636, 0.8107], [-1.7102, 0.4179, 0.5214, 0.8247]])
+    runs = []
+    best = refine(model, problem, starts, keep=runs)
+    assert len(runs) >= len(starts) and any(r is best for r in runs)
+    # best_of prefers a converged result within VALUE_TIE of a better unconverged one.
+    ceiling = problem.sign * best.value + VALUE_TIE * (abs(best.value) + 1.0)
+    assert all(problem.sign * r.value <= ceiling for r in runs if feasible(r))
+
+
+PEER_DELTA_E_10_60_20 = 5.08895e6
+"""The constrained collocation peer's Delta E (J/kg, its control re-simulated in Eq. 3) at tau 10 /
+60 min / 20 km tether, Hill model (bench/peer_constrained.py, its cached run)."""
+
+
+def test_a_hill_plan_the_two_body_flight_judges_may_be_any_optimum_a_refinement_reached():
+    """Tau 10 / 60 min / 20 km, Hill model: the best 3-arc optimum in Eq. 3 flies 22 % off.
+
+    Another 3-arc optimum of the same refinement flies as planned. Choosing among each structure's
+    best only, the plan was the single arc (4.933e6 J/kg, 0.969 of the collocation peer); the
+    reference is the peer's value, independent of the search.
+    """
+    problem = replace(_problem(10.0, 3600.0, 2.0e4), model="hill", max_solve_time=60.0)
+    sol = plan(problem)
+    assert sol.feasible and sol.extra["linear_model_valid"]
+    assert sol.evaluation.delta_e >= 0.99 * PEER_DELTA_E_10_60_20
+    assert sol.extra["two_body_delta_e_j_kg"] >= 0.97 * PEER_DELTA_E_10_60_20
+    r, _ = _dense_separation(sol, problem, model="hill")
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+
+
+PEER_DELTA_E_2_60_20 = 2.23304e6
+"""The constrained collocation peer's Delta E (J/kg, its control re-simulated in Eq. 3) at tau 2 /
+60 min / 20 km tether (bench/peer_constrained.py, its cached run)."""
+
+
+def test_a_paper_plan_the_two_body_flight_judges_may_be_any_optimum_the_search_reached():
+    """Tau 2 / 60 min / 20 km, paper model: the model's best plan fails the two-body check.
+
+    Among every feasible optimum of the search's runs, one flies as planned in the two-body flight
+    and gains about what the collocation peer's plan gains in Eq. 3 (the reference, independent of
+    the search; within 20 km Eq. 3 and the two-body flight agree to 0.1 %). Choosing among each
+    structure's best only, the plan gained 2.115e6 J/kg in the two-body flight.
+    """
+    sol = plan(_problem(2.0, 3600.0, 2.0e4))
+    assert sol.feasible and "fails the two-body check" in sol.message
+    assert sol.extra["two_body_delta_e_j_kg"] >= 0.99 * PEER_DELTA_E_2_60_20
+    r, _ = _dense_separation(sol, _problem(2.0, 3600.0, 2.0e4))
+    exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
+    assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
+    assert r.max() <= 2.0e4 * (1 + 1e-6)
 
 
 def test_a_structure_the_budget_cuts_short_keeps_the_best_feasible_plan_it_evaluated(monkeypatch):

@@ -996,6 +996,7 @@ def refine(
     constrained_starts: int = 2,
     spent: Callable[[], bool] = None,
     near_optimum: bool = False,
+    keep: list = None,
 ) -> LocalResult:
     """Best local optimum reached from the start(s) z0 (one row per start, most promising first).
 
@@ -1013,6 +1014,8 @@ def refine(
     each costing a compiled Hill integration per line-search point (SLSQP then only runs when no
     result is feasible). ``spent`` (optional) is polled
     before each constrained run after the first: once it returns True no further run starts.
+    ``keep`` (optional): a list every run's result is appended to, Newton's included (for a caller
+    that judges the candidates otherwise too, like the two-body flight).
     """
 
     def may_run(results) -> bool:
@@ -1027,13 +1030,11 @@ def refine(
     if not conditions:
         ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
         if settled(problem, ranked[0]):
-            return ranked[0]
+            return _kept(keep, free, ranked[0])
         # Newton stalls where an arc wants to vanish (the order bounds become
         # active): the constrained solver handles those bounds.
-        return best_of(
-            problem,
-            free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:constrained_starts]],
-        )
+        results = free + [_sqp(model, problem.sign, r.z, ()) for r in ranked[:constrained_starts]]
+        return _kept(keep, results, best_of(problem, results))
     free = with_violations(model, conditions, free)
     ranked = sorted(free, key=lambda r: rank(problem, r), reverse=True)
     # A feasible Newton optimum settles it only when no infeasible one is worth more: otherwise the
@@ -1044,8 +1045,9 @@ def refine(
         if not feasible(r) and problem.sign * r.value > problem.sign * ranked[0].value
     ][:constrained_starts]
     if settled(problem, ranked[0]) and not outside:
-        return ranked[0]
+        return _kept(keep, free, ranked[0])
     results = list(free)
+    retried = []  # the runs an SLSQP retry replaced: for ``keep`` only
 
     def slsqp(z):
         result = _slsqp(model, problem.sign, z, conditions)
@@ -1055,7 +1057,9 @@ def refine(
             # differences' steps (~1e-5 T_f) smooth over (measured: 4 of 12 Hill cells lower with
             # exact gradients alone, 2 with this retry).
             retry = _slsqp(model, problem.sign, z, conditions, exact=False)
+            retried.append(result)
             result = best_of(problem, [result, retry])
+            retried.append(retry)
         return result
 
     def sqp(z):
@@ -1077,7 +1081,14 @@ def refine(
         results.append(_sqp(model, problem.sign, best.z, conditions))
         if not converged(results[-1]) and not near_optimum:
             results.append(slsqp(best.z))
-    return best_of(problem, results)
+    return _kept(keep, results + retried, best_of(problem, results))
+
+
+def _kept(keep: list, results, best: LocalResult) -> LocalResult:
+    """``best``, after appending ``results`` to ``keep`` (when it is a list: ``refine``'s)."""
+    if keep is not None:
+        keep.extend(results)
+    return best
 
 
 def polish(model: PlanModel, problem: LoftingProblem, result: LocalResult) -> LocalResult:

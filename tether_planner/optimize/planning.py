@@ -446,21 +446,24 @@ def _describe(problem: LoftingProblem, outcome: StructureOutcome, check: TwoBody
     )
 
 
-def _confirmed_choice(problem: LoftingProblem, outcomes, check: TwoBodyCheck) -> tuple:
+def _confirmed_choice(
+    problem: LoftingProblem, outcomes, check: TwoBodyCheck, alternatives=()
+) -> tuple:
     """:func:`_choice`, judged by the two-body flight when that does not confirm it.
 
     Physics first: when the two-body check does not confirm the model's best plan (its Delta E
     off by more than LINEAR_MODEL_TOLERANCE: unlimited-tether plans thousands of km out, multi-arc
     paper-model plans that accumulate the gravity gradient the paper drops on tension arcs), the
     model's ranking of the plans is not the payload's, and the flyable plan that gains the most in
-    the two-body flight is chosen instead. Returns the outcome and a note (empty when the model's
-    choice is confirmed).
+    the two-body flight is chosen instead, among ``outcomes`` and ``alternatives`` (outcomes that
+    are not their structure's best in the model, candidates only there). Returns the outcome and a
+    note (empty when the model's choice is confirmed).
     """
     best = _choice(problem, outcomes)
     if not _flyable(best.result) or check(best.result)["linear_model_valid"]:
         return best, ""
     truest = max(
-        (o for o in outcomes if _flyable(o.result)),
+        (o for o in [*outcomes, *alternatives] if _flyable(o.result)),
         key=lambda o: _two_body_gain(problem, o, check),
     )
     note = (
@@ -732,7 +735,7 @@ def _hill_refinement(
         screened = [r.z for r in found]
         starts.setdefault(1, []).extend(screened)
         flown += [StructureOutcome(1, r, "", 0.0) for r in found]
-    done, cut = [], []
+    done, cut, alternatives = [], [], []
     # Fewest arcs first: a structure with few arcs refines in a fraction of its share and leaves
     # the rest to the next ones (the shares are of what is left), while a many-arc structure
     # first could use up its share and leave the cheap ones none.
@@ -753,6 +756,7 @@ def _hill_refinement(
         t0 = time.perf_counter()
         visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
         model.spent, model.observer = share_spent, visited
+        runs = []
         try:
             result = refine(
                 model,
@@ -761,6 +765,7 @@ def _hill_refinement(
                 constrained_starts=HILL_CONSTRAINED_STARTS,
                 spent=share_spent,
                 near_optimum=True,
+                keep=runs,
             )
         except BudgetSpent:
             cut.append(n_arcs)
@@ -775,6 +780,16 @@ def _hill_refinement(
             )
         if result is not None and math.isfinite(result.value):  # NaN: the flight in Eq. 3 fails
             done.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
+        # The structure's other local optima: where the two-body flight judges the choice, the
+        # best one in Eq. 3 can be a plan that flies far off (a pass near the orbiter that the
+        # model difference moves) while another optimum flies as planned (tau 10 / 60 min /
+        # 20 km, 3 arcs: 5.084e6 J/kg in Eq. 3, 3.96e6 in the two-body flight; another 5.077e6
+        # and 4.99e6).
+        alternatives += [
+            StructureOutcome(n_arcs, r, "", 0.0)
+            for r in runs
+            if r is not result and feasible(r) and math.isfinite(r.value)
+        ]
     if not done:
         best, validity_note = _confirmed_choice(problem, flown, check)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
@@ -790,7 +805,7 @@ def _hill_refinement(
             _best_per_structure(problem, flown),
         )
     done.sort(key=lambda o: o.tension_arcs)
-    best, validity_note = _confirmed_choice(problem, done + flown, check)
+    best, validity_note = _confirmed_choice(problem, done + flown, check, alternatives)
     polished = _polished(problem, model, best, budget, climb=not validity_note)
     polish_note = ""
     if polished is not best:
@@ -839,6 +854,10 @@ def _best_per_structure(problem: LoftingProblem, outcomes) -> dict:
     return {n: _choice(problem, [o for o in outcomes if o.tension_arcs == n]) for n in arcs}
 
 
+SEARCH_OPTIMUM = "a local optimum of the search's constrained runs"
+"""Note of a plan that is not its structure's best in the model, chosen by the two-body flight."""
+
+
 def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) -> PlanSolution:
     paper_problem = replace(problem, model="paper")
     # The paper-model search of a Hill plan only seeds the Hill refinement, in a quarter of the
@@ -868,7 +887,16 @@ def _plan(problem: LoftingProblem, model: PlanModel, t0: float, budget: Budget) 
             # standard 3-arc plan 3.714e7 J/kg there, the one 10 extra starts found 3.601e7).
             more = _collapsed_arcs_removed(paper_problem, paper_model, outcomes, search_budget)
             more += [old for o in outcomes for old in o.superseded]
-            chosen, validity_note = _confirmed_choice(paper_problem, outcomes + more, check)
+            # Every feasible local optimum of the search's SLSQP runs is a candidate there too, as
+            # in the Hill refinement (:func:`_hill_refinement`).
+            optima = [
+                StructureOutcome(r.z.size // 2, r, SEARCH_OPTIMUM, 0.0)
+                for r in paper_model.runs.values()
+                if feasible(r) and math.isfinite(r.value)
+            ]
+            chosen, validity_note = _confirmed_choice(
+                paper_problem, outcomes + more, check, optima
+            )
     else:
         # Only the Hill refinement's first start: the Hill choice is the confirmed one.
         chosen, validity_note = _choice(paper_problem, outcomes), ""
