@@ -1057,9 +1057,9 @@ def refine(
             # differences' steps (~1e-5 T_f) smooth over (measured: 4 of 12 Hill cells lower with
             # exact gradients alone, 2 with this retry).
             retry = _slsqp(model, problem.sign, z, conditions, exact=False)
-            retried.append(result)
-            result = best_of(problem, [result, retry])
-            retried.append(retry)
+            better = best_of(problem, [result, retry])
+            retried.append(retry if better is result else result)
+            result = better
         return result
 
     def sqp(z):

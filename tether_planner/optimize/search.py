@@ -224,9 +224,9 @@ def _other_basin(problem: LoftingProblem, model: PlanModel, n_arcs: int, best: L
     others = []
     for run in model.runs.values():
         z = drop_collapsed_arcs(run.z)
-        if z.size == 2 * n_arcs and feasible(run):
-            if z.size != best_z.size or not _same_basin(z, best_z):
-                others.append((problem.sign * run.value, z))
+        elsewhere = z.size != best_z.size or not _same_basin(z, best_z)
+        if z.size == 2 * n_arcs and feasible(run) and elsewhere:
+            others.append((problem.sign * run.value, z))
     return max(others, key=lambda pair: pair[0], default=(None, None))[1]
 
 
