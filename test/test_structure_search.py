@@ -11,7 +11,13 @@ import numpy as np
 import pytest
 
 from tether_planner.hill_model import integrate_plan
-from tether_planner.optimize.decision import to_z
+from tether_planner.optimize.decision import (
+    MIN_ARC_FRACTION,
+    arc_fractions,
+    degenerate,
+    ordering_ok,
+    to_z,
+)
 from tether_planner.optimize.local import feasible, refine
 from tether_planner.optimize.model import PlanModel
 from tether_planner.optimizer import plan
@@ -1091,3 +1097,32 @@ def test_the_record_of_the_chosen_structure_holds_the_plan_returned():
     assert record["tension_arcs"] == sol.tension_arcs
     assert record["delta_e_j_kg"] >= sol.evaluation.delta_e * (1 - 1e-9)
     assert record["tension_arcs_in_use"] == sol.tension_arcs
+
+
+def test_one_plan_arc_checks_agree_with_the_batched_arc_fractions():
+    """ordering_ok and degenerate of one plan (Python floats) against arc_fractions' array."""
+    rng = np.random.default_rng(7)
+    for _ in range(3000):
+        n = 2 * int(rng.integers(1, 6))
+        z = np.r_[rng.normal(), np.sort(rng.random(n - 1))]
+        if rng.random() < 0.5:
+            # On and around the minimum arc length, out of order, and NaN.
+            z[1 + rng.integers(n - 1)] = z[1] + rng.choice([0.0, 1e-4, 1.5e-4, -1e-3, np.nan])
+        arcs = arc_fractions(z)
+        assert ordering_ok(z) == bool((arcs >= MIN_ARC_FRACTION * (1.0 - 1e-6)).all())
+        assert degenerate(z) == bool((arcs <= 1.5 * MIN_ARC_FRACTION).any())
+
+
+@pytest.mark.parametrize("model", ["paper", "hill"])
+def test_a_plan_measured_again_is_not_flown_again(model):
+    """PlanModel.metrics of one plan asked twice: the same record, one plan flown."""
+    problem = LoftingProblem(v0=10.0, tau_max=2.0, t_final=3600.0, model=model)
+    pm = PlanModel(problem)
+    z = np.array([[1.2, 0.7]])
+    first = pm.metrics(z, need_all=True)
+    again = pm.metrics(z.copy(), need_all=True)
+    assert again is first and pm.nfev == 1
+    fresh = PlanModel(problem).metrics(z, need_all=True)
+    assert again.delta_e[0] == fresh.delta_e[0]
+    other = pm.metrics(np.array([[1.2, 0.71]]), need_all=True)
+    assert pm.nfev == 2 and other.delta_e[0] != first.delta_e[0]

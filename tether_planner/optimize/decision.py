@@ -39,16 +39,27 @@ def arc_fractions(z) -> np.ndarray:
     return arcs
 
 
+def _arcs_of_one(z) -> list:
+    """:func:`arc_fractions` of one plan z (n,), as Python floats.
+
+    The solvers ask about one plan at a time, thousands of times a search, where numpy's
+    per-call overhead is ten times the work.
+    """
+    bounds = [0.0, *np.asarray(z, dtype=float)[1:].tolist(), 1.0]
+    return [b - a for a, b in itertools.pairwise(bounds)]
+
+
 def ordering_ok(z) -> bool:
     """Arcs in order and no shorter than the minimum (with SLSQP's rounding allowance)."""
+    if np.ndim(z) == 1:
+        return all(arc >= MIN_ARC_FRACTION * (1.0 - 1e-6) for arc in _arcs_of_one(z))
     return bool((arc_fractions(z) >= MIN_ARC_FRACTION * (1.0 - 1e-6)).all())
 
 
 def project_order(z):
     """Push switching fractions back into 0 < u_1 < ... < u_k < 1 with the minimum arc length."""
     z = np.array(z, dtype=float)
-    bounds = [0.0, *z[1:].tolist(), 1.0]
-    if all(b - a >= MIN_ARC_FRACTION for a, b in itertools.pairwise(bounds)):
+    if all(arc >= MIN_ARC_FRACTION for arc in _arcs_of_one(z)):
         return z
     k = z.size - 1
     lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
@@ -73,6 +84,8 @@ def project_rows(z):
 
 def degenerate(z) -> bool:
     """Some arc has shrunk to the minimum length: the structure wants fewer arcs."""
+    if np.ndim(z) == 1:
+        return any(arc <= 1.5 * MIN_ARC_FRACTION for arc in _arcs_of_one(z))
     return bool((arc_fractions(z) <= 1.5 * MIN_ARC_FRACTION).any())
 
 

@@ -340,18 +340,35 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
             break
         step_rows = np.array([steps[i] for i in idx])
         trials = project_rows(z[idx] + step_rows)
-        # The first backtracking lengths ride along with the full step's stencil, so a
-        # rejected step needs no extra evaluation unless all of them fail too.
         lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
         shorter = project_rows(
             (z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n)
         )
-        ft, gt, ht, pt, f_short = stencil_derivatives(model, sign, trials, scales[idx], shorter)
+        if getattr(model, "exact_gradient", False):
+            # A Hill plan costs a compiled integration: the backtracking lengths are flown only
+            # for the steps that fail (near an optimum, none do).
+            ft, gt, ht, pt = stencil_derivatives(model, sign, trials, scales[idx])
+            accepted = [
+                _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)
+            ]
+            f_short = np.full(shorter.shape[0], -np.inf)
+            failed = np.repeat(~np.array(accepted), lengths.size)
+            if failed.any():
+                f_short[failed] = sign * model.energy_gain(shorter[failed])
+        else:
+            # The first backtracking lengths ride along with the full step's stencil, so a
+            # rejected step needs no extra evaluation unless all of them fail too.
+            ft, gt, ht, pt, f_short = stencil_derivatives(
+                model, sign, trials, scales[idx], shorter
+            )
+            accepted = [
+                _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)
+            ]
         f_short = f_short.reshape(len(idx), lengths.size)
         shorter = shorter.reshape(len(idx), lengths.size, n)
         pending, moved = [], []
         for j, i in enumerate(idx):
-            if _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]):
+            if accepted[j]:
                 _accept(z, i, trials[j], active, success, message)
                 f0[i], grads[i], hessians[i], peak[i] = ft[j], gt[j], ht[j], pt[j]
                 # A full step succeeded: the model resolves the curvature again, and the
@@ -1120,13 +1137,15 @@ def settled(problem: LoftingProblem, result: LocalResult) -> bool:
 
 def with_violations(model: PlanModel, conditions, results) -> list:
     """The results with the side conditions' violations at their plans (one batched evaluation)."""
-    m = model.metrics(np.array([r.z for r in results]), need_all=needs_extremes(conditions))
+    _, found = _violations_at(model, conditions, np.array([r.z for r in results]))
+    return [replace(r, violation=v) for r, v in zip(results, found, strict=True)]
+
+
+def _violations_at(model: PlanModel, conditions, z) -> tuple:
+    """The metrics of the rows of z and each row's side-condition violations (one evaluation)."""
+    m = model.metrics(z, need_all=needs_extremes(conditions))
     values = ConditionTable(conditions).scaled(m)
-    out = []
-    for j, r in enumerate(results):
-        violation = violations(conditions, values[:, j])
-        out.append(replace(r, violation=violation))
-    return out
+    return m, [violations(conditions, values[:, j]) for j in range(values.shape[1])]
 
 
 def verified(problem: LoftingProblem, result: LocalResult) -> bool:
@@ -1198,17 +1217,10 @@ def unrefined(model: PlanModel, problem: LoftingProblem, z, message: str) -> Loc
     """
     z = np.asarray(z, dtype=float)
     n = z.size
-    result = LocalResult(
-        z,
-        float(model.energy_gain(z[None])[0]),
-        np.zeros(n),
-        np.zeros((n, n)),
-        0,
-        False,
-        message,
-        {},
+    m, (violation,) = _violations_at(model, side_conditions(problem, n // 2), z[None])
+    return LocalResult(
+        z, float(m.delta_e[0]), np.zeros(n), np.zeros((n, n)), 0, False, message, violation
     )
-    return with_violations(model, side_conditions(problem, n // 2), [result])[0]
 
 
 class BestFeasibleVisited:

@@ -48,6 +48,10 @@ controller switches to following the length at zero commanded tension, failed on
 (``test_reel_at_limit``). A floor keeps the tether taut with margin."""
 
 
+RECENT_PLANS = 8
+"""Single plans whose metrics a PlanModel keeps (:meth:`PlanModel.metrics`)."""
+
+
 class PlanModel:
     """Batched evaluation of Delta E (Eq. 25) and the side-condition quantities of vectors z.
 
@@ -71,6 +75,7 @@ class PlanModel:
         self.extrapolated = extrapolated
         self.observer = None
         self.runs = {}
+        self._recent = {}
 
     def for_problem(self, problem: LoftingProblem) -> "PlanModel":
         """A model of another problem (a continuation step) with this one's settings.
@@ -90,6 +95,21 @@ class PlanModel:
         A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
         ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
         """
+        if np.ndim(z) == 2 and len(z) == 1:
+            # The chosen plan is measured again by each stage that reports on it (its side
+            # conditions, its record, the solution), a Hill plan for a compiled integration each.
+            key = (need_all, np.asarray(z, dtype=float).tobytes())
+            if key not in self._recent:
+                if len(self._recent) >= RECENT_PLANS:
+                    del self._recent[next(iter(self._recent))]
+                self._recent[key] = self._evaluate(z, need_all)
+            elif need_all and self.observer is not None:
+                self.observer(np.atleast_2d(z), self._recent[key])
+            return self._recent[key]
+        return self._evaluate(z, need_all)
+
+    def _evaluate(self, z, need_all: bool):
+        """:meth:`metrics`, evaluated."""
         hill = self.problem.model == "hill"
         if self.spent is not None and hill and np.ndim(z) == 2 and len(z) > BUDGET_BATCH:
             # A batch cannot be interrupted: under a budget, long Hill batches go in parts.
