@@ -1126,3 +1126,23 @@ def test_a_plan_measured_again_is_not_flown_again(model):
     assert again.delta_e[0] == fresh.delta_e[0]
     other = pm.metrics(np.array([[1.2, 0.71]]), need_all=True)
     assert pm.nfev == 2 and other.delta_e[0] != first.delta_e[0]
+
+
+def test_hill_structures_with_more_arcs_are_not_worth_less_than_fewer():
+    """Hill, tau 2 / 60 min / 100 km: no structure below the best with fewer arcs (within 1e-3).
+
+    Every N-arc plan with an empty arc is the (N-1)-arc plan. Refined from the paper-model plans
+    alone, the Hill 3-arc structure ended at 4.916e6 J/kg, 3.3 % below the 2-arc plan's 5.084e6:
+    the Hill refinement of N arcs now also starts from its (N-1)-arc plan with an arc opened.
+    """
+    problem = replace(_problem(2.0, 3600.0, 1.0e5), model="hill", max_solve_time=60.0)
+    sol = plan(problem)
+    assert sol.feasible
+    records = sorted(sol.structures_tried, key=lambda r: r["tension_arcs"])
+    assert [r["model"] for r in records] == ["hill"] * 5
+    best_fewer = -np.inf
+    for r in records:
+        assert r["feasible"]
+        assert r["delta_e_j_kg"] >= best_fewer - 1e-3 * abs(best_fewer)
+        best_fewer = max(best_fewer, r["delta_e_j_kg"])
+    assert sol.evaluation.delta_e >= best_fewer * (1 - 1e-9)

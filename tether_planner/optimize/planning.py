@@ -44,7 +44,7 @@ from .local import (
 )
 from .model import BudgetSpent, PlanModel, side_conditions
 from .search import Budget, StructureOutcome, search
-from .starts import screened_starts, single_arc_grid
+from .starts import best_screened, insertion_starts, screened_starts, single_arc_grid
 
 
 def certify(problem: LoftingProblem, z, metrics) -> dict:
@@ -757,6 +757,7 @@ def _hill_refinement(
         visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
         model.spent, model.observer = share_spent, visited
         runs = []
+        fewer = [o for o in done if o.tension_arcs == n_arcs - 1]
         try:
             result = refine(
                 model,
@@ -767,6 +768,11 @@ def _hill_refinement(
                 near_optimum=True,
                 keep=runs,
             )
+            if fewer and not share_spent():
+                result = best_of(
+                    problem,
+                    [result, _hill_inserted(problem, model, n_arcs, fewer[0], share_spent, runs)],
+                )
         except BudgetSpent:
             cut.append(n_arcs)
             result = None
@@ -845,6 +851,44 @@ def _hill_refinement(
         polished.tension_arcs,
         note + polish_note + validity_note,
         _best_per_structure(problem, done + flown),
+    )
+
+
+HILL_INSERTIONS = 2
+"""Plans of the Hill refinement's (N-1)-arc plan with one arc opened (the best screened in Eq. 3)
+from which its N-arc structure is refined too (:func:`_hill_inserted`)."""
+
+
+def _hill_inserted(
+    problem: LoftingProblem,
+    model: PlanModel,
+    n_arcs: int,
+    fewer: StructureOutcome,
+    spent: Callable[[], bool],
+    runs: list,
+) -> LocalResult:
+    """The N-arc Hill refinement from the (N-1)-arc Hill plan ``fewer`` with one arc opened.
+
+    The paper-model plans seed each structure in its own basins, and the paper model drops the
+    gravity gradient on tension arcs: measured, Hill tau 2 / 60 min / 100 km, the 3-arc
+    refinement from them ended at 4.916e6 J/kg, below the 2-arc plan's 5.084e6, which every
+    3-arc plan with an empty arc equals. The insertions (``starts.insertion_starts``) are
+    screened in Eq. 3 and the best HILL_INSERTIONS refined, in a refinement of their own
+    (constrained runs from each); its runs join ``runs``. Measured over the 27-cell Hill grid
+    (10-s budget, each side alone): 5 cells higher (10 / 60 min / 20 km 4.933e6 -> 5.001e6, 5 /
+    90 min / 100 km +0.66 %), none lower in the two-body flight, median time 5.6 -> 6.2 s.
+    """
+    inserted = best_screened(
+        problem, model, n_arcs, insertion_starts(fewer.result.z), count=HILL_INSERTIONS
+    )
+    return refine(
+        model,
+        problem,
+        inserted,
+        constrained_starts=len(inserted),
+        spent=spent,
+        near_optimum=True,
+        keep=runs,
     )
 
 
