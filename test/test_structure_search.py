@@ -1146,3 +1146,24 @@ def test_hill_structures_with_more_arcs_are_not_worth_less_than_fewer():
         assert r["delta_e_j_kg"] >= best_fewer - 1e-3 * abs(best_fewer)
         best_fewer = max(best_fewer, r["delta_e_j_kg"])
     assert sol.evaluation.delta_e >= best_fewer * (1 - 1e-9)
+
+
+def test_a_budget_share_ending_in_the_inserted_arcs_keeps_the_structures_refinement(monkeypatch):
+    """The refinement from the (N-1)-arc plan with an arc opened runs last in a structure's share.
+
+    When the share ends there, the structure keeps the refinement from the paper-model plans (it
+    is not reported as cut short, nor replaced by a plan it merely flew).
+    """
+    import tether_planner.optimize.planning as planning
+    from tether_planner.optimize.model import BudgetSpent
+
+    def share_ended(*args, **kwargs):
+        raise BudgetSpent()
+
+    monkeypatch.setattr(planning, "_hill_inserted", share_ended)
+    problem = replace(_problem(2.0, 3600.0, 1.0e5, arcs=2), model="hill", max_solve_time=60.0)
+    sol = plan(problem)
+    assert sol.feasible and "cut short" not in sol.message, sol.message
+    assert planning.VISITED not in sol.message
+    two = next(r for r in sol.structures_tried if r["tension_arcs"] == 2)
+    assert two["model"] == "hill" and two["converged"]

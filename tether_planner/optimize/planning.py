@@ -768,11 +768,14 @@ def _hill_refinement(
                 near_optimum=True,
                 keep=runs,
             )
+            inserted = None
             if fewer and not share_spent():
-                result = best_of(
-                    problem,
-                    [result, _hill_inserted(problem, model, n_arcs, fewer[0], share_spent, runs)],
-                )
+                try:
+                    inserted = _hill_inserted(problem, model, n_arcs, fewer[0], share_spent, runs)
+                except BudgetSpent:
+                    pass  # the share ended there: the structure keeps the refinement above
+            if inserted is not None:
+                result = best_of(problem, [result, inserted])
         except BudgetSpent:
             cut.append(n_arcs)
             result = None
