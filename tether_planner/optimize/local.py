@@ -344,26 +344,23 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
         shorter = project_rows(
             (z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n)
         )
-        if getattr(model, "exact_gradient", False):
-            # A Hill plan costs a compiled integration: the backtracking lengths are flown only
-            # for the steps that fail (near an optimum, none do).
+        # A Hill plan costs a compiled integration: there the backtracking lengths are flown only
+        # for the steps that fail (near an optimum, none do). Elsewhere the first lengths ride
+        # along with the full step's stencil, so a rejected step needs no extra evaluation unless
+        # all of them fail too.
+        exact = getattr(model, "exact_gradient", False)
+        if exact:
             ft, gt, ht, pt = stencil_derivatives(model, sign, trials, scales[idx])
-            accepted = [
-                _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)
-            ]
+        else:
+            ft, gt, ht, pt, f_short = stencil_derivatives(
+                model, sign, trials, scales[idx], shorter
+            )
+        accepted = [_armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)]
+        if exact:
             f_short = np.full(shorter.shape[0], -np.inf)
             failed = np.repeat(~np.array(accepted), lengths.size)
             if failed.any():
                 f_short[failed] = sign * model.energy_gain(shorter[failed])
-        else:
-            # The first backtracking lengths ride along with the full step's stencil, so a
-            # rejected step needs no extra evaluation unless all of them fail too.
-            ft, gt, ht, pt, f_short = stencil_derivatives(
-                model, sign, trials, scales[idx], shorter
-            )
-            accepted = [
-                _armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)
-            ]
         f_short = f_short.reshape(len(idx), lengths.size)
         shorter = shorter.reshape(len(idx), lengths.size, n)
         pending, moved = [], []

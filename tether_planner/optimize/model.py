@@ -63,6 +63,8 @@ class PlanModel:
     Richardson-extrapolates its finite-difference derivatives (``local._constraint_derivatives``);
     False for the paper-model search that only seeds a Hill plan (see ``planning._plan``).
     ``runs`` holds the results of this model's SLSQP runs by start (see ``local._slsqp``).
+    The metrics of the last RECENT_PLANS single plans are kept: asked again, :meth:`metrics`
+    returns them without flying the plan (nor counting it, nor polling ``spent``).
     """
 
     def __init__(
