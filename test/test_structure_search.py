@@ -1160,7 +1160,8 @@ def test_a_budget_share_ending_in_the_inserted_arcs_keeps_the_structures_refinem
     def share_ended(*args, **kwargs):
         raise BudgetSpent()
 
-    monkeypatch.setattr(planning, "_hill_inserted", share_ended)
+    # Its screen of the insertions is its first evaluation.
+    monkeypatch.setattr(planning, "best_screened", share_ended)
     problem = replace(_problem(2.0, 3600.0, 1.0e5, arcs=2), model="hill", max_solve_time=60.0)
     sol = plan(problem)
     assert sol.feasible and "cut short" not in sol.message, sol.message

@@ -757,7 +757,7 @@ def _hill_refinement(
         visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
         model.spent, model.observer = share_spent, visited
         runs = []
-        fewer = [o for o in done if o.tension_arcs == n_arcs - 1]
+        fewer = next((o for o in done if o.tension_arcs == n_arcs - 1), None)
         try:
             result = refine(
                 model,
@@ -768,12 +768,11 @@ def _hill_refinement(
                 near_optimum=True,
                 keep=runs,
             )
-            inserted = None
-            if fewer and not share_spent():
-                try:
-                    inserted = _hill_inserted(problem, model, n_arcs, fewer[0], share_spent, runs)
-                except BudgetSpent:
-                    pass  # the share ended there: the structure keeps the refinement above
+            inserted = (
+                _hill_inserted(problem, model, n_arcs, fewer, share_spent, runs)
+                if fewer is not None and not share_spent()
+                else None
+            )
             if inserted is not None:
                 result = best_of(problem, [result, inserted])
         except BudgetSpent:
@@ -869,8 +868,11 @@ def _hill_inserted(
     fewer: StructureOutcome,
     spent: Callable[[], bool],
     runs: list,
-) -> LocalResult:
+) -> LocalResult | None:
     """The N-arc Hill refinement from the (N-1)-arc Hill plan ``fewer`` with one arc opened.
+
+    None when the structure's budget share (``spent``) ends during it: the structure then keeps
+    its refinement from the paper-model plans.
 
     The paper-model plans seed each structure in its own basins, and the paper model drops the
     gravity gradient on tension arcs: measured, Hill tau 2 / 60 min / 100 km, the 3-arc
@@ -881,18 +883,21 @@ def _hill_inserted(
     (10-s budget, each side alone): 5 cells higher (10 / 60 min / 20 km 4.933e6 -> 5.001e6, 5 /
     90 min / 100 km +0.66 %), none lower in the two-body flight, median time 5.6 -> 6.2 s.
     """
-    inserted = best_screened(
-        problem, model, n_arcs, insertion_starts(fewer.result.z), count=HILL_INSERTIONS
-    )
-    return refine(
-        model,
-        problem,
-        inserted,
-        constrained_starts=len(inserted),
-        spent=spent,
-        near_optimum=True,
-        keep=runs,
-    )
+    try:
+        inserted = best_screened(
+            problem, model, n_arcs, insertion_starts(fewer.result.z), count=HILL_INSERTIONS
+        )
+        return refine(
+            model,
+            problem,
+            inserted,
+            constrained_starts=len(inserted),
+            spent=spent,
+            near_optimum=True,
+            keep=runs,
+        )
+    except BudgetSpent:
+        return None
 
 
 def _best_per_structure(problem: LoftingProblem, outcomes) -> dict:
