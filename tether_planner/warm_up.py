@@ -26,6 +26,8 @@ from pathlib import Path
 import numpy as np
 
 _PACKAGE = Path(__file__).resolve().parent
+_KERNEL_DIRECTORIES = (_PACKAGE, _PACKAGE / "optimize")
+"""The package's directories whose modules define kernels (see :func:`discard_stale_kernels`)."""
 _SOURCES_STAMP = _PACKAGE / "__pycache__" / "kernel-sources.sha256"
 
 
@@ -35,14 +37,13 @@ def discard_stale_kernels() -> bool:
     numba checks a cached kernel against its own module's file only, so a kernel that inlines
     one from another module (trajectory's plan loop calls free_arc's and tension_arc's steps)
     keeps running the old code after an edit of that other module. One hash over every module
-    of the package decides instead. Returns True when caches were dropped.
+    of the kernel directories decides instead. Returns True when caches were dropped.
     """
-    digest = hashlib.sha256(
-        b"".join(p.read_bytes() for p in sorted(_PACKAGE.glob("*.py")))
-    ).hexdigest()
+    sources = sorted(p for d in _KERNEL_DIRECTORIES for p in d.glob("*.py"))
+    digest = hashlib.sha256(b"".join(p.read_bytes() for p in sources)).hexdigest()
     if _SOURCES_STAMP.exists() and _SOURCES_STAMP.read_text() == digest:
         return False
-    for cached in (_PACKAGE / "__pycache__").glob("*.nb[ic]"):
+    for cached in (c for d in _KERNEL_DIRECTORIES for c in (d / "__pycache__").glob("*.nb[ic]")):
         cached.unlink()
     _SOURCES_STAMP.parent.mkdir(exist_ok=True)
     _SOURCES_STAMP.write_text(digest)
@@ -63,6 +64,8 @@ def warm_up() -> float:
         hill_tension_transition,
         propagate_hill_tension,
     )
+    from .optimize.decision import project_rows
+    from .optimize.step_kernels import modified_newton_steps, stencil_derivatives_of
     from .orbit import ReferenceOrbit
     from .problem import LoftingProblem, Plan
     from .tension_arc import (
@@ -106,6 +109,10 @@ def warm_up() -> float:
     hill_plan_metrics([0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0))
     hill_arc_start_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_tension_sample_maps(state[0], 0.0, 300.0, [100.0, 200.0], 2.0, omega)
+    project_rows([[0.1, 0.5, 0.5, 0.9]])
+    pair = np.array([0]), np.array([1])
+    stencil_derivatives_of(np.ones((1, 7)), np.full((1, 2), 1e-4), *pair)
+    modified_newton_steps(np.ones((1, 2)), -np.eye(2)[None], np.ones(1), np.ones(2))
     return time.perf_counter() - start
 
 

@@ -14,6 +14,8 @@ import math
 
 import numpy as np
 
+from ..compiled import contiguous, jit
+
 MIN_ARC_FRACTION = 1e-4
 """Shortest arc allowed while optimizing, as a fraction of T_f."""
 
@@ -61,25 +63,41 @@ def project_order(z):
     z = np.array(z, dtype=float)
     if all(arc >= MIN_ARC_FRACTION for arc in _arcs_of_one(z)):
         return z
-    k = z.size - 1
-    lo = MIN_ARC_FRACTION * np.arange(1, k + 1)
-    hi = 1.0 - MIN_ARC_FRACTION * np.arange(k, 0, -1)
-    u = np.clip(z[1:], lo, hi)
-    for i in range(1, k):
-        u[i] = max(u[i], u[i - 1] + MIN_ARC_FRACTION)
-    z[1:] = np.minimum(u, hi)
-    return z
+    return _projected_rows(z[None, :])[0]
 
 
 def project_rows(z):
-    """:func:`project_order` of every row of z (m, n).
+    """:func:`project_order` of every row of z (m, n), as a new array."""
+    return _projected_rows(contiguous(np.array(z, dtype=float, ndmin=2)))
 
-    Rows already in order are not copied one by one.
+
+@jit
+def _projected_rows(z):
+    """:func:`project_rows`' arithmetic: a new array, the rows in order copied unchanged.
+
+    A row with an arc shorter than MIN_ARC_FRACTION has its switching fractions clipped into
+    their ranges, each kept MIN_ARC_FRACTION past the one before, then capped again.
     """
-    z = np.array(z, dtype=float, ndmin=2)
-    for i in np.flatnonzero((arc_fractions(z) < MIN_ARC_FRACTION).any(axis=1)):
-        z[i] = project_order(z[i])
-    return z
+    out = z.copy()
+    m, n = z.shape
+    k = n - 1
+    for r in range(m):
+        short = 1.0 - z[r, k] < MIN_ARC_FRACTION
+        previous = 0.0
+        for i in range(1, n):
+            short = short or z[r, i] - previous < MIN_ARC_FRACTION
+            previous = z[r, i]
+        if not short:
+            continue
+        for i in range(k):
+            low, high = MIN_ARC_FRACTION * (i + 1), 1.0 - MIN_ARC_FRACTION * (k - i)
+            u = min(max(z[r, i + 1], low), high)
+            if i > 0:
+                u = max(u, out[r, i] + MIN_ARC_FRACTION)
+            out[r, i + 1] = u
+        for i in range(k):
+            out[r, i + 1] = min(out[r, i + 1], 1.0 - MIN_ARC_FRACTION * (k - i))
+    return out
 
 
 def degenerate(z) -> bool:

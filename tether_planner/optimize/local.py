@@ -29,6 +29,7 @@ from typing import Callable
 
 import numpy as np
 
+from ..compiled import contiguous
 from ..problem import LoftingProblem
 from .decision import (
     MIN_ARC_FRACTION,
@@ -39,6 +40,7 @@ from .decision import (
     project_rows,
 )
 from .model import ConditionTable, PlanModel, needs_extremes, side_conditions, violations
+from .step_kernels import modified_newton_steps, stencil_derivatives_of
 
 STEP_THETA = 1e-4
 """Finite-difference step in theta0 (rad)."""
@@ -175,21 +177,18 @@ def _derivatives(values, n, h, pairs):
 
     ``values`` (..., m) and the steps ``h`` (..., n) may carry leading batch axes
     (one stencil per start); the outputs then have them too: (..., n) and (..., n, n).
+    The arithmetic is ``step_kernels.stencil_derivatives_of``.
     """
-    f0, fp, fm = values[..., :1], values[..., 1 : n + 1], values[..., n + 1 : 2 * n + 1]
-    grad = (fp - fm) / (2.0 * h)
-    hess = np.zeros(values.shape[:-1] + (n, n))
-    diagonal = np.arange(n)
-    hess[..., diagonal, diagonal] = (fp - 2.0 * f0 + fm) / h**2
-    i, j = pairs
-    # f(z + h_i + h_j) + f(z - h_i - h_j) - f(z +- h_i) - f(z +- h_j) + 2 f(z)
-    #     = 2 h_i h_j f_ij + O(h^4).
-    corners = values[..., 2 * n + 1 :].reshape(values.shape[:-1] + (-1, 2))
-    axes = fp[..., i] + fm[..., i] + fp[..., j] + fm[..., j]
-    mixed = (corners.sum(axis=-1) - axes + 2.0 * f0) / (2.0 * h[..., i] * h[..., j])
-    hess[..., i, j] = mixed
-    hess[..., j, i] = mixed
-    return grad, hess
+    values = np.asarray(values, dtype=float)
+    lead = values.shape[:-1]
+    first, second = pairs
+    grads, hessians = stencil_derivatives_of(
+        contiguous(values.reshape(-1, values.shape[-1])),
+        contiguous(np.broadcast_to(h, lead + (n,)).reshape(-1, n)),
+        first,
+        second,
+    )
+    return grads.reshape(lead + (n,)), hessians.reshape(lead + (n, n))
 
 
 @dataclass(frozen=True)
@@ -218,16 +217,11 @@ def _newton_steps(grads, hessians, radius):
     """Ascent steps -H^-1 g with H's eigenvalues forced negative (modified Newton), one per row.
 
     grads (k, n), hessians (k, n, n); step k is capped at radius[k] x (0.5 rad in
-    theta0, 0.1 T_f in each switching time).
+    theta0, 0.1 T_f in each switching time) (``step_kernels.modified_newton_steps``).
     """
-    w, v = np.linalg.eigh(hessians)
-    size = np.abs(w)
-    w_mod = -np.maximum(size, 1e-6 * np.maximum(size.max(axis=1, keepdims=True), 1e-12))
-    along = np.einsum("kji,kj->ki", v, grads) / w_mod
-    steps = -np.einsum("kij,kj->ki", v, along)
-    limit = radius[:, None] * _step_caps(grads.shape[1])
-    shrink = np.minimum(1.0, np.min(limit / np.maximum(np.abs(steps), 1e-300), axis=1))
-    return steps * shrink[:, None]
+    return modified_newton_steps(
+        contiguous(grads), contiguous(hessians), contiguous(radius), _step_caps(grads.shape[1])
+    )
 
 
 def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, points=None):
