@@ -212,6 +212,11 @@ class LocalResult:
     """KKT multipliers of the active constraints by name (side conditions, and ``arc i`` for an arc
     at its minimum length): grad F + sum(mu grad c) = 0 with mu >= 0 for an inequality c >= 0."""
 
+    @functools.cached_property
+    def in_order(self) -> bool:
+        """``ordering_ok(z)``, computed once: a ranking asks it of each result dozens of times."""
+        return ordering_ok(self.z)
+
 
 def _newton_steps(grads, hessians, radius):
     """Ascent steps -H^-1 g with H's eigenvalues forced negative (modified Newton), one per row.
@@ -1183,20 +1188,20 @@ def best_of(problem: LoftingProblem, results) -> LocalResult:
 
 def acceptable(result: LocalResult) -> bool:
     """Successful, with the arcs in order and none collapsed."""
-    return result.success and ordering_ok(result.z) and not degenerate(result.z)
+    return result.success and result.in_order and not degenerate(result.z)
 
 
 def worst_violation(result: LocalResult) -> float:
     """The largest violation of a side condition (units of its scale; inf: arcs out of order)."""
-    if not ordering_ok(result.z):
+    if not result.in_order:
         return math.inf
     return max(result.violation.values(), default=0.0)
 
 
 def feasible(result: LocalResult) -> bool:
     """No side condition violated by more than CONSTRAINT_TOLERANCE, and the arcs in order."""
-    return not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values()) and ordering_ok(
-        result.z
+    return result.in_order and not any(
+        v > CONSTRAINT_TOLERANCE for v in result.violation.values()
     )
 
 

@@ -23,7 +23,7 @@ from ..evaluation import build_evaluation, reel_stretches
 from ..problem import MAX_TENSION_ARCS, RANGES, LoftingProblem, Plan
 from ..solution import PlanSolution
 from ..two_body import LINEAR_MODEL_TOLERANCE, model_validity, plan_validity
-from .decision import degenerate, drop_collapsed_arcs, ordering_ok, to_z, warm_start
+from .decision import degenerate, drop_collapsed_arcs, to_z, warm_start
 from .local import (
     ACTIVE_TOLERANCE,
     CONSTRAINT_TOLERANCE,
@@ -166,7 +166,7 @@ def _assemble(
     evaluation = build_evaluation(Plan(theta0, switch), problem, metrics.row(0))
     grad_norm, eig = physical_derivatives(result, t_f)
     violated = tuple(name for name, v in result.violation.items() if v > CONSTRAINT_TOLERANCE)
-    is_feasible = not violated and ordering_ok(result.z)
+    is_feasible = not violated and result.in_order
     kind = "maximum" if problem.objective == "loft" else "minimum"
     near_pass = evaluation.min_separation_under_tension < near_pass_distance(
         evaluation.max_tether_length, problem.side.keep_out_radius

@@ -37,8 +37,9 @@ def stencil_derivatives_of(values, h, first, second):
         for q in range(first.size):
             i, j = first[q], second[q]
             corners = values[r, 2 * n + 1 + 2 * q] + values[r, 2 * n + 2 + 2 * q]
-            axes = values[r, 1 + i] + values[r, 1 + n + i]
-            axes += values[r, 1 + j] + values[r, 1 + n + j]
+            # Summed left to right, as numpy summed them (the same plans to the bit).
+            axes = values[r, 1 + i] + values[r, 1 + n + i] + values[r, 1 + j]
+            axes += values[r, 1 + n + j]
             mixed = (corners - axes + 2.0 * centre) / (2.0 * h[r, i] * h[r, j])
             hess[r, i, j] = mixed
             hess[r, j, i] = mixed
