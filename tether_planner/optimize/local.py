@@ -1200,9 +1200,7 @@ def worst_violation(result: LocalResult) -> float:
 
 def feasible(result: LocalResult) -> bool:
     """No side condition violated by more than CONSTRAINT_TOLERANCE, and the arcs in order."""
-    return result.in_order and not any(
-        v > CONSTRAINT_TOLERANCE for v in result.violation.values()
-    )
+    return result.in_order and not any(v > CONSTRAINT_TOLERANCE for v in result.violation.values())
 
 
 def unrefined(model: PlanModel, problem: LoftingProblem, z, message: str) -> LocalResult:
