@@ -108,3 +108,54 @@ def test_modified_newton_steps_solve_concave_models_and_ascend_on_the_others(n):
             assert np.max(np.abs(capped[i]) / (radius[i] * caps)) == pytest.approx(1.0, rel=1e-12)
             cosine = capped[i] @ steps[i] / np.linalg.norm(capped[i]) / np.linalg.norm(steps[i])
             assert cosine == pytest.approx(1.0, rel=1e-12)
+
+
+class _Bumps:
+    """A stand-in PlanModel: sign * Delta E = sum of Gaussian bumps in z (no plan flown).
+
+    ``energy_gain`` is NaN where theta0 > 2 (a plan that cannot be flown).
+    """
+
+    exact_gradient = False
+
+    def __init__(self, bumps):
+        self.bumps = bumps  # (height, theta0, u, width)
+
+    def energy_gain(self, z):
+        z = np.atleast_2d(z)
+        value = sum(
+            height * np.exp(-((z[:, 0] - theta) ** 2 + (z[:, 1] - u) ** 2) / width)
+            for height, theta, u, width in self.bumps
+        )
+        return np.where(z[:, 0] > 2.0, np.nan, value)
+
+
+def test_newton_climbs_to_each_starts_peak_and_says_why_each_start_ended():
+    from tether_planner.optimize.local import _newton
+
+    model = _Bumps([(10.0, 0.3, 0.6, 0.5), (1.0, -2.0, 0.3, 0.5)])
+    starts = np.array(
+        [
+            [0.2, 0.5],  # climbs to the high peak
+            [0.5, 0.7],
+            [0.1, 0.65],
+            [0.35, 0.55],
+            [-2.9, 0.2],  # far down the low bump: behind the others once they are near theirs
+            [2.5, 0.5],  # no value there
+        ]
+    )
+    results = _newton(model, 1.0, starts)
+    for r in results[:4]:
+        # The high peak (the low bump, 2.3 rad away, moves it by about 5e-6 rad).
+        assert r.success and np.abs(r.z - [0.3, 0.6]).max() < 1e-4
+        assert r.message in (
+            "gradient below tolerance",
+            "predicted gain below rounding",
+            "step below tolerance",
+        )
+        assert np.linalg.norm(r.grad) <= 1e-8 * (abs(r.value) + 1.0) * 1e3
+        assert np.all(np.linalg.eigvalsh(r.hess) < 0.0)
+    assert results[4].message == "abandoned: behind another start"
+    assert results[4].value < 1.0
+    assert results[5].message == "non-finite derivatives" and not results[5].success
+    assert max(r.nit for r in results) < 20

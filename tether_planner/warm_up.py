@@ -65,7 +65,14 @@ def warm_up() -> float:
         propagate_hill_tension,
     )
     from .optimize.decision import project_rows
-    from .optimize.step_kernels import modified_newton_steps, stencil_derivatives_of
+    from .optimize.step_kernels import (
+        FLAT,
+        modified_newton_steps,
+        newton_proposals,
+        stencil_derivatives_of,
+        stop_at_noise,
+        sufficient_ascent,
+    )
     from .orbit import ReferenceOrbit
     from .problem import LoftingProblem, Plan
     from .tension_arc import (
@@ -113,6 +120,18 @@ def warm_up() -> float:
     pair = np.array([0]), np.array([1])
     stencil_derivatives_of(np.ones((1, 7)), np.full((1, 2), 1e-4), *pair)
     modified_newton_steps(np.ones((1, 2)), -np.eye(2)[None], np.ones(1), np.ones(2))
+    # One Newton start's bookkeeping, with the dtypes local._newton passes.
+    z, f0, g, h = np.array([[0.1, 0.5]]), np.ones(1), np.ones((1, 2)), -np.eye(2)[None]
+    flags = [np.zeros(1, dtype=bool) for _ in range(4)]  # peak, active, success, corner
+    counts = [np.zeros(1, dtype=np.int64) for _ in range(3)]  # nit, reason, outcome
+    peak, active, success, corner = flags
+    nit, reason, outcome = counts
+    newton_proposals(
+        z, f0, g, h, peak, np.ones(1), nit, active, success, corner, reason, outcome, True,
+        np.ones(4), np.ones(2),
+    )  # fmt: skip
+    sufficient_ascent(f0, f0, g, z, z)
+    stop_at_noise(np.zeros(1, dtype=np.int64), FLAT, f0, g, peak, *flags[1:], *counts[1:], 1e-8)
     return time.perf_counter() - start
 
 

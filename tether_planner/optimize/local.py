@@ -40,7 +40,23 @@ from .decision import (
     project_rows,
 )
 from .model import ConditionTable, PlanModel, needs_extremes, side_conditions, violations
-from .step_kernels import modified_newton_steps, stencil_derivatives_of
+from .step_kernels import (
+    ABANDONED,
+    CORNER,
+    FLAT,
+    LINE_SEARCH,
+    MAX_ITERATIONS,
+    NO_GAIN,
+    NO_STEP,
+    NON_FINITE,
+    SMOOTH,
+    STALLED,
+    modified_newton_steps,
+    newton_proposals,
+    stencil_derivatives_of,
+    stop_at_noise,
+    sufficient_ascent,
+)
 
 STEP_THETA = 1e-4
 """Finite-difference step in theta0 (rad)."""
@@ -287,8 +303,11 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     k, n = z.shape
     active = np.ones(k, dtype=bool)
     success = np.zeros(k, dtype=bool)
-    nit = np.zeros(k, dtype=int)
-    message = ["maximum iterations reached"] * k
+    corner = np.zeros(k, dtype=bool)
+    nit = np.zeros(k, dtype=np.int64)
+    reason = np.full(k, MAX_ITERATIONS, dtype=np.int64)
+    outcome = np.full(k, SMOOTH, dtype=np.int64)
+    state = (active, success, corner, reason, outcome)
     # A rejected Newton step means the finite differences do not resolve the
     # curvature (typically a pass within metres of the orbiter): shrink that
     # start's steps, down to MIN_STEP_SCALE of the defaults.
@@ -296,134 +315,91 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     # Step-cap radius per start, trust-region style: the grid starts lie within a grid
     # spacing of their peak, and Delta E is sharply curved in the switching times.
     radius = np.full(k, INITIAL_RADIUS)
-    f0, grads, hessians, peak = stencil_derivatives(model, sign, z)
-    corner = np.zeros(k, dtype=bool)
+    # The kernels update these in place: contiguous copies (a stencil's values are strided views).
+    f0, grads, hessians, peak = map(contiguous, stencil_derivatives(model, sign, z))
+    peak = peak.astype(bool)
+    limits = np.array([GRADIENT_TOLERANCE, ROUNDING_GAIN, PRUNE_GAP, PRUNE_KEEP], dtype=float)
+    lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
+    # A Hill plan costs a compiled integration: there the backtracking lengths are flown only
+    # for the steps that fail (near an optimum, none do). Elsewhere the first lengths ride
+    # along with the full step's stencil, so a rejected step needs no extra evaluation unless
+    # all of them fail too.
+    exact = getattr(model, "exact_gradient", False)
     for iteration in range(max_iter):
-        if iteration >= PRUNE_AFTER and k > 1:
-            behind = f0 < f0.max() - PRUNE_GAP * abs(f0.max())
-            behind[np.argsort(-f0)[:PRUNE_KEEP]] = False
-            if np.any(success):
-                done = f0[success].max()
-                behind |= f0 < done - 1e-9 * abs(done)
-            for i in np.flatnonzero(active & behind):
-                active[i], message[i] = False, "abandoned: behind another start"
-        finite = np.isfinite(grads).all(axis=1) & np.isfinite(hessians).all(axis=(1, 2))
-        flat = np.linalg.norm(grads, axis=1) <= GRADIENT_TOLERANCE * (np.abs(f0) + 1.0)
-        for i in np.flatnonzero(active & ~finite):
-            active[i], message[i] = False, "non-finite derivatives"
-        for i in np.flatnonzero(active & flat):
-            active[i], success[i], message[i] = False, True, "gradient below tolerance"
-        idx = np.flatnonzero(active)
+        idx, step_rows = newton_proposals(
+            z, f0, grads, hessians, peak, radius, nit, *state, iteration >= PRUNE_AFTER, limits,
+            _step_caps(n),
+        )  # fmt: skip
         if idx.size == 0:
             break
-        nit[idx] += 1
-        steps = dict(zip(idx, _newton_steps(grads[idx], hessians[idx], radius[idx]), strict=True))
-        for i in list(idx):
-            # The quadratic model's predicted gain is below the rounding of Delta E:
-            # the finite-difference gradient is noise, further steps cannot gain.
-            if 0.5 * abs(float(grads[i] @ steps[i])) <= ROUNDING_GAIN * (abs(f0[i]) + 1.0):
-                _stop_at_noise(
-                    i,
-                    f0,
-                    grads,
-                    peak,
-                    active,
-                    success,
-                    corner,
-                    message,
-                    "predicted gain below rounding",
-                )
-                del steps[i]
-        idx = np.array(sorted(steps), dtype=int)
-        if idx.size == 0:
-            break
-        step_rows = np.array([steps[i] for i in idx])
         trials = project_rows(z[idx] + step_rows)
-        lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
         shorter = project_rows(
             (z[idx, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(-1, n)
         )
-        # A Hill plan costs a compiled integration: there the backtracking lengths are flown only
-        # for the steps that fail (near an optimum, none do). Elsewhere the first lengths ride
-        # along with the full step's stencil, so a rejected step needs no extra evaluation unless
-        # all of them fail too.
-        exact = getattr(model, "exact_gradient", False)
         if exact:
             ft, gt, ht, pt = stencil_derivatives(model, sign, trials, scales[idx])
         else:
             ft, gt, ht, pt, f_short = stencil_derivatives(
                 model, sign, trials, scales[idx], shorter
             )
-        accepted = [_armijo(ft[j], f0[i], grads[i], trials[j] - z[i]) for j, i in enumerate(idx)]
+        accepted = sufficient_ascent(contiguous(ft), f0[idx], grads[idx], trials, z[idx])
         if exact:
             f_short = np.full(shorter.shape[0], -np.inf)
-            failed = np.repeat(~np.array(accepted), lengths.size)
+            failed = np.repeat(~accepted, lengths.size)
             if failed.any():
                 f_short[failed] = sign * model.energy_gain(shorter[failed])
-        f_short = f_short.reshape(len(idx), lengths.size)
-        shorter = shorter.reshape(len(idx), lengths.size, n)
+        short_ok = _ascents(f_short, f0, grads, z, idx, shorter).reshape(idx.size, lengths.size)
+        shorter = shorter.reshape(idx.size, lengths.size, n)
         pending, moved = [], []
         for j, i in enumerate(idx):
             if accepted[j]:
-                _accept(z, i, trials[j], active, success, message)
+                _accept(z, i, trials[j], state)
                 f0[i], grads[i], hessians[i], peak[i] = ft[j], gt[j], ht[j], pt[j]
                 # A full step succeeded: the model resolves the curvature again, and the
                 # default steps keep rounding noise out of the reported Hessian.
                 scales[i] = min(1.0, 10.0 * scales[i])
                 radius[i] = min(1.0, 2.0 * radius[i])
+                continue
+            scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
+            radius[i] = max(0.25 * radius[i], 1e-6)
+            if short_ok[j].any():
+                _accept(z, i, shorter[j, np.argmax(short_ok[j])], state)
+                moved.append(i)
             else:
-                scales[i] = max(0.1 * scales[i], MIN_STEP_SCALE)
-                radius[i] = max(0.25 * radius[i], 1e-6)
-                ok = [
-                    q
-                    for q in range(lengths.size)
-                    if _armijo(f_short[j, q], f0[i], grads[i], shorter[j, q] - z[i])
-                ]
-                if ok:
-                    _accept(z, i, shorter[j, ok[0]], active, success, message)
-                    moved.append(i)
-                else:
-                    steps[i] = lengths[-1] * steps[i]
-                    pending.append(i)
+                step_rows[j] *= lengths[-1]
+                pending.append((i, step_rows[j]))
         for _ in range(1, LINE_SEARCH_ROUNDS):
             if not pending:
                 break
             # All further backtracking lengths of all pending starts in one batch;
             # the longest step with sufficient ascent wins.
-            lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
-            step_rows = np.array([steps[i] for i in pending])
+            rows = np.array([i for i, _ in pending])
+            steps = np.array([step for _, step in pending])
             trials = project_rows(
-                (z[pending, None, :] + lengths[None, :, None] * step_rows[:, None, :]).reshape(
-                    -1, n
-                )
+                (z[rows, None, :] + lengths[None, :, None] * steps[:, None, :]).reshape(-1, n)
             )
-            ft = (sign * model.energy_gain(trials)).reshape(len(pending), -1)
-            trials = trials.reshape(len(pending), lengths.size, n)
+            ft = sign * model.energy_gain(trials)
+            ok = _ascents(ft, f0, grads, z, rows, trials).reshape(rows.size, lengths.size)
+            trials = trials.reshape(rows.size, lengths.size, n)
             still = []
-            for j, i in enumerate(pending):
-                ok = [
-                    q
-                    for q in range(lengths.size)
-                    if _armijo(ft[j, q], f0[i], grads[i], trials[j, q] - z[i])
-                ]
-                if ok:
-                    _accept(z, i, trials[j, ok[0]], active, success, message)
+            for j, (i, step) in enumerate(pending):
+                if ok[j].any():
+                    _accept(z, i, trials[j, np.argmax(ok[j])], state)
                     moved.append(i)
                 else:
-                    still.append(i)
+                    still.append((i, step))
             pending = still
-        for i in pending:
-            _stop_at_noise(
-                i, f0, grads, peak, active, success, corner, message, "line search failed"
-            )
+        stop_at_noise(
+            np.array([i for i, _ in pending], dtype=np.int64), LINE_SEARCH, f0, grads, peak,
+            *state, GRADIENT_TOLERANCE,
+        )  # fmt: skip
         if moved:
             fm, gm, hm, pm = stencil_derivatives(model, sign, z[moved], scales[moved])
             for j, i in enumerate(moved):
                 f0[i], grads[i], hessians[i], peak[i] = fm[j], gm[j], hm[j], pm[j]
-    for i in np.flatnonzero(active):
-        _stop_at_noise(
-            i, f0, grads, peak, active, success, corner, message, "maximum iterations reached"
-        )
+    stop_at_noise(
+        np.flatnonzero(active), MAX_ITERATIONS, f0, grads, peak, *state, GRADIENT_TOLERANCE
+    )
     return [
         LocalResult(
             z[i],
@@ -432,7 +408,7 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
             hessians[i],
             int(nit[i]),
             bool(success[i]),
-            message[i],
+            _newton_message(reason[i], outcome[i]),
             {},
             np.zeros((0, n)),
             float(scales[i]),
@@ -442,39 +418,54 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     ]
 
 
-def _stop_at_noise(i, f0, grads, peak, active, success, corner, message, why):
-    """No further ascent is possible: a smooth optimum within noise, a corner, or a stall.
+NEWTON_REASONS = {
+    MAX_ITERATIONS: "maximum iterations reached",
+    ABANDONED: "abandoned: behind another start",
+    NON_FINITE: "non-finite derivatives",
+    FLAT: "gradient below tolerance",
+    NO_GAIN: "predicted gain below rounding",
+    LINE_SEARCH: "line search failed",
+    NO_STEP: "step below tolerance",
+}
+"""The message of each reason a Newton start stopped (``step_kernels``)."""
 
-    A corner maximum (every point of the finite-difference stencil lower, with
-    a large one-sided gradient) is where the payload reaches the orbiter as the
-    tension direction flips; Eq. 29's limit is one.
+
+def _newton_message(reason: int, outcome: int) -> str:
+    """A Newton start's message: why it stopped, and how when it could ascend no further.
+
+    A corner maximum (every point of the finite-difference stencil lower, with a large one-sided
+    gradient) is where the payload reaches the orbiter as the tension direction flips; Eq. 29's
+    limit is one. A stall with a large gradient is typically a ridge where a tension arc passes
+    through the orbiter (h = 0): no ascent direction is found, but the Hessian test cannot
+    verify it.
     """
-    active[i] = False
-    if np.linalg.norm(grads[i]) <= 1e3 * GRADIENT_TOLERANCE * (abs(f0[i]) + 1.0):
-        success[i], message[i] = True, why
-    elif peak[i]:
-        success[i] = corner[i] = True
-        message[i] = "corner maximum: every neighbour on the finite-difference stencil is lower"
-    else:
-        # Typically a ridge where a tension arc passes through the orbiter (h = 0):
-        # no ascent direction is found, but the Hessian test cannot verify it.
-        success[i] = True
-        message[i] = f"stalled ({why}) with a large gradient: Delta E is not smooth here"
+    why = NEWTON_REASONS[int(reason)]
+    if outcome == CORNER:
+        return "corner maximum: every neighbour on the finite-difference stencil is lower"
+    if outcome == STALLED:
+        return f"stalled ({why}) with a large gradient: Delta E is not smooth here"
+    return why
 
 
-def _armijo(f_trial, f_old, grad, step) -> bool:
-    """Sufficient ascent, with an allowance for rounding in Delta E."""
-    return bool(
-        np.isfinite(f_trial)
-        and f_trial >= f_old + 1e-4 * float(grad @ step) - 1e-12 * (abs(f_old) + 1.0)
+def _ascents(values, f0, grads, z, rows, trials):
+    """Armijo's test of the trial plans of starts ``rows``, an equal number per start, in order."""
+    per = trials.shape[0] // max(rows.size, 1)
+    return sufficient_ascent(
+        contiguous(values),
+        np.repeat(f0[rows], per),
+        np.repeat(grads[rows], per, axis=0),
+        trials,
+        np.repeat(z[rows], per, axis=0),
     )
 
 
-def _accept(z, i, trial, active, success, message):
+def _accept(z, i, trial, state) -> None:
+    """Move start i to ``trial``; a move below 1e-13 ends it (converged)."""
+    active, success, _, reason, _ = state
     moved = np.abs(trial - z[i]).max()
     z[i] = trial
     if moved <= 1e-13:
-        active[i], success[i], message[i] = False, True, "step below tolerance"
+        active[i], success[i], reason[i] = False, True, NO_STEP
 
 
 def _slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool = True) -> LocalResult:

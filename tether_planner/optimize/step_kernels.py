@@ -1,12 +1,16 @@
-"""Compiled arithmetic of the local solvers' steps, one call per batch of plans.
+"""Compiled arithmetic and bookkeeping of the local solvers' steps, one call per batch of plans.
 
-The finite-difference derivatives of a Hessian stencil and the modified Newton steps (the
-projection of plans onto the arc order is ``decision.project_rows``' kernel). Each is a few lines
-of array algebra on a handful of plans with n <= 11 variables, which as numpy expressions cost
-dozens of calls of a few microseconds each: the Newton iteration of a single-arc plan (2
-variables, 3 starts) spent most of its time there, not in its plans. Measured on the 18
-single-arc paper-model cases from their grid starts: 4.5-5.1 ms per Newton run in numpy,
-3.2-3.4 ms with these kernels, the same plans to the bit.
+The finite-difference derivatives of a Hessian stencil, the modified Newton steps, and the
+per-start bookkeeping of ``local._newton`` (which starts are done and why, Armijo's test of the
+trial plans); the projection of plans onto the arc order is ``decision.project_rows``' kernel.
+Each is a few lines of array algebra on a handful of plans with n <= 11 variables, which as
+numpy expressions and Python loops cost dozens of calls of a few microseconds each: the Newton
+iteration of a single-arc plan (2 variables, 3 starts) spent most of its time there, not in its
+plans. Measured on this machine (AMD EPYC), the 21 Hill single-arc cases, fastest of 5 calls per
+case, median over the cases, three alternations: 10.9 / 11.4 / 11.3 ms in numpy, 8.7 / 9.0 /
+9.5 ms with these kernels, the same plans to the bit. The Newton steps of plans with more than
+one tension arc can differ in the last bits (the eigen-decomposition is scipy's LAPACK here,
+numpy's before), which moves a start that stalls on a ridge of Delta E elsewhere.
 """
 
 from __future__ import annotations
@@ -76,3 +80,114 @@ def modified_newton_steps(grads, hessians, radius, caps):
         for a in range(n):
             steps[r, a] *= shrink
     return steps
+
+
+# Why a Newton start stopped (``local._newton`` turns them into its messages).
+MAX_ITERATIONS, ABANDONED, NON_FINITE, FLAT, NO_GAIN, LINE_SEARCH, NO_STEP = range(7)
+# How a start that could not ascend further ended (``stop_at_noise``).
+SMOOTH, CORNER, STALLED = range(3)
+
+
+@jit(inline="always")
+def _stop_at_noise(i, why, f0, grads, peak, active, success, corner, reason, outcome, tolerance):
+    """Start i can ascend no further: a smooth optimum, a corner maximum or a stall."""
+    active[i] = False
+    success[i] = True
+    reason[i] = why
+    if np.sqrt(np.sum(grads[i] ** 2)) <= 1e3 * tolerance * (abs(f0[i]) + 1.0):
+        outcome[i] = SMOOTH
+    elif peak[i]:
+        corner[i] = True
+        outcome[i] = CORNER
+    else:
+        outcome[i] = STALLED
+
+
+@jit(inline="always")
+def _sufficient_ascent(f_trial, f_old, grad, step) -> bool:
+    """Armijo's test with an allowance for rounding in Delta E."""
+    slope = 0.0
+    for a in range(grad.size):
+        slope += grad[a] * step[a]
+    return np.isfinite(f_trial) and f_trial >= f_old + 1e-4 * slope - 1e-12 * (abs(f_old) + 1.0)
+
+
+@jit
+def newton_proposals(
+    z, f0, grads, hessians, peak, radius, nit, active, success, corner, reason, outcome, prune,
+    limits, caps,
+):  # fmt: skip
+    """One Newton iteration's bookkeeping before its trial plans, for all starts (rows) at once.
+
+    Ends the starts that are done (``reason``/``outcome`` say why): with ``prune``, those behind
+    (below the best by more than limits[2] relative, except the limits[3] best, or below one
+    already converged); non-finite derivatives; a gradient below limits[0] x (|f| + 1); a step
+    whose predicted gain is below limits[1] x (|f| + 1). Returns the indices of the others and
+    their modified Newton steps (:func:`modified_newton_steps`, capped at radius x caps).
+    """
+    k, n = z.shape
+    tolerance, rounding, gap, keep = limits[0], limits[1], limits[2], int(limits[3])
+    if prune and k > 1:
+        best = np.max(f0)  # NaN when any is, as numpy's max: then no start is behind
+        behind = f0 < best - gap * abs(best)
+        behind[np.argsort(-f0)[:keep]] = False
+        if np.any(success):
+            done = np.max(f0[success])
+            behind |= f0 < done - 1e-9 * abs(done)
+        for i in range(k):
+            if active[i] and behind[i]:
+                active[i] = False
+                reason[i] = ABANDONED
+    for i in range(k):
+        if not active[i]:
+            continue
+        if not (np.isfinite(grads[i]).all() and np.isfinite(hessians[i]).all()):
+            active[i] = False
+            reason[i] = NON_FINITE
+        elif np.sqrt(np.sum(grads[i] ** 2)) <= tolerance * (abs(f0[i]) + 1.0):
+            active[i] = False
+            success[i] = True
+            reason[i] = FLAT
+    idx = np.flatnonzero(active)
+    for i in idx:
+        nit[i] += 1
+    steps = modified_newton_steps(grads[idx], hessians[idx], radius[idx], caps)
+    kept = 0
+    for j in range(idx.size):
+        i = idx[j]
+        gain = 0.0
+        for a in range(n):
+            gain += grads[i, a] * steps[j, a]
+        # The quadratic model's predicted gain is below the rounding of Delta E: the
+        # finite-difference gradient is noise, further steps cannot gain.
+        if 0.5 * abs(gain) <= rounding * (abs(f0[i]) + 1.0):
+            _stop_at_noise(
+                i, NO_GAIN, f0, grads, peak, active, success, corner, reason, outcome, tolerance
+            )
+        else:
+            idx[kept] = i
+            steps[kept] = steps[j]
+            kept += 1
+    return idx[:kept].copy(), steps[:kept].copy()
+
+
+@jit
+def sufficient_ascent(f_trial, f_old, grads, trials, z):
+    """Armijo's test of each trial plan (rows of trials, values f_trial) from z (same rows)."""
+    ok = np.empty(f_trial.size, dtype=np.bool_)
+    for j in range(f_trial.size):
+        ok[j] = _sufficient_ascent(f_trial[j], f_old[j], grads[j], trials[j] - z[j])
+    return ok
+
+
+@jit
+def stop_at_noise(rows, why, f0, grads, peak, active, success, corner, reason, outcome, tolerance):
+    """End the starts ``rows`` (indices) for ``why``: each a smooth optimum, corner or stall.
+
+    Smooth when |grad| <= 1e3 x tolerance x (|f| + 1); else a corner maximum when every point of
+    its stencil is lower (``peak``), else a stall.
+    """
+    for i in rows:
+        _stop_at_noise(
+            i, why, f0, grads, peak, active, success, corner, reason, outcome, tolerance
+        )
