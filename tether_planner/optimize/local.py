@@ -297,6 +297,9 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     line-search trial of all of them is one batched evaluation. The full Newton
     step is tried with its whole stencil, so an accepted step (the usual case)
     costs one evaluation; only a rejected one backtracks point by point.
+    The per-start arithmetic and bookkeeping (steps, which starts are done and why, Armijo's
+    test) are compiled (``step_kernels``); the model is called from here, so the budget poll,
+    the evaluation count and the plans' memo are the model's as everywhere else.
     Returns one LocalResult per start.
     """
     z = project_rows(z0)
