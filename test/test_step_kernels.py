@@ -18,9 +18,9 @@ from tether_planner.optimize.decision import (
 from tether_planner.optimize.local import (
     _derivatives,
     _hessian_stencil,
-    _newton_steps,
     _step_caps,
 )
+from tether_planner.optimize.step_kernels import modified_newton_steps
 
 RNG = np.random.default_rng(20261224)
 
@@ -95,7 +95,9 @@ def test_modified_newton_steps_solve_concave_models_and_ascend_on_the_others(n):
         mixed = concave * np.where(RNG.random(n) < 0.5, -1.0, 1.0)
         grads = RNG.normal(size=(2, n)) * 1e-3
         hessians = np.stack([q @ np.diag(w) @ q.T for w in (concave, mixed)])
-        steps = _newton_steps(grads, hessians, np.array([1e6, 1e6]))  # no cap reached
+        steps = modified_newton_steps(
+            grads, hessians, np.array([1e6, 1e6]), caps
+        )  # no cap reached
         assert np.allclose(steps[0], np.linalg.solve(hessians[0], -grads[0]), rtol=1e-9, atol=0)
         # Indefinite: the eigenvalues are flipped negative, so the step ascends.
         flipped = q @ np.diag(-np.abs(mixed)) @ q.T
@@ -103,7 +105,7 @@ def test_modified_newton_steps_solve_concave_models_and_ascend_on_the_others(n):
         assert grads[1] @ steps[1] > 0.0
         # Capped: the direction is kept and no component passes radius x its cap.
         radius = np.array([1e-3, 0.5])
-        capped = _newton_steps(grads * 1e6, hessians, radius)
+        capped = modified_newton_steps(grads * 1e6, hessians, radius, caps)
         for i in range(2):
             assert np.max(np.abs(capped[i]) / (radius[i] * caps)) == pytest.approx(1.0, rel=1e-12)
             cosine = capped[i] @ steps[i] / np.linalg.norm(capped[i]) / np.linalg.norm(steps[i])

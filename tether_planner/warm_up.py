@@ -122,16 +122,12 @@ def warm_up() -> float:
     modified_newton_steps(np.ones((1, 2)), -np.eye(2)[None], np.ones(1), np.ones(2))
     # One Newton start's bookkeeping, with the dtypes local._newton passes.
     z, f0, g, h = np.array([[0.1, 0.5]]), np.ones(1), np.ones((1, 2)), -np.eye(2)[None]
-    flags = [np.zeros(1, dtype=bool) for _ in range(4)]  # peak, active, success, corner
-    counts = [np.zeros(1, dtype=np.int64) for _ in range(3)]  # nit, reason, outcome
-    peak, active, success, corner = flags
-    nit, reason, outcome = counts
-    newton_proposals(
-        z, f0, g, h, peak, np.ones(1), nit, active, success, corner, reason, outcome, True,
-        np.ones(4), np.ones(2),
-    )  # fmt: skip
+    peak, active, success, corner = (np.zeros(1, dtype=bool) for _ in range(4))
+    nit, reason, outcome = (np.zeros(1, dtype=np.int64) for _ in range(3))
+    state = (active, success, corner, reason, outcome)
+    newton_proposals(z, f0, g, h, peak, np.ones(1), nit, *state, True, np.ones(4), np.ones(2))
     sufficient_ascent(f0, f0, g, z, z)
-    stop_at_noise(np.zeros(1, dtype=np.int64), FLAT, f0, g, peak, *flags[1:], *counts[1:], 1e-8)
+    stop_at_noise(np.zeros(1, dtype=np.int64), FLAT, f0, g, peak, *state, 1e-8)
     return time.perf_counter() - start
 
 

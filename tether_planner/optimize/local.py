@@ -51,7 +51,6 @@ from .step_kernels import (
     NON_FINITE,
     SMOOTH,
     STALLED,
-    modified_newton_steps,
     newton_proposals,
     stencil_derivatives_of,
     stop_at_noise,
@@ -234,17 +233,6 @@ class LocalResult:
         return ordering_ok(self.z)
 
 
-def _newton_steps(grads, hessians, radius):
-    """Ascent steps -H^-1 g with H's eigenvalues forced negative (modified Newton), one per row.
-
-    grads (k, n), hessians (k, n, n); step k is capped at radius[k] x (0.5 rad in
-    theta0, 0.1 T_f in each switching time) (``step_kernels.modified_newton_steps``).
-    """
-    return modified_newton_steps(
-        contiguous(grads), contiguous(hessians), contiguous(radius), _step_caps(grads.shape[1])
-    )
-
-
 def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, points=None):
     """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation.
 
@@ -319,8 +307,9 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     # spacing of their peak, and Delta E is sharply curved in the switching times.
     radius = np.full(k, INITIAL_RADIUS)
     # The kernels update these in place: contiguous copies (a stencil's values are strided views).
-    f0, grads, hessians, peak = map(contiguous, stencil_derivatives(model, sign, z))
-    peak = peak.astype(bool)
+    *values, peak = stencil_derivatives(model, sign, z)
+    f0, grads, hessians = map(contiguous, values)
+    peak = np.ascontiguousarray(peak, dtype=bool)
     limits = np.array([GRADIENT_TOLERANCE, ROUNDING_GAIN, PRUNE_GAP, PRUNE_KEEP], dtype=float)
     lengths = 0.5 ** np.arange(1, LINE_SEARCH_BATCH + 1)
     # A Hill plan costs a compiled integration: there the backtracking lengths are flown only
@@ -392,10 +381,9 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
                 else:
                     still.append((i, step))
             pending = still
-        stop_at_noise(
-            np.array([i for i, _ in pending], dtype=np.int64), LINE_SEARCH, f0, grads, peak,
-            *state, GRADIENT_TOLERANCE,
-        )  # fmt: skip
+        if pending:
+            rows = np.array([i for i, _ in pending], dtype=np.int64)
+            stop_at_noise(rows, LINE_SEARCH, f0, grads, peak, *state, GRADIENT_TOLERANCE)
         if moved:
             fm, gm, hm, pm = stencil_derivatives(model, sign, z[moved], scales[moved])
             for j, i in enumerate(moved):

@@ -89,12 +89,21 @@ SMOOTH, CORNER, STALLED = range(3)
 
 
 @jit(inline="always")
+def _dot(a, b) -> float:
+    """A . b of two vectors, summed in order."""
+    total = 0.0
+    for i in range(a.size):
+        total += a[i] * b[i]
+    return total
+
+
+@jit(inline="always")
 def _stop_at_noise(i, why, f0, grads, peak, active, success, corner, reason, outcome, tolerance):
     """Start i can ascend no further: a smooth optimum, a corner maximum or a stall."""
     active[i] = False
     success[i] = True
     reason[i] = why
-    if np.sqrt(np.sum(grads[i] ** 2)) <= 1e3 * tolerance * (abs(f0[i]) + 1.0):
+    if np.sqrt(_dot(grads[i], grads[i])) <= 1e3 * tolerance * (abs(f0[i]) + 1.0):
         outcome[i] = SMOOTH
     elif peak[i]:
         corner[i] = True
@@ -106,9 +115,7 @@ def _stop_at_noise(i, why, f0, grads, peak, active, success, corner, reason, out
 @jit(inline="always")
 def _sufficient_ascent(f_trial, f_old, grad, step) -> bool:
     """Armijo's test with an allowance for rounding in Delta E."""
-    slope = 0.0
-    for a in range(grad.size):
-        slope += grad[a] * step[a]
+    slope = _dot(grad, step)
     return np.isfinite(f_trial) and f_trial >= f_old + 1e-4 * slope - 1e-12 * (abs(f_old) + 1.0)
 
 
@@ -125,7 +132,7 @@ def newton_proposals(
     whose predicted gain is below limits[1] x (|f| + 1). Returns the indices of the others and
     their modified Newton steps (:func:`modified_newton_steps`, capped at radius x caps).
     """
-    k, n = z.shape
+    k = z.shape[0]
     tolerance, rounding, gap, keep = limits[0], limits[1], limits[2], int(limits[3])
     if prune and k > 1:
         best = np.max(f0)  # NaN when any is, as numpy's max: then no start is behind
@@ -144,7 +151,7 @@ def newton_proposals(
         if not (np.isfinite(grads[i]).all() and np.isfinite(hessians[i]).all()):
             active[i] = False
             reason[i] = NON_FINITE
-        elif np.sqrt(np.sum(grads[i] ** 2)) <= tolerance * (abs(f0[i]) + 1.0):
+        elif np.sqrt(_dot(grads[i], grads[i])) <= tolerance * (abs(f0[i]) + 1.0):
             active[i] = False
             success[i] = True
             reason[i] = FLAT
@@ -155,9 +162,7 @@ def newton_proposals(
     kept = 0
     for j in range(idx.size):
         i = idx[j]
-        gain = 0.0
-        for a in range(n):
-            gain += grads[i, a] * steps[j, a]
+        gain = _dot(grads[i], steps[j])
         # The quadratic model's predicted gain is below the rounding of Delta E: the
         # finite-difference gradient is noise, further steps cannot gain.
         if 0.5 * abs(gain) <= rounding * (abs(f0[i]) + 1.0):
