@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from tether_planner.evaluation import plan_metrics
 from tether_planner.free_arc import propagate_free
 from tether_planner.hill_model import integrate_plan
-from tether_planner.orbit import ReferenceOrbit
+from tether_planner.orbit import ReferenceOrbit, delta_e
 from tether_planner.problem import LoftingProblem, Plan
 from tether_planner.tension_arc import propagate_tension
 from tether_planner.trajectory import (
@@ -24,7 +24,9 @@ from tether_planner.trajectory import (
     arc_start_states,
     cable_rate,
     ejection_state,
+    plan_extremes,
     release_states,
+    released_quantities,
     sample_states,
     separation,
 )
@@ -195,3 +197,37 @@ def test_plan_metrics_batch_matches_single(theta0, frac):
             np.testing.assert_allclose(
                 getattr(batch, f.name)[k], getattr(single, f.name)[0], rtol=1e-11, atol=1e-9
             )
+
+
+@pytest.mark.parametrize("k", [1, 3, 5, 9])
+@pytest.mark.parametrize("cap", [0.0, 40.0])
+def test_released_quantities_equal_the_numpy_composition_to_the_bit(k, cap):
+    """The optimizer's one-call flight to release: the same numbers as the numpy functions.
+
+    Release state, extremes and per-arc rows of release_states / plan_extremes, and Eq. 25,
+    r_dot and r at release from orbit.delta_e, cable_rate and separation: equal to the bit (the
+    search's A/B comparisons rely on it), with and without reels at a speed cap.
+    """
+    orbit = ReferenceOrbit.from_period(5400.0)
+    rng = np.random.default_rng(k)
+    theta0 = rng.uniform(-4.0, 4.0, 500)
+    switches = np.sort(rng.uniform(0.0, 5400.0, (500, k)), axis=1)
+    args = (theta0, switches, 10.0, 5.0, 5400.0)
+    release, gain, rate, sep = released_quantities(*args, orbit, cap, extremes=False)
+    full = released_quantities(*args, orbit, cap)
+    reference = release_states(*args, orbit.omega, cap)
+    ref_release, ref_ext, ref_per_arc = plan_extremes(*args, orbit.omega, cap)
+    for got, want in [
+        (release, reference),
+        (gain, delta_e(reference, orbit)),
+        (rate, cable_rate(reference)),
+        (sep, separation(reference)),
+        (full[0], ref_release),
+        (full[1], delta_e(ref_release, orbit)),
+        (full[2], cable_rate(ref_release)),
+        (full[3], separation(ref_release)),
+        (full[4], ref_ext),
+        (full[5], ref_per_arc),
+    ]:
+        assert np.array_equal(got, want, equal_nan=True)
+    assert np.all(np.isfinite(gain)) and np.ptp(gain) > 0.0

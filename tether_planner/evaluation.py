@@ -11,7 +11,6 @@ from .hill_arc import hill_plan_metrics, hill_reel_stretches
 from .metrics import PlanMetrics
 from .orbit import (
     ReferenceOrbit,
-    delta_e,
     delta_e_exact,
     inertial_relative_velocity,
     released_orbit,
@@ -21,10 +20,8 @@ from .solution import PlanEvaluation
 from .trajectory import (
     EXTREME_COLUMNS,
     arc_schedule,
-    cable_rate,
     paper_reel_stretches,
-    plan_extremes,
-    separation,
+    released_quantities,
 )
 
 
@@ -87,16 +84,16 @@ def plan_metrics(
         Release state, Delta E (Eq. 25) and winch demands, see :class:`metrics.PlanMetrics`;
         the extremes as :func:`trajectory.plan_extremes` finds them.
     """
-    release, ext, per_arc = plan_extremes(
-        theta0, switch_times, v0, tau, t_final, orbit.omega, max_reel_speed
+    release, gain, rate, sep, ext, per_arc = released_quantities(
+        theta0, switch_times, v0, tau, t_final, orbit, max_reel_speed
     )
     extremes = {name: ext[:, j] for j, name in enumerate(EXTREME_COLUMNS)}
     extremes["max_reel_in_speed"] = np.maximum(extremes["max_reel_in_speed"], 0.0)
     return PlanMetrics(
         release_state=release,
-        delta_e=delta_e(release, orbit),
-        release_cable_rate=cable_rate(release),
-        release_separation=separation(release),
+        delta_e=gain,
+        release_cable_rate=rate,
+        release_separation=sep,
         arc_max_separation=per_arc[..., 0],
         arc_min_separation=per_arc[..., 1],
         arc_max_reel_in_speed=per_arc[..., 2],

@@ -312,6 +312,94 @@ def arc_durations(theta0, switch_times, t_final: float):
     return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
 
 
+def energy_constants(orbit) -> tuple:
+    """(Omega (rad/s), V0 (m/s), mu (m^3/s^2), R0^2 (m^2), R0^3 (m^3)) of a ReferenceOrbit.
+
+    What the compiled Eq. 25 (:func:`released_quantities`) takes, the powers computed as
+    ``orbit.delta_e`` computes them.
+    """
+    return orbit.omega, orbit.speed, orbit.mu, orbit.radius**2, orbit.radius**3
+
+
+def released_quantities(
+    theta0,
+    switch_times,
+    v0: float,
+    tau: float,
+    t_final: float,
+    orbit,
+    max_reel_speed: float = 0.0,
+    extremes: bool = True,
+) -> tuple:
+    """A batch of plans flown to release in one compiled call, with Eq. 25 and r, r_dot there.
+
+    Parameters as in :func:`arc_start_states`, with the ReferenceOrbit ``orbit``. Returns
+    (release (n, 4), Delta E (n,) J/kg, release r_dot (n,) m/s, release r (n,) m) and, with
+    ``extremes``, the ``extremes`` (n, 6) and ``per_arc`` (n, k + 1, 6) of :func:`plan_extremes`
+    after them. The same numbers, bit for bit, as ``orbit.delta_e``, :func:`cable_rate` and
+    :func:`separation` of :func:`release_states` or :func:`plan_extremes`: the optimizer's line
+    searches fly one plan at a time, and the dozen numpy calls those take on one state cost
+    three times the plan.
+    """
+    th = contiguous(np.atleast_1d(np.asarray(theta0, dtype=float)))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    args = (th, switches, float(v0), float(t_final), float(tau), float(max_reel_speed))
+    if extremes:
+        return _released_with_extremes(*args, *energy_constants(orbit))
+    return _released(*args, *energy_constants(orbit))
+
+
+@jit
+def _ejection_states(theta0, v0):
+    """:func:`ejection_state` of each angle (n,), the same operations."""
+    start = np.zeros((theta0.size, 4))
+    for j in range(theta0.size):
+        start[j, 2] = -v0 * math.sin(theta0[j])
+        start[j, 3] = -v0 * math.cos(theta0[j])
+    return start
+
+
+@jit
+def _release_quantities(release, omega, speed, mu, r0_2, r0_3):
+    """Delta E (Eq. 25, as ``orbit.delta_e``), r_dot and r of each release state (n, 4).
+
+    Operation for operation as the numpy functions compute them, so the results are the same
+    to the bit.
+    """
+    n = release.shape[0]
+    gain, rate, sep = np.empty(n), np.empty(n), np.empty(n)
+    for j in range(n):
+        x0, x1, x2, x3 = release[j, 0], release[j, 1], release[j, 2], release[j, 3]
+        w0 = x2 - omega * x1
+        w1 = x3 + omega * x0
+        gain[j] = (
+            0.5 * (w0 * w0) + speed * w1 + 0.5 * (w1 * w1) + mu * x0 / r0_2 - mu * (x0 * x0) / r0_3
+        )
+        r = math.hypot(x0, x1)
+        rate[j] = (x0 * x2 + x1 * x3) / r if r > 0.0 else 0.0
+        sep[j] = r
+    return gain, rate, sep
+
+
+@jit
+def _released(theta0, switch_times, v0, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
+    """:func:`released_quantities` without the extremes."""
+    release = _arc_states(_ejection_states(theta0, v0), switch_times, t_final, tau, omega, cap)[-1]
+    gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
+    return release, gain, rate, sep
+
+
+@jit
+def _released_with_extremes(
+    theta0, switch_times, v0, t_final, tau, cap, omega, speed, mu, r0_2, r0_3
+):
+    """:func:`released_quantities` with the extremes."""
+    start = _ejection_states(theta0, v0)
+    release, ext, per_arc = _plan_extremes(start, switch_times, t_final, tau, omega, cap)
+    gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
+    return release, gain, rate, sep, ext, per_arc
+
+
 def release_states(
     theta0,
     switch_times,

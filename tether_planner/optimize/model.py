@@ -23,7 +23,7 @@ from ..hill_arc import (
 from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
-from ..trajectory import cable_rate, release_states, separation
+from ..trajectory import cable_rate, released_quantities, separation
 from .decision import split
 
 
@@ -133,14 +133,19 @@ class PlanModel:
             if self.observer is not None:
                 self.observer(np.atleast_2d(z), m)
             return m
-        if hill:
-            release = hill_release_states(
-                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+        if not hill:
+            release, gain, rate, sep = released_quantities(
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap, extremes=False
             )
-        else:
-            release = release_states(
-                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+            return ReleaseMetrics(
+                release_state=release,
+                delta_e=gain,
+                release_cable_rate=rate,
+                release_separation=sep,
             )
+        release = hill_release_states(
+            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+        )
         return ReleaseMetrics(
             release_state=release,
             delta_e=delta_e(release, self.orbit),
@@ -155,10 +160,9 @@ class PlanModel:
             return self.metrics(z, need_all=False).delta_e
         theta0, u = split(z)
         self._count(theta0.size)
-        return delta_e(
-            release_states(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap),
-            self.orbit,
-        )
+        return released_quantities(
+            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap, extremes=False
+        )[1]
 
     @property
     def exact_gradient(self) -> bool:
