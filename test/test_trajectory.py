@@ -25,6 +25,7 @@ from tether_planner.trajectory import (
     cable_rate,
     ejection_state,
     plan_extremes,
+    release_quantities,
     release_states,
     released_quantities,
     sample_states,
@@ -231,3 +232,23 @@ def test_released_quantities_equal_the_numpy_composition_to_the_bit(k, cap):
     ]:
         assert np.array_equal(got, want, equal_nan=True)
     assert np.all(np.isfinite(gain)) and np.ptp(gain) > 0.0
+
+
+def test_release_quantities_equal_the_numpy_functions_to_the_bit():
+    """Eq. 25, r_dot and r of given states (the Hill model's): as the numpy functions compute them.
+
+    Random states over six orders of magnitude, a state at the orbiter (r = 0: r_dot 0, as
+    cable_rate has it) and a NaN state (a Hill plan through the orbiter).
+    """
+    orbit = ReferenceOrbit.from_period(5400.0)
+    rng = np.random.default_rng(7)
+    states = rng.normal(size=(400, 4)) * 10.0 ** rng.uniform(-1.0, 5.0, (400, 1))
+    states[0], states[1] = 0.0, np.nan
+    gain, rate, sep = release_quantities(states, orbit)
+    for got, want in [
+        (gain, delta_e(states, orbit)),
+        (rate, cable_rate(states)),
+        (sep, separation(states)),
+    ]:
+        assert np.array_equal(got, want, equal_nan=True)
+    assert rate[0] == 0.0 and np.isnan(gain[1])

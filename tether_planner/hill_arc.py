@@ -63,8 +63,8 @@ from .compiled import contiguous, jit
 from .errors import NumericalFailure
 from .free_arc import free_arc_extremes_step, free_arc_step
 from .metrics import PlanMetrics, PlanMetricsGradient
-from .orbit import ReferenceOrbit, delta_e, delta_e_gradient
-from .trajectory import cable_rate, ejection_state, separation
+from .orbit import ReferenceOrbit, delta_e_gradient
+from .trajectory import cable_rate, ejection_state, release_quantities
 
 RTOL = 1e-13
 ATOL = 1e-10
@@ -1075,9 +1075,10 @@ def _metrics_record(
     rows = np.arange(tension.shape[0])
     peak = tension[rows, np.argmax(np.nan_to_num(tension[:, :, _REEL], nan=-np.inf), axis=1)]
     release = states[-1]
+    gain, rate, sep = release_quantities(release, orbit)
     return PlanMetrics(
         release_state=release,
-        delta_e=delta_e(release, orbit),
+        delta_e=gain,
         max_tether_length=per_arc[..., 0].max(axis=1),
         max_reel_in_speed=np.maximum(peak[:, _REEL], 0.0),
         peak_reel_in_time=peak[:, _REEL_TIME],
@@ -1089,8 +1090,8 @@ def _metrics_record(
         arc_max_reel_in_speed=per_arc[..., 2],
         arc_entry_reel_in_speed=entry,
         arc_least_hold_tension=hold,
-        release_cable_rate=cable_rate(release),
-        release_separation=separation(release),
+        release_cable_rate=rate,
+        release_separation=sep,
     )
 
 

@@ -349,6 +349,16 @@ def released_quantities(
     return _released(*args, *energy_constants(orbit))
 
 
+def release_quantities(release, orbit) -> tuple:
+    """Delta E (Eq. 25, J/kg), r_dot (m/s) and r (m) of release states (n, 4), compiled.
+
+    The numbers of ``orbit.delta_e``, :func:`cable_rate` and :func:`separation`, to the bit, in
+    one call instead of a dozen numpy calls (the Hill model's release states come from its own
+    kernels).
+    """
+    return _release_quantities(contiguous(release), *energy_constants(orbit))
+
+
 @jit
 def _ejection_states(theta0, v0):
     """:func:`ejection_state` of each angle (n,), the same operations."""

@@ -86,7 +86,12 @@ def warm_up() -> float:
         tension_arc_end_and_extremes,
         time_since_perishuttle,
     )
-    from .trajectory import plan_extremes, release_states, released_quantities
+    from .trajectory import (
+        plan_extremes,
+        release_quantities,
+        release_states,
+        released_quantities,
+    )
     from .two_body import propagate
 
     start = time.perf_counter()
@@ -102,6 +107,7 @@ def warm_up() -> float:
     orbit = ReferenceOrbit.from_period(5400.0)
     for extremes in (False, True):
         released_quantities([0.0], [[3000.0]], 10.0, 2.0, 3600.0, orbit, extremes=extremes)
+    release_quantities(state, orbit)
     free_arc_extremes(state, dt, omega)
     el = shuttle_elements(np.array([1000.0]), np.array([7.0]), np.array([-46000.0]), 2.0)
     phi = np.array([0.5])

@@ -23,7 +23,7 @@ from ..hill_arc import (
 from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
-from ..trajectory import cable_rate, released_quantities, separation
+from ..trajectory import release_quantities, released_quantities
 from .decision import split
 
 
@@ -146,11 +146,9 @@ class PlanModel:
         release = hill_release_states(
             theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
         )
+        gain, rate, sep = release_quantities(release, self.orbit)
         return ReleaseMetrics(
-            release_state=release,
-            delta_e=delta_e(release, self.orbit),
-            release_cable_rate=cable_rate(release),
-            release_separation=separation(release),
+            release_state=release, delta_e=gain, release_cable_rate=rate, release_separation=sep
         )
 
     def energy_gain(self, z):
