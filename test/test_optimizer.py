@@ -469,3 +469,36 @@ def test_sqp_derivatives_cancel_the_h2_error_of_central_differences(n):
     np.testing.assert_allclose(g, g_exact, rtol=0, atol=1e-8 * np.abs(g_exact).max())
     _, _, single = _value_stencil_derivatives(model, 1.0, z, (), 1.0)
     assert np.abs(single[0] - h_exact).max() > 1e-6 * scale
+
+
+def test_runs_from_starts_keep_the_best_run_and_stop_when_spent():
+    """``local.runs_from_starts``: one SLSQP run per start, the best kept; ``spent`` ends them.
+
+    Paper model, tau 5 / 60 min / 20 km, 2 arcs, the three best screened starts. The reference is
+    each start's own SLSQP run: the result is the best of them (a feasible plan inside the tether
+    limit by the dense samples of ``sample_states``), and with a budget spent from the start only
+    the first start runs.
+    """
+    from tether_planner.optimize.local import _slsqp, feasible, runs_from_starts
+    from tether_planner.optimize.model import side_conditions
+    from tether_planner.optimize.starts import screened_starts
+
+    problem = LoftingProblem(
+        v0=10.0,
+        tau_max=5.0,
+        t_final=3600.0,
+        tension_arcs=2,
+        side=SideConditions(max_tether_length=2.0e4),
+    )
+    model = PlanModel(problem)
+    starts = screened_starts(problem, model, 2, count=3)
+    singles = [_slsqp(PlanModel(problem), 1.0, z, side_conditions(problem, 2)) for z in starts]
+    best = runs_from_starts(model, problem, starts)
+    assert feasible(best)
+    assert best.value == max(r.value for r in singles if feasible(r))
+    first = runs_from_starts(PlanModel(problem), problem, starts, spent=lambda: True)
+    assert first.value == singles[0].value
+    z = best.z
+    plan_ = Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]))
+    r = separation(sample_states(plan_, problem, np.linspace(0.0, problem.t_final, 20001)))
+    assert r.max() <= 2.0e4 * (1 + 1e-6)

@@ -272,8 +272,9 @@ def add_planning_arguments(parser: argparse.ArgumentParser) -> None:
         "--extra-starts",
         default=0,
         type=extra_starts_type,
-        help=f"more local runs per arc structure after the search, in [0, {MAX_EXTRA_STARTS}]: "
-        "each structure keeps the better plan, at about 0.1 s a run per structure (default 0)",
+        help=f"more local runs per arc structure after the search, in [0, {MAX_EXTRA_STARTS}] (a "
+        "Hill plan also that many from plans screened in Eq. 3): each structure keeps the better "
+        "plan, at about 0.1 s a run per structure in the paper model, 1-3 s in Eq. 3 (default 0)",
     )
 
 

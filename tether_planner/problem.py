@@ -190,7 +190,9 @@ class LoftingProblem:
         the next-best points of its quasi-random sample, after the search has solved every
         structure: each structure keeps the better plan (about 0.1 s per run and structure in the
         paper model; the time budget still ends them). The plan chosen among the structures can
-        still differ, and a Hill plan starts its refinement from other paper-model plans.
+        still differ, and a Hill plan starts its refinement from other paper-model plans; a Hill
+        plan then also runs that many per structure from the best plans of the quasi-random sample
+        flown in Eq. 3 (1-3 s a run), where the paper model's basins are not the Hill model's.
     payload_mass, orbiter_mass : float
         Masses (kg): the tension of the winch profile is the reduced mass times tau (N). The
         optimization itself does not depend on them.

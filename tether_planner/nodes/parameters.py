@@ -273,8 +273,9 @@ PLANNER_PARAMETERS = (
     ParameterSpec(
         "extra_starts",
         0,
-        "more constrained local runs per arc structure after the search; each structure keeps "
-        "the better plan, at about 0.1 s a run per structure (paper model)",
+        "more constrained local runs per arc structure after the search (a Hill plan also that "
+        "many from plans screened in Eq. 3); each structure keeps the better plan, at about 0.1 s "
+        "a run per structure in the paper model, 1-3 s in Eq. 3",
         (0, MAX_EXTRA_STARTS),
     ),
     ParameterSpec(

@@ -1045,17 +1045,7 @@ def refine(
     retried = []  # the runs an SLSQP retry replaced: for ``keep`` only
 
     def slsqp(z):
-        result = _slsqp(model, problem.sign, z, conditions)
-        if model.exact_gradient and not result.success:
-            # Where a tension arc passes tens of metres from the orbiter, Delta E and the arcs'
-            # extremes curve sharply; exact gradients follow that into stalls that the central
-            # differences' steps (~1e-5 T_f) smooth over (measured: 4 of 12 Hill cells lower with
-            # exact gradients alone, 2 with this retry).
-            retry = _slsqp(model, problem.sign, z, conditions, exact=False)
-            better = best_of(problem, [result, retry])
-            retried.append(retry if better is result else result)
-            result = better
-        return result
+        return _slsqp_retried(model, problem, z, conditions, retried)
 
     def sqp(z):
         return _sqp(model, problem.sign, z, conditions)
@@ -1077,6 +1067,49 @@ def refine(
         if not converged(results[-1]) and not near_optimum:
             results.append(slsqp(best.z))
     return _kept(keep, results + retried, best_of(problem, results))
+
+
+def _slsqp_retried(
+    model: PlanModel, problem: LoftingProblem, z, conditions, retried: list
+) -> LocalResult:
+    """One SLSQP run from z (``_slsqp``), retried with central differences when exact fails.
+
+    Where a tension arc passes tens of metres from the orbiter, Delta E and the arcs' extremes
+    curve sharply; exact gradients follow that into stalls that the central differences' steps
+    (~1e-5 T_f) smooth over (measured: 4 of 12 Hill cells lower with exact gradients alone, 2 with
+    this retry). The run the better one replaced is appended to ``retried``.
+    """
+    result = _slsqp(model, problem.sign, z, conditions)
+    if model.exact_gradient and not result.success:
+        retry = _slsqp(model, problem.sign, z, conditions, exact=False)
+        better = best_of(problem, [result, retry])
+        retried.append(retry if better is result else result)
+        result = better
+    return result
+
+
+def runs_from_starts(
+    model: PlanModel, problem: LoftingProblem, z0, spent: Callable[[], bool] = None
+) -> LocalResult:
+    """The best of constrained runs from each start z0 (rows) in turn, without Newton first.
+
+    For starts far from any optimum, such as the best points of a quasi-random sample: with side
+    conditions SLSQP runs from each (``_slsqp_retried``), without them :func:`refine`'s path.
+    ``spent`` as in :func:`refine`. Measured, Hill model, tau 2 / 60 min / 100 km, 5 arcs, the 4
+    best screened plans: :func:`refine` (Newton from each, then SLSQP from the Newton optima
+    worth more and from the starts) 9.1 s; SLSQP from the starts alone 2.1 s, the same best plan
+    (5.174e6 J/kg).
+    """
+    starts = np.atleast_2d(np.asarray(z0, dtype=float))
+    conditions = side_conditions(problem, starts.shape[1] // 2)
+    if not conditions:
+        return refine(model, problem, starts, constrained_starts=len(starts), spent=spent)
+    results = []
+    for z in starts:
+        if results and spent is not None and spent():
+            break
+        results.append(_slsqp_retried(model, problem, z, conditions, []))
+    return best_of(problem, results)
 
 
 def _kept(keep: list, results, best: LocalResult) -> LocalResult:

@@ -39,6 +39,7 @@ from .local import (
     polish,
     rank,
     refine,
+    runs_from_starts,
     unrefined,
     verified,
 )
@@ -746,13 +747,7 @@ def _hill_refinement(
         # only one): once the share is used its evaluations raise
         # BudgetSpent, so a slow structure cannot starve the next; a structure cut short is dropped
         # (the plan flown below is the safety net).
-        share_end = time.perf_counter() + (budget.deadline - time.perf_counter()) / (
-            len(starts) - i
-        )
-
-        def share_spent(share_end=share_end) -> bool:
-            return budget.spent() or time.perf_counter() >= share_end
-
+        share_spent = _share(budget, budget.deadline, len(starts) - i)
         t0 = time.perf_counter()
         visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
         model.spent, model.observer = share_spent, visited
@@ -798,7 +793,10 @@ def _hill_refinement(
             for r in runs
             if r is not result and feasible(r) and math.isfinite(r.value)
         ]
-    if not done:
+    extra = []
+    if problem.extra_starts > 0 and not budget.spent():
+        extra = _hill_screened_runs(problem, model, sorted(starts), budget)
+    if not done and not extra:
         best, validity_note = _confirmed_choice(problem, flown, check)
         why = budget.reason or "no Hill refinement ended with a plan that flies in Eq. 3"
         result = replace(best.result, message=f"{HILL_NOT_DONE}: {why}")
@@ -813,19 +811,27 @@ def _hill_refinement(
             _best_per_structure(problem, flown),
         )
     done.sort(key=lambda o: o.tension_arcs)
-    best, validity_note = _confirmed_choice(problem, done + flown, check, alternatives)
+    best, validity_note = _confirmed_choice(problem, done + extra + flown, check, alternatives)
     polished = _polished(problem, model, best, budget, climb=not validity_note)
     polish_note = ""
+    refined = done + extra  # the records see every refinement of a structure
     if polished is not best:
-        done.append(polished)  # a refinement of its structure: the records see it
+        refined.append(polished)
         polish_note = POLISHED
+    extra_note = ""
+    if extra:
+        extra_note = (
+            f"; {problem.extra_starts} more constrained runs per structure from plans screened in "
+            f"the Hill model (extra_starts) for {', '.join(str(o.tension_arcs) for o in extra)} "
+            f"tension arcs{' gave the plan' if any(best is o for o in extra) else ''}"
+        )
     if any(best is o for o in flown):
         return (
             polished.result,
             polished.tension_arcs,
-            f"; its Hill refinements all ended lower: {best.result.message}{polish_note}"
-            f"{validity_note}",
-            _best_per_structure(problem, done + flown),
+            f"; its Hill refinements all ended lower: {best.result.message}{extra_note}"
+            f"{polish_note}{validity_note}",
+            _best_per_structure(problem, refined + flown),
         )
     screened_done = len(screened) if any(o.tension_arcs == 1 for o in done) else 0
     count = sum(len(starts[o.tension_arcs]) for o in done) - screened_done
@@ -851,9 +857,67 @@ def _hill_refinement(
     return (
         polished.result,
         polished.tension_arcs,
-        note + polish_note + validity_note,
-        _best_per_structure(problem, done + flown),
+        note + extra_note + polish_note + validity_note,
+        _best_per_structure(problem, refined + flown),
     )
+
+
+def _share(budget: Budget, end: float, parts: int) -> Callable[[], bool]:
+    """A stage's budget poll: an equal share of the time left to ``end`` for each of ``parts``.
+
+    True once ``budget`` is spent or 1/``parts`` of the time from now to ``end`` (perf_counter s)
+    has passed.
+    """
+    share_end = time.perf_counter() + (end - time.perf_counter()) / parts
+
+    def share_spent() -> bool:
+        return budget.spent() or time.perf_counter() >= share_end
+
+    return share_spent
+
+
+HILL_EXTRA_SHARE = 0.8
+"""Share of the budget left after the Hill refinement that its extra runs (``extra_starts``) may
+use; the rest stays for the chosen plan's polish (:func:`_polished`)."""
+
+
+def _hill_screened_runs(
+    problem: LoftingProblem, model: PlanModel, structures, budget: Budget
+) -> list:
+    """``extra_starts`` constrained runs per structure from plans screened in Eq. 3.
+
+    The paper-model search seeds the Hill refinement in the paper model's basins, and the gravity
+    gradient it drops on tension arcs can make another basin the Hill model's best: measured, tau
+    2 / 60 min / 100 km, Hill model, the standard refinement's best 5.084e6 J/kg (2 arcs) against
+    5.167e6 for the constrained collocation peer (5 arcs, theta0 1.73 rad); SLSQP (exact Hill
+    gradients) from the best distinct 5-arc plan of the quasi-random sample screened in Eq. 3
+    reached 5.174e6 (theta0 1.99 rad) in 1.1 s, after a 1.5-s screen
+    (``local.runs_from_starts``). The structures (fewest arcs first) share
+    HILL_EXTRA_SHARE of the budget left; a structure the budget cuts short keeps the best feasible
+    plan it flew. Returns one StructureOutcome per structure with a plan.
+    """
+    out = []
+    end = budget.deadline - (1.0 - HILL_EXTRA_SHARE) * (budget.deadline - time.perf_counter())
+    for i, n_arcs in enumerate(structures):
+        if budget.spent() or time.perf_counter() >= end:
+            break
+        share_spent = _share(budget, end, len(structures) - i)
+        t0 = time.perf_counter()
+        visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
+        model.spent, model.observer = share_spent, visited
+        result = None
+        try:
+            screened = screened_starts(problem, model, n_arcs, count=problem.extra_starts)
+            result = runs_from_starts(model, problem, screened, spent=share_spent)
+        except BudgetSpent:
+            pass
+        finally:
+            model.spent, model.observer = None, None
+        if result is None and visited.z is not None:
+            result = unrefined(model, problem, visited.z, VISITED)
+        if result is not None and math.isfinite(result.value):
+            out.append(StructureOutcome(n_arcs, result, "", time.perf_counter() - t0))
+    return out
 
 
 HILL_INSERTIONS = 2
