@@ -341,9 +341,14 @@ def released_quantities(
     searches fly one plan at a time, and the dozen numpy calls those take on one state cost
     three times the plan.
     """
-    th = contiguous(np.atleast_1d(np.asarray(theta0, dtype=float)))
-    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
-    args = (th, switches, float(v0), float(t_final), float(tau), float(max_reel_speed))
+    # The ejection states from numpy's sin and cos, as the numpy path has them: numpy may take
+    # them from SIMD routines (SVML on AVX-512) whose last bit is not libm's.
+    args = (
+        *_kernel_inputs(theta0, switch_times, v0),
+        float(t_final),
+        float(tau),
+        float(max_reel_speed),
+    )
     if extremes:
         return _released_with_extremes(*args, *energy_constants(orbit))
     return _released(*args, *energy_constants(orbit))
@@ -357,16 +362,6 @@ def release_quantities(release, orbit) -> tuple:
     kernels).
     """
     return _release_quantities(contiguous(release), *energy_constants(orbit))
-
-
-@jit
-def _ejection_states(theta0, v0):
-    """:func:`ejection_state` of each angle (n,), the same operations."""
-    start = np.zeros((theta0.size, 4))
-    for j in range(theta0.size):
-        start[j, 2] = -v0 * math.sin(theta0[j])
-        start[j, 3] = -v0 * math.cos(theta0[j])
-    return start
 
 
 @jit
@@ -392,19 +387,16 @@ def _release_quantities(release, omega, speed, mu, r0_2, r0_3):
 
 
 @jit
-def _released(theta0, switch_times, v0, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
-    """:func:`released_quantities` without the extremes."""
-    release = _arc_states(_ejection_states(theta0, v0), switch_times, t_final, tau, omega, cap)[-1]
+def _released(start, switch_times, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
+    """:func:`released_quantities` without the extremes, from the ejection states (n, 4)."""
+    release = _arc_states(start, switch_times, t_final, tau, omega, cap)[-1]
     gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
     return release, gain, rate, sep
 
 
 @jit
-def _released_with_extremes(
-    theta0, switch_times, v0, t_final, tau, cap, omega, speed, mu, r0_2, r0_3
-):
-    """:func:`released_quantities` with the extremes."""
-    start = _ejection_states(theta0, v0)
+def _released_with_extremes(start, switch_times, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
+    """:func:`released_quantities` with the extremes, from the ejection states (n, 4)."""
     release, ext, per_arc = _plan_extremes(start, switch_times, t_final, tau, omega, cap)
     gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
     return release, gain, rate, sep, ext, per_arc
