@@ -362,15 +362,6 @@ def test_a_failed_exact_gradient_slsqp_run_is_retried_with_central_differences(m
     assert retries and result.value >= max(r.value for r in retries) * (1 - 1e-4)
 
 
-PEER_PLAN_2_60_100 = (
-    1.73080,
-    (1030.9, 1156.3, 1602.7, 1951.2, 2047.1, 2346.6, 2410.2, 2475.7, 3267.9),
-)
-"""The constrained collocation peer's bang-bang control at tau 2 / 60 min / 100 km tether
-(bench/peer_constrained.py, its cached run): theta0 (rad) and the switching times (s) of its five
-tension arcs (as test_structure_search.PEER_PLAN_2_60_100)."""
-
-
 @pytest.mark.slow
 def test_hill_extra_runs_from_plans_screened_in_eq3_reach_the_peer_basin():
     """Tau 2 / 60 min / 100 km, Hill model, 5 arcs: the basin the paper-model seeds miss.
@@ -382,13 +373,13 @@ def test_hill_extra_runs_from_plans_screened_in_eq3_reach_the_peer_basin():
     flown in Eq. 3) must be worth as much within 0.1 % and hold the tether limit and the keep-out
     sphere on a dense DOP853 integration of Eq. 3, which also gives its Delta E.
     """
-    from tether_planner.hill_model import integrate_plan
+    from test_structure_search import PEER_PLAN_2_60_100, _dense_separation
+
     from tether_planner.optimize.decision import split, to_z
     from tether_planner.optimize.local import feasible, refine
     from tether_planner.optimize.planning import _hill_screened_runs
     from tether_planner.optimize.search import Budget
     from tether_planner.problem import Plan
-    from tether_planner.trajectory import separation
 
     side = SideConditions(max_tether_length=1.0e5)
     problem = LoftingProblem(
@@ -406,13 +397,7 @@ def test_hill_extra_runs_from_plans_screened_in_eq3_reach_the_peer_basin():
     assert outcome.result.value >= peer.value * (1.0 - 1e-3), (outcome.result.value, peer.value)
     theta0, u = split(outcome.result.z[None])
     flown = Plan(float(theta0[0]), tuple(float(t) for t in u[0] * problem.t_final))
-    arcs, _, solutions = integrate_plan(flown, problem)
-    r = np.concatenate(
-        [
-            separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
-            for a, s in zip(arcs, solutions, strict=True)
-        ]
-    )
+    r, _ = _dense_separation(flown, problem, model="hill")
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
     assert r.max() <= 1.0e5 * (1 + 1e-6)

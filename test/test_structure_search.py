@@ -53,13 +53,12 @@ def auto_plans():
     return {case: plan(_problem(*case)) for case in CASES}
 
 
-def _dense_separation(sol, problem, model="paper"):
-    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the plan, and r at release.
+def _dense_separation(plan, problem, model="paper"):
+    """r(t) (m) on 20,001 points per arc of a DOP853 integration of the Plan, and r at release.
 
     In the paper's model, or with ``model='hill'`` in Eq. 3.
     """
-    ev = sol.evaluation
-    arcs, starts, solutions = integrate_plan(ev.plan, problem, model=model)
+    arcs, starts, solutions = integrate_plan(plan, problem, model=model)
     r = np.concatenate(
         [
             separation(np.asarray(s(np.linspace(a.t_start, a.t_end, 20001))).T)
@@ -73,7 +72,7 @@ def _dense_separation(sol, problem, model="paper"):
 def test_keep_out_holds_on_every_returned_plan(auto_plans, case):
     sol = auto_plans[case]
     problem = _problem(*case)
-    r, release = _dense_separation(sol, problem)
+    r, release = _dense_separation(sol.evaluation.plan, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
     assert sol.evaluation.min_separation_after_exit >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
@@ -517,7 +516,7 @@ def test_a_hill_plan_the_two_body_flight_judges_may_be_any_optimum_a_refinement_
     assert sol.feasible and sol.extra["linear_model_valid"]
     assert sol.evaluation.delta_e >= 0.99 * PEER_DELTA_E_10_60_20
     assert sol.extra["two_body_delta_e_j_kg"] >= 0.97 * PEER_DELTA_E_10_60_20
-    r, _ = _dense_separation(sol, problem, model="hill")
+    r, _ = _dense_separation(sol.evaluation.plan, problem, model="hill")
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
 
@@ -538,7 +537,7 @@ def test_a_paper_plan_the_two_body_flight_judges_may_be_any_optimum_the_search_r
     sol = plan(_problem(2.0, 3600.0, 2.0e4))
     assert sol.feasible and "fails the two-body check" in sol.message
     assert sol.extra["two_body_delta_e_j_kg"] >= 0.99 * PEER_DELTA_E_2_60_20
-    r, _ = _dense_separation(sol, _problem(2.0, 3600.0, 2.0e4))
+    r, _ = _dense_separation(sol.evaluation.plan, _problem(2.0, 3600.0, 2.0e4))
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
     assert r.max() <= 2.0e4 * (1 + 1e-6)
@@ -601,7 +600,7 @@ def test_a_plan_held_at_the_keep_out_sphere_is_not_said_to_pass_through_the_orbi
     assert sol.feasible, sol.message
     assert ev.max_tether_length > 1.0e6
     assert ev.min_separation_under_tension == pytest.approx(DEFAULT_KEEP_OUT_RADIUS, rel=1e-5)
-    r, _ = _dense_separation(sol, problem)
+    r, _ = _dense_separation(sol.evaluation.plan, problem)
     leaving = np.argmax(r > DEFAULT_KEEP_OUT_RADIUS)
     assert r[leaving:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-4)
     assert "from the orbiter" not in sol.message, sol.message
@@ -921,7 +920,7 @@ def test_extra_starts_reach_a_basin_the_standard_search_misses():
     assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
     assert thorough.evaluation.delta_e >= peer.value
     assert "more sampled starts" in thorough.message
-    r, _ = _dense_separation(thorough, problem)
+    r, _ = _dense_separation(thorough.evaluation.plan, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
 
@@ -941,7 +940,7 @@ def test_the_search_opens_arcs_in_another_basin_of_fewer_arcs_too():
     assert feasible(peer) and sol.feasible
     assert sol.evaluation.delta_e >= 0.99 * peer.value
     assert sol.extra["two_body_delta_e_j_kg"] >= 0.99 * sol.evaluation.delta_e
-    r, _ = _dense_separation(sol, problem)
+    r, _ = _dense_separation(sol.evaluation.plan, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
 
@@ -1002,7 +1001,7 @@ def test_a_hill_plan_is_refined_from_the_paper_models_other_basins_too():
     peer = refine(PlanModel(three), three, to_z(theta0, switch_times, 3600.0)[None])
     assert feasible(peer) and sol.feasible
     assert sol.evaluation.delta_e >= 0.99 * peer.value
-    r, release = _dense_separation(sol, problem, model="hill")
+    r, release = _dense_separation(sol.evaluation.plan, problem, model="hill")
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert exit_index > 0 and r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)
     assert delta_e(release, problem.orbit) == pytest.approx(sol.evaluation.delta_e, rel=1e-6)

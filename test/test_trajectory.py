@@ -24,10 +24,10 @@ from tether_planner.trajectory import (
     arc_start_states,
     cable_rate,
     ejection_state,
+    fly_to_release,
     plan_extremes,
     release_quantities,
     release_states,
-    released_quantities,
     sample_states,
     separation,
 )
@@ -202,7 +202,7 @@ def test_plan_metrics_batch_matches_single(theta0, frac):
 
 @pytest.mark.parametrize("k", [1, 3, 5, 9])
 @pytest.mark.parametrize("cap", [0.0, 40.0])
-def test_released_quantities_equal_the_numpy_composition_to_the_bit(k, cap):
+def test_fly_to_release_equals_the_numpy_composition_to_the_bit(k, cap):
     """The optimizer's one-call flight to release: the same numbers as the numpy functions.
 
     Release state, extremes and per-arc rows of release_states / plan_extremes, and Eq. 25,
@@ -214,8 +214,8 @@ def test_released_quantities_equal_the_numpy_composition_to_the_bit(k, cap):
     theta0 = rng.uniform(-4.0, 4.0, 500)
     switches = np.sort(rng.uniform(0.0, 5400.0, (500, k)), axis=1)
     args = (theta0, switches, 10.0, 5.0, 5400.0)
-    release, gain, rate, sep = released_quantities(*args, orbit, cap, extremes=False)
-    full = released_quantities(*args, orbit, cap)
+    release, gain, rate, sep = fly_to_release(*args, orbit, cap, extremes=False)
+    full = fly_to_release(*args, orbit, cap)
     reference = release_states(*args, orbit.omega, cap)
     ref_release, ref_ext, ref_per_arc = plan_extremes(*args, orbit.omega, cap)
     for got, want in [

@@ -20,8 +20,8 @@ from .solution import PlanEvaluation
 from .trajectory import (
     EXTREME_COLUMNS,
     arc_schedule,
+    fly_to_release,
     paper_reel_stretches,
-    released_quantities,
 )
 
 
@@ -84,7 +84,7 @@ def plan_metrics(
         Release state, Delta E (Eq. 25) and winch demands, see :class:`metrics.PlanMetrics`;
         the extremes as :func:`trajectory.plan_extremes` finds them.
     """
-    release, gain, rate, sep, ext, per_arc = released_quantities(
+    release, gain, rate, sep, ext, per_arc = fly_to_release(
         theta0, switch_times, v0, tau, t_final, orbit, max_reel_speed
     )
     extremes = {name: ext[:, j] for j, name in enumerate(EXTREME_COLUMNS)}

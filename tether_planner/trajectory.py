@@ -312,16 +312,16 @@ def arc_durations(theta0, switch_times, t_final: float):
     return th, np.ascontiguousarray(np.maximum(np.diff(bounds, axis=1), 0.0).T)
 
 
-def energy_constants(orbit) -> tuple:
+def _energy_constants(orbit) -> tuple:
     """(Omega (rad/s), V0 (m/s), mu (m^3/s^2), R0^2 (m^2), R0^3 (m^3)) of a ReferenceOrbit.
 
-    What the compiled Eq. 25 (:func:`released_quantities`) takes, the powers computed as
+    What the compiled Eq. 25 (:func:`fly_to_release`) takes, the powers computed as
     ``orbit.delta_e`` computes them.
     """
     return orbit.omega, orbit.speed, orbit.mu, orbit.radius**2, orbit.radius**3
 
 
-def released_quantities(
+def fly_to_release(
     theta0,
     switch_times,
     v0: float,
@@ -350,8 +350,8 @@ def released_quantities(
         float(max_reel_speed),
     )
     if extremes:
-        return _released_with_extremes(*args, *energy_constants(orbit))
-    return _released(*args, *energy_constants(orbit))
+        return _released_with_extremes(*args, *_energy_constants(orbit))
+    return _released(*args, *_energy_constants(orbit))
 
 
 def release_quantities(release, orbit) -> tuple:
@@ -361,7 +361,7 @@ def release_quantities(release, orbit) -> tuple:
     one call instead of a dozen numpy calls (the Hill model's release states come from its own
     kernels).
     """
-    return _release_quantities(contiguous(release), *energy_constants(orbit))
+    return _release_quantities(contiguous(release), *_energy_constants(orbit))
 
 
 @jit
@@ -388,7 +388,7 @@ def _release_quantities(release, omega, speed, mu, r0_2, r0_3):
 
 @jit
 def _released(start, switch_times, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
-    """:func:`released_quantities` without the extremes, from the ejection states (n, 4)."""
+    """:func:`fly_to_release` without the extremes, from the ejection states (n, 4)."""
     release = _arc_states(start, switch_times, t_final, tau, omega, cap)[-1]
     gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
     return release, gain, rate, sep
@@ -396,7 +396,7 @@ def _released(start, switch_times, t_final, tau, cap, omega, speed, mu, r0_2, r0
 
 @jit
 def _released_with_extremes(start, switch_times, t_final, tau, cap, omega, speed, mu, r0_2, r0_3):
-    """:func:`released_quantities` with the extremes, from the ejection states (n, 4)."""
+    """:func:`fly_to_release` with the extremes, from the ejection states (n, 4)."""
     release, ext, per_arc = _plan_extremes(start, switch_times, t_final, tau, omega, cap)
     gain, rate, sep = _release_quantities(release, omega, speed, mu, r0_2, r0_3)
     return release, gain, rate, sep, ext, per_arc

@@ -87,10 +87,10 @@ def warm_up() -> float:
         time_since_perishuttle,
     )
     from .trajectory import (
+        fly_to_release,
         plan_extremes,
         release_quantities,
         release_states,
-        released_quantities,
     )
     from .two_body import propagate
 
@@ -106,7 +106,7 @@ def warm_up() -> float:
     plan_extremes([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     orbit = ReferenceOrbit.from_period(5400.0)
     for extremes in (False, True):
-        released_quantities([0.0], [[3000.0]], 10.0, 2.0, 3600.0, orbit, extremes=extremes)
+        fly_to_release([0.0], [[3000.0]], 10.0, 2.0, 3600.0, orbit, extremes=extremes)
     release_quantities(state, orbit)
     free_arc_extremes(state, dt, omega)
     el = shuttle_elements(np.array([1000.0]), np.array([7.0]), np.array([-46000.0]), 2.0)

@@ -23,7 +23,7 @@ from ..hill_arc import (
 from ..metrics import ReleaseMetrics
 from ..orbit import delta_e, delta_e_gradient
 from ..problem import LoftingProblem
-from ..trajectory import release_quantities, released_quantities
+from ..trajectory import fly_to_release, release_quantities
 from .decision import split
 
 
@@ -133,20 +133,15 @@ class PlanModel:
             if self.observer is not None:
                 self.observer(np.atleast_2d(z), m)
             return m
-        if not hill:
-            release, gain, rate, sep = released_quantities(
+        if hill:
+            release = hill_release_states(
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+            )
+            gain, rate, sep = release_quantities(release, self.orbit)
+        else:
+            release, gain, rate, sep = fly_to_release(
                 theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap, extremes=False
             )
-            return ReleaseMetrics(
-                release_state=release,
-                delta_e=gain,
-                release_cable_rate=rate,
-                release_separation=sep,
-            )
-        release = hill_release_states(
-            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
-        )
-        gain, rate, sep = release_quantities(release, self.orbit)
         return ReleaseMetrics(
             release_state=release, delta_e=gain, release_cable_rate=rate, release_separation=sep
         )
@@ -158,7 +153,7 @@ class PlanModel:
             return self.metrics(z, need_all=False).delta_e
         theta0, u = split(z)
         self._count(theta0.size)
-        return released_quantities(
+        return fly_to_release(
             theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap, extremes=False
         )[1]
 
