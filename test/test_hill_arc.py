@@ -21,6 +21,7 @@ from tether_planner import hill_arc
 from tether_planner.errors import NumericalFailure
 from tether_planner.evaluation import evaluate, plan_metrics
 from tether_planner.hill_model import hill_rhs, integrate_plan
+from tether_planner.optimize.decision import sample_plans, split
 from tether_planner.optimizer import plan
 from tether_planner.orbit import ReferenceOrbit, delta_e
 from tether_planner.problem import LoftingProblem, Plan
@@ -394,3 +395,30 @@ def test_a_tension_arc_collapsing_onto_the_orbiter_fails_within_max_steps():
         [0.0, 0.3], [[10.0], [1000.0]], 0.01, 10.0, 1000.0, OMEGA
     )
     assert np.isnan(release[0]).all() and np.isfinite(release[1]).all()
+
+
+@pytest.mark.parametrize(
+    "n_arcs, tau, t_final", [(1, 2.0, 3600.0), (3, 5.0, 3600.0), (5, 10.0, 5400.0)]
+)
+def test_screening_tolerances_rank_a_sample_as_the_accurate_flight_does(n_arcs, tau, t_final):
+    """SCREENING ranks a quasi-random sample as ACCURATE does.
+
+    The best plans in the same order, and their Delta E close to solve_ivp's (an independent
+    integration).
+    """
+    theta0, u = split(sample_plans(n_arcs, 256))
+    flights = {
+        name: hill_arc.hill_release_states(
+            theta0, u * t_final, 10.0, tau, t_final, OMEGA, tolerances=tolerances
+        )
+        for name, tolerances in (("accurate", hill_arc.ACCURATE), ("screen", hill_arc.SCREENING))
+    }
+    gains = {name: np.nan_to_num(delta_e(x, ORBIT), nan=-np.inf) for name, x in flights.items()}
+    best = np.argsort(-gains["accurate"])[:8]
+    np.testing.assert_array_equal(np.argsort(-gains["screen"])[:8], best)
+    problem = LoftingProblem(v0=10.0, tau_max=tau, t_final=t_final, model="hill")
+    for j in best[:3]:
+        one = Plan(float(theta0[j]), tuple(u[j] * t_final))
+        ref = integrate_plan(one, problem, model="hill", rtol=REF_RTOL, atol=REF_ATOL)[1][-1]
+        assert gains["screen"][j] == pytest.approx(delta_e(ref, ORBIT), rel=1e-5)
+        assert gains["screen"][j] != gains["accurate"][j]  # the tolerances did reach the kernel

@@ -72,6 +72,30 @@ ATOL = 1e-10
 
 With them Delta E agrees with ``solve_ivp(method='DOP853', rtol=1e-12)`` to about 1e-11 relative
 (``test/test_hill_arc.py``)."""
+
+
+@dataclass(frozen=True)
+class Tolerances:
+    """DOP853 tolerances of a flight's tension arcs: relative (1), absolute (m and m/s)."""
+
+    relative: float
+    absolute: float
+
+    def as_array(self) -> np.ndarray:
+        """[relative, absolute], as the kernels take them."""
+        return np.array([self.relative, self.absolute])
+
+
+ACCURATE = Tolerances(RTOL, ATOL)
+"""The tolerances of every plan the planner reports or refines."""
+SCREENING = Tolerances(1e-8, 1e-5)
+"""Tolerances for ranking a quasi-random sample of starts (``optimize.starts``), not for a plan.
+
+A screen only orders plans, and DOP853's steps grow as the tolerance to the power -1/8.
+Measured, 1024 quasi-random plans: 5 arcs, tau 2 / 60 min 0.80 s at ACCURATE, 0.26 s here; 5 arcs,
+tau 10 / 90 min 2.47 s and 0.97 s; the 8 best of 256 in the same order (``test_hill_arc``), the
+typical plan's release state within 1e-4 of ACCURATE's (a plan that grazes the orbiter can differ
+by its own size: it is chaotic at any tolerance)."""
 _STATE = 4
 _AUGMENTED = _STATE + 4 * _STATE + _STATE
 """State, then the transition matrix by columns (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
@@ -265,8 +289,10 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
 
 
 @jit
-def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
+def _tension_arc(x, t_start, t_end, params, variations, tableau, work, tolerance):
     """One tension arc of Eq. 3 from the state x (4,) at t_start to t_end (s).
+
+    ``tolerance``: DOP853's [relative, absolute] (``Tolerances.as_array``).
 
     Returns (y, status): y (4,) or, with ``variations``, (_AUGMENTED,) with Phi and d x/d tau;
     status from ``dop853.integrate``. Extremes (absolute times) are merged into work[0] unless it
@@ -289,8 +315,8 @@ def _tension_arc(x, t_start, t_end, params, variations, tableau, work):
         y0,
         t_start,
         t_end,
-        RTOL,
-        ATOL,
+        tolerance[0],
+        tolerance[1],
         _STATE,
         MAX_STEPS,
         tableau,
@@ -376,7 +402,7 @@ def _event_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
 
 
 @jit
-def _until_event(rhs_is_hold, y, t_start, t_end, params, tableau, scratch):
+def _until_event(rhs_is_hold, y, t_start, t_end, params, tableau, scratch, tolerance):
     """Integrate from y at t_start until the event of :func:`_event_monitor` or t_end.
 
     Returns (end time (s), state there (4,), status): the event's time and interpolated state,
@@ -388,12 +414,12 @@ def _until_event(rhs_is_hold, y, t_start, t_end, params, tableau, scratch):
     if rhs_is_hold:
         y_end, status, _ = dop853.integrate(
             _hill_hold_rhs, _event_monitor, params, scratch, y, t_start, t_end,
-            RTOL, ATOL, _STATE, MAX_STEPS, tableau,
+            tolerance[0], tolerance[1], _STATE, MAX_STEPS, tableau,
         )  # fmt: skip
     else:
         y_end, status, _ = dop853.integrate(
             _hill_rhs, _event_monitor, params, scratch, y, t_start, t_end,
-            RTOL, ATOL, _STATE, MAX_STEPS, tableau,
+            tolerance[0], tolerance[1], _STATE, MAX_STEPS, tableau,
         )  # fmt: skip
     if event[_EVENT_FOUND] != 0.0:
         return event[_EVENT_TIME], event[_EVENT_STATE : _EVENT_STATE + _STATE].copy(), status
@@ -401,7 +427,7 @@ def _until_event(rhs_is_hold, y, t_start, t_end, params, tableau, scratch):
 
 
 @jit
-def _capped_tension_arc(x, t_start, t_end, params, tableau, work, stretches):
+def _capped_tension_arc(x, t_start, t_end, params, tableau, work, stretches, tolerance):
     """A tension arc of Eq. 3 whose reel-in speed the winch caps at params[2] (m/s).
 
     Full tension until -r_dot reaches the cap, then the reel at the cap (:func:`_hill_hold_rhs`)
@@ -429,19 +455,21 @@ def _capped_tension_arc(x, t_start, t_end, params, tableau, work, stretches):
         # watching (taken for an entry at the cap, the rest of the arc went uncapped: measured,
         # 109.7 m/s at a 100 m/s cap). Only an arc entered at or above the cap is not capped.
         if count == MAX_STRETCHES or (count == 0 and not reel < cap):
-            y_end, status = _tension_arc(y, t, t_end, params, False, tableau, work)
+            y_end, status = _tension_arc(y, t, t_end, params, False, tableau, work, tolerance)
             return y_end[:_STATE], status, least_hold
-        seg_end, y_next, status = _until_event(False, y, t, t_end, params, tableau, scratch)
+        seg_end, y_next, status = _until_event(
+            False, y, t, t_end, params, tableau, scratch, tolerance
+        )
         if status != dop853.SUCCESS:
             return y_next, status, least_hold
         if ext.size:
             # The extremes of the full-tension stretch, to its end exactly.
-            _tension_arc(y, t, seg_end, params, False, tableau, work)
+            _tension_arc(y, t, seg_end, params, False, tableau, work, tolerance)
         if seg_end >= t_end:
             return y_next, status, least_hold
         scratch[0][_LEAST_HOLD] = np.inf
         exit_time, y_exit, status = _until_event(
-            True, y_next, seg_end, t_end, params, tableau, scratch
+            True, y_next, seg_end, t_end, params, tableau, scratch, tolerance
         )
         if status != dop853.SUCCESS:
             return y_exit, status, least_hold
@@ -468,10 +496,11 @@ def _capped_arcs(states, dts, params, tableau):
     ends, extremes = np.empty((n, _STATE)), np.zeros((n, 5))
     stretches = np.full((n, MAX_STRETCHES, 2), np.nan)
     least_hold, status = np.full(n, np.inf), np.zeros(n, dtype=np.int64)
+    tolerance = np.array([RTOL, ATOL])
     for j in range(n):
         work = _workspace(True, False)
         y, status[j], least_hold[j] = _capped_tension_arc(
-            states[j], 0.0, max(dts[j], 0.0), params.copy(), tableau, work, stretches[j]
+            states[j], 0.0, max(dts[j], 0.0), params.copy(), tableau, work, stretches[j], tolerance
         )
         ends[j] = y
         extremes[j] = work[0]
@@ -504,10 +533,11 @@ def _arcs(states, dts, params, variations, with_extremes, tableau):
     n = states.shape[0]
     ends, phi, d_tau = np.empty((n, _STATE)), np.zeros((n, _STATE, _STATE)), np.zeros((n, _STATE))
     extremes, status = np.zeros((n, 5)), np.zeros(n, dtype=np.int64)
+    tolerance = np.array([RTOL, ATOL])
     for j in range(n):
         work = _workspace(with_extremes, False)
         y, status[j] = _tension_arc(
-            states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work
+            states[j], 0.0, max(dts[j], 0.0), params, variations, tableau, work, tolerance
         )
         ends[j] = y[:_STATE]
         if variations:
@@ -581,9 +611,18 @@ def _moving_end(t, t_start, t_end, i, k):
 
 @jit
 def _plans(
-    start, d_start, switch_times, t_final, params, with_extremes, with_jacobian, tableau, cap
+    start,
+    d_start,
+    switch_times,
+    t_final,
+    params,
+    with_extremes,
+    with_jacobian,
+    tableau,
+    cap,
+    tolerance,
 ):
-    """Plans from their ejection states (n, 4).
+    """Plans from their ejection states (n, 4), tension arcs at ``tolerance`` (relative, absolute).
 
     See :func:`hill_release_sensitivity`, :func:`hill_plan_metrics` and
     :func:`hill_plan_metrics_gradient`.
@@ -639,11 +678,25 @@ def _plans(
                 work = _workspace(with_extremes, with_jacobian)
                 if cap > 0.0:
                     y, status[j], least_hold[j, i] = _capped_tension_arc(
-                        x, arc_start, arc_start + dt, capped, tableau, work, stretches[j, i]
+                        x,
+                        arc_start,
+                        arc_start + dt,
+                        capped,
+                        tableau,
+                        work,
+                        stretches[j, i],
+                        tolerance,
                     )
                 else:
                     y, status[j] = _tension_arc(
-                        x, arc_start, arc_start + dt, params, with_jacobian, tableau, work
+                        x,
+                        arc_start,
+                        arc_start + dt,
+                        params,
+                        with_jacobian,
+                        tableau,
+                        work,
+                        tolerance,
                     )
                 if status[j] != dop853.SUCCESS:
                     break
@@ -730,10 +783,11 @@ def _sampled_arc(x, t_start, t_end, times, params, tableau):
     states, maps = np.empty((m, _STATE)), np.empty((m + 1, _STATE, _STATE))
     segments = np.empty((m + 1, _STATE, _STATE))
     work = _workspace(False, False)
+    tolerance = np.array([RTOL, ATOL])
     y, t0, status = x.copy(), t_start, dop853.SUCCESS
     for s in range(m + 1):
         t1 = times[s] if s < m else t_end
-        out, status = _tension_arc(y, t0, t1, params, True, tableau, work)
+        out, status = _tension_arc(y, t0, t1, params, True, tableau, work, tolerance)
         if status != dop853.SUCCESS:
             return states, maps, y, status
         for c in range(_STATE):
@@ -866,6 +920,7 @@ def _run_plans(
     with_extremes: bool,
     with_jacobian: bool,
     cap: float = 0.0,
+    tolerances: Tolerances = ACCURATE,
 ):
     if cap > 0.0 and with_jacobian:
         raise ValueError("the variational equations are not integrated on reels at the speed cap")
@@ -883,6 +938,7 @@ def _run_plans(
         with_jacobian,
         dop853.tableau(),
         float(cap),
+        tolerances.as_array(),
     )
 
 
@@ -1013,6 +1069,7 @@ def hill_release_states(
     t_final: float,
     omega: float,
     max_reel_speed: float = 0.0,
+    tolerances: Tolerances = ACCURATE,
 ):
     """Release states x(T_f) of plans flown in the Hill model, shape (n, 4).
 
@@ -1028,15 +1085,17 @@ def hill_release_states(
     max_reel_speed : float
         Reel-in speed cap (m/s; 0 = none) of the tension arcs (:func:`capped_hill_tension_arcs`;
         a problem's is ``LoftingProblem.reel_cap``).
+    tolerances : Tolerances
+        DOP853's on the tension arcs (SCREENING only to rank plans).
 
     Returns
     -------
     ndarray, shape (n, 4)
         NaN rows for plans whose tension arc runs into the orbiter (r = 0).
     """
-    return _run_plans(theta0, switch_times, v0, tau, t_final, omega, False, False, max_reel_speed)[
-        0
-    ][-1]
+    return _run_plans(
+        theta0, switch_times, v0, tau, t_final, omega, False, False, max_reel_speed, tolerances
+    )[0][-1]
 
 
 def hill_release_sensitivity(
@@ -1103,17 +1162,28 @@ def hill_plan_metrics(
     t_final: float,
     orbit: ReferenceOrbit,
     max_reel_speed: float = 0.0,
+    tolerances: Tolerances = ACCURATE,
 ) -> PlanMetrics:
     """Release state and winch demands of a batch of plans under the Hill model (Eq. 3).
 
     The same arguments and record (``metrics.PlanMetrics``) as ``evaluation.plan_metrics``
     (the paper's model). Extremes on tension arcs are root-found on the dense output, on free
     arcs as in the paper's model (the same Clohessy-Wiltshire motion). A plan whose tension
-    arc runs into the orbiter has NaN entries. ``max_reel_speed`` as in
-    :func:`hill_release_states`.
+    arc runs into the orbiter has NaN entries. ``max_reel_speed`` and ``tolerances`` as in
+    :func:`hill_release_states` (at SCREENING the steps are long enough to miss an extreme
+    between two roots of one step: a screen's ranking, not a plan's limits).
     """
     states, extremes, *_, least_hold = _run_plans(
-        theta0, switch_times, v0, tau, t_final, orbit.omega, True, False, max_reel_speed
+        theta0,
+        switch_times,
+        v0,
+        tau,
+        t_final,
+        orbit.omega,
+        True,
+        False,
+        max_reel_speed,
+        tolerances,
     )
     return _metrics_record(states, extremes, orbit, least_hold, tau, max_reel_speed)
 

@@ -15,6 +15,8 @@ import numpy as np
 
 from ..evaluation import plan_metrics
 from ..hill_arc import (
+    ACCURATE,
+    SCREENING,
     hill_plan_metrics,
     hill_plan_metrics_gradient,
     hill_release_sensitivity,
@@ -91,12 +93,17 @@ class PlanModel:
             raise BudgetSpent()
         self.nfev += n
 
-    def metrics(self, z, need_all: bool):
+    def metrics(self, z, need_all: bool, screening: bool = False):
         """The metrics of the rows of z.
 
         A ``PlanMetrics`` (``evaluation.plan_metrics`` or ``hill_arc.hill_plan_metrics``) when
         ``need_all``, else a ``ReleaseMetrics`` (the release quantities alone, cheaper).
+        ``screening``: only to rank the plans (``starts``): the Hill model flies them at
+        ``hill_arc.SCREENING`` tolerances, and the observer does not see them (its plans are
+        plans at the model's accuracy); the paper model's arcs are exact either way.
         """
+        if screening and self.problem.model == "hill":
+            return self._evaluate(z, need_all, screening)
         if np.ndim(z) == 2 and len(z) == 1:
             # The chosen plan is measured again by each stage that reports on it (its side
             # conditions, its record, the solution), a Hill plan for a compiled integration each.
@@ -110,32 +117,34 @@ class PlanModel:
             return self._recent[key]
         return self._evaluate(z, need_all)
 
-    def _evaluate(self, z, need_all: bool):
+    def _evaluate(self, z, need_all: bool, screening: bool = False):
         """:meth:`metrics`, evaluated."""
         hill = self.problem.model == "hill"
         if self.spent is not None and hill and np.ndim(z) == 2 and len(z) > BUDGET_BATCH:
             # A batch cannot be interrupted: under a budget, long Hill batches go in parts.
             parts = [
-                self.metrics(z[i : i + BUDGET_BATCH], need_all)
+                self.metrics(z[i : i + BUDGET_BATCH], need_all, screening)
                 for i in range(0, len(z), BUDGET_BATCH)
             ]
             return type(parts[0]).concatenate(parts)
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
+        screening = screening and hill  # the paper model's arcs are exact
+        tolerances = SCREENING if screening else ACCURATE
         self._count(theta0.size)
         if need_all:
             if hill:
                 m = hill_plan_metrics(
-                    theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap
+                    theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap, tolerances
                 )
             else:
                 m = plan_metrics(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit, p.reel_cap)
-            if self.observer is not None:
+            if self.observer is not None and not screening:
                 self.observer(np.atleast_2d(z), m)
             return m
         if hill:
             release = hill_release_states(
-                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap
+                theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega, p.reel_cap, tolerances
             )
             gain, rate, sep = release_quantities(release, self.orbit)
         else:
@@ -146,11 +155,14 @@ class PlanModel:
             release_state=release, delta_e=gain, release_cable_rate=rate, release_separation=sep
         )
 
-    def energy_gain(self, z):
-        """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics."""
+    def energy_gain(self, z, screening: bool = False):
+        """Delta E (J/kg, Eq. 25) of every row of z, without the other metrics.
+
+        ``screening`` as in :meth:`metrics`.
+        """
         p, t_f = self.problem, self.problem.t_final
         if p.model == "hill":
-            return self.metrics(z, need_all=False).delta_e
+            return self.metrics(z, need_all=False, screening=screening).delta_e
         theta0, u = split(z)
         self._count(theta0.size)
         return fly_to_release(

@@ -136,16 +136,17 @@ def insertion_starts_by_arc(z_fewer) -> list:
 def _screen_scores(problem: LoftingProblem, model: PlanModel, n_arcs: int, z) -> np.ndarray:
     """Screening score of the plans z: sign * Delta E minus PENALTY x spread x violation.
 
-    The spread is the batch's Delta E spread; -inf where a plan fails to fly.
+    The spread is the batch's Delta E spread; -inf where a plan fails to fly. The plans are flown
+    for ranking only (``PlanModel.metrics``'s ``screening``).
     """
     conditions = side_conditions(problem, n_arcs)
     if conditions:
-        m = model.metrics(z, need_all=needs_extremes(conditions))
+        m = model.metrics(z, need_all=needs_extremes(conditions), screening=True)
         value = problem.sign * m.delta_e
         spread = np.nanmax(value) - np.nanmin(value) + 1.0
         score = value - PENALTY * spread * total_violation(conditions, m)
     else:
-        score = problem.sign * model.energy_gain(z)
+        score = problem.sign * model.energy_gain(z, screening=True)
     return np.where(np.isfinite(score), score, -np.inf)
 
 
