@@ -140,3 +140,34 @@ def test_a_hill_batch_under_a_budget_goes_in_parts_polling_the_budget_between_th
     with pytest.raises(BudgetSpent):
         stopped.metrics(z, need_all=True)
     assert stopped.nfev == BUDGET_BATCH
+
+
+def test_screening_metrics_are_coarser_in_hill_only_and_the_observer_never_sees_them():
+    """``PlanModel.metrics(screening=True)`` flies Hill plans at SCREENING tolerances.
+
+    Not the plan's numbers, so the best-feasible observer is not shown them; the paper model's
+    arcs are exact, so there it is the same evaluation, observed as before.
+    """
+    from tether_planner.optimize.decision import sample_plans
+    from tether_planner.optimize.model import PlanModel
+    from tether_planner.problem import LoftingProblem
+
+    z = sample_plans(3, 16)
+    for model_name in ("hill", "paper"):
+        problem = LoftingProblem(v0=10.0, tau_max=5.0, t_final=3600.0, model=model_name)
+        model = PlanModel(problem)
+        seen = []
+        model.observer = lambda rows, m, seen=seen: seen.append(len(rows))
+        accurate = model.metrics(z, need_all=True)
+        screened = model.metrics(z, need_all=True, screening=True)
+        gain = model.energy_gain(z, screening=True)
+        np.testing.assert_array_equal(gain, screened.delta_e)
+        if model_name == "hill":
+            assert seen == [16]
+            assert not np.array_equal(screened.delta_e, accurate.delta_e)
+            # The typical plan close (a plan grazing the orbiter is chaotic at any tolerance).
+            assert np.median(np.abs(screened.delta_e / accurate.delta_e - 1.0)) < 1e-4
+        else:
+            assert seen == [16, 16]
+            np.testing.assert_array_equal(screened.delta_e, accurate.delta_e)
+        assert model.nfev == 48
