@@ -749,32 +749,20 @@ def _hill_refinement(
         # (the plan flown below is the safety net).
         share_spent = _share(budget, budget.deadline, len(starts) - i)
         t0 = time.perf_counter()
-        visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
-        model.spent, model.observer = share_spent, visited
         runs = []
         fewer = next((o for o in done if o.tension_arcs == n_arcs - 1), None)
-        try:
-            result = refine(
-                model,
-                problem,
-                np.array(starts[n_arcs]),
-                constrained_starts=HILL_CONSTRAINED_STARTS,
-                spent=share_spent,
-                near_optimum=True,
-                keep=runs,
-            )
-            inserted = (
-                _hill_inserted(problem, model, n_arcs, fewer, share_spent, runs)
-                if fewer is not None and not share_spent()
-                else None
-            )
-            if inserted is not None:
-                result = best_of(problem, [result, inserted])
-        except BudgetSpent:
+        result, visited = _within_share(
+            problem,
+            model,
+            n_arcs,
+            share_spent,
+            _hill_refined,
+            np.array(starts[n_arcs]),
+            fewer,
+            runs,
+        )
+        if result is None:
             cut.append(n_arcs)
-            result = None
-        finally:
-            model.spent, model.observer = None, None
         if visited.z is not None:
             # A candidate whether or not the refinement finished: it cannot be worse than what the
             # refinement returns by more than the tie that prefers a converged result.
@@ -862,6 +850,70 @@ def _hill_refinement(
     )
 
 
+def _within_share(
+    problem: LoftingProblem,
+    model: PlanModel,
+    n_arcs: int,
+    share_spent: Callable[[], bool],
+    stage: Callable[..., LocalResult],
+    *args,
+) -> tuple:
+    """``stage(problem, model, share_spent, *args)`` for one structure of N tension arcs.
+
+    While it runs, ``model``'s evaluations poll ``share_spent`` and a BestFeasibleVisited watches
+    every plan they fly. Returns (the stage's result, None when its share ended it; the watcher,
+    whose ``z`` is the best feasible plan flown or None).
+    """
+    visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
+    model.spent, model.observer = share_spent, visited
+    try:
+        return stage(problem, model, share_spent, *args), visited
+    except BudgetSpent:
+        return None, visited
+    finally:
+        model.spent, model.observer = None, None
+
+
+def _hill_refined(
+    problem: LoftingProblem,
+    model: PlanModel,
+    share_spent: Callable[[], bool],
+    starts,
+    fewer: StructureOutcome,
+    runs: list,
+) -> LocalResult:
+    """The standard Hill refinement of one structure: ``refine`` from its starts (rows).
+
+    Then, for N >= 2 arcs with a Hill (N-1)-arc plan ``fewer`` (or None), the runs from that plan
+    with an arc opened (:func:`_hill_inserted`) while the share lasts; the better of the two.
+    The constrained runs are appended to ``runs``.
+    """
+    n_arcs = starts.shape[1] // 2
+    result = refine(
+        model,
+        problem,
+        starts,
+        constrained_starts=HILL_CONSTRAINED_STARTS,
+        spent=share_spent,
+        near_optimum=True,
+        keep=runs,
+    )
+    inserted = (
+        _hill_inserted(problem, model, n_arcs, fewer, share_spent, runs)
+        if fewer is not None and not share_spent()
+        else None
+    )
+    return result if inserted is None else best_of(problem, [result, inserted])
+
+
+def _screened_runs(
+    problem: LoftingProblem, model: PlanModel, share_spent: Callable[[], bool], n_arcs: int
+) -> LocalResult:
+    """``extra_starts`` constrained runs from the best of the N-arc sample screened in Eq. 3."""
+    screened = screened_starts(problem, model, n_arcs, count=problem.extra_starts)
+    return runs_from_starts(model, problem, screened, spent=share_spent)
+
+
 def _share(budget: Budget, end: float, parts: int) -> Callable[[], bool]:
     """A stage's budget poll: an equal share of the time left to ``end`` for each of ``parts``.
 
@@ -903,16 +955,9 @@ def _hill_screened_runs(
             break
         share_spent = _share(budget, end, len(structures) - i)
         t0 = time.perf_counter()
-        visited = BestFeasibleVisited(problem.sign, side_conditions(problem, n_arcs))
-        model.spent, model.observer = share_spent, visited
-        result = None
-        try:
-            screened = screened_starts(problem, model, n_arcs, count=problem.extra_starts)
-            result = runs_from_starts(model, problem, screened, spent=share_spent)
-        except BudgetSpent:
-            pass
-        finally:
-            model.spent, model.observer = None, None
+        result, visited = _within_share(
+            problem, model, n_arcs, share_spent, _screened_runs, n_arcs
+        )
         if result is None and visited.z is not None:
             result = unrefined(model, problem, visited.z, VISITED)
         if result is not None and math.isfinite(result.value):
