@@ -11,7 +11,8 @@ the tension tau along -r/|r|,
 
 which has no closed form (the gravity gradient breaks the central-force integrals
 that Eq. 11-22 rest on). They are integrated by the shared compiled DOP853
-(``dop853.py``, scipy's method and step control) at RTOL, ATOL, optionally with the
+(``dop853.py``, scipy's method and step control) at RTOL, ATOL (``ACCURATE``; a screen that
+only ranks quasi-random plans uses the looser ``SCREENING``), optionally with the
 variational equations appended: the 4 x 4 transition matrix Phi' = A(x) Phi,
 Phi(t_start) = I, and the tension sensitivity s' = A(x) s + df/dtau, s(t_start) = 0
 (A = df/dx of Eq. 3). The error norm runs over the state only, so the state takes
