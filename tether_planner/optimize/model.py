@@ -129,8 +129,7 @@ class PlanModel:
             return type(parts[0]).concatenate(parts)
         theta0, u = split(z)
         p, t_f = self.problem, self.problem.t_final
-        screening = screening and hill  # the paper model's arcs are exact
-        tolerances = SCREENING if screening else ACCURATE
+        tolerances = SCREENING if screening else ACCURATE  # screening: Hill only (metrics)
         self._count(theta0.size)
         if need_all:
             if hill:

@@ -943,10 +943,11 @@ def _hill_screened_runs(
     2 / 60 min / 100 km, Hill model, the standard refinement's best 5.084e6 J/kg (2 arcs) against
     5.167e6 for the constrained collocation peer (5 arcs, theta0 1.73 rad); SLSQP (exact Hill
     gradients) from the best distinct 5-arc plan of the quasi-random sample screened in Eq. 3
-    reached 5.174e6 (theta0 1.99 rad) in 1.1 s, after a 1.5-s screen
-    (``local.runs_from_starts``). The structures (fewest arcs first) share
-    HILL_EXTRA_SHARE of the budget left; a structure the budget cuts short keeps the best feasible
-    plan it flew. Returns one StructureOutcome per structure with a plan.
+    reached 5.174e6 (theta0 1.99 rad) in 1.1 s, after a 1.5-s screen at ACCURATE tolerances
+    (``local.runs_from_starts``; screens now fly at ``hill_arc.SCREENING``, about 0.5 s). The
+    structures (fewest arcs first) share HILL_EXTRA_SHARE of the budget left; a structure the
+    budget cuts short keeps the best feasible plan it flew (screened plans are not plans flown).
+    Returns one StructureOutcome per structure with a plan.
     """
     out = []
     end = budget.deadline - (1.0 - HILL_EXTRA_SHARE) * (budget.deadline - time.perf_counter())
