@@ -748,6 +748,49 @@ def test_slsqp_runs_whose_line_searches_find_no_step_end_early_with_plans_as_goo
     assert max(run.value for _, run, _ in stopped) >= max(full_values) * (1 - 1e-9)
 
 
+def test_slsqp_runs_whose_objective_is_flat_end_there_at_the_optimum_they_would_reach(monkeypatch):
+    """Tau 5 / 15 min, one arc on the keep-out sphere, from the 6 best screened starts.
+
+    A run ends once its objective moved by at most SLSQP_FLAT over SLSQP_FLAT_ITERATIONS feasible
+    iterates. Against the runs from the same starts without that test (which wandered at the
+    noise floor of their central-difference gradients until the stuck test or SLSQP's own one
+    ended them): each ends feasible within 1e-10 of that run's Delta E (relative), together they
+    fly at least a fifth fewer plans, and the best of them is a constrained maximum: no random
+    feasible perturbation of it is worth more.
+    """
+    from tether_planner.optimize import local
+    from tether_planner.optimize.model import PlanModel, side_conditions, total_violation
+    from tether_planner.optimize.starts import screened_starts
+
+    problem = _problem(5.0, 900.0, 0.0, arcs=1)
+    conditions = side_conditions(problem, 1)
+    starts = screened_starts(problem, PlanModel(problem), 1, count=6)
+
+    def runs():
+        out, flown = [], 0
+        for z in starts:
+            model = PlanModel(problem)
+            out.append(local._slsqp(model, 1.0, z, conditions))
+            flown += model.nfev
+        return out, flown
+
+    ended, flown = runs()
+    monkeypatch.setattr(local, "SLSQP_FLAT", -1.0)
+    full, flown_full = runs()
+    for run, reference in zip(ended, full, strict=True):
+        assert local.feasible(run) and local.feasible(reference)
+        assert abs(run.value - reference.value) <= 1e-10 * abs(reference.value)
+    assert flown <= 0.8 * flown_full
+    best = max(ended, key=lambda r: r.value)
+    assert "keep_out_radius" in [c.name for c in conditions]
+    rng = np.random.default_rng(3)
+    trials = best.z + rng.normal(size=(4000, 2)) * np.r_[1e-3, 1e-4]
+    m = PlanModel(problem).metrics(trials, need_all=True)
+    ok = total_violation(conditions, m) <= local.CONSTRAINT_TOLERANCE
+    assert ok.sum() > 100 and (~ok).sum() > 100  # the keep-out is active: both sides sampled
+    assert m.delta_e[ok].max() <= best.value * (1.0 + 1e-9)
+
+
 @pytest.mark.parametrize("model", ["paper", "hill"])
 def test_condition_table_gives_each_conditions_own_numbers(model):
     """ConditionTable (one operation per metric) against the conditions one by one, to the bit.

@@ -118,6 +118,13 @@ min / 20 km: the paper search leaves the Hill refinement more of the budget). 5 
 were slower and no better; restarting every stuck run took 1.2x the time for the same Delta E
 (within 0.2 %), and never restarting one lost 5 % in 5 / 60 min / unlimited. Not with reels at
 the speed limit (see ``_run_slsqp``)."""
+SLSQP_FLAT = 1e-12
+SLSQP_FLAT_ITERATIONS = 3
+"""An SLSQP run whose objective (scaled to about 1) moved by at most SLSQP_FLAT over its last
+SLSQP_FLAT_ITERATIONS iterations, at a feasible iterate, has converged as far as its gradients
+resolve it: it ends there. SLSQP's own test (ftol 1e-14) is below the noise of a
+central-difference gradient, and such runs wandered at that level until the stuck test or the
+iteration limit ended them."""
 SLSQP_GRADIENT_STEP = 0.1
 """SLSQP's central-difference gradients take steps of this x the default ones (STEP_THETA,
 STEP_TIME). On a plan at the keep-out sphere Delta E curves so sharply that the default steps
@@ -581,21 +588,39 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
     # 100 km, 100 m/s, tau 10 / 30 min auto: stuck runs stopped, 4.70e6 J/kg; run on, 1.08e7).
     patience = SLSQP_STUCK_ITERATIONS if model.problem.reel_cap == 0.0 else math.inf
 
-    def stop_when_stuck(_):
-        """SLSQP's per-iteration callback: ends the run when its line searches keep failing."""
+    # The objective at this restart's iterates, and the scaling they are in (y = d * z).
+    recent, frame = [], {}
+
+    def stop_when_stuck(y):
+        """SLSQP's per-iteration callback: ends the run when it is stuck or flat.
+
+        Stuck: its line searches keep failing. Flat: a feasible iterate's objective has stopped
+        moving (:data:`SLSQP_FLAT`).
+        """
         plans, flown[1] = flown[0] - flown[1], flown[0]
         stuck[0] = stuck[0] + 1 if plans >= SLSQP_STUCK_PLANS else 0
         if stuck[0] >= patience:
             raise StopIteration
+        f, cons = evaluate_at(y / frame["d"])
+        flown[1] = flown[0]  # a plan flown here is not the line search's
+        recent.append(f / frame["scale"])
+        window = recent[-SLSQP_FLAT_ITERATIONS - 1 :]
+        if len(window) > SLSQP_FLAT_ITERATIONS and max(window) - min(window) <= SLSQP_FLAT:
+            if holds(y / frame["d"], cons):
+                flat[0] = True
+                raise StopIteration
 
     z = np.asarray(z0, dtype=float)
     nit = 0
+    flat = [False]
     for _ in range(SLSQP_RESTARTS):
-        stuck[0], flown[1] = 0, flown[0]
+        stuck[0], flown[1], flat[0] = 0, flown[0], False
         f_start = evaluate_at(z)[0]
         best_before = best_feasible["f"]
         scale = abs(f_start) + 1.0
         d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
+        recent.clear()
+        frame.update(d=d, scale=scale)
         objective, gradient, constraints = scaled(d, scale)
         res = minimize(
             objective,
@@ -609,6 +634,11 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         stopped = stuck[0] >= patience
         if stopped:
             res.message = f"no step found {SLSQP_STUCK_ITERATIONS} iterations in a row"
+        elif flat[0]:
+            res.success = True
+            res.message = (
+                f"objective flat to {SLSQP_FLAT:g} over {SLSQP_FLAT_ITERATIONS} iterations"
+            )
         moved = np.abs(res.x / d - z).max()
         z, nit = res.x / d, nit + int(res.nit)
         if stopped and not _improves(best_feasible["f"], best_before):
