@@ -588,8 +588,7 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
     # 100 km, 100 m/s, tau 10 / 30 min auto: stuck runs stopped, 4.70e6 J/kg; run on, 1.08e7).
     patience = SLSQP_STUCK_ITERATIONS if model.problem.reel_cap == 0.0 else math.inf
 
-    # The objective at this restart's iterates, and the scaling they are in (y = d * z).
-    recent, frame = [], {}
+    recent = []  # the scaled objective at this restart's iterates
 
     def stop_when_stuck(y):
         """SLSQP's per-iteration callback: ends the run when it is stuck or flat.
@@ -601,12 +600,14 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         stuck[0] = stuck[0] + 1 if plans >= SLSQP_STUCK_PLANS else 0
         if stuck[0] >= patience:
             raise StopIteration
-        f, cons = evaluate_at(y / frame["d"])
+        # d and scale are this restart's (y = d * z, the objective over scale).
+        iterate = y / d
+        f, cons = evaluate_at(iterate)
         flown[1] = flown[0]  # a plan flown here is not the line search's
-        recent.append(f / frame["scale"])
+        recent.append(f / scale)
         window = recent[-SLSQP_FLAT_ITERATIONS - 1 :]
         if len(window) > SLSQP_FLAT_ITERATIONS and max(window) - min(window) <= SLSQP_FLAT:
-            if holds(y / frame["d"], cons):
+            if holds(iterate, cons):
                 flat[0] = True
                 raise StopIteration
 
@@ -620,7 +621,6 @@ def _run_slsqp(model: PlanModel, sign: float, z0, conditions, exact: bool) -> Lo
         scale = abs(f_start) + 1.0
         d = np.sqrt(np.maximum(np.abs(_diagonal_curvature(model, sign, z)) / scale, 1.0))
         recent.clear()
-        frame.update(d=d, scale=scale)
         objective, gradient, constraints = scaled(d, scale)
         res = minimize(
             objective,
