@@ -866,6 +866,46 @@ def test_sqp_stops_where_a_stencil_plan_fails_to_fly_instead_of_raising():
     assert not verified(problem, result)
 
 
+@pytest.mark.parametrize(
+    "tau, t_f, limit, z0",
+    [
+        (2.0, 5400.0, 1.0e5, [-1.09132991, 0.26731676, 0.26845574, 0.93548938]),
+        (10.0, 3600.0, 2.0e4, [0.57553745, 0.12718821, 0.12776243, 0.98237905]),
+    ],
+)
+def test_hill_sqp_flies_backtracking_lengths_only_when_longer_ones_fail(
+    monkeypatch, tau, t_f, limit, z0
+):
+    """A Hill SQP run whose line search flies in rounds is the run of one batch, with fewer plans.
+
+    From the paper-model 2-arc optima under a tether limit (one converges in 12 iterations, one
+    runs to the iteration limit with backtracked steps): the staged rounds give the same
+    iterates (z to the bit, value, iterations, message) in at most 0.7x the plans.
+    """
+    from tether_planner.optimize import local
+    from tether_planner.optimize.model import PlanModel, side_conditions
+
+    problem = replace(_problem(tau, t_f, limit, arcs=2), model="hill")
+    conditions = side_conditions(problem, 2)
+    z0 = np.array(z0)
+
+    def run():
+        model = PlanModel(problem)
+        return local._sqp(model, 1.0, z0, conditions), model.nfev
+
+    staged, flown = run()
+    monkeypatch.setattr(local, "_line_search_rounds", lambda lengths, staged: [lengths])
+    batched, flown_batched = run()
+    np.testing.assert_array_equal(staged.z, batched.z)
+    assert (staged.value, staged.nit, staged.message) == (
+        batched.value,
+        batched.nit,
+        batched.message,
+    )
+    assert staged.nit >= 10 and local.feasible(staged)
+    assert flown <= 0.7 * flown_batched
+
+
 def test_short_arc_sample_is_ordered_reproducible_and_short():
     """decision.short_arc_plans: valid ordered plans, the same every call, tension arcs short.
 
