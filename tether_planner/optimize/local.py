@@ -239,6 +239,11 @@ class LocalResult:
         """``ordering_ok(z)``, computed once: a ranking asks it of each result dozens of times."""
         return ordering_ok(self.z)
 
+    @functools.cached_property
+    def physical(self) -> dict:
+        """:func:`physical_derivatives` of this result by T_f (s), each computed once."""
+        return {}
+
 
 def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, points=None):
     """Values, gradients and Hessians of sign * Delta E at each row of z_batch, one evaluation.
@@ -1004,8 +1009,15 @@ def physical_derivatives(result: LocalResult, t_final: float):
 
     The Hessian is projected on the null space of the active constraints, so its
     eigenvalues decide the type of extremum (the congruence with the unit scaling
-    keeps their signs).
+    keeps their signs). Computed once per result and T_f (``LocalResult.physical``): the
+    search judges each result several times.
     """
+    if t_final not in result.physical:
+        result.physical[t_final] = _physical_derivatives(result, t_final)
+    return result.physical[t_final]
+
+
+def _physical_derivatives(result: LocalResult, t_final: float):
     n = result.z.size
     d = np.r_[1.0, np.full(n - 1, 1.0 / t_final)]
     grad = result.grad * d
