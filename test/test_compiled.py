@@ -147,3 +147,25 @@ def test_nodes_use_the_gil_releasing_jit_kernels(aot_available):
     )
     assert done.returncode == 0, done.stderr
     assert json.loads(done.stdout.splitlines()[-1]) == {"source": "jit"}
+
+
+def test_warm_up_loads_the_constrained_solver_a_plain_plan_does_not():
+    """warm_up loads scipy.optimize; a plan without active side conditions does not.
+
+    In a fresh process: the CLI's start-up stays lean, and the node's and the sweep workers'
+    first constrained plan does not pay the import inside its time budget.
+    """
+    script = """
+import json, sys
+from tether_planner.optimizer import plan
+from tether_planner.problem import LoftingProblem
+from tether_planner.warm_up import warm_up
+plan(LoftingProblem(v0=10.0, tau_max=2.0, t_final=1800.0, model="hill"))
+before = "scipy.optimize" in sys.modules
+warm_up()
+print(json.dumps({"before": before, "after": "scipy.optimize" in sys.modules}))
+"""
+    assert run_python(script, os.environ.get(compiled.KERNELS_ENV, "auto")) == {
+        "before": False,
+        "after": True,
+    }

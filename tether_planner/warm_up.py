@@ -51,7 +51,17 @@ def discard_stale_kernels() -> bool:
 
 
 def warm_up() -> float:
-    """Call each compiled entry point once on a small input; returns the seconds it took."""
+    """Call each compiled entry point once on a small input; returns the seconds it took.
+
+    Also loads the constrained solver (scipy.optimize, not counted in the seconds): a
+    long-lived process that calls this (the planner node, a sweep worker) would otherwise pay
+    its import, about 0.25 s, inside its first plan under side conditions and out of that plan's
+    ``max_solve_time`` (measured: a process's first Hill single arc on the keep-out sphere, tau 5
+    / 15 min, 0.42 s, the next 0.16 s; with the module loaded first, 0.17 s). The CLI does not
+    call this: its plans without side conditions never import the module.
+    """
+    import scipy.optimize  # noqa: F401  (loaded, not used here)
+
     from .free_arc import free_arc_extremes, propagate_free
     from .hill_arc import (
         capped_hill_tension_arcs,
