@@ -502,3 +502,55 @@ def test_runs_from_starts_keep_the_best_run_and_stop_when_spent():
     plan_ = Plan(float(z[0]), tuple(float(u) * problem.t_final for u in z[1:]))
     r = separation(sample_states(plan_, problem, np.linspace(0.0, problem.t_final, 20001)))
     assert r.max() <= 2.0e4 * (1 + 1e-6)
+
+
+# Starts of SQP runs captured from `auto` (paper model, v0 10 m/s, default 100-m keep-out, no
+# tether limit, 4 tension arcs): z = theta0 (rad), then the 7 switching times as fractions of T_f.
+KEEP_OUT_SQP_STARTS = {
+    # auto's plan, not at a KKT point: a pass on the keep-out sphere on the second tension arc
+    "tau 10 / 30 min": (
+        10.0,
+        1800.0,
+        [-1.6537526765163835, 0.3880226972964625, 0.39901072531615034, 0.4148900898857057,
+         0.41897758529998563, 0.501655388455132, 0.5648704849209152, 0.7972794788707331],
+    ),
+    "tau 5 / 30 min": (
+        5.0,
+        1800.0,
+        [-7.9776595024229, 0.37052340842134696, 0.3873839215340893, 0.4035110909819489,
+         0.4109180069563501, 0.4802523141096288, 0.5612673987366121, 0.7763276264622386],
+    ),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize(
+    "tau, t_final, z0", KEEP_OUT_SQP_STARTS.values(), ids=list(KEEP_OUT_SQP_STARTS)
+)
+def test_sqp_on_the_keep_out_sphere_ends_inside_it_at_a_kkt_point(tau, t_final, z0):
+    """The SQP from starts on the keep-out sphere ends above them, feasible, at a KKT point.
+
+    A pass at the sphere curves Delta E and the distance on the scale of the default
+    finite-difference steps. The sphere's multiplier is >= 0; checked independently, no small
+    random perturbation that keeps out of the sphere (``plan_metrics``, the plan flown densely)
+    gains.
+    """
+    from tether_planner.evaluation import plan_metrics
+    from tether_planner.optimize.local import KKT_GRADIENT_TOLERANCE, _sqp, feasible
+    from tether_planner.optimize.model import side_conditions
+
+    problem = LoftingProblem(v0=10.0, tau_max=tau, t_final=t_final, tension_arcs=4)
+    model = PlanModel(problem)
+    z0 = np.array(z0)
+    result = _sqp(model, problem.sign, z0, side_conditions(problem, 4))
+    assert feasible(result) and result.value > model.energy_gain(z0[None])[0]
+    assert np.linalg.norm(result.grad) <= KKT_GRADIENT_TOLERANCE * (abs(result.value) + 1.0)
+    sphere = {k: mu for k, mu in result.multipliers.items() if k.startswith("keep_out_radius")}
+    assert sphere and all(mu >= 0.0 for mu in sphere.values())
+
+    rng = np.random.default_rng(5)
+    steps = rng.normal(size=(4000, z0.size)) * np.logspace(-7, -5, 4000)[:, None]
+    trial = result.z + steps
+    m = plan_metrics(trial[:, 0], trial[:, 1:] * t_final, 10.0, tau, t_final, problem.orbit)
+    kept_out = m.min_separation_after_exit >= problem.side.keep_out_radius
+    assert kept_out.sum() > 100
+    assert m.delta_e[kept_out].max() <= result.value * (1.0 + 1e-9)

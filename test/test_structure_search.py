@@ -233,7 +233,11 @@ def test_bad_time_budget_is_refused_naming_it():
 
 
 def test_time_budget_bounds_the_hill_refinement_too():
-    """A budget spent during the Hill refinement returns the paper-model plan flown in Hill."""
+    """A budget spent during the Hill refinement returns the paper-model plan flown in Hill.
+
+    What the search reached in 0.05 s depends on the machine: the status must match the plan
+    (FEASIBLE or OK only for a plan that holds its side conditions).
+    """
     sol = plan(
         LoftingProblem(
             v0=V0,
@@ -247,7 +251,11 @@ def test_time_budget_bounds_the_hill_refinement_too():
     )
     assert "time budget" in sol.message
     assert sol.evaluation.model == "hill"
-    assert sol.status in ("OK", "INFEASIBLE", "NOT_CONVERGED") and sol.message
+    assert sol.message
+    if sol.status in ("OK", "FEASIBLE"):
+        assert sol.feasible
+    else:
+        assert not sol.feasible
 
 
 @pytest.mark.parametrize("case", CASES)
@@ -277,8 +285,8 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     """With no time left for the Hill refinement, the plan is the best start flown in Eq. 3.
 
     That is the best of every structure's paper-model plan flown in the Hill model (feasible
-    there first), not the paper-model choice alone: checked against each start integrated under
-    Eq. 3 by solve_ivp DOP853.
+    there first; when none is, the one with the smallest worst violation), not the paper-model
+    choice alone: checked against each start integrated under Eq. 3 by solve_ivp DOP853.
     """
     from dataclasses import replace
 
@@ -302,11 +310,13 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     assert "cut short" in note and result.success is False
 
     candidates = [
-        (z, *_flown_in_hill(z, hill))
+        (z, *_flown_in_hill(z, hill, with_violation=True))
         for rows in _hill_starts(paper, chosen, outcomes, paper_model).values()
         for z in rows
     ]
-    best = max(candidates, key=lambda c: (c[1], c[2]))
+    holding = [c for c in candidates if c[1]]
+    # When no start holds the limits in Eq. 3, the one that comes closest (local.best_of).
+    best = max(holding, key=lambda c: c[2]) if holding else min(candidates, key=lambda c: c[3])
     assert len(candidates) > 1
     np.testing.assert_array_equal(result.z, best[0])
     # The compiled Hill arcs (rtol 1e-13) against solve_ivp at 1e-11: these plans pass near the
@@ -315,8 +325,10 @@ def test_hill_plan_when_the_budget_ends_the_refinement_is_the_best_start_flown_i
     assert n_arcs == result.z.size // 2
 
 
-def _flown_in_hill(z, hill):
+def _flown_in_hill(z, hill, with_violation=False):
     """(holds the tether limit and the keep-out, Delta E J/kg) of plan z flown under Eq. 3.
+
+    ``with_violation``: a third item, the worst violation of the two in units of the limits.
 
     Independent of the compiled kernels: solve_ivp DOP853, the separation sampled densely and
     each sampled local minimum refined on the dense output (a pass by the orbiter at hundreds of
@@ -349,7 +361,15 @@ def _flown_in_hill(z, hill):
     ok = r.max() <= hill.side.max_tether_length * (
         1 + 1e-6
     ) and r_after_exit.min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-3)
-    return ok, float(delta_e(starts[-1], hill.orbit))
+    value = float(delta_e(starts[-1], hill.orbit))
+    if not with_violation:
+        return ok, value
+    violation = max(
+        r.max() / hill.side.max_tether_length - 1.0,
+        1.0 - r_after_exit.min() / DEFAULT_KEEP_OUT_RADIUS,
+        0.0,
+    )
+    return ok, value, violation
 
 
 def test_a_hill_refinement_cut_short_keeps_the_best_feasible_plan_it_flew(monkeypatch):
@@ -526,16 +546,20 @@ PEER_DELTA_E_2_60_20 = 2.23304e6
 60 min / 20 km tether (bench/peer_constrained.py, its cached run)."""
 
 
-def test_a_paper_plan_the_two_body_flight_judges_may_be_any_optimum_the_search_reached():
-    """Tau 2 / 60 min / 20 km, paper model: the model's best plan fails the two-body check.
+def test_the_paper_plan_at_tau_2_60_min_20_km_flies_as_planned_in_the_two_body_flight():
+    """Tau 2 / 60 min / 20 km, paper model: the plan returned flies within 5 % in two-body flight.
 
-    Among every feasible optimum of the search's runs, one flies as planned in the two-body flight
-    and gains about what the collocation peer's plan gains in Eq. 3 (the reference, independent of
-    the search; within 20 km Eq. 3 and the two-body flight agree to 0.1 %). Choosing among each
-    structure's best only, the plan gained 2.115e6 J/kg in the two-body flight.
+    It gains about what the collocation peer's plan gains in Eq. 3 (the reference, independent of
+    the search; within 20 km Eq. 3 and the two-body flight agree to 0.1 %). Measured: choosing
+    among each structure's best only, the plan gained 2.115e6 J/kg in the two-body flight; on
+    ee3097b the model's best plan (2.224e6) failed the two-body check (5.99 % off) and another
+    optimum of the search was chosen (2.239e6 in two-body flight); with the SQP's resolved steps
+    the model's best plan (2.2246e6) flies within 1 % (2.244e6).
     """
     sol = plan(_problem(2.0, 3600.0, 2.0e4))
-    assert sol.feasible and "fails the two-body check" in sol.message
+    assert sol.feasible
+    two_body = sol.extra["two_body_delta_e_j_kg"]
+    assert abs(two_body - sol.evaluation.delta_e) <= 0.05 * sol.evaluation.delta_e
     assert sol.extra["two_body_delta_e_j_kg"] >= 0.99 * PEER_DELTA_E_2_60_20
     r, _ = _dense_separation(sol.evaluation.plan, _problem(2.0, 3600.0, 2.0e4))
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
@@ -991,7 +1015,8 @@ def test_extra_starts_reach_a_basin_the_standard_search_misses():
     """Tau 2 / 60 min / 100 km: more starts find a 3-arc plan, and the plan only gains.
 
     The reference is independent of the search: the 5-arc plan the local solver refines from the
-    collocation peer's switching times (4.96e6 J/kg; the standard search's plan 4.862e6, one arc).
+    collocation peer's switching times (4.96e6 J/kg; the standard search's plan 4.85e6, the
+    thorough one's 5.09e6).
     """
     problem = _problem(2.0, 3600.0, 1.0e5)
     standard = plan(problem)
@@ -1002,7 +1027,7 @@ def test_extra_starts_reach_a_basin_the_standard_search_misses():
     assert feasible(peer) and thorough.feasible
     assert thorough.evaluation.delta_e >= standard.evaluation.delta_e * (1 - 1e-9)
     assert thorough.evaluation.delta_e >= peer.value
-    assert "more sampled starts" in thorough.message
+    assert thorough.evaluation.delta_e >= 1.01 * standard.evaluation.delta_e
     r, _ = _dense_separation(thorough.evaluation.plan, problem)
     exit_index = int(np.argmax(r >= DEFAULT_KEEP_OUT_RADIUS))
     assert r[exit_index:].min() >= DEFAULT_KEEP_OUT_RADIUS * (1 - 1e-6)

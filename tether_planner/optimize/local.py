@@ -760,9 +760,13 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     The constraints are the side conditions, then the arc order. With exact gradients
     (:func:`_exact_derivatives`) the Hessians are their central differences, else all come from
     the value stencils of steps h and h/2, Richardson-extrapolated (from the stencil of steps h
-    alone when ``model.extrapolated`` is False).
+    alone when ``model.extrapolated`` is False). Returns F, its gradient (n,) and Hessian (n, n),
+    the constraints' values (m,), gradients (m, n) and Hessians (m, n, n), and, after an
+    extrapolation, the Hessians' spread: (the objective's, the constraints') stencil of h/2 minus
+    stencil of h (else None; :func:`_resolves` reads it).
     """
     n = z.size
+    spread = None
     if model.exact_gradient:
         derivatives = _exact_derivatives(model, sign, z, conditions, scale)
     elif not model.extrapolated:
@@ -779,12 +783,15 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
             _value_stencil_derivatives(model, sign, z, conditions, s) for s in (scale, 0.5 * scale)
         )
         derivatives = values, (4.0 * fine_g - coarse_g) / 3.0, (4.0 * fine_h - coarse_h) / 3.0
+        spread = fine_h - coarse_h
     (f, *values), (g, *grads), (hess, *hessians) = (list(a) for a in derivatives)
     order = _order_values(z)
     values += list(order)
     grads += list(_order_jac(n))
     hessians += [np.zeros((n, n))] * order.size
-    return f, g, hess, np.array(values), np.array(grads), np.array(hessians)
+    if spread is not None:
+        spread = (spread[0], np.concatenate([spread[1:], np.zeros((order.size, n, n))]))
+    return f, g, hess, np.array(values), np.array(grads), np.array(hessians), spread
 
 
 def _sqp(
@@ -802,9 +809,11 @@ def _sqp(
     # The conditions, then the n order constraints (inequalities).
     is_eq = np.r_[table.is_eq, np.zeros(n, dtype=bool)]
     z = project_order(np.asarray(z0, dtype=float))
-    fd_scale = 1.0
-    f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions)
+    # The stencils' scale, and the largest one that resolved the curvature so far in this run.
+    fd_scale = ceiling = 1.0
+    f, g, hess, c, a, hc, spread = _constraint_derivatives(model, sign, z, conditions)
     lam = np.zeros(is_eq.size)
+    best_feasible = None
     working = is_eq | (c <= ACTIVE_TOLERANCE)
     success, message, nit = False, "maximum iterations reached", 0
     for iteration in range(1, max_iter + 1):
@@ -824,9 +833,26 @@ def _sqp(
             if not np.any(drop):
                 break
             working[np.argmin(np.where(drop, multipliers, np.inf))] = False
+        if (
+            spread is not None
+            and fd_scale > RESOLVED_MIN_SCALE
+            and not _resolves(g, lagrangian_hess, spread, lam, a[working], c[working], step)
+        ):
+            # The step changes with the stencil: a pass near the orbiter curves Delta E and the
+            # distance on the scale of the steps (see RESOLVED_STEP); shorter stencils, for the
+            # rest of the run too.
+            fd_scale = ceiling = max(0.1 * fd_scale, RESOLVED_MIN_SCALE)
+            f, g, hess, c, a, hc, spread = _constraint_derivatives(
+                model, sign, z, conditions, fd_scale
+            )
+            continue
         lam = multipliers
         residual = np.linalg.norm(g + a[working].T @ lam[working])
         violation = float(_violation(c, is_eq))
+        if violation <= CONSTRAINT_TOLERANCE and (best_feasible is None or f > best_feasible[0]):
+            # The merit function lets iterates leave the feasible set on the way: a run that
+            # ends outside it returns its best feasible iterate (with its derivatives).
+            best_feasible = (f, z, g, hess, c, a, hc, lam, working.copy())
         if residual <= GRADIENT_TOLERANCE * (abs(f) + 1.0) and violation <= 1e-10:
             success, message = True, "KKT conditions satisfied"
             break
@@ -852,7 +878,9 @@ def _sqp(
             # means the finite differences do not resolve the curvature; retry with shorter
             # stencils.
             fd_scale = max(0.1 * fd_scale, MIN_STEP_SCALE)
-            f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions, fd_scale)
+            f, g, hess, c, a, hc, spread = _constraint_derivatives(
+                model, sign, z, conditions, fd_scale
+            )
             continue
         if accepted is None:
             message = "line search failed"
@@ -867,12 +895,17 @@ def _sqp(
             break
         moved = np.abs(accepted - z).max()
         z = accepted
-        fd_scale = min(1.0, 10.0 * fd_scale)
-        f, g, hess, c, a, hc = _constraint_derivatives(model, sign, z, conditions, fd_scale)
+        fd_scale = min(ceiling, 10.0 * fd_scale)
+        f, g, hess, c, a, hc, spread = _constraint_derivatives(
+            model, sign, z, conditions, fd_scale
+        )
         working = working | (is_eq | (c <= ACTIVE_TOLERANCE))
         if moved <= 1e-14:
             success, message = violation <= 1e-8, "step below tolerance"
             break
+    if best_feasible is not None and float(_violation(c, is_eq)) > CONSTRAINT_TOLERANCE:
+        f, z, g, hess, c, a, hc, lam, working = best_feasible
+        success, message = False, f"{message}; ended at the best feasible iterate"
     names = [cd.label for cd in conditions] + [f"arc {i} length" for i in range(n)]
     violation = violations(conditions, c[: len(conditions)])
     lagrangian_hess = hess + np.tensordot(lam, hc, axes=1)
@@ -891,6 +924,40 @@ def _sqp(
         solver="sqp",
         multipliers=multipliers,
     )
+
+
+RESOLVED_STEP = 0.25
+"""An SQP step is resolved by its stencils when the step with the stencil of h/2's Hessians differs
+from the extrapolated one's by at most this fraction of it (:func:`_resolves`).
+
+Else a pass near the orbiter curves Delta E and the distance on the scale of the steps: measured,
+paper model, tau 10 / 30 min / unlimited, 4 arcs on the keep-out sphere, the reduced Hessian of
+the Lagrangian had a positive eigenvalue (2e9) with the default steps, where 0.01 x them gives
+-3e7; the made-definite step came out 300x too short, and the polish climbed 0.5 % in 1200
+iterations without converging (fine and extrapolated steps differ by 84 % at the default steps,
+94 % at 0.1 x, 17 % at 0.01 x)."""
+
+
+RESOLVED_MIN_SCALE = 0.03
+"""Shortest stencils (x the default steps) that :func:`_sqp` shrinks to for an unresolved step.
+
+Shorter ones resolve the curvature no better and add rounding noise to the Hessians: measured on
+172 replayed paper-model SQP runs (the first 12 of each cell of the issue-12 grid), 0.01 x left
+more runs lower than 0.03 x (7 against 4) and fewer at a KKT point (75 against 80 of 172); at
+0.001 x the iterates wandered without converging (tau 10 / 30 min / unlimited)."""
+
+
+def _resolves(g, lagrangian_hess, spread, lam, a, c, step) -> bool:
+    """True when the stencil of h/2 alone would give nearly the same step (RESOLVED_STEP).
+
+    ``spread`` is :func:`_constraint_derivatives`' Hessian spread, ``lam`` the multipliers the
+    Lagrangian's Hessian was formed with, ``a`` and ``c`` the working constraints.
+    """
+    objective, constraints = spread
+    # The extrapolation is fine + (fine - coarse) / 3: the fine stencil's Lagrangian Hessian.
+    fine = lagrangian_hess - (objective + np.tensordot(lam, constraints, axes=1)) / 3.0
+    fine_step = _kkt_step(g, fine, a, c)[0]
+    return bool(np.linalg.norm(fine_step - step) <= RESOLVED_STEP * np.linalg.norm(step))
 
 
 def _line_search_rounds(lengths, staged: bool) -> list:
