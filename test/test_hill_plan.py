@@ -282,16 +282,46 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
     np.testing.assert_array_equal(starts[1][1], runs[5].z)
 
 
+def _single_arcs_flown_in_hill(theta0, switch, tau, t_final, length):
+    """Delta E (J/kg) of single-arc plans flown in Eq. 3, and whether each holds the limits.
+
+    Plans by theta0 (rad) and switching time (s); the limits are the tether length ``length`` (m)
+    and the keep-out sphere. The dense theta0 x switching-time grid (48 x 48) comes first,
+    independent of the planner's starts (not its 16 x 9 grid or its quasi-random sample).
+    """
+    from tether_planner.hill_arc import hill_plan_metrics
+
+    theta, times = np.meshgrid(
+        np.linspace(-np.pi, np.pi, 48, endpoint=False),
+        np.linspace(0.02, 0.98, 48) * t_final,
+        indexing="ij",
+    )
+    m = hill_plan_metrics(
+        np.r_[theta.ravel(), theta0],
+        np.r_[times.ravel(), switch][:, None],
+        V0,
+        tau,
+        t_final,
+        LoftingProblem().orbit,
+    )
+    ok = (m.arc_max_separation.max(axis=1) <= length * (1.0 + 1e-6)) & (
+        m.arc_min_separation.min(axis=1) >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
+    )
+    return m.delta_e, ok
+
+
+def _dense_grid_best(delta_e, ok) -> float:
+    """The best feasible Delta E (J/kg) of :func:`_single_arcs_flown_in_hill`'s dense grid."""
+    return float(np.max(np.where(ok[: 48 * 48], delta_e[: 48 * 48], -np.inf)))
+
+
 def test_where_the_paper_model_misleads_the_hill_plan_beats_a_dense_hill_grid():
     """One arc, tau_max 10 / 90 min / 20 km: the paper-model optimum flies far off in Eq. 3.
 
     Its Hill refinement alone ended in another basin (3.03e6 J/kg, "verified local maximum"); a
-    dense theta0 x switching-time grid flown in Eq. 3, independent of the planner's starts (48 x
-    48, not its 16 x 9 grid or its quasi-random sample), holds a feasible single-arc plan worth
+    dense theta0 x switching-time grid flown in Eq. 3 holds a feasible single-arc plan worth
     3.36e6. The Hill plan must be at least that, and feasible by the same metrics.
     """
-    from tether_planner.hill_arc import hill_plan_metrics
-
     tau, t_final, length = 10.0, 5400.0, 2.0e4
     problem = LoftingProblem(
         v0=V0,
@@ -304,28 +334,41 @@ def test_where_the_paper_model_misleads_the_hill_plan_beats_a_dense_hill_grid():
     sol = plan(problem)
     assert sol.feasible, sol.message
     assert "screened in the Hill model" in sol.message
-    theta, switch = np.meshgrid(
-        np.linspace(-np.pi, np.pi, 48, endpoint=False),
-        np.linspace(0.02, 0.98, 48) * t_final,
-        indexing="ij",
-    )
     ev = sol.evaluation
-    m = hill_plan_metrics(
-        np.r_[theta.ravel(), ev.theta0],
-        np.r_[switch.ravel(), ev.switch_times[0]][:, None],
-        V0,
-        tau,
-        t_final,
-        problem.orbit,
-    )
-    ok = (m.arc_max_separation.max(axis=1) <= length * (1.0 + 1e-6)) & (
-        m.arc_min_separation.min(axis=1) >= DEFAULT_KEEP_OUT_RADIUS * (1.0 - 1e-6)
-    )
+    delta_e, ok = _single_arcs_flown_in_hill(ev.theta0, ev.switch_times[0], tau, t_final, length)
     assert ok[-1]
-    grid_best = np.max(np.where(ok[:-1], m.delta_e[:-1], -np.inf))
+    grid_best = _dense_grid_best(delta_e, ok)
     assert grid_best > 3.3e6  # the grid does find the better basin
-    assert m.delta_e[-1] >= grid_best
-    assert ev.delta_e == pytest.approx(m.delta_e[-1], rel=1e-9)
+    assert delta_e[-1] >= grid_best
+    assert ev.delta_e == pytest.approx(delta_e[-1], rel=1e-9)
+
+
+def test_hill_auto_reports_a_single_arc_worth_the_dense_hill_grid():
+    """Hill auto, tau_max 10 / 90 min / 20 km: the 1-arc structure's record beats the dense grid.
+
+    The paper model's best single arc (4.48e6 J/kg) flies at a fraction of that in Eq. 3, while
+    auto's paper-model choice (4 arcs) flies within 5 %: the single-arc screen in Eq. 3 ran only on
+    the choice's word, and the 1-arc record was 5.1e4 J/kg (its Hill refinement from the paper
+    plan), against 3.46e6 for the plan with tension_arcs 1. The screen now runs when either flies
+    off. (60-s budget: the record must not depend on the machine's speed.)
+    """
+    tau, t_final, length = 10.0, 5400.0, 2.0e4
+    sol = plan(
+        LoftingProblem(
+            v0=V0,
+            tau_max=tau,
+            t_final=t_final,
+            tension_arcs="auto",
+            model="hill",
+            max_solve_time=60.0,
+            side=SideConditions(max_tether_length=length),
+        )
+    )
+    single = next(r for r in sol.structures_tried if r["tension_arcs"] == 1)
+    assert single["model"] == "hill" and single["feasible"], single
+    grid_best = _dense_grid_best(*_single_arcs_flown_in_hill([], [], tau, t_final, length))
+    assert single["delta_e_j_kg"] >= grid_best
+    assert sol.evaluation.delta_e >= single["delta_e_j_kg"]
 
 
 def test_a_failed_exact_gradient_slsqp_run_is_retried_with_central_differences(monkeypatch):

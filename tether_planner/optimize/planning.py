@@ -590,13 +590,16 @@ where the budget binds (tau 10 / 90 min / 20 km 1.22e6 -> 3.03e6 J/kg, 5/90/20 k
 
 
 HILL_SCREEN_TRIGGER = 0.05
-"""Relative difference between the paper-model choice's Delta E and its Delta E flown in Eq. 3
+"""Relative difference between a paper-model plan's Delta E and its Delta E flown in Eq. 3
 beyond which the paper model's plans are poor Hill starts, and the Hill refinement screens
-single-arc plans in Eq. 3 as well (:func:`_hill_screened_single_arcs`). Where the gravity
+single-arc plans in Eq. 3 as well (:func:`_hill_screened_single_arcs`); the plans compared are the
+paper-model choice and the best single arc (:func:`_paper_misleads`). Where the gravity
 gradient the paper model drops on tension arcs adds up (measured: tau 10 / 90 min / 20 km, the
-paper choice 4.29e6 J/kg flies at 1.78e6), its basins are not the Hill model's; on the 21 paper
+paper single arc 4.29e6 J/kg flies at 1.78e6), its basins are not the Hill model's; on the 21 paper
 cases the difference is at most 2.6 % (tau_max 2, T_f 90 and 105 min), and the screen (0.1-1 s)
-is not run."""
+is not run. With the choice alone (before 2026-12-24) Hill auto at tau 10 / 90 min / 20 km, whose
+choice (4 arcs) flies within 5 %, reported its 1-arc structure at 5.1e4 J/kg (3.46e6 now, as
+tension_arcs 1 gives), and 10 / 60 min / 20 km at 3.76e6 (4.93e6 now)."""
 HILL_SCREEN_STARTS = 3
 """Single-arc plans screened in Eq. 3 that join the Hill refinement's starts."""
 
@@ -684,6 +687,23 @@ VISITED = (
 )
 
 
+def _paper_misleads(chosen: StructureOutcome, outcomes, flown) -> bool:
+    """True when the paper choice or best single arc flies off in Eq. 3 (HILL_SCREEN_TRIGGER).
+
+    ``flown`` are the Hill refinement's starts as flown in the Hill model, the choice first.
+    """
+    single = next((o for o in outcomes if o.tension_arcs == 1), None)
+    pairs = [(chosen.result.value, flown[0].result.value)]
+    if single is not None:
+        z = drop_collapsed_arcs(single.result.z)
+        pairs += [
+            (single.result.value, f.result.value)
+            for f in flown
+            if f.tension_arcs == 1 and np.array_equal(f.result.z, z)
+        ][:1]
+    return any(not abs(hill - paper) <= HILL_SCREEN_TRIGGER * abs(paper) for paper, hill in pairs)
+
+
 def _hill_refinement(
     problem: LoftingProblem,
     model: PlanModel,
@@ -704,10 +724,11 @@ def _hill_refinement(
     refinement that ends below the best of them is reported; that one is also the plan when the
     budget ends the refinement before the first structure is done (the paper-model choice alone
     can break a limit in Eq. 3 where another structure's plan does not). Where the paper-model
-    choice flies more than HILL_SCREEN_TRIGGER off its value in Eq. 3, or the plans may reel at
-    the speed limit, single-arc plans screened in Eq. 3 join the single arc's starts after the
-    paper-model plans, best in Eq. 3 first (with reels, tau 2 / 90 min / 100 km / 100 m/s, one arc:
-    1.27e6 J/kg without the screen, 2.46e6 with it; a dense Hill grid's best 2.48e6). Returns
+    choice or the best single arc flies more than HILL_SCREEN_TRIGGER off its value in Eq. 3, or
+    the plans may reel at the speed limit, single-arc plans screened in Eq. 3 join the single
+    arc's starts after the paper-model plans, best in Eq. 3 first (with reels, tau 2 / 90 min /
+    100 km / 100 m/s, one arc: 1.27e6 J/kg without the screen, 2.46e6 with it; a dense Hill grid's
+    best 2.48e6). Returns
     the result, its number of tension arcs, a note and the best Hill outcome of each structure it
     has one of ({tension arcs: StructureOutcome}; refined or flown, as :func:`_choice` ranks them).
     """
@@ -719,12 +740,10 @@ def _hill_refinement(
         for n_arcs, rows in starts.items()
         for z in rows
     ]
-    paper_value, hill_value = chosen.result.value, flown[0].result.value  # the choice comes first
     screened = []
     # A plan that reels at the speed limit is screened in Eq. 3 whatever its paper-model value
     # says: the paper model drops the gravity gradient, as large there as the reel's tension.
-    misleads = not abs(hill_value - paper_value) <= HILL_SCREEN_TRIGGER * abs(paper_value)
-    if misleads or problem.reel_cap > 0.0:
+    if _paper_misleads(chosen, outcomes, flown) or problem.reel_cap > 0.0:
         # After the paper-model plans, best in Eq. 3 first: the constrained solver runs from the
         # first two starts, so the paper model's single arc keeps its refinement (put behind the
         # screened plans, tau 2 / 60 min / 20 km lost 3.7 %) and the best screened plan gets one.
