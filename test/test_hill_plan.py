@@ -282,18 +282,22 @@ def test_hill_starts_drop_collapsed_arcs_keep_distinct_rows_and_rank_the_structu
     np.testing.assert_array_equal(starts[1][1], runs[5].z)
 
 
+DENSE_GRID = 48
+"""Points per axis of the dense single-arc grid of :func:`_single_arcs_flown_in_hill`."""
+
+
 def _single_arcs_flown_in_hill(theta0, switch, tau, t_final, length):
     """Delta E (J/kg) of single-arc plans flown in Eq. 3, and whether each holds the limits.
 
     Plans by theta0 (rad) and switching time (s); the limits are the tether length ``length`` (m)
-    and the keep-out sphere. The dense theta0 x switching-time grid (48 x 48) comes first,
+    and the keep-out sphere. The dense theta0 x switching-time grid (DENSE_GRID^2) comes first,
     independent of the planner's starts (not its 16 x 9 grid or its quasi-random sample).
     """
     from tether_planner.hill_arc import hill_plan_metrics
 
     theta, times = np.meshgrid(
-        np.linspace(-np.pi, np.pi, 48, endpoint=False),
-        np.linspace(0.02, 0.98, 48) * t_final,
+        np.linspace(-np.pi, np.pi, DENSE_GRID, endpoint=False),
+        np.linspace(0.02, 0.98, DENSE_GRID) * t_final,
         indexing="ij",
     )
     m = hill_plan_metrics(
@@ -312,7 +316,8 @@ def _single_arcs_flown_in_hill(theta0, switch, tau, t_final, length):
 
 def _dense_grid_best(delta_e, ok) -> float:
     """The best feasible Delta E (J/kg) of :func:`_single_arcs_flown_in_hill`'s dense grid."""
-    return float(np.max(np.where(ok[: 48 * 48], delta_e[: 48 * 48], -np.inf)))
+    grid = DENSE_GRID**2
+    return float(np.max(np.where(ok[:grid], delta_e[:grid], -np.inf)))
 
 
 def test_where_the_paper_model_misleads_the_hill_plan_beats_a_dense_hill_grid():

@@ -692,16 +692,19 @@ def _paper_misleads(chosen: StructureOutcome, outcomes, flown) -> bool:
 
     ``flown`` are the Hill refinement's starts as flown in the Hill model, the choice first.
     """
+    pairs = [(chosen.result, flown[0].result)]
     single = next((o for o in outcomes if o.tension_arcs == 1), None)
-    pairs = [(chosen.result.value, flown[0].result.value)]
     if single is not None:
         z = drop_collapsed_arcs(single.result.z)
-        pairs += [
-            (single.result.value, f.result.value)
-            for f in flown
-            if f.tension_arcs == 1 and np.array_equal(f.result.z, z)
-        ][:1]
-    return any(not abs(hill - paper) <= HILL_SCREEN_TRIGGER * abs(paper) for paper, hill in pairs)
+        single_flown = next(
+            (f for f in flown if f.tension_arcs == 1 and np.array_equal(f.result.z, z)), None
+        )
+        if single_flown is not None:
+            pairs.append((single.result, single_flown.result))
+    return any(
+        not abs(hill.value - paper.value) <= HILL_SCREEN_TRIGGER * abs(paper.value)
+        for paper, hill in pairs
+    )
 
 
 def _hill_refinement(
@@ -728,9 +731,9 @@ def _hill_refinement(
     the plans may reel at the speed limit, single-arc plans screened in Eq. 3 join the single
     arc's starts after the paper-model plans, best in Eq. 3 first (with reels, tau 2 / 90 min /
     100 km / 100 m/s, one arc: 1.27e6 J/kg without the screen, 2.46e6 with it; a dense Hill grid's
-    best 2.48e6). Returns
-    the result, its number of tension arcs, a note and the best Hill outcome of each structure it
-    has one of ({tension arcs: StructureOutcome}; refined or flown, as :func:`_choice` ranks them).
+    best 2.48e6). Returns the result, its number of tension arcs, a note and the best Hill outcome
+    of each structure it has one of ({tension arcs: StructureOutcome}; refined or flown, as
+    :func:`_choice` ranks them).
     """
     starts = _hill_starts(problem, chosen, outcomes, paper_model)
     # Every start as flown in the Hill model is a Hill plan too (a few evaluations): the answer
