@@ -58,8 +58,12 @@ def test_hill_gradient_matches_central_differences(tau, t_final, z):
 
 
 @pytest.mark.parametrize("tau, t_final, z", PLANS[:2])
-def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
-    """The Newton solver's Hessian from differences of exact gradients, against Delta E's."""
+def test_hill_newton_hessian_matches_second_differences(tau, t_final, z):
+    """The Newton solver's Hessian (exact: second-order variational equations), against Delta E's.
+
+    Measured: 5.5e-5 and 1.5e-5 of the largest entry here, the 4-point differences' own error (the
+    stencil of differences of exact gradients it replaced erred by up to 8e-4 on these plans).
+    """
     model = PlanModel(
         LoftingProblem(v0=V0, tau_max=tau, t_final=t_final, model="hill", tension_arcs=len(z) // 2)
     )
@@ -73,10 +77,10 @@ def test_hill_stencil_hessian_matches_second_differences(tau, t_final, z):
             corners = np.array([z + ei + ej, z + ei - ej, z - ei + ej, z - ei - ej])
             values = model.energy_gain(corners)
             ref[i, j] = (values[0] - values[1] - values[2] + values[3]) / (4.0 * h[i] * h[j])
-    # The stencil's steps (1e-4 rad, 1e-5 T_f) err by O(h^2): 8e-4
-    # relative on the stiffest entry here.
-    np.testing.assert_allclose(hess[0], ref, rtol=0, atol=2e-3 * np.abs(ref).max())
-    np.testing.assert_allclose(grad[0], model.energy_gradient(z[None])[1][0], rtol=1e-14)
+    np.testing.assert_allclose(hess[0], ref, rtol=0, atol=3e-4 * np.abs(ref).max())
+    # The same chain rule in another order (the second-order kernel's): rounding apart.
+    exact = model.energy_gradient(z[None])[1][0]
+    np.testing.assert_allclose(grad[0], exact, rtol=0, atol=1e-9 * np.abs(exact).max())
     assert f[0] == model.energy_gain(z[None])[0]
 
 

@@ -101,6 +101,10 @@ _STATE = 4
 _AUGMENTED = _STATE + 4 * _STATE + _STATE
 """State, then the transition matrix by columns (y[4 + 4 c + r] = Phi[r, c]), then d x/d tau."""
 _TAU_COLUMN = _STATE + 4 * _STATE
+_PAIRS = _STATE * (_STATE + 1) // 2
+_SECOND_ORDER = _STATE + 4 * _STATE + _STATE * _PAIRS
+"""State, the transition matrix by columns, then the second-order transition tensor
+Phi2[:, a, b] = d^2 x / d x0_a d x0_b for the pairs a <= b in row order (a = 0: b = 0..3, ...)."""
 _R_MAX, _R_MIN, _REEL, _REEL_TIME, _REEL_RADIUS = range(5)
 _EXTREMES = ("r_max", "r_min", "reel_max", "reel_time", "reel_radius")
 _R_EXTREME, _REEL_PEAK, _CAP_REACHED = 0, 1, 2
@@ -147,17 +151,80 @@ def _hill_rhs(y, params, out):
     out[2] = 2.0 * omega * eta_dot + 3.0 * omega * omega * rho - tau * ur
     out[3] = -2.0 * omega * rho_dot - tau * ue
     if y.size > _STATE:
-        # A = df/dx: the tension's gradient is -tau (I - u u^T)/r.
-        a20 = 3.0 * omega * omega - tau * ue * ue * inv_r
-        a21 = tau * ur * ue * inv_r
-        a31 = -tau * ur * ur * inv_r
+        a20, a21, a31 = _tension_jacobian(tau, omega, ur, ue, inv_r)
         for b in range(_STATE, _AUGMENTED, _STATE):
-            p0, p1, p2, p3 = y[b], y[b + 1], y[b + 2], y[b + 3]
-            out[b], out[b + 1] = p2, p3
-            out[b + 2] = a20 * p0 + a21 * p1 + 2.0 * omega * p3
-            out[b + 3] = a21 * p0 + a31 * p1 - 2.0 * omega * p2
+            _variation(y, b, a20, a21, a31, omega, out)
         out[_TAU_COLUMN + 2] -= ur
         out[_TAU_COLUMN + 3] -= ue
+
+
+@jit(inline="always")
+def _tension_jacobian(tau, omega, ur, ue, inv_r):
+    """The entries A[2, 0], A[2, 1] = A[3, 0], A[3, 1] of A = df/dx of Eq. 3 under tension tau.
+
+    The tension's gradient is -tau (I - u u^T)/r (u = (ur, ue), the unit vector to the payload).
+    """
+    return (
+        3.0 * omega * omega - tau * ue * ue * inv_r,
+        tau * ur * ue * inv_r,
+        -tau * ur * ur * inv_r,
+    )
+
+
+@jit(inline="always")
+def _variation(y, b, a20, a21, a31, omega, out):
+    """out[b:b + 4] = A y[b:b + 4], A from :func:`_tension_jacobian`."""
+    p0, p1, p2, p3 = y[b], y[b + 1], y[b + 2], y[b + 3]
+    out[b], out[b + 1] = p2, p3
+    out[b + 2] = a20 * p0 + a21 * p1 + 2.0 * omega * p3
+    out[b + 3] = a21 * p0 + a31 * p1 - 2.0 * omega * p2
+
+
+@jit(inline="always")
+def _jacobian_into(x, params, out):
+    """A = df/dx (4, 4) of Eq. 3 under tension params[0] (m/s^2; 0: a free arc) at x, into out."""
+    tau, omega = params[0], params[1]
+    r = math.hypot(x[0], x[1])
+    inv_r = 1.0 / r if r > 0.0 else 0.0
+    a20, a21, a31 = _tension_jacobian(tau, omega, x[0] * inv_r, x[1] * inv_r, inv_r)
+    out[:] = 0.0
+    out[0, 2], out[1, 3] = 1.0, 1.0
+    out[2, 0], out[2, 1], out[2, 3] = a20, a21, 2.0 * omega
+    out[3, 0], out[3, 1], out[3, 2] = a21, a31, -2.0 * omega
+
+
+@jit
+def _hill_rhs_second_order(y, params, out):
+    """Eq. 3 under full tension with its first- and second-order variational equations.
+
+    y has _SECOND_ORDER components: Phi' = A Phi and, per pair a <= b,
+    Phi2[:, a, b]' = A Phi2[:, a, b] + f''[Phi[:, a], Phi[:, b]]. The second derivative of f is
+    the tension's alone, -tau times the third derivatives of r in (rho, eta) (rho/r and eta/r are
+    r's gradient): r_rrr = -3 ur ue^2 / r^2, r_rre = ue (2 ur^2 - ue^2) / r^2,
+    r_ree = ur (2 ue^2 - ur^2) / r^2, r_eee = -3 ur^2 ue / r^2 (u = (ur, ue) = (rho, eta)/r; the
+    variables below carry the factor tau).
+    """
+    tau, omega = params[0], params[1]
+    _hill_rhs(y[:_STATE], params, out[:_STATE])
+    r = math.hypot(y[0], y[1])
+    inv_r = 1.0 / r if r > 0.0 else 0.0
+    ur, ue = y[0] * inv_r, y[1] * inv_r
+    a20, a21, a31 = _tension_jacobian(tau, omega, ur, ue, inv_r)
+    for b in range(_STATE, _STATE + 4 * _STATE, _STATE):
+        _variation(y, b, a20, a21, a31, omega, out)
+    w = tau * inv_r * inv_r
+    r_rrr, r_rre = -3.0 * w * ur * ue * ue, w * ue * (2.0 * ur * ur - ue * ue)
+    r_ree, r_eee = w * ur * (2.0 * ue * ue - ur * ur), -3.0 * w * ur * ur * ue
+    q = _STATE + 4 * _STATE
+    for a in range(_STATE):
+        pa0, pa1 = y[_STATE + 4 * a], y[_STATE + 4 * a + 1]
+        for b in range(a, _STATE):
+            pb0, pb1 = y[_STATE + 4 * b], y[_STATE + 4 * b + 1]
+            _variation(y, q, a20, a21, a31, omega, out)
+            s00, s01, s11 = pa0 * pb0, pa0 * pb1 + pa1 * pb0, pa1 * pb1
+            out[q + 2] -= r_rrr * s00 + r_rre * s01 + r_ree * s11
+            out[q + 3] -= r_rre * s00 + r_ree * s01 + r_eee * s11
+            q += _STATE
 
 
 @jit
@@ -771,6 +838,134 @@ def _plans(
     return states, extremes, jac, arc_grads, release_grads, status, stretches, least_hold
 
 
+@jit(inline="always")
+def _product_into(a, b, out):
+    """The product a @ b of small 2-D arrays into ``out``, as loops (the kernels call no BLAS)."""
+    for i in range(a.shape[0]):
+        for j in range(b.shape[1]):
+            acc = 0.0
+            for k in range(a.shape[1]):
+                acc += a[i, k] * b[k, j]
+            out[i, j] = acc
+
+
+@jit
+def _second_order_plans(
+    start, d_start, d2_start, switch_times, t_final, params, tableau, tolerance
+):
+    """Release states of plans with their first and second derivatives in z = [theta0, t_1..t_k].
+
+    ``start``, ``d_start``, ``d2_start`` (n, 4): x(0) (Eq. 23) and its first and second
+    derivatives in theta0. Arc i maps its start state x_i over its duration d_i = t_{i+1} - t_i
+    (t_0 = 0, t_{k+1} = T_f) as x_{i+1} = phi(x_i, d_i), and an autonomous flow has
+    d phi/d d = f(x_{i+1}), so with c = d d_i / d z (+1 at t_{i+1}, -1 at t_i), S = d x_i/d z and
+    T = d^2 x_i/d z^2 (the jumps of the vector field at the switching times come out of the
+    chain by themselves, as f of one arc and of the next):
+
+        S' = Phi S + f c^T,
+        T'[r] = Phi2[r](S, S) + sum_a Phi[r, a] T[a] + M[r] c^T + c M[r]^T + (A f)[r] c c^T,
+
+    with M = A Phi S and f, A = df/dx at x_{i+1}. Tension arcs integrate Phi and Phi2
+    (:func:`_hill_rhs_second_order`; the error norm over the state, so the derivatives are those of
+    the state's step sequence); free arcs are linear (Eq. 8): Phi is Eq. 9, Phi2 = 0.
+
+    Returns release (n, 4), jacobian (n, 4, k + 1), hessian (n, 4, k + 1, k + 1) and status
+    (n,); NaN for a plan whose tension arc fails (a plan through the orbiter).
+    """
+    n, k = switch_times.shape
+    m = k + 1
+    omega = params[1]
+    free_params = np.array([0.0, omega])
+    release = np.full((n, _STATE), np.nan)
+    jacobian = np.full((n, _STATE, m), np.nan)
+    hessian = np.full((n, _STATE, m, m), np.nan)
+    status = np.zeros(n, dtype=np.int64)
+    phi, phi2 = np.empty((_STATE, _STATE)), np.zeros((_STATE, _STATE, _STATE))
+    a_end, f, af = np.empty((_STATE, _STATE)), np.empty(_STATE), np.empty((_STATE, 1))
+    unit, c = np.empty(_STATE), np.empty(m)
+    ps, mixed = np.empty((_STATE, m)), np.empty((_STATE, m))
+    w = np.empty((_STATE, _STATE, m))
+    y0, no_work = np.zeros(_SECOND_ORDER), np.empty(0)
+    for j in range(n):
+        x = start[j].copy()
+        s = np.zeros((_STATE, m))
+        t = np.zeros((_STATE, m, m))
+        s[:, 0], t[:, 0, 0] = d_start[j], d2_start[j]
+        arc_start = 0.0
+        for i in range(k + 1):
+            arc_end = switch_times[j, i] if i < k else t_final
+            dt = max(arc_end - arc_start, 0.0)
+            c[:] = 0.0
+            if i > 0:
+                c[i] = -1.0
+            if i < k:
+                c[i + 1] = 1.0
+            if i % 2:
+                y0[:] = 0.0
+                y0[:_STATE] = x
+                for col in range(_STATE):
+                    y0[_STATE + 5 * col] = 1.0
+                y, status[j], _ = dop853.integrate(
+                    _hill_rhs_second_order,
+                    dop853.no_monitor,
+                    params,
+                    no_work,
+                    y0,
+                    arc_start,
+                    arc_start + dt,  # absolute times, as _plans: the same steps to the bit
+                    tolerance[0],
+                    tolerance[1],
+                    _STATE,
+                    MAX_STEPS,
+                    tableau,
+                )
+                if status[j] != dop853.SUCCESS:
+                    break
+                x = y[:_STATE].copy()
+                for col in range(_STATE):
+                    phi[:, col] = y[_STATE + 4 * col : _STATE + 4 * col + 4]
+                q = _STATE + 4 * _STATE
+                for a in range(_STATE):
+                    for b in range(a, _STATE):
+                        phi2[:, a, b] = y[q : q + _STATE]
+                        phi2[:, b, a] = y[q : q + _STATE]
+                        q += _STATE
+                level = params
+            else:
+                free_arc_step(x.copy(), dt, omega, x)
+                for col in range(_STATE):
+                    unit[:] = 0.0
+                    unit[col] = 1.0
+                    free_arc_step(unit, dt, omega, f)
+                    phi[:, col] = f
+                phi2[:] = 0.0
+                level = free_params
+            _hill_rhs(x, level, f)
+            _jacobian_into(x, level, a_end)
+            _product_into(a_end, f.reshape((_STATE, 1)), af)
+            _product_into(phi, s, ps)
+            _product_into(a_end, ps, mixed)
+            for r in range(_STATE):
+                _product_into(phi2[r], s, w[r])
+            t_new = np.empty((_STATE, m, m))
+            for r in range(_STATE):
+                for p in range(m):
+                    for q in range(p, m):
+                        acc = mixed[r, p] * c[q] + c[p] * mixed[r, q] + af[r, 0] * c[p] * c[q]
+                        for a in range(_STATE):
+                            acc += phi[r, a] * t[a, p, q] + w[r, a, q] * s[a, p]
+                        t_new[r, p, q] = acc
+                        t_new[r, q, p] = acc
+            for r in range(_STATE):
+                for p in range(m):
+                    s[r, p] = ps[r, p] + f[r] * c[p]
+            t = t_new
+            arc_start = arc_end
+        if status[j] == dop853.SUCCESS:
+            release[j], jacobian[j], hessian[j] = x, s, t
+    return release, jacobian, hessian, status
+
+
 @jit
 def _sampled_arc(x, t_start, t_end, times, params, tableau):
     """One tension arc from x (4,) at t_start to t_end (s), restarted at the sorted samples (m,).
@@ -1111,6 +1306,54 @@ def hill_release_sensitivity(
     return ReleaseSensitivity(
         states[-1], np.ascontiguousarray(jac[:, :-1].transpose(0, 2, 1)), jac[:, -1]
     )
+
+
+@dataclass(frozen=True)
+class ReleaseHessian:
+    """Release states of Hill-model plans and their first and second derivatives in z.
+
+    z = [theta0, t_1..t_k] (rad, s); n plans, k switching times each.
+
+    Attributes
+    ----------
+    release_state : ndarray, shape (n, 4)
+        x(T_f) (m, m, m/s, m/s).
+    jacobian : ndarray, shape (n, 4, k + 1)
+        d x(T_f) / d z: column 0 per rad, the others per s.
+    hessian : ndarray, shape (n, 4, k + 1, k + 1)
+        d^2 x(T_f) / d z^2 (per rad^2, rad s and s^2).
+    """
+
+    release_state: np.ndarray
+    jacobian: np.ndarray
+    hessian: np.ndarray
+
+
+def hill_release_hessian(
+    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
+) -> ReleaseHessian:
+    """Release states with their Jacobian and second derivatives in z = [theta0, t_1..t_k].
+
+    One integration per tension arc with the first- and second-order variational equations
+    (:func:`_second_order_plans`; arguments as :func:`hill_release_states`, no reel-in speed cap);
+    NaN for a plan through the orbiter.
+    """
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    start = contiguous(ejection_state(v0, th))
+    d_start, d2_start = np.zeros_like(start), -start  # d(Eq. 23)/d theta0, and the second
+    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)
+    release, jacobian, hessian, _ = _second_order_plans(
+        start,
+        d_start,
+        contiguous(d2_start),
+        switches,
+        float(t_final),
+        np.array([float(tau), float(omega)]),
+        dop853.tableau(),
+        ACCURATE.as_array(),
+    )
+    return ReleaseHessian(release, jacobian, hessian)
 
 
 def _metrics_record(

@@ -144,6 +144,20 @@ def delta_e_gradient(state, orbit: ReferenceOrbit):
     )
 
 
+def delta_e_hessian(orbit: ReferenceOrbit):
+    """Hessian of Eq. 25 with respect to [rho, eta, rho_dot, eta_dot], shape (4, 4).
+
+    Eq. 25 is quadratic in the state, so the Hessian is constant: w w^T summed over the two
+    inertial relative velocity components w = (rho_dot - Omega eta, eta_dot + Omega rho), minus
+    2 mu / R0^3 in (rho, rho). Units J/kg per product of the two components' units.
+    """
+    om = orbit.omega
+    w_radial, w_along = np.array([0.0, -om, 1.0, 0.0]), np.array([om, 0.0, 0.0, 1.0])
+    hessian = np.outer(w_radial, w_radial) + np.outer(w_along, w_along)
+    hessian[0, 0] -= 2.0 * orbit.mu / orbit.radius**3
+    return hessian
+
+
 @dataclass(frozen=True)
 class ReleasedOrbit:
     """Two-body orbit of the payload after release.

@@ -17,7 +17,9 @@ Under the Hill model (``PlanModel.exact_gradient``) the first derivatives are ex
 the variational equations of the tension arcs give Delta E's gradient and, by the envelope
 theorem, those of the arcs' extremes that the side conditions limit
 (``PlanModel.metrics_gradient``), one plan per gradient instead of a 2n-plan stencil; the
-Hessians are central differences of those gradients.
+Newton method's Hessians of Delta E are exact too (``PlanModel.energy_hessian``, the
+second-order variational equations, one plan per Hessian instead of 2n + 1), the SQP polish's
+Hessians of the Lagrangian central differences of the exact gradients.
 """
 
 from __future__ import annotations
@@ -251,12 +253,12 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     ``points`` (m, n), optional, are evaluated in the same batch; their values of
     sign * Delta E come back as a fifth output.
     """
+    if getattr(model, "exact_gradient", False):
+        return _exact_derivatives_of_energy(model, sign, z_batch, points)
     k, n = z_batch.shape
     h = (np.ones(k) if scales is None else np.asarray(scales, dtype=float))[:, None] * _unit_steps(
         n
     )
-    if getattr(model, "exact_gradient", False):
-        return _gradient_stencil_derivatives(model, sign, z_batch, h, points)
     pattern, pairs = _hessian_pattern(n)
     pts = (z_batch[:, None, :] + pattern[None, :, :] * h[:, None, :]).reshape(-1, n)
     extra = np.zeros((0, n)) if points is None else np.asarray(points).reshape(-1, n)
@@ -268,26 +270,38 @@ def stencil_derivatives(model: PlanModel, sign: float, z_batch, scales=None, poi
     return result if points is None else result + (values[pts.shape[0] :],)
 
 
-def _gradient_stencil_derivatives(model: PlanModel, sign: float, z_batch, h, points=None):
-    """:func:`stencil_derivatives` from exact gradients (``PlanModel.energy_gradient``).
+def _exact_derivatives_of_energy(model: PlanModel, sign: float, z_batch, points=None):
+    """:func:`stencil_derivatives` from exact Hessians (``PlanModel.energy_hessian``).
 
-    The gradient at each row, the Hessian by central differences of the gradients at
-    z +/- h_j e_j (2n + 1 plans per row instead of the 2n^2 + 1 of the value stencil),
-    symmetrised; ``peak`` compares the value with the 2n neighbours.
+    One plan per row (the second-order variational equations) instead of a stencil. ``peak`` is
+    True for every row: whether a start's neighbours are all lower matters only once it stops
+    with a large gradient, and :func:`_confirm_corners` flies them then.
     """
-    k, n = z_batch.shape
-    offsets = np.vstack([np.zeros((1, n)), np.eye(n), -np.eye(n)])
-    pts = (z_batch[:, None, :] + offsets[None, :, :] * h[:, None, :]).reshape(-1, n)
-    values, grads = model.energy_gradient(pts)
-    f, g = sign * values.reshape(k, 2 * n + 1), sign * grads.reshape(k, 2 * n + 1, n)
-    hess = np.swapaxes((g[:, 1 : n + 1] - g[:, n + 1 :]) / (2.0 * h[:, :, None]), 1, 2)
-    hess = 0.5 * (hess + np.swapaxes(hess, 1, 2))
-    peak = f[:, 0] >= f[:, 1:].max(axis=1) - ROUNDING_GAIN * (np.abs(f[:, 0]) + 1.0)
-    result = (f[:, 0], g[:, 0], hess, peak)
+    values, grads, hessians = model.energy_hessian(z_batch)
+    result = (sign * values, sign * grads, sign * hessians, np.ones(len(z_batch), dtype=bool))
     if points is None:
         return result
-    extra = np.asarray(points).reshape(-1, n)
+    extra = np.asarray(points).reshape(-1, z_batch.shape[1])
     return result + (sign * model.energy_gain(extra) if extra.size else np.zeros(0),)
+
+
+def _confirm_corners(model: PlanModel, sign: float, z, f0, scales, corner, outcome) -> None:
+    """Keep a start's corner maximum only if its 2n stencil neighbours are all lower (in place).
+
+    For :func:`_newton` with exact Hessians, whose ``peak`` flags assumed it; a start whose
+    neighbours are not all lower is a stall, as the stencil would have said.
+    """
+    rows = np.flatnonzero(corner)
+    if rows.size == 0:
+        return
+    n = z.shape[1]
+    offsets = np.vstack([np.eye(n), -np.eye(n)])
+    h = scales[rows, None] * _unit_steps(n)
+    points = (z[rows, None, :] + offsets[None, :, :] * h[:, None, :]).reshape(-1, n)
+    neighbours = (sign * model.energy_gain(points)).reshape(rows.size, 2 * n)
+    lower = f0[rows] >= neighbours.max(axis=1) - ROUNDING_GAIN * (np.abs(f0[rows]) + 1.0)
+    corner[rows[~lower]] = False
+    outcome[rows[~lower]] = STALLED
 
 
 def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERATIONS) -> list:
@@ -403,6 +417,8 @@ def _newton(model: PlanModel, sign: float, z0, max_iter: int = MAX_NEWTON_ITERAT
     stop_at_noise(
         np.flatnonzero(active), MAX_ITERATIONS, f0, grads, peak, *state, GRADIENT_TOLERANCE
     )
+    if exact:
+        _confirm_corners(model, sign, z, f0, scales, corner, outcome)
     return [
         LocalResult(
             z[i],

@@ -19,11 +19,12 @@ from ..hill_arc import (
     SCREENING,
     hill_plan_metrics,
     hill_plan_metrics_gradient,
+    hill_release_hessian,
     hill_release_sensitivity,
     hill_release_states,
 )
 from ..metrics import ReleaseMetrics
-from ..orbit import delta_e, delta_e_gradient
+from ..orbit import delta_e, delta_e_gradient, delta_e_hessian
 from ..problem import LoftingProblem
 from ..trajectory import fly_to_release, release_quantities
 from .decision import split
@@ -170,9 +171,10 @@ class PlanModel:
 
     @property
     def exact_gradient(self) -> bool:
-        """True when :meth:`energy_gradient` and :meth:`metrics_gradient` are available.
+        """True when the exact derivatives are available.
 
-        The Hill model, whose tension arcs integrate their variational equations (the paper model's
+        :meth:`energy_gradient`, :meth:`energy_hessian` and :meth:`metrics_gradient`: the
+        Hill model, whose tension arcs integrate their variational equations (the paper model's
         gradient is taken by finite differences, and so is a Hill plan's that may reel at the speed
         limit: its reels do not carry the variational equations).
         """
@@ -206,6 +208,29 @@ class PlanModel:
         grad = np.einsum("mi,mij->mj", delta_e_gradient(release, self.orbit), sensitivity.jacobian)
         grad[:, 1:] *= t_f
         return delta_e(release, self.orbit), grad
+
+    def energy_hessian(self, z):
+        """Delta E (J/kg, Eq. 25), its gradient and its Hessian in z of every row of z (Hill only).
+
+        With S = d x(T_f)/d z and T = d^2 x(T_f)/d z^2 (``hill_arc.hill_release_hessian``: one
+        integration of each tension arc with the first- and second-order variational equations),
+        d^2 Delta E/d z^2 = S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian``,
+        ``orbit.delta_e_gradient``); z's switching entries are fractions of T_f, so their rows and
+        columns are scaled by T_f. Returns (values (m,), gradients (m, n), Hessians (m, n, n)),
+        J/kg per rad and per unit of t/T_f.
+        """
+        self._require_exact_gradient()
+        theta0, u = split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self._count(theta0.size)
+        second = hill_release_hessian(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
+        release, jacobian = second.release_state, second.jacobian
+        slope = delta_e_gradient(release, self.orbit)
+        per_unit = np.r_[1.0, np.full(u.shape[1], t_f)]
+        grad = np.einsum("mi,mij->mj", slope, jacobian) * per_unit
+        curvature = np.einsum("mia,ij,mjb->mab", jacobian, delta_e_hessian(self.orbit), jacobian)
+        curvature += np.einsum("mi,miab->mab", slope, second.hessian)
+        return delta_e(release, self.orbit), grad, curvature * np.outer(per_unit, per_unit)
 
     def metrics_gradient(self, z):
         """All the metrics of the rows of z and their gradients in z (Hill model only).
