@@ -13,6 +13,9 @@ where its tension arc starts. Rows, in microseconds, all measured in this run:
   samples per arc, reproduced below as ``evaluate(model='hill')`` computed them before);
 * release state and its Jacobian: ``hill_release_sensitivity`` against central differences
   of ``hill_release_states`` (2 (k + 1) + 1 plans in one call);
+* the metrics with their gradients (``hill_plan_metrics_gradient``) and Hessians
+  (``hill_plan_metrics_hessian``, the second-order variational equations), against the Hessians
+  the optimizer took before: central differences of the exact gradients (2 (k + 1) + 1 plans);
 * ``plan(model='hill')``: median solve_time over the 21 cases (it starts from the paper-model
   optimum).
 
@@ -29,6 +32,8 @@ from bench_arcs import mean_time
 
 from tether_planner.hill_arc import (
     hill_plan_metrics,
+    hill_plan_metrics_gradient,
+    hill_plan_metrics_hessian,
     hill_release_sensitivity,
     hill_release_states,
     hill_tension_arc_extremes,
@@ -180,6 +185,24 @@ def main() -> None:
     per_case("release + Jacobian: hill_release_sensitivity", sensitivity)
     per_case(
         "release + Jacobian: central differences, one batch of 2(k+1)+1 plans", central_differences
+    )
+
+    def metrics_gradient(i, steps=False):
+        th, sw, tau, t_f = plan_args(i)
+        z = np.r_[th, sw]
+        shifts = np.diag(np.r_[1e-4, np.full(len(sw), 1e-2)]) if steps else np.zeros((0, z.size))
+        zs = np.vstack([z, z + shifts, z - shifts])
+        return hill_plan_metrics_gradient(zs[:, 0], zs[:, 1:], V0, tau, t_f, ORBIT)
+
+    def metrics_hessian(i):
+        th, sw, tau, t_f = plan_args(i)
+        return hill_plan_metrics_hessian([th], [sw], V0, tau, t_f, ORBIT)
+
+    per_case("metrics + gradients: hill_plan_metrics_gradient, 1 plan", metrics_gradient)
+    per_case("metrics + gradients + Hessians: hill_plan_metrics_hessian, 1 plan", metrics_hessian)
+    per_case(
+        "metrics + gradients + Hessians: differences of exact gradients, 2(k+1)+1 plans (before)",
+        lambda i: metrics_gradient(i, steps=True),
     )
 
     # Accuracy of the replaced path's extremes, for the record (relative to the root-found ones).

@@ -8,6 +8,8 @@ of arcs, a long oscillating tension arc, a 3-s tension arc), random plans and a 
 metres from the orbiter.
 """
 
+import dataclasses
+
 import numpy as np
 import pytest
 from test_hill_gradients import NEAR_PASS, ORBIT, PLANS, V0, random_plans
@@ -110,6 +112,78 @@ def test_release_hessian_matches_second_differences_of_plain_flights(
     for r in range(4):
         error = np.abs(got[r] - want[:, :, r]).max() / np.abs(want[:, :, r]).max()
         assert error <= 5e-5, (r, error)
+
+
+EXTREME_TOLERANCE = 5e-4
+"""The per-arc extremes' Hessians against differences of their exact gradients (relative to the
+largest entry of the arc's): those gradients carry the root searches' and the step sequence's
+noise, which on some arcs the differences never get below over four decades of steps (test
+plan 2's middle arcs: 1.1e-4 to 3.4e-4 at 1e-3 to 1e-6 rad, while its other arcs agree to 1e-9,
+and most random plans' to 1e-8); a wrong term of G_zz - G_tz G_tz^T / G_tt is off by O(1)."""
+STEP_SIZES = ((1e-3, 0.1), (1e-4, 1e-2), (1e-5, 1e-3), (1e-6, 1e-4))
+"""(rad, s) pairs of the differences: the best agreement counts (see the energy test below)."""
+
+
+@pytest.mark.parametrize(
+    "theta0, switches, tau, t_final", PLANS + [NEAR_PASS] + random_plans(7, 4)
+)
+def test_metrics_hessians_match_differences_of_the_exact_gradients(theta0, switches, tau, t_final):
+    """hill_plan_metrics_hessian against the first-order kernel.
+
+    Its metrics and gradients are the first-order kernel's; the Hessians of every metric the side
+    conditions limit match central differences of its exact gradient
+    (hill_plan_metrics_gradient), extrapolated, at the best of STEP_SIZES.
+    """
+    m1, g1 = hill_arc.hill_plan_metrics_gradient([theta0], [switches], V0, tau, t_final, ORBIT)
+    m2, g2, h2 = hill_arc.hill_plan_metrics_hessian([theta0], [switches], V0, tau, t_final, ORBIT)
+    for f in dataclasses.fields(m1):
+        np.testing.assert_array_equal(getattr(m2, f.name), getattr(m1, f.name), err_msg=f.name)
+    for f in dataclasses.fields(g1):
+        want = getattr(g1, f.name)
+        np.testing.assert_allclose(
+            getattr(g2, f.name), want, rtol=0, atol=1e-9 * np.abs(want).max(), err_msg=f.name
+        )
+    z = np.r_[theta0, switches]
+    n = z.size
+    best = {}
+    for theta_step, time_step in STEP_SIZES:
+        estimates = []
+        for scale in (1.0, 0.5):
+            steps = scale * np.r_[theta_step, np.full(n - 1, time_step)]
+            shifted = np.vstack([z + np.diag(steps), z - np.diag(steps)])
+            _, g = hill_arc.hill_plan_metrics_gradient(
+                shifted[:, 0], shifted[:, 1:], V0, tau, t_final, ORBIT
+            )
+            estimates.append(
+                {
+                    f.name: np.moveaxis(
+                        (getattr(g, f.name)[:n] - getattr(g, f.name)[n:])
+                        / (2.0 * steps.reshape((n,) + (1,) * (getattr(g, f.name).ndim - 1))),
+                        0,
+                        -1,
+                    )
+                    for f in dataclasses.fields(g)
+                }
+            )
+        for f in dataclasses.fields(h2):
+            want = (4.0 * estimates[1][f.name] - estimates[0][f.name]) / 3.0
+            got = getattr(h2, f.name)[0]
+            per_arc = f.name.startswith("arc_")
+            scale = (
+                np.abs(want).max(axis=(-1, -2), keepdims=True) if per_arc else np.abs(want).max()
+            )
+            error = np.abs(got - want) / np.maximum(scale, 1e-300)
+            # Per arc (each arc's extreme has its own size); a free arc's reel-in peak is -inf,
+            # with zero derivatives.
+            error = error.max(axis=(-1, -2)) if per_arc else np.array([error.max()])
+            best[f.name] = np.minimum(best.get(f.name, np.inf), error)
+    for name, error in best.items():
+        tolerance = EXTREME_TOLERANCE if name.startswith("arc_") else RELATIVE_TOLERANCE
+        assert error.max() <= tolerance, (name, error)
+    # Symmetric by construction.
+    for f in dataclasses.fields(h2):
+        x = getattr(h2, f.name)
+        np.testing.assert_array_equal(x, np.swapaxes(x, -1, -2))
 
 
 def test_delta_e_hessian_is_that_of_eq_25():

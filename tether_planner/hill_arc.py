@@ -63,8 +63,8 @@ from . import dop853
 from .compiled import contiguous, jit
 from .errors import NumericalFailure
 from .free_arc import free_arc_extremes_step, free_arc_step
-from .metrics import PlanMetrics, PlanMetricsGradient
-from .orbit import ReferenceOrbit, delta_e_gradient
+from .metrics import PlanMetrics, PlanMetricsGradient, PlanMetricsHessian
+from .orbit import ReferenceOrbit, delta_e_gradient, delta_e_hessian
 from .trajectory import cable_rate, ejection_state, release_quantities
 
 RTOL = 1e-13
@@ -338,17 +338,31 @@ def _extremes_monitor(params, t_old, h, y_old, y_new, k, tableau, work):
             _record(kind, t_old + h, y_new, ext, at)
         elif g_old != 0.0 and (g_old < 0.0) != (g_new < 0.0):
             if not dense:
-                dop853.dense_coefficients(
-                    _hill_rhs,
-                    params,
-                    h,
-                    y_old,
-                    y_new,
-                    k,
-                    tableau,
-                    coefficients.shape[1],
-                    coefficients,
-                )
+                # The interpolant spans the augmented state of the kernel that integrates it.
+                if coefficients.shape[1] == _SECOND_ORDER:
+                    dop853.dense_coefficients(
+                        _hill_rhs_second_order,
+                        params,
+                        h,
+                        y_old,
+                        y_new,
+                        k,
+                        tableau,
+                        _SECOND_ORDER,
+                        coefficients,
+                    )
+                else:
+                    dop853.dense_coefficients(
+                        _hill_rhs,
+                        params,
+                        h,
+                        y_old,
+                        y_new,
+                        k,
+                        tableau,
+                        coefficients.shape[1],
+                        coefficients,
+                    )
                 dense = True
             x = _root(kind, coefficients, y_old, g_old, g_new, params, point)
             dop853.dense_value(coefficients, y_old, x, interpolated)
@@ -849,45 +863,182 @@ def _product_into(a, b, out):
             out[i, j] = acc
 
 
+@jit(inline="always")
+def _chain_into(phi, phi2, s, t, f, a_mat, c, scratch, s_out, t_out):
+    """First and second derivatives S, T in z of a state carried over an arc, x' = phi(x, d).
+
+    S_out = Phi S + f c^T,
+    T_out[r] = Phi2[r](S, S) + sum_a Phi[r, a] T[a] + M[r] c^T + c M[r]^T + (A f)[r] c c^T,
+
+    with M = A Phi S, f and A = df/dx at the carried state, c = d d/d z (the duration's
+    derivative). ``scratch``: (Phi S (4, m), M (4, m), Phi2 S (4, 4, m), A f (4, 1)).
+    """
+    ps, mixed, w, af = scratch
+    m = c.size
+    _product_into(a_mat, f.reshape((_STATE, 1)), af)
+    _product_into(phi, s, ps)
+    _product_into(a_mat, ps, mixed)
+    for r in range(_STATE):
+        _product_into(phi2[r], s, w[r])
+    for r in range(_STATE):
+        for p in range(m):
+            for q in range(p, m):
+                acc = mixed[r, p] * c[q] + c[p] * mixed[r, q] + af[r, 0] * c[p] * c[q]
+                for a in range(_STATE):
+                    acc += phi[r, a] * t[a, p, q] + w[r, a, q] * s[a, p]
+                t_out[r, p, q] = acc
+                t_out[r, q, p] = acc
+        for p in range(m):
+            s_out[r, p] = ps[r, p] + f[r] * c[p]
+
+
+@jit(inline="always")
+def _quantity_hessian(quantity, x, out):
+    """Hessian in x of an extreme's quantity at the state x (4,), into ``out`` (4, 4).
+
+    r (_R_MAX, _R_MIN): (I - u u^T)/r in (rho, eta). The reel-in speed -r_dot (_REEL): minus the
+    Hessian of r_dot = p.v/r (p = (rho, eta), v = (rho_dot, eta_dot)), whose blocks are
+    d^2 r_dot/dp^2 = -(v p^T + p v^T)/r^3 - (p.v)(I - 3 u u^T)/r^3, d^2 r_dot/dp dv = (I - u u^T)/r
+    and d^2 r_dot/dv^2 = 0. Zero at r = 0.
+    """
+    out[:] = 0.0
+    r = math.hypot(x[0], x[1])
+    if r == 0.0:
+        return
+    u0, u1 = x[0] / r, x[1] / r
+    projector = ((1.0 - u0 * u0) / r, -u0 * u1 / r, (1.0 - u1 * u1) / r)
+    if quantity != _REEL:
+        out[0, 0], out[0, 1], out[1, 0], out[1, 1] = (
+            projector[0],
+            projector[1],
+            projector[1],
+            projector[2],
+        )
+        return
+    pv = (x[0] * x[2] + x[1] * x[3]) / r**3
+    r3 = r**3
+    for i in range(2):
+        for j in range(2):
+            delta = 1.0 if i == j else 0.0
+            u_i, u_j = (u0, u1)[i], (u0, u1)[j]
+            pp = -(x[2 + i] * x[j] + x[i] * x[2 + j]) / r3 - pv * (delta - 3.0 * u_i * u_j)
+            out[i, j] = -pp
+    out[0, 2], out[0, 3], out[1, 2], out[1, 3] = (
+        -projector[0],
+        -projector[1],
+        -projector[1],
+        -projector[2],
+    )
+    for i in range(2):
+        for j in range(2):
+            out[2 + j, i] = out[i, 2 + j]
+
+
+@jit(inline="always")
+def _extreme_second_order(quantity, x, s, t, f, a_mat, interior, slope, curvature, grad, hess):
+    """Gradient and Hessian in z of an extreme G = g(x(t*)) of g = r or -r_dot, into grad, hess.
+
+    ``s``, ``t``: d x(t*)/d z and d^2 x(t*)/d z^2, at fixed t* for an ``interior`` extreme (where
+    dG/dt = grad g . f = 0), else the total derivatives of the arc-end state the extreme sits at.
+    An interior extreme moves with z (t*' = -G_tz / G_tt), whence
+    d^2 G/d z^2 = G_zz - G_tz G_tz^T / G_tt with G_zz = S^T g'' S + g' . T,
+    G_tz = (g'' f + A^T g')^T S and G_tt = f^T g'' f + g' . A f. ``slope`` (4,), ``curvature``
+    (4, 4) are scratch.
+    """
+    _quantity_gradient(quantity, x, slope)
+    _quantity_hessian(quantity, x, curvature)
+    m = grad.size
+    for p in range(m):
+        acc = 0.0
+        for a in range(_STATE):
+            acc += slope[a] * s[a, p]
+        grad[p] = acc
+        for q in range(p, m):
+            acc = 0.0
+            for a in range(_STATE):
+                acc += slope[a] * t[a, p, q]
+                for b in range(_STATE):
+                    acc += s[a, p] * curvature[a, b] * s[b, q]
+            hess[p, q] = acc
+            hess[q, p] = acc
+    if not interior:
+        return
+    g_tt = 0.0
+    direction = np.zeros(_STATE)  # g'' f + A^T g'
+    for a in range(_STATE):
+        acc = 0.0
+        for b in range(_STATE):
+            acc += curvature[a, b] * f[b] + a_mat[b, a] * slope[b]
+            g_tt += f[a] * curvature[a, b] * f[b] + slope[a] * a_mat[a, b] * f[b]
+        direction[a] = acc
+    if g_tt == 0.0:
+        return
+    g_tz = np.zeros(m)
+    for p in range(m):
+        for a in range(_STATE):
+            g_tz[p] += direction[a] * s[a, p]
+    for p in range(m):
+        for q in range(m):
+            hess[p, q] -= g_tz[p] * g_tz[q] / g_tt
+
+
 @jit
 def _second_order_plans(
-    start, d_start, d2_start, switch_times, t_final, params, tableau, tolerance
+    start, d_start, d2_start, switch_times, t_final, params, with_extremes, tableau, tolerance
 ):
-    """Release states of plans with their first and second derivatives in z = [theta0, t_1..t_k].
+    """Plans with their first and second derivatives in z = [theta0, t_1..t_k].
 
     ``start``, ``d_start``, ``d2_start`` (n, 4): x(0) (Eq. 23) and its first and second
     derivatives in theta0. Arc i maps its start state x_i over its duration d_i = t_{i+1} - t_i
     (t_0 = 0, t_{k+1} = T_f) as x_{i+1} = phi(x_i, d_i), and an autonomous flow has
-    d phi/d d = f(x_{i+1}), so with c = d d_i / d z (+1 at t_{i+1}, -1 at t_i), S = d x_i/d z and
-    T = d^2 x_i/d z^2 (the jumps of the vector field at the switching times come out of the
-    chain by themselves, as f of one arc and of the next):
+    d phi/d d = f(x_{i+1}), so the state's derivatives S, T chain as :func:`_chain_into` says with
+    c = d d_i / d z (+1 at t_{i+1}, -1 at t_i): the jumps of the vector field at the switching
+    times come out of the chain by themselves, as f of one arc and of the next. Tension arcs
+    integrate Phi and Phi2 (:func:`_hill_rhs_second_order`; the error norm over the state, so the
+    derivatives are those of the state's step sequence, and the state is _plans' to the bit);
+    free arcs are linear (Eq. 8): Phi is Eq. 9, Phi2 = 0.
 
-        S' = Phi S + f c^T,
-        T'[r] = Phi2[r](S, S) + sum_a Phi[r, a] T[a] + M[r] c^T + c M[r]^T + (A f)[r] c c^T,
+    With ``with_extremes`` also each arc's extremes (as :func:`_plans` finds them, to the bit)
+    with their gradients and Hessians (:func:`_extreme_second_order`; a state inside an arc at
+    t* is the arc start's carried over t* - t_i, so the same chain with c = -e_i gives its S and
+    T, Phi and Phi2 interpolated at t* on tension arcs), and those of r and r_dot at release.
 
-    with M = A Phi S and f, A = df/dx at x_{i+1}. Tension arcs integrate Phi and Phi2
-    (:func:`_hill_rhs_second_order`; the error norm over the state, so the derivatives are those of
-    the state's step sequence); free arcs are linear (Eq. 8): Phi is Eq. 9, Phi2 = 0.
-
-    Returns release (n, 4), jacobian (n, 4, k + 1), hessian (n, 4, k + 1, k + 1) and status
-    (n,); NaN for a plan whose tension arc fails (a plan through the orbiter).
+    Returns the arc start states and release (k + 2, n, 4), jacobian (n, 4, k + 1), hessian
+    (n, 4, k + 1, k + 1), the extremes (n, k + 1, 5), their gradients (n, k + 1, 3, k + 1) and
+    Hessians (n, k + 1, 3, k + 1, k + 1), the gradients (n, 2, k + 1) and Hessians
+    (n, 2, k + 1, k + 1) of r and r_dot at release (the extremes' arrays empty without
+    ``with_extremes``), and status (n,); NaN for a plan whose tension arc fails.
     """
     n, k = switch_times.shape
     m = k + 1
     omega = params[1]
     free_params = np.array([0.0, omega])
-    release = np.full((n, _STATE), np.nan)
+    states = np.full((k + 2, n, _STATE), np.nan)
     jacobian = np.full((n, _STATE, m), np.nan)
     hessian = np.full((n, _STATE, m, m), np.nan)
+    e = m if with_extremes else 0
+    extremes = np.full((n, k + 1 if with_extremes else 0, 5), np.nan)
+    arc_grads = np.full((n, k + 1 if with_extremes else 0, _EXTREME_QUANTITIES, e), np.nan)
+    arc_hess = np.full((n, k + 1 if with_extremes else 0, _EXTREME_QUANTITIES, e, e), np.nan)
+    release_grads = np.full((n, 2 if with_extremes else 0, m), np.nan)
+    release_hess = np.full((n, 2 if with_extremes else 0, m, m), np.nan)
     status = np.zeros(n, dtype=np.int64)
     phi, phi2 = np.empty((_STATE, _STATE)), np.zeros((_STATE, _STATE, _STATE))
-    a_end, f, af = np.empty((_STATE, _STATE)), np.empty(_STATE), np.empty((_STATE, 1))
-    unit, c = np.empty(_STATE), np.empty(m)
-    ps, mixed = np.empty((_STATE, m)), np.empty((_STATE, m))
-    w = np.empty((_STATE, _STATE, m))
-    y0, no_work = np.zeros(_SECOND_ORDER), np.empty(0)
+    a_mat, f, unit = np.empty((_STATE, _STATE)), np.empty(_STATE), np.empty(_STATE)
+    slope, curvature = np.empty(_STATE), np.empty((_STATE, _STATE))
+    c, c_star = np.empty(m), np.zeros(m)
+    scratch = (
+        np.empty((_STATE, m)),
+        np.empty((_STATE, m)),
+        np.empty((_STATE, _STATE, m)),
+        np.empty((_STATE, 1)),
+    )
+    s_star, t_star = np.empty((_STATE, m)), np.empty((_STATE, m, m))
+    free_ext, x_star = np.empty(4), np.empty(_STATE)
+    y0 = np.zeros(_SECOND_ORDER)
     for j in range(n):
         x = start[j].copy()
+        states[0, j] = x
         s = np.zeros((_STATE, m))
         t = np.zeros((_STATE, m, m))
         s[:, 0], t[:, 0, 0] = d_start[j], d2_start[j]
@@ -896,20 +1047,36 @@ def _second_order_plans(
             arc_end = switch_times[j, i] if i < k else t_final
             dt = max(arc_end - arc_start, 0.0)
             c[:] = 0.0
+            c_star[:] = 0.0
             if i > 0:
                 c[i] = -1.0
+                c_star[i] = -1.0  # a state inside the arc at fixed t: d(t - t_i)/d z
             if i < k:
                 c[i + 1] = 1.0
-            if i % 2:
+            s_start, t_start_arc = s.copy(), t.copy()
+            x_start = x.copy()
+            tension = i % 2 == 1
+            level = params if tension else free_params
+            if tension:
+                work = (
+                    np.array([0.0, np.inf, -np.inf, 0.0, 0.0]) if with_extremes else np.empty(0),
+                    np.empty((dop853.INTERPOLATOR_POWER, _SECOND_ORDER)),
+                    np.empty(_STATE),
+                    np.empty(_SECOND_ORDER),
+                    np.full((_EXTREME_QUANTITIES, 1 + _SECOND_ORDER), np.nan),
+                )
                 y0[:] = 0.0
                 y0[:_STATE] = x
                 for col in range(_STATE):
                     y0[_STATE + 5 * col] = 1.0
+                if with_extremes:
+                    for kind in range(2):
+                        _record(kind, arc_start, y0, work[0], work[4])
                 y, status[j], _ = dop853.integrate(
                     _hill_rhs_second_order,
-                    dop853.no_monitor,
+                    _extremes_monitor,
                     params,
-                    no_work,
+                    work,
                     y0,
                     arc_start,
                     arc_start + dt,  # absolute times, as _plans: the same steps to the bit
@@ -921,49 +1088,118 @@ def _second_order_plans(
                 )
                 if status[j] != dop853.SUCCESS:
                     break
+                if with_extremes:
+                    for kind in range(2):
+                        _record(kind, arc_start + dt, y, work[0], work[4])
                 x = y[:_STATE].copy()
-                for col in range(_STATE):
-                    phi[:, col] = y[_STATE + 4 * col : _STATE + 4 * col + 4]
-                q = _STATE + 4 * _STATE
-                for a in range(_STATE):
-                    for b in range(a, _STATE):
-                        phi2[:, a, b] = y[q : q + _STATE]
-                        phi2[:, b, a] = y[q : q + _STATE]
-                        q += _STATE
-                level = params
+                _unpack_second_order(y, phi, phi2)
             else:
-                free_arc_step(x.copy(), dt, omega, x)
-                for col in range(_STATE):
-                    unit[:] = 0.0
-                    unit[col] = 1.0
-                    free_arc_step(unit, dt, omega, f)
-                    phi[:, col] = f
+                free_arc_step(x_start, dt, omega, x)
+                _free_transition(dt, omega, unit, phi)
                 phi2[:] = 0.0
-                level = free_params
             _hill_rhs(x, level, f)
-            _jacobian_into(x, level, a_end)
-            _product_into(a_end, f.reshape((_STATE, 1)), af)
-            _product_into(phi, s, ps)
-            _product_into(a_end, ps, mixed)
-            for r in range(_STATE):
-                _product_into(phi2[r], s, w[r])
-            t_new = np.empty((_STATE, m, m))
-            for r in range(_STATE):
-                for p in range(m):
-                    for q in range(p, m):
-                        acc = mixed[r, p] * c[q] + c[p] * mixed[r, q] + af[r, 0] * c[p] * c[q]
-                        for a in range(_STATE):
-                            acc += phi[r, a] * t[a, p, q] + w[r, a, q] * s[a, p]
-                        t_new[r, p, q] = acc
-                        t_new[r, q, p] = acc
-            for r in range(_STATE):
-                for p in range(m):
-                    s[r, p] = ps[r, p] + f[r] * c[p]
-            t = t_new
+            _jacobian_into(x, level, a_mat)
+            _chain_into(phi, phi2, s_start, t_start_arc, f, a_mat, c, scratch, s, t)
+            states[i + 1, j] = x
+            if not with_extremes:
+                arc_start = arc_end
+                continue
+            ext = extremes[j, i]
+            if tension:
+                ext[:] = work[0]
+                at = work[4]
+            else:
+                free_arc_extremes_step(x_start, dt, omega, i == 0, free_ext)
+                ext[_R_MAX], ext[_R_MIN] = free_ext[0], free_ext[1]
+                ext[_REEL], ext[_REEL_TIME], ext[_REEL_RADIUS] = -np.inf, 0.0, 0.0
+            for q in range(_EXTREME_QUANTITIES):
+                if not tension and q == _REEL:
+                    arc_grads[j, i, q] = 0.0
+                    arc_hess[j, i, q] = 0.0
+                    continue
+                # Where the extreme is: its time after the arc start, or which end it sits at
+                # (the ends are recorded at exactly arc_start and arc_start + dt).
+                if tension:
+                    when = at[q, 0] - arc_start
+                    at_start, at_end = at[q, 0] == arc_start, at[q, 0] == arc_start + dt
+                else:
+                    when = free_ext[2 + q]
+                    at_start, at_end = when == 0.0, when == dt
+                if at_start:
+                    _extreme_second_order(
+                        q, x_start, s_start, t_start_arc, f, a_mat, False, slope, curvature,
+                        arc_grads[j, i, q], arc_hess[j, i, q],
+                    )  # fmt: skip
+                    continue
+                if at_end:
+                    _extreme_second_order(
+                        q, x, s, t, f, a_mat, False, slope, curvature,
+                        arc_grads[j, i, q], arc_hess[j, i, q],
+                    )  # fmt: skip
+                    continue
+                if tension:
+                    x_star[:] = at[q, 1 : 1 + _STATE]
+                    _unpack_second_order(at[q, 1:], phi, phi2)
+                else:
+                    free_arc_step(x_start, when, omega, x_star)
+                    _free_transition(when, omega, unit, phi)
+                    phi2[:] = 0.0
+                _hill_rhs(x_star, level, f)
+                _jacobian_into(x_star, level, a_mat)
+                _chain_into(
+                    phi, phi2, s_start, t_start_arc, f, a_mat, c_star, scratch, s_star, t_star
+                )
+                _extreme_second_order(
+                    q, x_star, s_star, t_star, f, a_mat, True, slope, curvature,
+                    arc_grads[j, i, q], arc_hess[j, i, q],
+                )  # fmt: skip
             arc_start = arc_end
-        if status[j] == dop853.SUCCESS:
-            release[j], jacobian[j], hessian[j] = x, s, t
-    return release, jacobian, hessian, status
+        if status[j] != dop853.SUCCESS:
+            states[:, j] = np.nan
+            continue
+        jacobian[j], hessian[j] = s, t
+        if with_extremes:
+            # At release, t = T_f is fixed: r and r_dot = -(reel-in speed) move with x alone.
+            for row in range(2):
+                _extreme_second_order(
+                    _R_MAX if row == 0 else _REEL, x, s, t, f, a_mat, False, slope, curvature,
+                    release_grads[j, row], release_hess[j, row],
+                )  # fmt: skip
+            release_grads[j, 1] *= -1.0
+            release_hess[j, 1] *= -1.0
+    return (
+        states,
+        jacobian,
+        hessian,
+        extremes,
+        arc_grads,
+        arc_hess,
+        release_grads,
+        release_hess,
+        status,
+    )
+
+
+@jit(inline="always")
+def _unpack_second_order(y, phi, phi2):
+    """Phi (4, 4) and the symmetric Phi2 (4, 4, 4) from an augmented state of _SECOND_ORDER."""
+    for col in range(_STATE):
+        phi[:, col] = y[_STATE + 4 * col : _STATE + 4 * col + 4]
+    q = _STATE + 4 * _STATE
+    for a in range(_STATE):
+        for b in range(a, _STATE):
+            phi2[:, a, b] = y[q : q + _STATE]
+            phi2[:, b, a] = y[q : q + _STATE]
+            q += _STATE
+
+
+@jit(inline="always")
+def _free_transition(dt, omega, unit, phi):
+    """Eq. 9's transition matrix over dt (s) into phi (4, 4), column by column (unit: scratch)."""
+    for col in range(_STATE):
+        unit[:] = 0.0
+        unit[col] = 1.0
+        free_arc_step(unit, dt, omega, phi[:, col])
 
 
 @jit
@@ -1329,6 +1565,28 @@ class ReleaseHessian:
     hessian: np.ndarray
 
 
+def _run_second_order(
+    theta0, switch_times, v0: float, tau: float, t_final: float, omega: float, with_extremes: bool
+):
+    """:func:`_second_order_plans` of plans given as in :func:`hill_release_states`."""
+    th = np.atleast_1d(np.asarray(theta0, dtype=float))
+    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
+    start = contiguous(ejection_state(v0, th))
+    d_start, d2_start = np.zeros_like(start), -start  # d(Eq. 23)/d theta0, and the second
+    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)
+    return _second_order_plans(
+        start,
+        d_start,
+        contiguous(d2_start),
+        switches,
+        float(t_final),
+        np.array([float(tau), float(omega)]),
+        with_extremes,
+        dop853.tableau(),
+        ACCURATE.as_array(),
+    )
+
+
 def hill_release_hessian(
     theta0, switch_times, v0: float, tau: float, t_final: float, omega: float
 ) -> ReleaseHessian:
@@ -1338,22 +1596,10 @@ def hill_release_hessian(
     (:func:`_second_order_plans`; arguments as :func:`hill_release_states`, no reel-in speed cap);
     NaN for a plan through the orbiter.
     """
-    th = np.atleast_1d(np.asarray(theta0, dtype=float))
-    switches = contiguous(np.asarray(switch_times, dtype=float).reshape(th.size, -1))
-    start = contiguous(ejection_state(v0, th))
-    d_start, d2_start = np.zeros_like(start), -start  # d(Eq. 23)/d theta0, and the second
-    d_start[:, 2], d_start[:, 3] = -v0 * np.cos(th), v0 * np.sin(th)
-    release, jacobian, hessian, _ = _second_order_plans(
-        start,
-        d_start,
-        contiguous(d2_start),
-        switches,
-        float(t_final),
-        np.array([float(tau), float(omega)]),
-        dop853.tableau(),
-        ACCURATE.as_array(),
+    states, jacobian, hessian, *_ = _run_second_order(
+        theta0, switch_times, v0, tau, t_final, omega, False
     )
-    return ReleaseHessian(release, jacobian, hessian)
+    return ReleaseHessian(states[-1], jacobian, hessian)
 
 
 def _metrics_record(
@@ -1470,3 +1716,49 @@ def hill_plan_metrics_gradient(
         arc_max_reel_in_speed=arc_grads[:, :, _REEL],
     )
     return metrics, gradient
+
+
+def hill_plan_metrics_hessian(
+    theta0, switch_times, v0: float, tau: float, t_final: float, orbit: ReferenceOrbit
+) -> tuple:
+    """The metrics and gradients of :func:`hill_plan_metrics_gradient`, and their Hessians.
+
+    One integration per tension arc with the first- and second-order variational equations
+    (:func:`_second_order_plans`; the metrics are :func:`hill_plan_metrics`' to the bit). An
+    extreme G = g(x(t*)) inside an arc has d^2 G/d z^2 = G_zz - G_tz G_tz^T / G_tt (t* moves
+    with z), one at an arc end the Hessian of g at that end's state; Delta E's is
+    S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian``).
+
+    Returns
+    -------
+    metrics : PlanMetrics
+    gradient : PlanMetricsGradient
+    hessian : PlanMetricsHessian
+        NaN for a plan through the orbiter.
+    """
+    states, jac, hess, extremes, arc_grads, arc_hess, release_grads, release_hess, _ = (
+        _run_second_order(theta0, switch_times, v0, tau, t_final, orbit.omega, True)
+    )
+    metrics = _metrics_record(states, extremes, orbit, tau=tau)
+    slope = delta_e_gradient(metrics.release_state, orbit)
+    gradient = PlanMetricsGradient(
+        release_state=jac,
+        delta_e=np.einsum("ni,nij->nj", slope, jac),
+        release_cable_rate=release_grads[:, 1],
+        release_separation=release_grads[:, 0],
+        arc_max_separation=arc_grads[:, :, _R_MAX],
+        arc_min_separation=arc_grads[:, :, _R_MIN],
+        arc_max_reel_in_speed=arc_grads[:, :, _REEL],
+    )
+    energy = np.einsum("nia,ij,njb->nab", jac, delta_e_hessian(orbit), jac)
+    energy += np.einsum("ni,niab->nab", slope, hess)
+    hessian = PlanMetricsHessian(
+        release_state=hess,
+        delta_e=0.5 * (energy + np.swapaxes(energy, 1, 2)),  # symmetric to the bit
+        release_cable_rate=release_hess[:, 1],
+        release_separation=release_hess[:, 0],
+        arc_max_separation=arc_hess[:, :, _R_MAX],
+        arc_min_separation=arc_hess[:, :, _R_MIN],
+        arc_max_reel_in_speed=arc_hess[:, :, _REEL],
+    )
+    return metrics, gradient, hessian

@@ -138,3 +138,17 @@ class PlanMetricsGradient:
         Variable j's column times units[j]: T_f for switching times given as fractions t/T_f.
         """
         return type(self)(**{f.name: getattr(self, f.name) * units for f in fields(self)})
+
+
+@dataclass(frozen=True)
+class PlanMetricsHessian(PlanMetricsGradient):
+    """Hessians of a batch of n plans' metrics in the k + 1 variables [theta0, t_1..t_k].
+
+    The fields of :class:`PlanMetricsGradient`, each with two variable axes last instead of one
+    (units per rad^2, rad s, s^2); ``hill_arc.hill_plan_metrics_hessian`` returns it.
+    """
+
+    def per_unit(self, units) -> "PlanMetricsHessian":
+        """The Hessians in variables measured in ``units`` (k + 1,): entry (i, j) times both."""
+        both = np.outer(units, units)
+        return type(self)(**{f.name: getattr(self, f.name) * both for f in fields(self)})

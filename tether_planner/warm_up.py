@@ -67,6 +67,7 @@ def warm_up() -> float:
         capped_hill_tension_arcs,
         hill_arc_start_states,
         hill_plan_metrics,
+        hill_plan_metrics_hessian,
         hill_release_hessian,
         hill_release_sensitivity,
         hill_release_states,
@@ -134,6 +135,9 @@ def warm_up() -> float:
     hill_release_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_release_sensitivity([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_release_hessian([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
+    hill_plan_metrics_hessian(
+        [0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0)
+    )
     hill_plan_metrics([0.0], [[3000.0]], 10.0, 2.0, 3600.0, ReferenceOrbit.from_period(5400.0))
     hill_arc_start_states([0.0], [[3000.0]], 10.0, 2.0, 3600.0, omega)
     hill_tension_sample_maps(state[0], 0.0, 300.0, [100.0, 200.0], 2.0, omega)

@@ -17,9 +17,9 @@ Under the Hill model (``PlanModel.exact_gradient``) the first derivatives are ex
 the variational equations of the tension arcs give Delta E's gradient and, by the envelope
 theorem, those of the arcs' extremes that the side conditions limit
 (``PlanModel.metrics_gradient``), one plan per gradient instead of a 2n-plan stencil; the
-Newton method's Hessians of Delta E are exact too (``PlanModel.energy_hessian``, the
-second-order variational equations, one plan per Hessian instead of 2n + 1), the SQP polish's
-Hessians of the Lagrangian central differences of the exact gradients.
+Hessians are exact too (the second-order variational equations: ``PlanModel.energy_hessian``
+for the Newton method, ``PlanModel.metrics_hessian`` for the SQP polish and the KKT check), one
+plan per Hessian instead of a stencil.
 """
 
 from __future__ import annotations
@@ -735,22 +735,19 @@ def _diagonal_curvature(model: PlanModel, sign: float, z):
     return (f[1 : n + 1] - 2.0 * f[0] + f[n + 1 :]) / h**2
 
 
-def _exact_derivatives(model: PlanModel, sign: float, z, conditions, scale: float = 1.0):
-    """F = sign * Delta E and the side conditions (over their scales) at z from exact gradients.
+def _exact_derivatives(model: PlanModel, sign: float, z, conditions):
+    """F = sign * Delta E and the side conditions (over their scales) at z, exact to second order.
 
-    The gradients at z (``PlanModel.metrics_gradient``), the Hessians by central differences of
-    the gradients at z +/- h_j e_j, symmetrised: 2n + 1 plans instead of the n^2 + n + 1 of the
-    value stencil. Returns values (1 + q,), gradients (1 + q, n) and Hessians (1 + q, n, n),
-    F first, then the q conditions.
+    One plan (``PlanModel.metrics_hessian``: the first- and second-order variational
+    equations) instead of a stencil. Returns values (1 + q,), gradients (1 + q, n) and Hessians
+    (1 + q, n, n), F first, then the q conditions.
     """
-    n = z.size
-    h = _steps(n, scale)
-    m, grad = model.metrics_gradient(z + np.vstack([np.zeros((1, n)), np.diag(h), -np.diag(h)]))
+    m, grad, hess = model.metrics_hessian(np.asarray(z, dtype=float)[None])
     table = ConditionTable(conditions)
-    values = np.vstack([sign * m.delta_e[None], table.scaled(m)])
-    grads = np.concatenate([sign * grad.delta_e[None], table.scaled_gradients(grad)])
-    hess = (grads[:, 1 : n + 1] - grads[:, n + 1 :]) / (2.0 * h[:, None])
-    return values[:, 0], grads[:, 0], 0.5 * (hess + np.swapaxes(hess, 1, 2))
+    values = np.concatenate([sign * m.delta_e, table.scaled(m)[:, 0]])
+    grads = np.vstack([sign * grad.delta_e, table.scaled_gradients(grad)[:, 0]])
+    hessians = np.concatenate([sign * hess.delta_e, table.scaled_gradients(hess)[:, 0]])
+    return values, grads, hessians
 
 
 def _value_stencil_derivatives(model: PlanModel, sign: float, z, conditions, scale: float):
@@ -774,7 +771,7 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     """F = sign * Delta E and every constraint, with gradients and Hessians.
 
     The constraints are the side conditions, then the arc order. With exact gradients
-    (:func:`_exact_derivatives`) the Hessians are their central differences, else all come from
+    (:func:`_exact_derivatives`) the Hessians are exact too, else all come from
     the value stencils of steps h and h/2, Richardson-extrapolated (from the stencil of steps h
     alone when ``model.extrapolated`` is False). Returns F, its gradient (n,) and Hessian (n, n),
     the constraints' values (m,), gradients (m, n) and Hessians (m, n, n), and, after an
@@ -784,7 +781,7 @@ def _constraint_derivatives(model: PlanModel, sign: float, z, conditions, scale:
     n = z.size
     spread = None
     if model.exact_gradient:
-        derivatives = _exact_derivatives(model, sign, z, conditions, scale)
+        derivatives = _exact_derivatives(model, sign, z, conditions)
     elif not model.extrapolated:
         derivatives = _value_stencil_derivatives(model, sign, z, conditions, scale)
     else:
@@ -1063,7 +1060,7 @@ def _lagrangian_hessian(
 
     Returns the Lagrangian's gradient and its full Hessian in z; the certificate
     projects the Hessian on the null space of ``jac_active``. With exact gradients the Hessians
-    are their central differences (:func:`_exact_derivatives`).
+    are exact too (:func:`_exact_derivatives`).
     """
     if model.exact_gradient:
         mu = np.zeros(0)

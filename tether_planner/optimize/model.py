@@ -19,6 +19,7 @@ from ..hill_arc import (
     SCREENING,
     hill_plan_metrics,
     hill_plan_metrics_gradient,
+    hill_plan_metrics_hessian,
     hill_release_hessian,
     hill_release_sensitivity,
     hill_release_states,
@@ -230,7 +231,29 @@ class PlanModel:
         grad = np.einsum("mi,mij->mj", slope, jacobian) * per_unit
         curvature = np.einsum("mia,ij,mjb->mab", jacobian, delta_e_hessian(self.orbit), jacobian)
         curvature += np.einsum("mi,miab->mab", slope, second.hessian)
+        curvature = 0.5 * (curvature + np.swapaxes(curvature, 1, 2))  # symmetric to the bit
         return delta_e(release, self.orbit), grad, curvature * np.outer(per_unit, per_unit)
+
+    def metrics_hessian(self, z):
+        """All the metrics of the rows of z, their gradients and their Hessians in z (Hill only).
+
+        ``hill_arc.hill_plan_metrics_hessian``: one integration of each tension arc with the
+        first- and second-order variational equations (the extremes' by the envelope theorem and
+        the motion of an extreme inside an arc); the metrics and gradients are
+        :meth:`metrics_gradient`'s. Per rad and per unit of t/T_f, as there. Returns
+        (PlanMetrics, PlanMetricsGradient, PlanMetricsHessian).
+        """
+        self._require_exact_gradient()
+        theta0, u = split(z)
+        p, t_f = self.problem, self.problem.t_final
+        self._count(theta0.size)
+        m, gradient, hessian = hill_plan_metrics_hessian(
+            theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit
+        )
+        if self.observer is not None:
+            self.observer(np.atleast_2d(z), m)
+        per_unit = np.r_[1.0, np.full(u.shape[1], t_f)]
+        return m, gradient.per_unit(per_unit), hessian.per_unit(per_unit)
 
     def metrics_gradient(self, z):
         """All the metrics of the rows of z and their gradients in z (Hill model only).
@@ -332,12 +355,19 @@ class ConditionTable:
         return out
 
     def scaled_gradients(self, gradients) -> np.ndarray:
-        """d(c / scale)/dz of each condition at each plan of a gradient record, (q, n, k + 1)."""
+        """d(c / scale)/dz of each condition at each plan of a gradient record, (q, n, k + 1).
+
+        Of a Hessian record (``PlanMetricsHessian``) the Hessians, (q, n, k + 1, k + 1): c is
+        affine in its metric, so its derivatives of any order are the metric's times the slope.
+        """
         out = np.empty((len(self.conditions), *np.shape(gradients.delta_e)))
         for field, rows, columns, slope, _, scale in self._groups:
             x = getattr(gradients, field)
             picked = x[None] if columns is None else np.moveaxis(x[:, columns], 1, 0)
-            out[rows] = slope[:, :, None] * picked / scale[:, :, None]
+            trailing = (1,) * (picked.ndim - 2)
+            out[rows] = (
+                slope.reshape(slope.shape + trailing) * picked / scale.reshape(scale.shape + trailing)
+            )
         return out
 
     def violation(self, scaled) -> np.ndarray:
