@@ -1125,15 +1125,13 @@ def _second_order_plans(
                 else:
                     when = free_ext[2 + q]
                     at_start, at_end = when == 0.0, when == dt
-                if at_start:
+                if at_start or at_end:
+                    # At an arc end the extreme is g of that end's state, moving with it.
+                    end_x, end_s, end_t = (
+                        (x_start, s_start, t_start_arc) if at_start else (x, s, t)
+                    )
                     _extreme_second_order(
-                        q, x_start, s_start, t_start_arc, f, a_mat, False, slope, curvature,
-                        arc_grads[j, i, q], arc_hess[j, i, q],
-                    )  # fmt: skip
-                    continue
-                if at_end:
-                    _extreme_second_order(
-                        q, x, s, t, f, a_mat, False, slope, curvature,
+                        q, end_x, end_s, end_t, f, a_mat, False, slope, curvature,
                         arc_grads[j, i, q], arc_hess[j, i, q],
                     )  # fmt: skip
                     continue

@@ -365,9 +365,8 @@ class ConditionTable:
             x = getattr(gradients, field)
             picked = x[None] if columns is None else np.moveaxis(x[:, columns], 1, 0)
             trailing = (1,) * (picked.ndim - 2)
-            out[rows] = (
-                slope.reshape(slope.shape + trailing) * picked / scale.reshape(scale.shape + trailing)
-            )
+            per_row = slope.reshape(slope.shape + trailing), scale.reshape(scale.shape + trailing)
+            out[rows] = per_row[0] * picked / per_row[1]
         return out
 
     def violation(self, scaled) -> np.ndarray:
