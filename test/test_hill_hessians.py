@@ -253,3 +253,27 @@ def test_newton_with_exact_hessians_ends_at_a_verified_hill_optimum():
     rng = np.random.default_rng(5)
     nearby = result.z + rng.normal(size=(400, 2)) * [1e-3, 1e-4]
     assert model.energy_gain(nearby).max() <= value[0] * (1.0 + 1e-12)
+
+
+def test_confirm_corners_keeps_a_kink_and_turns_a_slope_into_a_stall():
+    """Under exact Hessians a large-gradient stop is a corner only if its neighbours are lower.
+
+    Delta E = -|theta0 - 0.3| - |u - 0.5| (J/kg, scaled): the kink's 2n stencil neighbours are all
+    lower, so it stays a corner maximum; a point on the slope has a higher neighbour: a stall.
+    """
+    from tether_planner.optimize.local import _confirm_corners
+    from tether_planner.optimize.step_kernels import CORNER, STALLED
+
+    class Kink:
+        def energy_gain(self, z):
+            z = np.atleast_2d(z)
+            return -1e6 * (np.abs(z[:, 0] - 0.3) + np.abs(z[:, 1] - 0.5))
+
+    z = np.array([[0.3, 0.5], [0.3, 0.6]])
+    model = Kink()
+    f0 = model.energy_gain(z)
+    corner = np.ones(2, dtype=bool)
+    outcome = np.full(2, CORNER, dtype=np.int64)
+    _confirm_corners(model, 1.0, z, f0, np.ones(2), corner, outcome)
+    assert corner.tolist() == [True, False]
+    assert outcome.tolist() == [CORNER, STALLED]
