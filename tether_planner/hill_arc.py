@@ -45,6 +45,13 @@ interpolated with the state at the root (the dense output then spans the augment
 on free arcs it is the Clohessy-Wiltshire transition at the time ``free_arc_extremes_step``
 reports. grad r and grad (-r_dot) are Eq. G3-G4 (:func:`_quantity_gradient`).
 
+Second derivatives (``hill_release_hessian``, ``hill_plan_metrics_hessian``: the optimizer's
+Hessians, one plan each instead of a stencil of gradients): the tension arcs also integrate the
+second-order transition tensor, Phi2' = A Phi2 + f''[Phi, Phi], and the chain over the arcs
+(:func:`_chain_into`) carries T = d^2 x/d z^2 with S; an extreme inside an arc moves with z, so
+d^2 G/d z^2 = G_zz - G_tz G_tz^T / G_tt (:func:`_extreme_second_order`), one at an arc end is g's
+Hessian at that end's state.
+
 Cost (``bench/bench_hill.py``, the tension arcs of the 21 paper-model optima, 42-441 s):
 about 25 us per arc in a batch, 45 us as a single-arc call, 76 us with the variational
 equations, against 13 ms for scipy's solve_ivp DOP853 with a Python right-hand side. A
