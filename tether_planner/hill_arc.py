@@ -71,7 +71,7 @@ from .compiled import contiguous, jit
 from .errors import NumericalFailure
 from .free_arc import free_arc_extremes_step, free_arc_step
 from .metrics import PlanMetrics, PlanMetricsGradient, PlanMetricsHessian
-from .orbit import ReferenceOrbit, delta_e_gradient, delta_e_hessian
+from .orbit import ReferenceOrbit, delta_e_gradient, delta_e_hessian_in
 from .trajectory import cable_rate, ejection_state, release_quantities
 
 RTOL = 1e-13
@@ -1101,12 +1101,8 @@ def _second_order_plans(
                 x = y[:_STATE].copy()
                 _unpack_second_order(y, phi, phi2)
             else:
-                free_arc_step(x_start, dt, omega, x)
-                _free_transition(dt, omega, unit, phi)
-                phi2[:] = 0.0
-            _hill_rhs(x, level, f)
-            _jacobian_into(x, level, a_mat)
-            _chain_into(phi, phi2, s_start, t_start_arc, f, a_mat, c, scratch, s, t)
+                _free_flow(x_start, dt, omega, unit, x, phi, phi2)
+            _carry(x, level, phi, phi2, s_start, t_start_arc, c, f, a_mat, scratch, s, t)
             states[i + 1, j] = x
             if not with_extremes:
                 arc_start = arc_end
@@ -1146,14 +1142,11 @@ def _second_order_plans(
                     x_star[:] = at[q, 1 : 1 + _STATE]
                     _unpack_second_order(at[q, 1:], phi, phi2)
                 else:
-                    free_arc_step(x_start, when, omega, x_star)
-                    _free_transition(when, omega, unit, phi)
-                    phi2[:] = 0.0
-                _hill_rhs(x_star, level, f)
-                _jacobian_into(x_star, level, a_mat)
-                _chain_into(
-                    phi, phi2, s_start, t_start_arc, f, a_mat, c_star, scratch, s_star, t_star
-                )
+                    _free_flow(x_start, when, omega, unit, x_star, phi, phi2)
+                _carry(
+                    x_star, level, phi, phi2, s_start, t_start_arc, c_star, f, a_mat, scratch,
+                    s_star, t_star,
+                )  # fmt: skip
                 _extreme_second_order(
                     q, x_star, s_star, t_star, f, a_mat, True, slope, curvature,
                     arc_grads[j, i, q], arc_hess[j, i, q],
@@ -1199,12 +1192,30 @@ def _unpack_second_order(y, phi, phi2):
 
 
 @jit(inline="always")
-def _free_transition(dt, omega, unit, phi):
-    """Eq. 9's transition matrix over dt (s) into phi (4, 4), column by column (unit: scratch)."""
+def _free_flow(x, dt, omega, unit, x_out, phi, phi2):
+    """A free arc over dt (s) from x: its state, transition matrix and second-order tensor.
+
+    The state (Eq. 8) into x_out, Eq. 9's transition matrix into phi (4, 4), column by column
+    (unit: scratch), and Phi2 = 0 into phi2 (the flow is linear).
+    """
+    free_arc_step(x, dt, omega, x_out)
     for col in range(_STATE):
         unit[:] = 0.0
         unit[col] = 1.0
         free_arc_step(unit, dt, omega, phi[:, col])
+    phi2[:] = 0.0
+
+
+@jit(inline="always")
+def _carry(x, level, phi, phi2, s, t, c, f, a_mat, scratch, s_out, t_out):
+    """S and T at the state x that an arc under tension level[0] carried from S, T over Phi, Phi2.
+
+    f and A = df/dx at x into f and a_mat (scratch the callers read again), then
+    :func:`_chain_into` with the duration's derivative c.
+    """
+    _hill_rhs(x, level, f)
+    _jacobian_into(x, level, a_mat)
+    _chain_into(phi, phi2, s, t, f, a_mat, c, scratch, s_out, t_out)
 
 
 @jit
@@ -1732,7 +1743,7 @@ def hill_plan_metrics_hessian(
     (:func:`_second_order_plans`; the metrics are :func:`hill_plan_metrics`' to the bit). An
     extreme G = g(x(t*)) inside an arc has d^2 G/d z^2 = G_zz - G_tz G_tz^T / G_tt (t* moves
     with z), one at an arc end the Hessian of g at that end's state; Delta E's is
-    S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian``).
+    S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian_in``).
 
     Returns
     -------
@@ -1755,11 +1766,9 @@ def hill_plan_metrics_hessian(
         arc_min_separation=arc_grads[:, :, _R_MIN],
         arc_max_reel_in_speed=arc_grads[:, :, _REEL],
     )
-    energy = np.einsum("nia,ij,njb->nab", jac, delta_e_hessian(orbit), jac)
-    energy += np.einsum("ni,niab->nab", slope, hess)
     hessian = PlanMetricsHessian(
         release_state=hess,
-        delta_e=0.5 * (energy + np.swapaxes(energy, 1, 2)),  # symmetric to the bit
+        delta_e=delta_e_hessian_in(metrics.release_state, jac, hess, orbit),
         release_cable_rate=release_hess[:, 1],
         release_separation=release_hess[:, 0],
         arc_max_separation=arc_hess[:, :, _R_MAX],

@@ -158,6 +158,18 @@ def delta_e_hessian(orbit: ReferenceOrbit):
     return hessian
 
 
+def delta_e_hessian_in(state, jacobian, state_hessian, orbit: ReferenceOrbit):
+    """Hessian of Eq. 25 in variables z from the release state's derivatives, shape (n, m, m).
+
+    d^2 Delta E/d z^2 = S^T E'' S + sum_r E'_r T[r] (:func:`delta_e_hessian`,
+    :func:`delta_e_gradient`), symmetrised to the bit, for release states (n, 4), their Jacobians
+    S = d x/d z (n, 4, m) and second derivatives T (n, 4, m, m); units those of z.
+    """
+    out = np.einsum("nia,ij,njb->nab", jacobian, delta_e_hessian(orbit), jacobian)
+    out += np.einsum("ni,niab->nab", delta_e_gradient(state, orbit), state_hessian)
+    return 0.5 * (out + np.swapaxes(out, 1, 2))
+
+
 @dataclass(frozen=True)
 class ReleasedOrbit:
     """Two-body orbit of the payload after release.

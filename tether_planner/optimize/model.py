@@ -25,7 +25,7 @@ from ..hill_arc import (
     hill_release_states,
 )
 from ..metrics import ReleaseMetrics
-from ..orbit import delta_e, delta_e_gradient, delta_e_hessian
+from ..orbit import delta_e, delta_e_gradient, delta_e_hessian_in
 from ..problem import LoftingProblem
 from ..trajectory import fly_to_release, release_quantities
 from .decision import split
@@ -215,10 +215,10 @@ class PlanModel:
 
         With S = d x(T_f)/d z and T = d^2 x(T_f)/d z^2 (``hill_arc.hill_release_hessian``: one
         integration of each tension arc with the first- and second-order variational equations),
-        d^2 Delta E/d z^2 = S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian``,
-        ``orbit.delta_e_gradient``); z's switching entries are fractions of T_f, so their rows and
-        columns are scaled by T_f. Returns (values (m,), gradients (m, n), Hessians (m, n, n)),
-        J/kg per rad and per unit of t/T_f.
+        d^2 Delta E/d z^2 = S^T E'' S + sum_r E'_r T[r] (``orbit.delta_e_hessian_in``); z's
+        switching entries are fractions of T_f, so their rows and columns are scaled by T_f.
+        Returns (values (m,), gradients (m, n), Hessians (m, n, n)), J/kg per rad and per unit of
+        t/T_f.
         """
         self._require_exact_gradient()
         theta0, u = split(z)
@@ -226,12 +226,9 @@ class PlanModel:
         self._count(theta0.size)
         second = hill_release_hessian(theta0, u * t_f, p.v0, p.tau_max, t_f, self.orbit.omega)
         release, jacobian = second.release_state, second.jacobian
-        slope = delta_e_gradient(release, self.orbit)
         per_unit = np.r_[1.0, np.full(u.shape[1], t_f)]
-        grad = np.einsum("mi,mij->mj", slope, jacobian) * per_unit
-        curvature = np.einsum("mia,ij,mjb->mab", jacobian, delta_e_hessian(self.orbit), jacobian)
-        curvature += np.einsum("mi,miab->mab", slope, second.hessian)
-        curvature = 0.5 * (curvature + np.swapaxes(curvature, 1, 2))  # symmetric to the bit
+        grad = np.einsum("mi,mij->mj", delta_e_gradient(release, self.orbit), jacobian) * per_unit
+        curvature = delta_e_hessian_in(release, jacobian, second.hessian, self.orbit)
         return delta_e(release, self.orbit), grad, curvature * np.outer(per_unit, per_unit)
 
     def metrics_hessian(self, z):
